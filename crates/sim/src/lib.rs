@@ -1,0 +1,3 @@
+//! helictl-sim
+#![warn(missing_docs)]
+pub mod trace;

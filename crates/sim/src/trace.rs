@@ -1,0 +1,45 @@
+//! Recorded trajectories: one [`Sample`] per control period (SPEC §6 step 5, §8).
+
+use helictl_core::Real;
+
+/// The names of the mandatory `trace.csv` columns, in order (SPEC §8).
+pub const TRACE_HEADER: [&str; 14] = [
+    "t", "theta", "psi", "theta_dot", "psi_dot", "theta_d", "psi_d", "z11", "z12", "c", "u1", "u2",
+    "qu1", "qu2",
+];
+
+/// Optional diagnostic columns written after [`TRACE_HEADER`].
+pub const DIAGNOSTIC_HEADER: [&str; 2] = ["theta_hat_norm", "delta_hat"];
+
+/// One row of a trace: the state at `t_k`, the reference at `t_k`, and the inputs held over
+/// `[t_k, t_{k+1})`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Sample {
+    /// Sample time `t_k = k·Ts` (s).
+    pub t: Real,
+    /// True plant state `[θ, ψ, θ̇, ψ̇]` at `t_k` (rad, rad/s).
+    pub x: [Real; 4],
+    /// Reference `q_d(t_k) = [θ_d, ψ_d]` (rad).
+    pub qd: [Real; 2],
+    /// Tracking error `z1 = q1 − q_d` (Eq. 24) from the true state (rad).
+    pub z1: [Real; 2],
+    /// Constraint bound `c(t_k)` (Eq. 28) (rad).
+    pub c: Real,
+    /// Controller output `u_cmd` (V).
+    pub u_cmd: [Real; 2],
+    /// Applied voltage `v_app` after saturation, quantization and the motor limit (V).
+    pub v_app: [Real; 2],
+    /// ‖Θ̂‖ (Frobenius) of the controller's NN weights; 0 for controllers without one.
+    pub theta_hat_norm: Real,
+    /// δ̂ of Eq. 39; 0 for controllers without one.
+    pub delta_hat: Real,
+}
+
+/// A recorded run: samples in time order plus the sample period.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Trace {
+    /// Control period `Ts` (s).
+    pub sample_period: Real,
+    /// One sample per control period, in time order.
+    pub samples: Vec<Sample>,
+}
