@@ -1,1 +1,3 @@
+//! The `helictl` command.
+mod plot;
 fn main() {}
