@@ -1,1 +1,377 @@
-//! (in progress)
+//! Reading and writing `trace.csv` (SPEC §8).
+//!
+//! The writer emits the mandatory columns of [`TRACE_HEADER`] in order, optionally followed by
+//! [`DIAGNOSTIC_HEADER`]. Numbers are written in Rust's shortest round-trip form, so a trace
+//! read back is bit-identical to the one written (NaN payloads aside).
+//!
+//! The reader finds columns by name, in any order, and ignores columns it does not know, so
+//! traces from other tools (or with more diagnostics) can be read as long as the mandatory
+//! columns are there.
+
+use std::io::{Read, Write};
+
+use helictl_core::Real;
+use thiserror::Error;
+
+use crate::trace::{DIAGNOSTIC_HEADER, Sample, TRACE_HEADER, Trace};
+
+/// Why a `trace.csv` could not be read or written.
+#[derive(Debug, Error)]
+pub enum CsvError {
+    /// The header lacks mandatory columns.
+    #[error(
+        "trace.csv is missing column(s) {}; a trace needs all of: {}",
+        .missing.join(", "),
+        TRACE_HEADER.join(",")
+    )]
+    MissingColumns {
+        /// Every mandatory column absent from the header, in [`TRACE_HEADER`] order.
+        missing: Vec<String>,
+    },
+    /// A cell of a column the reader needs is not a number.
+    #[error("trace.csv line {line}, column `{column}`: `{value}` is not a number")]
+    BadNumber {
+        /// 1-based line number in the file (the header is line 1).
+        line: u64,
+        /// Column name.
+        column: String,
+        /// The offending cell text.
+        value: String,
+    },
+    /// The underlying reader or writer failed.
+    #[error("trace.csv I/O error: {0}")]
+    Io(#[from] std::io::Error),
+    /// The file is not well-formed CSV (e.g. a row with the wrong number of fields).
+    #[error("trace.csv is not valid CSV: {0}")]
+    Csv(csv::Error),
+}
+
+impl From<csv::Error> for CsvError {
+    fn from(e: csv::Error) -> Self {
+        if !e.is_io_error() {
+            return CsvError::Csv(e);
+        }
+        match e.into_kind() {
+            csv::ErrorKind::Io(io) => CsvError::Io(io),
+            // `is_io_error` promised the `Io` kind; keep a readable error rather than panic.
+            _ => CsvError::Io(std::io::Error::other("CSV reader reported an I/O error")),
+        }
+    }
+}
+
+/// The values of one sample in [`TRACE_HEADER`] order.
+fn mandatory_values(s: &Sample) -> [Real; 14] {
+    [
+        s.t, s.x[0], s.x[1], s.x[2], s.x[3], s.qd[0], s.qd[1], s.z1[0], s.z1[1], s.c, s.u_cmd[0],
+        s.u_cmd[1], s.v_app[0], s.v_app[1],
+    ]
+}
+
+/// Writes `trace` as CSV: the [`TRACE_HEADER`] columns, then, if `diagnostics`, the
+/// [`DIAGNOSTIC_HEADER`] columns; one row per sample. `u1,u2` are `u_cmd`, `qu1,qu2` are
+/// `v_app`.
+pub fn write_trace<W: Write>(w: W, trace: &Trace, diagnostics: bool) -> Result<(), CsvError> {
+    let mut out = std::io::BufWriter::new(w);
+    out.write_all(TRACE_HEADER.join(",").as_bytes())?;
+    if diagnostics {
+        write!(out, ",{}", DIAGNOSTIC_HEADER.join(","))?;
+    }
+    out.write_all(b"\n")?;
+    for s in &trace.samples {
+        // `{:?}` is the shortest string that parses back to the same f64, and switches to
+        // exponent notation for very small or large magnitudes, unlike `{}`.
+        for (i, v) in mandatory_values(s).iter().enumerate() {
+            if i > 0 {
+                out.write_all(b",")?;
+            }
+            write!(out, "{v:?}")?;
+        }
+        if diagnostics {
+            write!(out, ",{:?},{:?}", s.theta_hat_norm, s.delta_hat)?;
+        }
+        out.write_all(b"\n")?;
+    }
+    out.flush()?;
+    Ok(())
+}
+
+/// Reads a trace written by [`write_trace`] (or any CSV with the [`TRACE_HEADER`] columns, in
+/// any order; unknown columns are ignored; absent diagnostic columns read as 0).
+///
+/// `sample_period` is `t[1] − t[0]`, or 0 for fewer than two rows.
+pub fn read_trace<R: Read>(r: R) -> Result<Trace, CsvError> {
+    let mut rdr = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .trim(csv::Trim::All)
+        .from_reader(r);
+    let headers = rdr.headers()?.clone();
+    let find = |name: &str| headers.iter().position(|h| h == name);
+
+    let mut missing = Vec::new();
+    let mut idx = [0usize; 14];
+    for (slot, name) in idx.iter_mut().zip(TRACE_HEADER) {
+        match find(name) {
+            Some(i) => *slot = i,
+            None => missing.push(name.to_string()),
+        }
+    }
+    if !missing.is_empty() {
+        return Err(CsvError::MissingColumns { missing });
+    }
+    let diag_idx = DIAGNOSTIC_HEADER.map(find);
+
+    let mut samples = Vec::new();
+    let mut record = csv::StringRecord::new();
+    while rdr.read_record(&mut record)? {
+        let line = record.position().map_or(0, |p| p.line());
+        let cell = |col: usize, name: &str| -> Result<Real, CsvError> {
+            let text = record.get(col).unwrap_or("");
+            text.parse::<Real>().map_err(|_| CsvError::BadNumber {
+                line,
+                column: name.to_string(),
+                value: text.to_string(),
+            })
+        };
+        let mut v = [0.0; 14];
+        for ((val, &col), name) in v.iter_mut().zip(&idx).zip(TRACE_HEADER) {
+            *val = cell(col, name)?;
+        }
+        let mut diag = [0.0; 2];
+        for ((val, col), name) in diag.iter_mut().zip(diag_idx).zip(DIAGNOSTIC_HEADER) {
+            if let Some(col) = col {
+                *val = cell(col, name)?;
+            }
+        }
+        samples.push(Sample {
+            t: v[0],
+            x: [v[1], v[2], v[3], v[4]],
+            qd: [v[5], v[6]],
+            z1: [v[7], v[8]],
+            c: v[9],
+            u_cmd: [v[10], v[11]],
+            v_app: [v[12], v[13]],
+            theta_hat_norm: diag[0],
+            delta_hat: diag[1],
+        });
+    }
+    let sample_period = match samples.as_slice() {
+        [a, b, ..] => b.t - a.t,
+        _ => 0.0,
+    };
+    Ok(Trace {
+        sample_period,
+        samples,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn awkward_trace() -> Trace {
+        let specials = [
+            0.1,
+            -0.0,
+            1e-300,
+            5e-324,
+            f64::MAX,
+            f64::MIN_POSITIVE,
+            1.0 / 3.0,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            -123456.789e10,
+        ];
+        let samples = (0..25)
+            .map(|k| {
+                let f = |j: usize| {
+                    let base = specials[(k + j) % specials.len()];
+                    if j.is_multiple_of(3) {
+                        base
+                    } else {
+                        base * (k as f64 + 0.7)
+                    }
+                };
+                Sample {
+                    t: k as f64 * 0.001,
+                    x: [f(1), f(2), f(3), f(4)],
+                    qd: [f(5), f(6)],
+                    z1: [f(7), f(8)],
+                    c: f(9),
+                    u_cmd: [f(10), f(11)],
+                    v_app: [f(12), f(13)],
+                    theta_hat_norm: f(14),
+                    delta_hat: f(15),
+                }
+            })
+            .collect();
+        Trace {
+            sample_period: 0.001,
+            samples,
+        }
+    }
+
+    fn bits(s: &Sample) -> Vec<u64> {
+        let mut v: Vec<u64> = mandatory_values(s).iter().map(|x| x.to_bits()).collect();
+        v.push(s.theta_hat_norm.to_bits());
+        v.push(s.delta_hat.to_bits());
+        v
+    }
+
+    #[test]
+    fn round_trip_is_bit_exact() {
+        let trace = awkward_trace();
+        let mut buf = Vec::new();
+        write_trace(&mut buf, &trace, true).unwrap();
+        let back = read_trace(buf.as_slice()).unwrap();
+        assert_eq!(back.samples.len(), trace.samples.len());
+        for (a, b) in trace.samples.iter().zip(&back.samples) {
+            assert_eq!(bits(a), bits(b));
+        }
+        assert_eq!(back.sample_period.to_bits(), 0.001f64.to_bits());
+    }
+
+    #[test]
+    fn header_is_exact() {
+        let trace = awkward_trace();
+        let mut plain = Vec::new();
+        write_trace(&mut plain, &trace, false).unwrap();
+        let text = String::from_utf8(plain).unwrap();
+        assert_eq!(
+            text.lines().next().unwrap(),
+            "t,theta,psi,theta_dot,psi_dot,theta_d,psi_d,z11,z12,c,u1,u2,qu1,qu2"
+        );
+        assert_eq!(text.lines().count(), 26);
+
+        let mut diag = Vec::new();
+        write_trace(&mut diag, &trace, true).unwrap();
+        let text = String::from_utf8(diag).unwrap();
+        assert_eq!(
+            text.lines().next().unwrap(),
+            "t,theta,psi,theta_dot,psi_dot,theta_d,psi_d,z11,z12,c,u1,u2,qu1,qu2,\
+             theta_hat_norm,delta_hat"
+        );
+    }
+
+    #[test]
+    fn without_diagnostics_they_read_as_zero() {
+        let trace = awkward_trace();
+        let mut buf = Vec::new();
+        write_trace(&mut buf, &trace, false).unwrap();
+        let back = read_trace(buf.as_slice()).unwrap();
+        assert!(
+            back.samples
+                .iter()
+                .all(|s| s.theta_hat_norm == 0.0 && s.delta_hat == 0.0)
+        );
+        assert_eq!(back.samples[3].u_cmd, trace.samples[3].u_cmd);
+        assert_eq!(back.samples[3].v_app, trace.samples[3].v_app);
+    }
+
+    #[test]
+    fn columns_in_any_order_with_extras() {
+        let csv = "extra,qu2,qu1,u2,u1,c,z12,z11,psi_d,theta_d,psi_dot,theta_dot,psi,theta,t,delta_hat\n\
+                   x,14,13,12,11,10,9,8,7,6,5,4,3,2,0.5,99\n\
+                   y,14,13,12,11,10,9,8,7,6,5,4,3,2,0.75,98\n";
+        let tr = read_trace(csv.as_bytes()).unwrap();
+        assert_eq!(tr.samples.len(), 2);
+        let s = tr.samples[0];
+        assert_eq!(s.t, 0.5);
+        assert_eq!(s.x, [2.0, 3.0, 4.0, 5.0]);
+        assert_eq!(s.qd, [6.0, 7.0]);
+        assert_eq!(s.z1, [8.0, 9.0]);
+        assert_eq!(s.c, 10.0);
+        assert_eq!(s.u_cmd, [11.0, 12.0]);
+        assert_eq!(s.v_app, [13.0, 14.0]);
+        assert_eq!(s.delta_hat, 99.0);
+        assert_eq!(s.theta_hat_norm, 0.0);
+        assert_eq!(tr.sample_period, 0.25);
+    }
+
+    #[test]
+    fn missing_columns_are_all_named() {
+        let header: Vec<&str> = TRACE_HEADER
+            .iter()
+            .copied()
+            .filter(|c| *c != "z12" && *c != "qu2")
+            .collect();
+        let csv = format!("{}\n", header.join(","));
+        let err = read_trace(csv.as_bytes()).unwrap_err();
+        match &err {
+            CsvError::MissingColumns { missing } => assert_eq!(missing, &["z12", "qu2"]),
+            other => panic!("unexpected error {other:?}"),
+        }
+        let msg = err.to_string();
+        assert!(msg.contains("z12") && msg.contains("qu2"), "{msg}");
+    }
+
+    #[test]
+    fn bad_number_names_line_and_column() {
+        let trace = awkward_trace();
+        let mut buf = Vec::new();
+        write_trace(&mut buf, &trace, false).unwrap();
+        let mut text = String::from_utf8(buf).unwrap();
+        // Corrupt the `c` cell of the third data row (line 4 of the file).
+        let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+        let mut cells: Vec<String> = lines[3].split(',').map(str::to_string).collect();
+        cells[9] = "oops".into();
+        lines[3] = cells.join(",");
+        text = lines.join("\n");
+        let err = read_trace(text.as_bytes()).unwrap_err();
+        match &err {
+            CsvError::BadNumber {
+                line,
+                column,
+                value,
+            } => {
+                assert_eq!(*line, 4);
+                assert_eq!(column, "c");
+                assert_eq!(value, "oops");
+            }
+            other => panic!("unexpected error {other:?}"),
+        }
+        let msg = err.to_string();
+        assert!(msg.contains("line 4") && msg.contains("`c`"), "{msg}");
+    }
+
+    #[test]
+    fn malformed_inputs_do_not_panic() {
+        let header = TRACE_HEADER.join(",");
+        let inputs: Vec<Vec<u8>> = vec![
+            Vec::new(),
+            b"\n\n".to_vec(),
+            b"\xff\xfe,\x00".to_vec(),
+            format!("{header}\n1,2\n").into_bytes(),
+            format!("{header}\n{}\n", ["1"; 15].join(",")).into_bytes(),
+            format!("{header}\n\"unterminated,1\n").into_bytes(),
+            format!("{header}\n{}\n", ["\u{3b8}"; 14].join(",")).into_bytes(),
+            format!("{header}\n{}\n", [""; 14].join(",")).into_bytes(),
+        ];
+        for input in inputs {
+            let _ = read_trace(input.as_slice());
+        }
+        // Header only: an empty trace, not an error.
+        let tr = read_trace(format!("{header}\n").as_bytes()).unwrap();
+        assert!(tr.samples.is_empty());
+        assert_eq!(tr.sample_period, 0.0);
+    }
+
+    #[test]
+    fn wrong_field_count_is_a_csv_error() {
+        let header = TRACE_HEADER.join(",");
+        let err = read_trace(format!("{header}\n1,2\n").as_bytes()).unwrap_err();
+        assert!(matches!(err, CsvError::Csv(_)), "{err:?}");
+    }
+
+    #[test]
+    fn io_errors_surface_as_io() {
+        struct Failing;
+        impl Read for Failing {
+            fn read(&mut self, _: &mut [u8]) -> std::io::Result<usize> {
+                Err(std::io::Error::other("disk on fire"))
+            }
+        }
+        let err = read_trace(Failing).unwrap_err();
+        assert!(matches!(err, CsvError::Io(_)), "{err:?}");
+        assert!(err.to_string().contains("disk on fire"));
+    }
+}
