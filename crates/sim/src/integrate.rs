@@ -1,1 +1,875 @@
-//! (in progress)
+//! ODE integrators for the sampled-data loop (SPEC §6 step 4).
+//!
+//! The loop holds the input constant over each control period `[t_k, t_{k+1}]` and calls an
+//! integrator once per period, so every integrator here advances the state over one interval
+//! and stops exactly at its end, `t_{k+1}`:
+//!
+//! - [`Rk4`]: the classic fourth-order Runge–Kutta method with a fixed number of equal
+//!   substeps per interval.
+//! - [`Dopri5`]: the adaptive Dormand–Prince 5(4) pair (J. R. Dormand, P. J. Prince, "A family
+//!   of embedded Runge–Kutta formulae", J. Comput. Appl. Math. 6(1), 1980; step control as in
+//!   E. Hairer, S. P. Nørsett, G. Wanner, *Solving Ordinary Differential Equations I*, 2nd ed.,
+//!   Springer 1993, §II.4 and the DOPRI5 code). It restarts at every interval because the
+//!   held input, and with it the right-hand side, jumps at the interval boundaries.
+//!
+//! [`Integrator`] selects one of them at run time. The state is a fixed-size array
+//! `[Real; N]`, so no integrator allocates.
+//!
+//! A non-finite state is never handed back: on any error, `x` keeps the last accepted state and
+//! the error says at which time and in which component the trouble appeared.
+
+use helictl_core::Real;
+
+/// A right-hand side `ẋ = f(t, x)` of an ODE with an `N`-component state.
+///
+/// Any `FnMut(Real, &[Real; N]) -> [Real; N]` closure is one; the closure typically captures
+/// the plant parameters and the input held over the current interval.
+pub trait Rhs<const N: usize> {
+    /// Returns `f(t, x)`.
+    fn eval(&mut self, t: Real, x: &[Real; N]) -> [Real; N];
+}
+
+impl<const N: usize, F> Rhs<N> for F
+where
+    F: FnMut(Real, &[Real; N]) -> [Real; N],
+{
+    fn eval(&mut self, t: Real, x: &[Real; N]) -> [Real; N] {
+        self(t, x)
+    }
+}
+
+/// Work done by one call to an integrator's `advance`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct StepStats {
+    /// Number of right-hand-side evaluations.
+    pub rhs_evals: u64,
+    /// Number of accepted steps.
+    pub accepted: u64,
+    /// Number of rejected trial steps (always 0 for [`Rk4`]).
+    pub rejected: u64,
+}
+
+impl core::ops::AddAssign for StepStats {
+    fn add_assign(&mut self, rhs: Self) {
+        self.rhs_evals += rhs.rhs_evals;
+        self.accepted += rhs.accepted;
+        self.rejected += rhs.rejected;
+    }
+}
+
+/// Why an integrator could not reach the end of its interval.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum IntegrateError {
+    /// State component `index` (0-based), or its derivative, became NaN or infinite at time
+    /// `t`.
+    #[error(
+        "state component x[{index}] became non-finite (NaN or infinite) at t = {t} s; \
+         the trajectory diverged or the right-hand side returned a non-finite value"
+    )]
+    NonFinite {
+        /// Time (s) of the state that was non-finite.
+        t: Real,
+        /// Index of the first non-finite state component, in `0..N`.
+        index: usize,
+    },
+    /// The adaptive step size fell below the resolution of the time axis.
+    #[error(
+        "step size h = {h:e} s underflowed at t = {t} s (it must stay above ~16 ulp of t); \
+         the solution is singular or very stiff there; loosen rtol/atol or check the model"
+    )]
+    StepSizeUnderflow {
+        /// Time (s) reached.
+        t: Real,
+        /// Step size (s) that was too small.
+        h: Real,
+    },
+    /// The adaptive integrator needed more than `max_steps` trial steps in one interval.
+    #[error(
+        "more than max_steps = {max_steps} steps in one interval, stopped at t = {t} s; \
+         raise max_steps or loosen rtol/atol"
+    )]
+    TooManySteps {
+        /// Time (s) reached.
+        t: Real,
+        /// The limit that was hit.
+        max_steps: u32,
+    },
+}
+
+/// Index of the first non-finite component of `x`, if any.
+fn first_non_finite<const N: usize>(x: &[Real; N]) -> Option<usize> {
+    x.iter().position(|v| !v.is_finite())
+}
+
+/// `x + h · Σ_j a_j k_j`, the input of a Runge–Kutta stage.
+#[inline(always)]
+fn stage<const N: usize, const S: usize>(
+    x: &[Real; N],
+    h: Real,
+    a: [Real; S],
+    k: [&[Real; N]; S],
+) -> [Real; N] {
+    let mut y = *x;
+    for (i, yi) in y.iter_mut().enumerate() {
+        let mut s = 0.0;
+        for j in 0..S {
+            s += a[j] * k[j][i];
+        }
+        *yi += h * s;
+    }
+    y
+}
+
+/// Classic fourth-order Runge–Kutta with `substeps` equal steps per interval.
+///
+/// One step from `t_a` to `t_b`, `h = t_b − t_a`:
+///
+/// ```text
+/// k1 = f(t_a, x)            k2 = f(t_a + h/2, x + h/2 k1)
+/// k3 = f(t_a + h/2, x + h/2 k2)   k4 = f(t_b, x + h k3)
+/// x⁺ = x + h/6 (k1 + 2 k2 + 2 k3 + k4)
+/// ```
+///
+/// The substep boundaries are `t_i = t0 + i·(t1 − t0)/substeps`, with the last one exactly
+/// `t1`, so `substeps = m` over `[t0, t1]` gives bitwise the same result as `m` calls with
+/// `substeps = 1` over those sub-intervals. The global error is O(h⁴); it costs
+/// `4·substeps` evaluations of `f` per interval.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Rk4 {
+    /// Number of equal steps per interval; 0 is treated as 1. Default 4 (SPEC §6).
+    pub substeps: u32,
+}
+
+impl Default for Rk4 {
+    fn default() -> Self {
+        Self { substeps: 4 }
+    }
+}
+
+impl Rk4 {
+    /// Advances `x` from `t0` to `t1` (either direction) in `substeps` equal steps.
+    ///
+    /// Returns [`IntegrateError::NonFinite`] with the time of the first non-finite state (or
+    /// `t0` if `x` is non-finite on entry); `x` then holds the last finite state.
+    pub fn advance<const N: usize, R: Rhs<N>>(
+        &self,
+        f: &mut R,
+        t0: Real,
+        t1: Real,
+        x: &mut [Real; N],
+    ) -> Result<StepStats, IntegrateError> {
+        if let Some(index) = first_non_finite(x) {
+            return Err(IntegrateError::NonFinite { t: t0, index });
+        }
+        let mut stats = StepStats::default();
+        if t1 == t0 {
+            return Ok(stats);
+        }
+        let n = self.substeps.max(1);
+        let h = (t1 - t0) / Real::from(n);
+        let mut ta = t0;
+        for i in 1..=n {
+            let tb = if i == n { t1 } else { t0 + Real::from(i) * h };
+            let x_new = rk4_step(f, ta, tb, x);
+            stats.rhs_evals += 4;
+            if let Some(index) = first_non_finite(&x_new) {
+                return Err(IntegrateError::NonFinite { t: tb, index });
+            }
+            stats.accepted += 1;
+            *x = x_new;
+            ta = tb;
+        }
+        Ok(stats)
+    }
+}
+
+/// One classic RK4 step from `ta` to `tb`.
+#[inline]
+fn rk4_step<const N: usize, R: Rhs<N>>(f: &mut R, ta: Real, tb: Real, x: &[Real; N]) -> [Real; N] {
+    let h = tb - ta;
+    let tm = ta + 0.5 * h;
+    let k1 = f.eval(ta, x);
+    let k2 = f.eval(tm, &stage(x, h, [0.5], [&k1]));
+    let k3 = f.eval(tm, &stage(x, h, [0.5], [&k2]));
+    let k4 = f.eval(tb, &stage(x, h, [1.0], [&k3]));
+    stage(
+        x,
+        h,
+        [1.0 / 6.0, 2.0 / 6.0, 2.0 / 6.0, 1.0 / 6.0],
+        [&k1, &k2, &k3, &k4],
+    )
+}
+
+// Dormand–Prince 5(4) tableau (Hairer–Nørsett–Wanner, Table II.5.2).
+const C2: Real = 1.0 / 5.0;
+const C3: Real = 3.0 / 10.0;
+const C4: Real = 4.0 / 5.0;
+const C5: Real = 8.0 / 9.0;
+const A21: Real = 1.0 / 5.0;
+const A31: Real = 3.0 / 40.0;
+const A32: Real = 9.0 / 40.0;
+const A41: Real = 44.0 / 45.0;
+const A42: Real = -56.0 / 15.0;
+const A43: Real = 32.0 / 9.0;
+const A51: Real = 19372.0 / 6561.0;
+const A52: Real = -25360.0 / 2187.0;
+const A53: Real = 64448.0 / 6561.0;
+const A54: Real = -212.0 / 729.0;
+const A61: Real = 9017.0 / 3168.0;
+const A62: Real = -355.0 / 33.0;
+const A63: Real = 46732.0 / 5247.0;
+const A64: Real = 49.0 / 176.0;
+const A65: Real = -5103.0 / 18656.0;
+// Fifth-order weights; also row 7 of A (FSAL). b2 = b7 = 0.
+const B1: Real = 35.0 / 384.0;
+const B3: Real = 500.0 / 1113.0;
+const B4: Real = 125.0 / 192.0;
+const B5: Real = -2187.0 / 6784.0;
+const B6: Real = 11.0 / 84.0;
+// Error weights e = b − b̂ (fifth minus embedded fourth order). e2 = 0.
+const E1: Real = 71.0 / 57600.0;
+const E3: Real = -71.0 / 16695.0;
+const E4: Real = 71.0 / 1920.0;
+const E5: Real = -17253.0 / 339200.0;
+const E6: Real = 22.0 / 525.0;
+const E7: Real = -1.0 / 40.0;
+
+/// Step-size controller: safety factor and the limits of the change factor.
+const SAFETY: Real = 0.9;
+const FAC_MIN: Real = 0.2;
+const FAC_MAX: Real = 10.0;
+/// The last step may be stretched by up to this factor to land on `t1`, so that rounding in
+/// `t1 − t0` never leaves a sliver of a step at the end of an interval.
+const LAST_STEP_STRETCH: Real = 1.01;
+
+/// Adaptive Dormand–Prince 5(4) with error-per-step control, restarted at every interval.
+///
+/// Each trial step of size `h` from `(t, x)` evaluates the seven stages of the standard
+/// tableau and advances with the fifth-order solution `x⁺` (local extrapolation). The error
+/// estimate is the difference to the embedded fourth-order solution,
+/// `e = h Σ_j (b_j − b̂_j) k_j`, measured in the RMS norm
+///
+/// ```text
+/// err = sqrt( (1/N) Σ_i (e_i / sc_i)² ),   sc_i = atol + rtol · max(|x_i|, |x⁺_i|).
+/// ```
+///
+/// The step is accepted if `err ≤ 1`; the next step is `h · clamp(0.9 · err^(−1/5), 0.2, 10)`,
+/// not larger than `h` right after a rejection. The seventh stage `f(t + h, x⁺)` is the first
+/// stage of the next step (FSAL) inside an interval.
+///
+/// At every call the first stage is re-evaluated at `t0`, because the input held by the loop
+/// changes at the interval boundary; the last step is shortened (or stretched by at most 1%)
+/// to land exactly on `t1`, so `f` is never evaluated past `t1` and no interpolation is
+/// needed. The step size the controller wanted at the end of an interval is kept as the first
+/// guess for the next one; without one (new integrator or after [`Dopri5::reset`]) the
+/// initial step comes from Hairer's heuristic (HNW I, §II.4, "Starting step size"), at the
+/// cost of one extra evaluation of `f`.
+///
+/// Requires `rtol ≥ 0`, `atol ≥ 0`, not both 0 (`atol > 0` if the state can pass through 0).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Dopri5 {
+    /// Relative tolerance per step. Default 1e-8 (SPEC §9).
+    pub rtol: Real,
+    /// Absolute tolerance per step, in state units (rad, rad/s). Default 1e-10 (SPEC §9).
+    pub atol: Real,
+    /// Maximum number of trial steps (accepted plus rejected) per interval. Default 100 000.
+    pub max_steps: u32,
+    /// Step size carried from the previous interval as a first guess; 0 = none.
+    h_suggest: Real,
+}
+
+impl Default for Dopri5 {
+    fn default() -> Self {
+        Self::new(1e-8, 1e-10)
+    }
+}
+
+impl Dopri5 {
+    /// An integrator with the given tolerances, `max_steps = 100_000` and no step-size guess.
+    pub fn new(rtol: Real, atol: Real) -> Self {
+        Self {
+            rtol,
+            atol,
+            max_steps: 100_000,
+            h_suggest: 0.0,
+        }
+    }
+
+    /// Forgets the step size carried between intervals (call it when the state jumps, e.g. at
+    /// the start of a new run).
+    pub fn reset(&mut self) {
+        self.h_suggest = 0.0;
+    }
+
+    /// The step size (s) that will be tried first in the next interval; 0 if none.
+    pub fn step_suggestion(&self) -> Real {
+        self.h_suggest
+    }
+
+    /// Advances `x` from `t0` to `t1` (either direction), landing exactly on `t1`.
+    ///
+    /// On error `x` holds the last accepted state. A trial step that produces a non-finite
+    /// value is rejected and retried five times shorter, because it may have stepped out of
+    /// the region where `f` is defined; [`IntegrateError::NonFinite`] is returned once the
+    /// step cannot shrink any further (or at once if `x` or `f(t0, x)` is non-finite).
+    pub fn advance<const N: usize, R: Rhs<N>>(
+        &mut self,
+        f: &mut R,
+        t0: Real,
+        t1: Real,
+        x: &mut [Real; N],
+    ) -> Result<StepStats, IntegrateError> {
+        if let Some(index) = first_non_finite(x) {
+            return Err(IntegrateError::NonFinite { t: t0, index });
+        }
+        debug_assert!(t0.is_finite() && t1.is_finite(), "interval [{t0}, {t1}]");
+        let mut stats = StepStats::default();
+        if t1 == t0 || N == 0 {
+            return Ok(stats);
+        }
+        let dir = (t1 - t0).signum();
+        let span = (t1 - t0).abs();
+
+        // Restart: the held input changed, so no FSAL from the previous interval.
+        let mut k1 = f.eval(t0, x);
+        stats.rhs_evals += 1;
+        if let Some(index) = first_non_finite(&k1) {
+            return Err(IntegrateError::NonFinite { t: t0, index });
+        }
+        let mut h = if self.h_suggest > 0.0 {
+            self.h_suggest
+        } else {
+            self.initial_step(f, t0, t1, x, &k1, &mut stats)
+        }
+        .min(span);
+
+        let mut t = t0;
+        let mut steps: u32 = 0;
+        let mut after_reject = false;
+        loop {
+            if steps >= self.max_steps {
+                return Err(IntegrateError::TooManySteps {
+                    t,
+                    max_steps: self.max_steps,
+                });
+            }
+            steps += 1;
+
+            let remaining = (t1 - t).abs();
+            let last = remaining <= LAST_STEP_STRETCH * h;
+            let h_try = if last { remaining } else { h };
+            let h_min = (16.0 * Real::EPSILON * t.abs().max(t1.abs())).max(Real::MIN_POSITIVE);
+            if !last && h_try < h_min {
+                return Err(IntegrateError::StepSizeUnderflow { t, h: h_try });
+            }
+            let t_new = if last { t1 } else { t + dir * h_try };
+            let hs = dir * h_try;
+
+            let k2 = f.eval(t + C2 * hs, &stage(x, hs, [A21], [&k1]));
+            let k3 = f.eval(t + C3 * hs, &stage(x, hs, [A31, A32], [&k1, &k2]));
+            let k4 = f.eval(t + C4 * hs, &stage(x, hs, [A41, A42, A43], [&k1, &k2, &k3]));
+            let k5 = f.eval(
+                t + C5 * hs,
+                &stage(x, hs, [A51, A52, A53, A54], [&k1, &k2, &k3, &k4]),
+            );
+            let k6 = f.eval(
+                t_new,
+                &stage(x, hs, [A61, A62, A63, A64, A65], [&k1, &k2, &k3, &k4, &k5]),
+            );
+            let x_new = stage(x, hs, [B1, B3, B4, B5, B6], [&k1, &k3, &k4, &k5, &k6]);
+            let k7 = f.eval(t_new, &x_new);
+            stats.rhs_evals += 6;
+
+            let mut sum = 0.0;
+            let mut bad = None;
+            for i in 0..N {
+                let e = hs
+                    * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]);
+                if bad.is_none() && !(x_new[i].is_finite() && e.is_finite()) {
+                    bad = Some(i);
+                }
+                let sc = self.atol + self.rtol * x[i].abs().max(x_new[i].abs());
+                sum += (e / sc) * (e / sc);
+            }
+
+            if let Some(index) = bad {
+                stats.rejected += 1;
+                h = FAC_MIN * h_try;
+                after_reject = true;
+                if h < h_min {
+                    return Err(IntegrateError::NonFinite { t: t_new, index });
+                }
+                continue;
+            }
+
+            let err = (sum / N as Real).sqrt();
+            if err <= 1.0 {
+                stats.accepted += 1;
+                *x = x_new;
+                k1 = k7;
+                t = t_new;
+                let mut fac = if err == 0.0 {
+                    FAC_MAX
+                } else {
+                    (SAFETY * err.powf(-0.2)).clamp(FAC_MIN, FAC_MAX)
+                };
+                if after_reject {
+                    fac = fac.min(1.0);
+                }
+                let h_new = h_try * fac;
+                if last {
+                    // A shortened last step says little about the step the solution allows,
+                    // so keep the larger of the two estimates.
+                    self.h_suggest = if h_try < h { h_new.max(h) } else { h_new };
+                    return Ok(stats);
+                }
+                h = h_new;
+                after_reject = false;
+            } else {
+                stats.rejected += 1;
+                // NaN-free here: err is finite and > 1.
+                h = h_try * (SAFETY * err.powf(-0.2)).max(FAC_MIN);
+                after_reject = true;
+            }
+        }
+    }
+
+    /// Hairer's starting step size (HNW I, §II.4; DOPRI5's `HINIT`), with `p = 5`:
+    /// `h0 = 0.01 ‖x0‖/‖f0‖`, one explicit Euler step to estimate `‖f'‖`, then
+    /// `h = min(100 h0, (0.01 / max(‖f0‖, ‖f'‖))^(1/5), span)`, all norms scaled by
+    /// `atol + rtol |x0_i|`.
+    fn initial_step<const N: usize, R: Rhs<N>>(
+        &self,
+        f: &mut R,
+        t0: Real,
+        t1: Real,
+        x0: &[Real; N],
+        f0: &[Real; N],
+        stats: &mut StepStats,
+    ) -> Real {
+        let dir = (t1 - t0).signum();
+        let span = (t1 - t0).abs();
+        let sc = |i: usize| self.atol + self.rtol * x0[i].abs();
+        let d0 = rms_of::<N>(|i| x0[i] / sc(i));
+        let d1 = rms_of::<N>(|i| f0[i] / sc(i));
+        let h0 = if d0 < 1e-10 || d1 < 1e-10 {
+            1e-6
+        } else {
+            0.01 * d0 / d1
+        }
+        .min(span);
+        let x1 = stage(x0, dir * h0, [1.0], [f0]);
+        let f1 = f.eval(t0 + dir * h0, &x1);
+        stats.rhs_evals += 1;
+        let d2 = rms_of::<N>(|i| (f1[i] - f0[i]) / sc(i)) / h0;
+        if !d2.is_finite() {
+            return h0;
+        }
+        let d12 = d1.max(d2);
+        let h1 = if d12 <= 1e-15 {
+            (h0 * 1e-3).max(1e-6)
+        } else {
+            (0.01 / d12).powf(0.2)
+        };
+        (100.0 * h0).min(h1).min(span)
+    }
+}
+
+/// `sqrt((1/N) Σ_i v(i)²)`.
+fn rms_of<const N: usize>(v: impl Fn(usize) -> Real) -> Real {
+    ((0..N).map(|i| v(i) * v(i)).sum::<Real>() / N as Real).sqrt()
+}
+
+/// The integrator of a run, chosen by the scenario (`integrator = "rk4" | "dopri5"`).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Integrator {
+    /// Fixed-step classic Runge–Kutta.
+    Rk4(Rk4),
+    /// Adaptive Dormand–Prince 5(4).
+    Dopri5(Dopri5),
+}
+
+impl Default for Integrator {
+    fn default() -> Self {
+        Self::Rk4(Rk4::default())
+    }
+}
+
+impl From<Rk4> for Integrator {
+    fn from(value: Rk4) -> Self {
+        Self::Rk4(value)
+    }
+}
+
+impl From<Dopri5> for Integrator {
+    fn from(value: Dopri5) -> Self {
+        Self::Dopri5(value)
+    }
+}
+
+impl Integrator {
+    /// Advances `x` from `t0` to `t1` with the selected method; see [`Rk4::advance`] and
+    /// [`Dopri5::advance`].
+    pub fn advance<const N: usize, R: Rhs<N>>(
+        &mut self,
+        f: &mut R,
+        t0: Real,
+        t1: Real,
+        x: &mut [Real; N],
+    ) -> Result<StepStats, IntegrateError> {
+        match self {
+            Self::Rk4(m) => m.advance(f, t0, t1, x),
+            Self::Dopri5(m) => m.advance(f, t0, t1, x),
+        }
+    }
+
+    /// Forgets any state carried between intervals (a no-op for [`Rk4`]).
+    pub fn reset(&mut self) {
+        if let Self::Dopri5(m) = self {
+            m.reset();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Error of RK4 with `n` substeps over [0, t_end] against `exact`, max over components.
+    fn rk4_error<const N: usize>(
+        f: &mut impl Rhs<N>,
+        x0: [Real; N],
+        t_end: Real,
+        n: u32,
+        exact: [Real; N],
+    ) -> Real {
+        let mut x = x0;
+        Rk4 { substeps: n }.advance(f, 0.0, t_end, &mut x).unwrap();
+        x.iter()
+            .zip(exact.iter())
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, Real::max)
+    }
+
+    fn assert_fourth_order<const N: usize>(
+        f: &mut impl Rhs<N>,
+        x0: [Real; N],
+        t_end: Real,
+        exact: [Real; N],
+    ) {
+        // Coarse steps are still pre-asymptotic; 256 steps keep the error far above rounding.
+        for n in [32, 64, 128] {
+            let e1 = rk4_error(f, x0, t_end, n, exact);
+            let e2 = rk4_error(f, x0, t_end, 2 * n, exact);
+            let ratio = e1 / e2;
+            assert!(
+                (14.0..=18.0).contains(&ratio),
+                "n = {n}: error {e1:e} -> {e2:e}, ratio {ratio} not ≈ 16"
+            );
+        }
+    }
+
+    #[test]
+    fn rk4_is_fourth_order_on_linear_decay() {
+        let lambda = -2.0;
+        let mut f = |_t: Real, x: &[Real; 1]| [lambda * x[0]];
+        assert_fourth_order(&mut f, [1.0], 2.0, [(lambda * 2.0).exp()]);
+    }
+
+    #[test]
+    fn rk4_is_fourth_order_on_nonlinear_problems() {
+        // x' = −x², x(0) = 1: x(t) = 1/(1 + t).
+        let mut f = |_t: Real, x: &[Real; 1]| [-x[0] * x[0]];
+        assert_fourth_order(&mut f, [1.0], 4.0, [1.0 / 5.0]);
+        // Forced oscillator x' = v, v' = −x + t (exercises the stage times), x(0) = 1, v(0) = 0:
+        // x(t) = t + cos t − sin t.
+        let mut g = |t: Real, x: &[Real; 2]| [x[1], -x[0] + t];
+        let te: Real = 3.0;
+        assert_fourth_order(
+            &mut g,
+            [1.0, 0.0],
+            te,
+            [te + te.cos() - te.sin(), 1.0 - te.sin() - te.cos()],
+        );
+    }
+
+    #[test]
+    fn rk4_substeps_match_separate_intervals_bitwise() {
+        let mut f = |t: Real, x: &[Real; 2]| [x[1], -4.0 * x[0].sin() + (3.0 * t).cos()];
+        let (t0, t1) = (0.0, 1e-3);
+        let mut a = [0.3, -0.2];
+        let stats = Rk4 { substeps: 4 }.advance(&mut f, t0, t1, &mut a).unwrap();
+        assert_eq!(
+            stats,
+            StepStats {
+                rhs_evals: 16,
+                accepted: 4,
+                rejected: 0
+            }
+        );
+        let mut b = [0.3, -0.2];
+        let h = (t1 - t0) / 4.0;
+        for i in 0..4u32 {
+            let ta = t0 + Real::from(i) * h;
+            let tb = if i == 3 {
+                t1
+            } else {
+                t0 + Real::from(i + 1) * h
+            };
+            Rk4 { substeps: 1 }.advance(&mut f, ta, tb, &mut b).unwrap();
+        }
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn rk4_lands_on_t1_and_zero_substeps_is_one() {
+        let mut last_t = Real::NAN;
+        let mut f = |t: Real, x: &[Real; 1]| {
+            last_t = t;
+            [x[0]]
+        };
+        let (t0, t1) = (0.1, 0.3);
+        let mut x = [1.0];
+        let s = Rk4 { substeps: 0 }.advance(&mut f, t0, t1, &mut x).unwrap();
+        assert_eq!(s.accepted, 1);
+        assert_eq!(last_t.to_bits(), t1.to_bits());
+    }
+
+    /// Dormand–Prince over `intervals` consecutive sample periods of length `ts`, as the
+    /// sampled loop drives it; checks every evaluation time lies in its interval, the last
+    /// evaluation of each interval is exactly at its end, and the first exactly at its start.
+    fn dopri_sampled<const N: usize>(
+        solver: &mut Dopri5,
+        f: impl Fn(Real, &[Real; N]) -> [Real; N],
+        x0: [Real; N],
+        ts: Real,
+        intervals: u32,
+    ) -> ([Real; N], StepStats) {
+        let mut x = x0;
+        let mut total = StepStats::default();
+        for k in 0..intervals {
+            let t0 = Real::from(k) * ts;
+            let t1 = Real::from(k + 1) * ts;
+            let mut first = None;
+            let mut last = Real::NAN;
+            let mut g = |t: Real, x: &[Real; N]| {
+                assert!(t >= t0 && t <= t1, "evaluation at {t} outside [{t0}, {t1}]");
+                first.get_or_insert(t);
+                last = t;
+                f(t, x)
+            };
+            total += solver.advance(&mut g, t0, t1, &mut x).unwrap();
+            assert_eq!(first.unwrap().to_bits(), t0.to_bits(), "restart at t0");
+            assert_eq!(last.to_bits(), t1.to_bits(), "lands on t1 of interval {k}");
+        }
+        (x, total)
+    }
+
+    #[test]
+    fn dopri5_meets_tolerance_on_harmonic_oscillator() {
+        let (rtol, atol) = (1e-8, 1e-10);
+        let mut s = Dopri5::new(rtol, atol);
+        let (x, stats) = dopri_sampled(
+            &mut s,
+            |_t, x: &[Real; 2]| [x[1], -x[0]],
+            [1.0, 0.0],
+            0.01,
+            1000,
+        );
+        let te: Real = 10.0;
+        let exact = [te.cos(), -te.sin()];
+        for i in 0..2 {
+            let tol = 10.0 * (atol + rtol * exact[i].abs());
+            assert!(
+                (x[i] - exact[i]).abs() < tol,
+                "x[{i}] = {} vs {}, error {:e} > {tol:e}",
+                x[i],
+                exact[i],
+                (x[i] - exact[i]).abs()
+            );
+        }
+        assert!(stats.accepted >= 1000);
+    }
+
+    #[test]
+    fn dopri5_meets_tolerance_on_one_long_interval() {
+        // Logistic growth x' = x(1 − x), x(0) = 0.1: x(t) = 1/(1 + 9 e^{−t}).
+        for (rtol, atol) in [(1e-6, 1e-9), (1e-9, 1e-12)] {
+            let mut s = Dopri5::new(rtol, atol);
+            let (x, stats) = dopri_sampled(
+                &mut s,
+                |_t, x: &[Real; 1]| [x[0] * (1.0 - x[0])],
+                [0.1],
+                8.0,
+                1,
+            );
+            let exact = 1.0 / (1.0 + 9.0 * (-8.0 as Real).exp());
+            let err = (x[0] - exact).abs();
+            assert!(
+                err < 10.0 * (atol + rtol * exact),
+                "rtol {rtol}: error {err:e}"
+            );
+            assert!(stats.accepted > 5, "took {stats:?}");
+        }
+    }
+
+    #[test]
+    fn dopri5_restarts_for_piecewise_constant_input() {
+        // x' = −x + u_k with u_k alternating ±1 per period: exact piecewise solution.
+        use core::cell::Cell;
+        let u = Cell::new(1.0);
+        let mut s = Dopri5::new(1e-10, 1e-12);
+        let ts = 0.05;
+        let mut x = [0.0];
+        let mut exact: Real = 0.0;
+        for k in 0..40u32 {
+            u.set(if k % 2 == 0 { 1.0 } else { -1.0 });
+            let mut f = |_t: Real, x: &[Real; 1]| [-x[0] + u.get()];
+            let (t0, t1) = (Real::from(k) * ts, Real::from(k + 1) * ts);
+            s.advance(&mut f, t0, t1, &mut x).unwrap();
+            exact = u.get() + (exact - u.get()) * (-ts).exp();
+            assert!((x[0] - exact).abs() < 1e-10, "k = {k}: {} vs {exact}", x[0]);
+        }
+    }
+
+    #[test]
+    fn dopri5_carries_step_and_reset_forgets_it() {
+        let f = |_t: Real, x: &[Real; 2]| [x[1], -x[0]];
+        let mut a = Dopri5::new(1e-8, 1e-10);
+        let mut xa = [1.0, 0.0];
+        let first = a.advance(&mut { f }, 0.0, 0.5, &mut xa).unwrap();
+        assert!(a.step_suggestion() > 0.0);
+        a.reset();
+        assert_eq!(a.step_suggestion(), 0.0);
+        let mut xb = [1.0, 0.0];
+        let again = a.advance(&mut { f }, 0.0, 0.5, &mut xb).unwrap();
+        assert_eq!(first, again);
+        assert_eq!(xa, xb);
+        // With a carried guess, the starting heuristic's extra evaluation is skipped.
+        let next = a.advance(&mut { f }, 0.5, 1.0, &mut xb).unwrap();
+        assert_eq!(next.rhs_evals, 1 + 6 * (next.accepted + next.rejected));
+        assert_eq!(first.rhs_evals, 2 + 6 * (first.accepted + first.rejected));
+    }
+
+    #[test]
+    fn blow_up_is_an_error_not_a_nan() {
+        // x' = x², x(0) = 1 has x = 1/(1 − t): singular at t = 1.
+        let f = |_t: Real, x: &[Real; 1]| [x[0] * x[0]];
+        for mut integ in [
+            Integrator::Rk4(Rk4 { substeps: 4 }),
+            Integrator::Dopri5(Dopri5::new(1e-8, 1e-10)),
+        ] {
+            let mut x = [1.0];
+            let ts = 0.01;
+            let mut result = Ok(StepStats::default());
+            for k in 0..200u32 {
+                result = integ.advance(
+                    &mut { f },
+                    Real::from(k) * ts,
+                    Real::from(k + 1) * ts,
+                    &mut x,
+                );
+                if result.is_err() {
+                    break;
+                }
+            }
+            let err = result.expect_err("integrated through the singularity");
+            assert!(x[0].is_finite(), "{integ:?}: state {x:?}");
+            match err {
+                IntegrateError::NonFinite { t, index } => {
+                    assert_eq!(index, 0);
+                    assert!(t > 0.9 && t <= 1.1, "{t}");
+                }
+                IntegrateError::StepSizeUnderflow { t, .. }
+                | IntegrateError::TooManySteps { t, .. } => {
+                    // The numerical singularity sits within the global error of t = 1.
+                    assert!((t - 1.0).abs() < 1e-6, "{t}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn non_finite_is_reported_with_time_and_index() {
+        // Component 1 turns NaN once t > 0.5.
+        let f = |t: Real, x: &[Real; 2]| [-x[0], if t > 0.5 { Real::NAN } else { 1.0 }];
+        let mut x = [1.0, 0.0];
+        let e = Rk4 { substeps: 10 }
+            .advance(&mut { f }, 0.0, 1.0, &mut x)
+            .unwrap_err();
+        match e {
+            IntegrateError::NonFinite { t, index } => {
+                assert_eq!(index, 1);
+                assert!((t - 0.6).abs() < 1e-12, "{t}");
+            }
+            other => panic!("{other:?}"),
+        }
+        assert!(x.iter().all(|v| v.is_finite()));
+        assert!((x[1] - 0.5).abs() < 1e-12);
+        let msg = e.to_string();
+        assert!(msg.contains("x[1]") && msg.contains("0.6"), "{msg}");
+
+        let mut x = [1.0, 0.0];
+        let e = Dopri5::new(1e-8, 1e-10)
+            .advance(&mut { f }, 0.0, 1.0, &mut x)
+            .unwrap_err();
+        match e {
+            IntegrateError::NonFinite { t, index } => {
+                assert_eq!(index, 1);
+                assert!((t - 0.5).abs() < 1e-9, "{t}");
+            }
+            other => panic!("{other:?}"),
+        }
+        assert!(x.iter().all(|v| v.is_finite()));
+
+        // A non-finite state on entry is reported at t0.
+        let mut x = [Real::INFINITY, 0.0];
+        let e = Dopri5::default()
+            .advance(&mut { f }, 0.2, 0.3, &mut x)
+            .unwrap_err();
+        assert_eq!(e, IntegrateError::NonFinite { t: 0.2, index: 0 });
+    }
+
+    #[test]
+    fn too_many_steps_is_reported() {
+        let mut s = Dopri5::new(1e-12, 1e-14);
+        s.max_steps = 5;
+        let mut x = [1.0, 0.0];
+        let e = s
+            .advance(
+                &mut |_t: Real, x: &[Real; 2]| [x[1], -x[0]],
+                0.0,
+                10.0,
+                &mut x,
+            )
+            .unwrap_err();
+        match e {
+            IntegrateError::TooManySteps { t, max_steps } => {
+                assert_eq!(max_steps, 5);
+                assert!(t > 0.0 && t < 10.0);
+                assert!(e.to_string().contains("max_steps = 5"));
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn integrates_backwards_and_handles_empty_interval() {
+        let f = |_t: Real, x: &[Real; 1]| [x[0]];
+        for mut integ in [
+            Integrator::default(),
+            Integrator::from(Dopri5::new(1e-10, 1e-12)),
+        ] {
+            let mut x = [1.0];
+            let s = integ.advance(&mut { f }, 0.4, 0.4, &mut x).unwrap();
+            assert_eq!((s, x), (StepStats::default(), [1.0]));
+            integ.advance(&mut { f }, 1.0, 0.0, &mut x).unwrap();
+            assert!(
+                (x[0] - (-1.0 as Real).exp()).abs() < 1e-4,
+                "{integ:?}: {}",
+                x[0]
+            );
+            integ.reset();
+        }
+    }
+}
