@@ -1,0 +1,71 @@
+//! The output constraint `c(t) = k e^(−ρ t) + h` of Eq. 28 and its derivative.
+
+use crate::Real;
+use crate::error::{ParamError, non_negative, positive};
+
+/// Time-varying error bound of Eq. 28 (scenario section `[constraint]`): the tracking error
+/// must satisfy ‖z1(t)‖ < c(t). Constant (`c = h`) when `k = 0`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+pub struct Constraint {
+    /// Initial excess `k ≥ 0` of the funnel over its final width (rad).
+    pub k: Real,
+    /// Decay rate `ρ ≥ 0` of the funnel (1/s).
+    pub rho: Real,
+    /// Final width `h > 0` (rad).
+    pub h: Real,
+}
+
+impl Default for Constraint {
+    fn default() -> Self {
+        Constraint {
+            k: 0.0,
+            rho: 0.0,
+            h: 0.02,
+        }
+    }
+}
+
+impl Constraint {
+    /// `k ≥ 0`, `ρ ≥ 0`, `h > 0` so that c(t) > 0 for all t.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        non_negative("k", self.k)?;
+        non_negative("rho", self.rho)?;
+        positive("h", self.h)?;
+        Ok(())
+    }
+    /// `c(t)` (Eq. 28).
+    #[inline]
+    pub fn c(&self, t: Real) -> Real {
+        self.k * libm::exp(-self.rho * t) + self.h
+    }
+    /// `ċ(t) = −ρ k e^(−ρ t)`.
+    #[inline]
+    pub fn c_dot(&self, t: Real) -> Real {
+        -self.rho * self.k * libm::exp(-self.rho * t)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn derivative_matches_finite_difference() {
+        let c = Constraint { k: 0.5, rho: 1.3, h: 0.02 };
+        for &t in &[0.0, 0.4, 2.0] {
+            let fd = (c.c(t + 1e-6) - c.c(t - 1e-6)) / 2e-6;
+            assert!((fd - c.c_dot(t)).abs() < 1e-8);
+        }
+        assert_eq!(c.c(0.0), 0.52);
+    }
+
+    #[test]
+    fn non_positive_bound_is_rejected() {
+        let c = Constraint { k: 0.0, rho: 0.0, h: 0.0 };
+        assert_eq!(c.validate().unwrap_err().field(), "h");
+        let c = Constraint { k: -1.0, rho: 0.0, h: 0.1 };
+        assert_eq!(c.validate().unwrap_err().field(), "k");
+    }
+}

@@ -1,0 +1,196 @@
+//! Adaptive NN finite-time baseline (SPEC §5): our reconstruction of the finite-time
+//! backstepping family the paper compares against ("[44]"), not that paper's exact law.
+//!
+//! ```text
+//! α  = q̇_d − ½ z1 − k1 sig^(2γ−1)(z1)
+//! u  = H⁻¹ ( −G − z1 − Θ̂ᵀΦ + α̇ − ½ z2 − k2 sig^(2γ−1)(z2) )
+//! Θ̂̇ = Γ ( Φ z2ᵀ − σ_Θ Θ̂ )
+//! ```
+//! with `sig^a(x) = |x|^a sign(x)` elementwise, linear `x v^(a−1)` for |x| < v so its slope
+//! (and α̇) stays finite. Same RBF network and Γ as the proposed controller; σ_Θ = 1 by
+//! default because with σ_Θ = 0.01 the σ-modification law winds up during the initial
+//! saturation.
+
+use super::{Controller, ControllerContext, Diagnostics, gap, nn_input};
+use crate::constraint::Constraint;
+use crate::dual::Dual;
+use crate::error::{ParamError, non_negative, positive};
+use crate::plant::{PlantParams, State};
+use crate::rbf::{CenterSpec, MAX_NODES, RbfNetwork};
+use crate::reference::RefSample;
+use crate::{Real, Vec2};
+
+/// Gains of the finite-time controller (scenario `kind = "finite-time"`).
+/// Defaults: Sec. IV (k1 = k2 = 4), γ = 0.75, σ_Θ = 1.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+pub struct FiniteTimeParams {
+    /// k1 > 0: gain on sig^(2γ−1)(z1) in α.
+    pub k1: Real,
+    /// k2 > 0: gain on sig^(2γ−1)(z2) in u.
+    pub k2: Real,
+    /// γ ∈ (0.5, 1): the power of V̇ ≤ −cV^γ + d.
+    pub gamma: Real,
+    /// v > 0: half-width of the linear region of sig (rad or rad/s).
+    pub sig_linear: Real,
+    /// Γ_Θ > 0: NN adaptation rate.
+    pub gamma_theta: Real,
+    /// σ_Θ ≥ 0: leakage of Θ̂.
+    pub sigma_theta: Real,
+    /// Number of RBF nodes.
+    pub nodes: usize,
+    /// RBF centres.
+    pub centers: CenterSpec,
+    /// RBF width b².
+    pub width_sq: Real,
+}
+
+impl Default for FiniteTimeParams {
+    fn default() -> Self {
+        FiniteTimeParams {
+            k1: 4.0,
+            k2: 4.0,
+            gamma: 0.75,
+            sig_linear: 0.01,
+            gamma_theta: 15.0,
+            sigma_theta: 1.0,
+            nodes: 64,
+            centers: CenterSpec::default(),
+            width_sq: 16.0,
+        }
+    }
+}
+
+impl FiniteTimeParams {
+    /// Checks every gain.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        positive("k1", self.k1)?;
+        positive("k2", self.k2)?;
+        crate::error::finite("gamma", self.gamma)?;
+        if !(self.gamma > 0.5 && self.gamma < 1.0) {
+            return Err(ParamError::OutOfRange {
+                field: "gamma",
+                value: self.gamma,
+                valid: "in the open interval (0.5, 1)",
+            });
+        }
+        positive("sig_linear", self.sig_linear)?;
+        positive("gamma_theta", self.gamma_theta)?;
+        non_negative("sigma_theta", self.sigma_theta)?;
+        RbfNetwork::new(self.nodes, &self.centers, self.width_sq)?;
+        Ok(())
+    }
+}
+
+/// `sig^a(x)` with its linear core, on a dual number.
+#[inline]
+pub(crate) fn sig_dual(x: Dual, a: Real, v: Real) -> Dual {
+    if x.re.abs() < v {
+        x.scale(libm::pow(v, a - 1.0))
+    } else {
+        let m = Dual::new(x.re.abs(), x.du * x.re.signum()).powf(a);
+        if x.re < 0.0 { -m } else { m }
+    }
+}
+
+/// The finite-time controller.
+#[derive(Debug, Clone)]
+pub struct FiniteTime {
+    p: FiniteTimeParams,
+    plant: PlantParams,
+    constraint: Constraint,
+    ts: Real,
+    net: RbfNetwork,
+    theta_hat: [[Real; 2]; MAX_NODES],
+    phi: [Real; MAX_NODES],
+    diag: Diagnostics,
+}
+
+impl FiniteTime {
+    /// Builds the controller; errors name the offending gain.
+    pub fn new(p: &FiniteTimeParams, ctx: &ControllerContext) -> Result<Self, ParamError> {
+        p.validate()?;
+        ctx.validate()?;
+        Ok(FiniteTime {
+            p: p.clone(),
+            plant: ctx.plant,
+            constraint: ctx.constraint,
+            ts: ctx.sample_period,
+            net: RbfNetwork::new(p.nodes, &p.centers, p.width_sq)?,
+            theta_hat: [[0.0; 2]; MAX_NODES],
+            phi: [0.0; MAX_NODES],
+            diag: Diagnostics::default(),
+        })
+    }
+
+    /// α and α̇ from z1 (seeded with ż1) and q̇_d (seeded with q̈_d).
+    pub(crate) fn virtual_control(&self, z1: [Dual; 2], qd_dot: [Dual; 2]) -> [Dual; 2] {
+        let a = 2.0 * self.p.gamma - 1.0;
+        let v = self.p.sig_linear;
+        [0, 1].map(|i| {
+            qd_dot[i] - z1[i].scale(0.5) - sig_dual(z1[i], a, v).scale(self.p.k1)
+        })
+    }
+}
+
+impl Controller for FiniteTime {
+    fn step(&mut self, t: Real, y: &State, r: &RefSample) -> Vec2 {
+        let p = &self.p;
+        let z1 = y.q1 - r.qd;
+        let z1_dot = y.q2 - r.qd_dot;
+        let al = self.virtual_control(
+            [Dual::new(z1[0], z1_dot[0]), Dual::new(z1[1], z1_dot[1])],
+            [
+                Dual::new(r.qd_dot[0], r.qd_ddot[0]),
+                Dual::new(r.qd_dot[1], r.qd_ddot[1]),
+            ],
+        );
+        let alpha = Vec2::new(al[0].re, al[1].re);
+        let alpha_dot = Vec2::new(al[0].du, al[1].du);
+        let z2 = y.q2 - alpha;
+        let a = 2.0 * p.gamma - 1.0;
+        let sig2 = Vec2::new(
+            sig_dual(Dual::constant(z2[0]), a, p.sig_linear).re,
+            sig_dual(Dual::constant(z2[1]), a, p.sig_linear).re,
+        );
+
+        let z = nn_input(y, r);
+        let n = self.net.nodes();
+        self.net.basis(&z, &mut self.phi);
+        let mut nn = Vec2::zeros();
+        for j in 0..n {
+            nn[0] += self.theta_hat[j][0] * self.phi[j];
+            nn[1] += self.theta_hat[j][1] * self.phi[j];
+        }
+        let bracket = -self.plant.g_vec(y) - z1 - nn + alpha_dot - z2 * 0.5 - sig2 * p.k2;
+        let u = match self.plant.h_inv(y.q1[0]) {
+            Some(hi) => hi * bracket,
+            None => Vec2::zeros(),
+        };
+
+        let kg = self.ts * p.gamma_theta;
+        let mut norm_sq = 0.0;
+        for j in 0..n {
+            let row = &mut self.theta_hat[j];
+            row[0] += kg * (self.phi[j] * z2[0] - p.sigma_theta * row[0]);
+            row[1] += kg * (self.phi[j] * z2[1] - p.sigma_theta * row[1]);
+            norm_sq += row[0] * row[0] + row[1] * row[1];
+        }
+        self.diag.theta_hat_norm = libm::sqrt(norm_sq);
+        self.diag.v1 = 0.5 * z1.norm_squared();
+        self.diag.barrier_gap = gap(self.constraint.c(t), &z1);
+        self.diag.z2 = z2;
+        self.diag.alpha_dot = alpha_dot;
+        u
+    }
+
+    fn reset(&mut self) {
+        self.theta_hat = [[0.0; 2]; MAX_NODES];
+        self.diag = Diagnostics::default();
+    }
+
+    fn diagnostics(&self) -> Diagnostics {
+        self.diag
+    }
+}

@@ -1,0 +1,322 @@
+//! The proposed adaptive NN fixed-time controller (Eq. 24–39, SPEC §4), with and without the
+//! logarithmic barrier of Eq. 27.
+
+use super::{Controller, ControllerContext, Diagnostics, gap, nn_input};
+use crate::constraint::Constraint;
+use crate::dual::{Dual, DualVec2, dot_self};
+use crate::error::{ParamError, non_negative, positive};
+use crate::plant::{PlantParams, State};
+use crate::rbf::{CenterSpec, MAX_NODES, RbfNetwork};
+use crate::reference::RefSample;
+use crate::{Real, Vec2};
+
+/// Relative floor of the barrier gap `g = c² − z1ᵀz1`: when ‖z1‖ reaches c the log of
+/// Eq. 27 is undefined, so g is clamped to `G_FLOOR·c²` (and the step counted as a
+/// violation) instead of producing NaN.
+pub const G_FLOOR: Real = 1e-6;
+
+/// Gains of the proposed controller (scenario `kind = "proposed"` /
+/// `"proposed-unconstrained"`). Defaults: the paper's simulation values (Sec. IV-A).
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+pub struct ProposedParams {
+    /// k11 > 0: gain on V1^(1/2) in α (Eq. 30).
+    pub k11: Real,
+    /// k12 > 0: gain on V1² in α (Eq. 30).
+    pub k12: Real,
+    /// k21 > 0: gain on (½z2ᵀz2)^(1/2) in u (Eq. 37).
+    pub k21: Real,
+    /// k22 > 0: gain on (½z2ᵀz2)² in u (Eq. 37, SPEC's corrected term).
+    pub k22: Real,
+    /// v1 > 0: floor of z1ᵀz1 in the z1/(z1ᵀz1) factor (Remark 3).
+    pub v1: Real,
+    /// v2 > 0: floor of z2ᵀz2 in the z2/(z2ᵀz2) factor (Remark 4).
+    pub v2: Real,
+    /// ρ_c ≥ 0: the controller's bound on |ċ/c| in α (Eq. 30–31); must be ≥ the constraint's
+    /// actual decay rate.
+    pub rho_c: Real,
+    /// ϱ > 0: width of tanh(z2/ϱ) in Eq. 37 and 39.
+    pub tanh_width: Real,
+    /// Γ_Θ > 0: NN adaptation rate (Eq. 38), Γ = gamma_theta·I.
+    pub gamma_theta: Real,
+    /// φ_δ > 0: rate of δ̂ (Eq. 39).
+    pub phi_delta: Real,
+    /// σ_Θ ≥ 0: leakage of Θ̂ (Eq. 38).
+    pub sigma_theta: Real,
+    /// σ_δ ≥ 0: leakage of δ̂ (Eq. 39).
+    pub sigma_delta: Real,
+    /// Number of RBF nodes N (Eq. 15), 1..=256.
+    pub nodes: usize,
+    /// RBF centres.
+    pub centers: CenterSpec,
+    /// RBF width b² ("variance", Eq. 15).
+    pub width_sq: Real,
+}
+
+impl Default for ProposedParams {
+    fn default() -> Self {
+        ProposedParams {
+            k11: 2.0,
+            k12: 2.0,
+            k21: 8.0,
+            k22: 5.0,
+            v1: 0.05,
+            v2: 0.1,
+            rho_c: 1.0,
+            tanh_width: 0.45,
+            gamma_theta: 15.0,
+            phi_delta: 2.0,
+            sigma_theta: 0.01,
+            sigma_delta: 0.01,
+            nodes: 64,
+            centers: CenterSpec::default(),
+            width_sq: 16.0,
+        }
+    }
+}
+
+impl ProposedParams {
+    /// The fixed-time bound of Eq. 57, `T_max = 2/μ1 + 4/((1−ε')μ2)`, from the design gains
+    /// only: μ1 = min(k11, k21), μ2 = min(k12, k22) (the gain part of Eq. 54–55; the
+    /// adaptation terms k13, k14, k23, k24 depend on unknown Θ*). `eps_prime ∈ (0, 1)`.
+    pub fn fixed_time_bound(&self, eps_prime: Real) -> Real {
+        let mu1 = self.k11.min(self.k21);
+        let mu2 = self.k12.min(self.k22);
+        2.0 / mu1 + 4.0 / ((1.0 - eps_prime) * mu2)
+    }
+
+    /// Checks every gain: positive gains > 0, leakages ≥ 0, network parameters valid.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        positive("k11", self.k11)?;
+        positive("k12", self.k12)?;
+        positive("k21", self.k21)?;
+        positive("k22", self.k22)?;
+        positive("v1", self.v1)?;
+        positive("v2", self.v2)?;
+        non_negative("rho_c", self.rho_c)?;
+        positive("tanh_width", self.tanh_width)?;
+        positive("gamma_theta", self.gamma_theta)?;
+        positive("phi_delta", self.phi_delta)?;
+        non_negative("sigma_theta", self.sigma_theta)?;
+        non_negative("sigma_delta", self.sigma_delta)?;
+        RbfNetwork::new(self.nodes, &self.centers, self.width_sq)?;
+        Ok(())
+    }
+}
+
+/// The proposed controller. `constrained = false` gives the variant of Sec. V-B
+/// (V1 = ½z1ᵀz1, no barrier).
+#[derive(Debug, Clone)]
+pub struct Proposed {
+    p: ProposedParams,
+    plant: PlantParams,
+    constraint: Constraint,
+    ts: Real,
+    constrained: bool,
+    net: RbfNetwork,
+    /// Θ̂ (N×2), row j = weights of node j for both outputs.
+    theta_hat: [[Real; 2]; MAX_NODES],
+    delta_hat: Real,
+    phi: [Real; MAX_NODES],
+    diag: Diagnostics,
+}
+
+/// Result of evaluating the virtual control α (Eq. 30) in dual arithmetic.
+pub(crate) struct Virtual {
+    pub alpha: DualVec2,
+    /// Barrier gap g = c² − z1ᵀz1 after the floor (1 for the unconstrained law).
+    pub g: Real,
+    /// V1 (Eq. 27, or ½ z1ᵀz1).
+    pub v1: Real,
+    pub violated: bool,
+}
+
+impl Proposed {
+    /// Builds the controller. Errors name the offending gain; `rho_c` below the constraint's
+    /// decay `constraint.rho` is rejected for the constrained law (Eq. 31 needs
+    /// |ċ/c| ≤ ρ_c).
+    pub fn new(
+        p: &ProposedParams,
+        ctx: &ControllerContext,
+        constrained: bool,
+    ) -> Result<Self, ParamError> {
+        p.validate()?;
+        ctx.validate()?;
+        if constrained && p.rho_c < ctx.constraint.rho {
+            return Err(ParamError::Conflict {
+                field: "rho_c",
+                value: p.rho_c,
+                other: "constraint.rho",
+                other_value: ctx.constraint.rho,
+                requirement: "rho_c >= constraint.rho is required: the barrier design bounds |dc/dt / c| by rho_c (Eq. 30-31)",
+            });
+        }
+        let net = RbfNetwork::new(p.nodes, &p.centers, p.width_sq)?;
+        Ok(Proposed {
+            p: p.clone(),
+            plant: ctx.plant,
+            constraint: ctx.constraint,
+            ts: ctx.sample_period,
+            constrained,
+            net,
+            theta_hat: [[0.0; 2]; MAX_NODES],
+            delta_hat: 0.0,
+            phi: [0.0; MAX_NODES],
+            diag: Diagnostics::default(),
+        })
+    }
+
+    /// Θ̂ row j.
+    pub fn theta_hat(&self, j: usize) -> [Real; 2] {
+        self.theta_hat[j]
+    }
+
+    /// δ̂.
+    pub fn delta_hat(&self) -> Real {
+        self.delta_hat
+    }
+
+    /// The virtual control α of Eq. 30 (or its unconstrained form) with its exact time
+    /// derivative: z1 is seeded with ż1 = q2 − q̇_d, c with ċ and q̇_d with q̈_d.
+    pub(crate) fn virtual_control(&self, z1: DualVec2, c: Dual, qd_dot: DualVec2) -> Virtual {
+        let p = &self.p;
+        let s = dot_self(&z1);
+        // Remark 3: z1ᵀz1 below v1 is replaced by v1 (a constant, derivative 0).
+        let n1 = if s.re >= p.v1 { s } else { Dual::constant(p.v1) };
+        let (alpha, g, v1, violated);
+        if self.constrained {
+            let c2 = c * c;
+            let mut gd = c2 - s;
+            let floor = G_FLOOR * c2.re;
+            let viol = gd.re <= floor;
+            // L = ½ ln(c²/g) (Eq. 27); −½ ln(1 − s/c²) keeps precision for small errors.
+            let l = if viol {
+                gd = Dual::constant(floor);
+                (c2 / gd).ln().scale(0.5)
+            } else {
+                (-(s / c2)).ln_1p().scale(-0.5)
+            };
+            let ratio = gd / n1;
+            let shape = ratio * (l.sqrt().scale(p.k11) + (l * l).scale(p.k12));
+            let lin = 0.5 + p.rho_c;
+            alpha = [
+                -(z1[0] * shape) + qd_dot[0] - z1[0].scale(lin),
+                -(z1[1] * shape) + qd_dot[1] - z1[1].scale(lin),
+            ];
+            g = gd.re;
+            v1 = l.re;
+            violated = viol;
+        } else {
+            let l = s.scale(0.5);
+            let shape = (l.sqrt().scale(p.k11) + (l * l).scale(p.k12)) / n1;
+            alpha = [
+                -(z1[0] * shape) + qd_dot[0] - z1[0].scale(0.5),
+                -(z1[1] * shape) + qd_dot[1] - z1[1].scale(0.5),
+            ];
+            g = 1.0;
+            v1 = l.re;
+            violated = false;
+        }
+        Virtual {
+            alpha,
+            g,
+            v1,
+            violated,
+        }
+    }
+}
+
+impl Controller for Proposed {
+    fn step(&mut self, t: Real, y: &State, r: &RefSample) -> Vec2 {
+        let p = &self.p;
+        let z1 = y.q1 - r.qd;
+        let z1_dot = y.q2 - r.qd_dot;
+        let c = Dual::new(self.constraint.c(t), self.constraint.c_dot(t));
+        let vc = self.virtual_control(
+            [Dual::new(z1[0], z1_dot[0]), Dual::new(z1[1], z1_dot[1])],
+            c,
+            [
+                Dual::new(r.qd_dot[0], r.qd_ddot[0]),
+                Dual::new(r.qd_dot[1], r.qd_ddot[1]),
+            ],
+        );
+        let alpha = Vec2::new(vc.alpha[0].re, vc.alpha[1].re);
+        let alpha_dot = Vec2::new(vc.alpha[0].du, vc.alpha[1].du);
+        let z2 = y.q2 - alpha;
+
+        // NN output Θ̂ᵀΦ(Z) (Eq. 32).
+        let z = nn_input(y, r);
+        let n = self.net.nodes();
+        self.net.basis(&z, &mut self.phi);
+        let mut nn = Vec2::zeros();
+        for j in 0..n {
+            nn[0] += self.theta_hat[j][0] * self.phi[j];
+            nn[1] += self.theta_hat[j][1] * self.phi[j];
+        }
+
+        let s2 = z2.norm_squared();
+        let n2 = s2.max(p.v2);
+        let th = Vec2::new(
+            libm::tanh(z2[0] / p.tanh_width),
+            libm::tanh(z2[1] / p.tanh_width),
+        );
+        let barrier = if self.constrained { 0.5 / vc.g } else { 0.5 };
+        // Eq. 37 with SPEC's corrected last term −k22·¼(z2ᵀz2)z2.
+        let bracket = -self.plant.g_vec(y) - z2 * barrier - nn + alpha_dot
+            - th * self.delta_hat
+            - z2 * 0.5
+            - z2 * (p.k21 / n2 * libm::sqrt(0.5 * s2))
+            - z2 * (p.k22 * 0.25 * s2);
+        let u = match self.plant.h_inv(y.q1[0]) {
+            Some(hi) => hi * bracket,
+            None => Vec2::zeros(),
+        };
+
+        // Adaptive laws, one explicit step of Ts: Eq. 38 and 39.
+        let mut m = [[0.0; 2]; 2]; // Θ̂ᵀΘ̂
+        for row in self.theta_hat.iter().take(n) {
+            m[0][0] += row[0] * row[0];
+            m[0][1] += row[0] * row[1];
+            m[1][1] += row[1] * row[1];
+        }
+        m[1][0] = m[0][1];
+        let kg = self.ts * p.gamma_theta;
+        for j in 0..n {
+            let [a, b] = self.theta_hat[j];
+            let cubic = [a * m[0][0] + b * m[1][0], a * m[0][1] + b * m[1][1]];
+            self.theta_hat[j][0] += kg * (self.phi[j] * z2[0] - cubic[0] - p.sigma_theta * a);
+            self.theta_hat[j][1] += kg * (self.phi[j] * z2[1] - cubic[1] - p.sigma_theta * b);
+        }
+        let dh = self.delta_hat;
+        self.delta_hat +=
+            self.ts * p.phi_delta * (z2.dot(&th) - dh * dh * dh - p.sigma_delta * dh);
+
+        let norm_sq: Real = self
+            .theta_hat
+            .iter()
+            .take(n)
+            .map(|r| r[0] * r[0] + r[1] * r[1])
+            .sum();
+        self.diag.theta_hat_norm = libm::sqrt(norm_sq);
+        self.diag.delta_hat = self.delta_hat;
+        self.diag.v1 = vc.v1;
+        self.diag.barrier_gap = gap(c.re, &z1);
+        if vc.violated {
+            self.diag.violations += 1;
+        }
+        self.diag.z2 = z2;
+        self.diag.alpha_dot = alpha_dot;
+        u
+    }
+
+    fn reset(&mut self) {
+        self.theta_hat = [[0.0; 2]; MAX_NODES];
+        self.delta_hat = 0.0;
+        self.diag = Diagnostics::default();
+    }
+
+    fn diagnostics(&self) -> Diagnostics {
+        self.diag
+    }
+}

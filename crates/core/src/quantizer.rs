@@ -1,0 +1,945 @@
+//! Input quantizers and the actuator chain (Eq. 8–12, SPEC §2).
+//!
+//! Every quantizer keeps its memory explicitly: it is built from an initial input, `reset()`
+//! returns it there, it exposes its current output level and counts output switches (the
+//! chattering measure of the paper's comparison).
+//!
+//! The hysteresis quantizer of Eq. 8 is implemented as a hysteresis loop on |u| (SPEC §2):
+//! with `ζ = (1−ε)/(1+ε)` and `u_i = u_min ζ^(1−i)`, the magnitude levels are ordered
+//! `L_0 = 0, L_1 = u_1, L_2 = u_1(1+ε), L_3 = u_2, …` (index n = 2i−1 for `u_i`, n = 2i for
+//! `u_i(1+ε)`), and level n holds while |u| lies in its band
+//!
+//! | level | band of |u| |
+//! |---|---|
+//! | 0 | [0, u_min] |
+//! | u_i | (u_i/(1+ε), u_i/(1−ε)] |
+//! | u_i(1+ε) | (u_i, u_{i+1}] |
+//!
+//! Bands of neighbours overlap, which gives the dwell (hysteresis) that removes chattering.
+
+use crate::Real;
+use crate::error::{ParamError, finite, positive};
+
+/// Which quantizer (scenario key `quantizer.kind`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
+pub enum QuantizerKind {
+    /// Eq. 8 as a hysteresis loop with memory (default).
+    #[default]
+    Hysteresis,
+    /// Eq. 8 read literally: the branch is chosen by the sign of the change of |u| since the
+    /// previous sample, and the output is held when |u| did not change.
+    HysteresisLiteral,
+    /// Static logarithmic quantizer, Ω = {0, ±u_i}.
+    Logarithmic,
+    /// Uniform quantizer with step Δ, rounding to the nearest multiple.
+    Uniform,
+    /// No quantization.
+    None,
+}
+
+impl QuantizerKind {
+    /// The name used in scenario files.
+    pub fn name(self) -> &'static str {
+        match self {
+            QuantizerKind::Hysteresis => "hysteresis",
+            QuantizerKind::HysteresisLiteral => "hysteresis-literal",
+            QuantizerKind::Logarithmic => "logarithmic",
+            QuantizerKind::Uniform => "uniform",
+            QuantizerKind::None => "none",
+        }
+    }
+}
+
+/// Quantizer parameters (scenario section `[quantizer]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+pub struct QuantizerParams {
+    /// Which quantizer.
+    pub kind: QuantizerKind,
+    /// Dead-zone size `u_min > 0` of Eq. 8 (V); the smallest non-zero level.
+    pub u_min: Real,
+    /// Relative level spacing `ε ∈ (0, 1)` of Eq. 8; Lemma 1 bounds the error by ε|u|.
+    pub epsilon: Real,
+    /// Step Δ of the uniform quantizer (V).
+    pub step: Real,
+}
+
+impl Default for QuantizerParams {
+    fn default() -> Self {
+        QuantizerParams {
+            kind: QuantizerKind::Hysteresis,
+            u_min: 0.02,
+            epsilon: 0.1,
+            step: 0.05,
+        }
+    }
+}
+
+impl QuantizerParams {
+    /// `u_min > 0`, `ε ∈ (0, 1)`, `step > 0` (checked for the kinds that use them).
+    pub fn validate(&self) -> Result<(), ParamError> {
+        match self.kind {
+            QuantizerKind::Hysteresis
+            | QuantizerKind::HysteresisLiteral
+            | QuantizerKind::Logarithmic => {
+                positive("u_min", self.u_min)?;
+                finite("epsilon", self.epsilon)?;
+                if !(self.epsilon > 0.0 && self.epsilon < 1.0) {
+                    return Err(ParamError::OutOfRange {
+                        field: "epsilon",
+                        value: self.epsilon,
+                        valid: "in the open interval (0, 1)",
+                    });
+                }
+            }
+            QuantizerKind::Uniform => {
+                positive("step", self.step)?;
+            }
+            QuantizerKind::None => {}
+        }
+        Ok(())
+    }
+}
+
+/// The common interface of all quantizers (one channel).
+pub trait Quantizer {
+    /// Quantizes one sample `u` and updates the memory. A non-finite input holds the output.
+    fn quantize(&mut self, u: Real) -> Real;
+    /// Returns to the initial state given at construction (and clears the switch counter).
+    fn reset(&mut self);
+    /// The current output level (the last value returned, or the initial one).
+    fn level(&self) -> Real;
+    /// Number of times the output changed value since construction or `reset()`.
+    fn switches(&self) -> u64;
+}
+
+/// Geometry of the logarithmic level set: `u_i = u_min ζ^(1−i)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Levels {
+    u_min: Real,
+    eps: Real,
+    /// ln(1/ζ) > 0.
+    ln_inv_zeta: Real,
+}
+
+impl Levels {
+    fn new(u_min: Real, eps: Real) -> Self {
+        let zeta = (1.0 - eps) / (1.0 + eps);
+        Levels {
+            u_min,
+            eps,
+            ln_inv_zeta: -libm::log(zeta),
+        }
+    }
+    /// `u_i`, i ≥ 1.
+    #[inline]
+    fn u(&self, i: u64) -> Real {
+        self.u_min * libm::exp((i - 1) as Real * self.ln_inv_zeta)
+    }
+    /// Magnitude of loop level n (n = 0: 0; n = 2i−1: u_i; n = 2i: u_i(1+ε)).
+    #[inline]
+    fn value(&self, n: u64) -> Real {
+        if n == 0 {
+            0.0
+        } else if n % 2 == 1 {
+            self.u(n.div_ceil(2))
+        } else {
+            self.u(n / 2) * (1.0 + self.eps)
+        }
+    }
+    /// Lower (open) end of the band of level n; −∞ for n = 0.
+    #[inline]
+    fn lower(&self, n: u64) -> Real {
+        if n == 0 {
+            Real::NEG_INFINITY
+        } else if n % 2 == 1 {
+            self.u(n.div_ceil(2)) / (1.0 + self.eps)
+        } else {
+            self.u(n / 2)
+        }
+    }
+    /// Upper (closed) end of the band of level n.
+    #[inline]
+    fn upper(&self, n: u64) -> Real {
+        if n == 0 {
+            self.u_min
+        } else if n % 2 == 1 {
+            self.u(n.div_ceil(2)) / (1.0 - self.eps)
+        } else {
+            self.u(n / 2 + 1)
+        }
+    }
+    /// A loop index at or below the level a monotone increase up to `a` ends on, found from
+    /// logarithms so that large jumps do not walk level by level.
+    #[inline]
+    fn index_below(&self, a: Real) -> u64 {
+        if !(a > self.u_min) {
+            return 0;
+        }
+        let k = libm::log(a / self.u_min) / self.ln_inv_zeta; // a = u_{k+1}
+        let i = libm::floor(k) - 1.0;
+        if i >= 1.0 { (2.0 * i) as u64 } else { 0 }
+    }
+    /// The level a monotone increase of |u| up to `a` ends on: smallest n with upper(n) >= a.
+    fn level_up(&self, a: Real) -> u64 {
+        let mut n = self.index_below(a);
+        while a > self.upper(n) {
+            n += 1;
+        }
+        n
+    }
+    /// The level a monotone decrease of |u| down to `a` ends on: largest n with lower(n) < a.
+    fn level_down(&self, a: Real) -> u64 {
+        let mut n = self.level_up(a);
+        while self.lower(n + 1) < a {
+            n += 1;
+        }
+        n
+    }
+}
+
+/// The hysteresis quantizer of Eq. 8 as a loop with memory (SPEC §2). Default quantizer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Hysteresis {
+    levels: Levels,
+    n: u64,
+    sign: Real,
+    out: Real,
+    switches: u64,
+    init: (u64, Real),
+}
+
+impl Hysteresis {
+    /// A quantizer whose memory is that of a monotone ramp from 0 to `initial_input`
+    /// (0 = start in the dead zone).
+    pub fn new(u_min: Real, epsilon: Real, initial_input: Real) -> Result<Self, ParamError> {
+        QuantizerParams {
+            kind: QuantizerKind::Hysteresis,
+            u_min,
+            epsilon,
+            step: 1.0,
+        }
+        .validate()?;
+        finite("initial_input", initial_input)?;
+        let levels = Levels::new(u_min, epsilon);
+        let n = levels.level_up(initial_input.abs());
+        let sign = if initial_input < 0.0 { -1.0 } else { 1.0 };
+        let mut q = Hysteresis {
+            levels,
+            n,
+            sign,
+            out: 0.0,
+            switches: 0,
+            init: (n, sign),
+        };
+        q.out = q.sign * q.levels.value(q.n);
+        Ok(q)
+    }
+
+    /// The loop index of the current level (0 = dead zone, 2i−1 = u_i, 2i = u_i(1+ε)).
+    pub fn level_index(&self) -> u64 {
+        self.n
+    }
+}
+
+impl Quantizer for Hysteresis {
+    fn quantize(&mut self, u: Real) -> Real {
+        if !u.is_finite() {
+            return self.out;
+        }
+        let lv = &self.levels;
+        // Magnitude along the current sign: an input of the other sign is below every band
+        // but level 0's, so a sign change walks down through 0.
+        let a = if self.n == 0 { u.abs() } else { self.sign * u };
+        if self.n > 0 && a <= lv.lower(self.n) {
+            // Walking down ends on the highest level whose band still reaches a.
+            self.n = if a > 0.0 { lv.level_down(a) } else { 0 };
+        }
+        if self.n == 0 {
+            if u != 0.0 {
+                self.sign = if u < 0.0 { -1.0 } else { 1.0 };
+            }
+            let a = u.abs();
+            if a > lv.upper(0) {
+                self.n = lv.level_up(a);
+            }
+        } else if a > lv.upper(self.n) {
+            self.n = self.n.max(lv.index_below(a));
+            while a > lv.upper(self.n) {
+                self.n += 1;
+            }
+        }
+        let out = self.sign * lv.value(self.n);
+        if out != self.out {
+            self.switches += 1;
+            self.out = out;
+        }
+        out
+    }
+    fn reset(&mut self) {
+        (self.n, self.sign) = self.init;
+        self.out = self.sign * self.levels.value(self.n);
+        self.switches = 0;
+    }
+    fn level(&self) -> Real {
+        self.out
+    }
+    fn switches(&self) -> u64 {
+        self.switches
+    }
+}
+
+/// Eq. 8 read literally (SPEC §2 variant `hysteresis-literal`): on an increase of |u| the
+/// output is the level a monotone increase ends on, on a decrease the level a monotone
+/// decrease ends on, and it is held when |u| is unchanged or lies on a boundary Eq. 8 leaves
+/// uncovered. `u̇` is read as the change of |u|, which makes Q odd (Q(−u) = −Q(u)) as in the
+/// quantizer's source. Differs from the loop after direction reversals inside a band.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HysteresisLiteral {
+    levels: Levels,
+    prev_abs: Real,
+    out: Real,
+    switches: u64,
+    init: (Real, Real),
+}
+
+impl HysteresisLiteral {
+    /// Starts as if |u| had risen monotonically from 0 to |initial_input|.
+    pub fn new(u_min: Real, epsilon: Real, initial_input: Real) -> Result<Self, ParamError> {
+        let h = Hysteresis::new(u_min, epsilon, initial_input)?;
+        Ok(HysteresisLiteral {
+            levels: h.levels,
+            prev_abs: initial_input.abs(),
+            out: h.out,
+            switches: 0,
+            init: (initial_input.abs(), h.out),
+        })
+    }
+}
+
+impl Quantizer for HysteresisLiteral {
+    fn quantize(&mut self, u: Real) -> Real {
+        if !u.is_finite() {
+            return self.out;
+        }
+        let a = u.abs();
+        let s = if u < 0.0 { -1.0 } else { 1.0 };
+        let lv = &self.levels;
+        let mag = if a > self.prev_abs {
+            // Eq. 8, u̇ > 0 rows: 0 on [u_min/(1+ε), u_min] (and below), u_k on (u_k, u_k/(1−ε)],
+            // u_k(1+ε) on (u_k/(1−ε), u_k(1+ε)/(1−ε)]: the closed upper ends make this level_up.
+            Some(lv.value(lv.level_up(a)))
+        } else if a < self.prev_abs {
+            // u̇ < 0 rows: open intervals; exactly on a lower band edge Eq. 8 gives no value.
+            let n = lv.level_down(a);
+            if a == lv.lower(n + 1) { None } else { Some(lv.value(n)) }
+        } else {
+            None
+        };
+        self.prev_abs = a;
+        if let Some(m) = mag {
+            let out = s * m;
+            if out != self.out {
+                self.switches += 1;
+                self.out = out;
+            }
+        }
+        self.out
+    }
+    fn reset(&mut self) {
+        (self.prev_abs, self.out) = self.init;
+        self.switches = 0;
+    }
+    fn level(&self) -> Real {
+        self.out
+    }
+    fn switches(&self) -> u64 {
+        self.switches
+    }
+}
+
+/// Static logarithmic quantizer: `u_i sgn(u)` for `u_i/(1+ε) < |u| ≤ u_i/(1−ε)`, 0 for
+/// `|u| ≤ u_min/(1+ε)` (SPEC §2). No memory beyond the switch counter.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Logarithmic {
+    levels: Levels,
+    out: Real,
+    switches: u64,
+    init: Real,
+}
+
+impl Logarithmic {
+    /// A logarithmic quantizer; `initial_input` sets the initial output level.
+    pub fn new(u_min: Real, epsilon: Real, initial_input: Real) -> Result<Self, ParamError> {
+        QuantizerParams {
+            kind: QuantizerKind::Logarithmic,
+            u_min,
+            epsilon,
+            step: 1.0,
+        }
+        .validate()?;
+        finite("initial_input", initial_input)?;
+        let mut q = Logarithmic {
+            levels: Levels::new(u_min, epsilon),
+            out: 0.0,
+            switches: 0,
+            init: 0.0,
+        };
+        q.out = q.map(initial_input);
+        q.init = q.out;
+        Ok(q)
+    }
+
+    fn map(&self, u: Real) -> Real {
+        let lv = &self.levels;
+        let a = u.abs();
+        if a <= lv.u_min / (1.0 + lv.eps) {
+            return 0.0;
+        }
+        // u_i/(1+ε) < a ≤ u_i/(1−ε)  ⇔  i − 1 < log_{1/ζ}(a(1+ε)/u_min) ≤ i
+        let x = libm::log(a * (1.0 + lv.eps) / lv.u_min) / lv.ln_inv_zeta;
+        let mut i = (libm::ceil(x) as u64).max(1);
+        while i > 1 && a <= lv.u(i) / (1.0 + lv.eps) {
+            i -= 1;
+        }
+        while a > lv.u(i) / (1.0 - lv.eps) {
+            i += 1;
+        }
+        let m = lv.u(i);
+        if u < 0.0 { -m } else { m }
+    }
+}
+
+impl Quantizer for Logarithmic {
+    fn quantize(&mut self, u: Real) -> Real {
+        if !u.is_finite() {
+            return self.out;
+        }
+        let out = self.map(u);
+        if out != self.out {
+            self.switches += 1;
+            self.out = out;
+        }
+        out
+    }
+    fn reset(&mut self) {
+        self.out = self.init;
+        self.switches = 0;
+    }
+    fn level(&self) -> Real {
+        self.out
+    }
+    fn switches(&self) -> u64 {
+        self.switches
+    }
+}
+
+/// Uniform quantizer: `Δ·round(u/Δ)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Uniform {
+    step: Real,
+    out: Real,
+    switches: u64,
+    init: Real,
+}
+
+impl Uniform {
+    /// A uniform quantizer with step `step > 0`.
+    pub fn new(step: Real, initial_input: Real) -> Result<Self, ParamError> {
+        positive("step", step)?;
+        finite("initial_input", initial_input)?;
+        let out = step * libm::round(initial_input / step);
+        Ok(Uniform {
+            step,
+            out,
+            switches: 0,
+            init: out,
+        })
+    }
+}
+
+impl Quantizer for Uniform {
+    fn quantize(&mut self, u: Real) -> Real {
+        if !u.is_finite() {
+            return self.out;
+        }
+        let out = self.step * libm::round(u / self.step);
+        if out != self.out {
+            self.switches += 1;
+            self.out = out;
+        }
+        out
+    }
+    fn reset(&mut self) {
+        self.out = self.init;
+        self.switches = 0;
+    }
+    fn level(&self) -> Real {
+        self.out
+    }
+    fn switches(&self) -> u64 {
+        self.switches
+    }
+}
+
+/// No quantization: the output is the input (switches count every change of value).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Identity {
+    out: Real,
+    switches: u64,
+    init: Real,
+}
+
+impl Identity {
+    /// Pass-through starting at `initial_input`.
+    pub fn new(initial_input: Real) -> Self {
+        Identity {
+            out: initial_input,
+            switches: 0,
+            init: initial_input,
+        }
+    }
+}
+
+impl Quantizer for Identity {
+    fn quantize(&mut self, u: Real) -> Real {
+        if !u.is_finite() {
+            return self.out;
+        }
+        if u != self.out {
+            self.switches += 1;
+            self.out = u;
+        }
+        u
+    }
+    fn reset(&mut self) {
+        self.out = self.init;
+        self.switches = 0;
+    }
+    fn level(&self) -> Real {
+        self.out
+    }
+    fn switches(&self) -> u64 {
+        self.switches
+    }
+}
+
+/// Any quantizer, chosen at run time from [`QuantizerParams`] (static dispatch, no heap).
+#[derive(Debug, Clone, PartialEq)]
+pub enum AnyQuantizer {
+    /// See [`Hysteresis`].
+    Hysteresis(Hysteresis),
+    /// See [`HysteresisLiteral`].
+    HysteresisLiteral(HysteresisLiteral),
+    /// See [`Logarithmic`].
+    Logarithmic(Logarithmic),
+    /// See [`Uniform`].
+    Uniform(Uniform),
+    /// See [`Identity`].
+    None(Identity),
+}
+
+impl AnyQuantizer {
+    /// Builds the quantizer `params.kind` with initial input `initial_input`.
+    pub fn new(params: &QuantizerParams, initial_input: Real) -> Result<Self, ParamError> {
+        params.validate()?;
+        Ok(match params.kind {
+            QuantizerKind::Hysteresis => AnyQuantizer::Hysteresis(Hysteresis::new(
+                params.u_min,
+                params.epsilon,
+                initial_input,
+            )?),
+            QuantizerKind::HysteresisLiteral => AnyQuantizer::HysteresisLiteral(
+                HysteresisLiteral::new(params.u_min, params.epsilon, initial_input)?,
+            ),
+            QuantizerKind::Logarithmic => AnyQuantizer::Logarithmic(Logarithmic::new(
+                params.u_min,
+                params.epsilon,
+                initial_input,
+            )?),
+            QuantizerKind::Uniform => {
+                AnyQuantizer::Uniform(Uniform::new(params.step, initial_input)?)
+            }
+            QuantizerKind::None => AnyQuantizer::None(Identity::new(initial_input)),
+        })
+    }
+
+    fn inner(&mut self) -> &mut dyn Quantizer {
+        match self {
+            AnyQuantizer::Hysteresis(q) => q,
+            AnyQuantizer::HysteresisLiteral(q) => q,
+            AnyQuantizer::Logarithmic(q) => q,
+            AnyQuantizer::Uniform(q) => q,
+            AnyQuantizer::None(q) => q,
+        }
+    }
+    fn inner_ref(&self) -> &dyn Quantizer {
+        match self {
+            AnyQuantizer::Hysteresis(q) => q,
+            AnyQuantizer::HysteresisLiteral(q) => q,
+            AnyQuantizer::Logarithmic(q) => q,
+            AnyQuantizer::Uniform(q) => q,
+            AnyQuantizer::None(q) => q,
+        }
+    }
+}
+
+impl Quantizer for AnyQuantizer {
+    fn quantize(&mut self, u: Real) -> Real {
+        self.inner().quantize(u)
+    }
+    fn reset(&mut self) {
+        self.inner().reset()
+    }
+    fn level(&self) -> Real {
+        self.inner_ref().level()
+    }
+    fn switches(&self) -> u64 {
+        self.inner_ref().switches()
+    }
+}
+
+/// `clamp(u, ±v_max)`.
+#[inline]
+pub fn saturate(u: Real, v_max: Real) -> Real {
+    u.clamp(-v_max, v_max)
+}
+
+/// The actuator chain of SPEC §2 for both channels:
+/// `u_sat = clamp(u_cmd, ±V_max)`, `v = Q(u_sat)`, `v_app = clamp(v, ±V_max)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ActuatorChain {
+    v_max: [Real; 2],
+    quantizers: [AnyQuantizer; 2],
+}
+
+impl ActuatorChain {
+    /// A chain with limits `v_max` (V, each > 0) and one quantizer per channel, starting from
+    /// zero input.
+    pub fn new(v_max: [Real; 2], params: &QuantizerParams) -> Result<Self, ParamError> {
+        positive("v_max", v_max[0])?;
+        positive("v_max", v_max[1])?;
+        Ok(ActuatorChain {
+            v_max,
+            quantizers: [AnyQuantizer::new(params, 0.0)?, AnyQuantizer::new(params, 0.0)?],
+        })
+    }
+    /// Applies the chain to one sample of `u_cmd`; returns `v_app`.
+    #[inline]
+    pub fn apply(&mut self, u_cmd: [Real; 2]) -> [Real; 2] {
+        let mut v = [0.0; 2];
+        for i in 0..2 {
+            let u_sat = saturate(u_cmd[i], self.v_max[i]);
+            v[i] = saturate(self.quantizers[i].quantize(u_sat), self.v_max[i]);
+        }
+        v
+    }
+    /// The voltage limits.
+    pub fn v_max(&self) -> [Real; 2] {
+        self.v_max
+    }
+    /// Output switches per channel so far.
+    pub fn switches(&self) -> [u64; 2] {
+        [self.quantizers[0].switches(), self.quantizers[1].switches()]
+    }
+    /// Resets both quantizers.
+    pub fn reset(&mut self) {
+        for q in &mut self.quantizers {
+            q.reset();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Is `v` in Ω = {0, ±u_i, ±u_i(1+ε)} (up to rounding)?
+    fn in_omega(v: Real, u_min: Real, eps: Real, with_mid: bool) -> bool {
+        if v == 0.0 {
+            return true;
+        }
+        let lv = Levels::new(u_min, eps);
+        let a = v.abs();
+        (1..4000u64).any(|i| {
+            let ui = lv.u(i);
+            (a - ui).abs() <= 1e-12 * ui || (with_mid && (a - ui * (1.0 + eps)).abs() <= 1e-12 * ui)
+        })
+    }
+
+    /// The loop walked one level at a time, the textbook way, to check the jumps.
+    fn naive_loop(lv: &Levels, n: &mut u64, sign: &mut Real, u: Real) -> Real {
+        let a = if *n == 0 { u.abs() } else { *sign * u };
+        while *n > 0 && a <= lv.lower(*n) {
+            *n -= 1;
+        }
+        if *n == 0 {
+            if u != 0.0 {
+                *sign = u.signum();
+            }
+            while u.abs() > lv.upper(*n) {
+                *n += 1;
+            }
+        } else {
+            while a > lv.upper(*n) {
+                *n += 1;
+            }
+        }
+        *sign * lv.value(*n)
+    }
+
+    fn hyst(u_min: Real, eps: Real) -> Hysteresis {
+        Hysteresis::new(u_min, eps, 0.0).unwrap()
+    }
+
+    /// Eq. 8 on a monotone increase of |u|: 0 up to u_min, u_k on (u_k, u_k/(1−ε)],
+    /// u_k(1+ε) on (u_k/(1−ε), u_k(1+ε)/(1−ε)].
+    fn eq8_up(a: Real, u_min: Real, eps: Real) -> Real {
+        if a <= u_min {
+            return 0.0;
+        }
+        let zeta = (1.0 - eps) / (1.0 + eps);
+        let mut uk = u_min;
+        loop {
+            if a <= uk / (1.0 - eps) {
+                return uk;
+            }
+            if a <= uk * (1.0 + eps) / (1.0 - eps) {
+                return uk * (1.0 + eps);
+            }
+            uk /= zeta;
+        }
+    }
+
+    /// Eq. 8 on a monotone decrease: u_k on (u_k/(1+ε), u_k), u_k(1+ε) on (u_k, u_k/(1−ε)),
+    /// 0 below u_min/(1+ε).
+    fn eq8_down(a: Real, u_min: Real, eps: Real) -> Real {
+        if a < u_min / (1.0 + eps) {
+            return 0.0;
+        }
+        let zeta = (1.0 - eps) / (1.0 + eps);
+        let mut uk = u_min;
+        loop {
+            if a < uk {
+                return uk;
+            }
+            if a < uk / (1.0 - eps) {
+                return uk * (1.0 + eps);
+            }
+            uk /= zeta;
+        }
+    }
+
+    #[test]
+    fn loop_equals_eq8_on_monotone_ramps_up_and_down() {
+        let (u_min, eps) = (0.02, 0.1);
+        let mut q = hyst(u_min, eps);
+        let mut lit = HysteresisLiteral::new(u_min, eps, 0.0).unwrap();
+        let n = 20_000;
+        // up from 0 to 20 V, avoiding the exact band edges where Eq. 8 is ambiguous
+        for k in 1..=n {
+            let u = 20.0 * (k as Real + 0.123) / n as Real;
+            let want = eq8_up(u, u_min, eps);
+            let got = q.quantize(u);
+            assert!((got - want).abs() <= 1e-12 * want.max(1.0), "up u={u}: {got} vs {want}");
+            assert_eq!(lit.quantize(u), got, "literal up u={u}");
+        }
+        // A monotone decrease starts from above the ramp: reversing inside a band is where
+        // the literal Eq. 8 and the loop part ways (see `HysteresisLiteral`).
+        let mut q = Hysteresis::new(u_min, eps, 21.0).unwrap();
+        let mut lit = HysteresisLiteral::new(u_min, eps, 21.0).unwrap();
+        for k in (0..n).rev() {
+            let u = 20.0 * (k as Real + 0.123) / n as Real;
+            let want = eq8_down(u, u_min, eps);
+            let got = q.quantize(u);
+            assert!((got - want).abs() <= 1e-12 * want.max(1.0), "down u={u}: {got} vs {want}");
+            assert_eq!(lit.quantize(u), got, "literal down u={u}");
+        }
+        // and the mirror image on the negative side
+        let mut q = hyst(u_min, eps);
+        for k in 1..=n {
+            let u = -20.0 * (k as Real + 0.123) / n as Real;
+            let want = -eq8_up(-u, u_min, eps);
+            assert!((q.quantize(u) - want).abs() <= 1e-12 * want.abs().max(1.0), "u={u}");
+        }
+    }
+
+    #[test]
+    fn constant_input_causes_no_switch() {
+        for kind in [
+            QuantizerKind::Hysteresis,
+            QuantizerKind::HysteresisLiteral,
+            QuantizerKind::Logarithmic,
+            QuantizerKind::Uniform,
+        ] {
+            let p = QuantizerParams {
+                kind,
+                ..Default::default()
+            };
+            let mut q = AnyQuantizer::new(&p, 0.0).unwrap();
+            let first = q.quantize(3.3);
+            let s = q.switches();
+            for _ in 0..1000 {
+                assert_eq!(q.quantize(3.3), first);
+            }
+            assert_eq!(q.switches(), s, "{kind:?}");
+        }
+    }
+
+    #[test]
+    fn sign_change_passes_through_zero() {
+        let mut q = hyst(0.02, 0.1);
+        q.quantize(1.0);
+        assert!(q.level() > 0.0);
+        // a jump straight to −1 must leave from level 0 on the negative side
+        let v = q.quantize(-1.0);
+        assert!((v + eq8_up(1.0, 0.02, 0.1)).abs() < 1e-12);
+        assert_eq!(q.level_index(), Levels::new(0.02, 0.1).level_up(1.0));
+        // a slow crossing visits 0
+        let mut q = hyst(0.02, 0.1);
+        let mut saw_zero = false;
+        let mut u: Real = 0.5;
+        while u > -0.5 {
+            let v = q.quantize(u);
+            if v == 0.0 {
+                saw_zero = true;
+            }
+            assert!(v == 0.0 || v.signum() == u.signum(), "u={u} v={v}");
+            u -= 0.001;
+        }
+        assert!(saw_zero);
+    }
+
+    #[test]
+    fn loop_switches_less_than_literal_and_logarithmic_on_noise() {
+        use rand_like::Lcg;
+        let (u_min, eps) = (0.02, 0.1);
+        let mut h = hyst(u_min, eps);
+        let mut lit = HysteresisLiteral::new(u_min, eps, 0.0).unwrap();
+        let mut log = Logarithmic::new(u_min, eps, 0.0).unwrap();
+        let mut rng = Lcg(7);
+        for k in 0..50_000 {
+            let t = k as Real * 1e-3;
+            let u = 5.0 * libm::sin(t) + 0.05 * rng.next_signed();
+            h.quantize(u);
+            lit.quantize(u);
+            log.quantize(u);
+        }
+        assert!(h.switches() <= lit.switches(), "{} vs {}", h.switches(), lit.switches());
+        assert!(h.switches() < log.switches(), "{} vs {}", h.switches(), log.switches());
+    }
+
+    #[test]
+    fn reset_reproduces_outputs() {
+        let p = QuantizerParams::default();
+        let mut q = AnyQuantizer::new(&p, 0.7).unwrap();
+        let inputs: [Real; 8] = [0.0, 0.5, 0.52, 0.49, -0.3, 2.0, 1.9, 1.95];
+        let a: [Real; 8] = inputs.map(|u| q.quantize(u));
+        let sa = q.switches();
+        q.reset();
+        let b: [Real; 8] = inputs.map(|u| q.quantize(u));
+        assert_eq!(a, b);
+        assert_eq!(q.switches(), sa);
+    }
+
+    #[test]
+    fn bad_parameters_are_rejected_with_the_field() {
+        let bad = [
+            (0.02, 0.0, "epsilon"),
+            (0.02, 1.0, "epsilon"),
+            (0.02, -0.5, "epsilon"),
+            (0.02, Real::NAN, "epsilon"),
+            (0.0, 0.1, "u_min"),
+            (-1.0, 0.1, "u_min"),
+            (Real::INFINITY, 0.1, "u_min"),
+        ];
+        for (u_min, eps, field) in bad {
+            let e = Hysteresis::new(u_min, eps, 0.0).unwrap_err();
+            assert_eq!(e.field(), field, "{u_min} {eps}: {e}");
+        }
+        assert_eq!(Uniform::new(0.0, 0.0).unwrap_err().field(), "step");
+        assert_eq!(
+            ActuatorChain::new([24.0, -1.0], &QuantizerParams::default())
+                .unwrap_err()
+                .field(),
+            "v_max"
+        );
+    }
+
+    #[test]
+    fn actuator_chain_saturates_then_quantizes_within_limits() {
+        let mut a = ActuatorChain::new([24.0, 15.0], &QuantizerParams::default()).unwrap();
+        let v = a.apply([100.0, -100.0]);
+        assert!(v[0] <= 24.0 && v[0] > 20.0);
+        assert!(v[1] >= -15.0 && v[1] < -12.0);
+        let v = a.apply([Real::NAN, 0.0]);
+        assert!(v[0].is_finite());
+    }
+
+    /// A tiny deterministic generator so this no_std crate needs no RNG dependency.
+    mod rand_like {
+        pub struct Lcg(pub u64);
+        impl Lcg {
+            pub fn next_signed(&mut self) -> f64 {
+                self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                ((self.0 >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+            }
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn hysteresis_obeys_lemma1_and_stays_in_omega(
+            eps in 0.01f64..0.9,
+            u_min in 0.001f64..1.0,
+            seq in proptest::collection::vec(-30.0f64..30.0, 1..200),
+        ) {
+            let mut q = hyst(u_min, eps);
+            let lv = Levels::new(u_min, eps);
+            let (mut n, mut sign) = (0u64, 1.0);
+            for &u in &seq {
+                let v = q.quantize(u);
+                prop_assert!(in_omega(v, u_min, eps, true), "v={} not in Ω", v);
+                let err = (v - u).abs();
+                if u.abs() > u_min {
+                    prop_assert!(err <= eps * u.abs() * (1.0 + 1e-12), "Lemma 1 (11): u={} v={}", u, v);
+                } else {
+                    prop_assert!(err <= u_min * (1.0 + 1e-12), "Lemma 1 (12): u={} v={}", u, v);
+                }
+                // jumps agree with walking level by level
+                prop_assert_eq!(v, naive_loop(&lv, &mut n, &mut sign, u));
+            }
+        }
+
+        #[test]
+        fn literal_and_logarithmic_stay_in_omega_and_sector(
+            eps in 0.01f64..0.9,
+            u_min in 0.001f64..1.0,
+            seq in proptest::collection::vec(-30.0f64..30.0, 1..200),
+        ) {
+            let mut lit = HysteresisLiteral::new(u_min, eps, 0.0).unwrap();
+            let mut log = Logarithmic::new(u_min, eps, 0.0).unwrap();
+            for &u in &seq {
+                let v = lit.quantize(u);
+                prop_assert!(in_omega(v, u_min, eps, true));
+                let w = log.quantize(u);
+                prop_assert!(in_omega(w, u_min, eps, false));
+                if u.abs() > u_min {
+                    prop_assert!((w - u).abs() <= eps * u.abs() * (1.0 + 1e-12));
+                } else {
+                    prop_assert!((w - u).abs() <= u_min * (1.0 + 1e-12));
+                }
+            }
+        }
+
+        #[test]
+        fn uniform_error_is_at_most_half_a_step(step in 0.001f64..1.0, u in -30.0f64..30.0) {
+            let mut q = Uniform::new(step, 0.0).unwrap();
+            prop_assert!((q.quantize(u) - u).abs() <= step / 2.0 * (1.0 + 1e-9));
+        }
+    }
+}

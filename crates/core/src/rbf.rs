@@ -1,0 +1,229 @@
+//! Gaussian RBF network, Eq. 15 and 32: `Φ_j(Z) = exp(−‖Z − c_j‖² / b²)`.
+//!
+//! Input `Z = [q1, q2, q̇_d, q̈_d] ∈ R⁸` (Eq. 32). Centres and basis live in fixed-size
+//! arrays of capacity [`MAX_NODES`], so evaluating the basis never allocates.
+
+use crate::Real;
+use crate::error::{ParamError, positive};
+
+/// Dimension of the network input Z (Eq. 32).
+pub const INPUT_DIM: usize = 8;
+/// Largest number of nodes a network can hold (fixed capacity of every buffer).
+pub const MAX_NODES: usize = 256;
+
+/// A named centre layout (scenario key `centers = "diagonal" | "grid"`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "lowercase"))]
+pub enum CenterLayout {
+    /// `c_j = (−1 + 2(j−1)/(N−1))·1₈`: evenly spaced on the diagonal of [−1, 1]⁸ (SPEC §4).
+    Diagonal,
+    /// The full tensor grid of p points per dimension on [−1, 1]⁸, N = p⁸ nodes; with the
+    /// capacity of [`MAX_NODES`] this allows N = 1 (p = 1, the origin) or N = 256 (p = 2,
+    /// the corners of the cube).
+    Grid,
+}
+
+/// Where the centres come from: a layout, or an explicit list of N points of R⁸.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(untagged))]
+pub enum CenterSpec {
+    /// A named layout.
+    Layout(CenterLayout),
+    /// Explicit centres, one `[Real; 8]` per node (their number must equal `nodes`).
+    Explicit(heapless::Vec<[Real; INPUT_DIM], MAX_NODES>),
+}
+
+impl Default for CenterSpec {
+    fn default() -> Self {
+        CenterSpec::Layout(CenterLayout::Diagonal)
+    }
+}
+
+/// An RBF network's structure: N centres and a common width b² (the weights Θ̂ belong to
+/// the controller, which adapts them).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RbfNetwork {
+    nodes: usize,
+    centers: [[Real; INPUT_DIM]; MAX_NODES],
+    inv_width_sq: Real,
+}
+
+impl RbfNetwork {
+    /// A network of `nodes` Gaussians of width `width_sq = b² > 0` with centres `centers`.
+    ///
+    /// Errors: `nodes` = 0 or > [`MAX_NODES`]; `grid` with N not a p⁸ that fits; explicit
+    /// centres whose count differs from `nodes` or that are not finite; `width_sq` ≤ 0.
+    pub fn new(nodes: usize, centers: &CenterSpec, width_sq: Real) -> Result<Self, ParamError> {
+        if nodes == 0 || nodes > MAX_NODES {
+            return Err(ParamError::BadCount {
+                field: "nodes",
+                value: nodes,
+                valid: "in 1..=256",
+            });
+        }
+        positive("width_sq", width_sq)?;
+        let mut c = [[0.0; INPUT_DIM]; MAX_NODES];
+        match centers {
+            CenterSpec::Layout(CenterLayout::Diagonal) => {
+                for (j, cj) in c.iter_mut().enumerate().take(nodes) {
+                    let v = if nodes == 1 {
+                        0.0
+                    } else {
+                        -1.0 + 2.0 * j as Real / (nodes - 1) as Real
+                    };
+                    *cj = [v; INPUT_DIM];
+                }
+            }
+            CenterSpec::Layout(CenterLayout::Grid) => {
+                let p = match nodes {
+                    1 => 1usize,
+                    256 => 2,
+                    _ => {
+                        return Err(ParamError::BadCount {
+                            field: "nodes",
+                            value: nodes,
+                            valid: "1 or 256 for centers = \"grid\" (p⁸ nodes, p points per dimension)",
+                        });
+                    }
+                };
+                for (j, cj) in c.iter_mut().enumerate().take(nodes) {
+                    let mut rest = j;
+                    for d in cj.iter_mut() {
+                        let k = rest % p;
+                        rest /= p;
+                        *d = if p == 1 {
+                            0.0
+                        } else {
+                            -1.0 + 2.0 * k as Real / (p - 1) as Real
+                        };
+                    }
+                }
+            }
+            CenterSpec::Explicit(list) => {
+                if list.len() != nodes {
+                    return Err(ParamError::BadCount {
+                        field: "centers",
+                        value: list.len(),
+                        valid: "exactly `nodes` explicit centres",
+                    });
+                }
+                for (cj, src) in c.iter_mut().zip(list.iter()) {
+                    for &v in src {
+                        crate::error::finite("centers", v)?;
+                    }
+                    *cj = *src;
+                }
+            }
+        }
+        Ok(RbfNetwork {
+            nodes,
+            centers: c,
+            inv_width_sq: 1.0 / width_sq,
+        })
+    }
+
+    /// Number of nodes N.
+    pub fn nodes(&self) -> usize {
+        self.nodes
+    }
+
+    /// Centre `c_j`.
+    pub fn center(&self, j: usize) -> &[Real; INPUT_DIM] {
+        &self.centers[j]
+    }
+
+    /// Evaluates `Φ(Z)` (Eq. 15) into `out[..N]` and returns that slice. Each
+    /// `Φ_j ∈ (0, 1]`, and `Φ_j = 1` exactly at its centre.
+    #[inline]
+    pub fn basis<'a>(&self, z: &[Real; INPUT_DIM], out: &'a mut [Real; MAX_NODES]) -> &'a [Real] {
+        for (o, c) in out.iter_mut().zip(self.centers.iter()).take(self.nodes) {
+            let mut d2 = 0.0;
+            for k in 0..INPUT_DIM {
+                let d = z[k] - c[k];
+                d2 += d * d;
+            }
+            *o = libm::exp(-d2 * self.inv_width_sq);
+        }
+        &out[..self.nodes]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    #[test]
+    fn diagonal_centres_span_the_cube_diagonal() {
+        let n = RbfNetwork::new(64, &CenterSpec::default(), 16.0).unwrap();
+        assert_eq!(n.center(0), &[-1.0; 8]);
+        assert_eq!(n.center(63), &[1.0; 8]);
+        assert!((n.center(1)[3] - (-1.0 + 2.0 / 63.0)).abs() < 1e-15);
+    }
+
+    #[test]
+    fn grid_has_every_corner_once() {
+        let n = RbfNetwork::new(256, &CenterSpec::Layout(CenterLayout::Grid), 16.0).unwrap();
+        let mut seen = [false; 256];
+        for j in 0..256 {
+            let code = n
+                .center(j)
+                .iter()
+                .enumerate()
+                .fold(0usize, |acc, (d, &v)| acc | (usize::from(v > 0.0) << d));
+            assert!(!seen[code]);
+            seen[code] = true;
+        }
+        assert!(RbfNetwork::new(64, &CenterSpec::Layout(CenterLayout::Grid), 16.0).is_err());
+    }
+
+    #[test]
+    fn bad_parameters_name_the_field() {
+        assert_eq!(RbfNetwork::new(0, &CenterSpec::default(), 16.0).unwrap_err().field(), "nodes");
+        assert_eq!(RbfNetwork::new(300, &CenterSpec::default(), 16.0).unwrap_err().field(), "nodes");
+        assert_eq!(RbfNetwork::new(4, &CenterSpec::default(), 0.0).unwrap_err().field(), "width_sq");
+        assert_eq!(
+            RbfNetwork::new(4, &CenterSpec::default(), Real::NAN).unwrap_err().field(),
+            "width_sq"
+        );
+        let mut list = heapless::Vec::new();
+        list.push([0.0; 8]).unwrap();
+        assert_eq!(
+            RbfNetwork::new(2, &CenterSpec::Explicit(list), 1.0).unwrap_err().field(),
+            "centers"
+        );
+    }
+
+    #[test]
+    fn explicit_centres_are_used() {
+        let mut list = heapless::Vec::new();
+        list.push([0.5; 8]).unwrap();
+        list.push([-0.5; 8]).unwrap();
+        let n = RbfNetwork::new(2, &CenterSpec::Explicit(list), 2.0).unwrap();
+        let mut buf = [0.0; MAX_NODES];
+        let phi = n.basis(&[0.5; 8], &mut buf);
+        assert_eq!(phi[0], 1.0);
+        assert!((phi[1] - libm::exp(-8.0 / 2.0)).abs() < 1e-15);
+    }
+
+    proptest! {
+        #[test]
+        fn basis_is_in_unit_interval_and_peaks_at_centres(
+            z in proptest::array::uniform8(-3.0f64..3.0), nodes in 1usize..=256, b2 in 0.1f64..50.0
+        ) {
+            let n = RbfNetwork::new(nodes, &CenterSpec::default(), b2).unwrap();
+            let mut buf = [0.0; MAX_NODES];
+            let phi = n.basis(&z, &mut buf);
+            prop_assert_eq!(phi.len(), nodes);
+            for (j, &p) in phi.iter().enumerate() {
+                prop_assert!(p > 0.0 || z.iter().zip(n.center(j)).map(|(a, b)| (a - b) * (a - b)).sum::<f64>() / b2 > 700.0);
+                prop_assert!(p <= 1.0);
+            }
+            let c = *n.center(nodes / 2);
+            let mut buf2 = [0.0; MAX_NODES];
+            prop_assert_eq!(n.basis(&c, &mut buf2)[nodes / 2], 1.0);
+        }
+    }
+}
