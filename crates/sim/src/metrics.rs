@@ -1,1 +1,569 @@
-//! (in progress)
+//! Run metrics of SPEC §8 as pure functions of a recorded [`Trace`].
+//!
+//! Notation: the trace has `n` samples `k = 0, …, n−1` at times `t_k`, sample period `Ts`,
+//! duration `T = n·Ts`; for an axis `i` (θ or ψ), `z_k = z1_i(t_k)` is the tracking error of
+//! Eq. 24, `u_k = u_cmd_i(t_k)` and `v_k = v_app_i(t_k)`; `‖z1_k‖` is the Euclidean norm of both
+//! components and `c_k = c(t_k)` the constraint bound of Eq. 28.
+//!
+//! Integrals use the rectangle rule on the zero-order-hold grid: sample `k` stands for
+//! `[t_k, t_k + Ts)`, the period over which the inputs recorded with it were held, so every
+//! sample weighs `Ts`. An empty trace gives zeros and `None`, never NaN.
+
+use helictl_core::Real;
+use serde::{Deserialize, Serialize};
+
+use crate::trace::{Sample, Trace};
+
+/// One of the two axes of the helicopter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Axis {
+    /// Pitch θ: component 0 of `z1`, `u_cmd` and `v_app`.
+    Theta,
+    /// Yaw ψ: component 1.
+    Psi,
+}
+
+impl Axis {
+    /// Both axes, in component order.
+    pub const ALL: [Axis; 2] = [Axis::Theta, Axis::Psi];
+
+    /// The component index of this axis (θ = 0, ψ = 1).
+    pub fn index(self) -> usize {
+        match self {
+            Axis::Theta => 0,
+            Axis::Psi => 1,
+        }
+    }
+}
+
+/// Settings of the metrics that need a threshold.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MetricsConfig {
+    /// Half-width of the settling band on `|z1_i|` (rad). Default 0.005.
+    pub settle_band: Real,
+    /// Saturation level per axis (V): a sample with `|u_cmd_i| ≥ v_max_i` counts as
+    /// saturated. Default `[24, 24]`, the motor limit `V_max`.
+    pub v_max: [Real; 2],
+}
+
+impl Default for MetricsConfig {
+    fn default() -> Self {
+        Self {
+            settle_band: 0.005,
+            v_max: [24.0, 24.0],
+        }
+    }
+}
+
+/// The metrics of one axis; see the function of the same name for each definition.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct AxisMetrics {
+    /// [`rms`] of `z1_i` (rad).
+    pub rms: Real,
+    /// [`iae`] (rad·s).
+    pub iae: Real,
+    /// [`ise`] (rad²·s).
+    pub ise: Real,
+    /// [`itae`] (rad·s²).
+    pub itae: Real,
+    /// [`max_abs`] of `z1_i` (rad).
+    pub max_abs: Real,
+    /// [`rms_last_half`] of `z1_i` (rad).
+    pub rms_last_half: Real,
+    /// [`settling_time`] into [`MetricsConfig::settle_band`] (s); `None` if never settled.
+    pub settling_time: Option<Real>,
+    /// [`control_energy`] of `u_cmd_i` (V²·s).
+    pub control_energy: Real,
+    /// [`switches`] of `v_app_i`.
+    pub switches: u64,
+    /// [`switches_per_s`] (1/s).
+    pub switches_per_s: Real,
+    /// [`saturated_fraction`] of `u_cmd_i` against [`MetricsConfig::v_max`], in `[0, 1]`.
+    pub saturated_fraction: Real,
+}
+
+/// All metrics of a run (the metric part of `summary.json`, SPEC §8).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Metrics {
+    /// Pitch axis.
+    pub theta: AxisMetrics,
+    /// Yaw axis.
+    pub psi: AxisMetrics,
+    /// Settling time of both axes, `max(t_s,θ, t_s,ψ)`; `None` if either never settles (s).
+    pub settling_time: Option<Real>,
+    /// [`min_margin`] `min_k (c_k − ‖z1_k‖)` (rad); 0 for an empty trace.
+    pub min_margin: Real,
+    /// [`violations`]: number of samples with `‖z1_k‖ ≥ c_k`.
+    pub violations: u64,
+    /// [`first_violation`]: time of the first sample with `‖z1_k‖ ≥ c_k` (s).
+    pub first_violation: Option<Real>,
+    /// [`duration`] `T = n·Ts` (s).
+    pub duration: Real,
+    /// Number of samples `n`.
+    pub samples: usize,
+}
+
+fn z(s: &Sample, axis: Axis) -> Real {
+    s.z1[axis.index()]
+}
+
+fn z_norm(s: &Sample) -> Real {
+    s.z1[0].hypot(s.z1[1])
+}
+
+/// `Σ values`, starting from +0 so that an empty sum prints as `0.0`, not `-0.0`.
+fn sum(values: impl Iterator<Item = Real>) -> Real {
+    values.fold(0.0, |acc, v| acc + v)
+}
+
+/// `sum / n`, or 0 when `n = 0`.
+fn mean(sum: Real, n: usize) -> Real {
+    if n == 0 { 0.0 } else { sum / n as Real }
+}
+
+/// Duration of the trace, `T = n·Ts` (s).
+pub fn duration(trace: &Trace) -> Real {
+    trace.samples.len() as Real * trace.sample_period
+}
+
+/// Root mean square of the tracking error, `RMS = sqrt( (1/n) Σ_k z_k² )`; 0 if `n = 0`.
+pub fn rms(trace: &Trace, axis: Axis) -> Real {
+    let n = trace.samples.len();
+    mean(sum(trace.samples.iter().map(|s| z(s, axis).powi(2))), n).sqrt()
+}
+
+/// Integral of the absolute error, `IAE = Σ_k |z_k| Ts`.
+pub fn iae(trace: &Trace, axis: Axis) -> Real {
+    sum(trace.samples.iter().map(|s| z(s, axis).abs())) * trace.sample_period
+}
+
+/// Integral of the squared error, `ISE = Σ_k z_k² Ts`.
+pub fn ise(trace: &Trace, axis: Axis) -> Real {
+    sum(trace.samples.iter().map(|s| z(s, axis).powi(2))) * trace.sample_period
+}
+
+/// Integral of the time-weighted absolute error, `ITAE = Σ_k t_k |z_k| Ts`.
+///
+/// For a constant `|z| = a` on `t_k = k·Ts` this is `a·Ts²·n(n−1)/2 = a·(T² − T·Ts)/2`.
+pub fn itae(trace: &Trace, axis: Axis) -> Real {
+    sum(trace.samples.iter().map(|s| s.t * z(s, axis).abs())) * trace.sample_period
+}
+
+/// Largest absolute error, `max_k |z_k|`; 0 if `n = 0`.
+pub fn max_abs(trace: &Trace, axis: Axis) -> Real {
+    trace
+        .samples
+        .iter()
+        .map(|s| z(s, axis).abs())
+        .fold(0.0, Real::max)
+}
+
+/// RMS over the last half of the run, `sqrt( (1/m) Σ_{k: t_k ≥ T/2} z_k² )` with `m` the
+/// number of such samples; 0 if there are none.
+pub fn rms_last_half(trace: &Trace, axis: Axis) -> Real {
+    let half = 0.5 * duration(trace);
+    let (sum, m) = trace
+        .samples
+        .iter()
+        .filter(|s| s.t >= half)
+        .fold((0.0, 0usize), |(sum, m), s| {
+            (sum + z(s, axis).powi(2), m + 1)
+        });
+    mean(sum, m).sqrt()
+}
+
+/// Settling time into a band: the first sample time `t_s = t_j` such that `|z_k| ≤ band` for
+/// every `k ≥ j`.
+///
+/// `None` if the last sample is outside the band (never settles) or the trace is empty; a NaN
+/// error counts as outside.
+pub fn settling_time(trace: &Trace, axis: Axis, band: Real) -> Option<Real> {
+    let outside = |s: &Sample| {
+        let a = z(s, axis).abs();
+        a > band || a.is_nan()
+    };
+    match trace.samples.iter().rposition(outside) {
+        None => trace.samples.first().map(|s| s.t),
+        Some(j) => trace.samples.get(j + 1).map(|s| s.t),
+    }
+}
+
+/// Smallest constraint margin, `min_k (c_k − ‖z1_k‖)` (rad); 0 for an empty trace.
+///
+/// Negative when the constraint `‖z1‖ < c` of Eq. 28 was violated.
+pub fn min_margin(trace: &Trace) -> Real {
+    trace
+        .samples
+        .iter()
+        .map(|s| s.c - z_norm(s))
+        .reduce(Real::min)
+        .unwrap_or(0.0)
+}
+
+/// Number of samples that violate the constraint, `#{k : ‖z1_k‖ ≥ c_k}`.
+pub fn violations(trace: &Trace) -> u64 {
+    trace.samples.iter().filter(|s| z_norm(s) >= s.c).count() as u64
+}
+
+/// Time `t_k` of the first sample with `‖z1_k‖ ≥ c_k`; `None` if there is none.
+pub fn first_violation(trace: &Trace) -> Option<Real> {
+    trace.samples.iter().find(|s| z_norm(s) >= s.c).map(|s| s.t)
+}
+
+/// Control energy of the commanded input, `∫ u_cmd_i² dt ≈ Σ_k u_k² Ts` (V²·s).
+pub fn control_energy(trace: &Trace, axis: Axis) -> Real {
+    sum(trace.samples.iter().map(|s| s.u_cmd[axis.index()].powi(2))) * trace.sample_period
+}
+
+/// Number of quantizer switches of the applied voltage, `#{k ≥ 1 : v_k ≠ v_{k−1}}`.
+pub fn switches(trace: &Trace, axis: Axis) -> u64 {
+    let i = axis.index();
+    trace
+        .samples
+        .windows(2)
+        .filter(|w| w[1].v_app[i] != w[0].v_app[i])
+        .count() as u64
+}
+
+/// Switching rate, `switches / T` (1/s); 0 if `T = 0`.
+pub fn switches_per_s(trace: &Trace, axis: Axis) -> Real {
+    let t = duration(trace);
+    if t > 0.0 {
+        switches(trace, axis) as Real / t
+    } else {
+        0.0
+    }
+}
+
+/// Fraction of the run spent saturated, `#{k : |u_k| ≥ v_max} / n`; 0 if `n = 0`.
+///
+/// Measured on the commanded input: the fraction of periods in which the controller asked for
+/// at least the motor limit.
+pub fn saturated_fraction(trace: &Trace, axis: Axis, v_max: Real) -> Real {
+    let i = axis.index();
+    let count = trace
+        .samples
+        .iter()
+        .filter(|s| s.u_cmd[i].abs() >= v_max)
+        .count();
+    mean(count as Real, trace.samples.len())
+}
+
+/// All metrics of one axis.
+pub fn axis_metrics(trace: &Trace, axis: Axis, cfg: &MetricsConfig) -> AxisMetrics {
+    AxisMetrics {
+        rms: rms(trace, axis),
+        iae: iae(trace, axis),
+        ise: ise(trace, axis),
+        itae: itae(trace, axis),
+        max_abs: max_abs(trace, axis),
+        rms_last_half: rms_last_half(trace, axis),
+        settling_time: settling_time(trace, axis, cfg.settle_band),
+        control_energy: control_energy(trace, axis),
+        switches: switches(trace, axis),
+        switches_per_s: switches_per_s(trace, axis),
+        saturated_fraction: saturated_fraction(trace, axis, cfg.v_max[axis.index()]),
+    }
+}
+
+/// All metrics of a run.
+pub fn compute(trace: &Trace, cfg: &MetricsConfig) -> Metrics {
+    let theta = axis_metrics(trace, Axis::Theta, cfg);
+    let psi = axis_metrics(trace, Axis::Psi, cfg);
+    let settling_time = match (theta.settling_time, psi.settling_time) {
+        (Some(a), Some(b)) => Some(a.max(b)),
+        _ => None,
+    };
+    Metrics {
+        theta,
+        psi,
+        settling_time,
+        min_margin: min_margin(trace),
+        violations: violations(trace),
+        first_violation: first_violation(trace),
+        duration: duration(trace),
+        samples: trace.samples.len(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    const TS: Real = 0.01;
+
+    /// A trace on `t_k = k·Ts` whose sample `k` is `make(k, &mut sample)`.
+    fn trace_with(n: usize, mut make: impl FnMut(usize, &mut Sample)) -> Trace {
+        let samples = (0..n)
+            .map(|k| {
+                let mut s = Sample {
+                    t: k as Real * TS,
+                    c: 1.0,
+                    ..Sample::default()
+                };
+                make(k, &mut s);
+                s
+            })
+            .collect();
+        Trace {
+            sample_period: TS,
+            samples,
+        }
+    }
+
+    fn close(a: Real, b: Real) -> bool {
+        (a - b).abs() <= 1e-12 * (1.0 + a.abs().max(b.abs()))
+    }
+
+    #[test]
+    fn constant_error() {
+        let (a, n) = (0.3, 200);
+        let tr = trace_with(n, |_, s| s.z1 = [-a, 0.0]);
+        let big_t = n as Real * TS;
+        assert!(close(duration(&tr), 2.0));
+        assert!(close(rms(&tr, Axis::Theta), a));
+        assert!(close(iae(&tr, Axis::Theta), a * big_t));
+        assert!(close(ise(&tr, Axis::Theta), a * a * big_t));
+        // Grid formula: a·Ts²·n(n−1)/2 = a·(T² − T·Ts)/2.
+        assert!(close(
+            itae(&tr, Axis::Theta),
+            a * TS * TS * (n * (n - 1)) as Real / 2.0
+        ));
+        assert!(close(
+            itae(&tr, Axis::Theta),
+            a * (big_t * big_t - big_t * TS) / 2.0
+        ));
+        assert!(close(max_abs(&tr, Axis::Theta), a));
+        assert!(close(rms_last_half(&tr, Axis::Theta), a));
+        assert_eq!(rms(&tr, Axis::Psi), 0.0);
+        assert_eq!(settling_time(&tr, Axis::Theta, 0.005), None);
+        assert_eq!(settling_time(&tr, Axis::Psi, 0.005), Some(0.0));
+    }
+
+    #[test]
+    fn ramp_error() {
+        // z_k = k: Σ|z| = n(n−1)/2, Σz² = (n−1)n(2n−1)/6, Σ t|z| = Ts Σk².
+        let n = 100;
+        let tr = trace_with(n, |k, s| s.z1 = [0.0, k as Real]);
+        let nf = n as Real;
+        let sum_k = nf * (nf - 1.0) / 2.0;
+        let sum_k2 = (nf - 1.0) * nf * (2.0 * nf - 1.0) / 6.0;
+        assert!(close(iae(&tr, Axis::Psi), sum_k * TS));
+        assert!(close(ise(&tr, Axis::Psi), sum_k2 * TS));
+        assert!(close(itae(&tr, Axis::Psi), sum_k2 * TS * TS));
+        assert!(close(rms(&tr, Axis::Psi), (sum_k2 / nf).sqrt()));
+        assert_eq!(max_abs(&tr, Axis::Psi), nf - 1.0);
+        // Last half: t_k ≥ T/2 = 0.5 s, i.e. k = 50..99.
+        let last: Real = (50..100).map(|k| (k * k) as Real).sum();
+        assert!(close(rms_last_half(&tr, Axis::Psi), (last / 50.0).sqrt()));
+    }
+
+    #[test]
+    fn settling_time_is_after_the_last_exit() {
+        let band = 0.005;
+        // Inside, outside at k = 50 (late overshoot), then inside to the end.
+        let tr = trace_with(100, |k, s| s.z1[0] = if k == 50 { -0.006 } else { 0.001 });
+        assert_eq!(settling_time(&tr, Axis::Theta, band), Some(51.0 * TS));
+        // Exactly on the band edge counts as inside.
+        let tr = trace_with(10, |k, s| s.z1[0] = if k < 3 { 1.0 } else { band });
+        assert_eq!(settling_time(&tr, Axis::Theta, band), Some(3.0 * TS));
+        // Outside at the last sample: never settles.
+        let tr = trace_with(10, |k, s| s.z1[0] = if k == 9 { 0.01 } else { 0.0 });
+        assert_eq!(settling_time(&tr, Axis::Theta, band), None);
+        // NaN counts as outside.
+        let tr = trace_with(10, |k, s| s.z1[0] = if k == 4 { Real::NAN } else { 0.0 });
+        assert_eq!(settling_time(&tr, Axis::Theta, band), Some(5.0 * TS));
+    }
+
+    #[test]
+    fn both_axes_settling_is_the_later_one() {
+        let tr = trace_with(100, |k, s| {
+            s.z1 = [
+                if k < 20 { 0.1 } else { 0.0 },
+                if k < 70 { -0.1 } else { 0.0 },
+            ]
+        });
+        let m = compute(&tr, &MetricsConfig::default());
+        assert_eq!(m.theta.settling_time, Some(20.0 * TS));
+        assert_eq!(m.psi.settling_time, Some(70.0 * TS));
+        assert_eq!(m.settling_time, Some(70.0 * TS));
+        let tr = trace_with(100, |_, s| s.z1 = [0.0, 0.1]);
+        assert_eq!(compute(&tr, &MetricsConfig::default()).settling_time, None);
+    }
+
+    #[test]
+    fn constraint_margin_and_violations() {
+        let c = 0.02;
+        // ‖z1‖ = 5·r for z1 = [3r, 4r]; exact boundary at k = 4 (z1 = [c, 0]) counts.
+        let tr = trace_with(10, |k, s| {
+            s.c = c;
+            s.z1 = match k {
+                4 => [c, 0.0],
+                7 => [3.0 * 0.005, 4.0 * 0.005], // ‖z1‖ = 0.025 > c
+                _ => [0.0, 0.001],
+            };
+        });
+        assert_eq!(violations(&tr), 2);
+        assert_eq!(first_violation(&tr), Some(4.0 * TS));
+        assert!(close(min_margin(&tr), c - 0.025));
+        let ok = trace_with(10, |_, s| {
+            s.c = c;
+            s.z1 = [0.006, 0.008]; // ‖z1‖ = 0.01
+        });
+        assert_eq!(violations(&ok), 0);
+        assert_eq!(first_violation(&ok), None);
+        assert!(close(min_margin(&ok), 0.01));
+    }
+
+    #[test]
+    fn inputs_energy_switches_saturation() {
+        // v_app: 0,0,1,1,0,... changes at k = 2, 4, 6, 8 → 4 switches over T = 0.1 s.
+        let tr = trace_with(10, |k, s| {
+            s.u_cmd = [
+                2.0,
+                if k < 3 {
+                    30.0
+                } else {
+                    -24.0 * (k as Real / 10.0)
+                },
+            ];
+            s.v_app = [if (k / 2) % 2 == 1 { 1.0 } else { 0.0 }, 5.0];
+        });
+        assert!(close(control_energy(&tr, Axis::Theta), 4.0 * 10.0 * TS));
+        assert_eq!(switches(&tr, Axis::Theta), 4);
+        assert!(close(switches_per_s(&tr, Axis::Theta), 40.0));
+        assert_eq!(switches(&tr, Axis::Psi), 0);
+        // |u| ≥ 24 at k = 0, 1, 2 (30 V); k = 3..9 give 24·k/10 < 24.
+        assert!(close(saturated_fraction(&tr, Axis::Psi, 24.0), 0.3));
+        // The limit itself counts as saturated.
+        assert!(close(saturated_fraction(&tr, Axis::Theta, 2.0), 1.0));
+        assert_eq!(saturated_fraction(&tr, Axis::Theta, 2.5), 0.0);
+        let m = compute(
+            &tr,
+            &MetricsConfig {
+                settle_band: 0.005,
+                v_max: [1.0, 20.0],
+            },
+        );
+        assert_eq!(m.theta.saturated_fraction, 1.0);
+        // k = 0..2 (30 V) and k = 9 (|−21.6| ≥ 20).
+        assert!(close(m.psi.saturated_fraction, 0.4));
+    }
+
+    #[test]
+    fn empty_trace_is_all_zero() {
+        let tr = Trace {
+            sample_period: 1e-3,
+            samples: Vec::new(),
+        };
+        let m = compute(&tr, &MetricsConfig::default());
+        assert_eq!(m, Metrics::default());
+        let json = serde_json::to_string(&m).unwrap();
+        assert!(!json.contains("NaN") && !json.contains("-0.0"), "{json}");
+        assert_eq!(Metrics::default().min_margin, 0.0);
+    }
+
+    #[test]
+    fn serde_names_and_config_defaults() {
+        let tr = trace_with(5, |_, s| s.z1 = [0.001, 0.0]);
+        let m = compute(&tr, &MetricsConfig::default());
+        let v: serde_json::Value = serde_json::to_value(&m).unwrap();
+        for key in [
+            "theta",
+            "psi",
+            "settling_time",
+            "min_margin",
+            "violations",
+            "first_violation",
+            "duration",
+            "samples",
+        ] {
+            assert!(v.get(key).is_some(), "missing {key}");
+        }
+        for key in [
+            "rms",
+            "iae",
+            "ise",
+            "itae",
+            "max_abs",
+            "rms_last_half",
+            "settling_time",
+            "control_energy",
+            "switches",
+            "switches_per_s",
+            "saturated_fraction",
+        ] {
+            assert!(v["theta"].get(key).is_some(), "missing theta.{key}");
+        }
+        let back: Metrics = serde_json::from_value(v).unwrap();
+        assert_eq!(back, m);
+
+        let cfg: MetricsConfig = toml::from_str("settle_band = 0.01").unwrap();
+        assert_eq!(cfg.settle_band, 0.01);
+        assert_eq!(cfg.v_max, [24.0, 24.0]);
+        let err = toml::from_str::<MetricsConfig>("settle = 0.01").unwrap_err();
+        assert!(err.to_string().contains("settle"), "{err}");
+    }
+
+    fn arb_trace() -> impl Strategy<Value = Trace> {
+        (
+            1e-4..0.1f64,
+            prop::collection::vec(
+                (
+                    prop::array::uniform2(-1.0..1.0f64),
+                    prop::array::uniform2(-30.0..30.0f64),
+                    prop::array::uniform2(0..3u8),
+                    0.0..1.0f64,
+                ),
+                0..300,
+            ),
+        )
+            .prop_map(|(ts, rows)| Trace {
+                sample_period: ts,
+                samples: rows
+                    .into_iter()
+                    .enumerate()
+                    .map(|(k, (z1, u_cmd, lv, c))| Sample {
+                        t: k as Real * ts,
+                        z1,
+                        u_cmd,
+                        v_app: lv.map(|l| Real::from(l) - 1.0),
+                        c,
+                        ..Sample::default()
+                    })
+                    .collect(),
+            })
+    }
+
+    proptest! {
+        #[test]
+        fn invariants(tr in arb_trace()) {
+            let cfg = MetricsConfig::default();
+            let m = compute(&tr, &cfg);
+            let n = tr.samples.len();
+            let slack = 1.0 + 1e-12;
+            for (axis, am) in [(Axis::Theta, &m.theta), (Axis::Psi, &m.psi)] {
+                prop_assert!(am.rms <= am.max_abs * slack);
+                prop_assert!(am.rms_last_half <= am.max_abs * slack);
+                prop_assert!(am.iae <= am.max_abs * m.duration * slack);
+                prop_assert!(am.ise <= am.max_abs * am.max_abs * m.duration * slack);
+                prop_assert!(am.itae <= am.iae * m.duration * slack);
+                prop_assert!(am.switches <= n.saturating_sub(1) as u64);
+                prop_assert!((0.0..=1.0).contains(&am.saturated_fraction));
+                if let Some(ts) = am.settling_time {
+                    prop_assert!(ts >= 0.0 && ts <= tr.samples[n - 1].t);
+                    prop_assert!(tr.samples.iter().filter(|s| s.t >= ts)
+                        .all(|s| s.z1[axis.index()].abs() <= cfg.settle_band));
+                }
+                prop_assert_eq!(am, &axis_metrics(&tr, axis, &cfg));
+            }
+            prop_assert!(m.violations <= n as u64);
+            prop_assert_eq!(m.violations > 0, m.first_violation.is_some());
+            prop_assert_eq!(m.violations > 0, m.min_margin <= 0.0 && n > 0);
+            let json = serde_json::to_string(&m).unwrap();
+            prop_assert!(!json.contains("NaN"));
+        }
+    }
+}
