@@ -53,7 +53,11 @@ mod tests {
 
     #[test]
     fn derivative_matches_finite_difference() {
-        let c = Constraint { k: 0.5, rho: 1.3, h: 0.02 };
+        let c = Constraint {
+            k: 0.5,
+            rho: 1.3,
+            h: 0.02,
+        };
         for &t in &[0.0, 0.4, 2.0] {
             let fd = (c.c(t + 1e-6) - c.c(t - 1e-6)) / 2e-6;
             assert!((fd - c.c_dot(t)).abs() < 1e-8);
@@ -63,9 +67,17 @@ mod tests {
 
     #[test]
     fn non_positive_bound_is_rejected() {
-        let c = Constraint { k: 0.0, rho: 0.0, h: 0.0 };
+        let c = Constraint {
+            k: 0.0,
+            rho: 0.0,
+            h: 0.0,
+        };
         assert_eq!(c.validate().unwrap_err().field(), "h");
-        let c = Constraint { k: -1.0, rho: 0.0, h: 0.1 };
+        let c = Constraint {
+            k: -1.0,
+            rho: 0.0,
+            h: 0.1,
+        };
         assert_eq!(c.validate().unwrap_err().field(), "k");
     }
 }

@@ -131,6 +131,7 @@ impl PlantParams {
     }
 
     /// Quanser 2-DOF Helicopter manual, Table 2.
+    #[allow(clippy::approx_constant)] // D_d = 0.318 is a measured value, not 1/π
     pub fn quanser() -> Self {
         PlantParams {
             j_f: 0.0384,
@@ -163,7 +164,8 @@ impl PlantParams {
         finite("K_yy", self.k_yy)?;
         positive("g", self.g)?;
         let det = self.k_pp * self.k_yy - self.k_py * self.k_yp;
-        if det.abs() <= 1e-12 * (self.k_pp.abs() + self.k_py.abs()) * (self.k_yp.abs() + self.k_yy.abs())
+        if det.abs()
+            <= 1e-12 * (self.k_pp.abs() + self.k_py.abs()) * (self.k_yp.abs() + self.k_yy.abs())
             || det == 0.0
         {
             return Err(ParamError::Conflict {
@@ -208,7 +210,12 @@ impl PlantParams {
     pub fn h_mat(&self, theta: Real) -> Mat2 {
         let jp = self.pitch_inertia();
         let jy = self.yaw_inertia(theta);
-        Mat2::new(self.k_pp / jp, self.k_py / jp, self.k_yp / jy, self.k_yy / jy)
+        Mat2::new(
+            self.k_pp / jp,
+            self.k_py / jp,
+            self.k_yp / jy,
+            self.k_yy / jy,
+        )
     }
 
     /// `H(θ)⁻¹`, in closed form. `None` only if the thrust matrix is singular (rejected by
@@ -364,7 +371,11 @@ mod tests {
             for i in -99..=99 {
                 let theta = i as Real / 100.0 * core::f64::consts::FRAC_PI_2;
                 let h = p.h_mat(theta);
-                assert!(h.determinant().abs() > 1e-6, "det H({theta}) = {}", h.determinant());
+                assert!(
+                    h.determinant().abs() > 1e-6,
+                    "det H({theta}) = {}",
+                    h.determinant()
+                );
                 let hi = p.h_inv(theta).unwrap();
                 assert!((h * hi - Mat2::identity()).norm() < 1e-9);
             }
@@ -385,7 +396,9 @@ mod tests {
         //                − ml²·1.44·sin·cos = 0.0055 − 0.0063 − 0.0251868... − 0.00355 − 2.7316e-6
         let ml2 = 1.075 * 0.0025 * 0.0025;
         let (s, c) = (0.295_520_206_661_339_6_f64, 0.955_336_489_125_606_f64);
-        let pitch = 0.0011 * 5.0 + 0.0021 * -3.0 - 1.075 * 9.81 * 0.0025 * c - 0.0071 * 0.5
+        let pitch = 0.0011 * 5.0 + 0.0021 * -3.0
+            - 1.075 * 9.81 * 0.0025 * c
+            - 0.0071 * 0.5
             - ml2 * 1.44 * s * c;
         let yaw = -0.0027 * 5.0 + 0.0022 * -3.0 - 0.0220 * -1.2 + 2.0 * ml2 * -1.2 * 0.5 * s * c;
         assert_eq!(d[0], 0.5);

@@ -176,7 +176,7 @@ impl Levels {
     /// logarithms so that large jumps do not walk level by level.
     #[inline]
     fn index_below(&self, a: Real) -> u64 {
-        if !(a > self.u_min) {
+        if a.is_nan() || a <= self.u_min {
             return 0;
         }
         let k = libm::log(a / self.u_min) / self.ln_inv_zeta; // a = u_{k+1}
@@ -335,7 +335,11 @@ impl Quantizer for HysteresisLiteral {
         } else if a < self.prev_abs {
             // u̇ < 0 rows: open intervals; exactly on a lower band edge Eq. 8 gives no value.
             let n = lv.level_down(a);
-            if a == lv.lower(n + 1) { None } else { Some(lv.value(n)) }
+            if a == lv.lower(n + 1) {
+                None
+            } else {
+                Some(lv.value(n))
+            }
         } else {
             None
         };
@@ -624,7 +628,10 @@ impl ActuatorChain {
         positive("v_max", v_max[1])?;
         Ok(ActuatorChain {
             v_max,
-            quantizers: [AnyQuantizer::new(params, 0.0)?, AnyQuantizer::new(params, 0.0)?],
+            quantizers: [
+                AnyQuantizer::new(params, 0.0)?,
+                AnyQuantizer::new(params, 0.0)?,
+            ],
         })
     }
     /// Applies the chain to one sample of `u_cmd`; returns `v_app`.
@@ -745,7 +752,10 @@ mod tests {
             let u = 20.0 * (k as Real + 0.123) / n as Real;
             let want = eq8_up(u, u_min, eps);
             let got = q.quantize(u);
-            assert!((got - want).abs() <= 1e-12 * want.max(1.0), "up u={u}: {got} vs {want}");
+            assert!(
+                (got - want).abs() <= 1e-12 * want.max(1.0),
+                "up u={u}: {got} vs {want}"
+            );
             assert_eq!(lit.quantize(u), got, "literal up u={u}");
         }
         // A monotone decrease starts from above the ramp: reversing inside a band is where
@@ -756,7 +766,10 @@ mod tests {
             let u = 20.0 * (k as Real + 0.123) / n as Real;
             let want = eq8_down(u, u_min, eps);
             let got = q.quantize(u);
-            assert!((got - want).abs() <= 1e-12 * want.max(1.0), "down u={u}: {got} vs {want}");
+            assert!(
+                (got - want).abs() <= 1e-12 * want.max(1.0),
+                "down u={u}: {got} vs {want}"
+            );
             assert_eq!(lit.quantize(u), got, "literal down u={u}");
         }
         // and the mirror image on the negative side
@@ -764,7 +777,10 @@ mod tests {
         for k in 1..=n {
             let u = -20.0 * (k as Real + 0.123) / n as Real;
             let want = -eq8_up(-u, u_min, eps);
-            assert!((q.quantize(u) - want).abs() <= 1e-12 * want.abs().max(1.0), "u={u}");
+            assert!(
+                (q.quantize(u) - want).abs() <= 1e-12 * want.abs().max(1.0),
+                "u={u}"
+            );
         }
     }
 
@@ -829,8 +845,18 @@ mod tests {
             lit.quantize(u);
             log.quantize(u);
         }
-        assert!(h.switches() <= lit.switches(), "{} vs {}", h.switches(), lit.switches());
-        assert!(h.switches() < log.switches(), "{} vs {}", h.switches(), log.switches());
+        assert!(
+            h.switches() <= lit.switches(),
+            "{} vs {}",
+            h.switches(),
+            lit.switches()
+        );
+        assert!(
+            h.switches() < log.switches(),
+            "{} vs {}",
+            h.switches(),
+            log.switches()
+        );
     }
 
     #[test]
@@ -885,7 +911,10 @@ mod tests {
         pub struct Lcg(pub u64);
         impl Lcg {
             pub fn next_signed(&mut self) -> f64 {
-                self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                self.0 = self
+                    .0
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
                 ((self.0 >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
             }
         }

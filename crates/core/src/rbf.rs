@@ -28,6 +28,7 @@ pub enum CenterLayout {
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(untagged))]
+#[allow(clippy::large_enum_variant)] // fixed capacity by design: no heap in no_std
 pub enum CenterSpec {
     /// A named layout.
     Layout(CenterLayout),
@@ -181,17 +182,36 @@ mod tests {
 
     #[test]
     fn bad_parameters_name_the_field() {
-        assert_eq!(RbfNetwork::new(0, &CenterSpec::default(), 16.0).unwrap_err().field(), "nodes");
-        assert_eq!(RbfNetwork::new(300, &CenterSpec::default(), 16.0).unwrap_err().field(), "nodes");
-        assert_eq!(RbfNetwork::new(4, &CenterSpec::default(), 0.0).unwrap_err().field(), "width_sq");
         assert_eq!(
-            RbfNetwork::new(4, &CenterSpec::default(), Real::NAN).unwrap_err().field(),
+            RbfNetwork::new(0, &CenterSpec::default(), 16.0)
+                .unwrap_err()
+                .field(),
+            "nodes"
+        );
+        assert_eq!(
+            RbfNetwork::new(300, &CenterSpec::default(), 16.0)
+                .unwrap_err()
+                .field(),
+            "nodes"
+        );
+        assert_eq!(
+            RbfNetwork::new(4, &CenterSpec::default(), 0.0)
+                .unwrap_err()
+                .field(),
+            "width_sq"
+        );
+        assert_eq!(
+            RbfNetwork::new(4, &CenterSpec::default(), Real::NAN)
+                .unwrap_err()
+                .field(),
             "width_sq"
         );
         let mut list = heapless::Vec::new();
         list.push([0.0; 8]).unwrap();
         assert_eq!(
-            RbfNetwork::new(2, &CenterSpec::Explicit(list), 1.0).unwrap_err().field(),
+            RbfNetwork::new(2, &CenterSpec::Explicit(list), 1.0)
+                .unwrap_err()
+                .field(),
             "centers"
         );
     }

@@ -44,6 +44,7 @@ pub struct SineTerm {
     feature = "serde",
     serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)
 )]
+#[allow(clippy::large_enum_variant)] // fixed capacity by design: no heap in no_std
 pub enum Reference {
     /// `q_d,i = offset_i + amplitude_i sin(omega_i t + phase_i)`; the paper's
     /// `[(π/18) sin t, (π/12) sin t]` by default.
@@ -176,6 +177,7 @@ impl Reference {
     }
 
     /// `q_d(t)` and its derivatives.
+    #[allow(clippy::needless_range_loop)] // axes index several parallel arrays
     pub fn sample(&self, t: Real) -> RefSample {
         let mut d = [[0.0; 4]; 2];
         match self {
@@ -252,9 +254,18 @@ mod tests {
             let fd1 = (c.qd - a.qd) / (2.0 * h);
             let fd2 = (c.qd_dot - a.qd_dot) / (2.0 * h);
             let fd3 = (c.qd_ddot - a.qd_ddot) / (2.0 * h);
-            assert!((fd1 - b.qd_dot).norm() < 1e-6 * (1.0 + b.qd_dot.norm()), "t={t}");
-            assert!((fd2 - b.qd_ddot).norm() < 1e-5 * (1.0 + b.qd_ddot.norm()), "t={t}");
-            assert!((fd3 - b.qd_dddot).norm() < 1e-4 * (1.0 + b.qd_dddot.norm()), "t={t}");
+            assert!(
+                (fd1 - b.qd_dot).norm() < 1e-6 * (1.0 + b.qd_dot.norm()),
+                "t={t}"
+            );
+            assert!(
+                (fd2 - b.qd_ddot).norm() < 1e-5 * (1.0 + b.qd_ddot.norm()),
+                "t={t}"
+            );
+            assert!(
+                (fd3 - b.qd_dddot).norm() < 1e-4 * (1.0 + b.qd_dddot.norm()),
+                "t={t}"
+            );
         }
     }
 
@@ -273,12 +284,26 @@ mod tests {
         );
         let mut terms = heapless::Vec::new();
         terms
-            .push(SineTerm { amplitude: [0.1, 0.2], omega: 1.5, phase: [0.3, 0.0] })
+            .push(SineTerm {
+                amplitude: [0.1, 0.2],
+                omega: 1.5,
+                phase: [0.3, 0.0],
+            })
             .unwrap();
         terms
-            .push(SineTerm { amplitude: [0.05, 0.01], omega: 4.0, phase: [0.0, 1.0] })
+            .push(SineTerm {
+                amplitude: [0.05, 0.01],
+                omega: 4.0,
+                phase: [0.0, 1.0],
+            })
             .unwrap();
-        check_derivatives(&Reference::Multisine { terms, offset: [0.1, 0.0] }, &ts);
+        check_derivatives(
+            &Reference::Multisine {
+                terms,
+                offset: [0.1, 0.0],
+            },
+            &ts,
+        );
         let c = Reference::Constant { value: [0.1, 0.2] }.sample(3.0);
         assert_eq!(c.qd, Vec2::new(0.1, 0.2));
         assert_eq!(c.qd_dot, Vec2::zeros());
@@ -293,11 +318,21 @@ mod tests {
 
     #[test]
     fn step_reaches_its_final_value() {
-        let r = Reference::Step { initial: [0.0, 0.0], final_value: [1.0, -1.0], time: 1.0, rise: 0.5 };
+        let r = Reference::Step {
+            initial: [0.0, 0.0],
+            final_value: [1.0, -1.0],
+            time: 1.0,
+            rise: 0.5,
+        };
         assert_eq!(r.sample(0.5).qd, Vec2::zeros());
         assert_eq!(r.sample(2.0).qd, Vec2::new(1.0, -1.0));
         assert!((r.sample(1.25).qd[0] - 0.5).abs() < 1e-12);
-        let bad = Reference::Step { initial: [0.0, 0.0], final_value: [1.0, -1.0], time: 1.0, rise: 0.0 };
+        let bad = Reference::Step {
+            initial: [0.0, 0.0],
+            final_value: [1.0, -1.0],
+            time: 1.0,
+            rise: 0.0,
+        };
         assert_eq!(bad.validate().unwrap_err().field(), "rise");
     }
 }

@@ -128,9 +128,7 @@ impl FiniteTime {
     pub(crate) fn virtual_control(&self, z1: [Dual; 2], qd_dot: [Dual; 2]) -> [Dual; 2] {
         let a = 2.0 * self.p.gamma - 1.0;
         let v = self.p.sig_linear;
-        [0, 1].map(|i| {
-            qd_dot[i] - z1[i].scale(0.5) - sig_dual(z1[i], a, v).scale(self.p.k1)
-        })
+        [0, 1].map(|i| qd_dot[i] - z1[i].scale(0.5) - sig_dual(z1[i], a, v).scale(self.p.k1))
     }
 }
 
@@ -192,5 +190,74 @@ impl Controller for FiniteTime {
 
     fn diagnostics(&self) -> Diagnostics {
         self.diag
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::reference::Reference;
+
+    #[test]
+    fn alpha_dot_matches_finite_difference_on_both_sides_of_the_linear_core() {
+        let ctx = ControllerContext {
+            plant: PlantParams::paper(),
+            constraint: Constraint::default(),
+            sample_period: 1e-3,
+        };
+        let c = FiniteTime::new(&FiniteTimeParams::default(), &ctx).unwrap();
+        let reference = Reference::default();
+        for amp in [0.004, 0.3] {
+            let q1 = |t: Real| [amp * libm::sin(1.3 * t + 0.2), amp * libm::cos(0.7 * t)];
+            let q1d = |t: Real| {
+                [
+                    amp * 1.3 * libm::cos(1.3 * t + 0.2),
+                    -amp * 0.7 * libm::sin(0.7 * t),
+                ]
+            };
+            let eval = |t: Real| {
+                let r = reference.sample(t);
+                let (a, b) = (q1(t), q1d(t));
+                let z1 = [0, 1].map(|i| Dual::new(a[i] - r.qd[i], b[i] - r.qd_dot[i]));
+                let qd = [0, 1].map(|i| Dual::new(r.qd_dot[i], r.qd_ddot[i]));
+                (c.virtual_control(z1, qd), [0, 1].map(|i| a[i] - r.qd[i]))
+            };
+            let h = 1e-6;
+            let mut checked = 0;
+            for k in 0..60 {
+                let t = 0.05 + k as Real * 0.1;
+                let (al, z) = eval(t);
+                let (ap, zp) = eval(t + h);
+                let (am, zm) = eval(t - h);
+                let v = c.p.sig_linear;
+                // skip points where the sig branch changes inside the difference stencil
+                if (0..2).any(|i| (zp[i].abs() < v) != (zm[i].abs() < v) || z[i].abs() < 1e-4) {
+                    continue;
+                }
+                for i in 0..2 {
+                    let fd = (ap[i].re - am[i].re) / (2.0 * h);
+                    let rel = (fd - al[i].du).abs() / al[i].du.abs().max(1e-3);
+                    assert!(rel < 1e-6, "amp {amp} t {t} axis {i}: {} vs {fd}", al[i].du);
+                }
+                checked += 1;
+            }
+            assert!(checked > 20);
+        }
+    }
+
+    #[test]
+    fn gamma_outside_its_range_is_rejected() {
+        let ctx = ControllerContext {
+            plant: PlantParams::paper(),
+            constraint: Constraint::default(),
+            sample_period: 1e-3,
+        };
+        for g in [0.5, 1.0, Real::NAN] {
+            let p = FiniteTimeParams {
+                gamma: g,
+                ..Default::default()
+            };
+            assert_eq!(FiniteTime::new(&p, &ctx).unwrap_err().field(), "gamma");
+        }
     }
 }

@@ -183,7 +183,14 @@ impl Controller for AnyController {
 #[inline]
 pub(crate) fn nn_input(y: &State, r: &RefSample) -> [Real; 8] {
     [
-        y.q1[0], y.q1[1], y.q2[0], y.q2[1], r.qd_dot[0], r.qd_dot[1], r.qd_ddot[0], r.qd_ddot[1],
+        y.q1[0],
+        y.q1[1],
+        y.q2[0],
+        y.q2[1],
+        r.qd_dot[0],
+        r.qd_dot[1],
+        r.qd_ddot[0],
+        r.qd_ddot[1],
     ]
 }
 

@@ -183,7 +183,11 @@ impl Proposed {
         let p = &self.p;
         let s = dot_self(&z1);
         // Remark 3: z1ᵀz1 below v1 is replaced by v1 (a constant, derivative 0).
-        let n1 = if s.re >= p.v1 { s } else { Dual::constant(p.v1) };
+        let n1 = if s.re >= p.v1 {
+            s
+        } else {
+            Dual::constant(p.v1)
+        };
         let (alpha, g, v1, violated);
         if self.constrained {
             let c2 = c * c;
@@ -289,8 +293,7 @@ impl Controller for Proposed {
             self.theta_hat[j][1] += kg * (self.phi[j] * z2[1] - cubic[1] - p.sigma_theta * b);
         }
         let dh = self.delta_hat;
-        self.delta_hat +=
-            self.ts * p.phi_delta * (z2.dot(&th) - dh * dh * dh - p.sigma_delta * dh);
+        self.delta_hat += self.ts * p.phi_delta * (z2.dot(&th) - dh * dh * dh - p.sigma_delta * dh);
 
         let norm_sq: Real = self
             .theta_hat
@@ -318,5 +321,195 @@ impl Controller for Proposed {
 
     fn diagnostics(&self) -> Diagnostics {
         self.diag
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::reference::Reference;
+
+    fn ctx(constraint: Constraint) -> ControllerContext {
+        ControllerContext {
+            plant: PlantParams::paper(),
+            constraint,
+            sample_period: 1e-3,
+        }
+    }
+
+    /// α along a smooth path q1(t) with q2 = q̇1, by the controller's dual evaluation.
+    fn alpha_on_path(
+        c: &Proposed,
+        q1: &dyn Fn(Real) -> [Real; 2],
+        q1_dot: &dyn Fn(Real) -> [Real; 2],
+        t: Real,
+    ) -> (Vec2, Vec2, Real) {
+        let r = Reference::default().sample(t);
+        let (a, b) = (q1(t), q1_dot(t));
+        let z1 = [
+            Dual::new(a[0] - r.qd[0], b[0] - r.qd_dot[0]),
+            Dual::new(a[1] - r.qd[1], b[1] - r.qd_dot[1]),
+        ];
+        let cc = Dual::new(c.constraint.c(t), c.constraint.c_dot(t));
+        let qd = [
+            Dual::new(r.qd_dot[0], r.qd_ddot[0]),
+            Dual::new(r.qd_dot[1], r.qd_ddot[1]),
+        ];
+        let v = c.virtual_control(z1, cc, qd);
+        let s = (a[0] - r.qd[0]).powi(2) + (a[1] - r.qd[1]).powi(2);
+        (
+            Vec2::new(v.alpha[0].re, v.alpha[1].re),
+            Vec2::new(v.alpha[0].du, v.alpha[1].du),
+            s,
+        )
+    }
+
+    fn check_alpha_dot(constrained: bool, amp: Real, constraint: Constraint, want_above_v1: bool) {
+        let c = Proposed::new(&ProposedParams::default(), &ctx(constraint), constrained).unwrap();
+        let q1 = move |t: Real| [amp * libm::sin(1.3 * t + 0.2), amp * libm::cos(0.7 * t)];
+        let q1_dot = move |t: Real| {
+            [
+                amp * 1.3 * libm::cos(1.3 * t + 0.2),
+                -amp * 0.7 * libm::sin(0.7 * t),
+            ]
+        };
+        let h = 1e-5;
+        let mut checked = 0;
+        for k in 0..40 {
+            let t = 0.05 + k as Real * 0.123;
+            let (_, ad, s) = alpha_on_path(&c, &q1, &q1_dot, t);
+            let (ap, _, sp) = alpha_on_path(&c, &q1, &q1_dot, t + h);
+            let (am, _, sm) = alpha_on_path(&c, &q1, &q1_dot, t - h);
+            let v1 = c.p.v1;
+            // the central difference is only meaningful away from the switch of Remark 3
+            if (s >= v1) != want_above_v1 || (sp >= v1) != (sm >= v1) {
+                continue;
+            }
+            let fd = (ap - am) / (2.0 * h);
+            let rel = (fd - ad).norm() / ad.norm().max(1e-3);
+            assert!(rel < 1e-6, "t={t}: dual {ad:?} vs fd {fd:?} (rel {rel})");
+            checked += 1;
+        }
+        assert!(
+            checked >= 10,
+            "only {checked} points on the requested side of v1"
+        );
+    }
+
+    #[test]
+    fn alpha_dot_matches_finite_difference_below_v1() {
+        // ‖z1‖ < 0.05 so z1ᵀz1 < v1 = 0.05; funnel wide enough to stay feasible.
+        let funnel = Constraint {
+            k: 0.3,
+            rho: 0.8,
+            h: 0.4,
+        };
+        check_alpha_dot(true, 0.04, funnel, false);
+        check_alpha_dot(false, 0.04, funnel, false);
+    }
+
+    #[test]
+    fn alpha_dot_matches_finite_difference_above_v1() {
+        // reference amplitude ~0.26 plus path amplitude 0.5: z1ᵀz1 > 0.05 most of the time
+        let funnel = Constraint {
+            k: 0.5,
+            rho: 0.8,
+            h: 1.2,
+        };
+        check_alpha_dot(true, 0.5, funnel, true);
+        check_alpha_dot(false, 0.5, funnel, true);
+    }
+
+    #[test]
+    fn rho_c_below_the_funnel_decay_is_rejected_naming_both() {
+        let p = ProposedParams {
+            rho_c: 0.5,
+            ..Default::default()
+        };
+        let e = Proposed::new(
+            &p,
+            &ctx(Constraint {
+                k: 0.5,
+                rho: 1.0,
+                h: 0.02,
+            }),
+            true,
+        )
+        .unwrap_err();
+        let msg = std::format!("{e}");
+        assert!(
+            msg.contains("rho_c") && msg.contains("constraint.rho"),
+            "{msg}"
+        );
+        // the unconstrained law does not use c(t)
+        assert!(
+            Proposed::new(
+                &p,
+                &ctx(Constraint {
+                    k: 0.5,
+                    rho: 1.0,
+                    h: 0.02
+                }),
+                false
+            )
+            .is_ok()
+        );
+    }
+
+    #[test]
+    fn bad_gains_are_rejected_with_the_field() {
+        type Mutation = fn(&mut ProposedParams);
+        let cases: [(&str, Mutation); 6] = [
+            ("k11", |p| p.k11 = 0.0),
+            ("k22", |p| p.k22 = Real::NAN),
+            ("v1", |p| p.v1 = -1.0),
+            ("tanh_width", |p| p.tanh_width = 0.0),
+            ("nodes", |p| p.nodes = 0),
+            ("sigma_theta", |p| p.sigma_theta = -0.1),
+        ];
+        for (field, f) in cases {
+            let mut p = ProposedParams::default();
+            f(&mut p);
+            let e = Proposed::new(&p, &ctx(Constraint::default()), true).unwrap_err();
+            assert_eq!(e.field(), field, "{e}");
+        }
+        let e = Proposed::new(
+            &ProposedParams::default(),
+            &ctx(Constraint {
+                k: 0.0,
+                rho: 0.0,
+                h: -0.1,
+            }),
+            true,
+        )
+        .unwrap_err();
+        assert_eq!(e.field(), "h");
+    }
+
+    #[test]
+    fn violation_is_counted_and_output_stays_finite() {
+        let mut c = Proposed::new(
+            &ProposedParams::default(),
+            &ctx(Constraint::default()),
+            true,
+        )
+        .unwrap();
+        let r = Reference::default().sample(0.0);
+        // ‖z1‖ = 0.05 > c = 0.02
+        let y = State::from_array([0.05, 0.0, 0.0, 0.0]);
+        let u = c.step(0.0, &y, &r);
+        assert!(u.iter().all(|v| v.is_finite()));
+        assert_eq!(c.diagnostics().violations, 1);
+        assert!(c.diagnostics().barrier_gap < 0.0);
+        c.reset();
+        assert_eq!(c.diagnostics().violations, 0);
+        assert_eq!(c.delta_hat(), 0.0);
+    }
+
+    #[test]
+    fn fixed_time_bound_from_the_gains() {
+        let p = ProposedParams::default();
+        // μ1 = min(2, 8) = 2, μ2 = min(2, 5) = 2: 2/2 + 4/(0.5·2) = 5
+        assert!((p.fixed_time_bound(0.5) - 5.0).abs() < 1e-12);
     }
 }

@@ -1,0 +1,83 @@
+//! A controller step allocates nothing on the heap: a counting global allocator proves it.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use helictl_core::constraint::Constraint;
+use helictl_core::controller::{
+    AnyController, Controller, ControllerContext, ControllerParams, FiniteTimeParams,
+    OpenLoopParams, PdParams, ProposedParams,
+};
+use helictl_core::plant::{PlantParams, State};
+use helictl_core::quantizer::{ActuatorChain, QuantizerKind, QuantizerParams};
+use helictl_core::reference::Reference;
+
+struct Counting;
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn controller_and_actuator_steps_do_not_allocate() {
+    let ctx = ControllerContext {
+        plant: PlantParams::paper(),
+        constraint: Constraint::default(),
+        sample_period: 1e-3,
+    };
+    let all = [
+        ControllerParams::Proposed(ProposedParams::default()),
+        ControllerParams::ProposedUnconstrained(ProposedParams::default()),
+        ControllerParams::Pd(PdParams::default()),
+        ControllerParams::PdGravity(PdParams::default()),
+        ControllerParams::FiniteTime(FiniteTimeParams::default()),
+        ControllerParams::OpenLoop(OpenLoopParams::default()),
+    ];
+    let reference = Reference::default();
+    for params in &all {
+        let mut ctrl = Box::new(AnyController::new(params, &ctx).unwrap());
+        let mut act = ActuatorChain::new(
+            [24.0, 24.0],
+            &QuantizerParams {
+                kind: QuantizerKind::Hysteresis,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let mut x = State::from_array([0.01, 0.01, 0.01, 0.01]);
+        let before = ALLOCS.load(Ordering::SeqCst);
+        for k in 0..2000 {
+            let t = k as f64 * 1e-3;
+            let r = reference.sample(t);
+            let u = ctrl.step(t, &x, &r);
+            let v = act.apply([u[0], u[1]]);
+            // crude Euler so the state moves through many quantizer levels
+            let d = ctx
+                .plant
+                .derivative(&x, &helictl_core::Vec2::new(v[0], v[1]));
+            x = State::from_array([0, 1, 2, 3].map(|i| x.to_array()[i] + 1e-3 * d[i]));
+        }
+        let after = ALLOCS.load(Ordering::SeqCst);
+        assert_eq!(
+            after - before,
+            0,
+            "{} allocated {} times",
+            params.kind_name(),
+            after - before
+        );
+    }
+}
