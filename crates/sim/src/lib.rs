@@ -1,6 +1,21 @@
-//! helictl-sim
+//! # helictl-sim
+//!
+//! The sampled-data simulation of the 2-DOF helicopter under the controllers of
+//! `helictl-core` (SPEC §6–9): integrators restarted at every sample, the true plant with
+//! parameter scale factors and disturbances, sensors, observers, metrics, scenario files,
+//! trace CSV files and parameter sweeps.
+//!
+//! The plant, the controller and the loop are separate: [`simulation::Simulation`] owns the
+//! order of operations (written in its docs), observers receive the samples, and
+//! [`metrics`] are pure functions of a recorded [`trace::Trace`].
 #![warn(missing_docs)]
+
 pub mod csvio;
 pub mod integrate;
 pub mod metrics;
+pub mod run;
+pub mod scenario;
+pub mod sensor;
+pub mod simulation;
 pub mod trace;
+pub mod uncertainty;

@@ -1,0 +1,155 @@
+//! One run of one controller of a (single-case) scenario: build the simulation, run it,
+//! compute the metrics and the `summary.json` record.
+
+use helictl_core::Real;
+use helictl_core::controller::{AnyController, ControllerParams};
+use helictl_core::quantizer::ActuatorChain;
+use serde::Serialize;
+
+use crate::integrate::{Dopri5, Integrator, Rk4};
+use crate::metrics::{self, Metrics, MetricsConfig};
+use crate::scenario::{ControllerEntry, IntegratorKind, Scenario, ScenarioError};
+use crate::sensor::Sensor;
+use crate::simulation::{LiveMetrics, Observer, Observers, Recorder, RunReport, Simulation, Termination};
+use crate::trace::Trace;
+use crate::uncertainty::TruePlant;
+
+/// `ε'` of Eq. 57 used when reporting the fixed-time bound.
+pub const T_MAX_EPSILON: Real = 0.5;
+
+/// The `summary.json` of one run (SPEC §8).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    /// Scenario name (with `/case` for a case).
+    pub scenario: String,
+    /// Controller name.
+    pub controller: String,
+    /// Controller kind.
+    pub kind: String,
+    /// Whether every sample was computed.
+    pub complete: bool,
+    /// Why the run ended.
+    pub termination: Termination,
+    /// The metrics of SPEC §8.
+    pub metrics: Metrics,
+    /// Fixed-time bound T_max of Eq. 57 (proposed controllers; ε' = 0.5).
+    pub fixed_time_bound: Option<Real>,
+    /// Barrier clamps counted by the controller (‖z1‖ ≥ c at a control step).
+    pub controller_violations: u64,
+    /// Quantizer output switches per channel, counted by the quantizers.
+    pub quantizer_switches: [u64; 2],
+    /// Wall-clock time of the loop (s).
+    pub wall_time: Real,
+    /// Samples per wall-clock second.
+    pub steps_per_second: Real,
+    /// Simulated seconds per wall-clock second.
+    pub real_time_factor: Real,
+    /// Right-hand-side evaluations of the integrator.
+    pub rhs_evals: u64,
+}
+
+/// A finished run.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    /// The recorded trace (empty when not kept).
+    pub trace: Trace,
+    /// The summary.
+    pub summary: Summary,
+}
+
+/// Builds the simulation of controller `entry` in `scenario` (which must be validated and
+/// have no cases left).
+pub fn build(scenario: &Scenario, entry: &ControllerEntry) -> Result<Simulation, ScenarioError> {
+    let range = |e: helictl_core::ParamError| ScenarioError::Range {
+        field: e.field().to_string(),
+        message: e.to_string(),
+    };
+    let ctx = scenario.controller_context();
+    let controller = Box::new(AnyController::new(&entry.params, &ctx).map_err(range)?);
+    let actuator = ActuatorChain::new(scenario.v_max(), &scenario.quantizer).map_err(range)?;
+    let integrator = match scenario.sim.integrator {
+        IntegratorKind::Rk4 => Integrator::Rk4(Rk4 {
+            substeps: scenario.sim.substeps,
+        }),
+        IntegratorKind::Dopri5 => Integrator::Dopri5(Dopri5::new(scenario.sim.rtol, scenario.sim.atol)),
+    };
+    let i = scenario.initial;
+    Ok(Simulation {
+        plant: TruePlant::new(
+            &ctx.plant,
+            &scenario.true_plant.scale,
+            &scenario.true_plant.disturbance,
+        ),
+        controller,
+        actuator,
+        sensor: Sensor::new(&scenario.sensor, scenario.sim.sample_period),
+        reference: scenario.reference.clone(),
+        constraint: scenario.constraint,
+        integrator,
+        sample_period: scenario.sim.sample_period,
+        samples: scenario.sim.samples(),
+        x0: [i.q1[0], i.q1[1], i.q2[0], i.q2[1]],
+    })
+}
+
+/// The metrics settings of a scenario.
+pub fn metrics_config(scenario: &Scenario) -> MetricsConfig {
+    MetricsConfig {
+        settle_band: scenario.metrics.settle_band,
+        v_max: scenario.v_max(),
+    }
+}
+
+/// Runs controller `entry` of `scenario`, feeding `extra` (e.g. a progress bar) as well.
+/// The trace is always recorded (metrics are computed from it) and returned.
+pub fn run(
+    scenario: &Scenario,
+    entry: &ControllerEntry,
+    extra: Option<&mut dyn Observer>,
+) -> Result<RunResult, ScenarioError> {
+    let mut sim = build(scenario, entry)?;
+    let mut rec = Recorder::with_capacity(scenario.sim.sample_period, sim.samples);
+    let mut live = LiveMetrics::default();
+    let mut obs: Vec<&mut dyn Observer> = vec![&mut rec, &mut live];
+    if let Some(e) = extra {
+        obs.push(e);
+    }
+    let report = sim.run(&mut Observers(obs));
+    let summary = summarize(scenario, entry, &rec.trace, &report);
+    Ok(RunResult {
+        trace: rec.trace,
+        summary,
+    })
+}
+
+/// The summary of a recorded run.
+pub fn summarize(
+    scenario: &Scenario,
+    entry: &ControllerEntry,
+    trace: &Trace,
+    report: &RunReport,
+) -> Summary {
+    let m = metrics::compute(trace, &metrics_config(scenario));
+    let fixed_time_bound = match &entry.params {
+        ControllerParams::Proposed(p) | ControllerParams::ProposedUnconstrained(p) => {
+            Some(p.fixed_time_bound(T_MAX_EPSILON))
+        }
+        _ => None,
+    };
+    let wall = report.wall_time.max(1e-9);
+    Summary {
+        scenario: scenario.name.clone(),
+        controller: entry.name.clone(),
+        kind: entry.params.kind_name().to_string(),
+        complete: report.termination.is_complete(),
+        termination: report.termination.clone(),
+        metrics: m,
+        fixed_time_bound,
+        controller_violations: report.controller_violations,
+        quantizer_switches: report.switches,
+        wall_time: report.wall_time,
+        steps_per_second: report.samples as Real / wall,
+        real_time_factor: report.samples as Real * scenario.sim.sample_period / wall,
+        rhs_evals: report.rhs_evals,
+    }
+}

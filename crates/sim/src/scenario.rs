@@ -1,0 +1,1008 @@
+//! Scenario files (SPEC §9): parsing, `key.path=value` overrides, validation with errors
+//! that name the field, and the fully resolved form written next to every run.
+//!
+//! A scenario is one TOML file. Unknown keys are errors (with the nearest valid key). Every
+//! section but `[[controller]]` has defaults (those of `paper-sim`). Beyond SPEC §9 a file
+//! may hold `[metrics] settle_band` and `[[case]]` tables — named variants of the same
+//! scenario, each a set of overrides with the `--set` paths:
+//!
+//! ```toml
+//! [[case]]
+//! name = "q0=0.06"
+//! set = { "initial.q1" = [0.06, 0.06], "initial.q2" = [0.06, 0.06] }
+//! ```
+
+use std::path::Path;
+
+use helictl_core::Real;
+use helictl_core::constraint::Constraint;
+use helictl_core::controller::{ControllerContext, ControllerParams};
+use helictl_core::plant::{PlantParams, PlantPreset, PlantScale};
+use helictl_core::quantizer::QuantizerParams;
+use helictl_core::reference::Reference;
+use helictl_core::{ParamError, Vec2};
+use serde::{Deserialize, Serialize};
+use toml::{Table, Value};
+
+use crate::sensor::SensorConfig;
+use crate::uncertainty::Disturbance;
+
+/// Most samples (duration / sample_period) one run may have: 2 000 000, i.e. 2000 s at 1 kHz
+/// (a recorded trace of that length takes about 256 MB).
+pub const MAX_SAMPLES: usize = 2_000_000;
+
+/// The shipped presets: name and TOML text.
+pub const PRESETS: [(&str, &str); 5] = [
+    ("paper-sim", include_str!("../../../scenarios/paper-sim.toml")),
+    ("paper-ic", include_str!("../../../scenarios/paper-ic.toml")),
+    ("paper-exp", include_str!("../../../scenarios/paper-exp.toml")),
+    (
+        "paper-exp-relaxed",
+        include_str!("../../../scenarios/paper-exp-relaxed.toml"),
+    ),
+    ("quanser", include_str!("../../../scenarios/quanser.toml")),
+];
+
+/// Everything that can be wrong with a scenario. All of these are the user's input: the
+/// command line exits with code 2 on them.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ScenarioError {
+    /// The file could not be read.
+    #[error("cannot read scenario file {path}: {message}")]
+    Io {
+        /// The path given.
+        path: String,
+        /// The OS error.
+        message: String,
+    },
+    /// Neither a file nor a preset name.
+    #[error("no scenario file or preset named `{name}` (presets: {presets})")]
+    NotFound {
+        /// What was asked for.
+        name: String,
+        /// The preset names.
+        presets: String,
+    },
+    /// TOML syntax error; the message gives line and column.
+    #[error("TOML syntax error in {source_name}: {message}")]
+    Syntax {
+        /// File or preset name.
+        source_name: String,
+        /// The parser's message with line and column.
+        message: String,
+    },
+    /// A key that is not part of the format.
+    #[error("unknown key `{key}` at `{path}`{}; valid keys here: {valid}", suggestion.as_ref().map(|s| format!(" (did you mean `{s}`?)")).unwrap_or_default())]
+    UnknownKey {
+        /// Where (dotted path of the enclosing table).
+        path: String,
+        /// The key.
+        key: String,
+        /// The nearest valid key, if one is close.
+        suggestion: Option<String>,
+        /// All valid keys there.
+        valid: String,
+    },
+    /// A value of the wrong type or an unknown variant.
+    #[error("invalid value at `{path}`: {message}")]
+    Invalid {
+        /// Dotted path of the field.
+        path: String,
+        /// What is wrong and what was expected.
+        message: String,
+    },
+    /// A value outside its valid range, or non-finite.
+    #[error("{field}: {message}")]
+    Range {
+        /// Dotted path of the field, e.g. `quantizer.epsilon`.
+        field: String,
+        /// The value and the valid range.
+        message: String,
+    },
+    /// A constrained controller starting outside its constraint.
+    #[error(
+        "controller `{controller}` enforces ‖z1‖ < c(t), but the start violates it: ‖z1(0)‖ = {norm} ≥ c(0) = {c0} (by {excess}); widen the funnel (constraint.k, constraint.h) or move initial.q1 closer to the reference"
+    )]
+    InfeasibleStart {
+        /// The controller's name.
+        controller: String,
+        /// ‖q1(0) − q_d(0)‖.
+        norm: Real,
+        /// c(0).
+        c0: Real,
+        /// norm − c0.
+        excess: Real,
+    },
+    /// duration / sample_period exceeds [`MAX_SAMPLES`].
+    #[error(
+        "sim.duration / sim.sample_period = {samples} samples exceeds the cap of {cap} (MAX_SAMPLES); shorten sim.duration or lengthen sim.sample_period"
+    )]
+    TooManySteps {
+        /// Requested samples.
+        samples: Real,
+        /// The cap.
+        cap: usize,
+    },
+    /// A malformed `--set` argument or case override.
+    #[error("bad override `{arg}`: {reason}")]
+    BadOverride {
+        /// The argument.
+        arg: String,
+        /// Why.
+        reason: String,
+    },
+    /// No such controller in the scenario.
+    #[error("no controller named `{name}` in scenario `{scenario}` (it has: {available})")]
+    UnknownController {
+        /// The name asked for.
+        name: String,
+        /// The scenario.
+        scenario: String,
+        /// The names it has.
+        available: String,
+    },
+}
+
+/// Integrator choice (`sim.integrator`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum IntegratorKind {
+    /// Classic RK4 with `substeps` per sample.
+    #[default]
+    Rk4,
+    /// Adaptive Dormand–Prince 5(4) restarted at each sample.
+    Dopri5,
+}
+
+/// `[sim]`: time base and integrator.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimConfig {
+    /// Simulated time (s).
+    pub duration: Real,
+    /// Controller period Ts (s); inputs are held over it (ZOH).
+    pub sample_period: Real,
+    /// `rk4` or `dopri5`.
+    pub integrator: IntegratorKind,
+    /// RK4 steps per sample period.
+    pub substeps: u32,
+    /// Dormand–Prince relative tolerance.
+    pub rtol: Real,
+    /// Dormand–Prince absolute tolerance.
+    pub atol: Real,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            duration: 20.0,
+            sample_period: 0.001,
+            integrator: IntegratorKind::Rk4,
+            substeps: 4,
+            rtol: 1e-8,
+            atol: 1e-10,
+        }
+    }
+}
+
+impl SimConfig {
+    /// Number of samples N = round(duration / sample_period).
+    pub fn samples(&self) -> usize {
+        (self.duration / self.sample_period).round() as usize
+    }
+}
+
+/// `[plant]`: the controller's nominal model, a preset with optional per-field overrides.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)]
+pub struct PlantConfig {
+    /// `paper` or `quanser`.
+    #[serde(default = "default_preset")]
+    pub preset: PlantPreset,
+    #[serde(rename = "J_f", default, skip_serializing_if = "Option::is_none")]
+    pub j_f: Option<Real>,
+    #[serde(rename = "J_d", default, skip_serializing_if = "Option::is_none")]
+    pub j_d: Option<Real>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub l: Option<Real>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub m: Option<Real>,
+    #[serde(rename = "D_f", default, skip_serializing_if = "Option::is_none")]
+    pub d_f: Option<Real>,
+    #[serde(rename = "D_d", default, skip_serializing_if = "Option::is_none")]
+    pub d_d: Option<Real>,
+    #[serde(rename = "K_pp", default, skip_serializing_if = "Option::is_none")]
+    pub k_pp: Option<Real>,
+    #[serde(rename = "K_py", default, skip_serializing_if = "Option::is_none")]
+    pub k_py: Option<Real>,
+    #[serde(rename = "K_yp", default, skip_serializing_if = "Option::is_none")]
+    pub k_yp: Option<Real>,
+    #[serde(rename = "K_yy", default, skip_serializing_if = "Option::is_none")]
+    pub k_yy: Option<Real>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub g: Option<Real>,
+}
+
+fn default_preset() -> PlantPreset {
+    PlantPreset::Paper
+}
+
+impl Default for PlantConfig {
+    fn default() -> Self {
+        PlantConfig {
+            preset: PlantPreset::Paper,
+            j_f: None,
+            j_d: None,
+            l: None,
+            m: None,
+            d_f: None,
+            d_d: None,
+            k_pp: None,
+            k_py: None,
+            k_yp: None,
+            k_yy: None,
+            g: None,
+        }
+    }
+}
+
+impl PlantConfig {
+    /// The preset with the overrides applied.
+    pub fn params(&self) -> PlantParams {
+        let mut p = self.preset.params();
+        let set = |dst: &mut Real, v: Option<Real>| {
+            if let Some(v) = v {
+                *dst = v;
+            }
+        };
+        set(&mut p.j_f, self.j_f);
+        set(&mut p.j_d, self.j_d);
+        set(&mut p.l, self.l);
+        set(&mut p.m, self.m);
+        set(&mut p.d_f, self.d_f);
+        set(&mut p.d_d, self.d_d);
+        set(&mut p.k_pp, self.k_pp);
+        set(&mut p.k_py, self.k_py);
+        set(&mut p.k_yp, self.k_yp);
+        set(&mut p.k_yy, self.k_yy);
+        set(&mut p.g, self.g);
+        p
+    }
+    /// Every field written out (the resolved form).
+    pub fn resolved(&self) -> PlantConfig {
+        let p = self.params();
+        PlantConfig {
+            preset: self.preset,
+            j_f: Some(p.j_f),
+            j_d: Some(p.j_d),
+            l: Some(p.l),
+            m: Some(p.m),
+            d_f: Some(p.d_f),
+            d_d: Some(p.d_d),
+            k_pp: Some(p.k_pp),
+            k_py: Some(p.k_py),
+            k_yp: Some(p.k_yp),
+            k_yy: Some(p.k_yy),
+            g: Some(p.g),
+        }
+    }
+}
+
+/// `[true_plant]`: how the simulated plant differs from the nominal model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct TruePlantConfig {
+    /// Per-parameter factors (1 = nominal).
+    pub scale: PlantScale,
+    /// Additive disturbance acceleration.
+    pub disturbance: Disturbance,
+}
+
+/// `[initial]`: the true initial state.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Initial {
+    /// `[θ, ψ]` (rad).
+    pub q1: [Real; 2],
+    /// `[θ̇, ψ̇]` (rad/s).
+    pub q2: [Real; 2],
+}
+
+impl Default for Initial {
+    fn default() -> Self {
+        Initial {
+            q1: [0.01, 0.01],
+            q2: [0.01, 0.01],
+        }
+    }
+}
+
+/// `[actuator]`: voltage limits (default: the plant preset's).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct ActuatorConfig {
+    /// `[V_f max, V_d max]` (V).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub v_max: Option<[Real; 2]>,
+}
+
+/// `[metrics]`: settings of the summary metrics.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MetricsSettings {
+    /// Settling band on |z1_i| (rad).
+    pub settle_band: Real,
+}
+
+impl Default for MetricsSettings {
+    fn default() -> Self {
+        MetricsSettings { settle_band: 0.005 }
+    }
+}
+
+/// One `[[controller]]` entry.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ControllerEntry {
+    /// Display and directory name (default: the kind).
+    pub name: String,
+    /// Kind and gains.
+    pub params: ControllerParams,
+}
+
+/// One `[[case]]`: a named set of overrides.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Case {
+    /// Name (directory name of its runs).
+    pub name: String,
+    /// `"key.path" = value` overrides, as for `--set`.
+    #[serde(default)]
+    pub set: Table,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawScenario {
+    #[serde(default = "default_name")]
+    name: String,
+    #[serde(default)]
+    description: String,
+    #[serde(default)]
+    sim: SimConfig,
+    #[serde(default)]
+    plant: PlantConfig,
+    #[serde(default)]
+    true_plant: TruePlantConfig,
+    #[serde(default)]
+    initial: Initial,
+    #[serde(default)]
+    reference: Reference,
+    #[serde(default)]
+    constraint: Constraint,
+    #[serde(default)]
+    actuator: ActuatorConfig,
+    #[serde(default)]
+    quantizer: QuantizerParams,
+    #[serde(default)]
+    sensor: SensorConfig,
+    #[serde(default)]
+    metrics: MetricsSettings,
+    #[serde(default)]
+    controller: Vec<ControllerParams>,
+    #[serde(default)]
+    case: Vec<Case>,
+}
+
+fn default_name() -> String {
+    "scenario".to_string()
+}
+
+/// A parsed scenario (see the module docs). Build one with [`Scenario::load`] or
+/// [`Scenario::from_toml`], then [`validate`](Scenario::validate) it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    /// Name.
+    pub name: String,
+    /// One line saying what it shows.
+    pub description: String,
+    /// `[sim]`.
+    pub sim: SimConfig,
+    /// `[plant]` (nominal model).
+    pub plant: PlantConfig,
+    /// `[true_plant]`.
+    pub true_plant: TruePlantConfig,
+    /// `[initial]`.
+    pub initial: Initial,
+    /// `[reference]`.
+    pub reference: Reference,
+    /// `[constraint]`.
+    pub constraint: Constraint,
+    /// `[actuator]`.
+    pub actuator: ActuatorConfig,
+    /// `[quantizer]`.
+    pub quantizer: QuantizerParams,
+    /// `[sensor]`.
+    pub sensor: SensorConfig,
+    /// `[metrics]`.
+    pub metrics: MetricsSettings,
+    /// `[[controller]]`.
+    pub controllers: Vec<ControllerEntry>,
+    /// `[[case]]`.
+    pub cases: Vec<Case>,
+    /// The table it was parsed from (after overrides), so cases re-apply to the same text.
+    table: Table,
+}
+
+/// Reads a scenario given as a file path or a preset name, returning its TOML text and a
+/// display name.
+pub fn read_source(spec: &str) -> Result<(String, String), ScenarioError> {
+    let path = Path::new(spec);
+    if path.is_file() {
+        return std::fs::read_to_string(path)
+            .map(|t| (t, spec.to_string()))
+            .map_err(|e| ScenarioError::Io {
+                path: spec.to_string(),
+                message: e.to_string(),
+            });
+    }
+    if let Some((name, text)) = PRESETS.iter().find(|(n, _)| *n == spec) {
+        return Ok((text.to_string(), format!("preset {name}")));
+    }
+    if path.exists() || spec.contains('/') || spec.ends_with(".toml") {
+        let message = match std::fs::read_to_string(path) {
+            Err(e) => e.to_string(),
+            Ok(_) => "not a regular file".into(),
+        };
+        return Err(ScenarioError::Io {
+            path: spec.to_string(),
+            message,
+        });
+    }
+    Err(ScenarioError::NotFound {
+        name: spec.to_string(),
+        presets: PRESETS
+            .iter()
+            .map(|(n, _)| *n)
+            .collect::<Vec<_>>()
+            .join(", "),
+    })
+}
+
+/// Parses a `--set` value: a TOML value (`10`, `"none"`, `[0.1, 0.2]`, `{ m = 1.1 }`), or a
+/// bare word taken as a string (`quantizer.kind=none`).
+pub fn parse_value(text: &str) -> Value {
+    let doc = format!("v = {text}");
+    match doc.parse::<Table>() {
+        Ok(mut t) => t.remove("v").unwrap_or(Value::String(text.to_string())),
+        Err(_) => Value::String(text.to_string()),
+    }
+}
+
+/// Applies `key.path = value` to a scenario table. `controller.NAME.key` (or
+/// `controller.INDEX.key`) addresses one `[[controller]]` by its name, kind or index.
+pub fn set_path(table: &mut Table, path: &str, value: Value) -> Result<(), ScenarioError> {
+    let bad = |reason: String| ScenarioError::BadOverride {
+        arg: path.to_string(),
+        reason,
+    };
+    let parts: Vec<&str> = path.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(bad("empty path segment".into()));
+    }
+    let mut cur = table;
+    let mut i = 0;
+    while i + 1 < parts.len() {
+        let key = parts[i];
+        if key == "controller" {
+            let sel = parts[i + 1];
+            let list = cur
+                .get_mut("controller")
+                .and_then(|v| v.as_array_mut())
+                .ok_or_else(|| bad("the scenario has no [[controller]]".into()))?;
+            let names: Vec<String> = list.iter().enumerate().map(|(k, v)| entry_name(v, k)).collect();
+            let idx = names
+                .iter()
+                .position(|n| n == sel)
+                .or_else(|| sel.parse::<usize>().ok().filter(|&k| k < names.len()))
+                .ok_or_else(|| {
+                    bad(format!(
+                        "no controller `{sel}` (controllers: {})",
+                        names.join(", ")
+                    ))
+                })?;
+            if i + 2 >= parts.len() {
+                return Err(bad("a controller override needs a key after the controller name".into()));
+            }
+            cur = list[idx]
+                .as_table_mut()
+                .ok_or_else(|| bad("[[controller]] entry is not a table".into()))?;
+            i += 2;
+            continue;
+        }
+        let entry = cur
+            .entry(key.to_string())
+            .or_insert_with(|| Value::Table(Table::new()));
+        cur = entry.as_table_mut().ok_or_else(|| {
+            bad(format!(
+                "`{}` is a value, not a section",
+                parts[..=i].join(".")
+            ))
+        })?;
+        i += 1;
+    }
+    cur.insert(parts[parts.len() - 1].to_string(), value);
+    Ok(())
+}
+
+fn entry_name(v: &Value, index: usize) -> String {
+    let t = v.as_table();
+    t.and_then(|t| t.get("name"))
+        .and_then(|v| v.as_str())
+        .or_else(|| t.and_then(|t| t.get("kind")).and_then(|v| v.as_str()))
+        .map(str::to_string)
+        .unwrap_or_else(|| index.to_string())
+}
+
+/// Turns a serde message about an unknown field or variant into a helpful error.
+fn classify(path: String, message: String) -> ScenarioError {
+    for (marker, is_field) in [("unknown field `", true), ("unknown variant `", false)] {
+        if let Some(rest) = message.strip_prefix(marker).or_else(|| {
+            message
+                .find(marker)
+                .map(|p| &message[p + marker.len()..])
+        }) {
+            let key = rest.split('`').next().unwrap_or("").to_string();
+            let valid: Vec<String> = rest
+                .split('`')
+                .skip(1)
+                .collect::<Vec<_>>()
+                .chunks(2)
+                .filter_map(|c| c.get(1).map(|s| s.to_string()))
+                .collect();
+            let suggestion = valid
+                .iter()
+                .map(|v| (strsim::levenshtein(&key, v), v))
+                .filter(|(d, v)| *d <= 3.max(v.len() / 3))
+                .min_by_key(|(d, _)| *d)
+                .map(|(_, v)| v.clone());
+            if is_field {
+                let parent = path
+                    .rsplit_once('.')
+                    .map(|(p, _)| p.to_string())
+                    .unwrap_or_else(|| if path == key { "(top level)".into() } else { path.clone() });
+                let parent = if path.ends_with(&key) { parent } else { path.clone() };
+                return ScenarioError::UnknownKey {
+                    path: if parent.is_empty() || parent == "." { "(top level)".into() } else { parent },
+                    key,
+                    suggestion,
+                    valid: if valid.is_empty() { "(none)".into() } else { valid.join(", ") },
+                };
+            }
+            let hint = suggestion
+                .map(|s| format!(" (did you mean `{s}`?)"))
+                .unwrap_or_default();
+            return ScenarioError::Invalid {
+                path,
+                message: format!("{message}{hint}"),
+            };
+        }
+    }
+    ScenarioError::Invalid { path, message }
+}
+
+impl Scenario {
+    /// Loads `spec` (file path or preset name) and applies `overrides` (`key.path=value`).
+    pub fn load(spec: &str, overrides: &[String]) -> Result<Scenario, ScenarioError> {
+        let (text, source) = read_source(spec)?;
+        Scenario::from_toml(&text, &source, overrides)
+    }
+
+    /// Parses TOML text (`source_name` is used in messages) and applies `overrides`.
+    pub fn from_toml(
+        text: &str,
+        source_name: &str,
+        overrides: &[String],
+    ) -> Result<Scenario, ScenarioError> {
+        let mut table: Table = text.parse().map_err(|e: toml::de::Error| ScenarioError::Syntax {
+            source_name: source_name.to_string(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        for o in overrides {
+            let (k, v) = o.split_once('=').ok_or_else(|| ScenarioError::BadOverride {
+                arg: o.clone(),
+                reason: "expected key.path=value".into(),
+            })?;
+            set_path(&mut table, k.trim(), parse_value(v.trim()))?;
+        }
+        Scenario::from_table(table)
+    }
+
+    /// Deserializes a scenario table.
+    pub fn from_table(table: Table) -> Result<Scenario, ScenarioError> {
+        let mut t = table.clone();
+        // `[reference]` without a kind is the default sine.
+        if let Some(Value::Table(r)) = t.get_mut("reference") {
+            r.entry("kind").or_insert_with(|| Value::String("sine".into()));
+        }
+        // Take each controller's `name` out before the tagged deserialization.
+        let mut names = Vec::new();
+        if let Some(Value::Array(list)) = t.get_mut("controller") {
+            for (k, entry) in list.iter_mut().enumerate() {
+                let n = match entry.as_table_mut().and_then(|e| e.remove("name")) {
+                    Some(Value::String(s)) => Some(s),
+                    Some(other) => {
+                        return Err(ScenarioError::Invalid {
+                            path: format!("controller[{k}].name"),
+                            message: format!("expected a string, found {}", other.type_str()),
+                        });
+                    }
+                    None => None,
+                };
+                names.push(n);
+            }
+        }
+        let raw: RawScenario = serde_path_to_error::deserialize(Value::Table(t)).map_err(|e| {
+            let path = e.path().to_string();
+            classify(path, e.into_inner().to_string())
+        })?;
+        let controllers = raw
+            .controller
+            .into_iter()
+            .zip(names.into_iter().chain(std::iter::repeat(None)))
+            .map(|(params, name)| ControllerEntry {
+                name: name.unwrap_or_else(|| params.kind_name().to_string()),
+                params,
+            })
+            .collect();
+        Ok(Scenario {
+            name: raw.name,
+            description: raw.description,
+            sim: raw.sim,
+            plant: raw.plant,
+            true_plant: raw.true_plant,
+            initial: raw.initial,
+            reference: raw.reference,
+            constraint: raw.constraint,
+            actuator: raw.actuator,
+            quantizer: raw.quantizer,
+            sensor: raw.sensor,
+            metrics: raw.metrics,
+            controllers,
+            cases: raw.case,
+            table,
+        })
+    }
+
+    /// The scenario of case `name` (its overrides applied, no cases left).
+    pub fn case(&self, name: &str) -> Result<Scenario, ScenarioError> {
+        let case = self
+            .cases
+            .iter()
+            .find(|c| c.name == name)
+            .ok_or_else(|| ScenarioError::BadOverride {
+                arg: name.to_string(),
+                reason: format!(
+                    "no case `{name}` (cases: {})",
+                    self.cases.iter().map(|c| c.name.as_str()).collect::<Vec<_>>().join(", ")
+                ),
+            })?;
+        let mut t = self.table.clone();
+        t.remove("case");
+        for (k, v) in &case.set {
+            set_path(&mut t, k, v.clone())?;
+        }
+        let mut s = Scenario::from_table(t)?;
+        s.name = format!("{}/{}", self.name, case.name);
+        Ok(s)
+    }
+
+    /// The single-case scenarios this one expands to: itself, or one per `[[case]]`.
+    pub fn expand_cases(&self) -> Result<Vec<(Option<String>, Scenario)>, ScenarioError> {
+        if self.cases.is_empty() {
+            return Ok(vec![(None, self.clone())]);
+        }
+        self.cases
+            .iter()
+            .map(|c| Ok((Some(c.name.clone()), self.case(&c.name)?)))
+            .collect()
+    }
+
+    /// Keeps only the controller called `name`.
+    pub fn select_controller(&mut self, name: &str) -> Result<(), ScenarioError> {
+        let keep: Vec<_> = self.controllers.iter().filter(|c| c.name == name).cloned().collect();
+        if keep.is_empty() {
+            return Err(ScenarioError::UnknownController {
+                name: name.to_string(),
+                scenario: self.name.clone(),
+                available: self.controller_names().join(", "),
+            });
+        }
+        self.controllers = keep;
+        Ok(())
+    }
+
+    /// Controller names in order.
+    pub fn controller_names(&self) -> Vec<String> {
+        self.controllers.iter().map(|c| c.name.clone()).collect()
+    }
+
+    /// The voltage limits: `[actuator] v_max`, or the plant preset's.
+    pub fn v_max(&self) -> [Real; 2] {
+        self.actuator.v_max.unwrap_or(self.plant.preset.v_max())
+    }
+
+    /// The controllers' context (nominal plant, constraint, Ts).
+    pub fn controller_context(&self) -> ControllerContext {
+        ControllerContext {
+            plant: self.plant.params(),
+            constraint: self.constraint,
+            sample_period: self.sim.sample_period,
+        }
+    }
+
+    /// Checks every value (and every case). Errors name the field with its section.
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        if self.cases.is_empty() {
+            self.validate_single()
+        } else {
+            for (_, s) in self.expand_cases()? {
+                s.validate_single()?;
+            }
+            Ok(())
+        }
+    }
+
+    fn validate_single(&self) -> Result<(), ScenarioError> {
+        let range = |section: &str, e: ParamError| {
+            let message = e.to_string();
+            ScenarioError::Range {
+                field: format!("{section}.{}", e.field()),
+                message,
+            }
+        };
+        let sim = &self.sim;
+        let pos = |field: &str, v: Real| -> Result<(), ScenarioError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(ScenarioError::Range {
+                    field: field.to_string(),
+                    message: format!("{v} is out of range: must be finite and > 0"),
+                })
+            }
+        };
+        pos("sim.duration", sim.duration)?;
+        pos("sim.sample_period", sim.sample_period)?;
+        pos("sim.rtol", sim.rtol)?;
+        pos("sim.atol", sim.atol)?;
+        if sim.substeps == 0 || sim.substeps > 10_000 {
+            return Err(ScenarioError::Range {
+                field: "sim.substeps".into(),
+                message: format!("{} is out of range: must be in 1..=10000", sim.substeps),
+            });
+        }
+        let samples = sim.duration / sim.sample_period;
+        if samples > MAX_SAMPLES as Real {
+            return Err(ScenarioError::TooManySteps {
+                samples,
+                cap: MAX_SAMPLES,
+            });
+        }
+        self.plant.params().validate().map_err(|e| range("plant", e))?;
+        self.true_plant
+            .scale
+            .validate()
+            .map_err(|e| range("true_plant.scale", e))?;
+        self.true_plant
+            .disturbance
+            .validate()
+            .map_err(|e| range("true_plant.disturbance", e))?;
+        for (name, v) in [("initial.q1", self.initial.q1), ("initial.q2", self.initial.q2)] {
+            if v.iter().any(|x| !x.is_finite()) {
+                return Err(ScenarioError::Range {
+                    field: name.into(),
+                    message: format!("{v:?} is not finite"),
+                });
+            }
+        }
+        self.reference.validate().map_err(|e| range("reference", e))?;
+        self.constraint.validate().map_err(|e| range("constraint", e))?;
+        for v in self.v_max() {
+            pos("actuator.v_max", v)?;
+        }
+        self.quantizer.validate().map_err(|e| range("quantizer", e))?;
+        self.sensor.validate().map_err(|e| range("sensor", e))?;
+        pos("metrics.settle_band", self.metrics.settle_band)?;
+        if self.controllers.is_empty() {
+            return Err(ScenarioError::Range {
+                field: "controller".into(),
+                message: format!(
+                    "the scenario has no [[controller]]; add one with kind = one of {}",
+                    ControllerParams::KINDS.join(", ")
+                ),
+            });
+        }
+        let ctx = self.controller_context();
+        let r0 = self.reference.sample(0.0);
+        let z1 = Vec2::new(self.initial.q1[0], self.initial.q1[1]) - r0.qd;
+        for c in &self.controllers {
+            helictl_core::controller::AnyController::new(&c.params, &ctx)
+                .map_err(|e| range(&format!("controller.{}", c.name), e))?;
+            if c.params.is_constrained() {
+                let c0 = self.constraint.c(0.0);
+                if z1.norm() >= c0 {
+                    return Err(ScenarioError::InfeasibleStart {
+                        controller: c.name.clone(),
+                        norm: z1.norm(),
+                        c0,
+                        excess: z1.norm() - c0,
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The fully resolved scenario as TOML: every default written out, the plant's fields
+    /// and the voltage limits explicit, so re-running it gives the same trace.
+    pub fn to_resolved_toml(&self) -> String {
+        let mut t = Table::new();
+        let val = |v: Result<Value, toml::ser::Error>| v.expect("scenario values serialize");
+        t.insert("name".into(), Value::String(self.name.clone()));
+        t.insert("description".into(), Value::String(self.description.clone()));
+        t.insert("sim".into(), val(Value::try_from(self.sim)));
+        t.insert("plant".into(), val(Value::try_from(self.plant.resolved())));
+        t.insert("true_plant".into(), val(Value::try_from(&self.true_plant)));
+        t.insert("initial".into(), val(Value::try_from(self.initial)));
+        t.insert("reference".into(), val(Value::try_from(&self.reference)));
+        t.insert("constraint".into(), val(Value::try_from(self.constraint)));
+        t.insert(
+            "actuator".into(),
+            val(Value::try_from(ActuatorConfig {
+                v_max: Some(self.v_max()),
+            })),
+        );
+        t.insert("quantizer".into(), val(Value::try_from(self.quantizer)));
+        t.insert("sensor".into(), val(Value::try_from(self.sensor)));
+        t.insert("metrics".into(), val(Value::try_from(self.metrics)));
+        let ctrl: Vec<Value> = self
+            .controllers
+            .iter()
+            .map(|c| {
+                let mut v = val(Value::try_from(&c.params));
+                if let Value::Table(tt) = &mut v {
+                    tt.insert("name".into(), Value::String(c.name.clone()));
+                }
+                v
+            })
+            .collect();
+        t.insert("controller".into(), Value::Array(ctrl));
+        if !self.cases.is_empty() {
+            t.insert("case".into(), val(Value::try_from(&self.cases)));
+        }
+        toml::to_string(&t).expect("scenario serializes")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_preset_parses_and_validates_or_reports() {
+        for (name, _) in PRESETS {
+            let s = Scenario::load(name, &[]).unwrap_or_else(|e| panic!("{name}: {e}"));
+            s.validate().unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert!(!s.controllers.is_empty());
+        }
+    }
+
+    #[test]
+    fn resolved_form_round_trips() {
+        for (name, _) in PRESETS {
+            let s = Scenario::load(name, &[]).unwrap();
+            let text = s.to_resolved_toml();
+            let back = Scenario::from_toml(&text, "resolved", &[]).unwrap();
+            assert_eq!(back.to_resolved_toml(), text, "{name}");
+            assert_eq!(back.controllers, s.controllers);
+            assert_eq!(back.plant.params(), s.plant.params());
+        }
+    }
+
+    #[test]
+    fn overrides_reach_nested_keys_and_controllers() {
+        let s = Scenario::load(
+            "paper-sim",
+            &[
+                "quantizer.kind=none".into(),
+                "sim.duration=5".into(),
+                "controller.proposed.k21=10".into(),
+                "true_plant.scale.m=1.2".into(),
+            ],
+        )
+        .unwrap();
+        assert_eq!(s.sim.duration, 5.0);
+        assert_eq!(s.quantizer.kind, helictl_core::quantizer::QuantizerKind::None);
+        assert_eq!(s.true_plant.scale.m, 1.2);
+        match &s.controllers[0].params {
+            ControllerParams::Proposed(p) => assert_eq!(p.k21, 10.0),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn unknown_key_names_the_nearest_valid_key() {
+        let e = Scenario::from_toml("[sim]\ndration = 3\n[[controller]]\nkind = \"pd\"\n", "t", &[])
+            .unwrap_err();
+        match &e {
+            ScenarioError::UnknownKey { key, suggestion, path, .. } => {
+                assert_eq!(key, "dration");
+                assert_eq!(suggestion.as_deref(), Some("duration"));
+                assert_eq!(path, "sim");
+            }
+            other => panic!("{other:?}"),
+        }
+        let e = Scenario::from_toml("[[controller]]\nkind = \"proposed\"\nk13 = 3\n", "t", &[])
+            .unwrap_err();
+        assert!(e.to_string().contains("k13"), "{e}");
+        let e = Scenario::from_toml("[[controller]]\nkind = \"propsed\"\n", "t", &[]).unwrap_err();
+        assert!(e.to_string().contains("did you mean `proposed`"), "{e}");
+    }
+
+    #[test]
+    fn range_errors_name_field_value_and_range() {
+        let e = Scenario::load("paper-sim", &["quantizer.epsilon=1.5".into()])
+            .unwrap()
+            .validate()
+            .unwrap_err();
+        let m = e.to_string();
+        assert!(m.contains("quantizer.epsilon") && m.contains("1.5") && m.contains("(0, 1)"), "{m}");
+        let e = Scenario::load("paper-sim", &["controller.proposed.k11=nan".into()])
+            .unwrap()
+            .validate()
+            .unwrap_err();
+        assert!(e.to_string().contains("controller.proposed.k11"), "{e}");
+    }
+
+    #[test]
+    fn infeasible_start_says_by_how_much() {
+        let e = Scenario::load("paper-sim", &["initial.q1=[0.05, 0.0]".into()])
+            .unwrap()
+            .validate()
+            .unwrap_err();
+        match e {
+            ScenarioError::InfeasibleStart { norm, c0, excess, .. } => {
+                assert!((norm - 0.05).abs() < 1e-12);
+                assert_eq!(c0, 0.02);
+                assert!((excess - 0.03).abs() < 1e-12);
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn too_many_steps_is_rejected() {
+        let e = Scenario::load("paper-sim", &["sim.duration=1e9".into()])
+            .unwrap()
+            .validate()
+            .unwrap_err();
+        assert!(matches!(e, ScenarioError::TooManySteps { .. }), "{e}");
+    }
+
+    #[test]
+    fn syntax_error_gives_line_and_column() {
+        let e = Scenario::from_toml("name = \"x\"\n[sim\nduration = 1\n", "t.toml", &[]).unwrap_err();
+        let m = e.to_string();
+        assert!(m.contains("line 2"), "{m}");
+        assert!(m.contains("column"), "{m}");
+    }
+
+    #[test]
+    fn cases_expand_with_their_overrides() {
+        let s = Scenario::load("paper-ic", &[]).unwrap();
+        let cases = s.expand_cases().unwrap();
+        assert_eq!(cases.len(), 4);
+        assert_eq!(cases[3].1.initial.q1, [0.30, 0.30]);
+    }
+}

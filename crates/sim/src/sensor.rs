@@ -1,0 +1,209 @@
+//! Sensors: the measurement `y_k` the controller sees at each sample (SPEC §6 step 1).
+//!
+//! `ideal` returns the true state. `encoder` models the Quanser rig: angles quantized to
+//! `2π/counts_per_rev`, optional Gaussian angle noise (seeded ChaCha8), and rates from the
+//! first-order filtered difference
+//! `ω_k = a ω_{k−1} + (1 − a)(y_k − y_{k−1})/Ts`, `a = exp(−2π f_c Ts)`, started at
+//! `y_{−1} = y_0`, `ω_{−1} = 0` (the rig starts at rest and has no earlier sample).
+
+use helictl_core::plant::State;
+use helictl_core::{ParamError, Real, Vec2};
+use rand_chacha::ChaCha8Rng;
+use rand_core::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+/// Which sensor (scenario key `sensor.kind`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum SensorKind {
+    /// The true state.
+    #[default]
+    Ideal,
+    /// Quantized encoder angles with filtered-difference rates.
+    Encoder,
+}
+
+/// Sensor settings (scenario section `[sensor]`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorConfig {
+    /// Which sensor.
+    pub kind: SensorKind,
+    /// Encoder resolution per axis (counts per revolution), Quanser: [4096, 8192].
+    pub counts_per_rev: [u32; 2],
+    /// Cut-off of the rate filter (Hz).
+    pub rate_cutoff_hz: Real,
+    /// Standard deviation of additive angle noise before quantization (rad).
+    pub noise_std: [Real; 2],
+    /// Seed of the noise generator.
+    pub seed: u64,
+}
+
+impl Default for SensorConfig {
+    fn default() -> Self {
+        SensorConfig {
+            kind: SensorKind::Ideal,
+            counts_per_rev: [4096, 8192],
+            rate_cutoff_hz: 50.0,
+            noise_std: [0.0, 0.0],
+            seed: 1,
+        }
+    }
+}
+
+impl SensorConfig {
+    /// counts ≥ 1, cut-off > 0 and finite, noise ≥ 0 (names relative to `[sensor]`).
+    pub fn validate(&self) -> Result<(), ParamError> {
+        for &c in &self.counts_per_rev {
+            if c == 0 {
+                return Err(ParamError::BadCount {
+                    field: "counts_per_rev",
+                    value: 0,
+                    valid: ">= 1",
+                });
+            }
+        }
+        if !(self.rate_cutoff_hz.is_finite() && self.rate_cutoff_hz > 0.0) {
+            return Err(ParamError::OutOfRange {
+                field: "rate_cutoff_hz",
+                value: self.rate_cutoff_hz,
+                valid: "finite and > 0",
+            });
+        }
+        for &s in &self.noise_std {
+            if !(s.is_finite() && s >= 0.0) {
+                return Err(ParamError::OutOfRange {
+                    field: "noise_std",
+                    value: s,
+                    valid: "finite and >= 0",
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A sensor with its memory (previous angle, filtered rate, RNG).
+#[derive(Debug, Clone)]
+pub struct Sensor {
+    cfg: SensorConfig,
+    ts: Real,
+    a: Real,
+    prev: Option<Vec2>,
+    rate: Vec2,
+    rng: ChaCha8Rng,
+}
+
+impl Sensor {
+    /// A sensor sampled every `sample_period` seconds.
+    pub fn new(cfg: &SensorConfig, sample_period: Real) -> Self {
+        Sensor {
+            cfg: *cfg,
+            ts: sample_period,
+            a: (-std::f64::consts::TAU * cfg.rate_cutoff_hz * sample_period).exp(),
+            prev: None,
+            rate: Vec2::zeros(),
+            rng: ChaCha8Rng::seed_from_u64(cfg.seed),
+        }
+    }
+
+    /// Angle resolution per axis (rad per count).
+    pub fn resolution(&self) -> [Real; 2] {
+        self.cfg
+            .counts_per_rev
+            .map(|c| std::f64::consts::TAU / c as Real)
+    }
+
+    fn gaussian(&mut self) -> Real {
+        // Box–Muller on two uniforms in (0, 1]
+        let u1 = ((self.rng.next_u64() >> 11) + 1) as Real / (1u64 << 53) as Real;
+        let u2 = (self.rng.next_u64() >> 11) as Real / (1u64 << 53) as Real;
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+
+    /// The measurement of true state `x` at this sample.
+    pub fn measure(&mut self, x: &[Real; 4]) -> State {
+        match self.cfg.kind {
+            SensorKind::Ideal => State::from_array(*x),
+            SensorKind::Encoder => {
+                let res = self.resolution();
+                let mut q = Vec2::zeros();
+                for i in 0..2 {
+                    let mut angle = x[i];
+                    if self.cfg.noise_std[i] > 0.0 {
+                        angle += self.cfg.noise_std[i] * self.gaussian();
+                    }
+                    q[i] = (angle / res[i]).round() * res[i];
+                }
+                let prev = self.prev.unwrap_or(q);
+                let raw = (q - prev) / self.ts;
+                self.rate = self.rate * self.a + raw * (1.0 - self.a);
+                self.prev = Some(q);
+                State {
+                    q1: q,
+                    q2: self.rate,
+                }
+            }
+        }
+    }
+
+    /// Forgets the history (as at construction).
+    pub fn reset(&mut self) {
+        *self = Sensor::new(&self.cfg, self.ts);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn encoder_quantizes_angles_to_its_resolution() {
+        let cfg = SensorConfig {
+            kind: SensorKind::Encoder,
+            ..Default::default()
+        };
+        let mut s = Sensor::new(&cfg, 1e-3);
+        let res = s.resolution();
+        assert!((res[0] - std::f64::consts::TAU / 4096.0).abs() < 1e-18);
+        for k in 0..1000 {
+            let x = [0.3 * (k as Real * 0.01).sin(), -0.2 + k as Real * 1e-4, 0.0, 0.0];
+            let y = s.measure(&x);
+            for i in 0..2 {
+                let counts = y.q1[i] / res[i];
+                assert!((counts - counts.round()).abs() < 1e-9);
+                assert!((y.q1[i] - x[i]).abs() <= res[i] / 2.0 + 1e-15);
+            }
+        }
+    }
+
+    #[test]
+    fn encoder_rate_tracks_a_ramp() {
+        // 0.5 rad/s is a third of a count per sample: single estimates ripple, their mean
+        // over the last second must match the true rate.
+        let cfg = SensorConfig {
+            kind: SensorKind::Encoder,
+            rate_cutoff_hz: 20.0,
+            ..Default::default()
+        };
+        let mut s = Sensor::new(&cfg, 1e-3);
+        let mut mean = [0.0; 2];
+        for k in 0..3000 {
+            let t = k as Real * 1e-3;
+            let y = s.measure(&[0.5 * t, -0.25 * t, 0.5, -0.25]);
+            if k >= 2000 {
+                mean[0] += y.q2[0] / 1000.0;
+                mean[1] += y.q2[1] / 1000.0;
+            }
+        }
+        assert!((mean[0] - 0.5).abs() < 0.01, "{mean:?}");
+        assert!((mean[1] + 0.25).abs() < 0.01, "{mean:?}");
+    }
+
+    #[test]
+    fn ideal_sensor_is_exact() {
+        let mut s = Sensor::new(&SensorConfig::default(), 1e-3);
+        let x = [0.1, 0.2, 0.3, 0.4];
+        assert_eq!(s.measure(&x).to_array(), x);
+    }
+}
