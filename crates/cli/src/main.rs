@@ -1,3 +1,116 @@
-//! The `helictl` command.
+//! `helictl`: run, compare, sweep and plot 2-DOF helicopter control scenarios, and
+//! reproduce the paper's figures.
+
+mod commands;
+mod errors;
+mod output;
+mod paper_cmd;
 mod plot;
-fn main() {}
+mod plot_cmd;
+mod progress;
+mod sweep_cmd;
+
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand};
+
+/// Nonlinear adaptive control of a 2-DOF laboratory helicopter: the fixed-time NN
+/// controller with input quantization and output constraints, its baselines, and the
+/// paper's comparisons.
+#[derive(Parser)]
+#[command(name = "helictl", version, about)]
+struct Cli {
+    /// Print nothing but errors (and the tables a command exists to print).
+    #[arg(long, short, global = true)]
+    quiet: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run one controller of a scenario (the first, or --controller) and write
+    /// trace.csv, summary.json and the resolved scenario.toml.
+    Run {
+        /// Scenario file or preset name (see `helictl scenarios`).
+        scenario: String,
+        /// Controller name in the scenario (default: its first controller).
+        #[arg(long)]
+        controller: Option<String>,
+        /// Only this [[case]] of the scenario (default: every case, one folder each).
+        #[arg(long)]
+        case: Option<String>,
+        /// Output directory (default: out/<scenario>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override a value: --set key.path=value (e.g. quantizer.kind=none,
+        /// controller.proposed.k21=10).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+    },
+    /// Run every controller (and case) of a scenario; print and save a comparison table.
+    Compare {
+        /// Scenario file or preset name.
+        scenario: String,
+        /// Output directory (default: out/<scenario>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override a value: --set key.path=value.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+    },
+    /// List the shipped scenario presets.
+    Scenarios,
+    /// Validate a scenario without running it.
+    Check {
+        /// Scenario file or preset name.
+        scenario: String,
+        /// Override a value: --set key.path=value.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+    },
+    /// Reproduce every figure of the paper with a self-contained HTML report.
+    Paper(paper_cmd::PaperArgs),
+    /// Plot trace.csv files (overlaid) as PNG or SVG.
+    Plot(plot_cmd::PlotArgs),
+    /// Run a parameter sweep (grid or Monte Carlo) in parallel, optionally one shard.
+    Sweep(sweep_cmd::SweepArgs),
+    /// Merge the shard files of one sweep.
+    Merge(sweep_cmd::MergeArgs),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let q = cli.quiet;
+    let result = match &cli.command {
+        Command::Run {
+            scenario,
+            controller,
+            case,
+            out,
+            sets,
+        } => commands::cmd_run(
+            scenario,
+            controller.as_deref(),
+            case.as_deref(),
+            out.as_deref(),
+            sets,
+            q,
+        ),
+        Command::Compare {
+            scenario,
+            out,
+            sets,
+        } => commands::cmd_compare(scenario, out.as_deref(), sets, q),
+        Command::Scenarios => commands::cmd_scenarios(),
+        Command::Check { scenario, sets } => commands::cmd_check(scenario, sets),
+        Command::Paper(a) => paper_cmd::paper(a, q),
+        Command::Plot(a) => plot_cmd::plot(a, q),
+        Command::Sweep(a) => sweep_cmd::sweep(a, q),
+        Command::Merge(a) => sweep_cmd::merge(a, q),
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e}");
+        std::process::exit(e.exit_code());
+    }
+}

@@ -17,5 +17,6 @@ pub mod run;
 pub mod scenario;
 pub mod sensor;
 pub mod simulation;
+pub mod sweep;
 pub mod trace;
 pub mod uncertainty;

@@ -10,7 +10,9 @@ use crate::integrate::{Dopri5, Integrator, Rk4};
 use crate::metrics::{self, Metrics, MetricsConfig};
 use crate::scenario::{ControllerEntry, IntegratorKind, Scenario, ScenarioError};
 use crate::sensor::Sensor;
-use crate::simulation::{LiveMetrics, Observer, Observers, Recorder, RunReport, Simulation, Termination};
+use crate::simulation::{
+    LiveMetrics, Observer, Observers, Recorder, RunReport, Simulation, Termination,
+};
 use crate::trace::Trace;
 use crate::uncertainty::TruePlant;
 
@@ -71,7 +73,9 @@ pub fn build(scenario: &Scenario, entry: &ControllerEntry) -> Result<Simulation,
         IntegratorKind::Rk4 => Integrator::Rk4(Rk4 {
             substeps: scenario.sim.substeps,
         }),
-        IntegratorKind::Dopri5 => Integrator::Dopri5(Dopri5::new(scenario.sim.rtol, scenario.sim.atol)),
+        IntegratorKind::Dopri5 => {
+            Integrator::Dopri5(Dopri5::new(scenario.sim.rtol, scenario.sim.atol))
+        }
     };
     let i = scenario.initial;
     Ok(Simulation {

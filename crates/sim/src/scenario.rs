@@ -33,9 +33,15 @@ pub const MAX_SAMPLES: usize = 2_000_000;
 
 /// The shipped presets: name and TOML text.
 pub const PRESETS: [(&str, &str); 5] = [
-    ("paper-sim", include_str!("../../../scenarios/paper-sim.toml")),
+    (
+        "paper-sim",
+        include_str!("../../../scenarios/paper-sim.toml"),
+    ),
     ("paper-ic", include_str!("../../../scenarios/paper-ic.toml")),
-    ("paper-exp", include_str!("../../../scenarios/paper-exp.toml")),
+    (
+        "paper-exp",
+        include_str!("../../../scenarios/paper-exp.toml"),
+    ),
     (
         "paper-exp-relaxed",
         include_str!("../../../scenarios/paper-exp-relaxed.toml"),
@@ -500,7 +506,11 @@ pub fn set_path(table: &mut Table, path: &str, value: Value) -> Result<(), Scena
                 .get_mut("controller")
                 .and_then(|v| v.as_array_mut())
                 .ok_or_else(|| bad("the scenario has no [[controller]]".into()))?;
-            let names: Vec<String> = list.iter().enumerate().map(|(k, v)| entry_name(v, k)).collect();
+            let names: Vec<String> = list
+                .iter()
+                .enumerate()
+                .map(|(k, v)| entry_name(v, k))
+                .collect();
             let idx = names
                 .iter()
                 .position(|n| n == sel)
@@ -512,7 +522,9 @@ pub fn set_path(table: &mut Table, path: &str, value: Value) -> Result<(), Scena
                     ))
                 })?;
             if i + 2 >= parts.len() {
-                return Err(bad("a controller override needs a key after the controller name".into()));
+                return Err(bad(
+                    "a controller override needs a key after the controller name".into(),
+                ));
             }
             cur = list[idx]
                 .as_table_mut()
@@ -546,12 +558,13 @@ fn entry_name(v: &Value, index: usize) -> String {
 
 /// Turns a serde message about an unknown field or variant into a helpful error.
 fn classify(path: String, message: String) -> ScenarioError {
+    // toml appends "\nin `section`"; the path already says where.
+    let message = message.lines().next().unwrap_or("").trim().to_string();
     for (marker, is_field) in [("unknown field `", true), ("unknown variant `", false)] {
-        if let Some(rest) = message.strip_prefix(marker).or_else(|| {
-            message
-                .find(marker)
-                .map(|p| &message[p + marker.len()..])
-        }) {
+        if let Some(rest) = message
+            .strip_prefix(marker)
+            .or_else(|| message.find(marker).map(|p| &message[p + marker.len()..]))
+        {
             let key = rest.split('`').next().unwrap_or("").to_string();
             let valid: Vec<String> = rest
                 .split('`')
@@ -570,13 +583,31 @@ fn classify(path: String, message: String) -> ScenarioError {
                 let parent = path
                     .rsplit_once('.')
                     .map(|(p, _)| p.to_string())
-                    .unwrap_or_else(|| if path == key { "(top level)".into() } else { path.clone() });
-                let parent = if path.ends_with(&key) { parent } else { path.clone() };
+                    .unwrap_or_else(|| {
+                        if path == key {
+                            "(top level)".into()
+                        } else {
+                            path.clone()
+                        }
+                    });
+                let parent = if path.ends_with(&key) {
+                    parent
+                } else {
+                    path.clone()
+                };
                 return ScenarioError::UnknownKey {
-                    path: if parent.is_empty() || parent == "." { "(top level)".into() } else { parent },
+                    path: if parent.is_empty() || parent == "." {
+                        "(top level)".into()
+                    } else {
+                        parent
+                    },
                     key,
                     suggestion,
-                    valid: if valid.is_empty() { "(none)".into() } else { valid.join(", ") },
+                    valid: if valid.is_empty() {
+                        "(none)".into()
+                    } else {
+                        valid.join(", ")
+                    },
                 };
             }
             let hint = suggestion
@@ -604,15 +635,19 @@ impl Scenario {
         source_name: &str,
         overrides: &[String],
     ) -> Result<Scenario, ScenarioError> {
-        let mut table: Table = text.parse().map_err(|e: toml::de::Error| ScenarioError::Syntax {
-            source_name: source_name.to_string(),
-            message: e.to_string().trim_end().to_string(),
-        })?;
+        let mut table: Table =
+            text.parse()
+                .map_err(|e: toml::de::Error| ScenarioError::Syntax {
+                    source_name: source_name.to_string(),
+                    message: e.to_string().trim_end().to_string(),
+                })?;
         for o in overrides {
-            let (k, v) = o.split_once('=').ok_or_else(|| ScenarioError::BadOverride {
-                arg: o.clone(),
-                reason: "expected key.path=value".into(),
-            })?;
+            let (k, v) = o
+                .split_once('=')
+                .ok_or_else(|| ScenarioError::BadOverride {
+                    arg: o.clone(),
+                    reason: "expected key.path=value".into(),
+                })?;
             set_path(&mut table, k.trim(), parse_value(v.trim()))?;
         }
         Scenario::from_table(table)
@@ -623,7 +658,8 @@ impl Scenario {
         let mut t = table.clone();
         // `[reference]` without a kind is the default sine.
         if let Some(Value::Table(r)) = t.get_mut("reference") {
-            r.entry("kind").or_insert_with(|| Value::String("sine".into()));
+            r.entry("kind")
+                .or_insert_with(|| Value::String("sine".into()));
         }
         // Take each controller's `name` out before the tagged deserialization.
         let mut names = Vec::new();
@@ -676,17 +712,19 @@ impl Scenario {
 
     /// The scenario of case `name` (its overrides applied, no cases left).
     pub fn case(&self, name: &str) -> Result<Scenario, ScenarioError> {
-        let case = self
-            .cases
-            .iter()
-            .find(|c| c.name == name)
-            .ok_or_else(|| ScenarioError::BadOverride {
+        let case = self.cases.iter().find(|c| c.name == name).ok_or_else(|| {
+            ScenarioError::BadOverride {
                 arg: name.to_string(),
                 reason: format!(
                     "no case `{name}` (cases: {})",
-                    self.cases.iter().map(|c| c.name.as_str()).collect::<Vec<_>>().join(", ")
+                    self.cases
+                        .iter()
+                        .map(|c| c.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
                 ),
-            })?;
+            }
+        })?;
         let mut t = self.table.clone();
         t.remove("case");
         for (k, v) in &case.set {
@@ -710,7 +748,12 @@ impl Scenario {
 
     /// Keeps only the controller called `name`.
     pub fn select_controller(&mut self, name: &str) -> Result<(), ScenarioError> {
-        let keep: Vec<_> = self.controllers.iter().filter(|c| c.name == name).cloned().collect();
+        let keep: Vec<_> = self
+            .controllers
+            .iter()
+            .filter(|c| c.name == name)
+            .cloned()
+            .collect();
         if keep.is_empty() {
             return Err(ScenarioError::UnknownController {
                 name: name.to_string(),
@@ -789,7 +832,10 @@ impl Scenario {
                 cap: MAX_SAMPLES,
             });
         }
-        self.plant.params().validate().map_err(|e| range("plant", e))?;
+        self.plant
+            .params()
+            .validate()
+            .map_err(|e| range("plant", e))?;
         self.true_plant
             .scale
             .validate()
@@ -798,7 +844,10 @@ impl Scenario {
             .disturbance
             .validate()
             .map_err(|e| range("true_plant.disturbance", e))?;
-        for (name, v) in [("initial.q1", self.initial.q1), ("initial.q2", self.initial.q2)] {
+        for (name, v) in [
+            ("initial.q1", self.initial.q1),
+            ("initial.q2", self.initial.q2),
+        ] {
             if v.iter().any(|x| !x.is_finite()) {
                 return Err(ScenarioError::Range {
                     field: name.into(),
@@ -806,12 +855,18 @@ impl Scenario {
                 });
             }
         }
-        self.reference.validate().map_err(|e| range("reference", e))?;
-        self.constraint.validate().map_err(|e| range("constraint", e))?;
+        self.reference
+            .validate()
+            .map_err(|e| range("reference", e))?;
+        self.constraint
+            .validate()
+            .map_err(|e| range("constraint", e))?;
         for v in self.v_max() {
             pos("actuator.v_max", v)?;
         }
-        self.quantizer.validate().map_err(|e| range("quantizer", e))?;
+        self.quantizer
+            .validate()
+            .map_err(|e| range("quantizer", e))?;
         self.sensor.validate().map_err(|e| range("sensor", e))?;
         pos("metrics.settle_band", self.metrics.settle_band)?;
         if self.controllers.is_empty() {
@@ -850,7 +905,10 @@ impl Scenario {
         let mut t = Table::new();
         let val = |v: Result<Value, toml::ser::Error>| v.expect("scenario values serialize");
         t.insert("name".into(), Value::String(self.name.clone()));
-        t.insert("description".into(), Value::String(self.description.clone()));
+        t.insert(
+            "description".into(),
+            Value::String(self.description.clone()),
+        );
         t.insert("sim".into(), val(Value::try_from(self.sim)));
         t.insert("plant".into(), val(Value::try_from(self.plant.resolved())));
         t.insert("true_plant".into(), val(Value::try_from(&self.true_plant)));
@@ -923,7 +981,10 @@ mod tests {
         )
         .unwrap();
         assert_eq!(s.sim.duration, 5.0);
-        assert_eq!(s.quantizer.kind, helictl_core::quantizer::QuantizerKind::None);
+        assert_eq!(
+            s.quantizer.kind,
+            helictl_core::quantizer::QuantizerKind::None
+        );
         assert_eq!(s.true_plant.scale.m, 1.2);
         match &s.controllers[0].params {
             ControllerParams::Proposed(p) => assert_eq!(p.k21, 10.0),
@@ -933,10 +994,19 @@ mod tests {
 
     #[test]
     fn unknown_key_names_the_nearest_valid_key() {
-        let e = Scenario::from_toml("[sim]\ndration = 3\n[[controller]]\nkind = \"pd\"\n", "t", &[])
-            .unwrap_err();
+        let e = Scenario::from_toml(
+            "[sim]\ndration = 3\n[[controller]]\nkind = \"pd\"\n",
+            "t",
+            &[],
+        )
+        .unwrap_err();
         match &e {
-            ScenarioError::UnknownKey { key, suggestion, path, .. } => {
+            ScenarioError::UnknownKey {
+                key,
+                suggestion,
+                path,
+                ..
+            } => {
                 assert_eq!(key, "dration");
                 assert_eq!(suggestion.as_deref(), Some("duration"));
                 assert_eq!(path, "sim");
@@ -957,7 +1027,10 @@ mod tests {
             .validate()
             .unwrap_err();
         let m = e.to_string();
-        assert!(m.contains("quantizer.epsilon") && m.contains("1.5") && m.contains("(0, 1)"), "{m}");
+        assert!(
+            m.contains("quantizer.epsilon") && m.contains("1.5") && m.contains("(0, 1)"),
+            "{m}"
+        );
         let e = Scenario::load("paper-sim", &["controller.proposed.k11=nan".into()])
             .unwrap()
             .validate()
@@ -972,7 +1045,9 @@ mod tests {
             .validate()
             .unwrap_err();
         match e {
-            ScenarioError::InfeasibleStart { norm, c0, excess, .. } => {
+            ScenarioError::InfeasibleStart {
+                norm, c0, excess, ..
+            } => {
                 assert!((norm - 0.05).abs() < 1e-12);
                 assert_eq!(c0, 0.02);
                 assert!((excess - 0.03).abs() < 1e-12);
@@ -992,7 +1067,8 @@ mod tests {
 
     #[test]
     fn syntax_error_gives_line_and_column() {
-        let e = Scenario::from_toml("name = \"x\"\n[sim\nduration = 1\n", "t.toml", &[]).unwrap_err();
+        let e =
+            Scenario::from_toml("name = \"x\"\n[sim\nduration = 1\n", "t.toml", &[]).unwrap_err();
         let m = e.to_string();
         assert!(m.contains("line 2"), "{m}");
         assert!(m.contains("column"), "{m}");

@@ -167,7 +167,12 @@ mod tests {
         let res = s.resolution();
         assert!((res[0] - std::f64::consts::TAU / 4096.0).abs() < 1e-18);
         for k in 0..1000 {
-            let x = [0.3 * (k as Real * 0.01).sin(), -0.2 + k as Real * 1e-4, 0.0, 0.0];
+            let x = [
+                0.3 * (k as Real * 0.01).sin(),
+                -0.2 + k as Real * 1e-4,
+                0.0,
+                0.0,
+            ];
             let y = s.measure(&x);
             for i in 0..2 {
                 let counts = y.q1[i] / res[i];

@@ -18,11 +18,11 @@
 use std::time::Instant;
 
 use helictl_core::Real;
+use helictl_core::Vec2;
 use helictl_core::constraint::Constraint;
 use helictl_core::controller::{AnyController, Controller};
 use helictl_core::quantizer::ActuatorChain;
 use helictl_core::reference::Reference;
-use helictl_core::Vec2;
 
 use crate::integrate::{IntegrateError, Integrator};
 use crate::sensor::Sensor;

@@ -4,8 +4,20 @@ use helictl_core::Real;
 
 /// The names of the mandatory `trace.csv` columns, in order (SPEC §8).
 pub const TRACE_HEADER: [&str; 14] = [
-    "t", "theta", "psi", "theta_dot", "psi_dot", "theta_d", "psi_d", "z11", "z12", "c", "u1", "u2",
-    "qu1", "qu2",
+    "t",
+    "theta",
+    "psi",
+    "theta_dot",
+    "psi_dot",
+    "theta_d",
+    "psi_d",
+    "z11",
+    "z12",
+    "c",
+    "u1",
+    "u2",
+    "qu1",
+    "qu2",
 ];
 
 /// Optional diagnostic columns written after [`TRACE_HEADER`].

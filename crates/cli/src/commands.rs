@@ -1,0 +1,322 @@
+//! `run`, `compare`, `check` and `scenarios`.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::anyhow;
+use helictl_sim::run::{self, RunResult, Summary};
+use helictl_sim::scenario::{PRESETS, Scenario};
+use rayon::prelude::*;
+
+use crate::errors::{CliResult, failed, input};
+use crate::output::{ensure_dir, write_atomic, write_atomic_with, write_json};
+use crate::progress::Progress;
+
+/// Loads, applies `--set`, and optionally picks one case and one controller.
+pub fn load(
+    spec: &str,
+    sets: &[String],
+    case: Option<&str>,
+    controller: Option<&str>,
+) -> CliResult<Scenario> {
+    let mut s = Scenario::load(spec, sets).map_err(input)?;
+    if let Some(c) = case {
+        s = s.case(c).map_err(input)?;
+    }
+    if let Some(c) = controller {
+        s.select_controller(c).map_err(input)?;
+    }
+    s.validate().map_err(input)?;
+    Ok(s)
+}
+
+/// One (case, controller) job of a scenario.
+pub struct Job {
+    /// Case name, if the scenario has cases.
+    pub case: Option<String>,
+    /// The single-case scenario.
+    pub scenario: Scenario,
+    /// Index into its controllers.
+    pub controller: usize,
+}
+
+impl Job {
+    /// `case/controller` or `controller`.
+    pub fn label(&self) -> String {
+        let c = &self.scenario.controllers[self.controller].name;
+        match &self.case {
+            Some(k) => format!("{k}/{c}"),
+            None => c.clone(),
+        }
+    }
+    /// The scenario reduced to this job's controller, for `scenario.toml`.
+    pub fn resolved(&self) -> Scenario {
+        let mut s = self.scenario.clone();
+        s.controllers = vec![s.controllers[self.controller].clone()];
+        s
+    }
+}
+
+/// Every (case, controller) pair of `s`.
+pub fn jobs(s: &Scenario, only_first_controller: bool) -> CliResult<Vec<Job>> {
+    let mut out = Vec::new();
+    for (case, sc) in s.expand_cases().map_err(input)? {
+        let n = if only_first_controller {
+            1
+        } else {
+            sc.controllers.len()
+        };
+        for i in 0..n {
+            out.push(Job {
+                case: case.clone(),
+                scenario: sc.clone(),
+                controller: i,
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// Runs one job with a delayed progress bar.
+pub fn run_job(job: &Job, quiet: bool) -> CliResult<RunResult> {
+    let entry = &job.scenario.controllers[job.controller];
+    let mut progress = Progress::new(&job.label(), job.scenario.sim.samples(), quiet);
+    run::run(&job.scenario, entry, Some(&mut progress)).map_err(input)
+}
+
+/// Writes `trace.csv`, `summary.json` and `scenario.toml` of one run into `dir`.
+pub fn write_run(dir: &Path, job: &Job, result: &RunResult) -> CliResult {
+    ensure_dir(dir).map_err(failed)?;
+    write_atomic_with(&dir.join("trace.csv"), |w| {
+        helictl_sim::csvio::write_trace(w, &result.trace, true).map_err(Into::into)
+    })
+    .map_err(failed)?;
+    write_json(&dir.join("summary.json"), &result.summary).map_err(failed)?;
+    let toml = job.resolved().to_resolved_toml();
+    write_atomic(&dir.join("scenario.toml"), toml.as_bytes()).map_err(failed)?;
+    Ok(())
+}
+
+fn default_out(s: &Scenario) -> PathBuf {
+    PathBuf::from("out").join(s.name.replace('/', "_"))
+}
+
+/// `helictl run`.
+pub fn cmd_run(
+    spec: &str,
+    controller: Option<&str>,
+    case: Option<&str>,
+    out: Option<&Path>,
+    sets: &[String],
+    quiet: bool,
+) -> CliResult {
+    let s = load(spec, sets, case, controller)?;
+    let list = jobs(&s, true)?;
+    let base = out
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| default_out(&s));
+    let mut incomplete = Vec::new();
+    for job in &list {
+        let result = run_job(job, quiet)?;
+        let dir = match &job.case {
+            Some(c) => base.join(c),
+            None => base.clone(),
+        };
+        write_run(&dir, job, &result)?;
+        if !quiet {
+            print_summary_line(&job.label(), &result.summary);
+            println!("  wrote {}", dir.display());
+        }
+        if !result.summary.complete {
+            incomplete.push(format!("{}: {}", job.label(), result.summary.termination));
+        }
+    }
+    if incomplete.is_empty() {
+        Ok(())
+    } else {
+        Err(failed(anyhow!(
+            "run incomplete (trace kept, summary marked incomplete): {}",
+            incomplete.join("; ")
+        )))
+    }
+}
+
+/// `helictl compare`.
+pub fn cmd_compare(spec: &str, out: Option<&Path>, sets: &[String], quiet: bool) -> CliResult {
+    let s = load(spec, sets, None, None)?;
+    let list = jobs(&s, false)?;
+    let base = out
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| default_out(&s));
+    let results: Vec<CliResult<RunResult>> = list.par_iter().map(|j| run_job(j, quiet)).collect();
+    let mut summaries = Vec::new();
+    for (job, r) in list.iter().zip(results) {
+        let r = r?;
+        let dir = match &job.case {
+            Some(c) => base
+                .join(c)
+                .join(&job.scenario.controllers[job.controller].name),
+            None => base.join(&job.scenario.controllers[job.controller].name),
+        };
+        write_run(&dir, job, &r)?;
+        summaries.push((job.label(), r.summary));
+    }
+    let table = comparison_table(&summaries);
+    print!("{table}");
+    let json: Vec<&Summary> = summaries.iter().map(|(_, s)| s).collect();
+    write_json(&base.join("compare.json"), &json).map_err(failed)?;
+    if !quiet {
+        println!("wrote {}", base.display());
+    }
+    let bad: Vec<String> = summaries
+        .iter()
+        .filter(|(_, s)| !s.complete)
+        .map(|(l, s)| format!("{l}: {}", s.termination))
+        .collect();
+    if bad.is_empty() {
+        Ok(())
+    } else {
+        Err(failed(anyhow!(
+            "some runs were incomplete: {}",
+            bad.join("; ")
+        )))
+    }
+}
+
+fn fmt_opt(v: Option<f64>) -> String {
+    v.map(|x| format!("{x:.3}"))
+        .unwrap_or_else(|| "never".into())
+}
+
+/// The comparison table printed by `compare`.
+pub fn comparison_table(rows: &[(String, Summary)]) -> String {
+    let header = [
+        "run",
+        "RMS θ",
+        "RMS ψ",
+        "RMS θ 2nd half",
+        "RMS ψ 2nd half",
+        "max|z11|",
+        "max|z12|",
+        "min margin",
+        "violations",
+        "settle (s)",
+        "energy",
+        "switches",
+        "complete",
+    ];
+    let mut cells: Vec<Vec<String>> = vec![header.iter().map(|s| s.to_string()).collect()];
+    for (label, s) in rows {
+        let m = &s.metrics;
+        cells.push(vec![
+            label.clone(),
+            format!("{:.3e}", m.theta.rms),
+            format!("{:.3e}", m.psi.rms),
+            format!("{:.3e}", m.theta.rms_last_half),
+            format!("{:.3e}", m.psi.rms_last_half),
+            format!("{:.3e}", m.theta.max_abs),
+            format!("{:.3e}", m.psi.max_abs),
+            format!("{:.3e}", m.min_margin),
+            m.violations.to_string(),
+            fmt_opt(m.settling_time),
+            format!("{:.1}", m.theta.control_energy + m.psi.control_energy),
+            (m.theta.switches + m.psi.switches).to_string(),
+            if s.complete {
+                "yes".into()
+            } else {
+                "NO".into()
+            },
+        ]);
+    }
+    let widths: Vec<usize> = (0..header.len())
+        .map(|c| {
+            cells
+                .iter()
+                .map(|r| r[c].chars().count())
+                .max()
+                .unwrap_or(0)
+        })
+        .collect();
+    let mut out = String::new();
+    for (i, row) in cells.iter().enumerate() {
+        let line: Vec<String> = row
+            .iter()
+            .zip(&widths)
+            .map(|(c, w)| format!("{c:>w$}", w = *w))
+            .collect();
+        out.push_str(line.join("  ").trim_end());
+        out.push('\n');
+        if i == 0 {
+            out.push_str(&"-".repeat(widths.iter().sum::<usize>() + 2 * (widths.len() - 1)));
+            out.push('\n');
+        }
+    }
+    out
+}
+
+fn print_summary_line(label: &str, s: &Summary) {
+    let m = &s.metrics;
+    println!(
+        "{label}: RMS z = [{:.3e}, {:.3e}] rad, min margin {:.3e} rad, {} violations, settling {}, {} quantizer switches, {:.0}x real time{}",
+        m.theta.rms,
+        m.psi.rms,
+        m.min_margin,
+        m.violations,
+        fmt_opt(m.settling_time),
+        m.theta.switches + m.psi.switches,
+        s.real_time_factor,
+        if s.complete {
+            String::new()
+        } else {
+            format!(" — INCOMPLETE: {}", s.termination)
+        }
+    );
+}
+
+/// `helictl check`.
+pub fn cmd_check(spec: &str, sets: &[String]) -> CliResult {
+    let s = load(spec, sets, None, None)?;
+    println!("{}: ok", s.name);
+    if !s.description.is_empty() {
+        println!("  {}", s.description);
+    }
+    println!(
+        "  {} samples of {} s ({} s simulated), integrator {:?}",
+        s.sim.samples(),
+        s.sim.sample_period,
+        s.sim.duration,
+        s.sim.integrator
+    );
+    println!("  controllers: {}", s.controller_names().join(", "));
+    if !s.cases.is_empty() {
+        println!(
+            "  cases: {}",
+            s.cases
+                .iter()
+                .map(|c| c.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
+    for c in &s.controllers {
+        if let helictl_core::controller::ControllerParams::Proposed(p)
+        | helictl_core::controller::ControllerParams::ProposedUnconstrained(p) = &c.params
+        {
+            println!(
+                "  {}: fixed-time bound T_max = {:.3} s (Eq. 57, ε' = {})",
+                c.name,
+                p.fixed_time_bound(run::T_MAX_EPSILON),
+                run::T_MAX_EPSILON
+            );
+        }
+    }
+    Ok(())
+}
+
+/// `helictl scenarios`.
+pub fn cmd_scenarios() -> CliResult {
+    for (name, text) in PRESETS {
+        let s = Scenario::from_toml(text, name, &[]).map_err(input)?;
+        println!("{name:<20} {}", s.description);
+    }
+    Ok(())
+}
