@@ -1,0 +1,321 @@
+//! The `helictl` command end to end: exit codes, outputs, overrides, and one test per class
+//! of bad input (each checks that the message names the field and that nothing is written).
+
+use assert_cmd::Command;
+use std::path::Path;
+
+fn helictl() -> Command {
+    Command::cargo_bin("helictl").unwrap()
+}
+
+const HEADER: &str = "t,theta,psi,theta_dot,psi_dot,theta_d,psi_d,z11,z12,c,u1,u2,qu1,qu2";
+
+/// Runs `helictl args` expecting exit code 2; returns stderr.
+fn rejected(args: &[&str], out: &Path) -> String {
+    let o = helictl().args(args).arg("--out").arg(out).output().unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(!out.exists(), "{args:?} created {}", out.display());
+    String::from_utf8(o.stderr).unwrap()
+}
+
+#[test]
+fn run_writes_trace_summary_and_resolved_scenario() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("r");
+    helictl()
+        .args([
+            "run",
+            "paper-sim",
+            "--set",
+            "sim.duration=0.5",
+            "-q",
+            "--out",
+        ])
+        .arg(&out)
+        .assert()
+        .success();
+    let trace = std::fs::read_to_string(out.join("trace.csv")).unwrap();
+    let first = trace.lines().next().unwrap();
+    assert!(
+        first == HEADER || first.starts_with(&format!("{HEADER},")),
+        "{first}"
+    );
+    assert_eq!(trace.lines().count(), 1 + 500);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["complete"], true);
+    assert_eq!(summary["controller"], "proposed");
+    assert_eq!(summary["metrics"]["violations"], 0);
+    // no temporary files left behind
+    for e in std::fs::read_dir(&out).unwrap() {
+        let n = e.unwrap().file_name().into_string().unwrap();
+        assert!(
+            ["trace.csv", "summary.json", "scenario.toml"].contains(&n.as_str()),
+            "{n}"
+        );
+    }
+}
+
+#[test]
+fn resolved_scenario_reruns_to_an_identical_trace() {
+    let tmp = tempfile::tempdir().unwrap();
+    let a = tmp.path().join("a");
+    let b = tmp.path().join("b");
+    helictl()
+        .args([
+            "run",
+            "paper-exp",
+            "--controller",
+            "finite-time",
+            "--set",
+            "sim.duration=0.4",
+            "--set",
+            "quantizer.kind=logarithmic",
+            "-q",
+            "--out",
+        ])
+        .arg(&a)
+        .assert()
+        .success();
+    helictl()
+        .arg("run")
+        .arg(a.join("scenario.toml"))
+        .arg("-q")
+        .arg("--out")
+        .arg(&b)
+        .assert()
+        .success();
+    let ta = std::fs::read(a.join("trace.csv")).unwrap();
+    let tb = std::fs::read(b.join("trace.csv")).unwrap();
+    assert_eq!(ta, tb);
+    let resolved = std::fs::read_to_string(a.join("scenario.toml")).unwrap();
+    assert!(resolved.contains("logarithmic") && resolved.contains("finite-time"));
+    assert!(resolved.contains("J_f"), "plant fields are written out");
+}
+
+#[test]
+fn set_changes_the_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("s");
+    helictl()
+        .args([
+            "run",
+            "paper-sim",
+            "--controller",
+            "pd",
+            "--set",
+            "sim.duration=0.25",
+            "--set",
+            "sim.sample_period=0.005",
+            "--set",
+            "controller.pd.kp=[10, 10]",
+            "-q",
+            "--out",
+        ])
+        .arg(&out)
+        .assert()
+        .success();
+    let trace = std::fs::read_to_string(out.join("trace.csv")).unwrap();
+    assert_eq!(trace.lines().count(), 1 + 50);
+    let resolved = std::fs::read_to_string(out.join("scenario.toml")).unwrap();
+    assert!(resolved.contains("kp = [10.0, 10.0]"), "{resolved}");
+}
+
+#[test]
+fn compare_writes_one_folder_per_controller_and_a_table() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("c");
+    let o = helictl()
+        .args([
+            "compare",
+            "paper-sim",
+            "--set",
+            "sim.duration=0.3",
+            "-q",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let table = String::from_utf8(o.stdout).unwrap();
+    for c in ["proposed", "pd", "finite-time"] {
+        assert!(out.join(c).join("trace.csv").is_file());
+        assert!(table.contains(c));
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("compare.json")).unwrap()).unwrap();
+    assert_eq!(json.as_array().unwrap().len(), 3);
+}
+
+#[test]
+fn scenarios_lists_every_preset_and_check_validates() {
+    let o = helictl().arg("scenarios").output().unwrap();
+    let s = String::from_utf8(o.stdout).unwrap();
+    for p in [
+        "paper-sim",
+        "paper-ic",
+        "paper-exp",
+        "paper-exp-relaxed",
+        "quanser",
+    ] {
+        assert!(s.contains(p), "{s}");
+        helictl().args(["check", p]).assert().success();
+    }
+}
+
+#[test]
+fn unknown_key_is_named_with_the_nearest_valid_key() {
+    let tmp = tempfile::tempdir().unwrap();
+    let e = rejected(
+        &["run", "paper-sim", "--set", "sim.dration=3"],
+        &tmp.path().join("o"),
+    );
+    assert!(
+        e.contains("dration") && e.contains("did you mean `duration`"),
+        "{e}"
+    );
+    let e = rejected(
+        &["run", "paper-sim", "--set", "controller.proposed.k13=3"],
+        &tmp.path().join("o"),
+    );
+    assert!(e.contains("k13") && e.contains("k11"), "{e}");
+}
+
+#[test]
+fn wrong_type_names_the_field() {
+    let tmp = tempfile::tempdir().unwrap();
+    let e = rejected(
+        &["run", "paper-sim", "--set", "sim.duration=abc"],
+        &tmp.path().join("o"),
+    );
+    assert!(
+        e.contains("sim.duration") && e.contains("expected f64"),
+        "{e}"
+    );
+}
+
+#[test]
+fn out_of_range_and_non_finite_values_name_field_value_and_range() {
+    let tmp = tempfile::tempdir().unwrap();
+    let e = rejected(
+        &["run", "paper-sim", "--set", "quantizer.epsilon=1.5"],
+        &tmp.path().join("o"),
+    );
+    assert!(
+        e.contains("quantizer.epsilon") && e.contains("1.5") && e.contains("(0, 1)"),
+        "{e}"
+    );
+    let e = rejected(
+        &["run", "paper-sim", "--set", "controller.proposed.k21=nan"],
+        &tmp.path().join("o"),
+    );
+    assert!(
+        e.contains("controller.proposed.k21") && e.contains("NaN"),
+        "{e}"
+    );
+    let e = rejected(
+        &["run", "paper-sim", "--set", "constraint.h=-0.1"],
+        &tmp.path().join("o"),
+    );
+    assert!(
+        e.contains("constraint.h") && e.contains("-0.1") && e.contains("> 0"),
+        "{e}"
+    );
+    let e = rejected(
+        &["run", "paper-sim", "--set", "sim.sample_period=inf"],
+        &tmp.path().join("o"),
+    );
+    assert!(e.contains("sim.sample_period") && e.contains("inf"), "{e}");
+}
+
+#[test]
+fn infeasible_start_says_by_how_much() {
+    let tmp = tempfile::tempdir().unwrap();
+    let e = rejected(
+        &["run", "paper-sim", "--set", "initial.q1=[0.05, 0.0]"],
+        &tmp.path().join("o"),
+    );
+    assert!(
+        e.contains("0.05") && e.contains("0.02") && e.contains("by 0.03"),
+        "{e}"
+    );
+}
+
+#[test]
+fn too_many_steps_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let e = rejected(
+        &["run", "paper-sim", "--set", "sim.duration=1e7"],
+        &tmp.path().join("o"),
+    );
+    assert!(e.contains("sim.duration") && e.contains("2000000"), "{e}");
+}
+
+#[test]
+fn missing_file_and_unknown_preset_are_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let e = rejected(&["run", "no/such/file.toml"], &tmp.path().join("o"));
+    assert!(
+        e.contains("no/such/file.toml") && e.contains("No such file"),
+        "{e}"
+    );
+    let e = rejected(&["run", "paper-sims"], &tmp.path().join("o"));
+    assert!(e.contains("paper-sims") && e.contains("paper-sim,"), "{e}");
+}
+
+#[test]
+fn toml_syntax_error_gives_line_and_column() {
+    let tmp = tempfile::tempdir().unwrap();
+    let f = tmp.path().join("bad.toml");
+    std::fs::write(&f, "name = \"x\"\n\n[sim\nduration = 1\n").unwrap();
+    let e = rejected(&["run", f.to_str().unwrap()], &tmp.path().join("o"));
+    assert!(e.contains("line 3") && e.contains("column"), "{e}");
+}
+
+#[test]
+fn bad_controller_name_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let e = rejected(
+        &["run", "paper-sim", "--controller", "lqr"],
+        &tmp.path().join("o"),
+    );
+    assert!(e.contains("lqr") && e.contains("finite-time"), "{e}");
+}
+
+#[test]
+fn non_finite_state_stops_the_run_keeps_the_trace_and_exits_1() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("nf");
+    let o = helictl()
+        .args([
+            "run",
+            "paper-sim",
+            "-q",
+            "--set",
+            "true_plant.disturbance={ kind = \"constant\", value = [1e308, 1e308] }",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8(o.stderr).unwrap();
+    assert!(err.contains("non-finite") && err.contains("t = "), "{err}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["complete"], false);
+    assert_eq!(summary["termination"]["reason"], "non-finite");
+    assert!(summary["termination"]["t"].as_f64().is_some());
+    let trace = std::fs::read_to_string(out.join("trace.csv")).unwrap();
+    assert!(
+        trace.lines().count() >= 2,
+        "the samples before the fault are kept"
+    );
+    assert!(!trace.contains("NaN") && !trace.contains("inf"));
+}
