@@ -1,0 +1,146 @@
+//! paper-sim through the library: integrators agree, the proposed controller stays inside
+//! c, PD shows its steady offset, every controller and both plant presets run.
+
+use helictl_core::controller::ControllerParams;
+use helictl_sim::run::{RunResult, run};
+use helictl_sim::scenario::{ControllerEntry, Scenario};
+
+fn load(sets: &[&str]) -> Scenario {
+    let s = Scenario::load(
+        "paper-sim",
+        &sets.iter().map(|s| s.to_string()).collect::<Vec<_>>(),
+    )
+    .unwrap();
+    s.validate().unwrap();
+    s
+}
+
+fn run_named(s: &Scenario, name: &str) -> RunResult {
+    let e = s.controllers.iter().find(|c| c.name == name).unwrap();
+    run(s, e, None).unwrap()
+}
+
+#[test]
+fn rk4_and_dormand_prince_agree_to_a_microradian() {
+    let a = load(&["sim.duration=5"]);
+    let b = load(&["sim.duration=5", "sim.integrator=dopri5"]);
+    let ra = run_named(&a, "proposed");
+    let rb = run_named(&b, "proposed");
+    assert!(ra.summary.complete && rb.summary.complete);
+    let mut worst: f64 = 0.0;
+    for (x, y) in ra.trace.samples.iter().zip(&rb.trace.samples) {
+        assert_eq!(x.t, y.t);
+        worst = worst
+            .max((x.x[0] - y.x[0]).abs())
+            .max((x.x[1] - y.x[1]).abs());
+    }
+    assert!(worst < 1e-6, "max angle difference {worst} rad");
+    assert!(rb.summary.rhs_evals > 0);
+}
+
+#[test]
+fn proposed_stays_inside_c_with_zero_violations() {
+    let s = load(&[]);
+    let r = run_named(&s, "proposed");
+    assert!(r.summary.complete);
+    assert_eq!(r.trace.samples.len(), 20_000);
+    assert_eq!(r.summary.metrics.violations, 0);
+    assert_eq!(r.summary.controller_violations, 0);
+    assert!(r.summary.metrics.min_margin > 0.0);
+    for smp in &r.trace.samples {
+        assert!(
+            (smp.z1[0].powi(2) + smp.z1[1].powi(2)).sqrt() < smp.c,
+            "t = {}",
+            smp.t
+        );
+    }
+}
+
+#[test]
+fn pd_as_printed_shows_a_steady_offset_that_gravity_compensation_removes() {
+    let mut s = load(&[]);
+    s.controllers.push(ControllerEntry {
+        name: "pd-gravity".into(),
+        params: ControllerParams::PdGravity(Default::default()),
+    });
+    let pd = run_named(&s, "pd");
+    let pdg = run_named(&s, "pd-gravity");
+    // without gravity compensation the pitch error settles around an offset of tenths of a
+    // rad (mean over the last 5 s, i.e. with the sine's own error averaged out)
+    let mean_pitch_error = |r: &RunResult| {
+        let last = &r.trace.samples[r.trace.samples.len() - 5000..];
+        last.iter().map(|x| x.z1[0]).sum::<f64>() / last.len() as f64
+    };
+    let (m_pd, m_pdg) = (mean_pitch_error(&pd), mean_pitch_error(&pdg));
+    assert!(m_pd.abs() > 0.05, "PD mean pitch error {m_pd}");
+    assert!(
+        m_pdg.abs() < 0.2 * m_pd.abs(),
+        "pd-gravity {m_pdg} vs pd {m_pd}"
+    );
+}
+
+#[test]
+fn every_controller_runs_on_both_plant_presets() {
+    for preset in ["paper", "quanser"] {
+        let mut s = load(&["sim.duration=2", &format!("plant.preset={preset}")]);
+        s.actuator.v_max = None; // the preset's limits
+        for (name, params) in [
+            (
+                "proposed-unconstrained",
+                ControllerParams::ProposedUnconstrained(Default::default()),
+            ),
+            (
+                "pd-gravity",
+                ControllerParams::PdGravity(Default::default()),
+            ),
+            ("open-loop", ControllerParams::OpenLoop(Default::default())),
+        ] {
+            s.controllers.push(ControllerEntry {
+                name: name.into(),
+                params,
+            });
+        }
+        s.validate().unwrap();
+        for c in &s.controllers {
+            let r = run(&s, c, None).unwrap();
+            assert!(
+                r.summary.complete,
+                "{preset}/{}: {}",
+                c.name, r.summary.termination
+            );
+            assert_eq!(r.trace.samples.len(), 2000);
+            let vmax = s.v_max();
+            for smp in &r.trace.samples {
+                assert!(smp.v_app[0].abs() <= vmax[0] && smp.v_app[1].abs() <= vmax[1]);
+            }
+        }
+    }
+}
+
+#[test]
+fn encoder_sensor_quantizes_what_the_controller_sees() {
+    // With the PD controller u = −Kp z1 − Kd ż1 and a constant reference, the controller's
+    // input is a function of the measured angles: coarse encoders make u_cmd take few values.
+    let s = load(&[
+        "sim.duration=1",
+        "sensor.kind=encoder",
+        "sensor.counts_per_rev=[64, 64]",
+        "reference={ kind = \"constant\", value = [0.0, 0.0] }",
+        "initial.q1=[0.0, 0.0]",
+        "initial.q2=[0.0, 0.0]",
+    ]);
+    let r = run_named(&s, "pd");
+    let res = std::f64::consts::TAU / 64.0;
+    // the true pitch falls under gravity; PD acts only once the encoder sees a count
+    let first_move = r
+        .trace
+        .samples
+        .iter()
+        .position(|x| x.u_cmd[0] != 0.0)
+        .unwrap();
+    let theta = r.trace.samples[first_move].x[0];
+    assert!(
+        theta.abs() >= res / 2.0 - 1e-12,
+        "PD reacted at θ = {theta} before one count ({res})"
+    );
+}
