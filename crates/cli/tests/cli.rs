@@ -319,3 +319,18 @@ fn non_finite_state_stops_the_run_keeps_the_trace_and_exits_1() {
     );
     assert!(!trace.contains("NaN") && !trace.contains("inf"));
 }
+
+#[test]
+fn the_readme_scenario_example_is_valid() {
+    let readme =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../README.md")).unwrap();
+    let start = readme
+        .find("```toml\n")
+        .expect("a toml example in README.md")
+        + 8;
+    let end = start + readme[start..].find("```").unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let f = tmp.path().join("readme.toml");
+    std::fs::write(&f, &readme[start..end]).unwrap();
+    helictl().arg("check").arg(&f).assert().success();
+}
