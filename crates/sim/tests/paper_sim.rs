@@ -144,3 +144,52 @@ fn encoder_sensor_quantizes_what_the_controller_sees() {
         "PD reacted at θ = {theta} before one count ({res})"
     );
 }
+
+mod no_panic {
+    use helictl_sim::scenario::Scenario;
+    use proptest::prelude::*;
+
+    const KEYS: [&str; 12] = [
+        "sim.duration",
+        "sim.sample_period",
+        "sim.substeps",
+        "quantizer.epsilon",
+        "quantizer.kind",
+        "controller.proposed.nodes",
+        "controller.proposed.centers",
+        "initial.q1",
+        "reference.kind",
+        "constraint.h",
+        "sensor.counts_per_rev",
+        "true_plant.disturbance",
+    ];
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(300))]
+        /// Arbitrary text never panics the parser.
+        #[test]
+        fn arbitrary_text_is_an_error_or_a_scenario(text in "\\PC{0,200}") {
+            if let Ok(s) = Scenario::from_toml(&text, "fuzz", &[]) {
+                let _ = s.validate();
+            }
+        }
+
+        /// Arbitrary override values on real keys are accepted or rejected, never a panic.
+        #[test]
+        fn arbitrary_overrides_never_panic(
+            k in 0usize..12,
+            v in prop_oneof![
+                Just("nan".to_string()), Just("-inf".to_string()), Just("1e308".to_string()),
+                Just("-1".to_string()), Just("0".to_string()), Just("[]".to_string()),
+                Just("[1e-300, 2]".to_string()), Just("{ kind = \"noise\" }".to_string()),
+                Just("\"grid\"".to_string()), "[a-z0-9.,\\[\\] ]{0,12}",
+            ],
+        ) {
+            if let Ok(s) = Scenario::load("paper-sim", &[format!("{}={}", KEYS[k], v)]) {
+                if s.validate().is_ok() {
+                    let _ = s.to_resolved_toml();
+                }
+            }
+        }
+    }
+}
