@@ -25,7 +25,7 @@
 //! | Eq. 57 | fixed-time bound T_max | [`controller::ProposedParams::fixed_time_bound`] |
 //! | Sec. V-B | controller without output constraint | [`controller::ControllerParams::ProposedUnconstrained`] |
 //! | Eq. 62 | PD baseline (and a gravity-compensated variant) | [`controller::Pd`] |
-//! | "[44]" | adaptive NN finite-time baseline (reconstruction, SPEC §5) | [`controller::FiniteTime`] |
+//! | "\[44\]" | adaptive NN finite-time baseline (reconstruction, SPEC §5) | [`controller::FiniteTime`] |
 //!
 //! ## A control step
 //!
