@@ -116,6 +116,12 @@ pub trait Quantizer {
     fn switches(&self) -> u64;
 }
 
+/// Levels `u_1 … u_LEVEL_TABLE` kept in a table: every quantizer step looks up a few band
+/// ends, and an `exp` per lookup was most of the quantizer's cost. With the default
+/// u_min = 0.02, ε = 0.1 the table reaches u_64 ≈ 6·10³ V, far beyond any voltage limit;
+/// higher levels are computed.
+const LEVEL_TABLE: usize = 64;
+
 /// Geometry of the logarithmic level set: `u_i = u_min ζ^(1−i)`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Levels {
@@ -123,21 +129,34 @@ struct Levels {
     eps: Real,
     /// ln(1/ζ) > 0.
     ln_inv_zeta: Real,
+    /// `table[i − 1] = u_i`, exactly as [`Levels::u_exact`] computes it.
+    table: [Real; LEVEL_TABLE],
 }
 
 impl Levels {
     fn new(u_min: Real, eps: Real) -> Self {
         let zeta = (1.0 - eps) / (1.0 + eps);
-        Levels {
+        let mut lv = Levels {
             u_min,
             eps,
             ln_inv_zeta: -libm::log(zeta),
-        }
+            table: [0.0; LEVEL_TABLE],
+        };
+        lv.table = core::array::from_fn(|i| lv.u_exact(i as u64 + 1));
+        lv
     }
-    /// `u_i`, i ≥ 1.
+    /// `u_i`, i ≥ 1, from its formula.
+    #[inline]
+    fn u_exact(&self, i: u64) -> Real {
+        self.u_min * libm::exp((i - 1) as Real * self.ln_inv_zeta)
+    }
+    /// `u_i`, i ≥ 1 (bitwise the value of [`Levels::u_exact`]).
     #[inline]
     fn u(&self, i: u64) -> Real {
-        self.u_min * libm::exp((i - 1) as Real * self.ln_inv_zeta)
+        match self.table.get((i - 1) as usize) {
+            Some(&v) => v,
+            None => self.u_exact(i),
+        }
     }
     /// Magnitude of loop level n (n = 0: 0; n = 2i−1: u_i; n = 2i: u_i(1+ε)).
     #[inline]
@@ -781,6 +800,16 @@ mod tests {
                 (q.quantize(u) - want).abs() <= 1e-12 * want.abs().max(1.0),
                 "u={u}"
             );
+        }
+    }
+
+    #[test]
+    fn level_table_is_the_formula_and_continues_past_its_end() {
+        for (u_min, eps) in [(0.02, 0.1), (1e-3, 0.5), (0.3, 0.01)] {
+            let lv = Levels::new(u_min, eps);
+            for i in 1..=(LEVEL_TABLE as u64 + 8) {
+                assert_eq!(lv.u(i).to_bits(), lv.u_exact(i).to_bits(), "i = {i}");
+            }
         }
     }
 
