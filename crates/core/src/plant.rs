@@ -188,14 +188,26 @@ impl PlantParams {
     /// Yaw inertia `J_d + m l² cos²θ` (kg·m²).
     #[inline]
     pub fn yaw_inertia(&self, theta: Real) -> Real {
-        let c = libm::cos(theta);
+        self.yaw_inertia_cos(libm::cos(theta))
+    }
+
+    /// `J_d + m l² c²` for `c = cos θ`.
+    #[inline]
+    fn yaw_inertia_cos(&self, c: Real) -> Real {
         self.j_d + self.m * self.l * self.l * c * c
     }
 
     /// The drift `G(q)` of Eq. 6 (with `cos θ` as in Eq. 1).
     #[inline]
     pub fn g_vec(&self, x: &State) -> Vec2 {
-        let (s, c) = (libm::sin(x.q1[0]), libm::cos(x.q1[0]));
+        let (s, c) = libm::sincos(x.q1[0]);
+        self.g_vec_sc(x, s, c)
+    }
+
+    /// G of Eq. 6 from `s = sin θ`, `c = cos θ`: every function of the model evaluates the
+    /// trigonometry once and shares it.
+    #[inline]
+    fn g_vec_sc(&self, x: &State, s: Real, c: Real) -> Vec2 {
         let (td, pd) = (x.q2[0], x.q2[1]);
         let ml2 = self.m * self.l * self.l;
         Vec2::new(
@@ -208,8 +220,14 @@ impl PlantParams {
     /// The input gain `H(q)` of Eq. 7 (depends on θ only).
     #[inline]
     pub fn h_mat(&self, theta: Real) -> Mat2 {
+        self.h_mat_cos(libm::cos(theta))
+    }
+
+    /// H of Eq. 7 from `c = cos θ`.
+    #[inline]
+    fn h_mat_cos(&self, c: Real) -> Mat2 {
         let jp = self.pitch_inertia();
-        let jy = self.yaw_inertia(theta);
+        let jy = self.yaw_inertia_cos(c);
         Mat2::new(
             self.k_pp / jp,
             self.k_py / jp,
@@ -225,10 +243,20 @@ impl PlantParams {
         self.h_mat(theta).try_inverse()
     }
 
+    /// `G(q)` and `H(θ)⁻¹` together, with one evaluation of sin θ and cos θ: what a
+    /// controller inverting the nominal model needs at every step (the same values as
+    /// [`g_vec`](Self::g_vec) and [`h_inv`](Self::h_inv)).
+    #[inline]
+    pub fn g_vec_and_h_inv(&self, x: &State) -> (Vec2, Option<Mat2>) {
+        let (s, c) = libm::sincos(x.q1[0]);
+        (self.g_vec_sc(x, s, c), self.h_mat_cos(c).try_inverse())
+    }
+
     /// Angular accelerations `q̇2 = G(q) + H(q) u` (Eq. 4 with ΔG = ΔH = 0).
     #[inline]
     pub fn accel(&self, x: &State, u: &Vec2) -> Vec2 {
-        self.g_vec(x) + self.h_mat(x.q1[0]) * u
+        let (s, c) = libm::sincos(x.q1[0]);
+        self.g_vec_sc(x, s, c) + self.h_mat_cos(c) * u
     }
 
     /// The state derivative `ẋ = [q2, G + H u]` (Eq. 3–4).

@@ -161,8 +161,9 @@ impl Controller for FiniteTime {
             nn[0] += self.theta_hat[j][0] * self.phi[j];
             nn[1] += self.theta_hat[j][1] * self.phi[j];
         }
-        let bracket = -self.plant.g_vec(y) - z1 - nn + alpha_dot - z2 * 0.5 - sig2 * p.k2;
-        let u = match self.plant.h_inv(y.q1[0]) {
+        let (g, h_inv) = self.plant.g_vec_and_h_inv(y);
+        let bracket = -g - z1 - nn + alpha_dot - z2 * 0.5 - sig2 * p.k2;
+        let u = match h_inv {
             Some(hi) => hi * bracket,
             None => Vec2::zeros(),
         };

@@ -267,12 +267,13 @@ impl Controller for Proposed {
         );
         let barrier = if self.constrained { 0.5 / vc.g } else { 0.5 };
         // Eq. 37 with SPEC's corrected last term −k22·¼(z2ᵀz2)z2.
-        let bracket = -self.plant.g_vec(y) - z2 * barrier - nn + alpha_dot
+        let (g, h_inv) = self.plant.g_vec_and_h_inv(y);
+        let bracket = -g - z2 * barrier - nn + alpha_dot
             - th * self.delta_hat
             - z2 * 0.5
             - z2 * (p.k21 / n2 * libm::sqrt(0.5 * s2))
             - z2 * (p.k22 * 0.25 * s2);
-        let u = match self.plant.h_inv(y.q1[0]) {
+        let u = match h_inv {
             Some(hi) => hi * bracket,
             None => Vec2::zeros(),
         };
