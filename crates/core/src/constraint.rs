@@ -38,12 +38,23 @@ impl Constraint {
     /// `c(t)` (Eq. 28).
     #[inline]
     pub fn c(&self, t: Real) -> Real {
-        self.k * libm::exp(-self.rho * t) + self.h
+        self.k * self.decay(t) + self.h
     }
     /// `ċ(t) = −ρ k e^(−ρ t)`.
     #[inline]
     pub fn c_dot(&self, t: Real) -> Real {
-        -self.rho * self.k * libm::exp(-self.rho * t)
+        -self.rho * self.k * self.decay(t)
+    }
+    /// `e^(−ρ t)`, or 1 where its value cannot matter: with `k = 0` it is multiplied by 0
+    /// and with `ρ = 0` it is exactly 1. The constant bound (`k = 0`, the paper's c = 0.02)
+    /// then costs no `exp`, with bitwise the same c and ċ for every finite `e^(−ρ t)`.
+    #[inline]
+    fn decay(&self, t: Real) -> Real {
+        if self.k == 0.0 || self.rho == 0.0 {
+            1.0
+        } else {
+            libm::exp(-self.rho * t)
+        }
     }
 }
 
