@@ -1,15 +1,514 @@
-//! `helictl paper` (in progress).
-use crate::errors::CliResult;
+//! `helictl paper`: reruns the paper's scenarios and reproduces its Figs. 3–10, plus the same
+//! experiment figures with the relaxed constraint, the Quanser comparison and the quantizer
+//! comparison, with every run's metrics, the table "paper's claim — measured" and one
+//! self-contained `report.html`.
+//!
+//! Output layout under `--out`:
+//! `fig*.png` / `fig*.svg` (and `quanser`, `quantizer`), `runs/<scenario>/[<case>/]<controller>/`
+//! (trace.csv, summary.json, scenario.toml), `metrics.json`, `metrics.csv`, `claims.json`,
+//! `claims.md` and `report.html`.
+
+#[path = "report.rs"]
+mod report;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, anyhow};
+use helictl_sim::run::{self, RunResult};
+use helictl_sim::scenario::Scenario;
+use rayon::prelude::*;
+
+use crate::commands::{Job, jobs, write_run};
+use crate::errors::{CliResult, failed, input};
+use crate::output::{ensure_dir, write_atomic, write_atomic_with, write_json};
+use crate::plot::{FigureSpec, Layout, Series, render_both};
+use report::{MetricsRow, ReportFigure, ReportSection, ScenarioFacts};
 
 /// Arguments of `helictl paper`.
 #[derive(clap::Args)]
 pub struct PaperArgs {
     /// Output directory.
     #[arg(long, default_value = "out/paper")]
-    pub out: std::path::PathBuf,
+    pub out: PathBuf,
+    /// Override a value in every scenario, e.g. --set sim.duration=4 for a quick run; each
+    /// override must be valid for all of them.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+}
+
+/// One scenario as the report uses it.
+struct Study {
+    /// Name in the report and folder under `runs/`.
+    name: &'static str,
+    /// The preset it is made from.
+    preset: &'static str,
+    /// Overrides on top of the user's `--set`.
+    sets: &'static [&'static str],
+    /// Only this controller (default: all of the preset's).
+    controller: Option<&'static str>,
+    /// Description replacing the preset's.
+    description: Option<&'static str>,
+}
+
+const STUDIES: [Study; 6] = [
+    Study {
+        name: "paper-sim",
+        preset: "paper-sim",
+        sets: &[],
+        controller: None,
+        description: None,
+    },
+    Study {
+        name: "paper-sim-logarithmic",
+        preset: "paper-sim",
+        sets: &["quantizer.kind=logarithmic"],
+        controller: Some("proposed"),
+        description: Some(
+            "paper-sim, proposed control, with a logarithmic quantizer (same u_min and ε) in \
+             place of the hysteresis quantizer of Eq. 8: how much the hysteresis saves in \
+             switching (claim 4)",
+        ),
+    },
+    Study {
+        name: "paper-ic",
+        preset: "paper-ic",
+        sets: &[],
+        controller: None,
+        description: None,
+    },
+    Study {
+        name: "paper-exp",
+        preset: "paper-exp",
+        sets: &[],
+        controller: None,
+        description: None,
+    },
+    Study {
+        name: "paper-exp-relaxed",
+        preset: "paper-exp-relaxed",
+        sets: &[],
+        controller: None,
+        description: None,
+    },
+    Study {
+        name: "quanser",
+        preset: "quanser",
+        sets: &[],
+        controller: None,
+        description: None,
+    },
+];
+
+/// A study's scenario and its runs.
+struct Loaded {
+    study: &'static Study,
+    scenario: Scenario,
+    jobs: Vec<Job>,
+}
+
+/// The run folder key `scenario/[case/]controller` of a job.
+fn run_key(study: &str, job: &Job) -> String {
+    let c = &job.scenario.controllers[job.controller].name;
+    match &job.case {
+        Some(k) => format!("{study}/{k}/{c}"),
+        None => format!("{study}/{c}"),
+    }
+}
+
+fn load(study: &'static Study, user_sets: &[String]) -> CliResult<Loaded> {
+    let mut sets = user_sets.to_vec();
+    sets.extend(study.sets.iter().map(|s| s.to_string()));
+    let context = || format!("scenario {} (for `helictl paper`)", study.name);
+    let mut s = Scenario::load(study.preset, &sets)
+        .with_context(context)
+        .map_err(input)?;
+    if let Some(c) = study.controller {
+        s.select_controller(c)
+            .with_context(context)
+            .map_err(input)?;
+    }
+    s.name = study.name.to_string();
+    if let Some(d) = study.description {
+        s.description = d.to_string();
+    }
+    s.validate().with_context(context).map_err(input)?;
+    let jobs = jobs(&s, false)?;
+    Ok(Loaded {
+        study,
+        scenario: s,
+        jobs,
+    })
+}
+
+/// The legend name of a controller.
+fn display_name(controller: &str) -> String {
+    match controller {
+        "pd" => "PD".into(),
+        "pd-gravity" => "PD + gravity".into(),
+        "proposed-unconstrained" => "proposed, no constraint".into(),
+        other => other.into(),
+    }
+}
+
+/// A figure to draw: which runs, in which layout.
+struct FigurePlan {
+    stem: String,
+    study: &'static str,
+    title: String,
+    caption: String,
+    layout: Layout,
+    /// (run key, legend label)
+    runs: Vec<(String, String)>,
+}
+
+/// The runs of `study` with one of `controllers` (all if empty), labelled by controller, or
+/// by case when the study has cases.
+fn pick(loaded: &[Loaded], study: &str, controllers: &[&str]) -> Vec<(String, String)> {
+    let Some(l) = loaded.iter().find(|l| l.study.name == study) else {
+        return Vec::new();
+    };
+    let mut out = Vec::new();
+    let wanted: Vec<&str> = if controllers.is_empty() {
+        l.scenario
+            .controllers
+            .iter()
+            .map(|c| c.name.as_str())
+            .collect()
+    } else {
+        controllers.to_vec()
+    };
+    for name in wanted {
+        for job in &l.jobs {
+            let c = &job.scenario.controllers[job.controller].name;
+            if c != name {
+                continue;
+            }
+            let label = match &job.case {
+                Some(k) if controllers.len() == 1 => k.clone(),
+                Some(k) => format!("{k} {}", display_name(c)),
+                None => display_name(c),
+            };
+            out.push((run_key(study, job), label));
+        }
+    }
+    out
+}
+
+fn figure_plans(loaded: &[Loaded]) -> Vec<FigurePlan> {
+    let constraint = |study: &str| {
+        loaded
+            .iter()
+            .find(|l| l.study.name == study)
+            .map(|l| report::constraint_text(&l.scenario.constraint))
+            .unwrap_or_default()
+    };
+    let plan = |stem: &str,
+                study: &'static str,
+                layout: Layout,
+                title: String,
+                caption: String,
+                runs: Vec<(String, String)>| FigurePlan {
+        stem: stem.to_string(),
+        study,
+        title,
+        caption,
+        layout,
+        runs,
+    };
+    let runs = |study: &str, controllers: &[&str]| pick(loaded, study, controllers);
+    let relabel = |v: Vec<(String, String)>, label: &str| {
+        v.into_iter()
+            .map(|(k, _)| (k, label.to_string()))
+            .collect::<Vec<_>>()
+    };
+    let mut plans = vec![
+        plan(
+            "fig3",
+            "paper-sim",
+            Layout::Sim6,
+            "Fig. 3 — proposed and PD controls (paper-sim)".into(),
+            "Fig. 3. Simulation results of the proposed and PD controls: (a) θ, (b) ψ, \
+             (c) z11, (d) z12 with ±c, (e) control inputs u1, u2, (f) quantized inputs \
+             Q(u1), Q(u2)."
+                .into(),
+            runs("paper-sim", &["proposed", "pd"]),
+        ),
+        plan(
+            "fig4",
+            "paper-sim",
+            Layout::Sim6,
+            "Fig. 4 — proposed and finite-time controls (paper-sim)".into(),
+            "Fig. 4. Simulation results of the proposed and finite-time controls, panels as \
+             in Fig. 3."
+                .into(),
+            runs("paper-sim", &["proposed", "finite-time"]),
+        ),
+        plan(
+            "quantizer",
+            "paper-sim-logarithmic",
+            Layout::Sim6,
+            "Proposed control: hysteresis vs logarithmic quantizer (paper-sim)".into(),
+            "The proposed control on paper-sim with the hysteresis quantizer (Eq. 8) and with \
+             a logarithmic quantizer of the same levels (claim 4)."
+                .into(),
+            [
+                relabel(runs("paper-sim", &["proposed"]), "hysteresis"),
+                relabel(runs("paper-sim-logarithmic", &["proposed"]), "logarithmic"),
+            ]
+            .concat(),
+        ),
+        plan(
+            "fig5",
+            "paper-ic",
+            Layout::Sim6,
+            format!(
+                "Fig. 5 — initial conditions (paper-ic, funnel {})",
+                constraint("paper-ic")
+            ),
+            format!(
+                "Fig. 5. Simulation results of different initial conditions, panels as in \
+                 Fig. 3; the dashed ±c(t) is the funnel {}.",
+                constraint("paper-ic")
+            ),
+            runs("paper-ic", &["proposed"]),
+        ),
+    ];
+    for (study, suffix) in [("paper-exp", ""), ("paper-exp-relaxed", "-relaxed")] {
+        let c = constraint(study);
+        plans.push(plan(
+            &format!("fig7{suffix}"),
+            study,
+            Layout::Exp4,
+            format!("Fig. 7 — proposed control ({study}, {c})"),
+            format!(
+                "Fig. 7 ({study}). Results of the proposed control: (a) θ, (b) ψ, (c) z11 and \
+                 z12 with ±c ({c}), (d) input voltages V_f and V_d."
+            ),
+            runs(study, &["proposed"]),
+        ));
+        plans.push(plan(
+            &format!("fig8{suffix}"),
+            study,
+            Layout::Exp4,
+            format!("Fig. 8 — proposed control without output constraint ({study}, bound {c})"),
+            format!(
+                "Fig. 8 ({study}). Results of the proposed control without output constraint; \
+                 the bound ±c ({c}) is drawn but not enforced, so any violation shows."
+            ),
+            runs(study, &["proposed-unconstrained"]),
+        ));
+        plans.push(plan(
+            &format!("fig9{suffix}"),
+            study,
+            Layout::Exp4,
+            format!("Fig. 9 — finite-time control ({study}, {c})"),
+            format!("Fig. 9 ({study}). Results of the finite-time control, panels as in Fig. 7."),
+            runs(study, &["finite-time"]),
+        ));
+        plans.push(plan(
+            &format!("fig10{suffix}"),
+            study,
+            Layout::Compare2,
+            format!("Fig. 10 — proposed vs finite-time control ({study}, {c})"),
+            format!(
+                "Fig. 10 ({study}). Comparison of the proposed and finite-time controls: (a) \
+                 errors z11 and z12 with ±c, (b) input voltages V_f and V_d."
+            ),
+            runs(study, &["proposed", "finite-time"]),
+        ));
+    }
+    plans.push(plan(
+        "quanser",
+        "quanser",
+        Layout::Sim6,
+        "Quanser parameters — every controller (quanser)".into(),
+        "The paper-sim comparison on the Quanser 2-DOF Helicopter parameters: every \
+         controller of the quanser scenario, panels as in Fig. 3."
+            .into(),
+        runs("quanser", &[]),
+    ));
+    plans.retain(|p| !p.runs.is_empty());
+    plans
 }
 
 /// Runs `helictl paper`.
-pub fn paper(_a: &PaperArgs, _quiet: bool) -> CliResult {
-    Err(crate::errors::input(anyhow::anyhow!("not available yet")))
+pub fn paper(a: &PaperArgs, quiet: bool) -> CliResult {
+    let start = Instant::now();
+    let loaded: Vec<Loaded> = STUDIES
+        .iter()
+        .map(|s| load(s, &a.sets))
+        .collect::<CliResult<_>>()?;
+    let tasks: Vec<(&Loaded, &Job, String)> = loaded
+        .iter()
+        .flat_map(|l| l.jobs.iter().map(move |j| (l, j, run_key(l.study.name, j))))
+        .collect();
+
+    let results: Vec<RunResult> = tasks
+        .par_iter()
+        .map(|(_, job, key)| {
+            run::run(
+                &job.scenario,
+                &job.scenario.controllers[job.controller],
+                None,
+            )
+            .with_context(|| format!("run {key}"))
+            .map_err(input)
+        })
+        .collect::<CliResult<_>>()?;
+    let by_key: BTreeMap<&str, &RunResult> = tasks
+        .iter()
+        .map(|(_, _, k)| k.as_str())
+        .zip(&results)
+        .collect();
+
+    let out = &a.out;
+    let runs_dir = out.join("runs");
+    ensure_dir(&runs_dir).map_err(failed)?;
+    let rows: Vec<MetricsRow> = tasks
+        .iter()
+        .zip(&results)
+        .map(|((l, job, key), r)| {
+            MetricsRow::new(key.clone(), l.study.name, job.case.as_deref(), &r.summary)
+        })
+        .collect();
+
+    // Writing the runs (mostly trace.csv) and drawing the figures are independent.
+    let plans = figure_plans(&loaded);
+    let (written, pngs) = rayon::join(
+        || {
+            tasks
+                .par_iter()
+                .zip(results.par_iter())
+                .map(|((_, job, key), r)| write_run(&runs_dir.join(key), job, r))
+                .collect::<CliResult<Vec<()>>>()
+        },
+        || {
+            plans
+                .par_iter()
+                .map(|p| draw(p, &by_key, out).map_err(failed))
+                .collect::<CliResult<Vec<Vec<u8>>>>()
+        },
+    );
+    written?;
+    let pngs = pngs?;
+
+    let facts: BTreeMap<String, ScenarioFacts> = loaded
+        .iter()
+        .map(|l| {
+            (
+                l.study.name.to_string(),
+                ScenarioFacts {
+                    constraint: report::constraint_text(&l.scenario.constraint),
+                    settle_band: l.scenario.metrics.settle_band,
+                },
+            )
+        })
+        .collect();
+    let claims = report::claims(&rows, &facts);
+
+    write_json(&out.join("metrics.json"), &rows).map_err(failed)?;
+    write_atomic_with(&out.join("metrics.csv"), |w| {
+        let mut csv = csv::Writer::from_writer(w);
+        for r in &rows {
+            csv.serialize(r)?;
+        }
+        csv.flush()?;
+        Ok(())
+    })
+    .map_err(failed)?;
+    write_json(&out.join("claims.json"), &claims).map_err(failed)?;
+    let markdown = report::claims_markdown(&claims);
+    write_atomic(&out.join("claims.md"), markdown.as_bytes()).map_err(failed)?;
+
+    let mut sections: Vec<ReportSection> = loaded
+        .iter()
+        .map(|l| ReportSection {
+            name: l.study.name.to_string(),
+            description: l.scenario.description.clone(),
+            constraint: report::constraint_text(&l.scenario.constraint),
+            toml: l.scenario.to_resolved_toml(),
+            figures: Vec::new(),
+        })
+        .collect();
+    for (p, png) in plans.iter().zip(pngs) {
+        if let Some(s) = sections.iter_mut().find(|s| s.name == p.study) {
+            s.figures.push(ReportFigure {
+                stem: p.stem.clone(),
+                caption: p.caption.clone(),
+                png,
+            });
+        }
+    }
+    let mut command = format!("helictl paper --out {}", out.display());
+    for s in &a.sets {
+        command.push_str(&format!(" --set {s}"));
+    }
+    let settle_band = loaded
+        .first()
+        .map(|l| l.scenario.metrics.settle_band)
+        .unwrap_or_default();
+    let html = report::html(&report::Report {
+        command,
+        rows: &rows,
+        claims: &claims,
+        sections: &sections,
+        settle_band,
+    });
+    write_atomic(&out.join("report.html"), html.as_bytes()).map_err(failed)?;
+
+    if !quiet {
+        print!("{}", report::claims_text(&claims));
+        println!(
+            "wrote {} ({} runs, {} figures) in {:.1} s; open {}",
+            out.display(),
+            rows.len(),
+            plans.len(),
+            start.elapsed().as_secs_f64(),
+            out.join("report.html").display()
+        );
+    }
+    let bad: Vec<String> = rows
+        .iter()
+        .filter(|r| !r.complete)
+        .map(|r| format!("{}: {}", r.run, r.termination))
+        .collect();
+    if bad.is_empty() {
+        Ok(())
+    } else {
+        Err(failed(anyhow!(
+            "some runs were incomplete (outputs written, claims on them marked as not \
+             holding): {}",
+            bad.join("; ")
+        )))
+    }
+}
+
+/// Draws one figure as PNG and SVG into `out` and returns the PNG bytes for the report.
+fn draw(
+    plan: &FigurePlan,
+    by_key: &BTreeMap<&str, &RunResult>,
+    out: &Path,
+) -> anyhow::Result<Vec<u8>> {
+    let series: Vec<Series> = plan
+        .runs
+        .iter()
+        .map(|(key, label)| {
+            let r = by_key
+                .get(key.as_str())
+                .ok_or_else(|| anyhow!("figure {}: run {key} was not made", plan.stem))?;
+            Ok(Series {
+                label,
+                trace: &r.trace,
+            })
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let spec = FigureSpec {
+        title: &plan.title,
+        layout: plan.layout,
+        series: &series,
+    };
+    let (png, _svg) = render_both(&spec, &out.join(&plan.stem))?;
+    std::fs::read(&png).with_context(|| format!("reading back {}", png.display()))
 }

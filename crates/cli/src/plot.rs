@@ -7,7 +7,6 @@
 //! Lines are drawn from the trace columns of SPEC §8: `u_cmd` as the control inputs, `v_app`
 //! (the quantized, applied voltage) as step lines. Long traces are decimated with min/max
 //! bucketing so spikes survive; non-finite points are skipped.
-#![allow(dead_code)]
 
 use std::ffi::OsString;
 use std::fs;
@@ -255,6 +254,9 @@ struct Panel {
     /// Reference and bound lines, drawn dashed on top of the data.
     overlays: Vec<Line>,
     y_range: (f64, f64),
+    /// Whether a few extreme values (e.g. the initial peak of u_cmd) may be clipped so that
+    /// they do not flatten the rest of the panel; the caption then gives the full range.
+    clip_outliers: bool,
 }
 
 #[derive(Debug, Clone)]
@@ -335,12 +337,15 @@ impl Figure {
                         "z12 (rad)",
                         &[("z12", z12)],
                     ),
-                    b.panel(
-                        "(e) control inputs u1 and u2".into(),
-                        "u (V)".into(),
-                        &[("u1", u1), ("u2", u2)],
-                        false,
-                    ),
+                    Panel {
+                        clip_outliers: true,
+                        ..b.panel(
+                            "(e) control inputs u1 and u2".into(),
+                            "u (V)".into(),
+                            &[("u1", u1), ("u2", u2)],
+                            false,
+                        )
+                    },
                     b.panel(
                         "(f) quantized inputs Q(u1) and Q(u2)".into(),
                         "Q(u) (V)".into(),
@@ -439,6 +444,7 @@ impl PanelBuilder<'_> {
             lines,
             overlays: Vec::new(),
             y_range: (0.0, 1.0),
+            clip_outliers: false,
         }
     }
 
@@ -496,8 +502,33 @@ fn same_bound(a: &Trace, b: &Trace) -> bool {
 }
 
 impl Panel {
-    /// Sets the y range from the data (5 % margin) and clips overlays that lie far outside.
+    /// Sets the y range from the data (5 % margin) and clips overlays that lie far outside;
+    /// a panel with `clip_outliers` is instead clipped to the bulk of its data when a few
+    /// values lie far outside it (see [`outlier_window`]).
     fn finish(&mut self) {
+        let window = if self.clip_outliers {
+            outlier_window(&self.lines)
+        } else {
+            None
+        };
+        if let Some(((lo, hi), (min, max))) = window {
+            self.y_range = padded_range([lo, hi].into_iter(), 0.05);
+            let (lo, hi) = self.y_range;
+            for l in self.lines.iter_mut().chain(&mut self.overlays) {
+                for p in &mut l.points {
+                    p.1 = p.1.clamp(lo, hi);
+                }
+            }
+            let unit = self
+                .y_desc
+                .rsplit_once('(')
+                .map(|(_, u)| format!(" {}", u.trim_end_matches(')')))
+                .unwrap_or_default();
+            self.caption.push_str(&format!(
+                " (clipped; the data span {min:.3e} to {max:.3e}{unit})"
+            ));
+            return;
+        }
         let magnitude = |lines: &[Line], kind: Kind| {
             lines
                 .iter()
@@ -525,6 +556,36 @@ impl Panel {
                 p.1 = p.1.clamp(lo, hi);
             }
         }
+    }
+}
+
+/// The window a panel with outliers is clipped to, and the full data range, or `None` if
+/// nothing lies far outside the bulk of the data.
+///
+/// The bulk is the 2nd–98th percentile of the drawn points; a value counts as far outside
+/// when it is more than one bulk span beyond it.
+fn outlier_window(lines: &[Line]) -> Option<((f64, f64), (f64, f64))> {
+    let mut v: Vec<f64> = lines
+        .iter()
+        .filter(|l| l.kind == Kind::Data)
+        .flat_map(|l| l.points.iter().map(|p| p.1))
+        .collect();
+    if v.len() < 50 {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    let (q_lo, q_hi) = (v[n * 2 / 100], v[n * 98 / 100]);
+    let span = q_hi - q_lo;
+    if span.is_nan() || span <= 0.0 {
+        return None;
+    }
+    let (min, max) = (v[0], v[n - 1]);
+    let window = ((q_lo - span).max(min), (q_hi + span).min(max));
+    if min < window.0 || max > window.1 {
+        Some((window, (min, max)))
+    } else {
+        None
     }
 }
 
@@ -1131,6 +1192,54 @@ mod tests {
                 assert!(hi < 1e3, "bound swamped the range of {}", p.caption);
             }
         }
+    }
+
+    #[test]
+    fn an_initial_peak_of_u_is_clipped_and_reported() {
+        let mut a = synthetic(2000, 1.0);
+        for s in &mut a.samples[..20] {
+            s.u_cmd = [4000.0, -1500.0];
+        }
+        let series = [Series {
+            label: "proposed",
+            trace: &a,
+        }];
+        let spec = FigureSpec {
+            title: "x",
+            layout: Layout::Sim6,
+            series: &series,
+        };
+        let fig = Figure::build(&spec).unwrap();
+        let u = &fig.panels[4];
+        assert!(
+            u.y_range.1 < 100.0 && u.y_range.0 > -100.0,
+            "{:?}",
+            u.y_range
+        );
+        assert!(
+            u.caption.contains("clipped") && u.caption.contains("4.000e3"),
+            "{}",
+            u.caption
+        );
+        let (lo, hi) = u.y_range;
+        assert!(
+            u.lines
+                .iter()
+                .flat_map(|l| &l.points)
+                .all(|p| p.1 >= lo && p.1 <= hi)
+        );
+        // Without a peak nothing is clipped.
+        let b = synthetic(2000, 1.0);
+        let series = [Series {
+            label: "proposed",
+            trace: &b,
+        }];
+        let fig = Figure::build(&FigureSpec {
+            series: &series,
+            ..spec
+        })
+        .unwrap();
+        assert!(!fig.panels[4].caption.contains("clipped"));
     }
 
     #[test]
