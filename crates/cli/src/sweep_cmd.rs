@@ -208,11 +208,20 @@ pub fn resolve_shard(
             "shard count 0 (from {}) is out of range: must be ≥ 1",
             sources.join(", ")
         )),
-        (Some(i), Some(n)) if i >= n => Err(format!(
-            "shard index {i} is out of range for {n} shards (from {}): must be in 0..{n}; a Slurm array must be a contiguous range such as --array=0-{}",
-            sources.join(", "),
-            n - 1
-        )),
+        (Some(i), Some(n)) if i >= n => {
+            let from = sources.join(", ");
+            let hint = if from.contains("SLURM") {
+                format!(
+                    "; the Slurm array must be one contiguous range, e.g. --array=0-{}",
+                    n - 1
+                )
+            } else {
+                String::new()
+            };
+            Err(format!(
+                "shard index {i} is out of range for {n} shards (from {from}): must be in 0..{n}{hint}"
+            ))
+        }
         (Some(i), Some(n)) => Ok(Some(Shard {
             index: i,
             count: n,

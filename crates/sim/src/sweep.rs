@@ -41,8 +41,10 @@
 //! rel = 0.3
 //! ```
 //!
-//! A value is a vector when `low`/`high` (`mean`/`std`) is, or, for `scale`, when the base
-//! value is; it is written as an array override (`initial.q1=[a, b]`), a scalar otherwise.
+//! A value is a vector when `low`/`high` (`mean`/`std`, `rel`) is, or when the base
+//! scenario's value at the key is an array (scalar parameters then apply to every component,
+//! each drawn independently); it is written as an array override (`initial.q1=[a, b]`), a
+//! scalar otherwise.
 //!
 //! # Runs
 //!
@@ -125,12 +127,12 @@ pub enum SweepError {
         message: String,
     },
     /// The base scenario, or one run's scenario, is rejected.
-    #[error("{context}: {source}")]
+    #[error("{context}: {error}")]
     Scenario {
         /// Which scenario: `base scenario`, `run 0 (controller proposed)`, ….
         context: String,
         /// The scenario's error.
-        source: ScenarioError,
+        error: ScenarioError,
     },
     /// A run id outside `0..N`.
     #[error("run id {run_id} is out of range: the sweep has {total} runs (0..={last})", last = total.saturating_sub(1))]
@@ -571,9 +573,9 @@ impl Sweep {
             message: e.to_string().trim_end().to_string(),
         })?;
         let invalid = |field: String, message: String| SweepError::Invalid { field, message };
-        let base_err = |source: ScenarioError| SweepError::Scenario {
+        let base_err = |error: ScenarioError| SweepError::Scenario {
             context: "base scenario".into(),
-            source,
+            error,
         };
 
         let candidate = dir.join(&raw.scenario);
@@ -832,6 +834,13 @@ impl Sweep {
                     }
                 }
             }
+            // Scalar bounds on a vector key broadcast to the base value's length.
+            if width.is_none()
+                && base_value.is_none()
+                && let Some((_, Some(w))) = get_path(&resolved, &r.key).and_then(numbers)
+            {
+                width = Some(w);
+            }
             let n = width.unwrap_or(1);
             let get =
                 |p: &Option<OneOrMany>| p.as_ref().map(|p| p.broadcast(n)).unwrap_or_default();
@@ -1019,7 +1028,7 @@ impl Sweep {
     /// The pre-flight check: the base scenario validates (an infeasible start is let through,
     /// since the swept values may move it), run 0 and every single grid value parse.
     pub fn check(&self) -> Result<(), SweepError> {
-        let ctx = |context: String| move |source| SweepError::Scenario { context, source };
+        let ctx = |context: String| move |error| SweepError::Scenario { context, error };
         let mut base =
             Scenario::from_table(self.base.clone()).map_err(ctx("base scenario".into()))?;
         if let Some(c) = &self.case {

@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# One shard of a helictl sweep per Slurm array task; the shards are merged afterwards.
+#
+#   scripts/slurm-sweep.sh submit     # submits the array and a merge job that waits for it
+#
+# or by hand:
+#
+#   jobid=$(sbatch --parsable scripts/slurm-sweep.sh)
+#   sbatch --dependency=afterok:${jobid%%;*} --wrap "helictl merge results/"
+#
+# Each array task runs `helictl sweep`, which reads SLURM_ARRAY_TASK_ID, SLURM_ARRAY_TASK_COUNT
+# (and SLURM_ARRAY_TASK_MIN) itself and writes results/sweep-shard-I-of-N.csv with its .json
+# sidecar. Run r belongs to shard r mod N. The array must be one contiguous range; change
+# --array to change the number of shards, nothing else.
+#
+# Settings (environment, exported to the tasks by sbatch):
+#   SWEEP    sweep file               (default sweeps/robustness.toml)
+#   OUT      shared output directory  (default results)
+#   HELICTL  the helictl binary       (default helictl on PATH)
+#
+#SBATCH --job-name=helictl-sweep
+#SBATCH --array=0-7
+#SBATCH --cpus-per-task=2
+#SBATCH --mem-per-cpu=500M
+#SBATCH --time=00:15:00
+#SBATCH --output=helictl-sweep-%A_%a.out
+set -euo pipefail
+
+SWEEP="${SWEEP:-sweeps/robustness.toml}"
+OUT="${OUT:-results}"
+HELICTL="${HELICTL:-helictl}"
+export SWEEP OUT HELICTL
+
+if [[ "${1:-}" == "submit" ]]; then
+    jobid=$(sbatch --parsable "$0")
+    jobid=${jobid%%;*}
+    sbatch --dependency="afterok:${jobid}" --job-name=helictl-merge \
+        --output="helictl-merge-%j.out" --wrap "\"${HELICTL}\" merge \"${OUT}\""
+    echo "submitted sweep array ${jobid} and its merge into ${OUT}/sweep.csv"
+    exit 0
+fi
+
+# Use the task's CPUs when Slurm says how many; otherwise every core helictl can see.
+"${HELICTL}" sweep "${SWEEP}" --out "${OUT}" ${SLURM_CPUS_PER_TASK:+--jobs "${SLURM_CPUS_PER_TASK}"} --quiet
