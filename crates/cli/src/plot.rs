@@ -525,7 +525,9 @@ impl Panel {
                 .map(|(_, u)| format!(" {}", u.trim_end_matches(')')))
                 .unwrap_or_default();
             self.caption.push_str(&format!(
-                " (clipped; the data span {min:.3e} to {max:.3e}{unit})"
+                " (clipped; the data span {} to {}{unit})",
+                short_number(min),
+                short_number(max)
             ));
             return;
         }
@@ -845,6 +847,20 @@ fn legend_position(
         .min_by_key(|&i| (counts[i], i))
         .unwrap_or(0);
     candidates[best].0.clone()
+}
+
+/// `v` with about four significant digits, in exponent form only when very large or small.
+fn short_number(v: f64) -> String {
+    let a = v.abs();
+    if a != 0.0 && !(1e-2..1e5).contains(&a) {
+        return format!("{v:.3e}");
+    }
+    let decimals = if a == 0.0 {
+        0
+    } else {
+        (3 - a.log10().floor() as i32).max(0) as usize
+    };
+    tick_label(v, decimals)
 }
 
 /// Decimals for tick labels of an axis spanning `span`: enough for the finest tick step
@@ -1217,7 +1233,7 @@ mod tests {
             u.y_range
         );
         assert!(
-            u.caption.contains("clipped") && u.caption.contains("4.000e3"),
+            u.caption.contains("clipped") && u.caption.contains("4000 V"),
             "{}",
             u.caption
         );
@@ -1265,6 +1281,16 @@ mod tests {
         assert_eq!(pts.len(), 9);
         assert_eq!(pts[1].0, tr.samples[1].t);
         assert_eq!(pts[1].1, tr.samples[0].v_app[0]);
+    }
+
+    #[test]
+    fn short_numbers() {
+        assert_eq!(short_number(-5.35), "-5.35");
+        assert_eq!(short_number(710.0), "710");
+        assert_eq!(short_number(4632.123), "4632");
+        assert_eq!(short_number(0.0), "0");
+        assert_eq!(short_number(1.5e9), "1.500e9");
+        assert_eq!(short_number(0.001234), "1.234e-3");
     }
 
     #[test]

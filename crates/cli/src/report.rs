@@ -501,7 +501,7 @@ pub fn claims(rows: &[MetricsRow], facts: &BTreeMap<String, ScenarioFacts>) -> V
         add(
             id,
             format!(
-                "On the rig, the constrained proposed control keeps the errors inside {} \
+                "On the rig-like plant, the constrained proposed control keeps the errors inside {} \
                  ({s}, Fig. 7(c))",
                 c_of(s)
             ),
