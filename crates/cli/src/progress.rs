@@ -40,7 +40,7 @@ pub fn style() -> ProgressStyle {
 
 impl Observer for Progress {
     fn on_sample(&mut self, k: usize, _s: &Sample) {
-        if self.quiet || k % 1024 != 0 {
+        if self.quiet || !k.is_multiple_of(1024) {
             return;
         }
         if self.bar.is_none() && self.start.elapsed() > DELAY {
