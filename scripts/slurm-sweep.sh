@@ -8,10 +8,13 @@
 #   jobid=$(sbatch --parsable scripts/slurm-sweep.sh)
 #   sbatch --dependency=afterok:${jobid%%;*} --wrap "helictl merge results/"
 #
-# Each array task runs `helictl sweep`, which reads SLURM_ARRAY_TASK_ID, SLURM_ARRAY_TASK_COUNT
-# (and SLURM_ARRAY_TASK_MIN) itself and writes results/sweep-shard-I-of-N.csv with its .json
-# sidecar. Run r belongs to shard r mod N. The array must be one contiguous range; change
-# --array to change the number of shards, nothing else.
+# Each array task runs `helictl sweep`, which reads SLURM_ARRAY_TASK_ID and
+# SLURM_ARRAY_TASK_COUNT itself and writes results/sweep-shard-I-of-N.csv with its .json
+# sidecar; run r belongs to shard r mod N. Task ids are shard indices, so the array must be
+# 0-(N-1): change N in --array to change the number of shards, nothing else. To redo one
+# shard, pass it explicitly:
+#
+#   sbatch --wrap "helictl sweep sweeps/robustness.toml --out results --shard-index 5 --shard-count 8"
 #
 # Settings (environment, exported to the tasks by sbatch):
 #   SWEEP    sweep file               (default sweeps/robustness.toml)

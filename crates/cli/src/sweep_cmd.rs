@@ -15,7 +15,7 @@
 //! that does not parse) exits 2 before anything runs; an output error exits 1.
 //!
 //! The shard is taken from `--shard-index/--shard-count`, else from the environment:
-//! `SLURM_ARRAY_TASK_ID` (minus `SLURM_ARRAY_TASK_MIN`) with `SLURM_ARRAY_TASK_COUNT`;
+//! `SLURM_ARRAY_TASK_ID` with `SLURM_ARRAY_TASK_COUNT` (the array must be `0-(N-1)`);
 //! `JOB_COMPLETION_INDEX` (Kubernetes Indexed Jobs) with `HELICTL_SHARD_COUNT`;
 //! `AWS_BATCH_JOB_ARRAY_INDEX` with `AWS_BATCH_JOB_ARRAY_SIZE` or `HELICTL_SHARD_COUNT`;
 //! `HELICTL_SHARD_INDEX` with `HELICTL_SHARD_COUNT`. A flag overrides its variable.
@@ -149,13 +149,8 @@ pub fn resolve_shard(
     let mut env_count = None;
     for (ivar, cvars) in SCHEDULERS {
         if let Some(i) = num(ivar)? {
-            let mut i = i;
-            if ivar == "SLURM_ARRAY_TASK_ID"
-                && let Some(min) = num("SLURM_ARRAY_TASK_MIN")?
-            {
-                i = i.checked_sub(min).ok_or_else(|| {
-                    format!("SLURM_ARRAY_TASK_ID = {i} is below SLURM_ARRAY_TASK_MIN = {min}")
-                })?;
+            if ivar == "SLURM_ARRAY_TASK_ID" && index.is_none() {
+                check_slurm_array(&num)?;
             }
             env_index = Some((i, ivar));
             for cvar in cvars {
@@ -228,6 +223,33 @@ pub fn resolve_shard(
             source: sources.join(" and "),
         })),
     }
+}
+
+/// Task ids are shard indices, so a Slurm array must be exactly `0-(N-1)`: an array starting
+/// elsewhere (`--array=1-8`, or `--array=5` to redo one task) or with a step would otherwise
+/// run the wrong runs or all of them.
+fn check_slurm_array(num: &dyn Fn(&str) -> Result<Option<u64>, String>) -> Result<(), String> {
+    let min = num("SLURM_ARRAY_TASK_MIN")?;
+    let max = num("SLURM_ARRAY_TASK_MAX")?;
+    let count = num("SLURM_ARRAY_TASK_COUNT")?;
+    let redo = "to redo one shard, pass --shard-index I --shard-count N instead";
+    if let Some(m) = min.filter(|&m| m != 0) {
+        return Err(format!(
+            "the Slurm array starts at {m} (SLURM_ARRAY_TASK_MIN), but task ids are shard indices: submit --array=0-{}; {redo}",
+            count
+                .filter(|&n| n > 1)
+                .map_or("(N-1)".into(), |n| (n - 1).to_string())
+        ));
+    }
+    if let (Some(max), Some(n)) = (max, count)
+        && max + 1 != n
+    {
+        return Err(format!(
+            "the Slurm array has {n} tasks up to id {max} (a step or gaps), but task ids are shard indices: submit --array=0-{}; {redo}",
+            n.saturating_sub(1)
+        ));
+    }
+    Ok(())
 }
 
 /// Quotes a word for a POSIX shell if it needs it.
@@ -470,6 +492,9 @@ impl fmt::Display for Stats {
             writeln!(f, "(no run finished ok)")?;
         }
         for (name, st) in self.controllers.iter().zip(&self.per) {
+            if st.ok + st.incomplete + st.error == 0 {
+                continue;
+            }
             writeln!(
                 f,
                 "{name}: {} ok, {} incomplete, {} error",
@@ -493,9 +518,12 @@ pub fn sweep(a: &SweepArgs, quiet: bool) -> CliResult {
     let sw = Sweep::load(&a.sweep).map_err(input)?;
     sw.check().map_err(input)?;
     let total = sw.total_runs();
-    let shard = resolve_shard(a.shard_index, a.shard_count, &|v| std::env::var(v).ok())
-        .map_err(|e| input(anyhow!(e)))?;
-    let shard = if a.only.is_some() { None } else { shard };
+    // One run alone ignores the scheduler's variables (--only conflicts with the flags).
+    let shard = match a.only {
+        Some(_) => None,
+        None => resolve_shard(a.shard_index, a.shard_count, &|v| std::env::var(v).ok())
+            .map_err(|e| input(anyhow!(e)))?,
+    };
     if let Some(id) = a.only
         && id >= total
     {
@@ -576,6 +604,18 @@ pub fn sweep(a: &SweepArgs, quiet: bool) -> CliResult {
     };
 
     let csv_path = out.join(format!("{base_name}.csv"));
+    let json_path = out.join(format!("{base_name}.json"));
+    // A sidecar left by an earlier run of this shard must not vouch for the new file before
+    // it is complete.
+    match std::fs::remove_file(&json_path) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            return Err(failed(anyhow!(
+                "cannot remove {}: {e}",
+                json_path.display()
+            )));
+        }
+        _ => {}
+    }
     let columns = sw.columns();
     let mut stats = Stats::new(&sw.controllers);
     let mut only_row: Option<Vec<String>> = None;
@@ -628,7 +668,7 @@ pub fn sweep(a: &SweepArgs, quiet: bool) -> CliResult {
             threads,
             merged_from: None,
         };
-        write_json(&out.join(format!("{base_name}.json")), &info).map_err(failed)?;
+        write_json(&json_path, &info).map_err(failed)?;
     }
 
     if let Some(row) = &only_row {
@@ -1006,14 +1046,36 @@ mod tests {
         let s = resolve_shard(None, None, &slurm).unwrap().unwrap();
         assert_eq!((s.index, s.count), (5, 8));
         assert!(s.source.contains("SLURM_ARRAY_TASK_ID"), "{}", s.source);
-        // --array=1-8: ids 1..8 map to shards 0..7.
-        let slurm1 = env(&[
-            ("SLURM_ARRAY_TASK_ID", "8"),
-            ("SLURM_ARRAY_TASK_COUNT", "8"),
-            ("SLURM_ARRAY_TASK_MIN", "1"),
+        // --array=1-8, --array=5 (one task redone), --array=0-14:2: refused, with the fix.
+        for (id, count, min, max) in [
+            ("8", "8", "1", "8"),
+            ("5", "1", "5", "5"),
+            ("4", "8", "0", "14"),
+        ] {
+            let e = resolve_shard(
+                None,
+                None,
+                &env(&[
+                    ("SLURM_ARRAY_TASK_ID", id),
+                    ("SLURM_ARRAY_TASK_COUNT", count),
+                    ("SLURM_ARRAY_TASK_MIN", min),
+                    ("SLURM_ARRAY_TASK_MAX", max),
+                ]),
+            )
+            .unwrap_err();
+            assert!(
+                e.contains("--array=0-") && e.contains("--shard-index"),
+                "{e}"
+            );
+        }
+        // Flags redo one shard inside such an array task.
+        let redo = env(&[
+            ("SLURM_ARRAY_TASK_ID", "5"),
+            ("SLURM_ARRAY_TASK_COUNT", "1"),
+            ("SLURM_ARRAY_TASK_MIN", "5"),
         ]);
-        let s = resolve_shard(None, None, &slurm1).unwrap().unwrap();
-        assert_eq!((s.index, s.count), (7, 8));
+        let s = resolve_shard(Some(5), Some(8), &redo).unwrap().unwrap();
+        assert_eq!((s.index, s.count), (5, 8));
         let k8s = env(&[("JOB_COMPLETION_INDEX", "2"), ("HELICTL_SHARD_COUNT", "4")]);
         let s = resolve_shard(None, None, &k8s).unwrap().unwrap();
         assert_eq!((s.index, s.count), (2, 4));
