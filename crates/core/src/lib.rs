@@ -46,6 +46,7 @@ pub mod constraint;
 pub mod controller;
 pub mod dual;
 pub mod error;
+mod math;
 pub mod plant;
 pub mod quantizer;
 pub mod rbf;

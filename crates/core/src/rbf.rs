@@ -8,6 +8,8 @@ use crate::error::{ParamError, positive};
 
 /// Dimension of the network input Z (Eq. 32).
 pub const INPUT_DIM: usize = 8;
+// `RbfNetwork::basis` sums Z pairwise for eight components.
+const _: () = assert!(INPUT_DIM == 8);
 /// Largest number of nodes a network can hold (fixed capacity of every buffer).
 pub const MAX_NODES: usize = 256;
 
@@ -49,6 +51,9 @@ pub struct RbfNetwork {
     nodes: usize,
     centers: [[Real; INPUT_DIM]; MAX_NODES],
     inv_width_sq: Real,
+    /// Every centre has equal components (`c_j = v_j·1₈`, the diagonal layout): the basis
+    /// then needs one distance per node instead of eight (see [`RbfNetwork::basis`]).
+    on_diagonal: bool,
 }
 
 impl RbfNetwork {
@@ -118,10 +123,12 @@ impl RbfNetwork {
                 }
             }
         }
+        let on_diagonal = c[..nodes].iter().all(|cj| cj.iter().all(|&v| v == cj[0]));
         Ok(RbfNetwork {
             nodes,
             centers: c,
             inv_width_sq: 1.0 / width_sq,
+            on_diagonal,
         })
     }
 
@@ -137,17 +144,36 @@ impl RbfNetwork {
 
     /// Evaluates `Φ(Z)` (Eq. 15) into `out[..N]` and returns that slice. Each
     /// `Φ_j ∈ (0, 1]`, and `Φ_j = 1` exactly at its centre.
+    ///
+    /// For centres on the diagonal, `c_j = v_j·1₈`, the squared distance is computed as
+    /// `‖Z − v_j 1‖² = 8 (m − v_j)² + Σ_k (z_k − m)²` with `m` the mean of Z: the same value up
+    /// to rounding, one subtraction per node instead of eight, still ≥ 0 and exactly 0 at a
+    /// centre (m is then v_j exactly). The exponentials run as one vectorized pass.
     #[inline]
     pub fn basis<'a>(&self, z: &[Real; INPUT_DIM], out: &'a mut [Real; MAX_NODES]) -> &'a [Real] {
-        for (o, c) in out.iter_mut().zip(self.centers.iter()).take(self.nodes) {
-            let mut d2 = 0.0;
-            for k in 0..INPUT_DIM {
-                let d = z[k] - c[k];
-                d2 += d * d;
+        let out = &mut out[..self.nodes];
+        let centers = &self.centers[..self.nodes];
+        if self.on_diagonal {
+            // Pairwise sum: exact for eight equal values, so that m = v_j at a centre.
+            let sum = ((z[0] + z[1]) + (z[2] + z[3])) + ((z[4] + z[5]) + (z[6] + z[7]));
+            let m = sum * (1.0 / INPUT_DIM as Real);
+            let spread: Real = z.iter().map(|&zk| (zk - m) * (zk - m)).sum();
+            for (o, c) in out.iter_mut().zip(centers) {
+                let d = m - c[0];
+                *o = -(INPUT_DIM as Real * d * d + spread) * self.inv_width_sq;
             }
-            *o = libm::exp(-d2 * self.inv_width_sq);
+        } else {
+            for (o, c) in out.iter_mut().zip(centers) {
+                let mut d2 = 0.0;
+                for k in 0..INPUT_DIM {
+                    let d = z[k] - c[k];
+                    d2 += d * d;
+                }
+                *o = -d2 * self.inv_width_sq;
+            }
         }
-        &out[..self.nodes]
+        crate::math::exp_in_place(out);
+        out
     }
 }
 
@@ -226,6 +252,41 @@ mod tests {
         let phi = n.basis(&[0.5; 8], &mut buf);
         assert_eq!(phi[0], 1.0);
         assert!((phi[1] - libm::exp(-8.0 / 2.0)).abs() < 1e-15);
+    }
+
+    /// Φ from its definition, for comparison.
+    fn basis_by_definition(n: &RbfNetwork, z: &[Real; 8], b2: Real) -> [Real; MAX_NODES] {
+        let mut out = [0.0; MAX_NODES];
+        for (j, o) in out.iter_mut().enumerate().take(n.nodes()) {
+            let d2: Real = z
+                .iter()
+                .zip(n.center(j))
+                .map(|(a, c)| (a - c) * (a - c))
+                .sum();
+            *o = libm::exp(-d2 / b2);
+        }
+        out
+    }
+
+    #[test]
+    fn diagonal_shortcut_agrees_with_the_definition() {
+        let n = RbfNetwork::new(64, &CenterSpec::default(), 16.0).unwrap();
+        assert!(n.on_diagonal);
+        let grid = RbfNetwork::new(256, &CenterSpec::Layout(CenterLayout::Grid), 16.0).unwrap();
+        assert!(!grid.on_diagonal);
+        let mut buf = [0.0; MAX_NODES];
+        for k in 0..500 {
+            let t = k as Real * 0.37;
+            let z: [Real; 8] =
+                core::array::from_fn(|i| 3.0 * libm::sin(t * (1.0 + i as Real) + i as Real));
+            for net in [&n, &grid] {
+                let want = basis_by_definition(net, &z, 16.0);
+                let got = net.basis(&z, &mut buf);
+                for (j, (&g, &w)) in got.iter().zip(&want).enumerate() {
+                    assert!((g - w).abs() <= 1e-14 * w, "node {j}: {g} vs {w}");
+                }
+            }
+        }
     }
 
     proptest! {

@@ -1,0 +1,208 @@
+//! Elementary functions for the inner loops of the controllers.
+//!
+//! [`exp`] is the algorithm of `libm::exp` (FreeBSD msun `e_exp.c`: reduction
+//! `x = k ln2 + r` with `ln2` split in two, the degree-5 Remez rational approximation of
+//! `r (e^r + 1)/(e^r − 1)`, scaling by `2^k`) written without branches, so that a loop over
+//! the 64 RBF nodes vectorizes. The arithmetic is that of `libm::exp` operation by operation,
+//! so the results are bitwise the same over the whole range, subnormal results included (a
+//! test checks it); only the special cases are handled by selects instead of early returns.
+//!
+//! [`exp_in_place`] applies it to a slice. With the `std` feature on x86-64 it runs the same
+//! code compiled for AVX2 when the processor has it (4 lanes instead of SSE2's 2): the same
+//! IEEE operations in the same order, no fused multiply-add, hence the same bits.
+
+use crate::Real;
+
+const LN2_HI: Real = Real::from_bits(0x3fe62e42_fee00000);
+const LN2_LO: Real = Real::from_bits(0x3dea39ef_35793c76);
+const INV_LN2: Real = core::f64::consts::LOG2_E;
+const P1: Real = Real::from_bits(0x3fc55555_5555553e);
+const P2: Real = Real::from_bits(0xbf66c16c_16bebd93);
+const P3: Real = Real::from_bits(0x3f11566a_af25de2c);
+const P4: Real = Real::from_bits(0xbebbbd41_c5d26bf1);
+const P5: Real = Real::from_bits(0x3e663769_72bea4d0);
+/// `1.5·2^52`: adding it rounds `x/ln2` to an integer held in the low mantissa bits.
+const SHIFT: Real = 6_755_399_441_055_744.0;
+/// Above this `e^x` overflows (`libm::exp` returns +∞).
+const OVERFLOW: Real = Real::from_bits(0x40862e42_fefa39ef);
+/// Below this `e^x` underflows to 0.
+const UNDERFLOW: Real = Real::from_bits(0xc0874910_d52d3051);
+
+/// `|x|` from which libm reduces with k = ±1 (high word above 0x3fd62e42, |x| > ln2/2).
+const HALF_LN2_UP: Real = Real::from_bits(0x3fd6_2e43_0000_0000);
+/// `|x|` from which libm reduces with k = trunc(x/ln2 ± ½) (high word 0x3ff0a2b2, 1.5 ln2).
+const THREE_HALVES_LN2: Real = Real::from_bits(0x3ff0_a2b2_0000_0000);
+/// Below this `|x|` (high word up to 0x3e300000, about 2^−28) libm returns `1 + x`.
+const TINY: Real = Real::from_bits(0x3e30_0001_0000_0000);
+
+/// `e^x`, bitwise equal to `libm::exp(x)`, branch-free.
+#[inline(always)]
+pub(crate) fn exp(x0: Real) -> Real {
+    // Work on a clamped copy so that the scale 2^k below stays representable; the selects
+    // at the end put the special values back.
+    let x = x0.clamp(UNDERFLOW, OVERFLOW);
+    let ax = x.abs();
+    // k as libm chooses it: 0, ±1, or trunc(x/ln2 ± ½) (rounded to nearest by the SHIFT
+    // addition, then stepped back towards 0 where that rounded away from it).
+    let sign = if x < 0.0 { -1.0 } else { 1.0 };
+    let w = INV_LN2 * x + 0.5 * sign;
+    let nearest = (w + SHIFT) - SHIFT;
+    let truncated = if nearest.abs() > w.abs() {
+        nearest - sign
+    } else {
+        nearest
+    };
+    let kf = if ax >= THREE_HALVES_LN2 {
+        truncated
+    } else if ax >= HALF_LN2_UP {
+        sign
+    } else {
+        0.0
+    };
+    let hi = x - kf * LN2_HI; // exact: LN2_HI has 32 trailing zero bits
+    let lo = kf * LN2_LO;
+    let r = hi - lo;
+    let t = r * r;
+    let c = r - t * (P1 + t * (P2 + t * (P3 + t * (P4 + t * P5))));
+    let y = 1.0 + (r * c / (2.0 - c) - lo + hi);
+    // 2^k as the product of two normal powers of two 2^(e1−1023)·2^(e2−1023) with
+    // e1 + e2 = k + 2046, so that k = 1024 and subnormal results (k down to −1075) round
+    // once, as libm's scalbn does. Integer shifts of u64 vectorize on SSE2.
+    let e = (kf + SHIFT)
+        .to_bits()
+        .wrapping_sub(SHIFT.to_bits())
+        .wrapping_add(2046);
+    let e1 = e >> 1;
+    let e2 = e.wrapping_sub(e1);
+    let v = y * Real::from_bits(e1 << 52) * Real::from_bits(e2 << 52);
+    let v = if ax < TINY { 1.0 + x } else { v };
+    let v = if x0 > OVERFLOW { Real::INFINITY } else { v };
+    let v = if x0 < UNDERFLOW { 0.0 } else { v };
+    if x0.is_nan() { x0 } else { v }
+}
+
+/// `x ← e^x` for every element (see the module docs).
+#[inline]
+pub(crate) fn exp_in_place(xs: &mut [Real]) {
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    {
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor supports AVX2, checked just above.
+            unsafe { exp_in_place_avx2(xs) };
+            return;
+        }
+    }
+    exp_in_place_generic(xs);
+}
+
+#[inline(always)]
+fn exp_in_place_generic(xs: &mut [Real]) {
+    for x in xs.iter_mut() {
+        *x = exp(*x);
+    }
+}
+
+/// [`exp_in_place_generic`] compiled with AVX2 enabled (and FMA not: no contraction can
+/// change a result).
+///
+/// # Safety
+/// The processor must support AVX2.
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[target_feature(enable = "avx2")]
+unsafe fn exp_in_place_avx2(xs: &mut [Real]) {
+    exp_in_place_generic(xs);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn check(x: Real) {
+        let (want, got) = (libm::exp(x), exp(x));
+        assert!(
+            want.to_bits() == got.to_bits() || (want.is_nan() && got.is_nan()),
+            "exp({x:e}): libm {want:e}, ours {got:e}"
+        );
+    }
+
+    #[test]
+    fn exp_is_bitwise_libm_over_the_whole_range() {
+        let mut s: u64 = 0x9e37_79b9_7f4a_7c15;
+        let mut unit = || {
+            s = s
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (s >> 11) as Real / (1u64 << 53) as Real
+        };
+        // around every boundary of libm's choice of k (half-integers of x/ln2) and of its
+        // short paths
+        for n in -1075..=1024 {
+            for off in [-2.0, -1.0, 0.0, 1.0, 2.0] {
+                let x = (n as Real + 0.5) * core::f64::consts::LN_2;
+                check(Real::from_bits((x.to_bits() as i64 + off as i64) as u64));
+            }
+        }
+        for b in [HALF_LN2_UP, THREE_HALVES_LN2, TINY] {
+            for off in -3i64..=3 {
+                let x = Real::from_bits((b.to_bits() as i64 + off) as u64);
+                check(x);
+                check(-x);
+            }
+        }
+        for _ in 0..200_000 {
+            check(-750.0 + 1465.0 * unit()); // overflow, normal, subnormal and zero results
+            check(-40.0 * unit()); // the RBF range
+            check((unit() - 0.5) * 1e-6); // near 0, where libm takes its short paths
+            check((unit() - 0.5) * 1e-18);
+        }
+        for x in [
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            0.5 * core::f64::consts::LN_2,
+            -0.5 * core::f64::consts::LN_2,
+            1.5 * core::f64::consts::LN_2,
+            OVERFLOW,
+            Real::from_bits(OVERFLOW.to_bits() + 1),
+            -708.4,
+            UNDERFLOW,
+            Real::from_bits(UNDERFLOW.to_bits() + 1), // one ulp further from 0
+            Real::MIN_POSITIVE,
+            -Real::MIN_POSITIVE,
+            5e-324,
+            1e300,
+            -1e300,
+            Real::INFINITY,
+            Real::NEG_INFINITY,
+            Real::NAN,
+        ] {
+            check(x);
+        }
+    }
+
+    #[test]
+    fn slice_version_is_bitwise_libm() {
+        // every boundary of libm's reduction, odd lengths for the vector remainders
+        let mut v: [Real; 4099] = core::array::from_fn(|i| {
+            let x = (i as Real - 2050.0) * 0.5 * core::f64::consts::LN_2;
+            Real::from_bits((x.to_bits() as i64 + (i % 3) as i64 - 1) as u64)
+        });
+        v[5] = Real::NAN;
+        v[6] = -800.0;
+        v[7] = 800.0;
+        v[8] = 1e-12;
+        let want = v.map(libm::exp);
+        for len in [0, 1, 3, 64, 67, v.len()] {
+            let mut got = v;
+            exp_in_place(&mut got[..len]);
+            for (i, (a, b)) in got[..len].iter().zip(&want).enumerate() {
+                assert!(
+                    a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()),
+                    "exp({:e}) = {a:e}, libm {b:e}",
+                    v[i]
+                );
+            }
+        }
+    }
+}
