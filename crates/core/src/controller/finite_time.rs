@@ -155,11 +155,18 @@ impl Controller for FiniteTime {
 
         let z = nn_input(y, r);
         let n = self.net.nodes();
-        self.net.basis(&z, &mut self.phi);
+        let phi = self.net.basis(&z, &mut self.phi);
+        // One pass over the nodes: the NN output with the current weights, then their update
+        // (Θ̂̇ = Γ(Φ z2ᵀ − σ_Θ Θ̂), one explicit step of Ts) and ‖Θ̂‖² of the new weights.
+        let kg = self.ts * p.gamma_theta;
         let mut nn = Vec2::zeros();
-        for j in 0..n {
-            nn[0] += self.theta_hat[j][0] * self.phi[j];
-            nn[1] += self.theta_hat[j][1] * self.phi[j];
+        let mut norm_sq = 0.0;
+        for (row, &ph) in self.theta_hat[..n].iter_mut().zip(phi) {
+            nn[0] += row[0] * ph;
+            nn[1] += row[1] * ph;
+            row[0] += kg * (ph * z2[0] - p.sigma_theta * row[0]);
+            row[1] += kg * (ph * z2[1] - p.sigma_theta * row[1]);
+            norm_sq += row[0] * row[0] + row[1] * row[1];
         }
         let (g, h_inv) = self.plant.g_vec_and_h_inv(y);
         let bracket = -g - z1 - nn + alpha_dot - z2 * 0.5 - sig2 * p.k2;
@@ -168,14 +175,6 @@ impl Controller for FiniteTime {
             None => Vec2::zeros(),
         };
 
-        let kg = self.ts * p.gamma_theta;
-        let mut norm_sq = 0.0;
-        for j in 0..n {
-            let row = &mut self.theta_hat[j];
-            row[0] += kg * (self.phi[j] * z2[0] - p.sigma_theta * row[0]);
-            row[1] += kg * (self.phi[j] * z2[1] - p.sigma_theta * row[1]);
-            norm_sq += row[0] * row[0] + row[1] * row[1];
-        }
         self.diag.theta_hat_norm = libm::sqrt(norm_sq);
         self.diag.v1 = 0.5 * z1.norm_squared();
         self.diag.barrier_gap = gap(self.constraint.c(t), &z1);

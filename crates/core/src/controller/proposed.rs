@@ -118,6 +118,10 @@ pub struct Proposed {
     /// Θ̂ (N×2), row j = weights of node j for both outputs.
     theta_hat: [[Real; 2]; MAX_NODES],
     delta_hat: Real,
+    /// Θ̂ᵀΘ̂ (2×2) of the current weights, kept from the step that produced them: the cubic
+    /// term of Eq. 38 needs it before the weights are updated, and the update loop computes
+    /// it for the next step at no extra pass over the nodes.
+    theta_gram: [[Real; 2]; 2],
     phi: [Real; MAX_NODES],
     diag: Diagnostics,
 }
@@ -162,6 +166,7 @@ impl Proposed {
             net,
             theta_hat: [[0.0; 2]; MAX_NODES],
             delta_hat: 0.0,
+            theta_gram: [[0.0; 2]; 2],
             phi: [0.0; MAX_NODES],
             diag: Diagnostics::default(),
         })
@@ -249,15 +254,34 @@ impl Controller for Proposed {
         let alpha_dot = Vec2::new(vc.alpha[0].du, vc.alpha[1].du);
         let z2 = y.q2 - alpha;
 
-        // NN output Θ̂ᵀΦ(Z) (Eq. 32).
         let z = nn_input(y, r);
         let n = self.net.nodes();
-        self.net.basis(&z, &mut self.phi);
+        let phi = self.net.basis(&z, &mut self.phi);
+
+        // One pass over the nodes: the NN output Θ̂ᵀΦ(Z) (Eq. 32) with the current weights,
+        // their update by one explicit step of Ts (Eq. 38, the cubic term from the Θ̂ᵀΘ̂ kept
+        // by the previous step), and Θ̂ᵀΘ̂ and ‖Θ̂‖² of the new weights. Each sum runs over
+        // the nodes in order, as separate loops would.
+        let m = self.theta_gram;
+        let kg = self.ts * p.gamma_theta;
         let mut nn = Vec2::zeros();
-        for j in 0..n {
-            nn[0] += self.theta_hat[j][0] * self.phi[j];
-            nn[1] += self.theta_hat[j][1] * self.phi[j];
+        let mut gram = [[0.0; 2]; 2];
+        let mut norm_sq = 0.0;
+        for (row, &ph) in self.theta_hat[..n].iter_mut().zip(phi) {
+            let [a, b] = *row;
+            nn[0] += a * ph;
+            nn[1] += b * ph;
+            let cubic = [a * m[0][0] + b * m[1][0], a * m[0][1] + b * m[1][1]];
+            let a = a + kg * (ph * z2[0] - cubic[0] - p.sigma_theta * a);
+            let b = b + kg * (ph * z2[1] - cubic[1] - p.sigma_theta * b);
+            *row = [a, b];
+            gram[0][0] += a * a;
+            gram[0][1] += a * b;
+            gram[1][1] += b * b;
+            norm_sq += a * a + b * b;
         }
+        gram[1][0] = gram[0][1];
+        self.theta_gram = gram;
 
         let s2 = z2.norm_squared();
         let n2 = s2.max(p.v2);
@@ -278,30 +302,10 @@ impl Controller for Proposed {
             None => Vec2::zeros(),
         };
 
-        // Adaptive laws, one explicit step of Ts: Eq. 38 and 39.
-        let mut m = [[0.0; 2]; 2]; // Θ̂ᵀΘ̂
-        for row in self.theta_hat.iter().take(n) {
-            m[0][0] += row[0] * row[0];
-            m[0][1] += row[0] * row[1];
-            m[1][1] += row[1] * row[1];
-        }
-        m[1][0] = m[0][1];
-        let kg = self.ts * p.gamma_theta;
-        for j in 0..n {
-            let [a, b] = self.theta_hat[j];
-            let cubic = [a * m[0][0] + b * m[1][0], a * m[0][1] + b * m[1][1]];
-            self.theta_hat[j][0] += kg * (self.phi[j] * z2[0] - cubic[0] - p.sigma_theta * a);
-            self.theta_hat[j][1] += kg * (self.phi[j] * z2[1] - cubic[1] - p.sigma_theta * b);
-        }
+        // Eq. 39, one explicit step of Ts.
         let dh = self.delta_hat;
         self.delta_hat += self.ts * p.phi_delta * (z2.dot(&th) - dh * dh * dh - p.sigma_delta * dh);
 
-        let norm_sq: Real = self
-            .theta_hat
-            .iter()
-            .take(n)
-            .map(|r| r[0] * r[0] + r[1] * r[1])
-            .sum();
         self.diag.theta_hat_norm = libm::sqrt(norm_sq);
         self.diag.delta_hat = self.delta_hat;
         self.diag.v1 = vc.v1;
@@ -317,6 +321,7 @@ impl Controller for Proposed {
     fn reset(&mut self) {
         self.theta_hat = [[0.0; 2]; MAX_NODES];
         self.delta_hat = 0.0;
+        self.theta_gram = [[0.0; 2]; 2];
         self.diag = Diagnostics::default();
     }
 
