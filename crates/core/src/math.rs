@@ -1,4 +1,4 @@
-//! Elementary functions for the inner loops of the controllers.
+//! Elementary functions for the inner loops: the RBF basis and the plant's right-hand side.
 //!
 //! [`exp`] is the algorithm of `libm::exp` (FreeBSD msun `e_exp.c`: reduction
 //! `x = k ln2 + r` with `ln2` split in two, the degree-5 Remez rational approximation of
@@ -7,9 +7,11 @@
 //! so the results are bitwise the same over the whole range, subnormal results included (a
 //! test checks it); only the special cases are handled by selects instead of early returns.
 //!
-//! [`exp_in_place`] applies it to a slice. With the `std` feature on x86-64 it runs the same
-//! code compiled for AVX2 when the processor has it (4 lanes instead of SSE2's 2): the same
-//! IEEE operations in the same order, no fused multiply-add, hence the same bits.
+//! [`exp_in_place`] applies [`exp`] to a slice. With the `std` feature on x86-64 it runs the
+//! same code compiled for AVX2 when the processor has it (4 lanes instead of SSE2's 2): the
+//! same IEEE operations in the same order, no fused multiply-add, hence the same bits.
+//!
+//! [`sincos`] inlines libm's sine and cosine kernels for |x| ≤ π/4, again bitwise.
 
 use crate::Real;
 
@@ -113,6 +115,47 @@ unsafe fn exp_in_place_avx2(xs: &mut [Real]) {
     exp_in_place_generic(xs);
 }
 
+const S1: Real = Real::from_bits(0xbfc55555_55555549);
+const S2: Real = Real::from_bits(0x3f811111_1110f8a6);
+const S3: Real = Real::from_bits(0xbf2a01a0_19c161d5);
+const S4: Real = Real::from_bits(0x3ec71de3_57b1fe7d);
+const S5: Real = Real::from_bits(0xbe5ae5e6_8a2b9ceb);
+const S6: Real = Real::from_bits(0x3de5d93a_5acfd57c);
+const C1: Real = Real::from_bits(0x3fa55555_5555554c);
+const C2: Real = Real::from_bits(0xbf56c16c_16c15177);
+const C3: Real = Real::from_bits(0x3efa01a0_19cb1590);
+const C4: Real = Real::from_bits(0xbe927e4f_809c52ad);
+const C5: Real = Real::from_bits(0x3e21ee9e_bdb4b1c4);
+const C6: Real = Real::from_bits(0xbda8fae9_be8838d4);
+
+/// `(sin x, cos x)`, bitwise equal to `libm::sincos(x)`.
+///
+/// The helicopter's pitch stays well inside |θ| ≤ π/4, where libm evaluates its two
+/// polynomial kernels (FreeBSD msun `k_sin.c`, `k_cos.c`) without argument reduction; they
+/// are written out here so that they inline into the plant's right-hand side, which the
+/// integrator evaluates 16 times per sample on its critical path. Other arguments go to
+/// `libm::sincos`.
+#[inline(always)]
+pub(crate) fn sincos(x: Real) -> (Real, Real) {
+    let ix = ((x.to_bits() >> 32) as u32) & 0x7fff_ffff;
+    // libm's own thresholds: |x| ≲ π/4 and |x| ≳ 2^−27·√2 (below, it returns (x, 1))
+    if (0x3e46_a09e..=0x3fe9_21fb).contains(&ix) {
+        let z = x * x;
+        let w = z * z;
+        let r = S2 + z * (S3 + z * S4) + z * w * (S5 + z * S6);
+        let v = z * x;
+        let sin = x + v * (S1 + z * r);
+        let r = z * (C1 + z * (C2 + z * C3)) + w * w * (C4 + z * (C5 + z * C6));
+        let hz = 0.5 * z;
+        let w = 1.0 - hz;
+        // libm's k_cos(x, y) with tail y = 0 (its `z * r − x * y` is then exactly `z * r`)
+        let cos = w + (((1.0 - w) - hz) + z * r);
+        (sin, cos)
+    } else {
+        libm::sincos(x)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -175,6 +218,43 @@ mod tests {
             -1e300,
             Real::INFINITY,
             Real::NEG_INFINITY,
+            Real::NAN,
+        ] {
+            check(x);
+        }
+    }
+
+    #[test]
+    fn sincos_is_bitwise_libm() {
+        let check = |x: Real| {
+            let ((s, c), (ws, wc)) = (sincos(x), libm::sincos(x));
+            assert!(
+                (s.to_bits(), c.to_bits()) == (ws.to_bits(), wc.to_bits())
+                    || (x.is_nan() && s.is_nan() && c.is_nan()),
+                "sincos({x:e}) = ({s:e}, {c:e}), libm ({ws:e}, {wc:e})"
+            );
+        };
+        for i in 0..400_000 {
+            let x = (i as Real - 200_000.0) * 1e-5; // ±2 rad: both sides of π/4
+            check(x);
+            check(x * 1e-7);
+        }
+        for b in [0x3e46_a09e_u64, 0x3fe9_21fb, 0x3fe9_21fc] {
+            for lo in [0, 1, 0xffff_ffff] {
+                let x = Real::from_bits((b << 32) | lo);
+                check(x);
+                check(-x);
+                check(Real::from_bits(x.to_bits() - 1));
+            }
+        }
+        for x in [
+            0.0,
+            -0.0,
+            1e-300,
+            3.0,
+            -100.0,
+            1e22,
+            Real::INFINITY,
             Real::NAN,
         ] {
             check(x);

@@ -200,7 +200,7 @@ impl PlantParams {
     /// The drift `G(q)` of Eq. 6 (with `cos θ` as in Eq. 1).
     #[inline]
     pub fn g_vec(&self, x: &State) -> Vec2 {
-        let (s, c) = libm::sincos(x.q1[0]);
+        let (s, c) = crate::math::sincos(x.q1[0]);
         self.g_vec_sc(x, s, c)
     }
 
@@ -248,14 +248,14 @@ impl PlantParams {
     /// [`g_vec`](Self::g_vec) and [`h_inv`](Self::h_inv)).
     #[inline]
     pub fn g_vec_and_h_inv(&self, x: &State) -> (Vec2, Option<Mat2>) {
-        let (s, c) = libm::sincos(x.q1[0]);
+        let (s, c) = crate::math::sincos(x.q1[0]);
         (self.g_vec_sc(x, s, c), self.h_mat_cos(c).try_inverse())
     }
 
     /// Angular accelerations `q̇2 = G(q) + H(q) u` (Eq. 4 with ΔG = ΔH = 0).
     #[inline]
     pub fn accel(&self, x: &State, u: &Vec2) -> Vec2 {
-        let (s, c) = libm::sincos(x.q1[0]);
+        let (s, c) = crate::math::sincos(x.q1[0]);
         self.g_vec_sc(x, s, c) + self.h_mat_cos(c) * u
     }
 

@@ -122,7 +122,7 @@ impl Default for Reference {
 /// `a sin(ω t + φ)` and its first three derivatives.
 #[inline]
 fn sine(a: Real, w: Real, p: Real, t: Real) -> [Real; 4] {
-    let (s, c) = libm::sincos(w * t + p);
+    let (s, c) = crate::math::sincos(w * t + p);
     [a * s, a * w * c, -a * w * w * s, -a * w * w * w * c]
 }
 
