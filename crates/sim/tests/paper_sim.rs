@@ -185,10 +185,10 @@ mod no_panic {
                 Just("\"grid\"".to_string()), "[a-z0-9.,\\[\\] ]{0,12}",
             ],
         ) {
-            if let Ok(s) = Scenario::load("paper-sim", &[format!("{}={}", KEYS[k], v)]) {
-                if s.validate().is_ok() {
-                    let _ = s.to_resolved_toml();
-                }
+            if let Ok(s) = Scenario::load("paper-sim", &[format!("{}={}", KEYS[k], v)])
+                && s.validate().is_ok()
+            {
+                let _ = s.to_resolved_toml();
             }
         }
     }
