@@ -111,7 +111,10 @@ fn stage<const N: usize, const S: usize>(
 ) -> [Real; N] {
     let mut y = *x;
     for (i, yi) in y.iter_mut().enumerate() {
-        let mut s = 0.0;
+        // −0 is the identity of addition (+0 is not, for −0 terms), so the first term is
+        // taken as it is instead of added to a zero: one addition fewer on the critical path
+        // from one stage to the next; the sum is the same apart from the sign of a zero.
+        let mut s = -0.0;
         for j in 0..S {
             s += a[j] * k[j][i];
         }
@@ -187,10 +190,13 @@ impl Rk4 {
 #[inline]
 fn rk4_step<const N: usize, R: Rhs<N>>(f: &mut R, ta: Real, tb: Real, x: &[Real; N]) -> [Real; N] {
     let h = tb - ta;
-    let tm = ta + 0.5 * h;
+    let half = 0.5 * h;
+    let tm = ta + half;
     let k1 = f.eval(ta, x);
-    let k2 = f.eval(tm, &stage(x, h, [0.5], [&k1]));
-    let k3 = f.eval(tm, &stage(x, h, [0.5], [&k2]));
+    // x + (h/2)·k is `stage(x, h, [0.5], [k])` exactly (halving is exact) with one
+    // multiplication fewer between two evaluations of f.
+    let k2 = f.eval(tm, &stage(x, half, [1.0], [&k1]));
+    let k3 = f.eval(tm, &stage(x, half, [1.0], [&k2]));
     let k4 = f.eval(tb, &stage(x, h, [1.0], [&k3]));
     stage(
         x,
