@@ -7,9 +7,9 @@
 //! so the results are bitwise the same over the whole range, subnormal results included (a
 //! test checks it); only the special cases are handled by selects instead of early returns.
 //!
-//! [`exp_in_place`] applies [`exp`] to a slice. With the `std` feature on x86-64 it runs the
-//! same code compiled for AVX2 when the processor has it (4 lanes instead of SSE2's 2): the
-//! same IEEE operations in the same order, no fused multiply-add, hence the same bits.
+//! [`exp_in_place`] applies [`exp`] to a slice; with the `std` feature on x86-64 the loop
+//! runs in a build for AVX2 when the processor has it ([`has_avx2`]), with the same bits as
+//! results.
 //!
 //! [`sincos`] inlines libm's sine and cosine kernels for |x| ≤ π/4, again bitwise.
 
@@ -83,12 +83,23 @@ pub(crate) fn exp(x0: Real) -> Real {
     if x0.is_nan() { x0 } else { v }
 }
 
+/// Whether loops over the RBF nodes should run in their AVX2 build: with the `std` feature
+/// on x86-64, when the processor has AVX2 (detected once, then cached by std). LLVM
+/// vectorizes such loops 4 lanes wide with AVX2 and 2 wide with the baseline SSE2. The AVX2
+/// build changes no result: the same IEEE operations run in the same order, and fused
+/// multiply-add (which would round differently) is a separate feature that stays off.
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[inline(always)]
+pub(crate) fn has_avx2() -> bool {
+    std::is_x86_feature_detected!("avx2")
+}
+
 /// `x ← e^x` for every element (see the module docs).
 #[inline]
 pub(crate) fn exp_in_place(xs: &mut [Real]) {
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
     {
-        if std::is_x86_feature_detected!("avx2") {
+        if has_avx2() {
             // SAFETY: the processor supports AVX2, checked just above.
             unsafe { exp_in_place_avx2(xs) };
             return;
@@ -104,8 +115,7 @@ fn exp_in_place_generic(xs: &mut [Real]) {
     }
 }
 
-/// [`exp_in_place_generic`] compiled with AVX2 enabled (and FMA not: no contraction can
-/// change a result).
+/// [`exp_in_place_generic`] compiled with AVX2.
 ///
 /// # Safety
 /// The processor must support AVX2.

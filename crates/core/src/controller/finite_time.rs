@@ -11,6 +11,7 @@
 //! default because with σ_Θ = 0.01 the σ-modification law winds up during the initial
 //! saturation.
 
+use super::weights::Weights;
 use super::{Controller, ControllerContext, Diagnostics, gap, nn_input};
 use crate::constraint::Constraint;
 use crate::dual::Dual;
@@ -102,7 +103,7 @@ pub struct FiniteTime {
     constraint: Constraint,
     ts: Real,
     net: RbfNetwork,
-    theta_hat: [[Real; 2]; MAX_NODES],
+    theta_hat: Weights,
     phi: [Real; MAX_NODES],
     diag: Diagnostics,
 }
@@ -118,7 +119,7 @@ impl FiniteTime {
             constraint: ctx.constraint,
             ts: ctx.sample_period,
             net: RbfNetwork::new(p.nodes, &p.centers, p.width_sq)?,
-            theta_hat: [[0.0; 2]; MAX_NODES],
+            theta_hat: Weights::zero(),
             phi: [0.0; MAX_NODES],
             diag: Diagnostics::default(),
         })
@@ -155,19 +156,17 @@ impl Controller for FiniteTime {
 
         let z = nn_input(y, r);
         let n = self.net.nodes();
-        let phi = self.net.basis(&z, &mut self.phi);
-        // One pass over the nodes: the NN output with the current weights, then their update
-        // (Θ̂̇ = Γ(Φ z2ᵀ − σ_Θ Θ̂), one explicit step of Ts) and ‖Θ̂‖² of the new weights.
-        let kg = self.ts * p.gamma_theta;
-        let mut nn = Vec2::zeros();
-        let mut norm_sq = 0.0;
-        for (row, &ph) in self.theta_hat[..n].iter_mut().zip(phi) {
-            nn[0] += row[0] * ph;
-            nn[1] += row[1] * ph;
-            row[0] += kg * (ph * z2[0] - p.sigma_theta * row[0]);
-            row[1] += kg * (ph * z2[1] - p.sigma_theta * row[1]);
-            norm_sq += row[0] * row[0] + row[1] * row[1];
-        }
+        self.net.basis(&z, &mut self.phi);
+        // The NN output with the current weights and Θ̂̇ = Γ(Φ z2ᵀ − σ_Θ Θ̂) by one explicit
+        // step of Ts, in one pass.
+        let pass = self.theta_hat.step::<false>(
+            &mut self.phi,
+            n,
+            z2,
+            self.ts * p.gamma_theta,
+            p.sigma_theta,
+        );
+        let nn = pass.output;
         let (g, h_inv) = self.plant.g_vec_and_h_inv(y);
         let bracket = -g - z1 - nn + alpha_dot - z2 * 0.5 - sig2 * p.k2;
         let u = match h_inv {
@@ -175,7 +174,7 @@ impl Controller for FiniteTime {
             None => Vec2::zeros(),
         };
 
-        self.diag.theta_hat_norm = libm::sqrt(norm_sq);
+        self.diag.theta_hat_norm = libm::sqrt(pass.norm_sq);
         self.diag.v1 = 0.5 * z1.norm_squared();
         self.diag.barrier_gap = gap(self.constraint.c(t), &z1);
         self.diag.z2 = z2;
@@ -184,7 +183,7 @@ impl Controller for FiniteTime {
     }
 
     fn reset(&mut self) {
-        self.theta_hat = [[0.0; 2]; MAX_NODES];
+        self.theta_hat = Weights::zero();
         self.diag = Diagnostics::default();
     }
 

@@ -9,6 +9,7 @@ mod finite_time;
 mod open_loop;
 mod pd;
 mod proposed;
+mod weights;
 
 pub use finite_time::{FiniteTime, FiniteTimeParams};
 pub use open_loop::{OpenLoop, OpenLoopParams};

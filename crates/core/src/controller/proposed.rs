@@ -1,6 +1,7 @@
 //! The proposed adaptive NN fixed-time controller (Eq. 24–39, SPEC §4), with and without the
 //! logarithmic barrier of Eq. 27.
 
+use super::weights::Weights;
 use super::{Controller, ControllerContext, Diagnostics, gap, nn_input};
 use crate::constraint::Constraint;
 use crate::dual::{Dual, DualVec2, dot_self};
@@ -115,13 +116,9 @@ pub struct Proposed {
     ts: Real,
     constrained: bool,
     net: RbfNetwork,
-    /// Θ̂ (N×2), row j = weights of node j for both outputs.
-    theta_hat: [[Real; 2]; MAX_NODES],
+    /// Θ̂ (N×2) with its Gram matrix.
+    theta_hat: Weights,
     delta_hat: Real,
-    /// Θ̂ᵀΘ̂ (2×2) of the current weights, kept from the step that produced them: the cubic
-    /// term of Eq. 38 needs it before the weights are updated, and the update loop computes
-    /// it for the next step at no extra pass over the nodes.
-    theta_gram: [[Real; 2]; 2],
     phi: [Real; MAX_NODES],
     diag: Diagnostics,
 }
@@ -164,9 +161,8 @@ impl Proposed {
             ts: ctx.sample_period,
             constrained,
             net,
-            theta_hat: [[0.0; 2]; MAX_NODES],
+            theta_hat: Weights::zero(),
             delta_hat: 0.0,
-            theta_gram: [[0.0; 2]; 2],
             phi: [0.0; MAX_NODES],
             diag: Diagnostics::default(),
         })
@@ -174,7 +170,7 @@ impl Proposed {
 
     /// Θ̂ row j.
     pub fn theta_hat(&self, j: usize) -> [Real; 2] {
-        self.theta_hat[j]
+        self.theta_hat.row(j)
     }
 
     /// δ̂.
@@ -256,32 +252,16 @@ impl Controller for Proposed {
 
         let z = nn_input(y, r);
         let n = self.net.nodes();
-        let phi = self.net.basis(&z, &mut self.phi);
-
-        // One pass over the nodes: the NN output Θ̂ᵀΦ(Z) (Eq. 32) with the current weights,
-        // their update by one explicit step of Ts (Eq. 38, the cubic term from the Θ̂ᵀΘ̂ kept
-        // by the previous step), and Θ̂ᵀΘ̂ and ‖Θ̂‖² of the new weights. Each sum runs over
-        // the nodes in order, as separate loops would.
-        let m = self.theta_gram;
-        let kg = self.ts * p.gamma_theta;
-        let mut nn = Vec2::zeros();
-        let mut gram = [[0.0; 2]; 2];
-        let mut norm_sq = 0.0;
-        for (row, &ph) in self.theta_hat[..n].iter_mut().zip(phi) {
-            let [a, b] = *row;
-            nn[0] += a * ph;
-            nn[1] += b * ph;
-            let cubic = [a * m[0][0] + b * m[1][0], a * m[0][1] + b * m[1][1]];
-            let a = a + kg * (ph * z2[0] - cubic[0] - p.sigma_theta * a);
-            let b = b + kg * (ph * z2[1] - cubic[1] - p.sigma_theta * b);
-            *row = [a, b];
-            gram[0][0] += a * a;
-            gram[0][1] += a * b;
-            gram[1][1] += b * b;
-            norm_sq += a * a + b * b;
-        }
-        gram[1][0] = gram[0][1];
-        self.theta_gram = gram;
+        self.net.basis(&z, &mut self.phi);
+        // NN output Θ̂ᵀΦ(Z) (Eq. 32) and Eq. 38 by one explicit step of Ts, in one pass.
+        let pass = self.theta_hat.step::<true>(
+            &mut self.phi,
+            n,
+            z2,
+            self.ts * p.gamma_theta,
+            p.sigma_theta,
+        );
+        let nn = pass.output;
 
         let s2 = z2.norm_squared();
         let n2 = s2.max(p.v2);
@@ -306,7 +286,7 @@ impl Controller for Proposed {
         let dh = self.delta_hat;
         self.delta_hat += self.ts * p.phi_delta * (z2.dot(&th) - dh * dh * dh - p.sigma_delta * dh);
 
-        self.diag.theta_hat_norm = libm::sqrt(norm_sq);
+        self.diag.theta_hat_norm = libm::sqrt(pass.norm_sq);
         self.diag.delta_hat = self.delta_hat;
         self.diag.v1 = vc.v1;
         self.diag.barrier_gap = gap(c.re, &z1);
@@ -319,9 +299,8 @@ impl Controller for Proposed {
     }
 
     fn reset(&mut self) {
-        self.theta_hat = [[0.0; 2]; MAX_NODES];
+        self.theta_hat = Weights::zero();
         self.delta_hat = 0.0;
-        self.theta_gram = [[0.0; 2]; 2];
         self.diag = Diagnostics::default();
     }
 
