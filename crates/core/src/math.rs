@@ -3,15 +3,14 @@
 //! [`exp`] is the algorithm of `libm::exp` (FreeBSD msun `e_exp.c`: reduction
 //! `x = k ln2 + r` with `ln2` split in two, the degree-5 Remez rational approximation of
 //! `r (e^r + 1)/(e^r − 1)`, scaling by `2^k`) written without branches, so that a loop over
-//! the 64 RBF nodes vectorizes. The arithmetic is that of `libm::exp` operation by operation,
-//! so the results are bitwise the same over the whole range, subnormal results included (a
-//! test checks it); only the special cases are handled by selects instead of early returns.
+//! the 64 RBF nodes vectorizes. Its results are libm's to the bit but for rare 1-ulp
+//! differences (see [`exp`]).
 //!
 //! [`exp_in_place`] applies [`exp`] to a slice; with the `std` feature on x86-64 the loop
 //! runs in a build for AVX2 when the processor has it ([`has_avx2`]), with the same bits as
 //! results.
 //!
-//! [`sincos`] inlines libm's sine and cosine kernels for |x| ≤ π/4, again bitwise.
+//! [`sincos`] inlines libm's sine and cosine kernels for |x| ≤ π/4, with libm's results to the bit.
 
 use crate::Real;
 
@@ -30,37 +29,21 @@ const OVERFLOW: Real = Real::from_bits(0x40862e42_fefa39ef);
 /// Below this `e^x` underflows to 0.
 const UNDERFLOW: Real = Real::from_bits(0xc0874910_d52d3051);
 
-/// `|x|` from which libm reduces with k = ±1 (high word above 0x3fd62e42, |x| > ln2/2).
-const HALF_LN2_UP: Real = Real::from_bits(0x3fd6_2e43_0000_0000);
-/// `|x|` from which libm reduces with k = trunc(x/ln2 ± ½) (high word 0x3ff0a2b2, 1.5 ln2).
-const THREE_HALVES_LN2: Real = Real::from_bits(0x3ff0_a2b2_0000_0000);
-/// Below this `|x|` (high word up to 0x3e300000, about 2^−28) libm returns `1 + x`.
-const TINY: Real = Real::from_bits(0x3e30_0001_0000_0000);
-
-/// `e^x`, bitwise equal to `libm::exp(x)`, branch-free.
+/// `e^x` by the algorithm of `libm::exp`, branch-free.
+///
+/// libm picks the multiple k of ln2 with a cascade of tests (0 for |x| ≤ ln2/2, ±1 up to
+/// 1.5 ln2, `trunc(x/ln2 ± ½)` beyond); here k is `x/ln2` rounded to the nearest integer,
+/// which is the same k except within an ulp of the half-integers of x/ln2, where both choices
+/// leave |r| ≤ ln2/2 up to rounding. The result is libm's to the bit except there, where it
+/// may differ by 1 ulp (1 argument in 5·10⁶ in the test below); both are within 1 ulp of
+/// e^x. The cascade is what kept a vectorized libm-identical version twice as slow.
 #[inline(always)]
 pub(crate) fn exp(x0: Real) -> Real {
-    // Work on a clamped copy so that the scale 2^k below stays representable; the selects
-    // at the end put the special values back.
+    // Clamped so that the scale 2^k below stays representable; the selects at the end put
+    // libm's values for overflow and underflow back, and NaN passes through the arithmetic.
     let x = x0.clamp(UNDERFLOW, OVERFLOW);
-    let ax = x.abs();
-    // k as libm chooses it: 0, ±1, or trunc(x/ln2 ± ½) (rounded to nearest by the SHIFT
-    // addition, then stepped back towards 0 where that rounded away from it).
-    let sign = if x < 0.0 { -1.0 } else { 1.0 };
-    let w = INV_LN2 * x + 0.5 * sign;
-    let nearest = (w + SHIFT) - SHIFT;
-    let truncated = if nearest.abs() > w.abs() {
-        nearest - sign
-    } else {
-        nearest
-    };
-    let kf = if ax >= THREE_HALVES_LN2 {
-        truncated
-    } else if ax >= HALF_LN2_UP {
-        sign
-    } else {
-        0.0
-    };
+    let kb = x * INV_LN2 + SHIFT;
+    let kf = kb - SHIFT; // k = round(x / ln2), |k| ≤ 1075
     let hi = x - kf * LN2_HI; // exact: LN2_HI has 32 trailing zero bits
     let lo = kf * LN2_LO;
     let r = hi - lo;
@@ -70,17 +53,15 @@ pub(crate) fn exp(x0: Real) -> Real {
     // 2^k as the product of two normal powers of two 2^(e1−1023)·2^(e2−1023) with
     // e1 + e2 = k + 2046, so that k = 1024 and subnormal results (k down to −1075) round
     // once, as libm's scalbn does. Integer shifts of u64 vectorize on SSE2.
-    let e = (kf + SHIFT)
+    let e = kb
         .to_bits()
         .wrapping_sub(SHIFT.to_bits())
         .wrapping_add(2046);
     let e1 = e >> 1;
     let e2 = e.wrapping_sub(e1);
     let v = y * Real::from_bits(e1 << 52) * Real::from_bits(e2 << 52);
-    let v = if ax < TINY { 1.0 + x } else { v };
     let v = if x0 > OVERFLOW { Real::INFINITY } else { v };
-    let v = if x0 < UNDERFLOW { 0.0 } else { v };
-    if x0.is_nan() { x0 } else { v }
+    if x0 < UNDERFLOW { 0.0 } else { v }
 }
 
 /// Whether loops over the RBF nodes should run in their AVX2 build: with the `std` feature
@@ -170,16 +151,13 @@ pub(crate) fn sincos(x: Real) -> (Real, Real) {
 mod tests {
     use super::*;
 
-    fn check(x: Real) {
-        let (want, got) = (libm::exp(x), exp(x));
-        assert!(
-            want.to_bits() == got.to_bits() || (want.is_nan() && got.is_nan()),
-            "exp({x:e}): libm {want:e}, ours {got:e}"
-        );
+    /// Units in the last place between two finite doubles of the same sign.
+    fn ulps(a: Real, b: Real) -> u64 {
+        a.to_bits().abs_diff(b.to_bits())
     }
 
     #[test]
-    fn exp_is_bitwise_libm_over_the_whole_range() {
+    fn exp_is_libm_but_for_rare_one_ulp_differences() {
         let mut s: u64 = 0x9e37_79b9_7f4a_7c15;
         let mut unit = || {
             s = s
@@ -187,51 +165,49 @@ mod tests {
                 .wrapping_add(1_442_695_040_888_963_407);
             (s >> 11) as Real / (1u64 << 53) as Real
         };
-        // around every boundary of libm's choice of k (half-integers of x/ln2) and of its
-        // short paths
-        for n in -1075..=1024 {
-            for off in [-2.0, -1.0, 0.0, 1.0, 2.0] {
-                let x = (n as Real + 0.5) * core::f64::consts::LN_2;
-                check(Real::from_bits((x.to_bits() as i64 + off as i64) as u64));
+        let (mut checked, mut differ) = (0u32, 0u32);
+        let mut check = |x: Real| {
+            let (want, got) = (libm::exp(x), exp(x));
+            checked += 1;
+            if want.to_bits() != got.to_bits() {
+                differ += 1;
+                assert!(
+                    ulps(want, got) <= 1,
+                    "exp({x:e}): libm {want:e}, ours {got:e}"
+                );
             }
-        }
-        for b in [HALF_LN2_UP, THREE_HALVES_LN2, TINY] {
-            for off in -3i64..=3 {
-                let x = Real::from_bits((b.to_bits() as i64 + off) as u64);
-                check(x);
-                check(-x);
-            }
-        }
+        };
         for _ in 0..200_000 {
             check(-750.0 + 1465.0 * unit()); // overflow, normal, subnormal and zero results
             check(-40.0 * unit()); // the RBF range
             check((unit() - 0.5) * 1e-6); // near 0, where libm takes its short paths
             check((unit() - 0.5) * 1e-18);
         }
+        // where the choice of k differs (within an ulp of the half-integers of x/ln2) the
+        // results stay within 1 ulp
+        for n in -1074..=1023 {
+            for off in -2i64..=2 {
+                let x = (n as Real + 0.5) * core::f64::consts::LN_2;
+                check(Real::from_bits((x.to_bits() as i64 + off) as u64));
+            }
+        }
+        assert!(differ * 1000 < checked, "{differ} of {checked} differ");
+        // special values exactly
         for x in [
             0.0,
             -0.0,
-            1.0,
-            -1.0,
-            0.5 * core::f64::consts::LN_2,
-            -0.5 * core::f64::consts::LN_2,
-            1.5 * core::f64::consts::LN_2,
             OVERFLOW,
             Real::from_bits(OVERFLOW.to_bits() + 1),
-            -708.4,
             UNDERFLOW,
             Real::from_bits(UNDERFLOW.to_bits() + 1), // one ulp further from 0
-            Real::MIN_POSITIVE,
-            -Real::MIN_POSITIVE,
-            5e-324,
             1e300,
             -1e300,
             Real::INFINITY,
             Real::NEG_INFINITY,
-            Real::NAN,
         ] {
-            check(x);
+            assert_eq!(exp(x).to_bits(), libm::exp(x).to_bits(), "exp({x:e})");
         }
+        assert!(exp(Real::NAN).is_nan());
     }
 
     #[test]
@@ -272,8 +248,8 @@ mod tests {
     }
 
     #[test]
-    fn slice_version_is_bitwise_libm() {
-        // every boundary of libm's reduction, odd lengths for the vector remainders
+    fn slice_version_is_the_scalar_one() {
+        // both sides of every half-integer of x/ln2, odd lengths for the vector remainders
         let mut v: [Real; 4099] = core::array::from_fn(|i| {
             let x = (i as Real - 2050.0) * 0.5 * core::f64::consts::LN_2;
             Real::from_bits((x.to_bits() as i64 + (i % 3) as i64 - 1) as u64)
@@ -282,14 +258,14 @@ mod tests {
         v[6] = -800.0;
         v[7] = 800.0;
         v[8] = 1e-12;
-        let want = v.map(libm::exp);
+        let want = v.map(exp);
         for len in [0, 1, 3, 64, 67, v.len()] {
             let mut got = v;
             exp_in_place(&mut got[..len]);
             for (i, (a, b)) in got[..len].iter().zip(&want).enumerate() {
                 assert!(
                     a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()),
-                    "exp({:e}) = {a:e}, libm {b:e}",
+                    "exp({:e}) = {a:e} in the slice, {b:e} alone",
                     v[i]
                 );
             }
