@@ -258,8 +258,8 @@ impl PlantParams {
     /// Eq. 1–2: equal to `G + H u` up to rounding, with two reciprocals instead of six
     /// divisions, and none of them between the rates and the accelerations. An integrator
     /// evaluates this function in a chain (each stage needs the previous one), so the
-    /// latency of that chain is what the simulation waits for.
-    #[inline]
+    /// latency of that chain is what the simulation waits for; hence also always inlined.
+    #[inline(always)]
     pub fn accel(&self, x: &State, u: &Vec2) -> Vec2 {
         let (s, c) = crate::math::sincos(x.q1[0]);
         let (td, pd) = (x.q2[0], x.q2[1]);
@@ -268,7 +268,8 @@ impl PlantParams {
         let inv_jy = 1.0 / (self.j_d + ml2 * c * c);
         let pitch = -self.m * self.g * self.l * c - self.d_f * td - ml2 * pd * pd * s * c
             + (self.k_pp * u[0] + self.k_py * u[1]);
-        let yaw = -self.d_d * pd + 2.0 * ml2 * pd * td * s * c + (self.k_yp * u[0] + self.k_yy * u[1]);
+        let yaw =
+            -self.d_d * pd + 2.0 * ml2 * pd * td * s * c + (self.k_yp * u[0] + self.k_yy * u[1]);
         Vec2::new(pitch * inv_jp, yaw * inv_jy)
     }
 

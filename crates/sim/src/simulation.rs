@@ -24,7 +24,7 @@ use helictl_core::controller::{AnyController, Controller};
 use helictl_core::quantizer::ActuatorChain;
 use helictl_core::reference::Reference;
 
-use crate::integrate::{IntegrateError, Integrator};
+use crate::integrate::{IntegrateError, Integrator, Rhs};
 use crate::sensor::Sensor;
 use crate::trace::{Sample, Trace};
 use crate::uncertainty::TruePlant;
@@ -173,6 +173,22 @@ pub struct RunReport {
     pub controller_violations: u64,
 }
 
+/// The true plant's right-hand side with the input `v` held over the sample period.
+struct HeldInput<'a> {
+    plant: &'a TruePlant,
+    v: Vec2,
+}
+
+impl Rhs<4> for HeldInput<'_> {
+    // Inlined into the integrators' stages (a closure would not be): a call would pass the
+    // state and its derivative through memory, on the chain of dependent evaluations that
+    // bounds the integrator's speed.
+    #[inline(always)]
+    fn eval(&mut self, t: Real, x: &[Real; 4]) -> [Real; 4] {
+        self.plant.derivative(t, x, &self.v)
+    }
+}
+
 /// One closed-loop simulation, ready to run.
 pub struct Simulation {
     /// The plant being integrated.
@@ -233,9 +249,10 @@ impl Simulation {
             };
             observer.on_sample(k, &sample);
             done = k + 1;
-            let vv = Vec2::new(v[0], v[1]);
-            let plant = &self.plant;
-            let mut rhs = |tt: Real, xx: &[Real; 4]| plant.derivative(tt, xx, &vv);
+            let mut rhs = HeldInput {
+                plant: &self.plant,
+                v: Vec2::new(v[0], v[1]),
+            };
             let t1 = (k + 1) as Real * ts;
             match self.integrator.advance(&mut rhs, t, t1, &mut x) {
                 Ok(stats) => rhs_evals += stats.rhs_evals,

@@ -203,11 +203,16 @@ impl TruePlant {
     }
 
     /// `ẋ = [q2, G + H v + d(t)]` of the true plant (Eq. 4 with the uncertainty made
-    /// explicit).
-    #[inline]
+    /// explicit). Always inlined: the integrators evaluate it in a chain (see
+    /// `simulation::HeldInput`).
+    #[inline(always)]
     pub fn derivative(&self, t: Real, x: &[Real; 4], v: &Vec2) -> [Real; 4] {
         let s = State::from_array(*x);
-        let a = self.params.accel(&s, v) + self.disturbance.at(t);
+        let a = self.params.accel(&s, v);
+        let a = match self.disturbance.spec {
+            Disturbance::None => a,
+            _ => a + self.disturbance.at(t),
+        };
         [x[2], x[3], a[0], a[1]]
     }
 }
