@@ -122,7 +122,12 @@ impl Default for Reference {
 /// `a sin(ω t + φ)` and its first three derivatives.
 #[inline]
 fn sine(a: Real, w: Real, p: Real, t: Real) -> [Real; 4] {
-    let (s, c) = crate::math::sincos(w * t + p);
+    sine_from(a, w, crate::math::sincos(w * t + p))
+}
+
+/// [`sine`] from `(sin, cos)` of `ω t + φ`.
+#[inline]
+fn sine_from(a: Real, w: Real, (s, c): (Real, Real)) -> [Real; 4] {
     [a * s, a * w * c, -a * w * w * s, -a * w * w * w * c]
 }
 
@@ -187,9 +192,18 @@ impl Reference {
                 phase,
                 offset,
             } => {
-                for i in 0..2 {
-                    d[i] = sine(amplitude[i], omega[i], phase[i], t);
-                    d[i][0] += offset[i];
+                if omega[0] == omega[1] && phase[0] == phase[1] {
+                    // the paper's reference: one sine and cosine serve both axes
+                    let sc = crate::math::sincos(omega[0] * t + phase[0]);
+                    for i in 0..2 {
+                        d[i] = sine_from(amplitude[i], omega[i], sc);
+                        d[i][0] += offset[i];
+                    }
+                } else {
+                    for i in 0..2 {
+                        d[i] = sine(amplitude[i], omega[i], phase[i], t);
+                        d[i][0] += offset[i];
+                    }
                 }
             }
             Reference::Constant { value } => {
