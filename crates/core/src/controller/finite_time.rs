@@ -11,13 +11,13 @@
 //! default because with σ_Θ = 0.01 the σ-modification law winds up during the initial
 //! saturation.
 
-use super::weights::Weights;
+use super::weights::{Basis, Weights};
 use super::{Controller, ControllerContext, Diagnostics, gap, nn_input};
 use crate::constraint::Constraint;
 use crate::dual::Dual;
 use crate::error::{ParamError, non_negative, positive};
 use crate::plant::{PlantParams, State};
-use crate::rbf::{CenterSpec, MAX_NODES, RbfNetwork};
+use crate::rbf::{CenterSpec, RbfNetwork};
 use crate::reference::RefSample;
 use crate::{Real, Vec2};
 
@@ -104,7 +104,7 @@ pub struct FiniteTime {
     ts: Real,
     net: RbfNetwork,
     theta_hat: Weights,
-    phi: [Real; MAX_NODES],
+    phi: Basis,
     diag: Diagnostics,
 }
 
@@ -120,7 +120,7 @@ impl FiniteTime {
             ts: ctx.sample_period,
             net: RbfNetwork::new(p.nodes, &p.centers, p.width_sq)?,
             theta_hat: Weights::zero(),
-            phi: [0.0; MAX_NODES],
+            phi: Basis::new(p.nodes),
             diag: Diagnostics::default(),
         })
     }
@@ -154,27 +154,20 @@ impl Controller for FiniteTime {
             sig_dual(Dual::constant(z2[1]), a, p.sig_linear).re,
         );
 
-        let z = nn_input(y, r);
-        let n = self.net.nodes();
-        self.net.basis(&z, &mut self.phi);
-        // The NN output with the current weights and Θ̂̇ = Γ(Φ z2ᵀ − σ_Θ Θ̂) by one explicit
-        // step of Ts, in one pass.
-        let pass = self.theta_hat.step::<false>(
-            &mut self.phi,
-            n,
-            z2,
-            self.ts * p.gamma_theta,
-            p.sigma_theta,
-        );
-        let nn = pass.output;
+        self.phi.eval(&self.net, &nn_input(y, r));
+        let nn = self.theta_hat.output(&self.phi);
         let (g, h_inv) = self.plant.g_vec_and_h_inv(y);
         let bracket = -g - z1 - nn + alpha_dot - z2 * 0.5 - sig2 * p.k2;
         let u = match h_inv {
             Some(hi) => hi * bracket,
             None => Vec2::zeros(),
         };
+        // Θ̂̇ = Γ(Φ z2ᵀ − σ_Θ Θ̂), one explicit step of Ts, after u, which does not need it.
+        let norm_sq =
+            self.theta_hat
+                .update::<false>(&self.phi, z2, self.ts * p.gamma_theta, p.sigma_theta);
 
-        self.diag.theta_hat_norm = libm::sqrt(pass.norm_sq);
+        self.diag.theta_hat_norm = libm::sqrt(norm_sq);
         self.diag.v1 = 0.5 * z1.norm_squared();
         self.diag.barrier_gap = gap(self.constraint.c(t), &z1);
         self.diag.z2 = z2;

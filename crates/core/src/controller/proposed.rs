@@ -1,13 +1,13 @@
 //! The proposed adaptive NN fixed-time controller (Eq. 24–39, SPEC §4), with and without the
 //! logarithmic barrier of Eq. 27.
 
-use super::weights::Weights;
+use super::weights::{Basis, Weights};
 use super::{Controller, ControllerContext, Diagnostics, gap, nn_input};
 use crate::constraint::Constraint;
 use crate::dual::{Dual, DualVec2, dot_self};
 use crate::error::{ParamError, non_negative, positive};
 use crate::plant::{PlantParams, State};
-use crate::rbf::{CenterSpec, MAX_NODES, RbfNetwork};
+use crate::rbf::{CenterSpec, RbfNetwork};
 use crate::reference::RefSample;
 use crate::{Real, Vec2};
 
@@ -119,7 +119,7 @@ pub struct Proposed {
     /// Θ̂ (N×2) with its Gram matrix.
     theta_hat: Weights,
     delta_hat: Real,
-    phi: [Real; MAX_NODES],
+    phi: Basis,
     diag: Diagnostics,
 }
 
@@ -163,7 +163,7 @@ impl Proposed {
             net,
             theta_hat: Weights::zero(),
             delta_hat: 0.0,
-            phi: [0.0; MAX_NODES],
+            phi: Basis::new(p.nodes),
             diag: Diagnostics::default(),
         })
     }
@@ -250,18 +250,9 @@ impl Controller for Proposed {
         let alpha_dot = Vec2::new(vc.alpha[0].du, vc.alpha[1].du);
         let z2 = y.q2 - alpha;
 
-        let z = nn_input(y, r);
-        let n = self.net.nodes();
-        self.net.basis(&z, &mut self.phi);
-        // NN output Θ̂ᵀΦ(Z) (Eq. 32) and Eq. 38 by one explicit step of Ts, in one pass.
-        let pass = self.theta_hat.step::<true>(
-            &mut self.phi,
-            n,
-            z2,
-            self.ts * p.gamma_theta,
-            p.sigma_theta,
-        );
-        let nn = pass.output;
+        // NN output Θ̂ᵀΦ(Z) of Eq. 32 with the current weights.
+        self.phi.eval(&self.net, &nn_input(y, r));
+        let nn = self.theta_hat.output(&self.phi);
 
         let s2 = z2.norm_squared();
         let n2 = s2.max(p.v2);
@@ -282,11 +273,14 @@ impl Controller for Proposed {
             None => Vec2::zeros(),
         };
 
-        // Eq. 39, one explicit step of Ts.
+        // Eq. 38 and 39, one explicit step of Ts each, after u, which does not need them.
+        let norm_sq =
+            self.theta_hat
+                .update::<true>(&self.phi, z2, self.ts * p.gamma_theta, p.sigma_theta);
         let dh = self.delta_hat;
         self.delta_hat += self.ts * p.phi_delta * (z2.dot(&th) - dh * dh * dh - p.sigma_delta * dh);
 
-        self.diag.theta_hat_norm = libm::sqrt(pass.norm_sq);
+        self.diag.theta_hat_norm = libm::sqrt(norm_sq);
         self.diag.delta_hat = self.delta_hat;
         self.diag.v1 = vc.v1;
         self.diag.barrier_gap = gap(c.re, &z1);

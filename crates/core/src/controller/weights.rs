@@ -2,147 +2,297 @@
 //! per sample: Eq. 38 of the proposed law, `Θ̂̇ = Γ(Φ z2ᵀ − Θ̂Θ̂ᵀΘ̂ − σ_Θ Θ̂)`, and the
 //! finite-time law's `Θ̂̇ = Γ(Φ z2ᵀ − σ_Θ Θ̂)`.
 //!
-//! A step forms the NN output Θ̂ᵀΦ with the current weights, updates them, and keeps Θ̂ᵀΘ̂ of
-//! the new weights, which the cubic term of the next step needs (and whose trace is ‖Θ̂‖²).
-//! The weights are stored by output (two arrays of N) so that every loop over the nodes
-//! vectorizes: the update elementwise, each sum with one partial sum per lane of [`LANES`]
-//! nodes. Each weight's update is the same arithmetic as node by node; only the sums are
-//! added in a different order (the results agree to rounding).
+//! [`Weights::output`] forms the NN output Θ̂ᵀΦ; [`Weights::update`] advances the weights and
+//! keeps Θ̂ᵀΘ̂ of the new ones, which the cubic term of the next step needs (and whose trace is
+//! ‖Θ̂‖²). A controller computes its control from the output first and updates the weights
+//! after, so that the update, which only the next sample needs, is off the path from the
+//! measurement to the command. The weights and the basis are stored by output in chunks of
+//! [`LANES`] nodes so that every loop over the nodes vectorizes: the update elementwise, each
+//! sum with one partial sum per lane. Each weight's update is the same arithmetic as node by
+//! node; only the sums are added in a different order (the results agree to rounding).
 
-use crate::rbf::MAX_NODES;
+use crate::rbf::{INPUT_DIM, MAX_NODES, RbfNetwork};
 use crate::{Real, Vec2};
 
-/// Nodes per chunk of the pass, and the number of partial sums.
+/// Nodes per chunk, and the number of partial sums.
 pub(crate) const LANES: usize = 4;
-const _: () = assert!(MAX_NODES / LANES * LANES == MAX_NODES);
+/// Chunks of [`LANES`] nodes in a buffer of [`MAX_NODES`].
+const CHUNKS: usize = MAX_NODES / LANES;
+const _: () = assert!(CHUNKS * LANES == MAX_NODES);
+
+/// One value per node of a chunk.
+type Lanes = [Real; LANES];
+
+/// The basis Φ(Z) in chunks of [`LANES`] nodes, zero from the node count N on.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Basis {
+    phi: [Lanes; CHUNKS],
+    /// Chunks that hold nodes: ⌈N / LANES⌉.
+    chunks: usize,
+}
+
+impl Basis {
+    /// A zero basis for a network of `nodes` nodes.
+    pub(crate) fn new(nodes: usize) -> Self {
+        Basis {
+            phi: [[0.0; LANES]; CHUNKS],
+            chunks: nodes.div_ceil(LANES),
+        }
+    }
+
+    /// Evaluates `Φ(z)` of `net` (Eq. 15).
+    #[inline]
+    pub(crate) fn eval(&mut self, net: &RbfNetwork, z: &[Real; INPUT_DIM]) {
+        let flat: &mut [Real; MAX_NODES] = self
+            .phi
+            .as_flattened_mut()
+            .try_into()
+            .expect("CHUNKS * LANES == MAX_NODES");
+        // writes Φ_j for j < N only: the rest stays 0
+        net.basis(z, flat);
+    }
+}
 
 /// Θ̂ and the Gram matrix Θ̂ᵀΘ̂ of its current value.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct Weights {
-    /// `by_output[i][j]` = Θ̂_{j,i}: weight of node j for output i. Entries from the node
-    /// count N on stay 0 (the pass multiplies them by Φ_j = 0).
-    by_output: [[Real; MAX_NODES]; 2],
+    /// `by_output[i]` holds Θ̂_{j,i} (weight of node j for output i) in chunks of nodes.
+    /// Entries from the node count N on stay 0 (the update multiplies them by Φ_j = 0).
+    by_output: [[Lanes; CHUNKS]; 2],
     /// Θ̂ᵀΘ̂ of the current weights.
     gram: [[Real; 2]; 2],
-}
-
-/// What one pass returns.
-pub(crate) struct Pass {
-    /// Θ̂ᵀΦ(Z) with the weights before the update (the NN term of the control law).
-    pub output: Vec2,
-    /// ‖Θ̂‖² (Frobenius) of the updated weights.
-    pub norm_sq: Real,
 }
 
 impl Weights {
     /// Θ̂ = 0.
     pub(crate) fn zero() -> Self {
         Weights {
-            by_output: [[0.0; MAX_NODES]; 2],
+            by_output: [[[0.0; LANES]; CHUNKS]; 2],
             gram: [[0.0; 2]; 2],
         }
     }
 
     /// Row j of Θ̂ (both outputs' weights of node j).
     pub(crate) fn row(&self, j: usize) -> [Real; 2] {
-        [self.by_output[0][j], self.by_output[1][j]]
+        let (c, l) = (j / LANES, j % LANES);
+        [self.by_output[0][c][l], self.by_output[1][c][l]]
     }
 
-    /// The pass of the module docs for the first `n` nodes: returns Θ̂ᵀΦ and updates
-    /// `Θ̂ ← Θ̂ + kg (Φ z2ᵀ − [Θ̂Θ̂ᵀΘ̂] − σ Θ̂)`, the bracketed cubic term only if `CUBIC`.
-    /// `phi[..n]` holds Φ; the rest of the chunk is set to 0 here. Runs the AVX2 build where
-    /// the processor has it (same results, see [`crate::math::has_avx2`]).
+    /// The NN output Θ̂ᵀΦ (Eq. 32).
     #[inline]
-    pub(crate) fn step<const CUBIC: bool>(
-        &mut self,
-        phi: &mut [Real; MAX_NODES],
-        n: usize,
-        z2: Vec2,
-        kg: Real,
-        sigma: Real,
-    ) -> Pass {
+    pub(crate) fn output(&self, basis: &Basis) -> Vec2 {
+        let [wa, wb] = &self.by_output;
+        let n = basis.chunks;
+        let (wa, wb, phi) = (&wa[..n], &wb[..n], &basis.phi[..n]);
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
         {
             if crate::math::has_avx2() {
                 // SAFETY: the processor supports AVX2, checked just above.
-                return unsafe { self.step_avx2::<CUBIC>(phi, n, z2, kg, sigma) };
+                return unsafe { output_avx2(wa, wb, phi) };
             }
         }
-        self.step_generic::<CUBIC>(phi, n, z2, kg, sigma)
+        output_kernel::<Lanes>(wa, wb, phi)
     }
 
-    /// [`Weights::step_generic`] compiled with AVX2.
-    ///
-    /// # Safety
-    /// The processor must support AVX2.
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    #[target_feature(enable = "avx2")]
-    unsafe fn step_avx2<const CUBIC: bool>(
+    /// One explicit step of `Θ̂ ← Θ̂ + kg (Φ z2ᵀ − [Θ̂Θ̂ᵀΘ̂] − σ Θ̂)`, the bracketed cubic term
+    /// only if `CUBIC`; returns ‖Θ̂‖² (Frobenius) of the new weights.
+    #[inline]
+    pub(crate) fn update<const CUBIC: bool>(
         &mut self,
-        phi: &mut [Real; MAX_NODES],
-        n: usize,
+        basis: &Basis,
         z2: Vec2,
         kg: Real,
         sigma: Real,
-    ) -> Pass {
-        self.step_generic::<CUBIC>(phi, n, z2, kg, sigma)
-    }
-
-    #[inline(always)]
-    fn step_generic<const CUBIC: bool>(
-        &mut self,
-        phi: &mut [Real; MAX_NODES],
-        n: usize,
-        z2: Vec2,
-        kg: Real,
-        sigma: Real,
-    ) -> Pass {
-        let padded = n.div_ceil(LANES) * LANES;
-        phi[n..padded].fill(0.0);
-        let m = self.gram;
+    ) -> Real {
+        let law = Law {
+            gram: self.gram,
+            z2,
+            kg,
+            sigma,
+        };
         let [wa, wb] = &mut self.by_output;
-        let (wa, wb, phi) = (&mut wa[..padded], &mut wb[..padded], &phi[..padded]);
-        let output = Vec2::new(total(dot(wa, phi)), total(dot(wb, phi)));
-        // a + kg (φ z2 − cubic − σ a) for every weight: an elementwise loop over the nodes
-        for ((a, b), &ph) in wa.iter_mut().zip(wb.iter_mut()).zip(phi) {
-            let (drive_a, drive_b) = if CUBIC {
-                let cubic = [*a * m[0][0] + *b * m[1][0], *a * m[0][1] + *b * m[1][1]];
-                (ph * z2[0] - cubic[0], ph * z2[1] - cubic[1])
-            } else {
-                (ph * z2[0], ph * z2[1])
-            };
-            (*a, *b) = (
-                *a + kg * (drive_a - sigma * *a),
-                *b + kg * (drive_b - sigma * *b),
-            );
-        }
-        let (aa, ab, bb) = (total(dot(wa, wa)), total(dot(wa, wb)), total(dot(wb, wb)));
+        let n = basis.chunks;
+        let (wa, wb, phi) = (&mut wa[..n], &mut wb[..n], &basis.phi[..n]);
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        let [aa, ab, bb] = if crate::math::has_avx2() {
+            // SAFETY: the processor supports AVX2, checked just above.
+            unsafe { update_avx2::<CUBIC>(wa, wb, phi, &law) }
+        } else {
+            update_kernel::<Lanes, CUBIC>(wa, wb, phi, &law)
+        };
+        #[cfg(not(all(feature = "std", target_arch = "x86_64")))]
+        let [aa, ab, bb] = update_kernel::<Lanes, CUBIC>(wa, wb, phi, &law);
         self.gram = [[aa, ab], [ab, bb]];
-        Pass {
-            output,
-            norm_sq: aa + bb,
-        }
+        aa + bb
     }
 }
 
-/// `Σ_j x_j y_j` as [`LANES`] partial sums, lane l summing the nodes j ≡ l (mod LANES) in
-/// order; `x.len()` is a multiple of [`LANES`]. One sum per loop, so that LLVM vectorizes
-/// it across the lanes.
-#[inline(always)]
-fn dot(x: &[Real], y: &[Real]) -> [Real; LANES] {
-    let mut acc = [0.0; LANES];
-    for (cx, cy) in x.chunks_exact(LANES).zip(y.chunks_exact(LANES)) {
-        for l in 0..LANES {
-            acc[l] += cx[l] * cy[l];
-        }
-    }
-    acc
+/// The coefficients of one update.
+struct Law {
+    /// Θ̂ᵀΘ̂ of the weights before the update.
+    gram: [[Real; 2]; 2],
+    z2: Vec2,
+    /// `Ts·Γ`.
+    kg: Real,
+    sigma: Real,
 }
 
-/// The partial sums added pairwise.
+/// Four lanes of f64 and the operations the kernels use, lane by lane: plain arrays, and
+/// AVX2 registers where the processor has them. The kernels are written once over this
+/// trait, so both builds do the same IEEE operations in the same order and agree to the bit.
+trait Lanes4: Copy {
+    fn load(v: &Lanes) -> Self;
+    fn store(self, v: &mut Lanes);
+    fn splat(v: Real) -> Self;
+    fn add(self, o: Self) -> Self;
+    fn sub(self, o: Self) -> Self;
+    fn mul(self, o: Self) -> Self;
+    fn lanes(self) -> Lanes;
+}
+
+impl Lanes4 for Lanes {
+    #[inline(always)]
+    fn load(v: &Lanes) -> Self {
+        *v
+    }
+    #[inline(always)]
+    fn store(self, v: &mut Lanes) {
+        *v = self;
+    }
+    #[inline(always)]
+    fn splat(v: Real) -> Self {
+        [v; LANES]
+    }
+    #[inline(always)]
+    fn add(self, o: Self) -> Self {
+        core::array::from_fn(|l| self[l] + o[l])
+    }
+    #[inline(always)]
+    fn sub(self, o: Self) -> Self {
+        core::array::from_fn(|l| self[l] - o[l])
+    }
+    #[inline(always)]
+    fn mul(self, o: Self) -> Self {
+        core::array::from_fn(|l| self[l] * o[l])
+    }
+    #[inline(always)]
+    fn lanes(self) -> Lanes {
+        self
+    }
+}
+
+// SAFETY (every method): only reached from functions compiled with AVX2 (`output_avx2`,
+// `update_avx2`), which are only called where the processor has it; loads and stores go
+// through `Lanes`, 4 contiguous f64, with the unaligned instructions.
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+impl Lanes4 for core::arch::x86_64::__m256d {
+    #[inline(always)]
+    fn load(v: &Lanes) -> Self {
+        unsafe { core::arch::x86_64::_mm256_loadu_pd(v.as_ptr()) }
+    }
+    #[inline(always)]
+    fn store(self, v: &mut Lanes) {
+        unsafe { core::arch::x86_64::_mm256_storeu_pd(v.as_mut_ptr(), self) }
+    }
+    #[inline(always)]
+    fn splat(v: Real) -> Self {
+        unsafe { core::arch::x86_64::_mm256_set1_pd(v) }
+    }
+    #[inline(always)]
+    fn add(self, o: Self) -> Self {
+        unsafe { core::arch::x86_64::_mm256_add_pd(self, o) }
+    }
+    #[inline(always)]
+    fn sub(self, o: Self) -> Self {
+        unsafe { core::arch::x86_64::_mm256_sub_pd(self, o) }
+    }
+    #[inline(always)]
+    fn mul(self, o: Self) -> Self {
+        unsafe { core::arch::x86_64::_mm256_mul_pd(self, o) }
+    }
+    #[inline(always)]
+    fn lanes(self) -> Lanes {
+        let mut v = [0.0; LANES];
+        self.store(&mut v);
+        v
+    }
+}
+
+/// Θ̂ᵀΦ, one partial sum per lane (lane l sums the nodes j ≡ l mod [`LANES`] in order).
 #[inline(always)]
-fn total(v: [Real; LANES]) -> Real {
-    (v[0] + v[1]) + (v[2] + v[3])
+fn output_kernel<V: Lanes4>(wa: &[Lanes], wb: &[Lanes], phi: &[Lanes]) -> Vec2 {
+    let (mut acc_a, mut acc_b) = (V::splat(0.0), V::splat(0.0));
+    for ((a, b), p) in wa.iter().zip(wb).zip(phi) {
+        let p = V::load(p);
+        acc_a = acc_a.add(V::load(a).mul(p));
+        acc_b = acc_b.add(V::load(b).mul(p));
+    }
+    Vec2::new(total(acc_a.lanes()), total(acc_b.lanes()))
+}
+
+/// Updates the weights, `a + kg (φ z2 − cubic − σ a)` for each as written node by node, and
+/// returns `[Σa², Σab, Σb²]` of the new ones (partial sums as in [`output_kernel`]).
+#[inline(always)]
+fn update_kernel<V: Lanes4, const CUBIC: bool>(
+    wa: &mut [Lanes],
+    wb: &mut [Lanes],
+    phi: &[Lanes],
+    law: &Law,
+) -> [Real; 3] {
+    let m = law.gram.map(|row| row.map(V::splat));
+    let (z0, z1) = (V::splat(law.z2[0]), V::splat(law.z2[1]));
+    let (kg, sigma) = (V::splat(law.kg), V::splat(law.sigma));
+    let (mut aa, mut ab, mut bb) = (V::splat(0.0), V::splat(0.0), V::splat(0.0));
+    for ((ca, cb), cp) in wa.iter_mut().zip(wb.iter_mut()).zip(phi) {
+        let (a, b, ph) = (V::load(ca), V::load(cb), V::load(cp));
+        let (drive_a, drive_b) = if CUBIC {
+            let cubic_a = a.mul(m[0][0]).add(b.mul(m[1][0]));
+            let cubic_b = a.mul(m[0][1]).add(b.mul(m[1][1]));
+            (ph.mul(z0).sub(cubic_a), ph.mul(z1).sub(cubic_b))
+        } else {
+            (ph.mul(z0), ph.mul(z1))
+        };
+        let na = a.add(kg.mul(drive_a.sub(sigma.mul(a))));
+        let nb = b.add(kg.mul(drive_b.sub(sigma.mul(b))));
+        na.store(ca);
+        nb.store(cb);
+        aa = aa.add(na.mul(na));
+        ab = ab.add(na.mul(nb));
+        bb = bb.add(nb.mul(nb));
+    }
+    [total(aa.lanes()), total(ab.lanes()), total(bb.lanes())]
+}
+
+/// [`output_kernel`] on AVX2 registers.
+///
+/// # Safety
+/// The processor must support AVX2.
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[target_feature(enable = "avx2")]
+unsafe fn output_avx2(wa: &[Lanes], wb: &[Lanes], phi: &[Lanes]) -> Vec2 {
+    output_kernel::<core::arch::x86_64::__m256d>(wa, wb, phi)
+}
+
+/// [`update_kernel`] on AVX2 registers.
+///
+/// # Safety
+/// The processor must support AVX2.
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[target_feature(enable = "avx2")]
+unsafe fn update_avx2<const CUBIC: bool>(
+    wa: &mut [Lanes],
+    wb: &mut [Lanes],
+    phi: &[Lanes],
+    law: &Law,
+) -> [Real; 3] {
+    update_kernel::<core::arch::x86_64::__m256d, CUBIC>(wa, wb, phi, law)
+}
+
+/// The partial sums added pairwise, the upper half onto the lower one first (the natural
+/// order for a vector register).
+#[inline(always)]
+fn total(v: Lanes) -> Real {
+    (v[0] + v[2]) + (v[1] + v[3])
 }
 
 #[cfg(test)]
@@ -182,32 +332,78 @@ mod tests {
         (out, norm_sq)
     }
 
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
     #[test]
-    fn pass_agrees_with_the_law_node_by_node() {
+    fn avx2_kernels_are_bitwise_the_generic_ones() {
+        if !crate::math::has_avx2() {
+            return;
+        }
+        let phi: [Lanes; 16] = core::array::from_fn(|c| {
+            core::array::from_fn(|l| libm::exp(-((c * 4 + l) as Real) * 0.05))
+        });
+        let mut w1: [[Lanes; 16]; 2] = core::array::from_fn(|i| {
+            core::array::from_fn(|c| {
+                core::array::from_fn(|l| libm::sin((i * 64 + c * 4 + l) as Real))
+            })
+        });
+        let mut w2 = w1;
+        let law = Law {
+            gram: [[0.3, -0.1], [-0.1, 0.7]],
+            z2: Vec2::new(0.02, -0.5),
+            kg: 0.015,
+            sigma: 0.01,
+        };
+        for _ in 0..50 {
+            let [a1, b1] = &mut w1;
+            let [a2, b2] = &mut w2;
+            let o1 = output_kernel::<Lanes>(a1, b1, &phi);
+            // SAFETY: AVX2 checked above.
+            let o2 = unsafe { output_avx2(a2, b2, &phi) };
+            assert_eq!(
+                (o1[0].to_bits(), o1[1].to_bits()),
+                (o2[0].to_bits(), o2[1].to_bits())
+            );
+            let g1 = update_kernel::<Lanes, true>(a1, b1, &phi, &law);
+            // SAFETY: AVX2 checked above.
+            let g2 = unsafe { update_avx2::<true>(a2, b2, &phi, &law) };
+            assert_eq!(g1.map(Real::to_bits), g2.map(Real::to_bits));
+            let g1 = update_kernel::<Lanes, false>(a1, b1, &phi, &law);
+            // SAFETY: AVX2 checked above.
+            let g2 = unsafe { update_avx2::<false>(a2, b2, &phi, &law) };
+            assert_eq!(g1.map(Real::to_bits), g2.map(Real::to_bits));
+        }
+        assert_eq!(
+            w1.map(|o| o.map(|c| c.map(Real::to_bits))),
+            w2.map(|o| o.map(|c| c.map(Real::to_bits)))
+        );
+    }
+
+    #[test]
+    fn output_and_update_agree_with_the_law_node_by_node() {
         for n in [1, 3, 4, 63, 64, 65, 256] {
+            let net = RbfNetwork::new(n, &crate::rbf::CenterSpec::default(), 16.0).unwrap();
             let mut w = Weights::zero();
+            let mut basis = Basis::new(n);
             let mut rows = vec![[0.0; 2]; n];
-            let mut phi = [0.7; MAX_NODES]; // the pass must ignore entries from n on
             for k in 0..300 {
                 let t = k as Real * 0.01;
-                for (j, p) in phi.iter_mut().enumerate().take(n) {
-                    *p = libm::exp(-libm::pow(libm::sin(t + j as Real * 0.1), 2.0));
-                }
+                let z: [Real; 8] = core::array::from_fn(|i| libm::sin(t * (1.0 + i as Real)));
+                basis.eval(&net, &z);
+                let mut phi = [0.0; MAX_NODES];
+                net.basis(&z, &mut phi);
                 let z2 = Vec2::new(libm::sin(3.0 * t), libm::cos(2.0 * t));
                 for cubic in [true, false] {
                     let (want, want_norm) =
                         reference_pass(&mut rows, &phi[..n], z2, 0.015, 0.01, cubic);
-                    let got = if cubic {
-                        w.step::<true>(&mut phi, n, z2, 0.015, 0.01)
+                    let output = w.output(&basis);
+                    let norm_sq = if cubic {
+                        w.update::<true>(&basis, z2, 0.015, 0.01)
                     } else {
-                        w.step::<false>(&mut phi, n, z2, 0.015, 0.01)
+                        w.update::<false>(&basis, z2, 0.015, 0.01)
                     };
                     let scale = 1.0 + want.norm();
-                    assert!(
-                        (got.output - want).norm() <= 1e-14 * scale,
-                        "n {n} step {k}"
-                    );
-                    assert!((got.norm_sq - want_norm).abs() <= 1e-14 * (1.0 + want_norm));
+                    assert!((output - want).norm() <= 1e-14 * scale, "n {n} step {k}");
+                    assert!((norm_sq - want_norm).abs() <= 1e-14 * (1.0 + want_norm));
                     for (j, r) in rows.iter().enumerate() {
                         let g = w.row(j);
                         assert!((g[0] - r[0]).abs() <= 1e-14 && (g[1] - r[1]).abs() <= 1e-14);
