@@ -106,6 +106,52 @@ unsafe fn exp_in_place_avx2(xs: &mut [Real]) {
     exp_in_place_generic(xs);
 }
 
+/// The parameters of [`diagonal_gaussians`].
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Gaussian {
+    /// `m`, the mean of the input's components.
+    pub mean: Real,
+    /// `Σ_k (z_k − m)²`.
+    pub spread: Real,
+    /// The input's dimension.
+    pub dim: Real,
+    /// `1/b²`.
+    pub inv_width_sq: Real,
+}
+
+/// `out_j = e^(−(dim·(m − v_j)² + spread)/b²)` for every node: the RBF basis for centres
+/// `v_j·1` (see `RbfNetwork::basis`), in one loop, run in its AVX2 build where available.
+#[inline]
+pub(crate) fn diagonal_gaussians(out: &mut [Real], values: &[Real], g: Gaussian) {
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    {
+        if has_avx2() {
+            // SAFETY: the processor supports AVX2, checked just above.
+            unsafe { diagonal_gaussians_avx2(out, values, g) };
+            return;
+        }
+    }
+    diagonal_gaussians_generic(out, values, g);
+}
+
+#[inline(always)]
+fn diagonal_gaussians_generic(out: &mut [Real], values: &[Real], g: Gaussian) {
+    for (o, &v) in out.iter_mut().zip(values) {
+        let d = g.mean - v;
+        *o = exp(-(g.dim * d * d + g.spread) * g.inv_width_sq);
+    }
+}
+
+/// [`diagonal_gaussians_generic`] compiled with AVX2.
+///
+/// # Safety
+/// The processor must support AVX2.
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[target_feature(enable = "avx2")]
+unsafe fn diagonal_gaussians_avx2(out: &mut [Real], values: &[Real], g: Gaussian) {
+    diagonal_gaussians_generic(out, values, g);
+}
+
 const S1: Real = Real::from_bits(0xbfc55555_55555549);
 const S2: Real = Real::from_bits(0x3f811111_1110f8a6);
 const S3: Real = Real::from_bits(0xbf2a01a0_19c161d5);

@@ -54,6 +54,8 @@ pub struct RbfNetwork {
     /// Every centre has equal components (`c_j = v_j·1₈`, the diagonal layout): the basis
     /// then needs one distance per node instead of eight (see [`RbfNetwork::basis`]).
     on_diagonal: bool,
+    /// `v_j = c_j[0]`, contiguous for the vectorized diagonal basis.
+    diagonal: [Real; MAX_NODES],
 }
 
 impl RbfNetwork {
@@ -126,6 +128,7 @@ impl RbfNetwork {
         let on_diagonal = c[..nodes].iter().all(|cj| cj.iter().all(|&v| v == cj[0]));
         Ok(RbfNetwork {
             nodes,
+            diagonal: c.map(|cj| cj[0]),
             centers: c,
             inv_width_sq: 1.0 / width_sq,
             on_diagonal,
@@ -152,17 +155,23 @@ impl RbfNetwork {
     #[inline]
     pub fn basis<'a>(&self, z: &[Real; INPUT_DIM], out: &'a mut [Real; MAX_NODES]) -> &'a [Real] {
         let out = &mut out[..self.nodes];
-        let centers = &self.centers[..self.nodes];
         if self.on_diagonal {
             // Pairwise sum: exact for eight equal values, so that m = v_j at a centre.
             let sum = ((z[0] + z[1]) + (z[2] + z[3])) + ((z[4] + z[5]) + (z[6] + z[7]));
             let m = sum * (1.0 / INPUT_DIM as Real);
             let spread: Real = z.iter().map(|&zk| (zk - m) * (zk - m)).sum();
-            for (o, c) in out.iter_mut().zip(centers) {
-                let d = m - c[0];
-                *o = -(INPUT_DIM as Real * d * d + spread) * self.inv_width_sq;
-            }
+            crate::math::diagonal_gaussians(
+                out,
+                &self.diagonal[..self.nodes],
+                crate::math::Gaussian {
+                    mean: m,
+                    spread,
+                    dim: INPUT_DIM as Real,
+                    inv_width_sq: self.inv_width_sq,
+                },
+            );
         } else {
+            let centers = &self.centers[..self.nodes];
             for (o, c) in out.iter_mut().zip(centers) {
                 let mut d2 = 0.0;
                 for k in 0..INPUT_DIM {
@@ -171,8 +180,8 @@ impl RbfNetwork {
                 }
                 *o = -d2 * self.inv_width_sq;
             }
+            crate::math::exp_in_place(out);
         }
-        crate::math::exp_in_place(out);
         out
     }
 }
