@@ -293,6 +293,28 @@ mod tests {
         }
     }
 
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[test]
+    fn avx2_gaussians_are_bitwise_the_portable_ones() {
+        if !has_avx2() {
+            return;
+        }
+        let values: [Real; 67] = core::array::from_fn(|j| -1.0 + 2.0 * j as Real / 66.0);
+        for k in 0..200 {
+            let g = Gaussian {
+                mean: libm::sin(k as Real * 0.37) * 3.0,
+                spread: k as Real * 0.05,
+                dim: 8.0,
+                inv_width_sq: 1.0 / 16.0,
+            };
+            let (mut a, mut b) = ([0.0; 67], [0.0; 67]);
+            diagonal_gaussians_generic(&mut a, &values, g);
+            // SAFETY: AVX2 checked above.
+            unsafe { diagonal_gaussians_avx2(&mut b, &values, g) };
+            assert_eq!(a.map(Real::to_bits), b.map(Real::to_bits));
+        }
+    }
+
     #[test]
     fn slice_version_is_the_scalar_one() {
         // both sides of every half-integer of x/ln2, odd lengths for the vector remainders
