@@ -1,7 +1,7 @@
 //! A controller step allocates nothing on the heap: a counting global allocator proves it.
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
 use helictl_core::constraint::Constraint;
 use helictl_core::controller::{
@@ -12,19 +12,33 @@ use helictl_core::plant::{PlantParams, State};
 use helictl_core::quantizer::{ActuatorChain, QuantizerKind, QuantizerParams};
 use helictl_core::reference::Reference;
 
+/// Counts the allocations of the current thread only: the test harness's own threads
+/// allocate at any time (output capture, timers) and must not be charged to the controller.
 struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+thread_local! {
+    static ALLOCS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn count() {
+    // `try_with`: the slot may be gone while a thread shuts down.
+    let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+}
+
+fn allocations() -> usize {
+    ALLOCS.with(|c| c.get())
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        count();
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        count();
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
@@ -59,7 +73,7 @@ fn controller_and_actuator_steps_do_not_allocate() {
         )
         .unwrap();
         let mut x = State::from_array([0.01, 0.01, 0.01, 0.01]);
-        let before = ALLOCS.load(Ordering::SeqCst);
+        let before = allocations();
         for k in 0..2000 {
             let t = k as f64 * 1e-3;
             let r = reference.sample(t);
@@ -71,7 +85,7 @@ fn controller_and_actuator_steps_do_not_allocate() {
                 .derivative(&x, &helictl_core::Vec2::new(v[0], v[1]));
             x = State::from_array([0, 1, 2, 3].map(|i| x.to_array()[i] + 1e-3 * d[i]));
         }
-        let after = ALLOCS.load(Ordering::SeqCst);
+        let after = allocations();
         assert_eq!(
             after - before,
             0,
@@ -80,4 +94,14 @@ fn controller_and_actuator_steps_do_not_allocate() {
             after - before
         );
     }
+}
+
+#[test]
+fn the_counter_sees_an_allocation_on_this_thread() {
+    let before = allocations();
+    let v: Vec<u64> = std::hint::black_box(vec![1, 2, 3]);
+    assert!(
+        allocations() > before,
+        "the counting allocator must notice {v:?}"
+    );
 }
