@@ -226,9 +226,57 @@ pub struct Hysteresis {
     levels: Levels,
     n: u64,
     sign: Real,
-    out: Real,
-    switches: u64,
     init: (u64, Real),
+    output: Output,
+}
+
+/// The output memory every quantizer shares: the current level, the number of times it
+/// changed, and the level `reset()` returns to.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Output {
+    level: Real,
+    switches: u64,
+    initial: Real,
+}
+
+impl Output {
+    fn new(initial: Real) -> Self {
+        Output {
+            level: initial,
+            switches: 0,
+            initial,
+        }
+    }
+    /// Makes `v` the output, counting a switch if it differs from the last one.
+    #[inline]
+    fn emit(&mut self, v: Real) -> Real {
+        if v != self.level {
+            self.switches += 1;
+            self.level = v;
+        }
+        v
+    }
+    fn reset(&mut self) {
+        self.level = self.initial;
+        self.switches = 0;
+    }
+}
+
+/// `level()`, `switches()` and `reset()` of the [`Quantizer`] trait from an [`Output`]
+/// field, plus whatever extra state `reset` must restore.
+macro_rules! output_accessors {
+    ($self:ident => $($restore:expr),*) => {
+        fn reset(&mut $self) {
+            $($restore;)*
+            $self.output.reset();
+        }
+        fn level(&$self) -> Real {
+            $self.output.level
+        }
+        fn switches(&$self) -> u64 {
+            $self.output.switches
+        }
+    };
 }
 
 impl Hysteresis {
@@ -246,16 +294,14 @@ impl Hysteresis {
         let levels = Levels::new(u_min, epsilon);
         let n = levels.level_up(initial_input.abs());
         let sign = if initial_input < 0.0 { -1.0 } else { 1.0 };
-        let mut q = Hysteresis {
+        let output = Output::new(sign * levels.value(n));
+        Ok(Hysteresis {
             levels,
             n,
             sign,
-            out: 0.0,
-            switches: 0,
             init: (n, sign),
-        };
-        q.out = q.sign * q.levels.value(q.n);
-        Ok(q)
+            output,
+        })
     }
 
     /// The loop index of the current level (0 = dead zone, 2i−1 = u_i, 2i = u_i(1+ε)).
@@ -267,7 +313,7 @@ impl Hysteresis {
 impl Quantizer for Hysteresis {
     fn quantize(&mut self, u: Real) -> Real {
         if !u.is_finite() {
-            return self.out;
+            return self.output.level;
         }
         let lv = &self.levels;
         // Magnitude along the current sign: an input of the other sign is below every band
@@ -292,23 +338,9 @@ impl Quantizer for Hysteresis {
             }
         }
         let out = self.sign * lv.value(self.n);
-        if out != self.out {
-            self.switches += 1;
-            self.out = out;
-        }
-        out
+        self.output.emit(out)
     }
-    fn reset(&mut self) {
-        (self.n, self.sign) = self.init;
-        self.out = self.sign * self.levels.value(self.n);
-        self.switches = 0;
-    }
-    fn level(&self) -> Real {
-        self.out
-    }
-    fn switches(&self) -> u64 {
-        self.switches
-    }
+    output_accessors!(self => (self.n, self.sign) = self.init);
 }
 
 /// Eq. 8 read literally (SPEC §2 variant `hysteresis-literal`): on an increase of |u| the
@@ -320,9 +352,8 @@ impl Quantizer for Hysteresis {
 pub struct HysteresisLiteral {
     levels: Levels,
     prev_abs: Real,
-    out: Real,
-    switches: u64,
-    init: (Real, Real),
+    init_abs: Real,
+    output: Output,
 }
 
 impl HysteresisLiteral {
@@ -332,9 +363,8 @@ impl HysteresisLiteral {
         Ok(HysteresisLiteral {
             levels: h.levels,
             prev_abs: initial_input.abs(),
-            out: h.out,
-            switches: 0,
-            init: (initial_input.abs(), h.out),
+            init_abs: initial_input.abs(),
+            output: h.output,
         })
     }
 }
@@ -342,7 +372,7 @@ impl HysteresisLiteral {
 impl Quantizer for HysteresisLiteral {
     fn quantize(&mut self, u: Real) -> Real {
         if !u.is_finite() {
-            return self.out;
+            return self.output.level;
         }
         let a = u.abs();
         let s = if u < 0.0 { -1.0 } else { 1.0 };
@@ -363,25 +393,12 @@ impl Quantizer for HysteresisLiteral {
             None
         };
         self.prev_abs = a;
-        if let Some(m) = mag {
-            let out = s * m;
-            if out != self.out {
-                self.switches += 1;
-                self.out = out;
-            }
+        match mag {
+            Some(m) => self.output.emit(s * m),
+            None => self.output.level,
         }
-        self.out
     }
-    fn reset(&mut self) {
-        (self.prev_abs, self.out) = self.init;
-        self.switches = 0;
-    }
-    fn level(&self) -> Real {
-        self.out
-    }
-    fn switches(&self) -> u64 {
-        self.switches
-    }
+    output_accessors!(self => self.prev_abs = self.init_abs);
 }
 
 /// Static logarithmic quantizer: `u_i sgn(u)` for `u_i/(1+ε) < |u| ≤ u_i/(1−ε)`, 0 for
@@ -389,9 +406,7 @@ impl Quantizer for HysteresisLiteral {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Logarithmic {
     levels: Levels,
-    out: Real,
-    switches: u64,
-    init: Real,
+    output: Output,
 }
 
 impl Logarithmic {
@@ -405,19 +420,15 @@ impl Logarithmic {
         }
         .validate()?;
         finite("initial_input", initial_input)?;
-        let mut q = Logarithmic {
-            levels: Levels::new(u_min, epsilon),
-            out: 0.0,
-            switches: 0,
-            init: 0.0,
-        };
-        q.out = q.map(initial_input);
-        q.init = q.out;
-        Ok(q)
+        let levels = Levels::new(u_min, epsilon);
+        let initial = Self::map(&levels, initial_input);
+        Ok(Logarithmic {
+            levels,
+            output: Output::new(initial),
+        })
     }
 
-    fn map(&self, u: Real) -> Real {
-        let lv = &self.levels;
+    fn map(lv: &Levels, u: Real) -> Real {
         let a = u.abs();
         if a <= lv.u_min / (1.0 + lv.eps) {
             return 0.0;
@@ -439,34 +450,19 @@ impl Logarithmic {
 impl Quantizer for Logarithmic {
     fn quantize(&mut self, u: Real) -> Real {
         if !u.is_finite() {
-            return self.out;
+            return self.output.level;
         }
-        let out = self.map(u);
-        if out != self.out {
-            self.switches += 1;
-            self.out = out;
-        }
-        out
+        let out = Self::map(&self.levels, u);
+        self.output.emit(out)
     }
-    fn reset(&mut self) {
-        self.out = self.init;
-        self.switches = 0;
-    }
-    fn level(&self) -> Real {
-        self.out
-    }
-    fn switches(&self) -> u64 {
-        self.switches
-    }
+    output_accessors!(self =>);
 }
 
 /// Uniform quantizer: `Δ·round(u/Δ)`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Uniform {
     step: Real,
-    out: Real,
-    switches: u64,
-    init: Real,
+    output: Output,
 }
 
 impl Uniform {
@@ -474,12 +470,9 @@ impl Uniform {
     pub fn new(step: Real, initial_input: Real) -> Result<Self, ParamError> {
         positive("step", step)?;
         finite("initial_input", initial_input)?;
-        let out = step * libm::round(initial_input / step);
         Ok(Uniform {
             step,
-            out,
-            switches: 0,
-            init: out,
+            output: Output::new(step * libm::round(initial_input / step)),
         })
     }
 }
@@ -487,42 +480,25 @@ impl Uniform {
 impl Quantizer for Uniform {
     fn quantize(&mut self, u: Real) -> Real {
         if !u.is_finite() {
-            return self.out;
+            return self.output.level;
         }
         let out = self.step * libm::round(u / self.step);
-        if out != self.out {
-            self.switches += 1;
-            self.out = out;
-        }
-        out
+        self.output.emit(out)
     }
-    fn reset(&mut self) {
-        self.out = self.init;
-        self.switches = 0;
-    }
-    fn level(&self) -> Real {
-        self.out
-    }
-    fn switches(&self) -> u64 {
-        self.switches
-    }
+    output_accessors!(self =>);
 }
 
 /// No quantization: the output is the input (switches count every change of value).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Identity {
-    out: Real,
-    switches: u64,
-    init: Real,
+    output: Output,
 }
 
 impl Identity {
     /// Pass-through starting at `initial_input`.
     pub fn new(initial_input: Real) -> Self {
         Identity {
-            out: initial_input,
-            switches: 0,
-            init: initial_input,
+            output: Output::new(initial_input),
         }
     }
 }
@@ -530,24 +506,11 @@ impl Identity {
 impl Quantizer for Identity {
     fn quantize(&mut self, u: Real) -> Real {
         if !u.is_finite() {
-            return self.out;
+            return self.output.level;
         }
-        if u != self.out {
-            self.switches += 1;
-            self.out = u;
-        }
-        u
+        self.output.emit(u)
     }
-    fn reset(&mut self) {
-        self.out = self.init;
-        self.switches = 0;
-    }
-    fn level(&self) -> Real {
-        self.out
-    }
-    fn switches(&self) -> u64 {
-        self.switches
-    }
+    output_accessors!(self =>);
 }
 
 /// Any quantizer, chosen at run time from [`QuantizerParams`] (static dispatch, no heap).
