@@ -267,10 +267,90 @@ pub fn axis_metrics(trace: &Trace, axis: Axis, cfg: &MetricsConfig) -> AxisMetri
     }
 }
 
-/// All metrics of a run.
+/// Per-axis running sums of [`compute`]'s single pass.
+#[derive(Default)]
+struct AxisAcc {
+    sq: Real,
+    abs: Real,
+    t_abs: Real,
+    max_abs: Real,
+    sq_half: Real,
+    energy: Real,
+    switches: u64,
+    saturated: usize,
+    last_outside: Option<usize>,
+}
+
+/// All metrics of a run, in one pass over the trace.
+///
+/// Each value equals the function that defines it above ([`axis_metrics`], [`min_margin`],
+/// [`violations`], [`first_violation`]) bit for bit: the sums are accumulated in the same
+/// order. One pass matters because a trace outgrows the caches (128 bytes a sample) and
+/// the separate definitions read it two dozen times.
 pub fn compute(trace: &Trace, cfg: &MetricsConfig) -> Metrics {
-    let theta = axis_metrics(trace, Axis::Theta, cfg);
-    let psi = axis_metrics(trace, Axis::Psi, cfg);
+    let samples = &trace.samples;
+    let n = samples.len();
+    let ts = trace.sample_period;
+    let half = 0.5 * duration(trace);
+    let mut acc = [AxisAcc::default(), AxisAcc::default()];
+    let mut in_half = 0usize;
+    let mut min_margin: Option<Real> = None;
+    let mut violations = 0u64;
+    let mut first_violation = None;
+    for (k, s) in samples.iter().enumerate() {
+        let second_half = s.t >= half;
+        in_half += usize::from(second_half);
+        for (i, a) in acc.iter_mut().enumerate() {
+            let zi = s.z1[i];
+            let abs = zi.abs();
+            a.sq += zi.powi(2);
+            a.abs += abs;
+            a.t_abs += s.t * abs;
+            a.max_abs = a.max_abs.max(abs);
+            if second_half {
+                a.sq_half += zi.powi(2);
+            }
+            a.energy += s.u_cmd[i].powi(2);
+            if k > 0 && s.v_app[i] != samples[k - 1].v_app[i] {
+                a.switches += 1;
+            }
+            if s.u_cmd[i].abs() >= cfg.v_max[i] {
+                a.saturated += 1;
+            }
+            if abs > cfg.settle_band || abs.is_nan() {
+                a.last_outside = Some(k);
+            }
+        }
+        let norm = z_norm(s);
+        let margin = s.c - norm;
+        min_margin = Some(min_margin.map_or(margin, |m| m.min(margin)));
+        if norm >= s.c {
+            violations += 1;
+            first_violation.get_or_insert(s.t);
+        }
+    }
+    let t = duration(trace);
+    let finish = |a: &AxisAcc| {
+        let switches = a.switches;
+        AxisMetrics {
+            rms: mean(a.sq, n).sqrt(),
+            iae: a.abs * ts,
+            ise: a.sq * ts,
+            itae: a.t_abs * ts,
+            max_abs: a.max_abs,
+            rms_last_half: mean(a.sq_half, in_half).sqrt(),
+            settling_time: match a.last_outside {
+                None => samples.first().map(|s| s.t),
+                Some(j) => samples.get(j + 1).map(|s| s.t),
+            },
+            control_energy: a.energy * ts,
+            switches,
+            switches_per_s: if t > 0.0 { switches as Real / t } else { 0.0 },
+            saturated_fraction: mean(a.saturated as Real, n),
+        }
+    };
+    let theta = finish(&acc[0]);
+    let psi = finish(&acc[1]);
     let settling_time = match (theta.settling_time, psi.settling_time) {
         (Some(a), Some(b)) => Some(a.max(b)),
         _ => None,
@@ -279,11 +359,11 @@ pub fn compute(trace: &Trace, cfg: &MetricsConfig) -> Metrics {
         theta,
         psi,
         settling_time,
-        min_margin: min_margin(trace),
-        violations: violations(trace),
-        first_violation: first_violation(trace),
-        duration: duration(trace),
-        samples: trace.samples.len(),
+        min_margin: min_margin.unwrap_or(0.0),
+        violations,
+        first_violation,
+        duration: t,
+        samples: n,
     }
 }
 
@@ -559,6 +639,10 @@ mod tests {
                 }
                 prop_assert_eq!(am, &axis_metrics(&tr, axis, &cfg));
             }
+            // the one-pass computation equals the defining functions bit for bit
+            prop_assert_eq!(m.min_margin.to_bits(), min_margin(&tr).to_bits());
+            prop_assert_eq!(m.violations, violations(&tr));
+            prop_assert_eq!(m.first_violation, first_violation(&tr));
             prop_assert!(m.violations <= n as u64);
             prop_assert_eq!(m.violations > 0, m.first_violation.is_some());
             prop_assert_eq!(m.violations > 0, m.min_margin <= 0.0 && n > 0);

@@ -10,9 +10,7 @@ use crate::integrate::{Dopri5, Integrator, Rk4};
 use crate::metrics::{self, Metrics, MetricsConfig};
 use crate::scenario::{ControllerEntry, IntegratorKind, Scenario, ScenarioError};
 use crate::sensor::Sensor;
-use crate::simulation::{
-    LiveMetrics, Observer, Observers, Recorder, RunReport, Simulation, Termination,
-};
+use crate::simulation::{Observer, Observers, Recorder, RunReport, Simulation, Termination};
 use crate::trace::Trace;
 use crate::uncertainty::TruePlant;
 
@@ -113,8 +111,7 @@ pub fn run(
 ) -> Result<RunResult, ScenarioError> {
     let mut sim = build(scenario, entry)?;
     let mut rec = Recorder::with_capacity(scenario.sim.sample_period, sim.samples);
-    let mut live = LiveMetrics::default();
-    let mut obs: Vec<&mut dyn Observer> = vec![&mut rec, &mut live];
+    let mut obs: Vec<&mut dyn Observer> = vec![&mut rec];
     if let Some(e) = extra {
         obs.push(e);
     }

@@ -1,0 +1,34 @@
+//! Times one paper-sim run of each controller: the loop with a recorder alone, and the whole
+//! `run::run` (loop, recorder, live metrics, summary metrics). Best of 15, release build:
+//! `cargo run --release -p helictl-sim --example time_run`.
+
+use std::time::Instant;
+
+use helictl_sim::run;
+use helictl_sim::scenario::Scenario;
+use helictl_sim::simulation::Recorder;
+
+fn main() {
+    let s = Scenario::load("paper-sim", &[]).expect("preset");
+    for entry in &s.controllers {
+        let (mut best_loop, mut best_run) = (f64::INFINITY, f64::INFINITY);
+        for _ in 0..15 {
+            let mut sim = run::build(&s, entry).expect("valid");
+            let t0 = Instant::now();
+            let mut rec = Recorder::with_capacity(s.sim.sample_period, sim.samples);
+            sim.run(&mut rec);
+            best_loop = best_loop.min(t0.elapsed().as_secs_f64());
+            let t0 = Instant::now();
+            let r = run::run(&s, entry, None).expect("valid");
+            best_run = best_run.min(t0.elapsed().as_secs_f64());
+            assert!(r.summary.complete);
+        }
+        println!(
+            "{:<14} loop + recorder {:6.2} ms ({:5.0}x real time)   whole run::run {:6.2} ms",
+            entry.name,
+            best_loop * 1e3,
+            s.sim.duration / best_loop,
+            best_run * 1e3
+        );
+    }
+}
