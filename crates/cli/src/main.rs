@@ -80,6 +80,7 @@ enum Command {
 }
 
 fn main() {
+    restore_sigpipe();
     let cli = Cli::parse();
     let q = cli.quiet;
     let result = match &cli.command {
@@ -114,3 +115,16 @@ fn main() {
         std::process::exit(e.exit_code());
     }
 }
+
+/// Dies quietly on a closed pipe (`helictl scenarios | head -1`) as command-line tools do,
+/// instead of panicking on the failed write: Rust starts programs with SIGPIPE ignored.
+#[cfg(unix)]
+fn restore_sigpipe() {
+    // SAFETY: called first in main, before any thread exists; SIG_DFL is always valid.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
+#[cfg(not(unix))]
+fn restore_sigpipe() {}

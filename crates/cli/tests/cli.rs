@@ -334,3 +334,28 @@ fn the_readme_scenario_example_is_valid() {
     std::fs::write(&f, &readme[start..end]).unwrap();
     helictl().arg("check").arg(&f).assert().success();
 }
+
+#[cfg(unix)]
+#[test]
+fn a_closed_pipe_ends_the_command_quietly() {
+    use std::io::Read;
+    use std::process::Stdio;
+    let mut child = std::process::Command::new(assert_cmd::cargo::cargo_bin("helictl"))
+        .args(["compare", "paper-sim", "--set", "sim.duration=0.2", "--out"])
+        .arg(tempfile::tempdir().unwrap().path().join("o"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take()); // the reader goes away before the table is printed
+    let mut err = String::new();
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    let status = child.wait().unwrap();
+    assert!(!err.contains("panicked"), "{err}");
+    assert_ne!(status.code(), Some(101), "{err}");
+}
