@@ -193,3 +193,19 @@ mod no_panic {
         }
     }
 }
+
+#[test]
+fn live_metrics_observer_agrees_with_the_summary() {
+    use helictl_sim::simulation::{LiveMetrics, Observers, Recorder};
+    let s = load(&["sim.duration=2", "initial.q1=[0.015, 0.013]"]);
+    let pd = s.controllers.iter().find(|c| c.name == "pd").unwrap();
+    let mut sim = helictl_sim::run::build(&s, pd).unwrap();
+    let mut rec = Recorder::with_capacity(s.sim.sample_period, sim.samples);
+    let mut live = LiveMetrics::default();
+    sim.run(&mut Observers(vec![&mut rec, &mut live]));
+    let m = helictl_sim::metrics::compute(&rec.trace, &helictl_sim::run::metrics_config(&s));
+    assert!(m.violations > 0, "PD leaves c = 0.02 on paper-sim");
+    assert_eq!(live.violations, m.violations);
+    assert_eq!(live.first_violation, m.first_violation);
+    assert!((live.min_margin - m.min_margin).abs() < 1e-15);
+}
