@@ -48,6 +48,17 @@ impl Job {
             None => c.clone(),
         }
     }
+    /// Where its outputs go under `base`: `base[/case][/controller]`.
+    pub fn dir(&self, base: &Path, with_controller: bool) -> PathBuf {
+        let mut d = base.to_path_buf();
+        if let Some(c) = &self.case {
+            d.push(c);
+        }
+        if with_controller {
+            d.push(&self.scenario.controllers[self.controller].name);
+        }
+        d
+    }
     /// The scenario reduced to this job's controller, for `scenario.toml`.
     pub fn resolved(&self) -> Scenario {
         let mut s = self.scenario.clone();
@@ -117,25 +128,32 @@ pub fn cmd_run(
     let mut incomplete = Vec::new();
     for job in &list {
         let result = run_job(job, quiet)?;
-        let dir = match &job.case {
-            Some(c) => base.join(c),
-            None => base.clone(),
-        };
+        let dir = job.dir(&base, false);
         write_run(&dir, job, &result)?;
         if !quiet {
             print_summary_line(&job.label(), &result.summary);
             println!("  wrote {}", dir.display());
         }
         if !result.summary.complete {
-            incomplete.push(format!("{}: {}", job.label(), result.summary.termination));
+            incomplete.push((job.label(), result.summary));
         }
     }
-    if incomplete.is_empty() {
+    fail_if_incomplete(&incomplete)
+}
+
+/// Exit code 1 naming every run that did not complete (their outputs are written already).
+fn fail_if_incomplete(runs: &[(String, Summary)]) -> CliResult {
+    let bad: Vec<String> = runs
+        .iter()
+        .filter(|(_, s)| !s.complete)
+        .map(|(l, s)| format!("{l}: {}", s.termination))
+        .collect();
+    if bad.is_empty() {
         Ok(())
     } else {
         Err(failed(anyhow!(
             "run incomplete (trace kept, summary marked incomplete): {}",
-            incomplete.join("; ")
+            bad.join("; ")
         )))
     }
 }
@@ -151,13 +169,7 @@ pub fn cmd_compare(spec: &str, out: Option<&Path>, sets: &[String], quiet: bool)
     let mut summaries = Vec::new();
     for (job, r) in list.iter().zip(results) {
         let r = r?;
-        let dir = match &job.case {
-            Some(c) => base
-                .join(c)
-                .join(&job.scenario.controllers[job.controller].name),
-            None => base.join(&job.scenario.controllers[job.controller].name),
-        };
-        write_run(&dir, job, &r)?;
+        write_run(&job.dir(&base, true), job, &r)?;
         summaries.push((job.label(), r.summary));
     }
     let table = comparison_table(&summaries);
@@ -167,19 +179,7 @@ pub fn cmd_compare(spec: &str, out: Option<&Path>, sets: &[String], quiet: bool)
     if !quiet {
         println!("wrote {}", base.display());
     }
-    let bad: Vec<String> = summaries
-        .iter()
-        .filter(|(_, s)| !s.complete)
-        .map(|(l, s)| format!("{l}: {}", s.termination))
-        .collect();
-    if bad.is_empty() {
-        Ok(())
-    } else {
-        Err(failed(anyhow!(
-            "some runs were incomplete: {}",
-            bad.join("; ")
-        )))
-    }
+    fail_if_incomplete(&summaries)
 }
 
 fn fmt_opt(v: Option<f64>) -> String {

@@ -580,26 +580,15 @@ fn classify(path: String, message: String) -> ScenarioError {
                 .min_by_key(|(d, _)| *d)
                 .map(|(_, v)| v.clone());
             if is_field {
+                // The path ends with the unknown key itself: the table is what precedes it.
                 let parent = path
-                    .rsplit_once('.')
-                    .map(|(p, _)| p.to_string())
-                    .unwrap_or_else(|| {
-                        if path == key {
-                            "(top level)".into()
-                        } else {
-                            path.clone()
-                        }
-                    });
-                let parent = if path.ends_with(&key) {
-                    parent
-                } else {
-                    path.clone()
-                };
+                    .strip_suffix(key.as_str())
+                    .map_or(path.as_str(), |p| p.trim_end_matches('.'));
                 return ScenarioError::UnknownKey {
                     path: if parent.is_empty() || parent == "." {
                         "(top level)".into()
                     } else {
-                        parent
+                        parent.to_string()
                     },
                     key,
                     suggestion,
@@ -1016,6 +1005,26 @@ mod tests {
         let e = Scenario::from_toml("[[controller]]\nkind = \"proposed\"\nk13 = 3\n", "t", &[])
             .unwrap_err();
         assert!(e.to_string().contains("k13"), "{e}");
+        let e = Scenario::from_toml("nmae = \"x\"\n", "t", &[]).unwrap_err();
+        match &e {
+            ScenarioError::UnknownKey {
+                key,
+                suggestion,
+                path,
+                ..
+            } => {
+                assert_eq!((key.as_str(), path.as_str()), ("nmae", "(top level)"));
+                assert_eq!(suggestion.as_deref(), Some("name"));
+            }
+            other => panic!("{other:?}"),
+        }
+        let e = Scenario::from_toml(
+            "[true_plant.scale]\nmm = 2\n[[controller]]\nkind = \"pd\"\n",
+            "t",
+            &[],
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("at `true_plant.scale`"), "{e}");
         let e = Scenario::from_toml("[[controller]]\nkind = \"propsed\"\n", "t", &[]).unwrap_err();
         assert!(e.to_string().contains("did you mean `proposed`"), "{e}");
     }
