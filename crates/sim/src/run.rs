@@ -60,13 +60,19 @@ pub struct RunResult {
 /// Builds the simulation of controller `entry` in `scenario` (which must be validated and
 /// have no cases left).
 pub fn build(scenario: &Scenario, entry: &ControllerEntry) -> Result<Simulation, ScenarioError> {
-    let range = |e: helictl_core::ParamError| ScenarioError::Range {
-        field: e.field().to_string(),
-        message: e.to_string(),
-    };
     let ctx = scenario.controller_context();
-    let controller = Box::new(AnyController::new(&entry.params, &ctx).map_err(range)?);
-    let actuator = ActuatorChain::new(scenario.v_max(), &scenario.quantizer).map_err(range)?;
+    let controller = Box::new(
+        AnyController::new(&entry.params, &ctx)
+            .map_err(|e| ScenarioError::from_param(&format!("controller.{}", entry.name), e))?,
+    );
+    let actuator = ActuatorChain::new(scenario.v_max(), &scenario.quantizer).map_err(|e| {
+        let section = if e.field() == "v_max" {
+            "actuator"
+        } else {
+            "quantizer"
+        };
+        ScenarioError::from_param(section, e)
+    })?;
     let integrator = match scenario.sim.integrator {
         IntegratorKind::Rk4 => Integrator::Rk4(Rk4 {
             substeps: scenario.sim.substeps,

@@ -611,6 +611,17 @@ fn classify(path: String, message: String) -> ScenarioError {
     ScenarioError::Invalid { path, message }
 }
 
+impl ScenarioError {
+    /// A core parameter error of scenario section `section` (e.g. `quantizer`), with the
+    /// field named by its full path (`quantizer.epsilon`).
+    pub fn from_param(section: &str, e: ParamError) -> ScenarioError {
+        ScenarioError::Range {
+            field: format!("{section}.{}", e.field()),
+            message: e.to_string(),
+        }
+    }
+}
+
 impl Scenario {
     /// Loads `spec` (file path or preset name) and applies `overrides` (`key.path=value`).
     pub fn load(spec: &str, overrides: &[String]) -> Result<Scenario, ScenarioError> {
@@ -786,13 +797,7 @@ impl Scenario {
     }
 
     fn validate_single(&self) -> Result<(), ScenarioError> {
-        let range = |section: &str, e: ParamError| {
-            let message = e.to_string();
-            ScenarioError::Range {
-                field: format!("{section}.{}", e.field()),
-                message,
-            }
-        };
+        let range = ScenarioError::from_param;
         let sim = &self.sim;
         let pos = |field: &str, v: Real| -> Result<(), ScenarioError> {
             if v.is_finite() && v > 0.0 {

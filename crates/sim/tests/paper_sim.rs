@@ -209,3 +209,16 @@ fn live_metrics_observer_agrees_with_the_summary() {
     assert_eq!(live.first_violation, m.first_violation);
     assert!((live.min_margin - m.min_margin).abs() < 1e-15);
 }
+
+#[test]
+fn building_an_unvalidated_scenario_names_the_full_field() {
+    let s = Scenario::load("paper-sim", &["quantizer.epsilon=2".into()]).unwrap();
+    let e = helictl_sim::run::build(&s, &s.controllers[0])
+        .err()
+        .unwrap();
+    assert!(e.to_string().starts_with("quantizer.epsilon:"), "{e}");
+    let s = Scenario::load("paper-sim", &["controller.pd.kp=[nan, 1]".into()]).unwrap();
+    let pd = s.controllers.iter().find(|c| c.name == "pd").unwrap();
+    let e = helictl_sim::run::build(&s, pd).err().unwrap();
+    assert!(e.to_string().starts_with("controller.pd.kp:"), "{e}");
+}
