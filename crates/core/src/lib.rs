@@ -42,6 +42,7 @@
 #![cfg_attr(not(feature = "std"), no_std)]
 #![warn(missing_docs)]
 
+mod codec;
 pub mod constraint;
 pub mod controller;
 pub mod dual;

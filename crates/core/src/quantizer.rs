@@ -18,6 +18,7 @@
 //! Bands of neighbours overlap, which gives the dwell (hysteresis) that removes chattering.
 
 use crate::Real;
+pub use crate::codec::LevelCodec;
 use crate::error::{ParamError, finite, positive};
 
 /// Which quantizer (scenario key `quantizer.kind`).
@@ -124,17 +125,17 @@ const LEVEL_TABLE: usize = 64;
 
 /// Geometry of the logarithmic level set: `u_i = u_min ζ^(1−i)`.
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct Levels {
-    u_min: Real,
-    eps: Real,
+pub(crate) struct Levels {
+    pub(crate) u_min: Real,
+    pub(crate) eps: Real,
     /// ln(1/ζ) > 0.
-    ln_inv_zeta: Real,
+    pub(crate) ln_inv_zeta: Real,
     /// `table[i − 1] = u_i`, exactly as [`Levels::u_exact`] computes it.
     table: [Real; LEVEL_TABLE],
 }
 
 impl Levels {
-    fn new(u_min: Real, eps: Real) -> Self {
+    pub(crate) fn new(u_min: Real, eps: Real) -> Self {
         let zeta = (1.0 - eps) / (1.0 + eps);
         let mut lv = Levels {
             u_min,
@@ -147,12 +148,12 @@ impl Levels {
     }
     /// `u_i`, i ≥ 1, from its formula.
     #[inline]
-    fn u_exact(&self, i: u64) -> Real {
+    pub(crate) fn u_exact(&self, i: u64) -> Real {
         self.u_min * libm::exp((i - 1) as Real * self.ln_inv_zeta)
     }
     /// `u_i`, i ≥ 1 (bitwise the value of [`Levels::u_exact`]).
     #[inline]
-    fn u(&self, i: u64) -> Real {
+    pub(crate) fn u(&self, i: u64) -> Real {
         match self.table.get((i - 1) as usize) {
             Some(&v) => v,
             None => self.u_exact(i),
@@ -160,7 +161,7 @@ impl Levels {
     }
     /// Magnitude of loop level n (n = 0: 0; n = 2i−1: u_i; n = 2i: u_i(1+ε)).
     #[inline]
-    fn value(&self, n: u64) -> Real {
+    pub(crate) fn value(&self, n: u64) -> Real {
         if n == 0 {
             0.0
         } else if n % 2 == 1 {
@@ -171,7 +172,7 @@ impl Levels {
     }
     /// Lower (open) end of the band of level n; −∞ for n = 0.
     #[inline]
-    fn lower(&self, n: u64) -> Real {
+    pub(crate) fn lower(&self, n: u64) -> Real {
         if n == 0 {
             Real::NEG_INFINITY
         } else if n % 2 == 1 {
@@ -182,7 +183,7 @@ impl Levels {
     }
     /// Upper (closed) end of the band of level n.
     #[inline]
-    fn upper(&self, n: u64) -> Real {
+    pub(crate) fn upper(&self, n: u64) -> Real {
         if n == 0 {
             self.u_min
         } else if n % 2 == 1 {
@@ -194,7 +195,7 @@ impl Levels {
     /// A loop index at or below the level a monotone increase up to `a` ends on, found from
     /// logarithms so that large jumps do not walk level by level.
     #[inline]
-    fn index_below(&self, a: Real) -> u64 {
+    pub(crate) fn index_below(&self, a: Real) -> u64 {
         if a.is_nan() || a <= self.u_min {
             return 0;
         }
@@ -203,7 +204,7 @@ impl Levels {
         if i >= 1.0 { (2.0 * i) as u64 } else { 0 }
     }
     /// The level a monotone increase of |u| up to `a` ends on: smallest n with upper(n) >= a.
-    fn level_up(&self, a: Real) -> u64 {
+    pub(crate) fn level_up(&self, a: Real) -> u64 {
         let mut n = self.index_below(a);
         while a > self.upper(n) {
             n += 1;
@@ -211,7 +212,7 @@ impl Levels {
         n
     }
     /// The level a monotone decrease of |u| down to `a` ends on: largest n with lower(n) < a.
-    fn level_down(&self, a: Real) -> u64 {
+    pub(crate) fn level_down(&self, a: Real) -> u64 {
         let mut n = self.level_up(a);
         while self.lower(n + 1) < a {
             n += 1;
@@ -629,6 +630,11 @@ impl ActuatorChain {
     /// The voltage limits.
     pub fn v_max(&self) -> [Real; 2] {
         self.v_max
+    }
+    /// The quantizers' outputs of the last [`apply`](Self::apply), before the final clamp
+    /// to `±v_max`: the levels the level channel of the wire protocol sends.
+    pub fn quantizer_outputs(&self) -> [Real; 2] {
+        [self.quantizers[0].level(), self.quantizers[1].level()]
     }
     /// Output switches per channel so far.
     pub fn switches(&self) -> [u64; 2] {

@@ -10,6 +10,7 @@
 //! [`metrics`] are pure functions of a recorded [`trace::Trace`].
 #![warn(missing_docs)]
 
+pub mod control;
 pub mod csvio;
 pub mod integrate;
 pub mod metrics;

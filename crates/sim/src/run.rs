@@ -2,14 +2,14 @@
 //! compute the metrics and the `summary.json` record.
 
 use helictl_core::Real;
-use helictl_core::controller::{AnyController, ControllerParams};
-use helictl_core::quantizer::ActuatorChain;
+use helictl_core::controller::ControllerParams;
 use serde::Serialize;
+
+use crate::control::ControlPath;
 
 use crate::integrate::{Dopri5, Integrator, Rk4};
 use crate::metrics::{self, Metrics, MetricsConfig};
 use crate::scenario::{ControllerEntry, IntegratorKind, Scenario, ScenarioError};
-use crate::sensor::Sensor;
 use crate::simulation::{Observer, Observers, Recorder, RunReport, Simulation, Termination};
 use crate::trace::Trace;
 use crate::uncertainty::TruePlant;
@@ -60,19 +60,7 @@ pub struct RunResult {
 /// Builds the simulation of controller `entry` in `scenario` (which must be validated and
 /// have no cases left).
 pub fn build(scenario: &Scenario, entry: &ControllerEntry) -> Result<Simulation, ScenarioError> {
-    let ctx = scenario.controller_context();
-    let controller = Box::new(
-        AnyController::new(&entry.params, &ctx)
-            .map_err(|e| ScenarioError::from_param(&format!("controller.{}", entry.name), e))?,
-    );
-    let actuator = ActuatorChain::new(scenario.v_max(), &scenario.quantizer).map_err(|e| {
-        let section = if e.field() == "v_max" {
-            "actuator"
-        } else {
-            "quantizer"
-        };
-        ScenarioError::from_param(section, e)
-    })?;
+    let control = ControlPath::new(scenario, entry)?;
     let integrator = match scenario.sim.integrator {
         IntegratorKind::Rk4 => Integrator::Rk4(Rk4 {
             substeps: scenario.sim.substeps,
@@ -83,21 +71,23 @@ pub fn build(scenario: &Scenario, entry: &ControllerEntry) -> Result<Simulation,
     };
     let i = scenario.initial;
     Ok(Simulation {
-        plant: TruePlant::new(
-            &ctx.plant,
-            &scenario.true_plant.scale,
-            &scenario.true_plant.disturbance,
-        ),
-        controller,
-        actuator,
-        sensor: Sensor::new(&scenario.sensor, scenario.sim.sample_period),
-        reference: scenario.reference.clone(),
-        constraint: scenario.constraint,
+        plant: true_plant(scenario),
+        control,
         integrator,
         sample_period: scenario.sim.sample_period,
         samples: scenario.sim.samples(),
         x0: [i.q1[0], i.q1[1], i.q2[0], i.q2[1]],
     })
+}
+
+/// The simulated true plant of a scenario: its nominal model with `[true_plant]`'s scale
+/// factors and disturbance.
+pub fn true_plant(scenario: &Scenario) -> TruePlant {
+    TruePlant::new(
+        &scenario.plant.params(),
+        &scenario.true_plant.scale,
+        &scenario.true_plant.disturbance,
+    )
 }
 
 /// The metrics settings of a scenario.

@@ -83,35 +83,25 @@ impl SensorConfig {
     }
 }
 
-/// A sensor with its memory (previous angle, filtered rate, RNG).
+/// The rig side of an encoder: the true angle (plus optional Gaussian noise, seeded
+/// ChaCha8) rounded to whole counts, as the hardware reports it.
 #[derive(Debug, Clone)]
-pub struct Sensor {
-    cfg: SensorConfig,
-    ts: Real,
-    a: Real,
-    prev: Option<Vec2>,
-    rate: Vec2,
+pub struct Encoder {
+    resolution: [Real; 2],
+    noise_std: [Real; 2],
+    seed: u64,
     rng: ChaCha8Rng,
 }
 
-impl Sensor {
-    /// A sensor sampled every `sample_period` seconds.
-    pub fn new(cfg: &SensorConfig, sample_period: Real) -> Self {
-        Sensor {
-            cfg: *cfg,
-            ts: sample_period,
-            a: (-std::f64::consts::TAU * cfg.rate_cutoff_hz * sample_period).exp(),
-            prev: None,
-            rate: Vec2::zeros(),
+impl Encoder {
+    /// The encoder of `cfg` (`counts_per_rev`, `noise_std`, `seed`; the kind is ignored).
+    pub fn new(cfg: &SensorConfig) -> Self {
+        Encoder {
+            resolution: resolution(cfg.counts_per_rev),
+            noise_std: cfg.noise_std,
+            seed: cfg.seed,
             rng: ChaCha8Rng::seed_from_u64(cfg.seed),
         }
-    }
-
-    /// Angle resolution per axis (rad per count).
-    pub fn resolution(&self) -> [Real; 2] {
-        self.cfg
-            .counts_per_rev
-            .map(|c| std::f64::consts::TAU / c as Real)
     }
 
     fn gaussian(&mut self) -> Real {
@@ -121,35 +111,136 @@ impl Sensor {
         (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
     }
 
-    /// The measurement of true state `x` at this sample.
-    pub fn measure(&mut self, x: &[Real; 4]) -> State {
-        match self.cfg.kind {
-            SensorKind::Ideal => State::from_array(*x),
-            SensorKind::Encoder => {
-                let res = self.resolution();
-                let mut q = Vec2::zeros();
-                for i in 0..2 {
-                    let mut angle = x[i];
-                    if self.cfg.noise_std[i] > 0.0 {
-                        angle += self.cfg.noise_std[i] * self.gaussian();
-                    }
-                    q[i] = (angle / res[i]).round() * res[i];
-                }
-                let prev = self.prev.unwrap_or(q);
-                let raw = (q - prev) / self.ts;
-                self.rate = self.rate * self.a + raw * (1.0 - self.a);
-                self.prev = Some(q);
-                State {
-                    q1: q,
-                    q2: self.rate,
-                }
+    /// The counts of true angles `q1 = [θ, ψ]`: `round((angle + noise) / resolution)`,
+    /// saturated at the range of `i64` (a diverged state cannot overflow).
+    pub fn counts(&mut self, q1: [Real; 2]) -> [i64; 2] {
+        let mut c = [0; 2];
+        for i in 0..2 {
+            let mut angle = q1[i];
+            if self.noise_std[i] > 0.0 {
+                angle += self.noise_std[i] * self.gaussian();
             }
+            c[i] = (angle / self.resolution[i]).round() as i64;
+        }
+        c
+    }
+
+    /// Restarts the noise sequence.
+    pub fn reset(&mut self) {
+        self.rng = ChaCha8Rng::seed_from_u64(self.seed);
+    }
+}
+
+/// Angle resolution per axis (rad per count) of `counts_per_rev`.
+pub fn resolution(counts_per_rev: [u32; 2]) -> [Real; 2] {
+    counts_per_rev.map(|c| std::f64::consts::TAU / c as Real)
+}
+
+/// The controller side of an encoder: counts to angles, and rates by the filtered
+/// difference of the module docs. The same code turns the simulated encoder's counts into
+/// the measurement offline and a rig's counts into the measurement in real time.
+#[derive(Debug, Clone)]
+pub struct EncoderModel {
+    resolution: [Real; 2],
+    ts: Real,
+    a: Real,
+    prev: Option<Vec2>,
+    rate: Vec2,
+}
+
+impl EncoderModel {
+    /// The model of `cfg`'s encoder (`counts_per_rev`, `rate_cutoff_hz`) sampled every
+    /// `sample_period` seconds.
+    pub fn new(cfg: &SensorConfig, sample_period: Real) -> Self {
+        EncoderModel {
+            resolution: resolution(cfg.counts_per_rev),
+            ts: sample_period,
+            a: (-std::f64::consts::TAU * cfg.rate_cutoff_hz * sample_period).exp(),
+            prev: None,
+            rate: Vec2::zeros(),
+        }
+    }
+
+    /// Angle resolution per axis (rad per count).
+    pub fn resolution(&self) -> [Real; 2] {
+        self.resolution
+    }
+
+    /// The measurement of `counts`, taken `periods ≥ 1` sample periods after the previous
+    /// one (more than 1 when a rig's samples were lost): the difference is divided by the
+    /// elapsed time and the filter advanced by `a^periods`, the exact discretization of
+    /// the first-order filter over that time. `periods = 1` is the offline sensor.
+    pub fn measure(&mut self, counts: [i64; 2], periods: u32) -> State {
+        let q = Vec2::new(
+            counts[0] as Real * self.resolution[0],
+            counts[1] as Real * self.resolution[1],
+        );
+        let prev = self.prev.unwrap_or(q);
+        let (dt, a) = if periods <= 1 {
+            (self.ts, self.a)
+        } else {
+            (
+                self.ts * periods as Real,
+                self.a.powi(periods.min(i32::MAX as u32) as i32),
+            )
+        };
+        let raw = (q - prev) / dt;
+        self.rate = self.rate * a + raw * (1.0 - a);
+        self.prev = Some(q);
+        State {
+            q1: q,
+            q2: self.rate,
         }
     }
 
     /// Forgets the history (as at construction).
     pub fn reset(&mut self) {
-        *self = Sensor::new(&self.cfg, self.ts);
+        self.prev = None;
+        self.rate = Vec2::zeros();
+    }
+}
+
+/// The offline sensor: the true state, or the simulated encoder read through the
+/// [`EncoderModel`].
+#[derive(Debug, Clone)]
+pub enum Sensor {
+    /// The true state.
+    Ideal,
+    /// Encoder counts of the true angles, measured by the encoder model.
+    Encoder {
+        /// The simulated hardware.
+        encoder: Encoder,
+        /// The controller's model of it.
+        model: EncoderModel,
+    },
+}
+
+impl Sensor {
+    /// A sensor sampled every `sample_period` seconds.
+    pub fn new(cfg: &SensorConfig, sample_period: Real) -> Self {
+        match cfg.kind {
+            SensorKind::Ideal => Sensor::Ideal,
+            SensorKind::Encoder => Sensor::Encoder {
+                encoder: Encoder::new(cfg),
+                model: EncoderModel::new(cfg, sample_period),
+            },
+        }
+    }
+
+    /// The measurement of true state `x` at this sample.
+    pub fn measure(&mut self, x: &[Real; 4]) -> State {
+        match self {
+            Sensor::Ideal => State::from_array(*x),
+            Sensor::Encoder { encoder, model } => model.measure(encoder.counts([x[0], x[1]]), 1),
+        }
+    }
+
+    /// Forgets the history (as at construction).
+    pub fn reset(&mut self) {
+        if let Sensor::Encoder { encoder, model } = self {
+            encoder.reset();
+            model.reset();
+        }
     }
 }
 
@@ -164,7 +255,7 @@ mod tests {
             ..Default::default()
         };
         let mut s = Sensor::new(&cfg, 1e-3);
-        let res = s.resolution();
+        let res = resolution(cfg.counts_per_rev);
         assert!((res[0] - std::f64::consts::TAU / 4096.0).abs() < 1e-18);
         for k in 0..1000 {
             let x = [

@@ -19,13 +19,9 @@ use std::time::Instant;
 
 use helictl_core::Real;
 use helictl_core::Vec2;
-use helictl_core::constraint::Constraint;
-use helictl_core::controller::{AnyController, Controller};
-use helictl_core::quantizer::ActuatorChain;
-use helictl_core::reference::Reference;
 
+use crate::control::ControlPath;
 use crate::integrate::{IntegrateError, Integrator, Rhs};
-use crate::sensor::Sensor;
 use crate::trace::{Sample, Trace};
 use crate::uncertainty::TruePlant;
 
@@ -193,16 +189,9 @@ impl Rhs<4> for HeldInput<'_> {
 pub struct Simulation {
     /// The plant being integrated.
     pub plant: TruePlant,
-    /// The controller (boxed: the NN controllers hold fixed-size buffers).
-    pub controller: Box<AnyController>,
-    /// Saturation and quantizers.
-    pub actuator: ActuatorChain,
-    /// What the controller measures.
-    pub sensor: Sensor,
-    /// q_d(t).
-    pub reference: Reference,
-    /// c(t), recorded in the trace.
-    pub constraint: Constraint,
+    /// Sensor, reference, controller and actuator chain: the control path every driver
+    /// shares.
+    pub control: ControlPath,
     /// The integrator.
     pub integrator: Integrator,
     /// Sample period Ts (s).
@@ -224,24 +213,24 @@ impl Simulation {
         let mut done = 0;
         for k in 0..self.samples {
             let t = k as Real * ts;
-            let y = self.sensor.measure(&x);
-            let r = self.reference.sample(t);
-            let u = self.controller.step(t, &y, &r);
-            if let Some(i) = (0..2).find(|&i| !u[i].is_finite()) {
-                termination = Termination::NonFinite {
-                    t,
-                    variable: format!("u_cmd[{i}]"),
-                };
-                break;
-            }
-            let v = self.actuator.apply([u[0], u[1]]);
-            let diag = self.controller.diagnostics();
+            let (cmd, v) = match self.control.step_true(t, &x) {
+                Ok(step) => step,
+                Err(e) => {
+                    termination = Termination::NonFinite {
+                        t,
+                        variable: e.variable(),
+                    };
+                    break;
+                }
+            };
+            let (r, u) = (cmd.r, cmd.u_cmd);
+            let diag = self.control.diagnostics();
             let sample = Sample {
                 t,
                 x,
                 qd: [r.qd[0], r.qd[1]],
                 z1: [x[0] - r.qd[0], x[1] - r.qd[1]],
-                c: self.constraint.c(t),
+                c: self.control.constraint.c(t),
                 u_cmd: [u[0], u[1]],
                 v_app: v,
                 theta_hat_norm: diag.theta_hat_norm,
@@ -278,8 +267,8 @@ impl Simulation {
             samples: done,
             wall_time: start.elapsed().as_secs_f64(),
             rhs_evals,
-            switches: self.actuator.switches(),
-            controller_violations: self.controller.diagnostics().violations,
+            switches: self.control.actuator.switches(),
+            controller_violations: self.control.diagnostics().violations,
         }
     }
 }

@@ -12,20 +12,28 @@
 //! set = { "initial.q1" = [0.06, 0.06], "initial.q2" = [0.06, 0.06] }
 //! ```
 
-use std::path::Path;
+mod error;
+mod overrides;
+mod sections;
+
+pub use error::ScenarioError;
+pub use overrides::{parse_value, read_source, set_path};
+pub use sections::{
+    ActuatorConfig, Case, ControllerEntry, Initial, IntegratorKind, MetricsSettings, PlantConfig,
+    SimConfig, TruePlantConfig,
+};
 
 use helictl_core::Real;
+use helictl_core::Vec2;
 use helictl_core::constraint::Constraint;
 use helictl_core::controller::{ControllerContext, ControllerParams};
-use helictl_core::plant::{PlantParams, PlantPreset, PlantScale};
 use helictl_core::quantizer::QuantizerParams;
 use helictl_core::reference::Reference;
-use helictl_core::{ParamError, Vec2};
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 use toml::{Table, Value};
 
 use crate::sensor::SensorConfig;
-use crate::uncertainty::Disturbance;
+use error::classify;
 
 /// Most samples (duration / sample_period) one run may have: 2 000 000, i.e. 2000 s at 1 kHz
 /// (a recorded trace of that length takes about 256 MB).
@@ -35,337 +43,25 @@ pub const MAX_SAMPLES: usize = 2_000_000;
 pub const PRESETS: [(&str, &str); 5] = [
     (
         "paper-sim",
-        include_str!("../../../scenarios/paper-sim.toml"),
+        include_str!("../../../../scenarios/paper-sim.toml"),
     ),
-    ("paper-ic", include_str!("../../../scenarios/paper-ic.toml")),
+    (
+        "paper-ic",
+        include_str!("../../../../scenarios/paper-ic.toml"),
+    ),
     (
         "paper-exp",
-        include_str!("../../../scenarios/paper-exp.toml"),
+        include_str!("../../../../scenarios/paper-exp.toml"),
     ),
     (
         "paper-exp-relaxed",
-        include_str!("../../../scenarios/paper-exp-relaxed.toml"),
+        include_str!("../../../../scenarios/paper-exp-relaxed.toml"),
     ),
-    ("quanser", include_str!("../../../scenarios/quanser.toml")),
+    (
+        "quanser",
+        include_str!("../../../../scenarios/quanser.toml"),
+    ),
 ];
-
-/// Everything that can be wrong with a scenario. All of these are the user's input: the
-/// command line exits with code 2 on them.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ScenarioError {
-    /// The file could not be read.
-    #[error("cannot read scenario file {path}: {message}")]
-    Io {
-        /// The path given.
-        path: String,
-        /// The OS error.
-        message: String,
-    },
-    /// Neither a file nor a preset name.
-    #[error("no scenario file or preset named `{name}` (presets: {presets})")]
-    NotFound {
-        /// What was asked for.
-        name: String,
-        /// The preset names.
-        presets: String,
-    },
-    /// TOML syntax error; the message gives line and column.
-    #[error("TOML syntax error in {source_name}: {message}")]
-    Syntax {
-        /// File or preset name.
-        source_name: String,
-        /// The parser's message with line and column.
-        message: String,
-    },
-    /// A key that is not part of the format.
-    #[error("unknown key `{key}` at `{path}`{}; valid keys here: {valid}", suggestion.as_ref().map(|s| format!(" (did you mean `{s}`?)")).unwrap_or_default())]
-    UnknownKey {
-        /// Where (dotted path of the enclosing table).
-        path: String,
-        /// The key.
-        key: String,
-        /// The nearest valid key, if one is close.
-        suggestion: Option<String>,
-        /// All valid keys there.
-        valid: String,
-    },
-    /// A value of the wrong type or an unknown variant.
-    #[error("invalid value at `{path}`: {message}")]
-    Invalid {
-        /// Dotted path of the field.
-        path: String,
-        /// What is wrong and what was expected.
-        message: String,
-    },
-    /// A value outside its valid range, or non-finite.
-    #[error("{field}: {message}")]
-    Range {
-        /// Dotted path of the field, e.g. `quantizer.epsilon`.
-        field: String,
-        /// The value and the valid range.
-        message: String,
-    },
-    /// A constrained controller starting outside its constraint.
-    #[error(
-        "controller `{controller}` enforces ‖z1‖ < c(t), but the start violates it: ‖z1(0)‖ = {norm} ≥ c(0) = {c0} (by {excess}); widen the funnel (constraint.k, constraint.h) or move initial.q1 closer to the reference"
-    )]
-    InfeasibleStart {
-        /// The controller's name.
-        controller: String,
-        /// ‖q1(0) − q_d(0)‖.
-        norm: Real,
-        /// c(0).
-        c0: Real,
-        /// norm − c0.
-        excess: Real,
-    },
-    /// duration / sample_period exceeds [`MAX_SAMPLES`].
-    #[error(
-        "sim.duration / sim.sample_period = {samples} samples exceeds the cap of {cap} (MAX_SAMPLES); shorten sim.duration or lengthen sim.sample_period"
-    )]
-    TooManySteps {
-        /// Requested samples.
-        samples: Real,
-        /// The cap.
-        cap: usize,
-    },
-    /// A malformed `--set` argument or case override.
-    #[error("bad override `{arg}`: {reason}")]
-    BadOverride {
-        /// The argument.
-        arg: String,
-        /// Why.
-        reason: String,
-    },
-    /// No such controller in the scenario.
-    #[error("no controller named `{name}` in scenario `{scenario}` (it has: {available})")]
-    UnknownController {
-        /// The name asked for.
-        name: String,
-        /// The scenario.
-        scenario: String,
-        /// The names it has.
-        available: String,
-    },
-}
-
-/// Integrator choice (`sim.integrator`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum IntegratorKind {
-    /// Classic RK4 with `substeps` per sample.
-    #[default]
-    Rk4,
-    /// Adaptive Dormand–Prince 5(4) restarted at each sample.
-    Dopri5,
-}
-
-/// `[sim]`: time base and integrator.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SimConfig {
-    /// Simulated time (s).
-    pub duration: Real,
-    /// Controller period Ts (s); inputs are held over it (ZOH).
-    pub sample_period: Real,
-    /// `rk4` or `dopri5`.
-    pub integrator: IntegratorKind,
-    /// RK4 steps per sample period.
-    pub substeps: u32,
-    /// Dormand–Prince relative tolerance.
-    pub rtol: Real,
-    /// Dormand–Prince absolute tolerance.
-    pub atol: Real,
-}
-
-impl Default for SimConfig {
-    fn default() -> Self {
-        SimConfig {
-            duration: 20.0,
-            sample_period: 0.001,
-            integrator: IntegratorKind::Rk4,
-            substeps: 4,
-            rtol: 1e-8,
-            atol: 1e-10,
-        }
-    }
-}
-
-impl SimConfig {
-    /// Number of samples N = round(duration / sample_period).
-    pub fn samples(&self) -> usize {
-        (self.duration / self.sample_period).round() as usize
-    }
-}
-
-/// `[plant]`: the controller's nominal model, a preset with optional per-field overrides.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-#[allow(missing_docs)]
-pub struct PlantConfig {
-    /// `paper` or `quanser`.
-    #[serde(default = "default_preset")]
-    pub preset: PlantPreset,
-    #[serde(rename = "J_f", default, skip_serializing_if = "Option::is_none")]
-    pub j_f: Option<Real>,
-    #[serde(rename = "J_d", default, skip_serializing_if = "Option::is_none")]
-    pub j_d: Option<Real>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub l: Option<Real>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub m: Option<Real>,
-    #[serde(rename = "D_f", default, skip_serializing_if = "Option::is_none")]
-    pub d_f: Option<Real>,
-    #[serde(rename = "D_d", default, skip_serializing_if = "Option::is_none")]
-    pub d_d: Option<Real>,
-    #[serde(rename = "K_pp", default, skip_serializing_if = "Option::is_none")]
-    pub k_pp: Option<Real>,
-    #[serde(rename = "K_py", default, skip_serializing_if = "Option::is_none")]
-    pub k_py: Option<Real>,
-    #[serde(rename = "K_yp", default, skip_serializing_if = "Option::is_none")]
-    pub k_yp: Option<Real>,
-    #[serde(rename = "K_yy", default, skip_serializing_if = "Option::is_none")]
-    pub k_yy: Option<Real>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub g: Option<Real>,
-}
-
-fn default_preset() -> PlantPreset {
-    PlantPreset::Paper
-}
-
-impl Default for PlantConfig {
-    fn default() -> Self {
-        PlantConfig {
-            preset: PlantPreset::Paper,
-            j_f: None,
-            j_d: None,
-            l: None,
-            m: None,
-            d_f: None,
-            d_d: None,
-            k_pp: None,
-            k_py: None,
-            k_yp: None,
-            k_yy: None,
-            g: None,
-        }
-    }
-}
-
-impl PlantConfig {
-    /// The preset with the overrides applied.
-    pub fn params(&self) -> PlantParams {
-        let mut p = self.preset.params();
-        let set = |dst: &mut Real, v: Option<Real>| {
-            if let Some(v) = v {
-                *dst = v;
-            }
-        };
-        set(&mut p.j_f, self.j_f);
-        set(&mut p.j_d, self.j_d);
-        set(&mut p.l, self.l);
-        set(&mut p.m, self.m);
-        set(&mut p.d_f, self.d_f);
-        set(&mut p.d_d, self.d_d);
-        set(&mut p.k_pp, self.k_pp);
-        set(&mut p.k_py, self.k_py);
-        set(&mut p.k_yp, self.k_yp);
-        set(&mut p.k_yy, self.k_yy);
-        set(&mut p.g, self.g);
-        p
-    }
-    /// Every field written out (the resolved form).
-    pub fn resolved(&self) -> PlantConfig {
-        let p = self.params();
-        PlantConfig {
-            preset: self.preset,
-            j_f: Some(p.j_f),
-            j_d: Some(p.j_d),
-            l: Some(p.l),
-            m: Some(p.m),
-            d_f: Some(p.d_f),
-            d_d: Some(p.d_d),
-            k_pp: Some(p.k_pp),
-            k_py: Some(p.k_py),
-            k_yp: Some(p.k_yp),
-            k_yy: Some(p.k_yy),
-            g: Some(p.g),
-        }
-    }
-}
-
-/// `[true_plant]`: how the simulated plant differs from the nominal model.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
-#[serde(deny_unknown_fields, default)]
-pub struct TruePlantConfig {
-    /// Per-parameter factors (1 = nominal).
-    pub scale: PlantScale,
-    /// Additive disturbance acceleration.
-    pub disturbance: Disturbance,
-}
-
-/// `[initial]`: the true initial state.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct Initial {
-    /// `[θ, ψ]` (rad).
-    pub q1: [Real; 2],
-    /// `[θ̇, ψ̇]` (rad/s).
-    pub q2: [Real; 2],
-}
-
-impl Default for Initial {
-    fn default() -> Self {
-        Initial {
-            q1: [0.01, 0.01],
-            q2: [0.01, 0.01],
-        }
-    }
-}
-
-/// `[actuator]`: voltage limits (default: the plant preset's).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
-#[serde(deny_unknown_fields, default)]
-pub struct ActuatorConfig {
-    /// `[V_f max, V_d max]` (V).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub v_max: Option<[Real; 2]>,
-}
-
-/// `[metrics]`: settings of the summary metrics.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct MetricsSettings {
-    /// Settling band on |z1_i| (rad).
-    pub settle_band: Real,
-}
-
-impl Default for MetricsSettings {
-    fn default() -> Self {
-        MetricsSettings { settle_band: 0.005 }
-    }
-}
-
-/// One `[[controller]]` entry.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ControllerEntry {
-    /// Display and directory name (default: the kind).
-    pub name: String,
-    /// Kind and gains.
-    pub params: ControllerParams,
-}
-
-/// One `[[case]]`: a named set of overrides.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Case {
-    /// Name (directory name of its runs).
-    pub name: String,
-    /// `"key.path" = value` overrides, as for `--set`.
-    #[serde(default)]
-    pub set: Table,
-}
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -438,188 +134,6 @@ pub struct Scenario {
     pub cases: Vec<Case>,
     /// The table it was parsed from (after overrides), so cases re-apply to the same text.
     table: Table,
-}
-
-/// Reads a scenario given as a file path or a preset name, returning its TOML text and a
-/// display name.
-pub fn read_source(spec: &str) -> Result<(String, String), ScenarioError> {
-    let path = Path::new(spec);
-    if path.is_file() {
-        return std::fs::read_to_string(path)
-            .map(|t| (t, spec.to_string()))
-            .map_err(|e| ScenarioError::Io {
-                path: spec.to_string(),
-                message: e.to_string(),
-            });
-    }
-    if let Some((name, text)) = PRESETS.iter().find(|(n, _)| *n == spec) {
-        return Ok((text.to_string(), format!("preset {name}")));
-    }
-    if path.exists() || spec.contains('/') || spec.ends_with(".toml") {
-        let message = match std::fs::read_to_string(path) {
-            Err(e) => e.to_string(),
-            Ok(_) => "not a regular file".into(),
-        };
-        return Err(ScenarioError::Io {
-            path: spec.to_string(),
-            message,
-        });
-    }
-    Err(ScenarioError::NotFound {
-        name: spec.to_string(),
-        presets: PRESETS
-            .iter()
-            .map(|(n, _)| *n)
-            .collect::<Vec<_>>()
-            .join(", "),
-    })
-}
-
-/// Parses a `--set` value: a TOML value (`10`, `"none"`, `[0.1, 0.2]`, `{ m = 1.1 }`), or a
-/// bare word taken as a string (`quantizer.kind=none`).
-pub fn parse_value(text: &str) -> Value {
-    let doc = format!("v = {text}");
-    match doc.parse::<Table>() {
-        Ok(mut t) => t.remove("v").unwrap_or(Value::String(text.to_string())),
-        Err(_) => Value::String(text.to_string()),
-    }
-}
-
-/// Applies `key.path = value` to a scenario table. `controller.NAME.key` (or
-/// `controller.INDEX.key`) addresses one `[[controller]]` by its name, kind or index.
-pub fn set_path(table: &mut Table, path: &str, value: Value) -> Result<(), ScenarioError> {
-    let bad = |reason: String| ScenarioError::BadOverride {
-        arg: path.to_string(),
-        reason,
-    };
-    let parts: Vec<&str> = path.split('.').collect();
-    if parts.iter().any(|p| p.is_empty()) {
-        return Err(bad("empty path segment".into()));
-    }
-    let mut cur = table;
-    let mut i = 0;
-    while i + 1 < parts.len() {
-        let key = parts[i];
-        if key == "controller" {
-            let sel = parts[i + 1];
-            let list = cur
-                .get_mut("controller")
-                .and_then(|v| v.as_array_mut())
-                .ok_or_else(|| bad("the scenario has no [[controller]]".into()))?;
-            let names: Vec<String> = list
-                .iter()
-                .enumerate()
-                .map(|(k, v)| entry_name(v, k))
-                .collect();
-            let idx = names
-                .iter()
-                .position(|n| n == sel)
-                .or_else(|| sel.parse::<usize>().ok().filter(|&k| k < names.len()))
-                .ok_or_else(|| {
-                    bad(format!(
-                        "no controller `{sel}` (controllers: {})",
-                        names.join(", ")
-                    ))
-                })?;
-            if i + 2 >= parts.len() {
-                return Err(bad(
-                    "a controller override needs a key after the controller name".into(),
-                ));
-            }
-            cur = list[idx]
-                .as_table_mut()
-                .ok_or_else(|| bad("[[controller]] entry is not a table".into()))?;
-            i += 2;
-            continue;
-        }
-        let entry = cur
-            .entry(key.to_string())
-            .or_insert_with(|| Value::Table(Table::new()));
-        cur = entry.as_table_mut().ok_or_else(|| {
-            bad(format!(
-                "`{}` is a value, not a section",
-                parts[..=i].join(".")
-            ))
-        })?;
-        i += 1;
-    }
-    cur.insert(parts[parts.len() - 1].to_string(), value);
-    Ok(())
-}
-
-fn entry_name(v: &Value, index: usize) -> String {
-    let t = v.as_table();
-    t.and_then(|t| t.get("name"))
-        .and_then(|v| v.as_str())
-        .or_else(|| t.and_then(|t| t.get("kind")).and_then(|v| v.as_str()))
-        .map(str::to_string)
-        .unwrap_or_else(|| index.to_string())
-}
-
-/// Turns a serde message about an unknown field or variant into a helpful error.
-fn classify(path: String, message: String) -> ScenarioError {
-    // toml appends "\nin `section`"; the path already says where.
-    let message = message.lines().next().unwrap_or("").trim().to_string();
-    for (marker, is_field) in [("unknown field `", true), ("unknown variant `", false)] {
-        if let Some(rest) = message
-            .strip_prefix(marker)
-            .or_else(|| message.find(marker).map(|p| &message[p + marker.len()..]))
-        {
-            let key = rest.split('`').next().unwrap_or("").to_string();
-            let valid: Vec<String> = rest
-                .split('`')
-                .skip(1)
-                .collect::<Vec<_>>()
-                .chunks(2)
-                .filter_map(|c| c.get(1).map(|s| s.to_string()))
-                .collect();
-            let suggestion = valid
-                .iter()
-                .map(|v| (strsim::levenshtein(&key, v), v))
-                .filter(|(d, v)| *d <= 3.max(v.len() / 3))
-                .min_by_key(|(d, _)| *d)
-                .map(|(_, v)| v.clone());
-            if is_field {
-                // The path ends with the unknown key itself: the table is what precedes it.
-                let parent = path
-                    .strip_suffix(key.as_str())
-                    .map_or(path.as_str(), |p| p.trim_end_matches('.'));
-                return ScenarioError::UnknownKey {
-                    path: if parent.is_empty() || parent == "." {
-                        "(top level)".into()
-                    } else {
-                        parent.to_string()
-                    },
-                    key,
-                    suggestion,
-                    valid: if valid.is_empty() {
-                        "(none)".into()
-                    } else {
-                        valid.join(", ")
-                    },
-                };
-            }
-            let hint = suggestion
-                .map(|s| format!(" (did you mean `{s}`?)"))
-                .unwrap_or_default();
-            return ScenarioError::Invalid {
-                path,
-                message: format!("{message}{hint}"),
-            };
-        }
-    }
-    ScenarioError::Invalid { path, message }
-}
-
-impl ScenarioError {
-    /// A core parameter error of scenario section `section` (e.g. `quantizer`), with the
-    /// field named by its full path (`quantizer.epsilon`).
-    pub fn from_param(section: &str, e: ParamError) -> ScenarioError {
-        ScenarioError::Range {
-            field: format!("{section}.{}", e.field()),
-            message: e.to_string(),
-        }
-    }
 }
 
 impl Scenario {

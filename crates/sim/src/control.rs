@@ -1,0 +1,164 @@
+//! The one control path (SPEC §6 steps 1–3): measurement → reference → controller →
+//! actuator chain, shared by the offline loop ([`crate::simulation`]), the real-time rig
+//! runtime and the bindings, so that a number is computed in one place only.
+//!
+//! A step is three calls, so that a driver may put a stage of its own between the
+//! controller and the actuator chain (the rig runtime's safety supervisor clamps and
+//! slew-limits `u_cmd` there):
+//!
+//! 1. a measurement: [`ControlPath::measure_true`] (offline: the sensor of the scenario
+//!    applied to the true state) or [`ControlPath::measure_counts`] (a rig's encoder counts
+//!    through the same [`EncoderModel`] the offline encoder sensor uses);
+//! 2. [`ControlPath::command`]: the reference at `t_k` and `u_cmd` from the controller,
+//!    which advances its adaptive states by one sample period; a non-finite `u_cmd` is an
+//!    error naming the channel;
+//! 3. [`ControlPath::actuate`]: `v_app = clamp(Q(clamp(u)))` (Eq. 8, SPEC §2).
+//!
+//! [`ControlPath::step_true`] is the offline composition of the three.
+
+use helictl_core::constraint::Constraint;
+use helictl_core::controller::{AnyController, Controller, Diagnostics};
+use helictl_core::plant::State;
+use helictl_core::quantizer::{ActuatorChain, LevelCodec};
+use helictl_core::reference::{RefSample, Reference};
+use helictl_core::{Real, Vec2};
+
+use crate::scenario::{ControllerEntry, Scenario, ScenarioError};
+use crate::sensor::{EncoderModel, Sensor};
+
+/// A non-finite controller output: which channel of `u_cmd` (0: V_f, 1: V_d).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct NonFiniteCommand {
+    /// The channel index.
+    pub channel: usize,
+}
+
+impl NonFiniteCommand {
+    /// `u_cmd[i]`, the variable's name in traces and errors.
+    pub fn variable(&self) -> String {
+        format!("u_cmd[{}]", self.channel)
+    }
+}
+
+/// The controller's output at one sample, before the actuator chain.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Command {
+    /// The reference sample at `t_k`.
+    pub r: RefSample,
+    /// `u_cmd` (V), finite.
+    pub u_cmd: Vec2,
+}
+
+/// The controller side of one closed loop: sensor model, reference, controller and
+/// actuator chain of one scenario's controller.
+#[derive(Debug, Clone)]
+pub struct ControlPath {
+    /// The offline sensor (ideal, or the simulated encoder with its model).
+    pub sensor: Sensor,
+    /// The encoder model used when a rig supplies counts.
+    pub encoder_model: EncoderModel,
+    /// q_d(t).
+    pub reference: Reference,
+    /// The controller (boxed: the NN controllers hold fixed-size buffers).
+    pub controller: Box<AnyController>,
+    /// Saturation and quantizers.
+    pub actuator: ActuatorChain,
+    /// c(t) of Eq. 28, recorded in traces.
+    pub constraint: Constraint,
+    /// The quantizer's level set, for the level channel of the wire protocol.
+    pub codec: LevelCodec,
+}
+
+impl ControlPath {
+    /// The control path of controller `entry` of a validated single-case `scenario`.
+    pub fn new(scenario: &Scenario, entry: &ControllerEntry) -> Result<Self, ScenarioError> {
+        let ctx = scenario.controller_context();
+        let controller = Box::new(
+            AnyController::new(&entry.params, &ctx)
+                .map_err(|e| ScenarioError::from_param(&format!("controller.{}", entry.name), e))?,
+        );
+        let actuator = ActuatorChain::new(scenario.v_max(), &scenario.quantizer).map_err(|e| {
+            let section = if e.field() == "v_max" {
+                "actuator"
+            } else {
+                "quantizer"
+            };
+            ScenarioError::from_param(section, e)
+        })?;
+        let ts = scenario.sim.sample_period;
+        Ok(ControlPath {
+            sensor: Sensor::new(&scenario.sensor, ts),
+            encoder_model: EncoderModel::new(&scenario.sensor, ts),
+            reference: scenario.reference.clone(),
+            controller,
+            actuator,
+            constraint: scenario.constraint,
+            codec: LevelCodec::new(&scenario.quantizer),
+        })
+    }
+
+    /// Step 1 offline: the scenario's sensor applied to the true state `x`.
+    #[inline]
+    pub fn measure_true(&mut self, x: &[Real; 4]) -> State {
+        self.sensor.measure(x)
+    }
+
+    /// Step 1 on a rig: encoder `counts` taken `periods` sample periods after the previous
+    /// measurement (see [`EncoderModel::measure`]).
+    #[inline]
+    pub fn measure_counts(&mut self, counts: [i64; 2], periods: u32) -> State {
+        self.encoder_model.measure(counts, periods)
+    }
+
+    /// Step 2: the reference at `t` and the controller's `u_cmd` for measurement `y`.
+    #[inline]
+    pub fn command(&mut self, t: Real, y: &State) -> Result<Command, NonFiniteCommand> {
+        let r = self.reference.sample(t);
+        let u = self.controller.step(t, y, &r);
+        if let Some(channel) = (0..2).find(|&i| !u[i].is_finite()) {
+            return Err(NonFiniteCommand { channel });
+        }
+        Ok(Command { r, u_cmd: u })
+    }
+
+    /// Step 3: the actuator chain, `v_app = clamp(Q(clamp(u)))`.
+    #[inline]
+    pub fn actuate(&mut self, u: [Real; 2]) -> [Real; 2] {
+        self.actuator.apply(u)
+    }
+
+    /// The quantizers' level indices after the last [`actuate`](Self::actuate): what the
+    /// level channel sends; `None` for a channel whose output is not a level (quantizer
+    /// `none`).
+    pub fn level_indices(&self) -> [Option<i64>; 2] {
+        let q = self.actuator.quantizer_outputs();
+        [self.codec.index_of(q[0]), self.codec.index_of(q[1])]
+    }
+
+    /// The controller's diagnostics after the last step.
+    #[inline]
+    pub fn diagnostics(&self) -> Diagnostics {
+        self.controller.diagnostics()
+    }
+
+    /// Steps 1–3 offline, from the true state `x` at `t`: measurement, command, `v_app`.
+    #[inline]
+    pub fn step_true(
+        &mut self,
+        t: Real,
+        x: &[Real; 4],
+    ) -> Result<(Command, [Real; 2]), NonFiniteCommand> {
+        let y = self.measure_true(x);
+        let c = self.command(t, &y)?;
+        let v = self.actuate([c.u_cmd[0], c.u_cmd[1]]);
+        Ok((c, v))
+    }
+
+    /// Every internal state back to its start (controller, quantizers, sensor models).
+    pub fn reset(&mut self) {
+        self.controller.reset();
+        self.actuator.reset();
+        self.sensor.reset();
+        self.encoder_model.reset();
+    }
+}

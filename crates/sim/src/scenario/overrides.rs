@@ -1,0 +1,124 @@
+//! Where a scenario comes from (a file or a preset) and the `key.path=value` overrides of
+//! `--set` and `[[case]]` tables.
+
+use std::path::Path;
+
+use toml::{Table, Value};
+
+use super::{PRESETS, ScenarioError};
+
+/// Reads a scenario given as a file path or a preset name, returning its TOML text and a
+/// display name.
+pub fn read_source(spec: &str) -> Result<(String, String), ScenarioError> {
+    let path = Path::new(spec);
+    if path.is_file() {
+        return std::fs::read_to_string(path)
+            .map(|t| (t, spec.to_string()))
+            .map_err(|e| ScenarioError::Io {
+                path: spec.to_string(),
+                message: e.to_string(),
+            });
+    }
+    if let Some((name, text)) = PRESETS.iter().find(|(n, _)| *n == spec) {
+        return Ok((text.to_string(), format!("preset {name}")));
+    }
+    if path.exists() || spec.contains('/') || spec.ends_with(".toml") {
+        let message = match std::fs::read_to_string(path) {
+            Err(e) => e.to_string(),
+            Ok(_) => "not a regular file".into(),
+        };
+        return Err(ScenarioError::Io {
+            path: spec.to_string(),
+            message,
+        });
+    }
+    Err(ScenarioError::NotFound {
+        name: spec.to_string(),
+        presets: PRESETS
+            .iter()
+            .map(|(n, _)| *n)
+            .collect::<Vec<_>>()
+            .join(", "),
+    })
+}
+
+/// Parses a `--set` value: a TOML value (`10`, `"none"`, `[0.1, 0.2]`, `{ m = 1.1 }`), or a
+/// bare word taken as a string (`quantizer.kind=none`).
+pub fn parse_value(text: &str) -> Value {
+    let doc = format!("v = {text}");
+    match doc.parse::<Table>() {
+        Ok(mut t) => t.remove("v").unwrap_or(Value::String(text.to_string())),
+        Err(_) => Value::String(text.to_string()),
+    }
+}
+
+/// Applies `key.path = value` to a scenario table. `controller.NAME.key` (or
+/// `controller.INDEX.key`) addresses one `[[controller]]` by its name, kind or index.
+pub fn set_path(table: &mut Table, path: &str, value: Value) -> Result<(), ScenarioError> {
+    let bad = |reason: String| ScenarioError::BadOverride {
+        arg: path.to_string(),
+        reason,
+    };
+    let parts: Vec<&str> = path.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(bad("empty path segment".into()));
+    }
+    let mut cur = table;
+    let mut i = 0;
+    while i + 1 < parts.len() {
+        let key = parts[i];
+        if key == "controller" {
+            let sel = parts[i + 1];
+            let list = cur
+                .get_mut("controller")
+                .and_then(|v| v.as_array_mut())
+                .ok_or_else(|| bad("the scenario has no [[controller]]".into()))?;
+            let names: Vec<String> = list
+                .iter()
+                .enumerate()
+                .map(|(k, v)| entry_name(v, k))
+                .collect();
+            let idx = names
+                .iter()
+                .position(|n| n == sel)
+                .or_else(|| sel.parse::<usize>().ok().filter(|&k| k < names.len()))
+                .ok_or_else(|| {
+                    bad(format!(
+                        "no controller `{sel}` (controllers: {})",
+                        names.join(", ")
+                    ))
+                })?;
+            if i + 2 >= parts.len() {
+                return Err(bad(
+                    "a controller override needs a key after the controller name".into(),
+                ));
+            }
+            cur = list[idx]
+                .as_table_mut()
+                .ok_or_else(|| bad("[[controller]] entry is not a table".into()))?;
+            i += 2;
+            continue;
+        }
+        let entry = cur
+            .entry(key.to_string())
+            .or_insert_with(|| Value::Table(Table::new()));
+        cur = entry.as_table_mut().ok_or_else(|| {
+            bad(format!(
+                "`{}` is a value, not a section",
+                parts[..=i].join(".")
+            ))
+        })?;
+        i += 1;
+    }
+    cur.insert(parts[parts.len() - 1].to_string(), value);
+    Ok(())
+}
+
+fn entry_name(v: &Value, index: usize) -> String {
+    let t = v.as_table();
+    t.and_then(|t| t.get("name"))
+        .and_then(|v| v.as_str())
+        .or_else(|| t.and_then(|t| t.get("kind")).and_then(|v| v.as_str()))
+        .map(str::to_string)
+        .unwrap_or_else(|| index.to_string())
+}
