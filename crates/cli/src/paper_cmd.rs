@@ -8,7 +8,7 @@
 //! (trace.csv, summary.json, scenario.toml), `metrics.json`, `metrics.csv`, `claims.json`,
 //! `claims.md` and `report.html`.
 
-#[path = "report.rs"]
+#[path = "report/mod.rs"]
 mod report;
 
 use std::collections::BTreeMap;

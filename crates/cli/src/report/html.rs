@@ -1,0 +1,364 @@
+//! `report.html`: one self-contained page with the claims, the figures, the metrics and the
+//! resolved scenarios.
+
+use std::fmt::Write as _;
+
+use helictl_sim::run::T_MAX_EPSILON;
+
+use super::claims::Claim;
+use super::e3;
+use super::rows::MetricsRow;
+
+/// Escapes text for HTML element content and attribute values.
+pub fn esc(text: &str) -> String {
+    let mut s = String::with_capacity(text.len());
+    for ch in text.chars() {
+        match ch {
+            '&' => s.push_str("&amp;"),
+            '<' => s.push_str("&lt;"),
+            '>' => s.push_str("&gt;"),
+            '"' => s.push_str("&quot;"),
+            '\'' => s.push_str("&#39;"),
+            c => s.push(c),
+        }
+    }
+    s
+}
+
+/// Standard base64 (RFC 4648, with padding), for `data:` URIs.
+pub fn base64(bytes: &[u8]) -> String {
+    const ALPHABET: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    let mut out = String::with_capacity(bytes.len().div_ceil(3) * 4);
+    for chunk in bytes.chunks(3) {
+        let b = |i: usize| u32::from(chunk.get(i).copied().unwrap_or(0));
+        let n = (b(0) << 16) | (b(1) << 8) | b(2);
+        for i in 0..4 {
+            if i <= chunk.len() {
+                out.push(char::from(ALPHABET[((n >> (18 - 6 * i)) & 63) as usize]));
+            } else {
+                out.push('=');
+            }
+        }
+    }
+    out
+}
+
+/// A figure of a report section.
+pub struct ReportFigure {
+    /// File stem, e.g. `fig3`.
+    pub stem: String,
+    /// Caption.
+    pub caption: String,
+    /// The PNG bytes, inlined.
+    pub png: Vec<u8>,
+}
+
+/// One scenario of the report.
+pub struct ReportSection {
+    /// Scenario name.
+    pub name: String,
+    /// Its description.
+    pub description: String,
+    /// The constraint as text.
+    pub constraint: String,
+    /// The resolved scenario TOML (all controllers, cases).
+    pub toml: String,
+    /// Its figures.
+    pub figures: Vec<ReportFigure>,
+}
+
+/// Everything `report.html` shows.
+pub struct Report<'a> {
+    /// The command line that made it.
+    pub command: String,
+    /// Every run's metrics.
+    pub rows: &'a [MetricsRow],
+    /// The claims table.
+    pub claims: &'a [Claim],
+    /// Per scenario.
+    pub sections: &'a [ReportSection],
+    /// Settling band (rad), for the captions.
+    pub settle_band: f64,
+}
+
+const STYLE: &str = "body{font-family:sans-serif;max-width:1400px;margin:2em auto;padding:0 1em;\
+color:#222;line-height:1.4}table{border-collapse:collapse;margin:1em 0;font-size:0.9em}\
+th,td{border:1px solid #bbb;padding:3px 7px;text-align:right;vertical-align:top}\
+th{background:#eee}td.l,th.l{text-align:left}td.ok{background:#dfd}td.no{background:#fdd}\
+figure{margin:1.5em 0}figure img{width:100%;height:auto;border:1px solid #ddd}\
+figcaption{font-size:0.9em;color:#444}pre{background:#f6f6f6;padding:0.8em;overflow-x:auto;\
+font-size:0.85em}code{background:#f2f2f2;padding:0 3px}.wide{overflow-x:auto}";
+
+fn opt(v: Option<f64>, digits: usize) -> String {
+    v.map(|x| format!("{x:.digits$}"))
+        .unwrap_or_else(|| "never".into())
+}
+
+/// The metrics table of some runs.
+fn metrics_table(html: &mut String, rows: &[&MetricsRow]) {
+    let head = [
+        "run",
+        "kind",
+        "complete",
+        "RMS z11",
+        "RMS z12",
+        "RMS z11 2nd half",
+        "RMS z12 2nd half",
+        "max|z11|",
+        "max|z12|",
+        "IAE z11",
+        "IAE z12",
+        "ITAE z11",
+        "ITAE z12",
+        "settle θ (s)",
+        "settle ψ (s)",
+        "settle (s)",
+        "T_max (s)",
+        "min margin",
+        "violations",
+        "first violation (s)",
+        "energy u1 (V²s)",
+        "energy u2 (V²s)",
+        "saturated u1",
+        "saturated u2",
+        "quantizer switches",
+        "barrier clamps",
+        "wall (s)",
+    ];
+    html.push_str("<div class=\"wide\"><table>\n<tr>");
+    for (i, h) in head.iter().enumerate() {
+        let class = if i < 2 { " class=\"l\"" } else { "" };
+        let _ = write!(html, "<th{class}>{}</th>", esc(h));
+    }
+    html.push_str("</tr>\n");
+    for r in rows {
+        let cells = [
+            r.run.clone(),
+            r.kind.clone(),
+            if r.complete {
+                "yes".into()
+            } else {
+                format!("NO: {}", r.termination)
+            },
+            e3(r.theta_rms),
+            e3(r.psi_rms),
+            e3(r.theta_rms_last_half),
+            e3(r.psi_rms_last_half),
+            e3(r.theta_max_abs),
+            e3(r.psi_max_abs),
+            e3(r.theta_iae),
+            e3(r.psi_iae),
+            e3(r.theta_itae),
+            e3(r.psi_itae),
+            opt(r.theta_settling_time, 3),
+            opt(r.psi_settling_time, 3),
+            opt(r.settling_time, 3),
+            r.fixed_time_bound
+                .map(|x| format!("{x:.3}"))
+                .unwrap_or_else(|| "—".into()),
+            e3(r.min_margin),
+            r.violations.to_string(),
+            r.first_violation
+                .map(|x| format!("{x:.3}"))
+                .unwrap_or_else(|| "—".into()),
+            e3(r.theta_control_energy),
+            e3(r.psi_control_energy),
+            format!("{:.3}", r.theta_saturated_fraction),
+            format!("{:.3}", r.psi_saturated_fraction),
+            r.quantizer_switches_total.to_string(),
+            r.controller_violations.to_string(),
+            format!("{:.3}", r.wall_time),
+        ];
+        html.push_str("<tr>");
+        for (i, c) in cells.iter().enumerate() {
+            let class = if i < 2 { " class=\"l\"" } else { "" };
+            let _ = write!(html, "<td{class}>{}</td>", esc(c));
+        }
+        html.push_str("</tr>\n");
+    }
+    html.push_str("</table></div>\n");
+}
+
+/// `report.html`: one self-contained page (figures inlined as `data:` PNGs, no external
+/// resources).
+pub fn html(rep: &Report) -> String {
+    let mut h = String::new();
+    h.push_str("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n");
+    h.push_str("<title>helictl paper: reproduction report</title>\n");
+    let _ = writeln!(h, "<style>{STYLE}</style>\n</head>\n<body>");
+    h.push_str(
+        "<h1>Neural-network-based adaptive fixed-time control of a 2-DOF helicopter: \
+         reproduction</h1>\n",
+    );
+    let c_of = |name: &str| {
+        rep.sections
+            .iter()
+            .find(|s| s.name == name)
+            .map(|s| esc(&s.constraint))
+            .unwrap_or_default()
+    };
+    let _ = writeln!(
+        h,
+        "<p>This report reruns the simulations and the (simulated) experiments of the paper \
+         <em>Neural-Network-Based Adaptive Fixed-Time Control for a 2-DOF Helicopter System \
+         With Input Quantization and Output Constraints</em>: the proposed fixed-time RBF-NN \
+         controller with a hysteresis quantizer and a barrier on the tracking error, against \
+         PD and an adaptive finite-time controller. Sec. IV (Figs. 3–5) is simulated on the \
+         paper's plant (<code>paper-sim</code>, {}). <code>paper-ic</code> uses the funnel {} \
+         because a constant c = 0.02 cannot contain its starts (‖z1(0)‖ &gt; 0.02). Sec. V \
+         (Figs. 7–10) has no rig here, so <code>paper-exp</code> ({}) adds what a rig adds: \
+         encoder quantization, filtered-difference rates, a perturbed plant and a \
+         disturbance. Starting at rest while the reference moves saturates both motors there, \
+         and the encoder-derived rates are noisy against the barrier's gain, so \
+         <code>paper-exp-relaxed</code> repeats the comparison with {}. \
+         <code>quanser</code> repeats the simulation comparison on the Quanser parameters.</p>",
+        c_of("paper-sim"),
+        c_of("paper-ic"),
+        c_of("paper-exp"),
+        c_of("paper-exp-relaxed")
+    );
+    let _ = writeln!(
+        h,
+        "<p>Made by <code>{}</code>. Every number below is computed from the runs; each \
+         run's <code>trace.csv</code>, <code>summary.json</code> and resolved \
+         <code>scenario.toml</code> are under <code>runs/&lt;scenario&gt;/…/&lt;controller&gt;/</code>, \
+         all metrics in <code>metrics.csv</code> and <code>metrics.json</code>, the claims in \
+         <code>claims.json</code>.</p>",
+        esc(&rep.command)
+    );
+
+    h.push_str(
+        "<h2>The paper's claims — measured</h2>\n<table>\n<tr><th>#</th>\
+        <th class=\"l\">paper's claim</th><th class=\"l\">rule</th>\
+        <th class=\"l\">measured</th><th class=\"l\">verdict</th></tr>\n",
+    );
+    for c in rep.claims {
+        let _ = writeln!(
+            h,
+            "<tr><td>{}</td><td class=\"l\">{}</td><td class=\"l\">{}</td>\
+             <td class=\"l\">{}</td><td class=\"l {}\"><b>{}</b></td></tr>",
+            esc(&c.id),
+            esc(&c.claim),
+            esc(&c.rule),
+            esc(&c.measured),
+            if c.holds { "ok" } else { "no" },
+            c.verdict()
+        );
+    }
+    h.push_str("</table>\n");
+
+    let _ = writeln!(
+        h,
+        "<h2>Fixed-time bound and measured settling times</h2>\n<p>T_max is the bound of \
+         Eq. 57 computed from each proposed controller's gains with ε' = {T_MAX_EPSILON}; \
+         the settling time of an axis is the first time after which |z1_i| ≤ {} rad for the \
+         rest of the run (\"never\": the error is outside the band at the end).</p>",
+        rep.settle_band
+    );
+    h.push_str(
+        "<table>\n<tr><th class=\"l\">run</th><th>T_max (s)</th><th>settle θ (s)</th>\
+         <th>settle ψ (s)</th><th>settle both (s)</th><th class=\"l\">below T_max</th></tr>\n",
+    );
+    for r in rep.rows.iter().filter(|r| r.fixed_time_bound.is_some()) {
+        let tmax = r.fixed_time_bound.unwrap_or(f64::NAN);
+        let below = match r.settling_time {
+            Some(t) if t < tmax => "yes",
+            Some(_) => "no",
+            None => "no (never settles)",
+        };
+        let _ = writeln!(
+            h,
+            "<tr><td class=\"l\">{}</td><td>{tmax:.3}</td><td>{}</td><td>{}</td><td>{}</td>\
+             <td class=\"l\">{below}</td></tr>",
+            esc(&r.run),
+            opt(r.theta_settling_time, 3),
+            opt(r.psi_settling_time, 3),
+            opt(r.settling_time, 3)
+        );
+    }
+    h.push_str("</table>\n");
+
+    h.push_str(
+        "<h2>Settling time per initial condition (paper-ic)</h2>\n<table>\n\
+         <tr><th class=\"l\">start</th><th>max|z11| (rad)</th><th>max|z12| (rad)</th>\
+         <th>settle θ (s)</th><th>settle ψ (s)</th><th>settle both (s)</th><th>T_max (s)</th>\
+         <th class=\"l\">below T_max</th></tr>\n",
+    );
+    for r in rep.rows.iter().filter(|r| r.scenario == "paper-ic") {
+        let below = match (r.settling_time, r.fixed_time_bound) {
+            (Some(t), Some(b)) if t < b => "yes",
+            _ => "no",
+        };
+        let _ = writeln!(
+            h,
+            "<tr><td class=\"l\">{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td>\
+             <td>{}</td><td class=\"l\">{below}</td></tr>",
+            esc(r.case.as_deref().unwrap_or("")),
+            e3(r.theta_max_abs),
+            e3(r.psi_max_abs),
+            opt(r.theta_settling_time, 3),
+            opt(r.psi_settling_time, 3),
+            opt(r.settling_time, 3),
+            opt(r.fixed_time_bound, 3)
+        );
+    }
+    h.push_str("</table>\n");
+
+    for s in rep.sections {
+        let _ = writeln!(
+            h,
+            "<h2 id=\"{0}\">{0}</h2>\n<p>{1}</p>\n<p>Constraint: {2}.</p>",
+            esc(&s.name),
+            esc(&s.description),
+            esc(&s.constraint)
+        );
+        for f in &s.figures {
+            let _ = writeln!(
+                h,
+                "<figure id=\"{}\"><img alt=\"{}\" src=\"data:image/png;base64,{}\">\
+                 <figcaption>{} ({}.png, {}.svg)</figcaption></figure>",
+                esc(&f.stem),
+                esc(&f.caption),
+                base64(&f.png),
+                esc(&f.caption),
+                esc(&f.stem),
+                esc(&f.stem)
+            );
+        }
+        let runs: Vec<&MetricsRow> = rep.rows.iter().filter(|r| r.scenario == s.name).collect();
+        metrics_table(&mut h, &runs);
+        let _ = writeln!(
+            h,
+            "<details><summary>Parameters: the resolved scenario</summary><pre>{}</pre></details>",
+            esc(&s.toml)
+        );
+    }
+    h.push_str("</body>\n</html>\n");
+    h
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn base64_matches_rfc4648_vectors() {
+        for (plain, enc) in [
+            ("", ""),
+            ("f", "Zg=="),
+            ("fo", "Zm8="),
+            ("foo", "Zm9v"),
+            ("foob", "Zm9vYg=="),
+            ("fooba", "Zm9vYmE="),
+            ("foobar", "Zm9vYmFy"),
+        ] {
+            assert_eq!(base64(plain.as_bytes()), enc, "{plain}");
+        }
+        assert_eq!(base64(&[0xff, 0xfe, 0xfd]), "//79");
+    }
+
+    #[test]
+    fn escaping_covers_markup() {
+        assert_eq!(esc("a<b>&\"'"), "a&lt;b&gt;&amp;&quot;&#39;");
+    }
+}

@@ -1,0 +1,25 @@
+//! What `helictl paper` concludes from its runs: the flat metrics rows of `metrics.json` and
+//! `metrics.csv`, the table "paper's claim — measured" (`claims.json`, `claims.md`) and the
+//! self-contained `report.html`.
+//!
+//! Every number of a claim is read back from the serialized metrics row it names (run and
+//! field), so `claims.json` and `metrics.json` agree by construction and a reader can check
+//! each verdict against the rows.
+//!
+//! Split by concern: [`rows`] (the metrics rows), [`claims`] (the claims and their rules),
+//! [`text`] (the claims for the terminal and as Markdown) and [`html`] (`report.html`).
+
+mod claims;
+mod html;
+mod rows;
+mod text;
+
+pub use claims::claims;
+pub use html::{Report, ReportFigure, ReportSection, html};
+pub use rows::{MetricsRow, ScenarioFacts, constraint_text};
+pub use text::{claims_markdown, claims_text};
+
+/// A number in the report's short scientific format, e.g. `6.274e-4`.
+fn e3(v: f64) -> String {
+    format!("{v:.3e}")
+}
