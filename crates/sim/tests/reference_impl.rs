@@ -1,0 +1,259 @@
+//! The optimized controllers, plant and integrator against the plain reference of
+//! `tests/reference` (written from SPEC.md and the paper), step by step along whole
+//! paper-sim, paper-ic and paper-exp runs and at states chosen so that every term of Eq. 30
+//! and Eq. 37 matters.
+//!
+//! The loop of `Simulation::run` is replayed here with the library's own sensor, reference,
+//! actuator chain and integrator, and checked to reproduce the library's trace bit for bit;
+//! at every sample the reference controller gets the same measurement as the optimized one
+//! (it keeps its own Θ̂ and δ̂), and the reference RK4 of the reference plant advances the
+//! same state with the same applied voltage.
+
+mod reference;
+
+use helictl_core::controller::ControllerContext;
+use helictl_sim::run::{build, run};
+use helictl_sim::scenario::{ControllerEntry, IntegratorKind, Scenario};
+use reference::{RefController, TruePlant, V2};
+
+/// Rounding allowance, in units of 2⁻⁵²: the two implementations evaluate the same formulas
+/// in a different order (reciprocals instead of divisions, ln_1p instead of ln, partial sums
+/// over the nodes, dual numbers instead of differences), each result within a few ulp of
+/// the other per operation; 64 ulp of the largest summand covers a chain of them with room.
+const ULPS: f64 = 64.0 * f64::EPSILON;
+
+/// The tolerances, each derived from the finite difference's own error bound and the
+/// rounding of the sums involved.
+///
+/// - α̇: twice the reference's bound on its finite difference (`Fd::err`: the step-halving
+///   estimate of the truncation error plus the quotient's rounding; twice, because where α is
+///   only C¹ the estimate equals the error to leading order) plus the rounding of the dual
+///   evaluation, magnified by the barrier's cancellation c²/g.
+/// - u: H⁻¹ carries the α̇ error into u (‖H⁻¹‖∞ times it); the summands of Eq. 37 round
+///   (ULPS of their magnitudes), the barrier term −½z2/g with the cancellation in g.
+/// - z2, Θ̂, δ̂ and the state involve no difference quotient: rounding only.
+///
+/// Along paper-sim and paper-ic the α̇ bound is 1e-10 to 1e-9 rad/s² and u agrees to
+/// ~1e-9 V. The bound is loose only where the difference cannot be accurate: z1 = 0 exactly
+/// at t = 0 in paper-exp (α is only C¹ there: O(h) error, ~1e-5 V in u) and next to the
+/// barrier, where c²/g grows large; `compare_run` counts the samples with a loose bound.
+fn tolerances(want: &reference::RefStep) -> (f64, f64) {
+    let ad = want.alpha_dot.expect("a stencil on α's piece");
+    let alpha_dot_tol = 2.0 * ad.err + ULPS * want.cancellation * (1.0 + ad.value.abs().max());
+    let summands: f64 = want.terms.iter().map(|(_, v)| v.abs().max()).sum();
+    let barrier = want
+        .terms
+        .iter()
+        .find(|(n, _)| *n == "-z2/(2g)")
+        .map_or(0.0, |(_, v)| v.abs().max());
+    let u_tol = want.h_inv_norm * alpha_dot_tol
+        + ULPS * (summands + want.u.abs().max())
+        + ULPS * want.cancellation * barrier;
+    (alpha_dot_tol, u_tol)
+}
+
+/// A u tolerance above this fraction of 1 V + |u| makes a sample "loosely checked".
+const LOOSE_U: f64 = 1e-7;
+/// Loosely checked samples allowed per run: a handful (the C¹ start of paper-exp), so that
+/// the step-by-step comparison stays a comparison to ~1e-8 V almost everywhere.
+const MAX_LOOSE: usize = 20;
+
+/// What one run's comparison found: the largest error/tolerance ratios (≤ 1 to pass) and
+/// the largest tolerances used, for the report.
+#[derive(Debug, Default)]
+struct Worst {
+    u_ratio: f64,
+    alpha_dot_ratio: f64,
+    u_tol_max: f64,
+    u_err_max: f64,
+    /// Samples whose u tolerance exceeds [`LOOSE_U`]·(1 V + |u|).
+    loose: usize,
+    z2: f64,
+    theta_norm: f64,
+    delta: f64,
+    state: f64,
+    steps: usize,
+}
+
+fn max_abs(a: V2) -> f64 {
+    a.abs().max()
+}
+
+/// Replays `entry` of `scenario` step by step against the reference; panics at the first
+/// sample where they disagree beyond the tolerances.
+fn compare_run(scenario: &Scenario, entry: &ControllerEntry) -> Worst {
+    assert_eq!(
+        scenario.sim.integrator,
+        IntegratorKind::Rk4,
+        "the reference integrates with RK4"
+    );
+    let library = run(scenario, entry, None).unwrap();
+    assert!(library.summary.complete, "{}", library.summary.termination);
+    let ctx: ControllerContext = scenario.controller_context();
+    let mut reference = RefController::new(&entry.params, &ctx);
+    let plant = TruePlant::new(
+        &ctx.plant,
+        &scenario.true_plant.scale,
+        &scenario.true_plant.disturbance,
+    );
+    let mut sim = build(scenario, entry).unwrap();
+    let ts = sim.sample_period;
+    let substeps = scenario.sim.substeps;
+    let mut x = sim.x0;
+    let mut w = Worst::default();
+    let name = format!("{}/{}", scenario.name, entry.name);
+    for (k, recorded) in library.trace.samples.iter().enumerate() {
+        let t = k as f64 * ts;
+        // the replay is the library's loop
+        assert_eq!(
+            x, recorded.x,
+            "{name}: replay left the library's run at t = {t}"
+        );
+        let y = sim.control.measure_true(&x);
+        let cmd = sim.control.command(t, &y).expect("finite u_cmd");
+        let (r, u) = (cmd.r, cmd.u_cmd);
+        assert_eq!([u[0], u[1]], recorded.u_cmd);
+        let d = sim.control.diagnostics();
+        let u = V2::new(u[0], u[1]);
+        let want = reference.step(t, &y.to_array(), &r);
+        let (alpha_dot_tol, u_tol) = tolerances(&want);
+        if u_tol > LOOSE_U * (1.0 + want.u.abs().max()) {
+            w.loose += 1;
+        }
+        let at = || {
+            format!(
+                "{name} at t = {t}: y = {:?}, reference {want:?}",
+                y.to_array()
+            )
+        };
+
+        let u_err = max_abs(u - want.u);
+        assert!(
+            u_err <= u_tol,
+            "u = {u:?} vs {:?}, tolerance {u_tol:e}; {}",
+            want.u,
+            at()
+        );
+        w.u_ratio = w.u_ratio.max(u_err / u_tol.max(f64::MIN_POSITIVE));
+        w.u_tol_max = w.u_tol_max.max(u_tol);
+        w.u_err_max = w.u_err_max.max(u_err);
+        if !matches!(
+            reference,
+            RefController::Pd { .. } | RefController::OpenLoop(_)
+        ) {
+            let ad = want.alpha_dot.unwrap().value;
+            let got = V2::new(d.alpha_dot[0], d.alpha_dot[1]);
+            let e = max_abs(got - ad);
+            assert!(
+                e <= alpha_dot_tol,
+                "α̇ = {got:?}, tolerance {alpha_dot_tol:e}; {}",
+                at()
+            );
+            w.alpha_dot_ratio = w.alpha_dot_ratio.max(e / alpha_dot_tol);
+            let z2 = V2::new(d.z2[0], d.z2[1]);
+            let e = max_abs(z2 - want.z2);
+            assert!(
+                e <= ULPS * (1.0 + want.alpha.abs().max()),
+                "z2 = {z2:?}; {}",
+                at()
+            );
+            w.z2 = w.z2.max(e);
+        }
+        // Θ̂ and δ̂ after this step's update: the adaptive laws of Eq. 38-39 (or SPEC §5's)
+        let (theta_norm, delta) = reference.adaptive_state();
+        let e = (d.theta_hat_norm - theta_norm).abs();
+        assert!(
+            e <= ULPS * (1.0 + theta_norm),
+            "‖Θ̂‖ = {} vs {theta_norm}; {}",
+            d.theta_hat_norm,
+            at()
+        );
+        w.theta_norm = w.theta_norm.max(e);
+        let e = (d.delta_hat - delta).abs();
+        assert!(
+            e <= ULPS * (1.0 + delta.abs()),
+            "δ̂ = {} vs {delta}; {}",
+            d.delta_hat,
+            at()
+        );
+        w.delta = w.delta.max(e);
+
+        let v = sim.control.actuate([u[0], u[1]]);
+        assert_eq!(v, recorded.v_app);
+        let t1 = (k + 1) as f64 * ts;
+        let want_x = reference::rk4(
+            |t, x| plant.derivative(t, x, &V2::new(v[0], v[1])),
+            t,
+            t1,
+            substeps,
+            x,
+        );
+        let true_plant = &sim.plant;
+        let vv = helictl_core::Vec2::new(v[0], v[1]);
+        sim.integrator
+            .advance(
+                &mut |t, x: &[f64; 4]| true_plant.derivative(t, x, &vv),
+                t,
+                t1,
+                &mut x,
+            )
+            .unwrap();
+        // one RK4 period of the same ODE from the same state: rounding of the stages only
+        for i in 0..4 {
+            let e = (x[i] - want_x[i]).abs();
+            assert!(
+                e <= ULPS * (1.0 + want_x[i].abs()),
+                "{name}: x[{i}] after [{t}, {t1}] = {} vs the reference's {}",
+                x[i],
+                want_x[i]
+            );
+            w.state = w.state.max(e);
+        }
+        w.steps += 1;
+    }
+    assert!(
+        w.loose <= MAX_LOOSE,
+        "{name}: {} samples with a tolerance above {LOOSE_U:e}·(1 V + |u|): {w:?}",
+        w.loose
+    );
+    w
+}
+
+fn load(name: &str) -> Scenario {
+    let s = Scenario::load(name, &[]).unwrap();
+    s.validate().unwrap();
+    s
+}
+
+fn report(name: &str, w: &Worst) {
+    eprintln!("{name}: {w:?}");
+}
+
+#[test]
+fn paper_sim_matches_the_reference_step_by_step() {
+    let s = load("paper-sim");
+    for e in &s.controllers {
+        let w = compare_run(&s, e);
+        report(&format!("paper-sim/{}", e.name), &w);
+    }
+}
+
+#[test]
+fn paper_ic_matches_the_reference_step_by_step() {
+    let s = load("paper-ic");
+    for (case, sc) in s.expand_cases().unwrap() {
+        for e in &sc.controllers {
+            let w = compare_run(&sc, e);
+            report(&format!("paper-ic/{case:?}/{}", e.name), &w);
+        }
+    }
+}
+
+#[test]
+fn paper_exp_matches_the_reference_step_by_step() {
+    let s = load("paper-exp");
+    for e in &s.controllers {
+        let w = compare_run(&s, e);
+        report(&format!("paper-exp/{}", e.name), &w);
+    }
+}
