@@ -110,15 +110,31 @@ impl ControlPath {
         self.encoder_model.measure(counts, periods)
     }
 
-    /// Step 2: the reference at `t` and the controller's `u_cmd` for measurement `y`.
+    /// Step 2: the reference at `t` and the controller's `u_cmd` for measurement `y`
+    /// ([`command_with_reference`](Self::command_with_reference) with the scenario's
+    /// reference sampled at `t`).
     #[inline]
     pub fn command(&mut self, t: Real, y: &State) -> Result<Command, NonFiniteCommand> {
         let r = self.reference.sample(t);
-        let u = self.controller.step(t, y, &r);
+        self.command_with_reference(t, y, &r)
+    }
+
+    /// Step 2 with a reference sample supplied by the driver (a rig or a binding that
+    /// computes `q_d` and its derivatives itself): the controller's `u_cmd` for measurement
+    /// `y` and reference `r` at `t`; a non-finite `u_cmd` is an error naming the channel.
+    /// [`command`](Self::command) is this call with the scenario's reference.
+    #[inline]
+    pub fn command_with_reference(
+        &mut self,
+        t: Real,
+        y: &State,
+        r: &RefSample,
+    ) -> Result<Command, NonFiniteCommand> {
+        let u = self.controller.step(t, y, r);
         if let Some(channel) = (0..2).find(|&i| !u[i].is_finite()) {
             return Err(NonFiniteCommand { channel });
         }
-        Ok(Command { r, u_cmd: u })
+        Ok(Command { r: *r, u_cmd: u })
     }
 
     /// Step 3: the actuator chain, `v_app = clamp(Q(clamp(u)))`.
