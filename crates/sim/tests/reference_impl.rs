@@ -11,7 +11,7 @@
 
 mod reference;
 
-use helictl_core::controller::ControllerContext;
+use helictl_core::controller::{ControllerContext, ControllerParams};
 use helictl_sim::run::{build, run};
 use helictl_sim::scenario::{ControllerEntry, IntegratorKind, Scenario};
 use reference::{RefController, TruePlant, V2};
@@ -256,4 +256,192 @@ fn paper_exp_matches_the_reference_step_by_step() {
         let w = compare_run(&s, e);
         report(&format!("paper-exp/{}", e.name), &w);
     }
+}
+
+// ---------------------------------------------------------------------------------------
+// Chosen states
+
+/// A state built from the reference sample at `t`: `q1 = q_d + z1`, `q2 = q̇_d + ż1`.
+struct Chosen {
+    label: &'static str,
+    t: f64,
+    z1: [f64; 2],
+    z1_dot: [f64; 2],
+}
+
+const fn chosen(label: &'static str, t: f64, z1: [f64; 2], z1_dot: [f64; 2]) -> Chosen {
+    Chosen {
+        label,
+        t,
+        z1,
+        z1_dot,
+    }
+}
+
+/// Feeds the same states to the optimized controller and the reference (which adapt alike),
+/// checks u, α̇, z2, ‖Θ̂‖ and δ̂ at every one, and that every summand of α and of the bracket
+/// of u moved u (or z2) by far more than the tolerance at some state, so that deleting or
+/// changing any term fails this test.
+fn check_chosen_states(
+    mut optimized: impl helictl_core::controller::Controller,
+    mut reference: RefController,
+    states: &[Chosen],
+) {
+    use helictl_core::plant::State;
+    let signal = helictl_core::reference::Reference::default();
+    let v_max = 24.0;
+    // (name, largest |contribution|, tolerance at that state)
+    let mut seen: Vec<(&'static str, f64, f64)> = Vec::new();
+    let mut note = |name: &'static str, size: f64, tol: f64| match seen
+        .iter_mut()
+        .find(|(n, _, _)| *n == name)
+    {
+        Some(e) if size / tol > e.1 / e.2 => *e = (name, size, tol),
+        Some(_) => {}
+        None => seen.push((name, size, tol)),
+    };
+    let mut beyond_limit = false;
+    // Three passes: Θ̂ and δ̂ start at 0 and grow from the first pass on, so that the NN and
+    // tanh·δ̂ terms are exercised in the later ones.
+    for pass in 0..3 {
+        for (k, s) in states.iter().enumerate() {
+            let t = s.t + (pass * states.len() + k) as f64 * 1e-3;
+            let r = signal.sample(t);
+            let y = [
+                r.qd[0] + s.z1[0],
+                r.qd[1] + s.z1[1],
+                r.qd_dot[0] + s.z1_dot[0],
+                r.qd_dot[1] + s.z1_dot[1],
+            ];
+            let u = optimized.step(t, &State::from_array(y), &r);
+            let d = optimized.diagnostics();
+            let want = reference.step(t, &y, &r);
+            let (alpha_dot_tol, u_tol) = tolerances(&want);
+            let u = V2::new(u[0], u[1]);
+            let at = format!("{} (pass {pass}, t = {t}): reference {want:?}", s.label);
+            assert!(
+                max_abs(u - want.u) <= u_tol,
+                "u = {u:?}, tolerance {u_tol:e}; {at}"
+            );
+            let ad = V2::new(d.alpha_dot[0], d.alpha_dot[1]);
+            assert!(
+                max_abs(ad - want.alpha_dot.unwrap().value) <= alpha_dot_tol,
+                "α̇ = {ad:?}; {at}"
+            );
+            let z2_tol = ULPS * (1.0 + want.alpha.abs().max());
+            let z2 = V2::new(d.z2[0], d.z2[1]);
+            assert!(max_abs(z2 - want.z2) <= z2_tol, "z2 = {z2:?}; {at}");
+            let (theta_norm, delta) = reference.adaptive_state();
+            assert!(
+                (d.theta_hat_norm - theta_norm).abs() <= ULPS * (1.0 + theta_norm),
+                "‖Θ̂‖ {} vs {theta_norm}; {at}",
+                d.theta_hat_norm
+            );
+            assert!(
+                (d.delta_hat - delta).abs() <= ULPS * (1.0 + delta.abs()),
+                "δ̂ {} vs {delta}; {at}",
+                d.delta_hat
+            );
+            for (name, v) in &want.terms {
+                note(name, v.abs().max(), u_tol);
+            }
+            for (name, v) in &want.alpha_terms {
+                note(name, v.abs().max(), z2_tol);
+            }
+            beyond_limit |= want.u.abs().max() > v_max;
+        }
+    }
+    for (name, size, tol) in &seen {
+        assert!(
+            size / tol > 1e4,
+            "the chosen states do not exercise the term {name}: at most {size:e} against a tolerance of {tol:e}"
+        );
+    }
+    assert!(
+        beyond_limit,
+        "no chosen state commands more than the motor limit"
+    );
+}
+
+fn paper_context(constraint: helictl_core::constraint::Constraint) -> ControllerContext {
+    ControllerContext {
+        plant: helictl_core::plant::PlantParams::paper(),
+        constraint,
+        sample_period: 1e-3,
+    }
+}
+
+/// The funnel of paper-ic, c(t) = 0.5 e^(−t) + 0.02: wide enough early on for
+/// z1ᵀz1 ≥ v1 = 0.05 (which c = 0.02 never allows).
+const FUNNEL: helictl_core::constraint::Constraint = helictl_core::constraint::Constraint {
+    k: 0.5,
+    rho: 1.0,
+    h: 0.02,
+};
+
+/// States for Eq. 30 and 37 with c = 0.02: small errors (z2ᵀz2 < v2), large z2 (the k22
+/// term dominates: ¼k22‖z2‖³ ≈ 15 against k21‖z2‖/√2 ≈ 14), ‖z1‖ at 0.995 c (the barrier
+/// gain ½/g ≈ 2.5e5), ‖z1‖ ≥ c (the floored gap), z2ᵀz2 just above v2.
+const CONSTANT_C: [Chosen; 6] = [
+    chosen("small errors", 1.0, [1e-3, -2e-3], [0.01, -0.02]),
+    chosen("large z2", 2.0, [2e-3, 1e-3], [1.5, -2.0]),
+    chosen("‖z1‖ near c", 3.0, [0.0119, 0.01592], [0.05, -0.03]),
+    chosen("‖z1‖ beyond c", 4.0, [0.02, 0.015], [0.3, 0.2]),
+    chosen("z2ᵀz2 just above v2", 5.0, [-4e-3, 5e-3], [0.25, 0.22]),
+    chosen("z1 = 0", 6.0, [0.0, 0.0], [0.4, -0.1]),
+];
+
+/// States in the funnel at early t: z1ᵀz1 on both sides of v1 = 0.05.
+const IN_FUNNEL: [Chosen; 4] = [
+    chosen("z1ᵀz1 > v1", 0.05, [0.25, -0.2], [0.5, 0.3]),
+    chosen("z1ᵀz1 < v1", 0.1, [0.1, 0.12], [-0.4, 0.6]),
+    chosen("z1ᵀz1 > v1, large z2", 0.2, [-0.3, 0.1], [2.5, 1.0]),
+    chosen("z1ᵀz1 > v1, near c", 0.3, [0.26, 0.25], [0.0, 0.1]),
+];
+
+#[test]
+fn every_term_of_eq30_and_eq37_is_checked_at_chosen_states() {
+    use helictl_core::controller::{Proposed, ProposedParams};
+    let p = ProposedParams::default();
+    for (constraint, states) in [
+        (
+            helictl_core::constraint::Constraint::default(),
+            &CONSTANT_C[..],
+        ),
+        (FUNNEL, &IN_FUNNEL[..]),
+    ] {
+        let ctx = paper_context(constraint);
+        check_chosen_states(
+            Proposed::new(&p, &ctx, true).unwrap(),
+            RefController::new(&ControllerParams::Proposed(p.clone()), &ctx),
+            states,
+        );
+    }
+    // Sec. V-B's law: every state is admissible, α's terms are those of V1 = ½z1ᵀz1
+    let ctx = paper_context(helictl_core::constraint::Constraint::default());
+    let all: Vec<Chosen> = CONSTANT_C.into_iter().chain(IN_FUNNEL).collect();
+    check_chosen_states(
+        Proposed::new(&p, &ctx, false).unwrap(),
+        RefController::new(&ControllerParams::ProposedUnconstrained(p.clone()), &ctx),
+        &all,
+    );
+}
+
+#[test]
+fn every_term_of_the_finite_time_law_is_checked_at_chosen_states() {
+    use helictl_core::controller::{FiniteTime, FiniteTimeParams};
+    let p = FiniteTimeParams::default();
+    let ctx = paper_context(helictl_core::constraint::Constraint::default());
+    // both sides of sig's linear core |x| < 0.01, for z1 and for z2
+    let states = [
+        chosen("inside the core", 1.0, [2e-3, -4e-3], [-1e-3, 2e-3]),
+        chosen("outside the core", 2.0, [0.05, -0.2], [0.3, -0.6]),
+        chosen("mixed", 3.0, [0.005, 0.3], [0.8, -0.001]),
+        chosen("large z2", 4.0, [0.01, 0.02], [3.0, -2.0]),
+    ];
+    check_chosen_states(
+        FiniteTime::new(&p, &ctx).unwrap(),
+        RefController::new(&ControllerParams::FiniteTime(p.clone()), &ctx),
+        &states,
+    );
 }

@@ -304,6 +304,8 @@ pub struct RefStep {
     /// u_cmd (V).
     pub u: V2,
     pub alpha: V2,
+    /// Each summand of α (Eq. 30 or SPEC §5's α), by name.
+    pub alpha_terms: Vec<(&'static str, V2)>,
     /// α̇ by finite differences with its error bound (`None`: no piece-consistent stencil).
     pub alpha_dot: Option<Fd>,
     pub z2: V2,
@@ -375,6 +377,18 @@ impl Proposed {
 
     /// α of Eq. 30 with Remark 3's floor (or its Sec. V-B form) and the piece it is on.
     pub fn alpha(&self, z1: &V2, c: f64, qd_dot: &V2) -> (V2, AlphaPiece, f64) {
+        let (terms, piece) = self.alpha_terms(z1, c, qd_dot);
+        let values = terms.map(|(_, v)| v);
+        (values.iter().sum(), piece, magnitude(&values))
+    }
+
+    /// The summands of α (Eq. 30, or its Sec. V-B form) by name, and α's piece.
+    pub fn alpha_terms(
+        &self,
+        z1: &V2,
+        c: f64,
+        qd_dot: &V2,
+    ) -> ([(&'static str, V2); 4], AlphaPiece) {
         let p = &self.p;
         let s = z1.dot(z1);
         let n1 = s.max(p.v1);
@@ -382,32 +396,28 @@ impl Proposed {
         if self.constrained {
             let (g, floored) = self.gap(z1, c);
             let v1 = 0.5 * (c * c / g).ln();
-            let terms = [
-                -p.k11 * z1 * g / n1 * v1.sqrt(),
-                -p.k12 * z1 * g / n1 * v1.powi(2),
-                *qd_dot,
-                -(0.5 + p.rho_c) * z1,
-            ];
             (
-                terms.iter().sum(),
+                [
+                    ("-k11 term", -p.k11 * z1 * g / n1 * v1.sqrt()),
+                    ("-k12 term", -p.k12 * z1 * g / n1 * v1.powi(2)),
+                    ("qd_dot", *qd_dot),
+                    ("-(1/2 + rho_c) z1", -(0.5 + p.rho_c) * z1),
+                ],
                 AlphaPiece { above_v1, floored },
-                magnitude(&terms),
             )
         } else {
             let v1 = 0.5 * s;
-            let terms = [
-                -p.k11 * z1 / n1 * v1.sqrt(),
-                -p.k12 * z1 / n1 * v1.powi(2),
-                *qd_dot,
-                -0.5 * z1,
-            ];
             (
-                terms.iter().sum(),
+                [
+                    ("-k11 term", -p.k11 * z1 / n1 * v1.sqrt()),
+                    ("-k12 term", -p.k12 * z1 / n1 * v1.powi(2)),
+                    ("qd_dot", *qd_dot),
+                    ("-z1/2", -0.5 * z1),
+                ],
                 AlphaPiece {
                     above_v1,
                     floored: false,
                 },
-                magnitude(&terms),
             )
         }
     }
@@ -435,7 +445,8 @@ impl Proposed {
         let z1 = q1 - v2(&r.qd);
         let z1_dot = q2 - v2(&r.qd_dot);
         let c = c_of(&self.constraint, t);
-        let (alpha, _, _) = self.alpha(&z1, c, &v2(&r.qd_dot));
+        let (alpha_terms, _) = self.alpha_terms(&z1, c, &v2(&r.qd_dot));
+        let alpha: V2 = alpha_terms.iter().map(|(_, v)| v).sum();
         let alpha_dot = self.alpha_dot(t, &z1, &z1_dot, r);
         let z2 = q2 - alpha;
 
@@ -477,6 +488,7 @@ impl Proposed {
         RefStep {
             u,
             alpha,
+            alpha_terms: alpha_terms.to_vec(),
             alpha_dot,
             z2,
             terms: bracket_terms.iter().map(|(n, v)| (*n, h_inv * v)).collect(),
@@ -531,11 +543,19 @@ impl FiniteTime {
     }
 
     fn alpha_terms(&self, z1: &V2, qd_dot: &V2) -> [V2; 3] {
+        self.named_alpha_terms(z1, qd_dot).map(|(_, v)| v)
+    }
+
+    /// The summands of α by name.
+    pub fn named_alpha_terms(&self, z1: &V2, qd_dot: &V2) -> [(&'static str, V2); 3] {
         let a = 2.0 * self.p.gamma - 1.0;
         [
-            *qd_dot,
-            -0.5 * z1,
-            -self.p.k1 * z1.map(|v| sig(v, a, self.p.sig_linear)),
+            ("qd_dot", *qd_dot),
+            ("-z1/2", -0.5 * z1),
+            (
+                "-k1 sig(z1)",
+                -self.p.k1 * z1.map(|v| sig(v, a, self.p.sig_linear)),
+            ),
         ]
     }
 
@@ -581,6 +601,7 @@ impl FiniteTime {
         RefStep {
             u,
             alpha,
+            alpha_terms: self.named_alpha_terms(&z1, &qd_dot).to_vec(),
             alpha_dot,
             z2,
             terms: bracket_terms.iter().map(|(n, v)| (*n, h_inv * v)).collect(),
@@ -653,6 +674,7 @@ impl RefController {
                 RefStep {
                     u,
                     alpha: V2::zeros(),
+                    alpha_terms: vec![],
                     alpha_dot: Some(Fd {
                         value: V2::zeros(),
                         err: 0.0,
@@ -673,6 +695,7 @@ impl RefController {
                 RefStep {
                     u,
                     alpha: V2::zeros(),
+                    alpha_terms: vec![],
                     alpha_dot: Some(Fd {
                         value: V2::zeros(),
                         err: 0.0,
