@@ -1,0 +1,642 @@
+//! The binding logic without Python: scenario resolution, one run laid out as columns, the
+//! plant, the controller and sweeps. Each function calls the code the command line calls, so
+//! the numbers are the command line's.
+
+use std::path::Path;
+
+use helictl_core::Real;
+use helictl_core::Vec2;
+use helictl_core::plant::{PlantParams, PlantScale, State};
+use helictl_core::reference::RefSample;
+use helictl_sim::control::ControlPath;
+use helictl_sim::run;
+use helictl_sim::scenario::{
+    PRESETS, PlantConfig, Scenario, ScenarioError, parse_value, read_source, set_path,
+};
+use helictl_sim::sweep::{self, METRIC_COLUMNS, RunRecord, Selection, Sweep, SweepError};
+use helictl_sim::trace::{DIAGNOSTIC_HEADER, TRACE_HEADER, Trace};
+use helictl_sim::uncertainty::{Disturbance, TruePlant};
+use toml::{Table, Value};
+
+/// The trace columns of [`SimOutput::columns`], in order: `trace.csv`'s header
+/// (`t,theta,…,qu2`) then its diagnostic columns (`theta_hat_norm,delta_hat`).
+pub fn column_names() -> Vec<&'static str> {
+    TRACE_HEADER.iter().chain(&DIAGNOSTIC_HEADER).copied().collect()
+}
+
+/// Number of trace columns (16).
+pub const COLUMNS: usize = TRACE_HEADER.len() + DIAGNOSTIC_HEADER.len();
+
+/// An error for the caller: bad input (a scenario or sweep that does not load or validate,
+/// with the field it names) or a run that could not be completed.
+#[derive(Debug, Clone, PartialEq)]
+pub enum BindError {
+    /// Bad input; `message` is the command line's message.
+    Scenario {
+        /// The dotted path of the field at fault (`quantizer.epsilon`), when there is one.
+        field: Option<String>,
+        /// The message, exactly as `helictl` prints it after `error: `.
+        message: String,
+    },
+    /// A run or a step that could not be completed (a non-finite value, a failed worker).
+    Run {
+        /// What happened.
+        message: String,
+    },
+}
+
+impl std::fmt::Display for BindError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            BindError::Scenario { message, .. } | BindError::Run { message } => f.write_str(message),
+        }
+    }
+}
+
+impl std::error::Error for BindError {}
+
+impl From<ScenarioError> for BindError {
+    fn from(e: ScenarioError) -> Self {
+        BindError::Scenario {
+            field: field_of(&e),
+            message: e.to_string(),
+        }
+    }
+}
+
+impl From<SweepError> for BindError {
+    fn from(e: SweepError) -> Self {
+        let field = match &e {
+            SweepError::Invalid { field, .. } => Some(field.clone()),
+            SweepError::Scenario { error, .. } => field_of(error),
+            SweepError::RunId { .. } => Some("run_id".into()),
+            SweepError::Io { .. } | SweepError::Format { .. } | SweepError::Output { .. } => None,
+        };
+        match e {
+            SweepError::Output { .. } => BindError::Run {
+                message: e.to_string(),
+            },
+            _ => BindError::Scenario {
+                field,
+                message: e.to_string(),
+            },
+        }
+    }
+}
+
+/// A bad-input error about `field`.
+pub fn bad_input(field: &str, message: String) -> BindError {
+    BindError::Scenario {
+        field: Some(field.to_string()),
+        message,
+    }
+}
+
+/// The field a scenario error is about: the dotted path of the value at fault, `scenario`
+/// when the scenario itself could not be found or read, `None` for a syntax error.
+pub fn field_of(e: &ScenarioError) -> Option<String> {
+    Some(match e {
+        ScenarioError::Io { .. } | ScenarioError::NotFound { .. } => "scenario".into(),
+        ScenarioError::Syntax { .. } => return None,
+        ScenarioError::UnknownKey { path, key, .. } => {
+            if path == "(top level)" {
+                key.clone()
+            } else {
+                format!("{path}.{key}")
+            }
+        }
+        ScenarioError::Invalid { path, .. } => path.clone(),
+        ScenarioError::Range { field, .. } => field.clone(),
+        ScenarioError::InfeasibleStart { .. } => "initial.q1".into(),
+        ScenarioError::TooManySteps { .. } => "sim.duration".into(),
+        ScenarioError::BadOverride { arg, .. } => arg.clone(),
+        ScenarioError::UnknownController { .. } => "controller".into(),
+    })
+}
+
+/// Where a scenario comes from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Source {
+    /// A preset name, a file path or TOML text (told apart by [`Source::from_text`]).
+    Text(String),
+    /// A scenario table (a Python dict).
+    Table(Table),
+}
+
+impl Source {
+    /// A string argument: an existing file or a preset name as the command line reads it,
+    /// otherwise TOML text when it looks like TOML (has a newline, `=` or `[`), otherwise
+    /// a name that is neither (the command line's "no scenario file or preset" error).
+    pub fn from_text(s: &str) -> Source {
+        Source::Text(s.to_string())
+    }
+
+    /// The scenario with `set` applied (`key.path`, value) in order, as `--set` does.
+    pub fn load(&self, set: &[(String, Value)]) -> Result<Scenario, ScenarioError> {
+        let (mut table, name) = match self {
+            Source::Table(t) => (t.clone(), "<dict>".to_string()),
+            Source::Text(s) => {
+                let is_named = Path::new(s).is_file() || PRESETS.iter().any(|(n, _)| n == s);
+                let looks_like_toml = s.contains('\n') || s.contains('=') || s.contains('[');
+                let (text, name) = if is_named || !looks_like_toml {
+                    read_source(s)?
+                } else {
+                    (s.clone(), "<string>".to_string())
+                };
+                let table = text
+                    .parse::<Table>()
+                    .map_err(|e| ScenarioError::Syntax {
+                        source_name: name.clone(),
+                        message: e.to_string().trim_end().to_string(),
+                    })?;
+                (table, name)
+            }
+        };
+        let _ = name;
+        for (k, v) in set {
+            set_path(&mut table, k.trim(), v.clone())?;
+        }
+        Scenario::from_table(table)
+    }
+}
+
+/// A `set` value given as text is read as `--set` reads it (`"none"`, `"5"`,
+/// `"[0.1, 0.2]"`); any other value is taken as it is.
+pub fn override_value(v: Value) -> Value {
+    match v {
+        Value::String(s) => parse_value(s.trim()),
+        other => other,
+    }
+}
+
+/// The single-case, single-controller scenario `helictl run SCENARIO [--case C]
+/// [--controller K] --set …` runs, validated as the command line validates it (every
+/// controller that is kept, then the first is run).
+pub fn resolve(
+    source: &Source,
+    controller: Option<&str>,
+    case: Option<&str>,
+    set: &[(String, Value)],
+) -> Result<Scenario, ScenarioError> {
+    let mut s = source.load(set)?;
+    if let Some(c) = case {
+        s = s.case(c)?;
+    }
+    if let Some(c) = controller {
+        s.select_controller(c)?;
+    }
+    s.validate()?;
+    if !s.cases.is_empty() {
+        let names: Vec<&str> = s.cases.iter().map(|c| c.name.as_str()).collect();
+        return Err(ScenarioError::BadOverride {
+            arg: "case".into(),
+            reason: format!(
+                "scenario `{}` has cases; choose one with case= ({})",
+                s.name,
+                names.join(", ")
+            ),
+        });
+    }
+    s.controllers.truncate(1);
+    Ok(s)
+}
+
+/// One run, laid out for NumPy.
+#[derive(Debug, Clone)]
+pub struct SimOutput {
+    /// The [`column_names`] columns one after the other (`COLUMNS × n`, row-major): column
+    /// `j` is `columns[j·n .. (j+1)·n]`.
+    pub columns: Vec<Real>,
+    /// Samples.
+    pub n: usize,
+    /// `summary.json` as the command line writes it (SPEC §8).
+    pub summary_json: String,
+    /// The resolved scenario (`scenario.toml`).
+    pub scenario_toml: String,
+    /// Whether every sample was computed.
+    pub complete: bool,
+    /// Why the run ended (`completed`, or the non-finite variable and time).
+    pub message: String,
+}
+
+/// The columns of a trace, `COLUMNS × n` row-major, in [`column_names`] order.
+pub fn trace_columns(trace: &Trace) -> Vec<Real> {
+    let n = trace.samples.len();
+    let mut out = vec![0.0; COLUMNS * n];
+    for (k, s) in trace.samples.iter().enumerate() {
+        let row = [
+            s.t,
+            s.x[0],
+            s.x[1],
+            s.x[2],
+            s.x[3],
+            s.qd[0],
+            s.qd[1],
+            s.z1[0],
+            s.z1[1],
+            s.c,
+            s.u_cmd[0],
+            s.u_cmd[1],
+            s.v_app[0],
+            s.v_app[1],
+            s.theta_hat_norm,
+            s.delta_hat,
+        ];
+        for (j, v) in row.into_iter().enumerate() {
+            out[j * n + k] = v;
+        }
+    }
+    out
+}
+
+/// Runs the (resolved) scenario's controller, as `helictl run` does.
+pub fn simulate(scenario: &Scenario) -> Result<SimOutput, BindError> {
+    let entry = scenario
+        .controllers
+        .first()
+        .ok_or_else(|| bad_input("controller", "the scenario has no [[controller]]".into()))?;
+    let result = run::run(scenario, entry, None)?;
+    let summary_json = serde_json::to_string(&result.summary).map_err(|e| BindError::Run {
+        message: format!("summary does not serialize: {e}"),
+    })?;
+    Ok(SimOutput {
+        columns: trace_columns(&result.trace),
+        n: result.trace.samples.len(),
+        summary_json,
+        scenario_toml: scenario.to_resolved_toml(),
+        complete: result.summary.complete,
+        message: result.summary.termination.to_string(),
+    })
+}
+
+/// A plant whose derivative the caller integrates: the true plant of a scenario (nominal
+/// parameters × `[true_plant]` scale, plus its disturbance) or a bare parameter set.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    /// The plant of `helictl-sim`.
+    pub plant: TruePlant,
+}
+
+impl Plant {
+    /// Plant preset `paper` or `quanser` (SPEC §1), no uncertainty.
+    pub fn preset(name: &str) -> Result<Plant, BindError> {
+        let mut t = Table::new();
+        t.insert("preset".into(), Value::String(name.to_string()));
+        Plant::params(t)
+    }
+
+    /// A `[plant]` table: `preset` (default `paper`) and any of `J_f, J_d, l, m, D_f, D_d,
+    /// K_pp, K_py, K_yp, K_yy, g`, as in a scenario file. Errors name `plant.<key>`.
+    pub fn params(table: Table) -> Result<Plant, BindError> {
+        let mut wrapped = Table::new();
+        wrapped.insert("plant".into(), Value::Table(table));
+        let s = Scenario::from_table(wrapped)?;
+        s.plant
+            .params()
+            .validate()
+            .map_err(|e| ScenarioError::from_param("plant", e))?;
+        Ok(Plant::from_params(&s.plant))
+    }
+
+    fn from_params(config: &PlantConfig) -> Plant {
+        Plant {
+            plant: TruePlant::new(
+                &config.params(),
+                &PlantScale::default(),
+                &Disturbance::None,
+            ),
+        }
+    }
+
+    /// The true plant of a scenario (what `simulate` integrates).
+    pub fn of_scenario(scenario: &Scenario) -> Plant {
+        Plant {
+            plant: run::true_plant(scenario),
+        }
+    }
+
+    /// The parameters in use.
+    pub fn parameters(&self) -> PlantParams {
+        self.plant.params
+    }
+
+    /// `ẋ = f(t, x, v)`: `[θ̇, ψ̇, θ̈, ψ̈]` for state `x = [θ, ψ, θ̇, ψ̇]` and applied voltages
+    /// `v = [V_f, V_d]` at time `t` (the disturbance, if any, depends on `t`).
+    pub fn derivative(&self, t: Real, x: &[Real; 4], v: &[Real; 2]) -> [Real; 4] {
+        self.plant.derivative(t, x, &Vec2::new(v[0], v[1]))
+    }
+}
+
+/// One scenario's controller behind the control path every driver uses
+/// ([`ControlPath`]): reference, controller and actuator chain.
+#[derive(Debug, Clone)]
+pub struct Controller {
+    /// The control path.
+    pub path: ControlPath,
+    /// The scenario it was made from (resolved, one controller).
+    pub scenario: Scenario,
+}
+
+/// What one controller step returns.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepOutput {
+    /// `u_cmd` (V), before the actuator chain.
+    pub u_cmd: [Real; 2],
+    /// `v_app = clamp(Q(clamp(u_cmd)))` (V), the voltages to apply.
+    pub u_applied: [Real; 2],
+    /// The reference sample used.
+    pub reference: RefSample,
+}
+
+impl Controller {
+    /// The controller of a resolved scenario ([`resolve`]).
+    pub fn new(scenario: Scenario) -> Result<Controller, BindError> {
+        let entry = scenario
+            .controllers
+            .first()
+            .ok_or_else(|| bad_input("controller", "the scenario has no [[controller]]".into()))?;
+        let path = ControlPath::new(&scenario, entry)?;
+        Ok(Controller { path, scenario })
+    }
+
+    /// The scenario's sensor model applied to the true state `x` (the identity for
+    /// `sensor.kind = "ideal"`): what `simulate` hands the controller.
+    pub fn measure(&mut self, x: &[Real; 4]) -> [Real; 4] {
+        self.path.measure_true(x).to_array()
+    }
+
+    /// One sample at `t` with measurement `y = [θ, ψ, θ̇, ψ̇]`: the reference (the
+    /// scenario's at `t`, or `reference`), `u_cmd` and the applied voltages. The adaptive
+    /// states advance by one sample period.
+    pub fn step(
+        &mut self,
+        t: Real,
+        y: &[Real; 4],
+        reference: Option<&RefSample>,
+    ) -> Result<StepOutput, BindError> {
+        if !t.is_finite() {
+            return Err(bad_input("t", format!("t = {t} is not finite")));
+        }
+        let state = State::from_array(*y);
+        let cmd = match reference {
+            Some(r) => self.path.command_with_reference(t, &state, r),
+            None => self.path.command(t, &state),
+        }
+        .map_err(|e| BindError::Run {
+            message: format!("non-finite value of {} at t = {t} s", e.variable()),
+        })?;
+        let u = [cmd.u_cmd[0], cmd.u_cmd[1]];
+        let v = self.path.actuate(u);
+        Ok(StepOutput {
+            u_cmd: u,
+            u_applied: v,
+            reference: cmd.r,
+        })
+    }
+
+    /// Every internal state back to its start.
+    pub fn reset(&mut self) {
+        self.path.reset();
+    }
+
+    /// The sample period Ts (s) the adaptive laws advance by per step.
+    pub fn sample_period(&self) -> Real {
+        self.scenario.sim.sample_period
+    }
+}
+
+/// A reference sample from `q_d` and its first three derivatives (missing ones are 0).
+pub fn ref_sample(qd: [Real; 2], d1: [Real; 2], d2: [Real; 2], d3: [Real; 2]) -> RefSample {
+    let v = |a: [Real; 2]| Vec2::new(a[0], a[1]);
+    RefSample {
+        qd: v(qd),
+        qd_dot: v(d1),
+        qd_ddot: v(d2),
+        qd_dddot: v(d3),
+    }
+}
+
+/// One column of a sweep table.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Column {
+    /// Integers (run id, shard).
+    Int(Vec<i64>),
+    /// Numbers; an empty cell (no settling time, a run that failed) is NaN.
+    Float(Vec<Real>),
+    /// Text (controller, status, message, string-valued swept keys).
+    Text(Vec<String>),
+}
+
+/// The rows of a sweep as columns, in `sweep.csv`'s column order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SweepTable {
+    /// Column names (`run_id, shard, controller`, swept keys, metrics, `status, message`).
+    pub names: Vec<String>,
+    /// The columns, one per name.
+    pub columns: Vec<Column>,
+}
+
+/// A sweep given as a file path or a table (a Python dict; a relative scenario path is
+/// looked up in the working directory).
+pub fn load_sweep(path: Option<&str>, table: Option<Table>) -> Result<Sweep, BindError> {
+    let sw = match (path, table) {
+        (Some(p), _) => Sweep::load(Path::new(p))?,
+        (None, Some(t)) => {
+            let text = toml::to_string(&t)
+                .map_err(|e| bad_input("sweep", format!("the sweep does not serialize: {e}")))?;
+            Sweep::from_toml(&text, "<dict>", Path::new("."))?
+        }
+        (None, None) => return Err(bad_input("sweep", "no sweep given".into())),
+    };
+    sw.check()?;
+    Ok(sw)
+}
+
+/// Runs a sweep (all of it, or shard `index` of `count`) on `jobs` threads (all cores when
+/// `None` or 0), as `helictl sweep` does, and returns its rows in run-id order.
+pub fn run_sweep(
+    sw: &Sweep,
+    jobs: Option<usize>,
+    shard: Option<(u64, u64)>,
+) -> Result<SweepTable, BindError> {
+    let total = sw.total_runs();
+    let (selection, shard_index) = match shard {
+        None => (Selection::all(total), 0),
+        Some((i, n)) => {
+            if n == 0 || i >= n {
+                return Err(bad_input(
+                    "shard",
+                    format!("shard ({i}, {n}): need 0 <= index < count"),
+                ));
+            }
+            (Selection::shard(total, i, n), i)
+        }
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs.unwrap_or(0))
+        .build()
+        .map_err(|e| BindError::Run {
+            message: format!("cannot start the worker threads: {e}"),
+        })?;
+    let mut records: Vec<RunRecord> = Vec::with_capacity(selection.len as usize);
+    sweep::execute(sw, &selection, &pool, None, None, |rec| {
+        records.push(rec);
+        Ok(())
+    })?;
+    let names = sw.columns();
+    let cells: Vec<Vec<String>> = records.iter().map(|r| sw.cells(r, shard_index)).collect();
+    let metric_set: std::collections::HashSet<&str> = METRIC_COLUMNS.into_iter().collect();
+    let columns = names
+        .iter()
+        .enumerate()
+        .map(|(j, name)| {
+            let col = cells.iter().map(|row| row[j].as_str());
+            match name.as_str() {
+                "run_id" | "shard" => Column::Int(col.map(|c| c.parse().unwrap_or(-1)).collect()),
+                "controller" | "status" | "message" => {
+                    Column::Text(col.map(str::to_string).collect())
+                }
+                _ => {
+                    let nums: Option<Vec<Real>> = col
+                        .clone()
+                        .map(|c| {
+                            if c.is_empty() {
+                                Some(Real::NAN)
+                            } else {
+                                c.parse::<Real>().ok()
+                            }
+                        })
+                        .collect();
+                    match nums {
+                        Some(v) => Column::Float(v),
+                        None if metric_set.contains(name.as_str()) => Column::Float(
+                            col.map(|c| c.parse().unwrap_or(Real::NAN)).collect(),
+                        ),
+                        None => Column::Text(col.map(str::to_string).collect()),
+                    }
+                }
+            }
+        })
+        .collect();
+    Ok(SweepTable { names, columns })
+}
+
+/// Runs `f`, turning a panic into a [`BindError::Run`] so that none crosses into Python.
+pub fn no_panic<T>(f: impl FnOnce() -> Result<T, BindError>) -> Result<T, BindError> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
+        Ok(r) => r,
+        Err(p) => {
+            let what = p
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_else(|| "unknown panic".into());
+            Err(BindError::Run {
+                message: format!("internal error (panic): {what}"),
+            })
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn quick() -> Vec<(String, Value)> {
+        vec![("sim.duration".into(), override_value(Value::String("0.5".into())))]
+    }
+
+    #[test]
+    fn a_run_is_the_command_lines_run() {
+        let s = resolve(&Source::from_text("paper-sim"), Some("pd"), None, &quick()).unwrap();
+        let out = simulate(&s).unwrap();
+        let direct = run::run(&s, &s.controllers[0], None).unwrap();
+        assert_eq!(out.n, 500);
+        assert_eq!(out.columns, trace_columns(&direct.trace));
+        assert!(out.complete);
+        assert!(out.scenario_toml.contains("kind = \"pd\""));
+        // Column j, sample k.
+        let n = out.n;
+        assert_eq!(out.columns[n + 3], direct.trace.samples[3].x[0]);
+        assert_eq!(out.columns[13 * n + 7], direct.trace.samples[7].v_app[1]);
+    }
+
+    #[test]
+    fn toml_text_and_tables_load_like_files() {
+        let text = PRESETS[0].1;
+        let a = resolve(&Source::from_text(text), None, None, &quick()).unwrap();
+        let b = resolve(&Source::from_text("paper-sim"), None, None, &quick()).unwrap();
+        assert_eq!(a.to_resolved_toml(), b.to_resolved_toml());
+        let table: Table = text.parse().unwrap();
+        let c = resolve(&Source::Table(table), None, None, &quick()).unwrap();
+        assert_eq!(c.to_resolved_toml(), b.to_resolved_toml());
+    }
+
+    #[test]
+    fn errors_name_the_field() {
+        let set = vec![("quantizer.epsilon".to_string(), Value::Float(1.5))];
+        let e = resolve(&Source::from_text("paper-sim"), None, None, &set).unwrap_err();
+        assert_eq!(field_of(&e).as_deref(), Some("quantizer.epsilon"));
+        let e = resolve(&Source::from_text("no-such-preset"), None, None, &[]).unwrap_err();
+        assert_eq!(field_of(&e).as_deref(), Some("scenario"));
+        let e = resolve(&Source::from_text("[sim]\ndration = 1\n"), None, None, &[]).unwrap_err();
+        assert_eq!(field_of(&e).as_deref(), Some("sim.dration"));
+        let e = resolve(&Source::from_text("paper-ic"), None, None, &[]).unwrap_err();
+        assert_eq!(field_of(&e).as_deref(), Some("case"));
+        let e = resolve(&Source::from_text("paper-sim"), Some("nope"), None, &[]).unwrap_err();
+        assert_eq!(field_of(&e).as_deref(), Some("controller"));
+    }
+
+    #[test]
+    fn controller_and_plant_reproduce_the_loop_for_a_few_samples() {
+        let s = resolve(&Source::from_text("paper-sim"), None, None, &quick()).unwrap();
+        let out = simulate(&s).unwrap();
+        let mut c = Controller::new(s.clone()).unwrap();
+        let n = out.n;
+        for k in 0..5 {
+            let x = [1, 2, 3, 4].map(|j| out.columns[j * n + k]);
+            let y = c.measure(&x);
+            let step = c.step(k as Real * 0.001, &y, None).unwrap();
+            assert_eq!(step.u_cmd, [out.columns[10 * n + k], out.columns[11 * n + k]]);
+            assert_eq!(
+                step.u_applied,
+                [out.columns[12 * n + k], out.columns[13 * n + k]]
+            );
+        }
+        c.reset();
+        let x0 = [1, 2, 3, 4].map(|j| out.columns[j * n]);
+        let again = c.step(0.0, &x0, None).unwrap();
+        assert_eq!(again.u_cmd, [out.columns[10 * n], out.columns[11 * n]]);
+        let p = Plant::of_scenario(&s);
+        let d = p.derivative(0.0, &x0, &again.u_applied);
+        assert_eq!(d[0], x0[2]);
+        let bad = Plant::params([("m".to_string(), Value::Float(-1.0))].into_iter().collect());
+        match bad.unwrap_err() {
+            BindError::Scenario { field, .. } => assert_eq!(field.as_deref(), Some("plant.m")),
+            other => panic!("{other:?}"),
+        }
+        assert!(Plant::preset("quanser").is_ok());
+        assert!(Plant::preset("nope").is_err());
+    }
+
+    #[test]
+    fn sweep_rows_come_back_in_order() {
+        let text = "scenario = \"paper-sim\"\nset = [\"sim.duration=0.2\"]\n\
+                    controllers = [\"pd\", \"proposed\"]\n[monte_carlo]\ndraws = 3\n\
+                    [[random]]\nkey = \"initial.q1\"\ndist = \"uniform\"\nlow = -0.005\nhigh = 0.005\n";
+        let sw = load_sweep(None, Some(text.parse().unwrap())).unwrap();
+        let t = run_sweep(&sw, Some(2), None).unwrap();
+        assert_eq!(t.names[0], "run_id");
+        assert_eq!(t.columns[0], Column::Int((0..6).collect()));
+        let half = run_sweep(&sw, Some(1), Some((1, 2))).unwrap();
+        assert_eq!(half.columns[0], Column::Int(vec![1, 3, 5]));
+        let e = run_sweep(&sw, None, Some((2, 2))).unwrap_err();
+        assert!(matches!(e, BindError::Scenario { .. }));
+    }
+
+    #[test]
+    fn panics_become_errors() {
+        let r: Result<(), BindError> = no_panic(|| panic!("boom"));
+        assert!(matches!(r, Err(BindError::Run { message }) if message.contains("boom")));
+    }
+}
