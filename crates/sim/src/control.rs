@@ -67,16 +67,18 @@ pub struct ControlPath {
     pub constraint: Constraint,
     /// The quantizer's level set, for the level channel of the wire protocol.
     pub codec: LevelCodec,
+    /// Sample period Ts (s) of the controller.
+    pub sample_period: Real,
 }
 
 impl ControlPath {
     /// The control path of controller `entry` of a validated single-case `scenario`.
     pub fn new(scenario: &Scenario, entry: &ControllerEntry) -> Result<Self, ScenarioError> {
         let ctx = scenario.controller_context();
-        let controller = Box::new(
-            AnyController::new(&entry.params, &ctx)
-                .map_err(|e| ScenarioError::from_param(&format!("controller.{}", entry.name), e))?,
-        );
+        let controller =
+            Box::new(AnyController::new(&entry.params, &ctx).map_err(|e| {
+                ScenarioError::from_param(&format!("controller.{}", entry.name), e)
+            })?);
         let actuator = ActuatorChain::new(scenario.v_max(), &scenario.quantizer).map_err(|e| {
             let section = if e.field() == "v_max" {
                 "actuator"
@@ -94,6 +96,7 @@ impl ControlPath {
             actuator,
             constraint: scenario.constraint,
             codec: LevelCodec::new(&scenario.quantizer),
+            sample_period: ts,
         })
     }
 

@@ -14,10 +14,12 @@
 
 mod error;
 mod overrides;
+mod safety;
 mod sections;
 
 pub use error::ScenarioError;
 pub use overrides::{parse_value, read_source, set_path};
+pub use safety::SafetyConfig;
 pub use sections::{
     ActuatorConfig, Case, ControllerEntry, Initial, IntegratorKind, MetricsSettings, PlantConfig,
     SimConfig, TruePlantConfig,
@@ -91,6 +93,8 @@ struct RawScenario {
     #[serde(default)]
     metrics: MetricsSettings,
     #[serde(default)]
+    safety: SafetyConfig,
+    #[serde(default)]
     controller: Vec<ControllerParams>,
     #[serde(default)]
     case: Vec<Case>,
@@ -128,6 +132,8 @@ pub struct Scenario {
     pub sensor: SensorConfig,
     /// `[metrics]`.
     pub metrics: MetricsSettings,
+    /// `[safety]` (the rig runtime's supervisor; ignored offline).
+    pub safety: SafetyConfig,
     /// `[[controller]]`.
     pub controllers: Vec<ControllerEntry>,
     /// `[[case]]`.
@@ -218,6 +224,7 @@ impl Scenario {
             quantizer: raw.quantizer,
             sensor: raw.sensor,
             metrics: raw.metrics,
+            safety: raw.safety,
             controllers,
             cases: raw.case,
             table,
@@ -377,6 +384,7 @@ impl Scenario {
             .map_err(|e| range("quantizer", e))?;
         self.sensor.validate().map_err(|e| range("sensor", e))?;
         pos("metrics.settle_band", self.metrics.settle_band)?;
+        self.safety.validate()?;
         if self.controllers.is_empty() {
             return Err(ScenarioError::Range {
                 field: "controller".into(),
@@ -432,6 +440,7 @@ impl Scenario {
         t.insert("quantizer".into(), val(Value::try_from(self.quantizer)));
         t.insert("sensor".into(), val(Value::try_from(self.sensor)));
         t.insert("metrics".into(), val(Value::try_from(self.metrics)));
+        t.insert("safety".into(), val(Value::try_from(self.safety)));
         let ctrl: Vec<Value> = self
             .controllers
             .iter()

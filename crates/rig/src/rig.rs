@@ -1,0 +1,100 @@
+//! The interface a helicopter implements for `helictl fly` (ros2_control's hardware
+//! component, reduced to what this rig needs): open and arm, read a sample, write two
+//! voltages, stop safely.
+//!
+//! A rig paces the loop in one of two ways, as real hardware does:
+//! - [`Pacing::Rig`]: the rig's own clock sets the pace; [`Rig::read`] blocks until the next
+//!   sample (a hardware-timed DAQ task, the UDP rig);
+//! - [`Pacing::Host`]: the runtime waits for each deadline on the monotonic clock (see
+//!   [`crate::clock::Pacer`]) and then reads the rig's present state (a card read on demand,
+//!   the in-process simulated rig).
+//!
+//! To drive a Quanser card through its HIL C library, for instance: `open` opens the board
+//! and configures the encoder and analog-output channels (and the board's watchdog, with
+//! 0 V as its expiry state); `read` reads the two encoder counters (`hil_read_encoder`) and
+//! stamps the sample with the monotonic clock; `write` writes the two voltages
+//! (`hil_write_analog`); `stop` writes 0 V and closes the board. With a hardware-timed task
+//! (`hil_task_read_encoder` blocking on the card's clock) choose [`Pacing::Rig`].
+
+use helictl_core::Real;
+
+use crate::protocol::Command;
+
+/// Who sets the pace of the loop (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Pacing {
+    /// The rig's clock: `read` blocks until the next sample.
+    Rig,
+    /// The runtime's absolute deadlines on the monotonic clock.
+    Host,
+}
+
+/// What a rig reports about itself when opened.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RigInfo {
+    /// A name for logs and summaries (`sim`, `udp://127.0.0.1:9000`, …).
+    pub name: String,
+    /// Who sets the pace.
+    pub pacing: Pacing,
+    /// The sample period (s).
+    pub sample_period: Real,
+    /// Encoder resolution (counts per revolution) of `[θ, ψ]`.
+    pub counts_per_rev: [u32; 2],
+}
+
+/// One sample read from a rig.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Reading {
+    /// Sample index k on the rig's clock (`t_k = k·Ts` since the session began). For a
+    /// host-paced rig it is the runtime's deadline index, passed to [`Rig::read`].
+    pub sample: u64,
+    /// Encoder counts `[θ, ψ]`.
+    pub counts: [i64; 2],
+    /// When the sample reached the runtime (ns of the monotonic clock).
+    pub received_ns: u64,
+    /// The voltages the rig reports it held over the last period, if it reports them.
+    pub applied: Option<[Real; 2]>,
+    /// The rig's watchdog expired (its outputs are at 0 V).
+    pub watchdog: bool,
+}
+
+/// Why a rig call failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RigError {
+    /// No sample arrived in time (a lost measurement; the loop counts it and goes on).
+    #[error("no sample within {0} ms")]
+    Timeout(u64),
+    /// The rig refused the session or its terms.
+    #[error("{0}")]
+    Refused(String),
+    /// An I/O error talking to the rig.
+    #[error("rig I/O: {0}")]
+    Io(#[from] std::io::Error),
+    /// The rig failed (a simulated plant diverged, hardware fault).
+    #[error("{0}")]
+    Failed(String),
+}
+
+/// A helicopter (see the module docs). Calls come from the real-time loop: `read` and
+/// `write` should not allocate.
+pub trait Rig {
+    /// Opens the rig (handshake, hardware set-up) and reports its terms; outputs at 0 V,
+    /// disarmed.
+    fn open(&mut self) -> Result<RigInfo, RigError>;
+    /// Arms the outputs (the runtime has commanded 0 V first).
+    fn arm(&mut self) -> Result<(), RigError>;
+    /// Reads one sample. A rig-paced rig blocks until its next sample; a host-paced one
+    /// returns its present state as sample `deadline` (the runtime's deadline index).
+    fn read(&mut self, deadline: u64) -> Result<Reading, RigError>;
+    /// Writes the actuator values for the period that starts now, answering sample
+    /// `answers`. `command` carries voltages or level indices as agreed; `volts` are the
+    /// same values as voltages (what a local card writes).
+    fn write(&mut self, answers: u64, command: &Command, volts: [Real; 2]) -> Result<(), RigError>;
+    /// Drives the outputs to 0 V and releases the rig. Called however the run ends.
+    fn stop(&mut self) -> Result<(), RigError>;
+    /// Network counters, for rigs behind a network (`None` for a local rig).
+    fn network(&self) -> Option<crate::net::NetStats> {
+        None
+    }
+}

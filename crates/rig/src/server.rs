@@ -1,0 +1,815 @@
+//! `helictl rig serve`: a virtual rig on a UDP port. It simulates a scenario's true plant
+//! ([`VirtualPlant`]) in wall-clock time and speaks the wire protocol as a sampled rig
+//! would:
+//!
+//! - a hello opens a session (the plant restarts from the scenario's initial state, as an
+//!   operator sets the helicopter at its start) and is answered by an ack with the rig's
+//!   terms; a hello from another address while a session is open is answered "busy";
+//! - every sample period it sends a measurement (encoder counts, the voltages held, status);
+//! - a command is applied on arrival and held (zero-order hold); the first one must be 0 V
+//!   (arming); commands are clamped to the rig's limits; level indices are mapped back with
+//!   the agreed quantizer;
+//! - the watchdog: with no valid command for `watchdog` the outputs go to 0 V and stay there
+//!   until a new handshake;
+//! - a bye, or silence from the controller for a second (and ten watchdog periods), ends the
+//!   session at 0 V;
+//! - malformed, stale (duplicated, reordered), foreign and unarmed datagrams are dropped and
+//!   counted, never applied;
+//! - faults ([`Faults`]) are injected on both directions, seeded.
+//!
+//! With a log directory it writes `rig.csv` (per sample: the true state and the voltages
+//! held), `commands.csv` (per applied command), `events.jsonl` and, at exit,
+//! `rig-summary.json`.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::net::{SocketAddr, UdpSocket};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use helictl_core::Real;
+use helictl_core::quantizer::{LevelCodec, QuantizerParams};
+use helictl_sim::scenario::Scenario;
+use serde::Serialize;
+
+use crate::clock::now_ns;
+use crate::faults::{FaultConfig, Faults};
+use crate::net::wait_readable;
+use crate::plant::VirtualPlant;
+use crate::protocol::{
+    self, Ack, AckStatus, Body, Command, Datagram, Encoding, Header, Hello, MAX_LEN, status,
+};
+
+/// Settings of a virtual rig.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ServeConfig {
+    /// The UDP address to listen on.
+    pub listen: SocketAddr,
+    /// Watchdog time (ns).
+    pub watchdog_ns: u64,
+    /// Faults on datagrams from the controller.
+    pub faults_in: FaultConfig,
+    /// Faults on datagrams to the controller.
+    pub faults_out: FaultConfig,
+    /// Seed of the fault streams.
+    pub seed: u64,
+    /// Log directory.
+    pub out: Option<PathBuf>,
+    /// Exit after this many sessions have ended.
+    pub sessions: Option<u32>,
+}
+
+/// Totals of a server's life (`rig-summary.json`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct ServeSummary {
+    /// Sessions opened.
+    pub sessions: u32,
+    /// Measurements sent (after injected loss).
+    pub measurements_sent: u64,
+    /// Commands applied.
+    pub commands_applied: u64,
+    /// Commands that arrived after the next sample had been sent.
+    pub late: u64,
+    /// Datagrams that did not decode.
+    pub malformed: u64,
+    /// Duplicated or reordered datagrams.
+    pub stale: u64,
+    /// Datagrams from another address or session, or of the wrong direction.
+    pub foreign: u64,
+    /// Commands refused while not armed (non-zero before arming, after the watchdog).
+    pub unarmed: u64,
+    /// Hellos answered busy or rejected.
+    pub refused: u64,
+    /// Watchdog expiries.
+    pub watchdog_expiries: u64,
+    /// Datagrams dropped by injected loss, from / to the controller.
+    pub injected_loss: [u64; 2],
+}
+
+struct Session {
+    peer: SocketAddr,
+    id: u32,
+    nonce: u64,
+    encoding: Encoding,
+    codec: LevelCodec,
+    max_index: u64,
+    v_max: [Real; 2],
+    armed: bool,
+    tripped: bool,
+    start_ns: u64,
+    sample: u64,
+    last_cmd_ns: u64,
+    last_rx_ns: u64,
+    rx_seq: u32,
+    tx_seq: u32,
+    /// Send time and sample of recent measurements, by sequence number modulo the size.
+    sent: [(u32, u64, u64); 1024],
+    last_rtt: u32,
+    late: u32,
+    rejected: u32,
+}
+
+struct Pending {
+    due_ns: u64,
+    len: usize,
+    buf: [u8; 2048],
+    peer: SocketAddr,
+}
+
+struct Logs {
+    samples: BufWriter<File>,
+    commands: BufWriter<File>,
+    events: BufWriter<File>,
+    dir: PathBuf,
+}
+
+/// A virtual rig (see the module docs).
+pub struct Server {
+    sock: UdpSocket,
+    cfg: ServeConfig,
+    plant: VirtualPlant,
+    ts_ns: u64,
+    counts_per_rev: [u32; 2],
+    v_max: [Real; 2],
+    quantizer: QuantizerParams,
+    session: Option<Session>,
+    next_id: u32,
+    ended: u32,
+    inbox: Vec<Pending>,
+    outbox: Vec<Pending>,
+    faults_in: Faults,
+    faults_out: Faults,
+    logs: Option<Logs>,
+    summary: ServeSummary,
+    born_ns: u64,
+    events_logged: u32,
+}
+
+/// Why a server could not start or went down.
+#[derive(Debug, thiserror::Error)]
+pub enum ServeError {
+    /// Bad settings.
+    #[error("{0}")]
+    Config(String),
+    /// Socket or log I/O.
+    #[error("{context}: {source}")]
+    Io {
+        /// What was being done.
+        context: String,
+        /// The error.
+        source: std::io::Error,
+    },
+}
+
+fn io(context: impl Into<String>) -> impl FnOnce(std::io::Error) -> ServeError {
+    let context = context.into();
+    move |source| ServeError::Io { context, source }
+}
+
+/// At most this many events of one session are logged one by one (the rest are counted).
+const EVENT_LOG_LIMIT: u32 = 200;
+
+impl Server {
+    /// Binds the socket and prepares the plant of a validated single-case `scenario`.
+    pub fn bind(scenario: &Scenario, cfg: ServeConfig) -> Result<Self, ServeError> {
+        cfg.faults_in.validate().map_err(ServeError::Config)?;
+        cfg.faults_out.validate().map_err(ServeError::Config)?;
+        if cfg.watchdog_ns == 0 {
+            return Err(ServeError::Config("--watchdog-ms must be > 0".into()));
+        }
+        let sock =
+            UdpSocket::bind(cfg.listen).map_err(io(format!("cannot listen on {}", cfg.listen)))?;
+        sock.set_nonblocking(true).map_err(io("socket"))?;
+        let logs = match &cfg.out {
+            None => None,
+            Some(dir) => {
+                std::fs::create_dir_all(dir)
+                    .map_err(io(format!("cannot create {}", dir.display())))?;
+                let open = |name: &str, header: &str| -> Result<BufWriter<File>, ServeError> {
+                    let p = dir.join(name);
+                    let mut w = BufWriter::new(
+                        File::create(&p).map_err(io(format!("cannot create {}", p.display())))?,
+                    );
+                    w.write_all(header.as_bytes()).map_err(io("log"))?;
+                    Ok(w)
+                };
+                Some(Logs {
+                    samples: open(
+                        "rig.csv",
+                        "session,sample,t,theta,psi,theta_dot,psi_dot,v1,v2,armed,watchdog\n",
+                    )?,
+                    commands: open("commands.csv", "session,seq,sample,t,v1,v2,late,rtt_ns\n")?,
+                    events: open("events.jsonl", "")?,
+                    dir: dir.clone(),
+                })
+            }
+        };
+        Ok(Server {
+            sock,
+            plant: VirtualPlant::new(scenario),
+            ts_ns: (scenario.sim.sample_period * 1e9).round() as u64,
+            counts_per_rev: scenario.sensor.counts_per_rev,
+            v_max: scenario.v_max(),
+            quantizer: scenario.quantizer,
+            session: None,
+            next_id: 1,
+            ended: 0,
+            inbox: Vec::with_capacity(4096),
+            outbox: Vec::with_capacity(4096),
+            faults_in: Faults::new(cfg.faults_in, cfg.seed, 1),
+            faults_out: Faults::new(cfg.faults_out, cfg.seed, 2),
+            logs,
+            summary: ServeSummary::default(),
+            born_ns: now_ns(),
+            events_logged: 0,
+            cfg,
+        })
+    }
+
+    /// The bound address (useful with port 0).
+    pub fn local_addr(&self) -> std::io::Result<SocketAddr> {
+        self.sock.local_addr()
+    }
+
+    /// Serves until `stop` is set or the configured number of sessions has ended; the
+    /// outputs are at 0 V and the logs flushed when it returns.
+    pub fn serve(&mut self, stop: &AtomicBool) -> Result<ServeSummary, ServeError> {
+        let result = self.serve_loop(stop);
+        if let Some(s) = self.session.take() {
+            self.plant.v = [0.0; 2];
+            self.event(s.id, "stop", "the rig stopped; outputs at 0 V");
+        }
+        self.finish()?;
+        result.map(|_| self.summary.clone())
+    }
+
+    fn serve_loop(&mut self, stop: &AtomicBool) -> Result<(), ServeError> {
+        let mut buf = [0u8; 2048];
+        loop {
+            if stop.load(Ordering::Relaxed) {
+                return Ok(());
+            }
+            if let Some(n) = self.cfg.sessions
+                && self.ended >= n
+            {
+                return Ok(());
+            }
+            let now = now_ns();
+            let mut next = now + 50_000_000;
+            if let Some(s) = &self.session {
+                next = next.min(s.start_ns + s.sample * self.ts_ns);
+            }
+            for p in self.inbox.iter().chain(self.outbox.iter()) {
+                next = next.min(p.due_ns);
+            }
+            if next > now {
+                wait_readable(&self.sock, next - now);
+            }
+            loop {
+                match self.sock.recv_from(&mut buf) {
+                    Ok((n, from)) => {
+                        let at = now_ns();
+                        match self.faults_in.admit() {
+                            None => self.summary.injected_loss[0] += 1,
+                            Some(0) => self.handle(&buf[..n], from, at)?,
+                            Some(d) => {
+                                if self.inbox.len() < self.inbox.capacity() {
+                                    let mut p = Pending {
+                                        due_ns: at + d,
+                                        len: n,
+                                        buf: [0; 2048],
+                                        peer: from,
+                                    };
+                                    p.buf[..n].copy_from_slice(&buf[..n]);
+                                    self.inbox.push(p);
+                                }
+                            }
+                        }
+                    }
+                    Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break,
+                    Err(e)
+                        if matches!(
+                            e.kind(),
+                            std::io::ErrorKind::Interrupted
+                                | std::io::ErrorKind::ConnectionRefused
+                                | std::io::ErrorKind::ConnectionReset
+                        ) =>
+                    {
+                        continue;
+                    }
+                    Err(e) => return Err(io("receive")(e)),
+                }
+            }
+            let now = now_ns();
+            while let Some(i) = earliest_due(&self.inbox, now) {
+                let p = self.inbox.swap_remove(i);
+                self.handle(&p.buf[..p.len], p.peer, p.due_ns)?;
+            }
+            if let Some(s) = &self.session
+                && now >= s.start_ns + s.sample * self.ts_ns
+            {
+                self.sample(now)?;
+            }
+            let now = now_ns();
+            while let Some(i) = earliest_due(&self.outbox, now) {
+                let p = self.outbox.swap_remove(i);
+                let _ = self.sock.send_to(&p.buf[..p.len], p.peer);
+            }
+            self.check_idle(now);
+        }
+    }
+
+    fn event(&mut self, session: u32, kind: &str, detail: &str) {
+        let wall = now_ns().saturating_sub(self.born_ns) as Real * 1e-9;
+        let t = if self.session.is_some() {
+            self.plant.t
+        } else {
+            0.0
+        };
+        if self.events_logged >= EVENT_LOG_LIMIT
+            && matches!(kind, "malformed" | "stale" | "foreign" | "unarmed")
+        {
+            return;
+        }
+        self.events_logged += 1;
+        if let Some(l) = &mut self.logs {
+            let line = serde_json::json!({"wall": wall, "session": session, "t": t, "event": kind, "detail": detail});
+            let _ = writeln!(l.events, "{line}");
+        }
+    }
+
+    fn send_now(&mut self, peer: SocketAddr, header: Header, body: Body) {
+        let d = Datagram { header, body };
+        let mut out = [0u8; MAX_LEN];
+        let n = protocol::encode(&d, &mut out);
+        let _ = self.sock.send_to(&out[..n], peer);
+    }
+
+    fn ack(
+        &mut self,
+        peer: SocketAddr,
+        session: u32,
+        answers: u32,
+        status: AckStatus,
+        encoding: Encoding,
+        quantizer: QuantizerParams,
+        nonce: u64,
+    ) {
+        let body = Body::Ack(Ack {
+            status,
+            sample_period_ns: self.ts_ns as u32,
+            encoding,
+            quantizer,
+            v_max: self.v_max,
+            counts_per_rev: self.counts_per_rev,
+            nonce,
+        });
+        let header = Header {
+            session,
+            seq: 1,
+            answers,
+            send_time_ns: now_ns(),
+        };
+        self.send_now(peer, header, body);
+    }
+
+    /// Whether the rig accepts `h`'s terms, and why not.
+    fn refuse_reason(&self, h: &Hello) -> Option<String> {
+        if u64::from(h.sample_period_ns) != self.ts_ns {
+            return Some(format!(
+                "sample period {} ns, the rig's is {} ns",
+                h.sample_period_ns, self.ts_ns
+            ));
+        }
+        if h.counts_per_rev != self.counts_per_rev {
+            return Some(format!(
+                "encoders {:?} counts/rev, the rig's are {:?}",
+                h.counts_per_rev, self.counts_per_rev
+            ));
+        }
+        if h.encoding == Encoding::Levels {
+            if let Err(e) = h.quantizer.validate() {
+                return Some(format!("quantizer: {e}"));
+            }
+            let codec = LevelCodec::new(&h.quantizer);
+            match codec.max_index(self.v_max[0].max(self.v_max[1])) {
+                None => return Some("quantizer `none` has no levels for a level channel".into()),
+                Some(m) if m > i16::MAX as u64 => {
+                    return Some(format!(
+                        "the quantizer has {m} levels below the voltage limit, more than a 16-bit index carries"
+                    ));
+                }
+                Some(_) => {}
+            }
+        }
+        None
+    }
+
+    fn handle(&mut self, bytes: &[u8], from: SocketAddr, at: u64) -> Result<(), ServeError> {
+        let sid = self.session.as_ref().map_or(0, |s| s.id);
+        let d = match protocol::decode(bytes) {
+            Ok(d) => d,
+            Err(e) => {
+                self.summary.malformed += 1;
+                if let Some(s) = &mut self.session {
+                    s.rejected += 1;
+                }
+                self.event(sid, "malformed", &e.to_string());
+                return Ok(());
+            }
+        };
+        match d.body {
+            Body::Hello(h) => self.on_hello(&d.header, &h, from, at),
+            Body::Command(c) => self.on_command(&d.header, &c, from, at),
+            Body::Bye => {
+                let ours = self
+                    .session
+                    .as_ref()
+                    .is_some_and(|s| s.peer == from && s.id == d.header.session);
+                if ours {
+                    self.end_session("bye", "the controller ended the session; outputs at 0 V");
+                } else {
+                    self.foreign();
+                }
+            }
+            Body::Ack(_) | Body::Measurement(_) => self.foreign(),
+        }
+        Ok(())
+    }
+
+    fn foreign(&mut self) {
+        self.summary.foreign += 1;
+        let sid = self.session.as_ref().map_or(0, |s| s.id);
+        if let Some(s) = &mut self.session {
+            s.rejected += 1;
+        }
+        self.event(
+            sid,
+            "foreign",
+            "datagram from another address, session or direction dropped",
+        );
+    }
+
+    fn on_hello(&mut self, hdr: &Header, h: &Hello, from: SocketAddr, at: u64) {
+        if let Some(s) = &self.session {
+            if s.peer == from && s.nonce == h.nonce {
+                // A repeated hello (the ack was lost): answer again.
+                let (id, enc) = (s.id, s.encoding);
+                self.ack(
+                    from,
+                    id,
+                    hdr.seq,
+                    AckStatus::Accepted,
+                    enc,
+                    h.quantizer,
+                    h.nonce,
+                );
+                return;
+            }
+            if s.peer != from {
+                let (id, peer) = (s.id, s.peer);
+                self.summary.refused += 1;
+                self.ack(
+                    from,
+                    0,
+                    hdr.seq,
+                    AckStatus::Busy,
+                    h.encoding,
+                    h.quantizer,
+                    0,
+                );
+                self.event(
+                    id,
+                    "busy",
+                    &format!("hello from {from} refused: a session with {peer} is open"),
+                );
+                return;
+            }
+            // The same controller starts over (a new handshake re-arms after the watchdog).
+            self.end_session(
+                "rehello",
+                "a new hello from the controller ends the session",
+            );
+        }
+        if let Some(why) = self.refuse_reason(h) {
+            self.summary.refused += 1;
+            let q = if h.encoding == Encoding::Levels {
+                h.quantizer
+            } else {
+                self.quantizer
+            };
+            self.ack(from, 0, hdr.seq, AckStatus::Rejected, h.encoding, q, 0);
+            self.event(0, "rejected", &format!("hello from {from}: {why}"));
+            return;
+        }
+        let id = self.next_id;
+        self.next_id += 1;
+        let codec = LevelCodec::new(&h.quantizer);
+        let v_max = [
+            self.v_max[0].min(h.v_max[0].abs()),
+            self.v_max[1].min(h.v_max[1].abs()),
+        ];
+        let max_index = codec.max_index(v_max[0].max(v_max[1])).unwrap_or(0);
+        self.plant.reset();
+        self.session = Some(Session {
+            peer: from,
+            id,
+            nonce: h.nonce,
+            encoding: h.encoding,
+            codec,
+            max_index,
+            v_max,
+            armed: false,
+            tripped: false,
+            start_ns: at,
+            sample: 0,
+            last_cmd_ns: at,
+            last_rx_ns: at,
+            rx_seq: hdr.seq,
+            tx_seq: 1,
+            sent: [(0, 0, 0); 1024],
+            last_rtt: 0,
+            late: 0,
+            rejected: 0,
+        });
+        self.summary.sessions += 1;
+        self.events_logged = 0;
+        self.ack(
+            from,
+            id,
+            hdr.seq,
+            AckStatus::Accepted,
+            h.encoding,
+            h.quantizer,
+            now_ns(),
+        );
+        self.event(
+            id,
+            "hello",
+            &format!("session {id} with {from}, {} channel", h.encoding.name()),
+        );
+    }
+
+    fn on_command(&mut self, hdr: &Header, c: &Command, from: SocketAddr, at: u64) {
+        let Some(s) = &mut self.session else {
+            self.foreign();
+            return;
+        };
+        if s.peer != from || s.id != hdr.session {
+            self.foreign();
+            return;
+        }
+        s.last_rx_ns = at;
+        if hdr.seq <= s.rx_seq {
+            s.rejected += 1;
+            self.summary.stale += 1;
+            let id = s.id;
+            self.event(
+                id,
+                "stale",
+                &format!(
+                    "command seq {} at or below {}",
+                    hdr.seq,
+                    self.session.as_ref().map_or(0, |s| s.rx_seq)
+                ),
+            );
+            return;
+        }
+        let v = match c {
+            Command::Float(v) => [
+                v[0].clamp(-s.v_max[0], s.v_max[0]),
+                v[1].clamp(-s.v_max[1], s.v_max[1]),
+            ],
+            Command::Levels(n) => {
+                if s.encoding != Encoding::Levels
+                    || n.iter().any(|&n| u64::from(n.unsigned_abs()) > s.max_index)
+                {
+                    s.rejected += 1;
+                    self.summary.malformed += 1;
+                    let id = s.id;
+                    self.event(id, "malformed", "level index outside the agreed level set, or a level command on a float channel");
+                    return;
+                }
+                let level = |i: usize| {
+                    s.codec
+                        .value(i64::from(n[i]))
+                        .unwrap_or(0.0)
+                        .clamp(-s.v_max[i], s.v_max[i])
+                };
+                [level(0), level(1)]
+            }
+        };
+        if matches!(c, Command::Float(_)) && s.encoding != Encoding::Float {
+            s.rejected += 1;
+            self.summary.malformed += 1;
+            let id = s.id;
+            self.event(id, "malformed", "a float command on a level channel");
+            return;
+        }
+        s.rx_seq = hdr.seq;
+        if s.tripped || (!s.armed && v != [0.0; 2]) {
+            s.rejected += 1;
+            self.summary.unarmed += 1;
+            let id = s.id;
+            let why = if s.tripped {
+                "after the watchdog (a new handshake re-arms)"
+            } else {
+                "before arming with 0 V"
+            };
+            self.event(id, "unarmed", &format!("command {v:?} V refused {why}"));
+            return;
+        }
+        let newly_armed = !s.armed;
+        s.armed = true;
+        s.last_cmd_ns = at;
+        let slot = s.sent[(hdr.answers % 1024) as usize];
+        let (rtt, sample) = if slot.0 == hdr.answers && hdr.answers != 0 {
+            (at.saturating_sub(slot.1), slot.2)
+        } else {
+            (0, u64::MAX)
+        };
+        let late = hdr.answers < s.tx_seq && hdr.answers != 0;
+        if late {
+            s.late += 1;
+            self.summary.late += 1;
+        }
+        s.last_rtt = rtt.min(u64::from(u32::MAX)) as u32;
+        let (id, seq) = (s.id, hdr.seq);
+        let t = at.saturating_sub(s.start_ns) as Real * 1e-9;
+        // Zero-order hold: the old voltage up to the arrival, the new one from then on.
+        let _ = self.plant.advance_to(t);
+        self.plant.v = v;
+        self.summary.commands_applied += 1;
+        if let Some(l) = &mut self.logs {
+            let sample = if sample == u64::MAX {
+                -1
+            } else {
+                sample as i64
+            };
+            let _ = writeln!(
+                l.commands,
+                "{id},{seq},{sample},{t},{},{},{},{rtt}",
+                v[0],
+                v[1],
+                u8::from(late)
+            );
+        }
+        if newly_armed {
+            self.event(id, "armed", "0 V commanded: the rig is armed");
+        }
+    }
+
+    fn sample(&mut self, now: u64) -> Result<(), ServeError> {
+        let Some(s) = &mut self.session else {
+            return Ok(());
+        };
+        let due = s.start_ns + s.sample * self.ts_ns;
+        let t = s.sample as Real * self.ts_ns as Real * 1e-9;
+        if let Err(e) = self.plant.advance_to(t) {
+            let id = s.id;
+            self.event(id, "plant-failed", &e.to_string());
+            self.end_session(
+                "plant-failed",
+                "the simulated plant diverged; outputs at 0 V",
+            );
+            return Ok(());
+        }
+        let mut expired = false;
+        if s.armed && now.saturating_sub(s.last_cmd_ns) > self.cfg.watchdog_ns {
+            s.armed = false;
+            s.tripped = true;
+            self.plant.v = [0.0; 2];
+            self.summary.watchdog_expiries += 1;
+            expired = true;
+        }
+        let counts = self.plant.counts();
+        let mut st = 0;
+        if s.armed {
+            st |= status::ARMED;
+        }
+        if s.tripped {
+            st |= status::WATCHDOG;
+        }
+        if self.plant.at_stop() {
+            st |= status::END_STOP;
+        }
+        s.tx_seq += 1;
+        let seq = s.tx_seq;
+        s.sent[(seq % 1024) as usize] = (seq, due.max(now), s.sample);
+        let m = protocol::Measurement {
+            sample: s.sample,
+            counts,
+            applied: self.plant.v,
+            status: st,
+            last_rtt_ns: s.last_rtt,
+            late: s.late,
+            rejected: s.rejected,
+        };
+        let header = Header {
+            session: s.id,
+            seq,
+            answers: s.rx_seq,
+            send_time_ns: now,
+        };
+        let (peer, id, sample, armed, tripped) = (s.peer, s.id, s.sample, s.armed, s.tripped);
+        s.sample += 1;
+        let x = self.plant.x;
+        let v = self.plant.v;
+        if let Some(l) = &mut self.logs {
+            writeln!(
+                l.samples,
+                "{id},{sample},{t},{},{},{},{},{},{},{},{}",
+                x[0],
+                x[1],
+                x[2],
+                x[3],
+                v[0],
+                v[1],
+                u8::from(armed),
+                u8::from(tripped)
+            )
+            .map_err(io("rig.csv"))?;
+        }
+        if expired {
+            let ms = self.cfg.watchdog_ns / 1_000_000;
+            self.event(
+                id,
+                "watchdog",
+                &format!("no valid command for {ms} ms: outputs at 0 V until a new handshake"),
+            );
+        }
+        match self.faults_out.admit() {
+            None => self.summary.injected_loss[1] += 1,
+            Some(d) => {
+                let dg = Datagram {
+                    header,
+                    body: Body::Measurement(m),
+                };
+                let mut p = Pending {
+                    due_ns: now + d,
+                    len: 0,
+                    buf: [0; 2048],
+                    peer,
+                };
+                let mut out = [0u8; MAX_LEN];
+                let n = protocol::encode(&dg, &mut out);
+                p.buf[..n].copy_from_slice(&out[..n]);
+                p.len = n;
+                if d == 0 {
+                    let _ = self.sock.send_to(&p.buf[..n], peer);
+                } else if self.outbox.len() < self.outbox.capacity() {
+                    self.outbox.push(p);
+                }
+                self.summary.measurements_sent += 1;
+            }
+        }
+        Ok(())
+    }
+
+    fn check_idle(&mut self, now: u64) {
+        let limit = (10 * self.cfg.watchdog_ns).max(1_000_000_000);
+        if let Some(s) = &self.session
+            && now.saturating_sub(s.last_rx_ns) > limit
+        {
+            self.end_session(
+                "idle",
+                "no datagram from the controller: session ended, outputs at 0 V",
+            );
+        }
+    }
+
+    fn end_session(&mut self, kind: &str, detail: &str) {
+        self.plant.v = [0.0; 2];
+        if let Some(s) = self.session.take() {
+            self.event(s.id, kind, detail);
+            self.ended += 1;
+            self.inbox.clear();
+            self.outbox.clear();
+        }
+        if let Some(l) = &mut self.logs {
+            let _ = l.samples.flush();
+            let _ = l.commands.flush();
+            let _ = l.events.flush();
+        }
+    }
+
+    fn finish(&mut self) -> Result<(), ServeError> {
+        if let Some(l) = &mut self.logs {
+            l.samples.flush().map_err(io("rig.csv"))?;
+            l.commands.flush().map_err(io("commands.csv"))?;
+            l.events.flush().map_err(io("events.jsonl"))?;
+            let p = l.dir.join("rig-summary.json");
+            let text = serde_json::to_string_pretty(&self.summary).unwrap_or_default();
+            std::fs::write(&p, text + "\n").map_err(io(format!("cannot write {}", p.display())))?;
+        }
+        Ok(())
+    }
+}
+
+fn earliest_due(q: &[Pending], now: u64) -> Option<usize> {
+    q.iter()
+        .enumerate()
+        .filter(|(_, p)| p.due_ns <= now)
+        .min_by_key(|(_, p)| p.due_ns)
+        .map(|(i, _)| i)
+}

@@ -1,0 +1,306 @@
+//! The controller's end of the wire protocol: a [`Rig`] behind a UDP address, paced by the
+//! rig's clock (a read blocks until the next measurement).
+
+use std::net::{SocketAddr, UdpSocket};
+
+use hdrhistogram::Histogram;
+use helictl_core::Real;
+use helictl_core::quantizer::QuantizerParams;
+
+use crate::clock::now_ns;
+use crate::net::{NetStats, latency_histogram, wait_readable};
+use crate::protocol::{
+    self, Ack, AckStatus, Body, Command, Datagram, Encoding, Header, Hello, MAX_LEN, status,
+};
+use crate::rig::{Pacing, Reading, Rig, RigError, RigInfo};
+
+/// The terms a controller proposes in its hello.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Terms {
+    /// Sample period (s).
+    pub sample_period: Real,
+    /// Command encoding.
+    pub encoding: Encoding,
+    /// The quantizer (for the level channel).
+    pub quantizer: QuantizerParams,
+    /// Voltage limits (V).
+    pub v_max: [Real; 2],
+    /// The encoder resolution the controller's model assumes.
+    pub counts_per_rev: [u32; 2],
+}
+
+/// A rig reached over UDP (see the module docs).
+pub struct UdpRig {
+    sock: UdpSocket,
+    peer: SocketAddr,
+    terms: Terms,
+    session: u32,
+    seq: u32,
+    /// The last accepted measurement's sequence number and sample index.
+    last_rx: Option<(u32, u64)>,
+    /// The sequence number of the measurement of each recent sample (to answer it).
+    answer_seq: u32,
+    stats: NetStats,
+    rtt: Histogram<u64>,
+    last_rtt: u32,
+    timeout_ns: u64,
+    buf: [u8; MAX_LEN],
+}
+
+impl UdpRig {
+    /// A rig at `peer` (`HOST:PORT`), to be opened with [`Rig::open`]. A read waits at most
+    /// `timeout` seconds for a measurement.
+    pub fn new(peer: SocketAddr, terms: Terms, timeout: Real) -> Result<Self, RigError> {
+        let bind: SocketAddr = if peer.is_ipv4() {
+            "0.0.0.0:0".parse().expect("address")
+        } else {
+            "[::]:0".parse().expect("address")
+        };
+        let sock = UdpSocket::bind(bind)?;
+        sock.set_nonblocking(true)?;
+        Ok(UdpRig {
+            sock,
+            peer,
+            terms,
+            session: 0,
+            seq: 0,
+            last_rx: None,
+            answer_seq: 0,
+            stats: NetStats::default(),
+            rtt: latency_histogram(),
+            last_rtt: 0,
+            timeout_ns: (timeout.max(1e-3) * 1e9) as u64,
+            buf: [0; MAX_LEN],
+        })
+    }
+
+    /// Round-trip times the rig reported (ns), one per command it applied.
+    pub fn rtt(&self) -> &Histogram<u64> {
+        &self.rtt
+    }
+
+    fn send(&mut self, answers: u32, body: Body) -> Result<(), RigError> {
+        self.seq += 1;
+        let d = Datagram {
+            header: Header {
+                session: self.session,
+                seq: self.seq,
+                answers,
+                send_time_ns: now_ns(),
+            },
+            body,
+        };
+        let n = protocol::encode(&d, &mut self.buf);
+        match self.sock.send_to(&self.buf[..n], self.peer) {
+            Ok(_) => {
+                self.stats.on_sent(n, body.payload_len());
+                Ok(())
+            }
+            // A full socket buffer is a lost datagram, as on any network.
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => Ok(()),
+            Err(e) => Err(e.into()),
+        }
+    }
+
+    /// Receives one datagram from the peer if one is waiting; counts the bad ones.
+    fn try_recv(&mut self) -> Result<Option<Datagram>, RigError> {
+        let mut buf = [0u8; 2048];
+        loop {
+            match self.sock.recv_from(&mut buf) {
+                Ok((n, from)) => {
+                    if from != self.peer {
+                        self.stats.foreign += 1;
+                        continue;
+                    }
+                    match protocol::decode(&buf[..n]) {
+                        Ok(d) => return Ok(Some(d)),
+                        Err(_) => {
+                            self.stats.malformed += 1;
+                            continue;
+                        }
+                    }
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => return Ok(None),
+                // ICMP port unreachable surfaces as ConnectionRefused on Linux: the rig is
+                // not (yet) there; a read then times out as for a silent rig.
+                Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => return Ok(None),
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                Err(e) => return Err(e.into()),
+            }
+        }
+    }
+
+    /// Accepts a measurement if it is of this session and newer than the last.
+    fn accept(&mut self, d: &Datagram) -> Option<protocol::Measurement> {
+        let Body::Measurement(m) = d.body else {
+            return None;
+        };
+        if d.header.session != self.session {
+            self.stats.foreign += 1;
+            return None;
+        }
+        if let Some((seq, sample)) = self.last_rx
+            && (d.header.seq <= seq || m.sample <= sample)
+        {
+            self.stats.stale += 1;
+            return None;
+        }
+        self.stats
+            .on_received(protocol::datagram_len(&d.body), d.body.payload_len());
+        if let Some((_, sample)) = self.last_rx {
+            self.stats.lost += m.sample - sample - 1;
+        }
+        self.last_rx = Some((d.header.seq, m.sample));
+        self.answer_seq = d.header.seq;
+        self.stats.late = u64::from(m.late);
+        self.stats.rig_rejected = u64::from(m.rejected);
+        if m.last_rtt_ns != 0 && m.last_rtt_ns != self.last_rtt {
+            self.rtt.saturating_record(u64::from(m.last_rtt_ns));
+            self.last_rtt = m.last_rtt_ns;
+        }
+        Some(m)
+    }
+
+    fn describe(ack: &Ack) -> String {
+        format!(
+            "sample period {} ns, encoding {}, quantizer {} (u_min {}, epsilon {}, step {}), v_max {:?} V, encoders {:?} counts/rev",
+            ack.sample_period_ns,
+            ack.encoding.name(),
+            ack.quantizer.kind.name(),
+            ack.quantizer.u_min,
+            ack.quantizer.epsilon,
+            ack.quantizer.step,
+            ack.v_max,
+            ack.counts_per_rev
+        )
+    }
+}
+
+impl Rig for UdpRig {
+    fn open(&mut self) -> Result<RigInfo, RigError> {
+        let nonce = now_ns() ^ (u64::from(std::process::id()) << 32);
+        let t = self.terms;
+        let hello = Body::Hello(Hello {
+            sample_period_ns: (t.sample_period * 1e9).round() as u32,
+            encoding: t.encoding,
+            quantizer: t.quantizer,
+            v_max: t.v_max,
+            counts_per_rev: t.counts_per_rev,
+            nonce,
+        });
+        // Up to 20 hellos, 100 ms apart: a rig started a moment later still answers.
+        for _ in 0..20 {
+            self.send(0, hello)?;
+            let hello_seq = self.seq;
+            let until = now_ns() + 100_000_000;
+            while now_ns() < until {
+                if !wait_readable(&self.sock, until.saturating_sub(now_ns())) {
+                    continue;
+                }
+                while let Some(d) = self.try_recv()? {
+                    let Body::Ack(ack) = d.body else {
+                        continue;
+                    };
+                    if d.header.answers != hello_seq && d.header.answers != 0 {
+                        self.stats.stale += 1;
+                        continue;
+                    }
+                    match ack.status {
+                        AckStatus::Busy => {
+                            return Err(RigError::Refused(format!(
+                                "the rig at {} is busy: another controller holds it",
+                                self.peer
+                            )));
+                        }
+                        AckStatus::Rejected => {
+                            return Err(RigError::Refused(format!(
+                                "the rig at {} refused the proposed terms; its own are: {}",
+                                self.peer,
+                                Self::describe(&ack)
+                            )));
+                        }
+                        AckStatus::Accepted => {}
+                    }
+                    if ack.counts_per_rev != t.counts_per_rev {
+                        return Err(RigError::Refused(format!(
+                            "the rig's encoders have {:?} counts per revolution but the scenario's model assumes {:?}; set --set 'sensor.counts_per_rev=[{}, {}]'",
+                            ack.counts_per_rev,
+                            t.counts_per_rev,
+                            ack.counts_per_rev[0],
+                            ack.counts_per_rev[1]
+                        )));
+                    }
+                    self.session = d.header.session;
+                    return Ok(RigInfo {
+                        name: format!("udp://{}", self.peer),
+                        pacing: Pacing::Rig,
+                        sample_period: f64::from(ack.sample_period_ns) * 1e-9,
+                        counts_per_rev: ack.counts_per_rev,
+                    });
+                }
+            }
+        }
+        Err(RigError::Refused(format!(
+            "no answer from a rig at {} within 2 s (is `helictl rig serve` running there?)",
+            self.peer
+        )))
+    }
+
+    fn arm(&mut self) -> Result<(), RigError> {
+        // The rig arms on the first command of 0 V; the runtime sends it through `write`.
+        Ok(())
+    }
+
+    fn read(&mut self, _deadline: u64) -> Result<Reading, RigError> {
+        let until = now_ns() + self.timeout_ns;
+        let mut got: Option<(protocol::Measurement, u64)> = None;
+        loop {
+            // Take everything waiting: the newest measurement wins, older ones were late.
+            while let Some(d) = self.try_recv()? {
+                if let Some(m) = self.accept(&d) {
+                    if got.is_some() {
+                        self.stats.superseded += 1;
+                    }
+                    got = Some((m, now_ns()));
+                }
+            }
+            if let Some((m, received_ns)) = got {
+                return Ok(Reading {
+                    sample: m.sample,
+                    counts: [i64::from(m.counts[0]), i64::from(m.counts[1])],
+                    received_ns,
+                    applied: Some(m.applied),
+                    watchdog: m.status & status::WATCHDOG != 0,
+                });
+            }
+            let now = now_ns();
+            if now >= until {
+                return Err(RigError::Timeout(self.timeout_ns / 1_000_000));
+            }
+            wait_readable(&self.sock, until - now);
+        }
+    }
+
+    fn write(
+        &mut self,
+        _answers: u64,
+        command: &Command,
+        _volts: [Real; 2],
+    ) -> Result<(), RigError> {
+        self.send(self.answer_seq, Body::Command(*command))
+    }
+
+    fn stop(&mut self) -> Result<(), RigError> {
+        // A bye may be lost; the rig's watchdog covers the rest.
+        for _ in 0..3 {
+            self.send(self.answer_seq, Body::Bye)?;
+        }
+        Ok(())
+    }
+
+    fn network(&self) -> Option<NetStats> {
+        let mut s = self.stats.clone();
+        s.rtt_ns = crate::net::Percentiles::of(&self.rtt);
+        Some(s)
+    }
+}
