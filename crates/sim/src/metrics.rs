@@ -36,6 +36,21 @@ impl Axis {
     }
 }
 
+/// Length of the start window of the `*_start` metrics (s): the first seconds of a run, where
+/// the paper compares "oscillations at the beginning" (Fig. 4).
+///
+/// Two seconds cover the transient of every controller on the paper's scenarios (the proposed
+/// control settles in 1.4–2.2 s on `paper-sim` and `paper-ic`) and are short against the
+/// reference's period of 2π s, so the window holds the start and little of the steady state.
+pub const START_WINDOW: Real = 2.0;
+
+/// Length of the centred moving mean of [`ripple_rms`] (s).
+///
+/// A tenth of a second passes the reference's trend unchanged (a 0.1 s box filter attenuates
+/// a 1 rad/s sine by 0.04 %) and averages out whatever changes faster than 10 Hz: quantizer
+/// chatter, the barrier's and the rate filter's fast dynamics.
+pub const RIPPLE_WINDOW: Real = 0.1;
+
 /// Settings of the metrics that need a threshold.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -81,6 +96,19 @@ pub struct AxisMetrics {
     pub switches_per_s: Real,
     /// [`saturated_fraction`] of `u_cmd_i` against [`MetricsConfig::v_max`], in `[0, 1]`.
     pub saturated_fraction: Real,
+    /// [`tv_per_s`]: total variation of `z1_i` per second over the run (rad/s).
+    pub tv_per_s: Real,
+    /// [`tv_per_s_start`]: total variation of `z1_i` per second over the first
+    /// [`START_WINDOW`] (rad/s).
+    pub tv_per_s_start: Real,
+    /// [`sign_changes_start`]: sign changes of `z1_i` in the first [`START_WINDOW`].
+    pub sign_changes_start: u64,
+    /// [`ripple_rms`] of `u_cmd_i` about its [`RIPPLE_WINDOW`] moving mean (V).
+    pub u_ripple_rms: Real,
+    /// [`ripple_rms`] of `v_app_i` about its [`RIPPLE_WINDOW`] moving mean (V).
+    pub v_ripple_rms: Real,
+    /// [`v_tv_per_s`]: total variation of `v_app_i` per second over the run (V/s).
+    pub v_tv_per_s: Real,
 }
 
 /// All metrics of a run (the metric part of `summary.json`, SPEC §8).
@@ -250,6 +278,129 @@ pub fn saturated_fraction(trace: &Trace, axis: Axis, v_max: Real) -> Real {
     mean(count as Real, trace.samples.len())
 }
 
+/// Total variation of the tracking error per second, `TV = Σ_{k ≥ 1} |z_k − z_{k−1}| / T`
+/// (rad/s); 0 if `T = 0`.
+///
+/// How far the error travels per second, whichever way: the standard measure of how much a
+/// signal oscillates (for a sine `A sin(ωt)` over whole periods it is `2Aω/π`, four
+/// amplitudes per period), and zero for a constant error however large.
+pub fn tv_per_s(trace: &Trace, axis: Axis) -> Real {
+    let tv = sum(trace
+        .samples
+        .windows(2)
+        .map(|w| (z(&w[1], axis) - z(&w[0], axis)).abs()));
+    per_s(tv, duration(trace))
+}
+
+/// [`tv_per_s`] over the start window: `Σ_{k ≥ 1, t_k < W} |z_k − z_{k−1}| / (m·Ts)` with
+/// `W` = [`START_WINDOW`] and `m` the number of samples with `t_k < W` (the whole run if it is
+/// shorter); 0 if `m = 0`.
+pub fn tv_per_s_start(trace: &Trace, axis: Axis) -> Real {
+    let tv = sum(trace
+        .samples
+        .windows(2)
+        .filter(|w| w[1].t < START_WINDOW)
+        .map(|w| (z(&w[1], axis) - z(&w[0], axis)).abs()));
+    let m = trace.samples.iter().filter(|s| s.t < START_WINDOW).count();
+    per_s(tv, m as Real * trace.sample_period)
+}
+
+/// Sign changes of the tracking error in the start window, `#{k ≥ 1 : t_k < W,
+/// z_k·z_{k−1} < 0}` with `W` = [`START_WINDOW`]: each is the error crossing zero, two per
+/// period of an oscillation. A sample exactly at zero starts no change.
+pub fn sign_changes_start(trace: &Trace, axis: Axis) -> u64 {
+    trace
+        .samples
+        .windows(2)
+        .filter(|w| w[1].t < START_WINDOW && z(&w[1], axis) * z(&w[0], axis) < 0.0)
+        .count() as u64
+}
+
+/// Total variation of the applied voltage per second, `Σ_{k ≥ 1} |v_k − v_{k−1}| / T` (V/s);
+/// 0 if `T = 0`: the quantizer's switches weighted by the size of each step.
+pub fn v_tv_per_s(trace: &Trace, axis: Axis) -> Real {
+    let i = axis.index();
+    let tv = sum(trace
+        .samples
+        .windows(2)
+        .map(|w| (w[1].v_app[i] - w[0].v_app[i]).abs()));
+    per_s(tv, duration(trace))
+}
+
+/// `x / t`, or 0 when `t` is not positive.
+fn per_s(x: Real, t: Real) -> Real {
+    if t > 0.0 { x / t } else { 0.0 }
+}
+
+/// Half-width `h` (samples) of the [`RIPPLE_WINDOW`] moving mean at sample period `ts`:
+/// `h = round(W / (2 Ts))`, a window of `m = 2h + 1` samples; 0 for a period that is not
+/// positive and finite.
+pub fn ripple_half_width(ts: Real) -> usize {
+    let h = (RIPPLE_WINDOW / (2.0 * ts)).round();
+    if ts > 0.0 && h.is_finite() && h >= 0.0 {
+        h as usize
+    } else {
+        0
+    }
+}
+
+/// Sum of the window `x_lo, …, x_{lo+2h}` (`m = 2h + 1` values) from the previous window's
+/// sum `prev`: summed afresh when `lo` is a multiple of `m`, else `prev + x_{lo+2h} − x_{lo−1}`.
+/// Starting afresh every `m` windows keeps the running sum's rounding from accumulating over a
+/// long run, at the cost of one more pass.
+#[allow(clippy::manual_is_multiple_of)] // `is_multiple_of` needs Rust 1.87; the MSRV is 1.85
+fn window_sum(prev: Real, lo: usize, m: usize, x: impl Fn(usize) -> Real) -> Real {
+    if lo % m == 0 {
+        sum((lo..lo + m).map(&x))
+    } else {
+        prev + x(lo + m - 1) - x(lo - 1)
+    }
+}
+
+/// Ripple of a signal about its moving mean: `sqrt( (1/(n − 2h)) Σ_{k=h}^{n−h−1}
+/// (x_k − x̄_k)² )` with `x̄_k = (1/m) Σ_{j=k−h}^{k+h} x_j` the centred moving mean over
+/// `m = 2h + 1` samples (`h` = [`ripple_half_width`]); only samples whose whole window lies
+/// in the run count; 0 if there are none.
+///
+/// The moving mean keeps what the signal does slowly (following the reference) and the
+/// ripple is the RMS of what is left: the size of the fluctuations, in the signal's unit.
+/// A constant or a ramp has none; a sine whose period is the window has ripple `A/√2`.
+pub fn ripple_rms(x: &[Real], h: usize) -> Real {
+    let m = 2 * h + 1;
+    let n = x.len();
+    if n < m {
+        return 0.0;
+    }
+    let mut win = 0.0;
+    let mut sq = 0.0;
+    for lo in 0..=n - m {
+        win = window_sum(win, lo, m, |j| x[j]);
+        let dev = x[lo + h] - win / m as Real;
+        sq += dev * dev;
+    }
+    mean(sq, n - 2 * h).sqrt()
+}
+
+/// [`ripple_rms`] of the commanded input `u_cmd_i` (V).
+pub fn u_ripple_rms(trace: &Trace, axis: Axis) -> Real {
+    let u: Vec<Real> = trace
+        .samples
+        .iter()
+        .map(|s| s.u_cmd[axis.index()])
+        .collect();
+    ripple_rms(&u, ripple_half_width(trace.sample_period))
+}
+
+/// [`ripple_rms`] of the applied voltage `v_app_i` (V).
+pub fn v_ripple_rms(trace: &Trace, axis: Axis) -> Real {
+    let v: Vec<Real> = trace
+        .samples
+        .iter()
+        .map(|s| s.v_app[axis.index()])
+        .collect();
+    ripple_rms(&v, ripple_half_width(trace.sample_period))
+}
+
 /// All metrics of one axis.
 pub fn axis_metrics(trace: &Trace, axis: Axis, cfg: &MetricsConfig) -> AxisMetrics {
     AxisMetrics {
@@ -264,6 +415,12 @@ pub fn axis_metrics(trace: &Trace, axis: Axis, cfg: &MetricsConfig) -> AxisMetri
         switches: switches(trace, axis),
         switches_per_s: switches_per_s(trace, axis),
         saturated_fraction: saturated_fraction(trace, axis, cfg.v_max[axis.index()]),
+        tv_per_s: tv_per_s(trace, axis),
+        tv_per_s_start: tv_per_s_start(trace, axis),
+        sign_changes_start: sign_changes_start(trace, axis),
+        u_ripple_rms: u_ripple_rms(trace, axis),
+        v_ripple_rms: v_ripple_rms(trace, axis),
+        v_tv_per_s: v_tv_per_s(trace, axis),
     }
 }
 
@@ -279,6 +436,14 @@ struct AxisAcc {
     switches: u64,
     saturated: usize,
     last_outside: Option<usize>,
+    tv: Real,
+    tv_start: Real,
+    sign_changes_start: u64,
+    v_tv: Real,
+    u_win: Real,
+    u_ripple_sq: Real,
+    v_win: Real,
+    v_ripple_sq: Real,
 }
 
 /// All metrics of a run, in one pass over the trace.
@@ -294,12 +459,17 @@ pub fn compute(trace: &Trace, cfg: &MetricsConfig) -> Metrics {
     let half = 0.5 * duration(trace);
     let mut acc = [AxisAcc::default(), AxisAcc::default()];
     let mut in_half = 0usize;
+    let mut in_start = 0usize;
+    let h = ripple_half_width(ts);
+    let m = 2 * h + 1;
     let mut min_margin: Option<Real> = None;
     let mut violations = 0u64;
     let mut first_violation = None;
     for (k, s) in samples.iter().enumerate() {
         let second_half = s.t >= half;
         in_half += usize::from(second_half);
+        let start = s.t < START_WINDOW;
+        in_start += usize::from(start);
         for (i, a) in acc.iter_mut().enumerate() {
             let zi = s.z1[i];
             let abs = zi.abs();
@@ -311,8 +481,31 @@ pub fn compute(trace: &Trace, cfg: &MetricsConfig) -> Metrics {
                 a.sq_half += zi.powi(2);
             }
             a.energy += s.u_cmd[i].powi(2);
-            if k > 0 && s.v_app[i] != samples[k - 1].v_app[i] {
-                a.switches += 1;
+            if k > 0 {
+                let p = &samples[k - 1];
+                if s.v_app[i] != p.v_app[i] {
+                    a.switches += 1;
+                }
+                let step = (zi - p.z1[i]).abs();
+                a.tv += step;
+                if start {
+                    a.tv_start += step;
+                    if zi * p.z1[i] < 0.0 {
+                        a.sign_changes_start += 1;
+                    }
+                }
+                a.v_tv += (s.v_app[i] - p.v_app[i]).abs();
+            }
+            if k + 1 >= m {
+                // the window [k − 2h, k] is complete: its centre is k − h
+                let lo = k + 1 - m;
+                a.u_win = window_sum(a.u_win, lo, m, |j| samples[j].u_cmd[i]);
+                a.v_win = window_sum(a.v_win, lo, m, |j| samples[j].v_app[i]);
+                let c = &samples[lo + h];
+                let du = c.u_cmd[i] - a.u_win / m as Real;
+                let dv = c.v_app[i] - a.v_win / m as Real;
+                a.u_ripple_sq += du * du;
+                a.v_ripple_sq += dv * dv;
             }
             if s.u_cmd[i].abs() >= cfg.v_max[i] {
                 a.saturated += 1;
@@ -330,6 +523,8 @@ pub fn compute(trace: &Trace, cfg: &MetricsConfig) -> Metrics {
         }
     }
     let t = duration(trace);
+    // samples whose whole ripple window lies in the run
+    let centred = if n >= m { n - 2 * h } else { 0 };
     let finish = |a: &AxisAcc| {
         let switches = a.switches;
         AxisMetrics {
@@ -347,6 +542,12 @@ pub fn compute(trace: &Trace, cfg: &MetricsConfig) -> Metrics {
             switches,
             switches_per_s: if t > 0.0 { switches as Real / t } else { 0.0 },
             saturated_fraction: mean(a.saturated as Real, n),
+            tv_per_s: per_s(a.tv, t),
+            tv_per_s_start: per_s(a.tv_start, in_start as Real * ts),
+            sign_changes_start: a.sign_changes_start,
+            u_ripple_rms: mean(a.u_ripple_sq, centred).sqrt(),
+            v_ripple_rms: mean(a.v_ripple_sq, centred).sqrt(),
+            v_tv_per_s: per_s(a.v_tv, t),
         }
     };
     let theta = finish(&acc[0]);
@@ -532,6 +733,112 @@ mod tests {
         assert!(close(m.psi.saturated_fraction, 0.4));
     }
 
+    /// `A cos(2πk/P)`, `P` samples a period.
+    fn cosine(a: Real, p: usize, k: usize) -> Real {
+        a * (2.0 * std::f64::consts::PI * k as Real / p as Real).cos()
+    }
+
+    #[test]
+    fn oscillation_of_a_sine() {
+        // 4 whole periods of P = 100 samples plus one sample, so the run ends on a peak: the
+        // error travels 4 amplitudes a period, 16 A in all.
+        let (a, p) = (0.02, 100);
+        let n = 4 * p + 1;
+        let tr = trace_with(n, |k, s| s.z1 = [cosine(a, p, k), 0.0]);
+        let big_t = n as Real * TS;
+        assert!(close(tv_per_s(&tr, Axis::Theta), 16.0 * a / big_t));
+        // The continuous-time answer 2Aω/π, up to the one extra sample.
+        let omega = 2.0 * std::f64::consts::PI / (p as Real * TS);
+        let continuous = 2.0 * a * omega / std::f64::consts::PI;
+        assert!((tv_per_s(&tr, Axis::Theta) / continuous - 400.0 / 401.0).abs() < 1e-12);
+        // Start window t < 2 s: samples 0..199, peaks at 0, 100 and troughs at 50, 150, then
+        // up to sample 199 short of the next peak.
+        let start = 6.0 * a + (a + cosine(a, p, 199));
+        assert!(close(
+            tv_per_s_start(&tr, Axis::Theta),
+            start / (200.0 * TS)
+        ));
+        // Zeros at k = 25, 75, 125, 175 within the window: two sign changes a period.
+        assert_eq!(sign_changes_start(&tr, Axis::Theta), 4);
+        // No error on ψ: nothing oscillates.
+        assert_eq!(tv_per_s(&tr, Axis::Psi), 0.0);
+        assert_eq!(sign_changes_start(&tr, Axis::Psi), 0);
+        let m = compute(&tr, &MetricsConfig::default());
+        assert_eq!(m.theta.sign_changes_start, 4);
+        assert!(close(m.theta.tv_per_s, 16.0 * a / big_t));
+    }
+
+    #[test]
+    fn oscillation_of_a_step_and_a_constant() {
+        // z steps from −a to +a at k = 30: one crossing of 2a, inside the start window.
+        let a = 0.01;
+        let tr = trace_with(300, |k, s| s.z1 = [if k < 30 { -a } else { a }, 0.3]);
+        assert!(close(tv_per_s(&tr, Axis::Theta), 2.0 * a / 3.0));
+        assert!(close(tv_per_s_start(&tr, Axis::Theta), 2.0 * a / 2.0));
+        assert_eq!(sign_changes_start(&tr, Axis::Theta), 1);
+        // The same step after the start window counts in the whole run only.
+        let late = trace_with(300, |k, s| s.z1[0] = if k < 250 { -a } else { a });
+        assert!(close(tv_per_s(&late, Axis::Theta), 2.0 * a / 3.0));
+        assert_eq!(tv_per_s_start(&late, Axis::Theta), 0.0);
+        assert_eq!(sign_changes_start(&late, Axis::Theta), 0);
+        // A constant error, however large, does not oscillate.
+        assert_eq!(tv_per_s(&tr, Axis::Psi), 0.0);
+        assert_eq!(tv_per_s_start(&tr, Axis::Psi), 0.0);
+        assert_eq!(sign_changes_start(&tr, Axis::Psi), 0);
+        // A step of the applied voltage: its height over T.
+        let v = trace_with(100, |k, s| s.v_app = [if k < 40 { 2.0 } else { 6.0 }, 5.0]);
+        assert!(close(v_tv_per_s(&v, Axis::Theta), 4.0 / 1.0));
+        assert_eq!(v_tv_per_s(&v, Axis::Psi), 0.0);
+    }
+
+    #[test]
+    fn ripple_of_a_sine_a_step_a_constant_and_a_ramp() {
+        // Ts = 0.01 s: h = round(0.1 / 0.02) = 5, a window of m = 11 samples.
+        let h = ripple_half_width(TS);
+        assert_eq!(h, 5);
+        let m = 2 * h + 1;
+        // A sine whose period is the window: its moving mean is zero, the ripple its RMS A/√2.
+        let a = 3.0;
+        let n = 2 * h + 7 * m;
+        let sine: Vec<Real> = (0..n)
+            .map(|k| a * (2.0 * std::f64::consts::PI * k as Real / m as Real).sin())
+            .collect();
+        assert!((ripple_rms(&sine, h) - a / 2f64.sqrt()).abs() < 1e-12);
+        // A step of height V: only the 2h centres whose window straddles it deviate, by
+        // j·V/m for j = 1..h on either side.
+        let big_v = 4.0;
+        let n = 200;
+        let step: Vec<Real> = (0..n).map(|k| if k < 90 { 0.0 } else { big_v }).collect();
+        let sq: Real = (1..=h)
+            .map(|j| (j as Real * big_v / m as Real).powi(2))
+            .sum();
+        let expected = (2.0 * sq / (n - 2 * h) as Real).sqrt();
+        assert!(close(ripple_rms(&step, h), expected), "{expected}");
+        // A constant and a ramp follow their moving mean exactly: no ripple.
+        assert_eq!(ripple_rms(&[5.0; 50], h), 0.0);
+        assert!(ripple_rms(&[0.3; 50], h) < 1e-15);
+        let ramp: Vec<Real> = (0..50).map(|k| k as Real).collect();
+        assert!(ripple_rms(&ramp, h) < 1e-12);
+        // Shorter than one window: nothing to measure.
+        assert_eq!(ripple_rms(&[1.0, -1.0, 1.0], h), 0.0);
+        // On a trace, of u_cmd and of v_app separately, and the same in compute().
+        let tr = trace_with(200, |k, s| {
+            s.u_cmd = [step[k], 1.0];
+            s.v_app = [5.0, step[k]];
+        });
+        assert!(close(u_ripple_rms(&tr, Axis::Theta), expected));
+        assert_eq!(u_ripple_rms(&tr, Axis::Psi), 0.0);
+        assert_eq!(v_ripple_rms(&tr, Axis::Theta), 0.0);
+        assert!(close(v_ripple_rms(&tr, Axis::Psi), expected));
+        let c = compute(&tr, &MetricsConfig::default());
+        assert!(close(c.theta.u_ripple_rms, expected));
+        assert!(close(c.psi.v_ripple_rms, expected));
+        // No usable period: no window.
+        assert_eq!(ripple_half_width(0.0), 0);
+        assert_eq!(ripple_half_width(Real::NAN), 0);
+        assert_eq!(ripple_half_width(-1.0), 0);
+    }
+
     #[test]
     fn empty_trace_is_all_zero() {
         let tr = Trace {
@@ -574,6 +881,12 @@ mod tests {
             "switches",
             "switches_per_s",
             "saturated_fraction",
+            "tv_per_s",
+            "tv_per_s_start",
+            "sign_changes_start",
+            "u_ripple_rms",
+            "v_ripple_rms",
+            "v_tv_per_s",
         ] {
             assert!(v["theta"].get(key).is_some(), "missing theta.{key}");
         }
@@ -585,6 +898,55 @@ mod tests {
         assert_eq!(cfg.v_max, [24.0, 24.0]);
         let err = toml::from_str::<MetricsConfig>("settle = 0.01").unwrap_err();
         assert!(err.to_string().contains("settle"), "{err}");
+    }
+
+    #[test]
+    fn sweep_columns_name_every_metric_in_order() {
+        // sweep.csv's metric columns start with every axis metric, θ then ψ, in the order of
+        // the summary, and metric_cells writes one cell per column, each the metric's value.
+        let tr = trace_with(300, |k, s| {
+            s.z1 = [cosine(0.01, 40, k), 0.002];
+            s.u_cmd = [k as Real, 1.0];
+            s.v_app = [Real::from(u8::try_from(k % 3).unwrap_or(0)), 2.0];
+        });
+        let m = compute(&tr, &MetricsConfig::default());
+        let v = serde_json::to_value(&m).unwrap();
+        let summary = crate::run::Summary {
+            scenario: "s".into(),
+            controller: "c".into(),
+            kind: "proposed".into(),
+            complete: true,
+            termination: crate::simulation::Termination::Completed,
+            metrics: m,
+            fixed_time_bound: None,
+            controller_violations: 0,
+            quantizer_switches: [0, 0],
+            wall_time: 0.0,
+            steps_per_second: 0.0,
+            real_time_factor: 0.0,
+            rhs_evals: 0,
+        };
+        let cells = crate::sweep::metric_cells(&summary);
+        let cols = crate::sweep::METRIC_COLUMNS;
+        assert_eq!(cells.len(), cols.len());
+        let mut axis_columns = 0;
+        for axis in ["theta", "psi"] {
+            for (name, value) in v[axis].as_object().unwrap() {
+                let col = format!("{axis}.{name}");
+                let k = cols.iter().position(|c| *c == col);
+                let k = k.unwrap_or_else(|| panic!("sweep.csv has no column {col}"));
+                match value.as_f64() {
+                    Some(x) => assert_eq!(cells[k].parse::<Real>().unwrap(), x, "{col}"),
+                    None => assert_eq!(cells[k], "", "{col}"),
+                }
+                axis_columns += 1;
+            }
+        }
+        let prefixed = cols
+            .iter()
+            .filter(|c| c.starts_with("theta.") || c.starts_with("psi."))
+            .count();
+        assert_eq!(prefixed, axis_columns, "a column without a metric");
     }
 
     fn arb_trace() -> impl Strategy<Value = Trace> {
@@ -632,6 +994,30 @@ mod tests {
                 prop_assert!(am.itae <= am.iae * m.duration * slack);
                 prop_assert!(am.switches <= n.saturating_sub(1) as u64);
                 prop_assert!((0.0..=1.0).contains(&am.saturated_fraction));
+                prop_assert!(am.tv_per_s >= 0.0 && am.tv_per_s_start >= 0.0);
+                // each step is at most 2·max|z|
+                prop_assert!(am.tv_per_s * m.duration
+                    <= 2.0 * am.max_abs * n.saturating_sub(1) as Real * slack);
+                prop_assert!(am.sign_changes_start <= n.saturating_sub(1) as u64);
+                // the ripple equals the moving mean computed window by window
+                let h = ripple_half_width(tr.sample_period);
+                let naive = |x: &[Real]| {
+                    let w = 2 * h + 1;
+                    if x.len() < w {
+                        return 0.0;
+                    }
+                    let sq: Real = (h..x.len() - h)
+                        .map(|k| {
+                            let mean = x[k - h..=k + h].iter().sum::<Real>() / w as Real;
+                            (x[k] - mean).powi(2)
+                        })
+                        .sum();
+                    (sq / (x.len() - 2 * h) as Real).sqrt()
+                };
+                let u: Vec<Real> = tr.samples.iter().map(|s| s.u_cmd[axis.index()]).collect();
+                let v: Vec<Real> = tr.samples.iter().map(|s| s.v_app[axis.index()]).collect();
+                prop_assert!((am.u_ripple_rms - naive(&u)).abs() <= 1e-9 * (1.0 + naive(&u)));
+                prop_assert!((am.v_ripple_rms - naive(&v)).abs() <= 1e-9 * (1.0 + naive(&v)));
                 if let Some(ts) = am.settling_time {
                     prop_assert!(ts >= 0.0 && ts <= tr.samples[n - 1].t);
                     prop_assert!(tr.samples.iter().filter(|s| s.t >= ts)

@@ -366,7 +366,7 @@ pub struct RunRecord {
 }
 
 /// The metric columns of a row, after the swept keys (see [`metric_cells`]).
-pub const METRIC_COLUMNS: [&str; 28] = [
+pub const METRIC_COLUMNS: [&str; 40] = [
     "theta.rms",
     "theta.iae",
     "theta.ise",
@@ -378,6 +378,12 @@ pub const METRIC_COLUMNS: [&str; 28] = [
     "theta.switches",
     "theta.switches_per_s",
     "theta.saturated_fraction",
+    "theta.tv_per_s",
+    "theta.tv_per_s_start",
+    "theta.sign_changes_start",
+    "theta.u_ripple_rms",
+    "theta.v_ripple_rms",
+    "theta.v_tv_per_s",
     "psi.rms",
     "psi.iae",
     "psi.ise",
@@ -389,6 +395,12 @@ pub const METRIC_COLUMNS: [&str; 28] = [
     "psi.switches",
     "psi.switches_per_s",
     "psi.saturated_fraction",
+    "psi.tv_per_s",
+    "psi.tv_per_s_start",
+    "psi.sign_changes_start",
+    "psi.u_ripple_rms",
+    "psi.v_ripple_rms",
+    "psi.v_tv_per_s",
     "settling_time",
     "min_margin",
     "violations",
@@ -423,6 +435,12 @@ pub fn metric_cells(s: &Summary) -> Vec<String> {
             a.switches.to_string(),
             fmt_real(a.switches_per_s),
             fmt_real(a.saturated_fraction),
+            fmt_real(a.tv_per_s),
+            fmt_real(a.tv_per_s_start),
+            a.sign_changes_start.to_string(),
+            fmt_real(a.u_ripple_rms),
+            fmt_real(a.v_ripple_rms),
+            fmt_real(a.v_tv_per_s),
         ]);
     }
     let m = &s.metrics;
