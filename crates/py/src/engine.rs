@@ -21,7 +21,11 @@ use toml::{Table, Value};
 /// The trace columns of [`SimOutput::columns`], in order: `trace.csv`'s header
 /// (`t,theta,…,qu2`) then its diagnostic columns (`theta_hat_norm,delta_hat`).
 pub fn column_names() -> Vec<&'static str> {
-    TRACE_HEADER.iter().chain(&DIAGNOSTIC_HEADER).copied().collect()
+    TRACE_HEADER
+        .iter()
+        .chain(&DIAGNOSTIC_HEADER)
+        .copied()
+        .collect()
 }
 
 /// Number of trace columns (16).
@@ -48,7 +52,9 @@ pub enum BindError {
 impl std::fmt::Display for BindError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            BindError::Scenario { message, .. } | BindError::Run { message } => f.write_str(message),
+            BindError::Scenario { message, .. } | BindError::Run { message } => {
+                f.write_str(message)
+            }
         }
     }
 }
@@ -143,12 +149,10 @@ impl Source {
                 } else {
                     (s.clone(), "<string>".to_string())
                 };
-                let table = text
-                    .parse::<Table>()
-                    .map_err(|e| ScenarioError::Syntax {
-                        source_name: name.clone(),
-                        message: e.to_string().trim_end().to_string(),
-                    })?;
+                let table = text.parse::<Table>().map_err(|e| ScenarioError::Syntax {
+                    source_name: name.clone(),
+                    message: e.to_string().trim_end().to_string(),
+                })?;
                 (table, name)
             }
         };
@@ -300,11 +304,7 @@ impl Plant {
 
     fn from_params(config: &PlantConfig) -> Plant {
         Plant {
-            plant: TruePlant::new(
-                &config.params(),
-                &PlantScale::default(),
-                &Disturbance::None,
-            ),
+            plant: TruePlant::new(&config.params(), &PlantScale::default(), &Disturbance::None),
         }
     }
 
@@ -509,9 +509,9 @@ pub fn run_sweep(
                         .collect();
                     match nums {
                         Some(v) => Column::Float(v),
-                        None if metric_set.contains(name.as_str()) => Column::Float(
-                            col.map(|c| c.parse().unwrap_or(Real::NAN)).collect(),
-                        ),
+                        None if metric_set.contains(name.as_str()) => {
+                            Column::Float(col.map(|c| c.parse().unwrap_or(Real::NAN)).collect())
+                        }
                         None => Column::Text(col.map(str::to_string).collect()),
                     }
                 }
@@ -543,7 +543,10 @@ mod tests {
     use super::*;
 
     fn quick() -> Vec<(String, Value)> {
-        vec![("sim.duration".into(), override_value(Value::String("0.5".into())))]
+        vec![(
+            "sim.duration".into(),
+            override_value(Value::String("0.5".into())),
+        )]
     }
 
     #[test]
@@ -597,7 +600,10 @@ mod tests {
             let x = [1, 2, 3, 4].map(|j| out.columns[j * n + k]);
             let y = c.measure(&x);
             let step = c.step(k as Real * 0.001, &y, None).unwrap();
-            assert_eq!(step.u_cmd, [out.columns[10 * n + k], out.columns[11 * n + k]]);
+            assert_eq!(
+                step.u_cmd,
+                [out.columns[10 * n + k], out.columns[11 * n + k]]
+            );
             assert_eq!(
                 step.u_applied,
                 [out.columns[12 * n + k], out.columns[13 * n + k]]
@@ -610,7 +616,11 @@ mod tests {
         let p = Plant::of_scenario(&s);
         let d = p.derivative(0.0, &x0, &again.u_applied);
         assert_eq!(d[0], x0[2]);
-        let bad = Plant::params([("m".to_string(), Value::Float(-1.0))].into_iter().collect());
+        let bad = Plant::params(
+            [("m".to_string(), Value::Float(-1.0))]
+                .into_iter()
+                .collect(),
+        );
         match bad.unwrap_err() {
             BindError::Scenario { field, .. } => assert_eq!(field.as_deref(), Some("plant.m")),
             other => panic!("{other:?}"),

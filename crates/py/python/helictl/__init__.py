@@ -1,0 +1,284 @@
+"""helictl from Python: nonlinear adaptive control of a 2-DOF helicopter.
+
+Every number comes from the helictl Rust crates (the same code as the ``helictl`` command
+line); this package only passes arguments in and hands the results to NumPy.
+
+- :func:`simulate` runs one controller of a scenario (shaped like python-control's
+  ``input_output_response``) and returns a :class:`SimResult`.
+- :class:`Plant` and :class:`Controller` let a loop written in Python (a rig's HIL API, a
+  python-control ``nlsys``) use the plant model and the controller directly.
+- :func:`sweep` runs a grid / Monte Carlo sweep in parallel and returns a DataFrame.
+- :func:`paper` runs ``helictl paper`` (figures and report).
+
+Long calls release the GIL, so threads (and Dask's threaded workers) run in parallel.
+Errors: :class:`ScenarioError` (bad input, a ``ValueError`` with ``.field``) and
+:class:`RunError` (a run that could not be completed); both pickle.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+from typing import Any, Dict, Iterator, List, Mapping, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from . import _helictl
+from ._errors import HelictlError, RunError, ScenarioError
+from ._helictl import Controller, Plant
+
+__version__: str = _helictl.__version__
+
+__all__ = [
+    "Controller",
+    "HelictlError",
+    "Plant",
+    "RunError",
+    "ScenarioError",
+    "SimResult",
+    "column_names",
+    "paper",
+    "presets",
+    "simulate",
+    "sweep",
+]
+
+#: The state of the plant, rows of :attr:`SimResult.states`.
+STATE_LABELS: List[str] = ["theta", "psi", "theta_dot", "psi_dot"]
+#: The outputs (measured angles), rows of :attr:`SimResult.outputs`.
+OUTPUT_LABELS: List[str] = ["theta", "psi"]
+#: The inputs (applied voltages v_app = Q(sat(u_cmd)), trace columns qu1, qu2), rows of
+#: :attr:`SimResult.inputs`.
+INPUT_LABELS: List[str] = ["qu1", "qu2"]
+
+
+def column_names() -> List[str]:
+    """The trace columns of a :class:`SimResult`, in ``trace.csv`` order:
+    ``t, theta, psi, theta_dot, psi_dot, theta_d, psi_d, z11, z12, c, u1, u2, qu1, qu2``
+    then the diagnostics ``theta_hat_norm, delta_hat``."""
+    return list(_helictl.column_names())
+
+
+def presets() -> Dict[str, str]:
+    """The shipped scenario presets: ``{name: description}``."""
+    return dict(_helictl.presets())
+
+
+class SimResult:
+    """The result of :func:`simulate`: one run's trace, summary and resolved scenario.
+
+    Arrays are views of one float64 block owned by NumPy (no copy was made): ``time``
+    (n,), ``states`` (4, n: θ, ψ, θ̇, ψ̇), ``outputs`` (2, n: θ, ψ) and ``inputs`` (2, n:
+    the applied voltages); with ``transpose=True`` the 2-D arrays are (n, signals). Every
+    trace column is available by name: ``result["z11"]``, ``result["u1"]`` (the
+    commanded voltage), ``result["c"]``.
+    """
+
+    def __init__(self, raw: Mapping[str, Any], transpose: bool = False) -> None:
+        data: np.ndarray = raw["data"]
+        self._data = data
+        self._index: Dict[str, int] = {n: i for i, n in enumerate(raw["columns"])}
+        self.transpose: bool = bool(transpose)
+        #: Summary of the run (``summary.json``, SPEC §8): per-axis RMS, IAE, ISE, ITAE,
+        #: max |z|, settling times, constraint margin and violations, control energy,
+        #: quantizer switches, saturated fraction, wall time.
+        self.metrics: Dict[str, Any] = json.loads(raw["summary"])
+        #: The fully resolved scenario (``scenario.toml``): running it again gives the
+        #: same trace bit for bit.
+        self.scenario: str = raw["scenario"]
+        #: Whether every sample was computed.
+        self.success: bool = bool(raw["success"])
+        #: How the run ended (``completed``, or the non-finite variable and time).
+        self.message: str = raw["message"]
+        self.state_labels: List[str] = list(STATE_LABELS)
+        self.output_labels: List[str] = list(OUTPUT_LABELS)
+        self.input_labels: List[str] = list(INPUT_LABELS)
+
+    def _rows(self, start: int, stop: int) -> np.ndarray:
+        block = self._data[start:stop]
+        return block.T if self.transpose else block
+
+    @property
+    def time(self) -> np.ndarray:
+        """Sample times t_k = k·Ts (s), shape (n,)."""
+        return self._data[0]
+
+    @property
+    def states(self) -> np.ndarray:
+        """True plant states θ, ψ (rad), θ̇, ψ̇ (rad/s): (4, n), or (n, 4) transposed."""
+        return self._rows(1, 5)
+
+    @property
+    def outputs(self) -> np.ndarray:
+        """Angles θ, ψ (rad): (2, n), or (n, 2) transposed."""
+        return self._rows(1, 3)
+
+    @property
+    def inputs(self) -> np.ndarray:
+        """Applied voltages V_f, V_d after saturation and quantization (V): (2, n), or
+        (n, 2) transposed. The commanded voltages are ``result["u1"]``, ``result["u2"]``."""
+        return self._rows(12, 14)
+
+    @property
+    def columns(self) -> List[str]:
+        """Every trace column name (see :func:`column_names`)."""
+        return list(self._index)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        """The trace column ``name`` (a view, shape (n,))."""
+        try:
+            return self._data[self._index[name]]
+        except KeyError:
+            raise KeyError(
+                f"no trace column {name!r}; columns: {', '.join(self._index)}"
+            ) from None
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._index
+
+    def __len__(self) -> int:
+        return int(self._data.shape[1])
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        """``t, y = result``, as with python-control's responses."""
+        return iter((self.time, self.outputs))
+
+    def to_pandas(self) -> Any:
+        """The trace as a pandas DataFrame, one column per trace column (needs pandas)."""
+        try:
+            import pandas as pd
+        except ImportError as e:  # pragma: no cover - depends on the environment
+            raise ImportError("SimResult.to_pandas() needs pandas: pip install pandas") from e
+        return pd.DataFrame({n: self._data[i] for n, i in self._index.items()})
+
+    def __repr__(self) -> str:
+        return (
+            f"SimResult(scenario={self.metrics.get('scenario')!r}, "
+            f"controller={self.metrics.get('controller')!r}, samples={len(self)}, "
+            f"success={self.success})"
+        )
+
+
+ScenarioLike = Union[str, "os.PathLike[str]", Mapping[str, Any]]
+
+
+def simulate(
+    scenario: ScenarioLike,
+    controller: Optional[str] = None,
+    case: Optional[str] = None,
+    set: Optional[Mapping[str, Any]] = None,
+    *,
+    transpose: bool = False,
+    allow_incomplete: bool = False,
+) -> SimResult:
+    """Runs one controller of a scenario, as ``helictl run`` does (same numbers, bit for bit).
+
+    Args:
+        scenario: a preset name (``"paper-sim"``), a scenario file path, TOML text, or a dict
+            of the scenario format.
+        controller: the controller's name in the scenario (default: its first).
+        case: the ``[[case]]`` to run (required when the scenario has cases).
+        set: overrides ``{"key.path": value}``, the paths of ``--set``
+            (``{"sim.duration": 5, "quantizer.kind": "none"}``); string values are read
+            as ``--set`` reads them.
+        transpose: return the 2-D arrays as (time, signal).
+        allow_incomplete: return a run that stopped early (``success`` False) instead of
+            raising :class:`RunError`.
+
+    Raises:
+        ScenarioError: bad input (the message names the field; ``.field`` holds it).
+        RunError: the run stopped early (a non-finite state); ``.result`` has the samples
+            so far.
+
+    The GIL is released while the run executes.
+    """
+    raw = _helictl.simulate(scenario, controller, case, dict(set) if set else None)
+    result = SimResult(raw, transpose=transpose)
+    if not result.success and not allow_incomplete:
+        raise RunError(f"the run did not complete: {result.message}", result)
+    return result
+
+
+def sweep(
+    sweep_file_or_dict: Union[str, "os.PathLike[str]", Mapping[str, Any]],
+    jobs: Optional[int] = None,
+    shard: Optional[Tuple[int, int]] = None,
+) -> Any:
+    """Runs a sweep (``helictl sweep``) and returns its rows, in run-id order.
+
+    Args:
+        sweep_file_or_dict: a sweep file (see ``sweeps/README.md``) or a dict of the same
+            format (a relative ``scenario`` path is then looked up in the working directory).
+        jobs: worker threads (default: every core). Give 1 inside a Dask or
+            multiprocessing worker that already runs one task per core, so that nested
+            parallelism does not oversubscribe the machine.
+        shard: ``(index, count)``: only the runs ``r`` with ``r % count == index``.
+
+    Returns:
+        A pandas DataFrame with the columns of ``sweep.csv`` (run_id, shard, controller,
+        the swept keys, every metric, status, message), or a dict of arrays when pandas is
+        not installed. Empty metric cells (no settling time, a failed run) are NaN.
+
+    The GIL is released while the runs execute.
+    """
+    src = sweep_file_or_dict
+    if isinstance(src, Mapping):
+        src = dict(src)
+    names, cols = _helictl.sweep(src, jobs, shard)
+    table = {n: (c if isinstance(c, np.ndarray) else np.array(c, dtype=object)) for n, c in zip(names, cols)}
+    try:
+        import pandas as pd
+    except ImportError:
+        return table
+    return pd.DataFrame(table, columns=names)
+
+
+def _helictl_executable() -> str:
+    """The ``helictl`` command-line program: ``$HELICTL_BIN``, a ``bin/helictl`` bundled
+    in this package, or ``helictl`` on PATH."""
+    env = os.environ.get("HELICTL_BIN")
+    if env:
+        return env
+    here = Path(__file__).resolve().parent
+    for name in ("helictl", "helictl.exe"):
+        bundled = here / "bin" / name
+        if bundled.is_file():
+            return str(bundled)
+    found = shutil.which("helictl")
+    if found:
+        return found
+    raise RunError(
+        "helictl.paper needs the helictl program (the figures are drawn by the command "
+        "line): build it with `cargo build --release --locked` and put target/release on "
+        "PATH, or set HELICTL_BIN to its path"
+    )
+
+
+def paper(out: Union[str, "os.PathLike[str]"] = "out/paper", set: Optional[Sequence[str]] = None, quiet: bool = True) -> Path:
+    """Reproduces the paper's figures and report (``helictl paper --out OUT``).
+
+    The figures and the HTML report are drawn by the ``helictl`` program, so this runs it:
+    ``$HELICTL_BIN``, a ``bin/helictl`` bundled in the package, or ``helictl`` on PATH.
+    ``set`` is a list of ``"key.path=value"`` overrides applied to every scenario.
+    Returns the output directory.
+
+    Raises:
+        ScenarioError: bad input (exit code 2), with the command line's message.
+        RunError: a run did not complete (exit code 1), or the program was not found.
+    """
+    exe = _helictl_executable()
+    args = [exe] + (["--quiet"] if quiet else []) + ["paper", "--out", os.fspath(out)]
+    for s in set or []:
+        args += ["--set", s]
+    proc = subprocess.run(args, capture_output=True, text=True)
+    if proc.returncode != 0:
+        msg = proc.stderr.strip()
+        if msg.startswith("error: "):
+            msg = msg[len("error: ") :]
+        if proc.returncode == 2:
+            raise ScenarioError(msg, None)
+        raise RunError(msg or f"helictl paper exited with code {proc.returncode}")
+    return Path(os.fspath(out))

@@ -1,0 +1,448 @@
+//! The pyo3 glue of `helictl._helictl`: argument conversion, the GIL released around every
+//! long call (`py.detach`), errors raised as `helictl.ScenarioError` / `helictl.RunError`
+//! (defined in `helictl/_errors.py` so that they pickle), and results handed to NumPy
+//! without copying. The public Python API is `helictl/__init__.py`.
+
+use numpy::ndarray::Array2;
+use numpy::{PyArray1, PyArray2};
+use pyo3::exceptions::PyTypeError;
+use pyo3::prelude::*;
+use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
+use toml::{Table, Value};
+
+use crate::engine::{self, BindError, Column, Source};
+
+/// A `BindError` as the Python exception of the same meaning.
+fn to_py(py: Python<'_>, e: BindError) -> PyErr {
+    let raise = || -> PyResult<PyErr> {
+        let errors = py.import("helictl._errors")?;
+        let value = match &e {
+            BindError::Scenario { field, message } => errors
+                .getattr("ScenarioError")?
+                .call1((message.as_str(), field.as_deref()))?,
+            BindError::Run { message } => errors.getattr("RunError")?.call1((message.as_str(),))?,
+        };
+        Ok(PyErr::from_value(value))
+    };
+    raise().unwrap_or_else(|err| err)
+}
+
+/// A Python value as a TOML value (dicts, lists and tuples, bools, ints, floats, strings,
+/// NumPy arrays and scalars); `what` names the argument in the error.
+fn to_toml(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Value> {
+    if obj.is_instance_of::<PyBool>() {
+        return Ok(Value::Boolean(obj.extract()?));
+    }
+    if obj.is_instance_of::<PyInt>() {
+        return Ok(Value::Integer(obj.extract()?));
+    }
+    if obj.is_instance_of::<PyFloat>() {
+        return Ok(Value::Float(obj.extract()?));
+    }
+    if obj.is_instance_of::<PyString>() {
+        return Ok(Value::String(obj.extract()?));
+    }
+    if let Ok(d) = obj.cast::<PyDict>() {
+        return Ok(Value::Table(to_table(d, what)?));
+    }
+    if obj.is_instance_of::<PyList>() || obj.is_instance_of::<PyTuple>() {
+        let items: PyResult<Vec<Value>> = obj.try_iter()?.map(|i| to_toml(&i?, what)).collect();
+        return Ok(Value::Array(items?));
+    }
+    // NumPy arrays and scalars: their Python equivalents.
+    if obj.hasattr("tolist")? {
+        let plain = obj.call_method0("tolist")?;
+        if !plain.is(obj) {
+            return to_toml(&plain, what);
+        }
+    }
+    Err(PyTypeError::new_err(format!(
+        "{what}: cannot use a value of type {} (use numbers, strings, bools, lists or dicts)",
+        obj.get_type().name()?
+    )))
+}
+
+fn to_table(d: &Bound<'_, PyDict>, what: &str) -> PyResult<Table> {
+    let mut t = Table::new();
+    for (k, v) in d.iter() {
+        let key: String = k
+            .extract()
+            .map_err(|_| PyTypeError::new_err(format!("{what}: dict keys must be strings")))?;
+        let value = to_toml(&v, &format!("{what}[{key:?}]"))?;
+        t.insert(key, value);
+    }
+    Ok(t)
+}
+
+/// `scenario`: a preset name, a path (str or os.PathLike), TOML text or a dict.
+fn source(obj: &Bound<'_, PyAny>) -> PyResult<Source> {
+    if let Ok(d) = obj.cast::<PyDict>() {
+        return Ok(Source::Table(to_table(d, "scenario")?));
+    }
+    if let Ok(s) = obj.extract::<String>() {
+        return Ok(Source::from_text(&s));
+    }
+    let fspath = obj.py().import("os")?.getattr("fspath")?;
+    match fspath.call1((obj,)).and_then(|p| p.extract::<String>()) {
+        Ok(p) => Ok(Source::from_text(&p)),
+        Err(_) => Err(PyTypeError::new_err(
+            "scenario: expected a preset name, a path, TOML text or a dict",
+        )),
+    }
+}
+
+/// `set`: a dict `{"key.path": value}`; string values are read as `--set` reads them.
+fn overrides(set: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<(String, Value)>> {
+    let Some(set) = set else {
+        return Ok(Vec::new());
+    };
+    if set.is_none() {
+        return Ok(Vec::new());
+    }
+    let d = set
+        .cast::<PyDict>()
+        .map_err(|_| PyTypeError::new_err("set: expected a dict {\"key.path\": value}"))?;
+    let mut out = Vec::new();
+    for (k, v) in d.iter() {
+        let key: String = k
+            .extract()
+            .map_err(|_| PyTypeError::new_err("set: keys must be strings like \"sim.duration\""))?;
+        let value = engine::override_value(to_toml(&v, &format!("set[{key:?}]"))?);
+        out.push((key, value));
+    }
+    Ok(out)
+}
+
+fn vec_n<const N: usize>(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<[f64; N]> {
+    let v: Vec<f64> = obj
+        .extract()
+        .map_err(|_| PyTypeError::new_err(format!("{what}: expected {N} numbers")))?;
+    v.try_into().map_err(|v: Vec<f64>| {
+        PyTypeError::new_err(format!("{what}: expected {N} numbers, got {}", v.len()))
+    })
+}
+
+fn array<'py>(py: Python<'py>, v: &[f64]) -> Bound<'py, PyArray1<f64>> {
+    PyArray1::from_vec(py, v.to_vec())
+}
+
+/// Runs one controller of a scenario as `helictl run` does and returns a dict with
+/// `data` (16 × n float64, the trace columns, owned by NumPy without a copy), `columns`,
+/// `summary` (summary.json text), `scenario` (resolved TOML), `success` and `message`.
+/// Releases the GIL while it runs.
+#[pyfunction]
+#[pyo3(signature = (scenario, controller=None, case=None, set=None))]
+fn simulate<'py>(
+    py: Python<'py>,
+    scenario: &Bound<'py, PyAny>,
+    controller: Option<String>,
+    case: Option<String>,
+    set: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let src = source(scenario)?;
+    let set = overrides(set)?;
+    let out = py
+        .detach(|| {
+            engine::no_panic(|| {
+                let s = engine::resolve(&src, controller.as_deref(), case.as_deref(), &set)?;
+                engine::simulate(&s)
+            })
+        })
+        .map_err(|e| to_py(py, e))?;
+    let n = out.n;
+    let data = Array2::from_shape_vec((engine::COLUMNS, n), out.columns).map_err(|e| {
+        to_py(
+            py,
+            BindError::Run {
+                message: e.to_string(),
+            },
+        )
+    })?;
+    let d = PyDict::new(py);
+    d.set_item("data", PyArray2::from_owned_array(py, data))?;
+    d.set_item("columns", engine::column_names())?;
+    d.set_item("summary", out.summary_json)?;
+    d.set_item("scenario", out.scenario_toml)?;
+    d.set_item("success", out.complete)?;
+    d.set_item("message", out.message)?;
+    Ok(d)
+}
+
+/// The 2-DOF helicopter plant of helictl (SPEC §1): `Plant("paper")`, `Plant("quanser")`,
+/// `Plant({"preset": "paper", "m": 1.1})` (the keys of a scenario's `[plant]`), or
+/// `Plant.from_scenario(scenario)` for a scenario's true plant (its `[true_plant]` scale
+/// factors and disturbance included), which is what `simulate` integrates.
+#[pyclass(module = "helictl", name = "Plant", frozen)]
+struct PyPlant {
+    inner: engine::Plant,
+}
+
+#[pymethods]
+impl PyPlant {
+    #[new]
+    fn new(py: Python<'_>, params: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let r = if let Ok(name) = params.extract::<String>() {
+            engine::no_panic(|| engine::Plant::preset(&name))
+        } else if let Ok(d) = params.cast::<PyDict>() {
+            let t = to_table(d, "params")?;
+            engine::no_panic(|| engine::Plant::params(t))
+        } else {
+            return Err(PyTypeError::new_err(
+                "Plant: expected a preset name (\"paper\", \"quanser\") or a dict of parameters",
+            ));
+        };
+        r.map(|inner| PyPlant { inner }).map_err(|e| to_py(py, e))
+    }
+
+    /// The true plant of a scenario (preset name, path, TOML text or dict), with `set`
+    /// overrides as in `simulate`.
+    #[staticmethod]
+    #[pyo3(signature = (scenario, set=None))]
+    fn from_scenario(
+        py: Python<'_>,
+        scenario: &Bound<'_, PyAny>,
+        set: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
+        let src = source(scenario)?;
+        let set = overrides(set)?;
+        engine::no_panic(|| {
+            let s = src.load(&set)?;
+            s.validate()?;
+            Ok(engine::Plant::of_scenario(&s))
+        })
+        .map(|inner| PyPlant { inner })
+        .map_err(|e| to_py(py, e))
+    }
+
+    /// `ẋ = f(t, x, v)` for the state `x = [θ, ψ, θ̇, ψ̇]` (rad, rad/s) and the applied
+    /// voltages `v = [V_f, V_d]` (V), as a float64 array of 4. `t` matters only for a
+    /// time-varying disturbance.
+    #[pyo3(signature = (x, v, t=0.0))]
+    fn derivative<'py>(
+        &self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+        v: &Bound<'py, PyAny>,
+        t: f64,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let x = vec_n::<4>(x, "x")?;
+        let v = vec_n::<2>(v, "v")?;
+        Ok(array(py, &self.inner.derivative(t, &x, &v)))
+    }
+
+    /// The parameters in use as a dict (`J_f, J_d, l, m, D_f, D_d, K_pp, K_py, K_yp, K_yy,
+    /// g`).
+    #[getter]
+    fn parameters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let p = self.inner.parameters();
+        let d = PyDict::new(py);
+        for (k, v) in [
+            ("J_f", p.j_f),
+            ("J_d", p.j_d),
+            ("l", p.l),
+            ("m", p.m),
+            ("D_f", p.d_f),
+            ("D_d", p.d_d),
+            ("K_pp", p.k_pp),
+            ("K_py", p.k_py),
+            ("K_yp", p.k_yp),
+            ("K_yy", p.k_yy),
+            ("g", p.g),
+        ] {
+            d.set_item(k, v)?;
+        }
+        Ok(d)
+    }
+
+    fn __repr__(&self) -> String {
+        let p = self.inner.parameters();
+        format!("Plant(J_f={}, J_d={}, m={}, l={})", p.j_f, p.j_d, p.m, p.l)
+    }
+}
+
+/// One controller of a scenario behind the control path `simulate` uses (reference,
+/// controller, quantizer and saturation): `Controller("paper-sim", controller="pd")`.
+/// `step(t, measurement)` returns `(u_cmd, u_applied)`; call it once per sample period, at
+/// `t = k·Ts`, with the measured `[θ, ψ, θ̇, ψ̇]`.
+#[pyclass(module = "helictl", name = "Controller")]
+struct PyController {
+    inner: engine::Controller,
+}
+
+#[pymethods]
+impl PyController {
+    #[new]
+    #[pyo3(signature = (scenario, controller=None, case=None, set=None))]
+    fn new(
+        py: Python<'_>,
+        scenario: &Bound<'_, PyAny>,
+        controller: Option<String>,
+        case: Option<String>,
+        set: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
+        let src = source(scenario)?;
+        let set = overrides(set)?;
+        engine::no_panic(|| {
+            let s = engine::resolve(&src, controller.as_deref(), case.as_deref(), &set)?;
+            engine::Controller::new(s)
+        })
+        .map(|inner| PyController { inner })
+        .map_err(|e| to_py(py, e))
+    }
+
+    /// One sample: `u_cmd` and the applied voltages `v_app = clamp(Q(clamp(u_cmd)))` (two
+    /// float64 arrays of 2) for the measurement `[θ, ψ, θ̇, ψ̇]` at time `t`. The reference is
+    /// the scenario's at `t` unless `reference` gives `(q_d, q̇_d, q̈_d[, q⃛_d])`, each two
+    /// numbers. The adaptive states advance by one sample period.
+    #[pyo3(signature = (t, measurement, reference=None))]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        t: f64,
+        measurement: &Bound<'py, PyAny>,
+        reference: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+        let y = vec_n::<4>(measurement, "measurement")?;
+        let r = match reference {
+            Some(r) if !r.is_none() => {
+                let parts: Vec<Bound<'py, PyAny>> = r.try_iter()?.collect::<PyResult<_>>()?;
+                if !(3..=4).contains(&parts.len()) {
+                    return Err(PyTypeError::new_err(
+                        "reference: expected (q_d, q_d_dot, q_d_ddot[, q_d_dddot])",
+                    ));
+                }
+                let get = |i: usize| -> PyResult<[f64; 2]> {
+                    parts
+                        .get(i)
+                        .map_or(Ok([0.0; 2]), |p| vec_n::<2>(p, "reference"))
+                };
+                Some(engine::ref_sample(get(0)?, get(1)?, get(2)?, get(3)?))
+            }
+            _ => None,
+        };
+        let inner = &mut self.inner;
+        let out = engine::no_panic(|| inner.step(t, &y, r.as_ref())).map_err(|e| to_py(py, e))?;
+        Ok((array(py, &out.u_cmd), array(py, &out.u_applied)))
+    }
+
+    /// The scenario's sensor model applied to the true state `x` (the identity for an ideal
+    /// sensor; quantized angles and filtered rates for `sensor.kind = "encoder"`).
+    fn measure<'py>(
+        &mut self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let x = vec_n::<4>(x, "x")?;
+        Ok(array(py, &self.inner.measure(&x)))
+    }
+
+    /// Every internal state (adaptive laws, quantizer memory, sensor model) back to its
+    /// start.
+    fn reset(&mut self) {
+        self.inner.reset();
+    }
+
+    /// The sample period Ts (s).
+    #[getter]
+    fn sample_period(&self) -> f64 {
+        self.inner.sample_period()
+    }
+
+    /// The controller's name in the scenario.
+    #[getter]
+    fn name(&self) -> String {
+        self.inner.scenario.controllers[0].name.clone()
+    }
+
+    /// The controller's kind (`proposed`, `pd`, `finite-time`, …).
+    #[getter]
+    fn kind(&self) -> &'static str {
+        self.inner.scenario.controllers[0].params.kind_name()
+    }
+
+    /// The resolved scenario (TOML) the controller was made from.
+    #[getter]
+    fn scenario(&self) -> String {
+        self.inner.scenario.to_resolved_toml()
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Controller(name={:?}, kind={:?}, scenario={:?})",
+            self.name(),
+            self.kind(),
+            self.inner.scenario.name
+        )
+    }
+}
+
+/// Runs a sweep (a sweep file path or a dict of the sweep format) on `jobs` threads (all
+/// cores when None), optionally only shard `(index, count)`, and returns `(names, columns)`:
+/// the columns of `sweep.csv` as float64 / int64 arrays or lists of str. Releases the GIL.
+#[pyfunction]
+#[pyo3(signature = (sweep, jobs=None, shard=None))]
+fn sweep<'py>(
+    py: Python<'py>,
+    sweep: &Bound<'py, PyAny>,
+    jobs: Option<usize>,
+    shard: Option<(u64, u64)>,
+) -> PyResult<(Vec<String>, Vec<Bound<'py, PyAny>>)> {
+    let (path, table) = if let Ok(d) = sweep.cast::<PyDict>() {
+        (None, Some(to_table(d, "sweep")?))
+    } else {
+        let fspath = py.import("os")?.getattr("fspath")?;
+        let p: String = fspath.call1((sweep,))?.extract()?;
+        (Some(p), None)
+    };
+    let t = py
+        .detach(|| {
+            engine::no_panic(|| {
+                let sw = engine::load_sweep(path.as_deref(), table)?;
+                engine::run_sweep(&sw, jobs, shard)
+            })
+        })
+        .map_err(|e| to_py(py, e))?;
+    let mut cols = Vec::with_capacity(t.columns.len());
+    for c in t.columns {
+        cols.push(match c {
+            Column::Int(v) => PyArray1::from_vec(py, v).into_any(),
+            Column::Float(v) => PyArray1::from_vec(py, v).into_any(),
+            Column::Text(v) => PyList::new(py, v)?.into_any(),
+        });
+    }
+    Ok((t.names, cols))
+}
+
+/// The trace column names, in the order of `simulate`'s `data` rows.
+#[pyfunction]
+fn column_names() -> Vec<&'static str> {
+    engine::column_names()
+}
+
+/// The shipped scenario presets: a list of `(name, description)`.
+#[pyfunction]
+fn presets(py: Python<'_>) -> PyResult<Vec<(String, String)>> {
+    engine::no_panic(|| {
+        helictl_sim::scenario::PRESETS
+            .iter()
+            .map(|(n, _)| {
+                let s = helictl_sim::scenario::Scenario::load(n, &[])?;
+                Ok((n.to_string(), s.description))
+            })
+            .collect()
+    })
+    .map_err(|e| to_py(py, e))
+}
+
+/// The native part of the `helictl` package.
+#[pymodule]
+fn _helictl(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep, m)?)?;
+    m.add_function(wrap_pyfunction!(column_names, m)?)?;
+    m.add_function(wrap_pyfunction!(presets, m)?)?;
+    m.add_class::<PyPlant>()?;
+    m.add_class::<PyController>()?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}
