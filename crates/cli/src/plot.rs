@@ -62,7 +62,7 @@ pub const MAX_LINE_POINTS: usize = 4000;
 
 /// File formats [`render`] can write, by extension.
 const VALID_EXTENSIONS: &str = ".png, .svg";
-const FONT_FAMILY: &str = "sans-serif";
+pub(crate) const FONT_FAMILY: &str = "sans-serif";
 const FONT_BYTES: &[u8] = include_bytes!("../../../assets/fonts/DejaVuSans.ttf");
 const TITLE_PX: u32 = 32;
 const CAPTION_PX: u32 = 24;
@@ -148,7 +148,7 @@ impl Format {
 
 /// Registers the bundled font for [`FONT_FAMILY`] once per process; plotters' `ab_glyph`
 /// backend has no fonts of its own and fails every text layout until one is registered.
-fn ensure_font() -> anyhow::Result<()> {
+pub(crate) fn ensure_font() -> anyhow::Result<()> {
     static REGISTERED: OnceLock<Result<(), String>> = OnceLock::new();
     REGISTERED
         .get_or_init(|| {
