@@ -1,4 +1,5 @@
-//! Exit codes: 2 for bad input (nothing written), 1 for a run that failed.
+//! Exit codes: 2 for bad input (nothing written), 1 for a run that failed, 3 for a
+//! real-time run stopped by its supervisor, its rig or a signal.
 
 use std::fmt;
 
@@ -9,6 +10,8 @@ pub enum CliError {
     Input(anyhow::Error),
     /// The input was fine but a run failed (non-finite state, I/O while writing): exit 1.
     Failed(anyhow::Error),
+    /// A real-time run was stopped by its safety supervisor, the rig or a signal: exit 3.
+    Stopped(anyhow::Error),
 }
 
 impl CliError {
@@ -17,6 +20,7 @@ impl CliError {
         match self {
             CliError::Input(_) => 2,
             CliError::Failed(_) => 1,
+            CliError::Stopped(_) => 3,
         }
     }
 }
@@ -24,7 +28,7 @@ impl CliError {
 impl fmt::Display for CliError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            CliError::Input(e) | CliError::Failed(e) => write!(f, "{e:#}"),
+            CliError::Input(e) | CliError::Failed(e) | CliError::Stopped(e) => write!(f, "{e:#}"),
         }
     }
 }

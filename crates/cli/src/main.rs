@@ -3,6 +3,7 @@
 
 mod commands;
 mod errors;
+mod fly_cmd;
 mod output;
 mod paper_cmd;
 mod plot;
@@ -77,6 +78,11 @@ enum Command {
     Sweep(sweep_cmd::SweepArgs),
     /// Merge the shard files of one sweep.
     Merge(sweep_cmd::MergeArgs),
+    /// Fly the scenario's controller against a rig in real time (in-process `--rig sim`, or
+    /// a rig on the network `--rig udp://HOST:PORT`).
+    Fly(fly_cmd::FlyArgs),
+    /// Virtual rigs: `helictl rig serve SCENARIO --listen 127.0.0.1:PORT`.
+    Rig(fly_cmd::RigArgs),
 }
 
 fn main() {
@@ -109,6 +115,8 @@ fn main() {
         Command::Plot(a) => plot_cmd::plot(a, q),
         Command::Sweep(a) => sweep_cmd::sweep(a, q),
         Command::Merge(a) => sweep_cmd::merge(a, q),
+        Command::Fly(a) => fly_cmd::fly(a, q),
+        Command::Rig(a) => fly_cmd::rig(a, q),
     };
     if let Err(e) = result {
         eprintln!("error: {e}");

@@ -42,6 +42,15 @@ pub fn sleep_until(deadline_ns: u64) {
     }
 }
 
+/// Asks the kernel for 1 ns timer slack for this thread (the default 50 µs would make
+/// every absolute-deadline wake-up up to 50 µs late); harmless if refused.
+pub fn precise_timers() {
+    // SAFETY: PR_SET_TIMERSLACK takes one integer argument.
+    unsafe {
+        libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0);
+    }
+}
+
 /// What one wait on the pacer found.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Tick {

@@ -272,6 +272,7 @@ pub fn fly(
     stop: &AtomicBool,
     live: Option<&Live>,
 ) -> Result<FlyOutcome, FlyError> {
+    crate::clock::precise_timers();
     let info = rig.open()?;
     let ts = control.sample_period;
     if (info.sample_period - ts).abs() > 1e-9 {

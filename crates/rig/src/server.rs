@@ -234,6 +234,7 @@ impl Server {
     /// Serves until `stop` is set or the configured number of sessions has ended; the
     /// outputs are at 0 V and the logs flushed when it returns.
     pub fn serve(&mut self, stop: &AtomicBool) -> Result<ServeSummary, ServeError> {
+        crate::clock::precise_timers();
         let result = self.serve_loop(stop);
         if let Some(s) = self.session.take() {
             self.plant.v = [0.0; 2];
@@ -780,8 +781,9 @@ impl Server {
 
     fn end_session(&mut self, kind: &str, detail: &str) {
         self.plant.v = [0.0; 2];
-        if let Some(s) = self.session.take() {
-            self.event(s.id, kind, detail);
+        if let Some(id) = self.session.as_ref().map(|s| s.id) {
+            self.event(id, kind, detail);
+            self.session = None;
             self.ended += 1;
             self.inbox.clear();
             self.outbox.clear();

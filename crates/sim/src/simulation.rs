@@ -41,6 +41,14 @@ pub enum Termination {
         /// The variable (`theta`, `psi_dot`, `u_cmd[0]`, …).
         variable: String,
     },
+    /// A real-time run was stopped before its end (a signal, the safety supervisor, the
+    /// rig); `cause` as in `summary.json` (`interrupted`, `safety:pitch`, …).
+    Stopped {
+        /// Sample time at which the stop began (s).
+        t: Real,
+        /// Why.
+        cause: String,
+    },
     /// The integrator failed (step size underflow, too many steps).
     Integrator {
         /// Sample time at which it failed (s).
@@ -64,6 +72,7 @@ impl std::fmt::Display for Termination {
             Termination::NonFinite { t, variable } => {
                 write!(f, "non-finite value of {variable} at t = {t} s")
             }
+            Termination::Stopped { t, cause } => write!(f, "stopped at t = {t} s: {cause}"),
             Termination::Integrator { t, message } => {
                 write!(f, "integrator failed at t = {t} s: {message}")
             }
