@@ -1,0 +1,543 @@
+//! `helictl fly` against `helictl rig serve` and the in-process rig, on loopback only.
+//! Every flight lasts a few seconds and every process is stopped by the test (or by itself);
+//! the bounds are loose enough to hold on a loaded two-core machine.
+
+use std::io::{BufRead, BufReader};
+use std::net::UdpSocket;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+fn bin() -> PathBuf {
+    assert_cmd::cargo::cargo_bin("helictl")
+}
+
+/// A virtual rig on a free loopback port, killed when dropped.
+struct Serve {
+    child: Child,
+    addr: String,
+}
+
+impl Serve {
+    fn start(scenario: &str, out: &Path, extra: &[&str]) -> Serve {
+        let mut child = Command::new(bin())
+            .args(["rig", "serve", scenario, "--listen", "127.0.0.1:0", "--out"])
+            .arg(out)
+            .args(extra)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .unwrap();
+        let mut line = String::new();
+        BufReader::new(child.stdout.take().unwrap())
+            .read_line(&mut line)
+            .unwrap();
+        let addr = line
+            .trim()
+            .strip_prefix("listening on ")
+            .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
+            .to_string();
+        Serve { child, addr }
+    }
+    fn rig(&self) -> String {
+        format!("udp://{}", self.addr)
+    }
+    /// SIGINT, then wait (the server flushes its logs and writes its summary).
+    fn stop(mut self) {
+        signal(&self.child, libc::SIGINT);
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while self.child.try_wait().unwrap().is_none() {
+            assert!(Instant::now() < deadline, "the rig did not stop on SIGINT");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+impl Drop for Serve {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn signal(child: &Child, sig: i32) {
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe {
+        libc::kill(child.id() as i32, sig);
+    }
+}
+
+fn fly(args: &[&str]) -> (i32, String) {
+    let out = Command::new(bin())
+        .arg("fly")
+        .args(args)
+        .arg("-q")
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn json(p: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+}
+
+/// Rows of a CSV as (header, rows of floats); every row must have every field.
+fn csv(p: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(p).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    let rows = lines
+        .map(|l| {
+            let r: Vec<f64> = l.split(',').map(|c| c.parse::<f64>().unwrap()).collect();
+            assert_eq!(r.len(), header.len(), "incomplete row {l:?}");
+            r
+        })
+        .collect();
+    (header, rows)
+}
+
+fn col(h: &[String], name: &str) -> usize {
+    h.iter().position(|c| c == name).unwrap()
+}
+
+fn rms_after(p: &Path, t0: f64) -> f64 {
+    let (h, rows) = csv(p);
+    let (t, a, b) = (col(&h, "t"), col(&h, "z11"), col(&h, "z12"));
+    let sel: Vec<&Vec<f64>> = rows.iter().filter(|r| r[t] >= t0).collect();
+    (sel.iter().map(|r| r[a] * r[a] + r[b] * r[b]).sum::<f64>() / sel.len() as f64).sqrt()
+}
+
+#[test]
+fn a_flight_against_the_virtual_rig_tracks_like_the_offline_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let (rig_log, out, off) = (
+        dir.path().join("rig"),
+        dir.path().join("fly"),
+        dir.path().join("off"),
+    );
+    let serve = Serve::start("paper-sim", &rig_log, &[]);
+    let (code, err) = fly(&[
+        "paper-sim",
+        "--rig",
+        &serve.rig(),
+        "--duration",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    serve.stop();
+
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["stop_reason"], "completed");
+    let (h, rows) = csv(&out.join("trace.csv"));
+    assert_eq!(rows.len() as u64, s["rows"].as_u64().unwrap());
+    // One row per sample flown: the rows of the controlled part and the periods the loop
+    // could not take (superseded or lost measurements) make up the 3000 samples.
+    let controlled = s["controlled_rows"].as_u64().unwrap();
+    let missed = s["timing"]["missed_periods"].as_u64().unwrap();
+    assert!(
+        (2999..=3001).contains(&(controlled + missed)),
+        "{controlled} + {missed}"
+    );
+    assert!(controlled >= 2700, "{controlled} rows of 3000");
+    let t = col(&h, "t");
+    assert!(rows.windows(2).all(|w| w[1][t] > w[0][t]), "time increases");
+
+    // The offline run of the same controller through the same encoder model.
+    let st = Command::new(bin())
+        .args([
+            "run",
+            "paper-sim",
+            "-q",
+            "--set",
+            "sensor.kind=encoder",
+            "--set",
+            "sim.duration=3",
+            "--out",
+        ])
+        .arg(&off)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let (e_fly, e_off) = (
+        rms_after(&out.join("trace.csv"), 1.0),
+        rms_after(&off.join("trace.csv"), 1.0),
+    );
+    assert!(
+        e_fly < 3.0 * e_off + 2e-3,
+        "flight RMS {e_fly} vs offline {e_off}"
+    );
+
+    // Timing and network sections, consistent with each other and with the rig's log.
+    let timing = &s["timing"];
+    assert_eq!(timing["pacing"], "rig");
+    assert_eq!(timing["steps"].as_u64().unwrap(), rows.len() as u64);
+    let lat = &timing["lateness_ns"];
+    assert!(lat["p50"].as_u64().unwrap() <= lat["p99"].as_u64().unwrap());
+    assert!(lat["p99"].as_u64().unwrap() <= lat["max"].as_u64().unwrap());
+    let net = &s["network"];
+    let received = net["received"].as_u64().unwrap();
+    assert!(received >= rows.len() as u64, "every row had a measurement");
+    assert!(
+        net["sent"].as_u64().unwrap() >= rows.len() as u64,
+        "every row sent a command"
+    );
+    assert_eq!(net["malformed"], 0);
+    let rig = json(&rig_log.join("rig-summary.json"));
+    let rig_sent = rig["measurements_sent"].as_u64().unwrap();
+    assert!(received + net["lost"].as_u64().unwrap() <= rig_sent);
+    assert!(net["rtt_ns"]["count"].as_u64().unwrap() > 0);
+    assert_eq!(rig["watchdog_expiries"], 0);
+}
+
+#[test]
+fn loss_is_counted_near_its_injected_rate_and_delay_makes_commands_late() {
+    let dir = tempfile::tempdir().unwrap();
+    let (rig_log, out) = (dir.path().join("rig"), dir.path().join("fly"));
+    let serve = Serve::start("paper-sim", &rig_log, &["--loss", "0.15", "--seed", "3"]);
+    let (code, err) = fly(&[
+        "paper-sim",
+        "--controller",
+        "finite-time",
+        "--rig",
+        &serve.rig(),
+        "--duration",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    serve.stop();
+    assert_eq!(code, 0, "{err}");
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["stop_reason"], "completed");
+    let rate = s["network"]["loss_rate"].as_f64().unwrap();
+    assert!((rate - 0.15).abs() < 0.05, "loss rate {rate}");
+    assert!(s["metrics"]["theta"]["rms"].as_f64().unwrap() < 0.05);
+    assert!(s["metrics"]["psi"]["rms"].as_f64().unwrap() < 0.05);
+
+    // 3 ms each way at a 1 ms period: every command answers a measurement that is no
+    // longer the newest when it arrives.
+    let (rig_log, out) = (dir.path().join("rig-d"), dir.path().join("fly-d"));
+    let serve = Serve::start("paper-sim", &rig_log, &["--delay-ms", "3"]);
+    let (code, err) = fly(&[
+        "paper-sim",
+        "--controller",
+        "finite-time",
+        "--rig",
+        &serve.rig(),
+        "--duration",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    serve.stop();
+    assert!(code == 0 || code == 3, "{err}");
+    let s = json(&out.join("summary.json"));
+    let late = s["network"]["late"].as_u64().unwrap();
+    let rig = json(&rig_log.join("rig-summary.json"));
+    let applied = rig["commands_applied"].as_u64().unwrap();
+    assert!(
+        late as f64 >= 0.9 * (applied - 1) as f64,
+        "{late} late of {applied}"
+    );
+    assert!(s["network"]["rtt_ns"]["p50"].as_u64().unwrap() >= 6_000_000);
+}
+
+#[test]
+fn a_killed_controller_leaves_the_rig_at_zero_volts_within_the_watchdog_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let (rig_log, out) = (dir.path().join("rig"), dir.path().join("fly"));
+    let serve = Serve::start("paper-sim", &rig_log, &["--watchdog-ms", "50"]);
+    let mut child = Command::new(bin())
+        .args([
+            "fly",
+            "paper-sim",
+            "--controller",
+            "finite-time",
+            "--rig",
+            &serve.rig(),
+            "-q",
+            "--out",
+        ])
+        .arg(&out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    child.kill().unwrap();
+    child.wait().unwrap();
+    std::thread::sleep(Duration::from_millis(400));
+    serve.stop();
+
+    let (_, cmds) = csv(&rig_log.join("commands.csv"));
+    assert!(
+        cmds.len() > 500,
+        "the controller drove the rig before it died"
+    );
+    let last_cmd_t = cmds.last().unwrap()[3];
+    let (h, rows) = csv(&rig_log.join("rig.csv"));
+    let (t, v1, v2) = (col(&h, "t"), col(&h, "v1"), col(&h, "v2"));
+    let after: Vec<&Vec<f64>> = rows.iter().filter(|r| r[t] > last_cmd_t).collect();
+    assert!(!after.is_empty());
+    // The first sample after 50 ms without a command is at 0 V, and every later one.
+    let by = last_cmd_t + 0.050 + 0.0015;
+    let zero_from = after
+        .iter()
+        .find(|r| r[v1] == 0.0 && r[v2] == 0.0)
+        .map(|r| r[t])
+        .expect("the outputs went to 0 V");
+    assert!(
+        zero_from <= by,
+        "0 V at {zero_from}, last command at {last_cmd_t}"
+    );
+    assert!(
+        after
+            .iter()
+            .filter(|r| r[t] >= zero_from)
+            .all(|r| r[v1] == 0.0 && r[v2] == 0.0)
+    );
+    let events = std::fs::read_to_string(rig_log.join("events.jsonl")).unwrap();
+    assert!(events.contains("\"watchdog\""), "{events}");
+}
+
+#[test]
+fn sigint_ramps_the_voltages_to_zero_and_exits_3_with_every_row_complete() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("fly");
+    let mut child = Command::new(bin())
+        .args([
+            "fly",
+            "paper-sim",
+            "--rig",
+            "sim",
+            "--duration",
+            "20",
+            "-q",
+            "--out",
+        ])
+        .arg(&out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    signal(&child, libc::SIGINT);
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(Instant::now() < deadline, "fly did not stop on SIGINT");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert_eq!(status.code(), Some(3));
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["stop_reason"], "interrupted");
+    assert_eq!(s["complete"], false);
+    let (h, rows) = csv(&out.join("trace.csv"));
+    let (q1, q2) = (col(&h, "qu1"), col(&h, "qu2"));
+    let controlled = s["controlled_rows"].as_u64().unwrap() as usize;
+    assert!(controlled < 19_000 && controlled > 100, "{controlled}");
+    let ramp = &rows[controlled..];
+    // 200 ms at 1 kHz, every step no larger in magnitude than the one before, ending at 0 V.
+    assert_eq!(ramp.len(), 200);
+    for w in ramp.windows(2) {
+        assert!(
+            w[1][q1].abs() <= w[0][q1].abs() && w[1][q2].abs() <= w[0][q2].abs(),
+            "{w:?}"
+        );
+    }
+    let last = ramp.last().unwrap();
+    assert_eq!((last[q1], last[q2]), (0.0, 0.0));
+}
+
+#[test]
+fn an_open_loop_climb_trips_the_pitch_limit() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("climb.toml");
+    std::fs::write(
+        &scenario,
+        "name = \"climb\"\n[sim]\nduration = 5.0\n[plant]\npreset = \"quanser\"\n[initial]\nq1 = [0.0, 0.0]\nq2 = [0.0, 0.0]\n[[controller]]\nkind = \"open-loop\"\nvoltage = [24.0, 0.0]\n[safety]\nrate_limit = [50.0, 50.0]\n",
+    )
+    .unwrap();
+    let out = dir.path().join("fly");
+    let (code, err) = fly(&[
+        scenario.to_str().unwrap(),
+        "--rig",
+        "sim",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 3, "{err}");
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["stop_reason"], "safety:pitch");
+    let (h, rows) = csv(&out.join("trace.csv"));
+    let (th, q1) = (col(&h, "theta"), col(&h, "qu1"));
+    let controlled = s["controlled_rows"].as_u64().unwrap() as usize;
+    // The row that tripped is the first measured above the 0.6 rad limit.
+    assert!(rows[controlled][th] > 0.6);
+    assert!(rows[..controlled].iter().all(|r| r[th] <= 0.6));
+    assert_eq!(rows.last().unwrap()[q1], 0.0);
+}
+
+#[test]
+fn a_rig_flooded_with_garbage_keeps_serving_the_controller() {
+    let dir = tempfile::tempdir().unwrap();
+    let (rig_log, out) = (dir.path().join("rig"), dir.path().join("fly"));
+    let serve = Serve::start("paper-sim", &rig_log, &[]);
+    let addr = serve.addr.clone();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let flood = {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+            let mut x: u64 = 0x9e3779b97f4a7c15;
+            let mut sent = 0u64;
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                // Random lengths and bytes, and the magic with garbage after it.
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                let n = (x % 100) as usize;
+                let mut buf: Vec<u8> = (0..n).map(|i| (x >> (i % 8 * 8)) as u8).collect();
+                if sent % 3 == 0 && n > 6 {
+                    buf[..6].copy_from_slice(b"HLCT\x01\x04");
+                }
+                let _ = sock.send_to(&buf, &addr);
+                sent += 1;
+                if sent % 20 == 0 {
+                    std::thread::sleep(Duration::from_micros(500));
+                }
+            }
+            sent
+        })
+    };
+    let (code, err) = fly(&[
+        "paper-sim",
+        "--controller",
+        "finite-time",
+        "--rig",
+        &serve.rig(),
+        "--duration",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let sent = flood.join().unwrap();
+    serve.stop();
+    assert_eq!(code, 0, "{err}");
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["stop_reason"], "completed");
+    assert!(s["metrics"]["theta"]["rms"].as_f64().unwrap() < 0.05);
+    let rig = json(&rig_log.join("rig-summary.json"));
+    let dropped = rig["malformed"].as_u64().unwrap() + rig["foreign"].as_u64().unwrap();
+    assert!(
+        sent > 1000 && dropped > 1000,
+        "{sent} sent, {dropped} dropped"
+    );
+    assert_eq!(rig["watchdog_expiries"], 0);
+}
+
+#[test]
+fn the_level_channel_moves_fewer_bytes_and_the_rig_applies_the_quantized_voltages_exactly() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut payload = Vec::new();
+    for channel in ["levels", "float"] {
+        let (rig_log, out) = (
+            dir.path().join(format!("rig-{channel}")),
+            dir.path().join(channel),
+        );
+        let serve = Serve::start("paper-sim", &rig_log, &[]);
+        let (code, err) = fly(&[
+            "paper-sim",
+            "--rig",
+            &serve.rig(),
+            "--duration",
+            "2",
+            "--channel",
+            channel,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        serve.stop();
+        assert_eq!(code, 0, "{err}");
+        let s = json(&out.join("summary.json"));
+        assert_eq!(s["channel"], channel);
+        payload.push(s["network"]["payload_bytes_per_s"]["tx"].as_f64().unwrap());
+        // The rig applied, command by command, the controller's quantized voltages (the
+        // first command is the arming 0 V; loopback without faults keeps their order).
+        let (h, rows) = csv(&out.join("trace.csv"));
+        let (q1, q2) = (col(&h, "qu1"), col(&h, "qu2"));
+        let (ch, cmds) = csv(&rig_log.join("commands.csv"));
+        let (v1, v2) = (col(&ch, "v1"), col(&ch, "v2"));
+        assert_eq!(cmds[0][v1], 0.0);
+        let applied = &cmds[1..];
+        assert_eq!(applied.len(), rows.len(), "{channel}: one command per row");
+        for (r, c) in rows.iter().zip(applied) {
+            assert!(
+                r[q1] == c[v1] && r[q2] == c[v2],
+                "{channel}: {} {} vs {} {}",
+                r[q1],
+                r[q2],
+                c[v1],
+                c[v2]
+            );
+            if r[q1] != 0.0 {
+                assert_eq!(r[q1].to_bits(), c[v1].to_bits());
+            }
+        }
+    }
+    assert!(
+        payload[0] < payload[1] / 3.0,
+        "levels {} B/s vs float {} B/s",
+        payload[0],
+        payload[1]
+    );
+}
+
+#[test]
+fn bad_flags_exit_2_before_touching_a_rig() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x");
+    for args in [
+        vec!["paper-sim", "--rig", "tcp://nowhere"],
+        vec!["paper-sim", "--rig", "udp://not an address"],
+        vec!["paper-sim", "--rig", "sim", "--duration", "-1"],
+        vec![
+            "paper-sim",
+            "--rig",
+            "sim",
+            "--channel",
+            "levels",
+            "--set",
+            "quantizer.kind=none",
+        ],
+        vec![
+            "paper-sim",
+            "--rig",
+            "sim",
+            "--set",
+            "safety.pitch_limit=[1.0, -1.0]",
+        ],
+    ] {
+        let mut a = args.clone();
+        a.extend(["--out", out.to_str().unwrap()]);
+        let (code, err) = fly(&a);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert!(err.contains("error:"), "{err}");
+    }
+    let st = Command::new(bin())
+        .args(["rig", "serve", "paper-sim", "--listen", "0.0.0.0:0", "-q"])
+        .output()
+        .unwrap();
+    assert_eq!(st.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&st.stderr).contains("--insecure"));
+}
