@@ -6,8 +6,11 @@
 //! Output layout under `--out`:
 //! `fig*.png` / `fig*.svg` (and `quanser`, `quantizer`), `runs/<scenario>/[<case>/]<controller>/`
 //! (trace.csv, summary.json, scenario.toml), `metrics.json`, `metrics.csv`, `claims.json`,
-//! `claims.md` and `report.html`.
+//! `claims.md`, `report.html`, and the feasibility map of claim 6a: `feasibility.json` (every
+//! cell with the `helictl run` command that repeats it) and `feasibility.png` / `.svg`.
 
+#[path = "feasibility_plot.rs"]
+mod feasibility_plot;
 #[path = "report/mod.rs"]
 mod report;
 
@@ -24,7 +27,8 @@ use crate::commands::{Job, jobs, write_run};
 use crate::errors::{CliResult, failed, input};
 use crate::output::{ensure_dir, write_atomic, write_atomic_with, write_json};
 use crate::plot::{FigureSpec, Layout, Series, render_both};
-use report::{MetricsRow, ReportFigure, ReportSection, ScenarioFacts};
+use helictl_sim::sweep::fmt_real;
+use report::{Cell, FeasibilityMap, MetricsRow, ReportFigure, ReportSection, ScenarioFacts, Start};
 
 /// Arguments of `helictl paper`.
 #[derive(clap::Args)]
@@ -37,6 +41,9 @@ pub struct PaperArgs {
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
 }
+
+/// File stem of the feasibility map's figure.
+const MAP_STEM: &str = "feasibility";
 
 /// One scenario as the report uses it.
 struct Study {
@@ -100,6 +107,153 @@ const STUDIES: [Study; 6] = [
         description: None,
     },
 ];
+
+/// The scenario and controller of the feasibility map (claim 6a).
+const MAP_SCENARIO: &str = "paper-exp";
+/// The controller the map reruns.
+const MAP_CONTROLLER: &str = "proposed";
+/// The map's encoder resolutions, as multiples of the scenario's own.
+const MAP_COUNTS: [u32; 3] = [1, 4, 16];
+/// The map's rate-filter cut-offs, as multiples of the scenario's own.
+const MAP_CUTOFFS: [f64; 4] = [0.5, 1.0, 2.5, 5.0];
+
+/// One run of the feasibility map, before it is run.
+struct MapJob {
+    start: Start,
+    counts: Option<[u32; 2]>,
+    cutoff: Option<f64>,
+    /// Overrides after the user's.
+    sets: Vec<String>,
+    scenario: Scenario,
+}
+
+/// `[a, b]` as a TOML value that reads back to the same numbers.
+fn pair(v: [f64; 2]) -> String {
+    format!("[{}, {}]", fmt_real(v[0]), fmt_real(v[1]))
+}
+
+/// The scenario of one map run: the map's scenario with the user's and the cell's overrides,
+/// its controller only.
+fn map_scenario(user_sets: &[String], sets: &[String]) -> CliResult<Scenario> {
+    let all: Vec<String> = user_sets.iter().chain(sets).cloned().collect();
+    let context = || {
+        format!(
+            "feasibility map run of {MAP_SCENARIO} with {}",
+            sets.join(" ")
+        )
+    };
+    let mut s = Scenario::load(MAP_SCENARIO, &all)
+        .with_context(context)
+        .map_err(input)?;
+    s.select_controller(MAP_CONTROLLER)
+        .with_context(context)
+        .map_err(input)?;
+    s.validate().with_context(context).map_err(input)?;
+    Ok(s)
+}
+
+/// The map's runs: every start × cut-off × resolution of the grid, then the ideal sensor
+/// per start; with the scenario's own resolution and cut-off.
+fn map_jobs(user_sets: &[String]) -> CliResult<(Vec<MapJob>, [u32; 2], f64)> {
+    let base = map_scenario(user_sets, &[])?;
+    let (paper_counts, paper_cutoff) = (base.sensor.counts_per_rev, base.sensor.rate_cutoff_hz);
+    let r0 = base.reference.sample(0.0);
+    let mut out = Vec::new();
+    for start in Start::ALL {
+        let initial = match start {
+            Start::Rest => vec![
+                "initial.q1=[0.0, 0.0]".to_string(),
+                "initial.q2=[0.0, 0.0]".to_string(),
+            ],
+            Start::Reference => vec![
+                format!("initial.q1={}", pair([r0.qd[0], r0.qd[1]])),
+                format!("initial.q2={}", pair([r0.qd_dot[0], r0.qd_dot[1]])),
+            ],
+        };
+        let mut settings: Vec<(Option<[u32; 2]>, Option<f64>)> = Vec::new();
+        for f in MAP_CUTOFFS {
+            for k in MAP_COUNTS {
+                let counts = [paper_counts[0] * k, paper_counts[1] * k];
+                settings.push((Some(counts), Some(paper_cutoff * f)));
+            }
+        }
+        settings.push((None, None));
+        for (counts, cutoff) in settings {
+            let mut sets = initial.clone();
+            match (counts, cutoff) {
+                (Some(c), Some(f)) => {
+                    sets.push("sensor.kind=encoder".into());
+                    sets.push(format!("sensor.counts_per_rev=[{}, {}]", c[0], c[1]));
+                    sets.push(format!("sensor.rate_cutoff_hz={}", fmt_real(f)));
+                }
+                _ => sets.push("sensor.kind=ideal".into()),
+            }
+            let scenario = map_scenario(user_sets, &sets)?;
+            out.push(MapJob {
+                start,
+                counts,
+                cutoff,
+                sets,
+                scenario,
+            });
+        }
+    }
+    Ok((out, paper_counts, paper_cutoff))
+}
+
+/// The command that repeats a map run alone.
+fn map_command(user_sets: &[String], sets: &[String]) -> String {
+    let mut c = format!("helictl run {MAP_SCENARIO} --controller {MAP_CONTROLLER}");
+    for s in user_sets.iter().chain(sets) {
+        if s.contains(' ') {
+            c.push_str(&format!(" --set '{s}'"));
+        } else {
+            c.push_str(&format!(" --set {s}"));
+        }
+    }
+    c
+}
+
+/// Runs the map (in parallel) and collects its cells.
+fn run_map(user_sets: &[String]) -> CliResult<FeasibilityMap> {
+    let (jobs, paper_counts, paper_cutoff) = map_jobs(user_sets)?;
+    let cells: Vec<Cell> = jobs
+        .par_iter()
+        .map(|j| {
+            let r = run::run(&j.scenario, &j.scenario.controllers[0], None)
+                .with_context(|| format!("feasibility map run {}", j.sets.join(" ")))
+                .map_err(input)?;
+            Ok(Cell::new(
+                j.start,
+                j.counts,
+                j.cutoff,
+                j.sets.clone(),
+                map_command(user_sets, &j.sets),
+                &r.summary,
+            ))
+        })
+        .collect::<CliResult<_>>()?;
+    let constraint = jobs
+        .first()
+        .map(|j| report::constraint_text(&j.scenario.constraint))
+        .unwrap_or_default();
+    let (ideal, cells): (Vec<Cell>, Vec<Cell>) =
+        cells.into_iter().partition(|c| c.counts_per_rev.is_none());
+    Ok(FeasibilityMap {
+        scenario: MAP_SCENARIO.to_string(),
+        controller: MAP_CONTROLLER.to_string(),
+        constraint,
+        counts: MAP_COUNTS
+            .iter()
+            .map(|k| [paper_counts[0] * k, paper_counts[1] * k])
+            .collect(),
+        cutoffs: MAP_CUTOFFS.iter().map(|f| paper_cutoff * f).collect(),
+        paper_counts,
+        paper_cutoff,
+        cells,
+        ideal,
+    })
+}
 
 /// A study's scenario and its runs.
 struct Loaded {
@@ -345,18 +499,25 @@ pub fn paper(a: &PaperArgs, quiet: bool) -> CliResult {
         .flat_map(|l| l.jobs.iter().map(move |j| (l, j, run_key(l.study.name, j))))
         .collect();
 
-    let results: Vec<RunResult> = tasks
-        .par_iter()
-        .map(|(_, job, key)| {
-            run::run(
-                &job.scenario,
-                &job.scenario.controllers[job.controller],
-                None,
-            )
-            .with_context(|| format!("run {key}"))
-            .map_err(input)
-        })
-        .collect::<CliResult<_>>()?;
+    let (results, map) = rayon::join(
+        || {
+            tasks
+                .par_iter()
+                .map(|(_, job, key)| {
+                    run::run(
+                        &job.scenario,
+                        &job.scenario.controllers[job.controller],
+                        None,
+                    )
+                    .with_context(|| format!("run {key}"))
+                    .map_err(input)
+                })
+                .collect::<CliResult<Vec<RunResult>>>()
+        },
+        || run_map(&a.sets),
+    );
+    let results = results?;
+    let map = map?;
     let by_key: BTreeMap<&str, &RunResult> = tasks
         .iter()
         .map(|(_, _, k)| k.as_str())
@@ -376,7 +537,7 @@ pub fn paper(a: &PaperArgs, quiet: bool) -> CliResult {
 
     // Writing the runs (mostly trace.csv) and drawing the figures are independent.
     let plans = figure_plans(&loaded);
-    let (written, pngs) = rayon::join(
+    let (written, (pngs, map_png)) = rayon::join(
         || {
             tasks
                 .par_iter()
@@ -385,14 +546,40 @@ pub fn paper(a: &PaperArgs, quiet: bool) -> CliResult {
                 .collect::<CliResult<Vec<()>>>()
         },
         || {
-            plans
-                .par_iter()
-                .map(|p| draw(p, &by_key, out).map_err(failed))
-                .collect::<CliResult<Vec<Vec<u8>>>>()
+            rayon::join(
+                || {
+                    plans
+                        .par_iter()
+                        .map(|p| draw(p, &by_key, out).map_err(failed))
+                        .collect::<CliResult<Vec<Vec<u8>>>>()
+                },
+                || feasibility_plot::render(&map, &out.join(MAP_STEM)).map_err(failed),
+            )
         },
     );
     written?;
     let pngs = pngs?;
+    let map_figure = ReportFigure {
+        stem: MAP_STEM.to_string(),
+        caption: format!(
+            "Feasibility map (claim 6a): samples of the {MAP_CONTROLLER} control on \
+             {MAP_SCENARIO} with ‖z1‖ ≥ c ({}) for encoder resolutions {} and rate-filter \
+             cut-offs {} Hz, from rest and started on the reference; the paper's setting is \
+             outlined, the ideal sensor below each panel.",
+            map.constraint,
+            map.counts
+                .iter()
+                .map(|c| format!("{}/{}", c[0], c[1]))
+                .collect::<Vec<_>>()
+                .join(", "),
+            map.cutoffs
+                .iter()
+                .map(|f| f.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+        png: map_png?,
+    };
 
     let facts: BTreeMap<String, ScenarioFacts> = loaded
         .iter()
@@ -406,7 +593,7 @@ pub fn paper(a: &PaperArgs, quiet: bool) -> CliResult {
             )
         })
         .collect();
-    let claims = report::claims(&rows, &facts);
+    let claims = report::claims(&rows, &facts, Some(&map));
 
     write_json(&out.join("metrics.json"), &rows).map_err(failed)?;
     write_atomic_with(&out.join("metrics.csv"), |w| {
@@ -419,6 +606,7 @@ pub fn paper(a: &PaperArgs, quiet: bool) -> CliResult {
     })
     .map_err(failed)?;
     write_json(&out.join("claims.json"), &claims).map_err(failed)?;
+    write_json(&out.join("feasibility.json"), &map).map_err(failed)?;
     let markdown = report::claims_markdown(&claims);
     write_atomic(&out.join("claims.md"), markdown.as_bytes()).map_err(failed)?;
 
@@ -455,16 +643,18 @@ pub fn paper(a: &PaperArgs, quiet: bool) -> CliResult {
         claims: &claims,
         sections: &sections,
         settle_band,
+        feasibility: Some(&map_figure),
     });
     write_atomic(&out.join("report.html"), html.as_bytes()).map_err(failed)?;
 
     if !quiet {
         print!("{}", report::claims_text(&claims));
         println!(
-            "wrote {} ({} runs, {} figures) in {:.1} s; open {}",
+            "wrote {} ({} runs and {} feasibility-map runs, {} figures) in {:.1} s; open {}",
             out.display(),
             rows.len(),
-            plans.len(),
+            map.cells.len() + map.ideal.len(),
+            plans.len() + 1,
             start.elapsed().as_secs_f64(),
             out.join("report.html").display()
         );

@@ -8,6 +8,7 @@ use serde::Serialize;
 use serde_json::{Map, Value};
 
 use super::e3;
+use super::feasibility::{Cell, FeasibilityMap, Start};
 use super::rows::{MetricsRow, ScenarioFacts};
 
 /// Largest relative spread (max − min) / mean of the paper-ic settling times that still
@@ -19,14 +20,25 @@ pub const SETTLING_SPREAD_LIMIT: f64 = 0.5;
 pub struct ClaimNumber {
     /// What it is, e.g. `violations` or `spread/mean`.
     pub name: String,
-    /// The run it was read from (`None` for a number derived from others).
+    /// Where it was read: `metrics.json` (a run of the report), `feasibility.json` (a cell
+    /// of the feasibility map) or `derived` (computed from other numbers of the claim).
+    pub source: &'static str,
+    /// The run (`metrics.json`) or cell id (`feasibility.json`) it was read from (`None` for
+    /// a number derived from others).
     pub run: Option<String>,
-    /// The field of that run's row in `metrics.json`.
+    /// The field of that run's row in `metrics.json` or of that cell in `feasibility.json`.
     pub field: Option<String>,
-    /// The value exactly as in `metrics.json` (`null`: the metric has no value, e.g. a run
-    /// that never settles).
+    /// The value exactly as in its source (`null`: the metric has no value, e.g. a run that
+    /// never settles).
     pub value: Value,
 }
+
+/// Source names of [`ClaimNumber::source`].
+pub const FROM_METRICS: &str = "metrics.json";
+/// A number of a feasibility-map cell.
+pub const FROM_FEASIBILITY: &str = "feasibility.json";
+/// A number computed from others.
+pub const DERIVED: &str = "derived";
 
 /// One row of "paper's claim — measured".
 #[derive(Debug, Clone, Serialize)]
@@ -41,7 +53,10 @@ pub struct Claim {
     pub measured: String,
     /// Whether the claim holds on these runs by `rule`.
     pub holds: bool,
-    /// Every number used, with where it came from.
+    /// For a claim that does not hold: what the runs show about why, generated from their
+    /// numbers (`None` when the claim holds).
+    pub why: Option<String>,
+    /// Every number used (for the verdict and for `why`), with where it came from.
     pub numbers: Vec<ClaimNumber>,
 }
 
@@ -58,14 +73,17 @@ struct Rows {
 }
 
 /// Collects the numbers of one claim and remembers which runs it read.
-struct Reader<'a> {
+pub(super) struct Reader<'a> {
     rows: &'a Rows,
+    /// The feasibility map, when it was made.
+    pub(super) map: Option<&'a FeasibilityMap>,
     numbers: Vec<ClaimNumber>,
     runs: Vec<String>,
 }
 
 impl Reader<'_> {
-    fn field(&mut self, run: &str, field: &str) -> Result<Option<f64>, String> {
+    /// A metric of a run that may have no value (a settling time that never happened).
+    pub(super) fn field(&mut self, run: &str, field: &str) -> Result<Option<f64>, String> {
         let row = self
             .rows
             .rows
@@ -84,6 +102,7 @@ impl Reader<'_> {
         }
         self.numbers.push(ClaimNumber {
             name: field.to_string(),
+            source: FROM_METRICS,
             run: Some(run.to_string()),
             field: Some(field.to_string()),
             value: v.clone(),
@@ -92,14 +111,42 @@ impl Reader<'_> {
     }
 
     /// A metric that always has a value.
-    fn num(&mut self, run: &str, field: &str) -> Result<f64, String> {
+    pub(super) fn num(&mut self, run: &str, field: &str) -> Result<f64, String> {
         self.field(run, field)?
             .ok_or_else(|| format!("{run}: {field} has no value"))
     }
 
-    fn derived(&mut self, name: &str, value: Option<f64>) {
+    /// A metric of both axes, `theta_{metric}` and `psi_{metric}`.
+    pub(super) fn axes(&mut self, run: &str, metric: &str) -> Result<[f64; 2], String> {
+        Ok([
+            self.num(run, &format!("theta_{metric}"))?,
+            self.num(run, &format!("psi_{metric}"))?,
+        ])
+    }
+
+    /// Field `field` of a feasibility-map cell, recorded exactly as `feasibility.json` has it
+    /// (0 if the cell has no such number).
+    pub(super) fn cell(&mut self, cell: &Cell, field: &str) -> f64 {
+        let value = serde_json::to_value(cell)
+            .ok()
+            .and_then(|v| v.get(field).cloned())
+            .unwrap_or(Value::Null);
+        let number = value.as_f64().unwrap_or(0.0);
+        self.numbers.push(ClaimNumber {
+            name: field.to_string(),
+            source: FROM_FEASIBILITY,
+            run: Some(cell.id.clone()),
+            field: Some(field.to_string()),
+            value,
+        });
+        number
+    }
+
+    /// A number computed from others.
+    pub(super) fn derived(&mut self, name: &str, value: Option<f64>) {
         self.numbers.push(ClaimNumber {
             name: name.to_string(),
+            source: DERIVED,
             run: None,
             field: None,
             value: value.map_or(Value::Null, Value::from),
@@ -126,14 +173,54 @@ fn when(v: Option<f64>) -> String {
         .unwrap_or_default()
 }
 
-/// The measured text and verdict of one claim.
-type Outcome = Result<(String, bool), String>;
+/// What a claim's rule found: the measured text, the verdict and what the runs show about
+/// why (kept only when the claim does not hold).
+pub(super) struct Verdict {
+    /// The measured numbers as text.
+    pub(super) measured: String,
+    /// Whether the claim holds.
+    pub(super) holds: bool,
+    /// Why it does not hold, from the runs' numbers.
+    pub(super) why: String,
+}
+
+/// The verdict of one claim, or why it could not be measured.
+pub(super) type Outcome = Result<Verdict, String>;
+
+/// One claim of the table: its text, rule and measurement.
+pub(super) struct ClaimDef<'a> {
+    /// Row number.
+    pub(super) id: String,
+    /// What the paper claims.
+    pub(super) claim: String,
+    /// How the verdict is decided.
+    pub(super) rule: String,
+    /// Reads the numbers and decides.
+    pub(super) measure: Box<dyn Fn(&mut Reader) -> Outcome + 'a>,
+}
+
+/// `x / y` as "k times" text for a why, e.g. `6.80 times`.
+pub(super) fn times(x: f64, y: f64) -> String {
+    if y != 0.0 && (x / y).is_finite() {
+        format!("{:.2} times", x / y)
+    } else {
+        "—".to_string()
+    }
+}
+
+/// The name of axis `i` of z1.
+pub(super) const AXIS: [&str; 2] = ["z11", "z12"];
 
 /// Builds the table "paper's claim — measured" from the metrics rows.
 ///
-/// `facts` holds, per scenario name, its constraint and settling band. A claim whose runs are
-/// missing or incomplete does not hold, and its text says why.
-pub fn claims(rows: &[MetricsRow], facts: &BTreeMap<String, ScenarioFacts>) -> Vec<Claim> {
+/// `facts` holds, per scenario name, its constraint and settling band; `map` is the
+/// feasibility map of claim 6a, when it was made. A claim whose runs are missing or
+/// incomplete does not hold, and its text says why.
+pub fn claims(
+    rows: &[MetricsRow],
+    facts: &BTreeMap<String, ScenarioFacts>,
+    map: Option<&FeasibilityMap>,
+) -> Vec<Claim> {
     let rows = Rows {
         rows: rows
             .iter()
@@ -152,204 +239,153 @@ pub fn claims(rows: &[MetricsRow], facts: &BTreeMap<String, ScenarioFacts>) -> V
             .map(|f| f.constraint.clone())
             .unwrap_or_else(|| "c".to_string())
     };
-    let band = facts.get("paper-ic").map(|f| f.settle_band).unwrap_or(0.0);
-    let mut out = Vec::new();
-    let mut add = |id: &str, claim: String, rule: String, f: &dyn Fn(&mut Reader) -> Outcome| {
-        let mut r = Reader {
-            rows: &rows,
-            numbers: Vec::new(),
-            runs: Vec::new(),
-        };
-        let (measured, holds) = match f(&mut r) {
-            Ok((text, holds)) => {
-                let bad = r.incomplete();
-                if bad.is_empty() {
-                    (text, holds)
-                } else {
-                    (
-                        format!("{text} — run(s) incomplete: {}", bad.join(", ")),
-                        false,
-                    )
-                }
+    let mut defs = paper_claims(&rows, facts);
+    defs.extend(super::figure_claims::claims(&c_of));
+    defs.into_iter().map(|d| decide(&rows, map, d)).collect()
+}
+
+/// Runs one claim's rule and makes its row.
+fn decide(rows: &Rows, map: Option<&FeasibilityMap>, d: ClaimDef) -> Claim {
+    let mut r = Reader {
+        rows,
+        map,
+        numbers: Vec::new(),
+        runs: Vec::new(),
+    };
+    let (measured, holds, why) = match (d.measure)(&mut r) {
+        Ok(v) => {
+            let bad = r.incomplete();
+            if bad.is_empty() {
+                (v.measured, v.holds, v.why)
+            } else {
+                let why = format!("run(s) {} stopped before the end", bad.join(", "));
+                (
+                    format!("{} — run(s) incomplete: {}", v.measured, bad.join(", ")),
+                    false,
+                    why,
+                )
             }
-            Err(e) => (format!("not measured: {e}"), false),
-        };
-        out.push(Claim {
+        }
+        Err(e) => (
+            format!("not measured: {e}"),
+            false,
+            format!("the runs it needs are missing ({e})"),
+        ),
+    };
+    Claim {
+        id: d.id,
+        claim: d.claim,
+        rule: d.rule,
+        measured,
+        holds,
+        why: (!holds).then_some(why),
+        numbers: r.numbers,
+    }
+}
+
+/// Claims 1–7: constraint, tracking, quantizer and settling.
+fn paper_claims<'a>(rows: &'a Rows, facts: &BTreeMap<String, ScenarioFacts>) -> Vec<ClaimDef<'a>> {
+    let c_of = |s: &str| {
+        facts
+            .get(s)
+            .map(|f| f.constraint.clone())
+            .unwrap_or_else(|| "c".to_string())
+    };
+    let band = facts.get("paper-ic").map(|f| f.settle_band).unwrap_or(0.0);
+    let def = |id: &str,
+               claim: String,
+               rule: String,
+               measure: Box<dyn Fn(&mut Reader) -> Outcome + 'a>| {
+        ClaimDef {
             id: id.to_string(),
             claim,
             rule,
-            measured,
-            holds,
-            numbers: r.numbers,
-        });
+            measure,
+        }
     };
-
-    add(
-        "1",
-        format!(
-            "The proposed control keeps the tracking error inside the constraint {} \
-             (paper-sim, Fig. 3(c)–(d))",
-            c_of("paper-sim")
+    let mut out = vec![
+        def(
+            "1",
+            format!(
+                "The proposed control keeps the tracking error inside the constraint {} \
+                 (paper-sim, Fig. 3(c)–(d))",
+                c_of("paper-sim")
+            ),
+            "holds if no sample has ‖z1‖ ≥ c (0 violations)".into(),
+            Box::new(|r| inside(r, "paper-sim/proposed")),
         ),
-        "holds if no sample has ‖z1‖ ≥ c (0 violations)".into(),
-        &|r| inside(r, "paper-sim/proposed"),
-    );
-    add(
-        "2",
-        "The proposed control tracks with smaller errors than PD (paper-sim, Fig. 3)".into(),
-        "holds if the proposed control's whole-run RMS of z11 and of z12 are both below PD's"
-            .into(),
-        &|r| {
-            let (p, q) = ("paper-sim/proposed", "paper-sim/pd");
-            let (pt, qt) = (r.num(p, "theta_rms")?, r.num(q, "theta_rms")?);
-            let (pp, qp) = (r.num(p, "psi_rms")?, r.num(q, "psi_rms")?);
-            Ok((
-                format!(
-                    "RMS z11: {} (proposed) vs {} rad (PD); RMS z12: {} vs {} rad",
-                    e3(pt),
-                    e3(qt),
-                    e3(pp),
-                    e3(qp)
-                ),
-                pt < qt && pp < qp,
-            ))
-        },
-    );
-    add(
-        "3",
-        "The proposed control tracks better than the finite-time control (paper-sim, Fig. 4)"
-            .into(),
-        "holds if the proposed control's whole-run RMS of z11 and of z12 are both below the \
-         finite-time control's; the last-half RMS is shown for the steady state"
-            .into(),
-        &|r| {
-            let (p, q) = ("paper-sim/proposed", "paper-sim/finite-time");
-            let (pt, qt) = (r.num(p, "theta_rms")?, r.num(q, "theta_rms")?);
-            let (pp, qp) = (r.num(p, "psi_rms")?, r.num(q, "psi_rms")?);
-            let (lt, mt) = (
-                r.num(p, "theta_rms_last_half")?,
-                r.num(q, "theta_rms_last_half")?,
-            );
-            let (lp, mp) = (
-                r.num(p, "psi_rms_last_half")?,
-                r.num(q, "psi_rms_last_half")?,
-            );
-            let last = if lt < mt && lp < mp {
-                "lower on both axes"
-            } else if lt >= mt && lp >= mp {
-                "higher on both axes"
-            } else {
-                "lower on one axis only"
-            };
-            Ok((
-                format!(
-                    "whole run: RMS z11 {} (proposed) vs {} rad (finite-time), RMS z12 {} vs {} \
-                     rad; last half: RMS z11 {} vs {} rad, RMS z12 {} vs {} rad (proposed {last})",
-                    e3(pt),
-                    e3(qt),
-                    e3(pp),
-                    e3(qp),
-                    e3(lt),
-                    e3(mt),
-                    e3(lp),
-                    e3(mp)
-                ),
-                pt < qt && pp < qp,
-            ))
-        },
-    );
-    add(
-        "4",
-        "The hysteresis quantizer switches less often than a logarithmic quantizer \
-         (paper-sim, proposed control)"
-            .into(),
-        "holds if the total quantizer switches (both channels) with the hysteresis quantizer \
-         are fewer than with the logarithmic one on the same run"
-            .into(),
-        &|r| {
-            let h = r.num("paper-sim/proposed", "quantizer_switches_total")?;
-            let l = r.num("paper-sim-logarithmic/proposed", "quantizer_switches_total")?;
-            let ratio = if l > 0.0 { Some(h / l) } else { None };
-            r.derived("hysteresis/logarithmic", ratio);
-            Ok((
-                format!(
-                    "{h} switches (hysteresis) vs {l} (logarithmic){}",
-                    ratio.map(|x| format!(", ratio {x:.3}")).unwrap_or_default()
-                ),
-                h < l,
-            ))
-        },
-    );
-    add(
-        "5",
-        "The settling time is nearly independent of the initial condition and below the \
-         fixed-time bound T_max (paper-ic, Fig. 5)"
-            .into(),
-        format!(
-            "settling time: both axes stay within |z1_i| ≤ {band} rad from then on; holds if \
-             every start settles before T_max (Eq. 57, ε' = {T_MAX_EPSILON}) and \
-             (max − min)/mean of the settling times ≤ {SETTLING_SPREAD_LIMIT}"
+        def(
+            "2",
+            "The proposed control tracks with smaller errors than PD (paper-sim, Fig. 3)".into(),
+            "holds if the proposed control's whole-run RMS of z11 and of z12 are both below PD's"
+                .into(),
+            Box::new(|r| {
+                let (p, q) = ("paper-sim/proposed", "paper-sim/pd");
+                let a = r.axes(p, "rms")?;
+                let b = r.axes(q, "rms")?;
+                Ok(Verdict {
+                    measured: format!(
+                        "RMS z11: {} (proposed) vs {} rad (PD); RMS z12: {} vs {} rad",
+                        e3(a[0]),
+                        e3(b[0]),
+                        e3(a[1]),
+                        e3(b[1])
+                    ),
+                    holds: a[0] < b[0] && a[1] < b[1],
+                    why: not_below(a, b, "the proposed control's RMS", "PD's"),
+                })
+            }),
         ),
-        &|r| {
-            let runs: Vec<String> = rows
-                .rows
-                .iter()
-                .filter(|(_, o)| o.get("scenario") == Some(&Value::String("paper-ic".into())))
-                .filter(|(_, o)| o.get("controller") == Some(&Value::String("proposed".into())))
-                .map(|(k, _)| k.clone())
-                .collect();
-            if runs.is_empty() {
-                return Err("no paper-ic runs".into());
-            }
-            let mut parts = Vec::new();
-            let mut times = Vec::new();
-            let mut below = true;
-            for run in &runs {
-                let ts = r.field(run, "settling_time")?;
-                let tmax = r.num(run, "fixed_time_bound")?;
-                let case = run.split('/').nth(1).unwrap_or(run);
-                parts.push(format!("{case}: {}", secs(ts)));
-                match ts {
-                    Some(t) => {
-                        below &= t < tmax;
-                        times.push(t);
-                    }
-                    None => below = false,
-                }
-            }
-            let tmax = r.num(&runs[0], "fixed_time_bound")?;
-            let all = times.len() == runs.len();
-            let (spread, mean, rel) = if all {
-                let max = times.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                let min = times.iter().copied().fold(f64::INFINITY, f64::min);
-                let mean = times.iter().sum::<f64>() / times.len() as f64;
-                (Some(max - min), Some(mean), Some((max - min) / mean))
-            } else {
-                (None, None, None)
-            };
-            r.derived("spread max−min (s)", spread);
-            r.derived("mean (s)", mean);
-            r.derived("spread/mean", rel);
-            let text = format!(
-                "{}; spread {} over mean {} = {}; T_max = {tmax:.3} s{}",
-                parts.join(", "),
-                secs(spread),
-                secs(mean),
-                rel.map(|x| format!("{x:.3}")).unwrap_or_else(|| "—".into()),
-                if below {
-                    ", all below T_max"
-                } else {
-                    ", not all below T_max"
-                }
-            );
-            Ok((
-                text,
-                all && below && rel.is_some_and(|x| x <= SETTLING_SPREAD_LIMIT),
-            ))
-        },
-    );
+        def(
+            "3",
+            "The proposed control tracks better than the finite-time control (paper-sim, Fig. 4)"
+                .into(),
+            "holds if the proposed control's whole-run RMS of z11 and of z12 are both below the \
+             finite-time control's; the last-half RMS is shown for the steady state"
+                .into(),
+            Box::new(claim3),
+        ),
+        def(
+            "4",
+            "The hysteresis quantizer switches less often than a logarithmic quantizer \
+             (paper-sim, proposed control)"
+                .into(),
+            "holds if the total quantizer switches (both channels) with the hysteresis quantizer \
+             are fewer than with the logarithmic one on the same run"
+                .into(),
+            Box::new(|r| {
+                let h = r.num("paper-sim/proposed", "quantizer_switches_total")?;
+                let l = r.num("paper-sim-logarithmic/proposed", "quantizer_switches_total")?;
+                let ratio = if l > 0.0 { Some(h / l) } else { None };
+                r.derived("hysteresis/logarithmic", ratio);
+                Ok(Verdict {
+                    measured: format!(
+                        "{h} switches (hysteresis) vs {l} (logarithmic){}",
+                        ratio.map(|x| format!(", ratio {x:.3}")).unwrap_or_default()
+                    ),
+                    holds: h < l,
+                    why: format!(
+                        "the hysteresis quantizer switched {} as often as the logarithmic one",
+                        times(h, l)
+                    ),
+                })
+            }),
+        ),
+        def(
+            "5",
+            "The settling time is nearly independent of the initial condition and below the \
+             fixed-time bound T_max (paper-ic, Fig. 5)"
+                .into(),
+            format!(
+                "settling time: both axes stay within |z1_i| ≤ {band} rad from then on; holds if \
+                 every start settles before T_max (Eq. 57, ε' = {T_MAX_EPSILON}) and \
+                 (max − min)/mean of the settling times ≤ {SETTLING_SPREAD_LIMIT}"
+            ),
+            Box::new(move |r| claim5(r, rows)),
+        ),
+    ];
     for (id, s) in [("6a", "paper-exp"), ("6b", "paper-exp-relaxed")] {
-        add(
+        out.push(def(
             id,
             format!(
                 "On the rig-like plant, the constrained proposed control keeps the errors inside {} \
@@ -357,10 +393,16 @@ pub fn claims(rows: &[MetricsRow], facts: &BTreeMap<String, ScenarioFacts>) -> V
                 c_of(s)
             ),
             "holds if no sample has ‖z1‖ ≥ c (0 violations)".into(),
-            &|r| inside(r, &format!("{s}/proposed")),
-        );
+            Box::new(move |r| {
+                let mut v = inside(r, &format!("{s}/proposed"))?;
+                if let Some(map) = r.map.filter(|m| m.scenario == s) {
+                    v.why = format!("{}. {}", v.why, map_why(r, map));
+                }
+                Ok(v)
+            }),
+        ));
     }
-    add(
+    out.push(def(
         "7",
         format!(
             "Without the output constraint the errors leave the bound {} (paper-exp, Fig. 8(c))",
@@ -368,46 +410,266 @@ pub fn claims(rows: &[MetricsRow], facts: &BTreeMap<String, ScenarioFacts>) -> V
         ),
         "holds if the unconstrained proposed control has samples with ‖z1‖ ≥ c (violations > 0)"
             .into(),
-        &|r| {
+        Box::new(|r| {
             let run = "paper-exp/proposed-unconstrained";
             let v = r.num(run, "violations")?;
             let n = r.num(run, "samples")?;
             let m = r.num(run, "min_margin")?;
             let first = r.field(run, "first_violation")?;
             let constrained = r.num("paper-exp/proposed", "violations")?;
-            Ok((
-                format!(
+            let peak = r.axes(run, "max_abs")?;
+            Ok(Verdict {
+                measured: format!(
                     "{v} of {n} samples outside{}; worst margin {} rad (the constrained \
                      control: {constrained} samples outside)",
                     when(first),
                     e3(m)
                 ),
-                v > 0.0,
-            ))
-        },
-    );
+                holds: v > 0.0,
+                why: format!(
+                    "the unconstrained control stays inside c by itself: its smallest margin is \
+                     {} rad, max|z11| = {} and max|z12| = {} rad",
+                    e3(m),
+                    e3(peak[0]),
+                    e3(peak[1])
+                ),
+            })
+        }),
+    ));
     out
 }
 
-/// Claims 1 and 6: the run stays inside its constraint.
-fn inside(r: &mut Reader, run: &str) -> Outcome {
+/// Why a "below on both axes" comparison failed: the axes where `a` is not below `b`.
+pub(super) fn not_below(a: [f64; 2], b: [f64; 2], what: &str, other: &str) -> String {
+    let parts: Vec<String> = (0..2)
+        .filter(|&i| a[i].partial_cmp(&b[i]) != Some(std::cmp::Ordering::Less))
+        .map(|i| {
+            format!(
+                "on {} {what} is {} {other} ({} vs {})",
+                AXIS[i],
+                times(a[i], b[i]),
+                e3(a[i]),
+                e3(b[i])
+            )
+        })
+        .collect();
+    if parts.is_empty() {
+        format!("{what} is below {other} on both axes")
+    } else {
+        parts.join("; ")
+    }
+}
+
+/// Claim 3: the proposed control's whole-run RMS against the finite-time control's, and
+/// where the difference comes from (peak and last half).
+fn claim3(r: &mut Reader) -> Outcome {
+    let (p, q) = ("paper-sim/proposed", "paper-sim/finite-time");
+    let a = r.axes(p, "rms")?;
+    let b = r.axes(q, "rms")?;
+    let la = r.axes(p, "rms_last_half")?;
+    let lb = r.axes(q, "rms_last_half")?;
+    let lower_last = la[0] < lb[0] && la[1] < lb[1];
+    let last = if lower_last {
+        "lower on both axes"
+    } else if la[0] >= lb[0] && la[1] >= lb[1] {
+        "higher on both axes"
+    } else {
+        "lower on one axis only"
+    };
+    let measured = format!(
+        "whole run: RMS z11 {} (proposed) vs {} rad (finite-time), RMS z12 {} vs {} \
+         rad; last half: RMS z11 {} vs {} rad, RMS z12 {} vs {} rad (proposed {last})",
+        e3(a[0]),
+        e3(b[0]),
+        e3(a[1]),
+        e3(b[1]),
+        e3(la[0]),
+        e3(lb[0]),
+        e3(la[1]),
+        e3(lb[1])
+    );
+    let pa = r.axes(p, "max_abs")?;
+    let pb = r.axes(q, "max_abs")?;
+    let sa = r.axes(p, "tv_per_s_start")?;
+    let sb = r.axes(q, "tv_per_s_start")?;
+    let mut why = not_below(
+        a,
+        b,
+        "proposed control's whole-run RMS",
+        "the finite-time control's",
+    );
+    if pa[0] > pb[0] || pa[1] > pb[1] {
+        why.push_str(&format!(
+            "; the proposed control's error peaks higher at the start (max|z11| {} vs {} rad, \
+             max|z12| {} vs {} rad; total variation in the first 2 s {} vs {} and {} vs {} rad/s)",
+            e3(pa[0]),
+            e3(pb[0]),
+            e3(pa[1]),
+            e3(pb[1]),
+            e3(sa[0]),
+            e3(sb[0]),
+            e3(sa[1]),
+            e3(sb[1])
+        ));
+    }
+    if lower_last {
+        why.push_str(&format!(
+            "; over the last half it is {} and {} lower: the start-up transient decides the \
+             whole-run RMS",
+            times(lb[0], la[0]),
+            times(lb[1], la[1])
+        ));
+    }
+    Ok(Verdict {
+        measured,
+        holds: a[0] < b[0] && a[1] < b[1],
+        why,
+    })
+}
+
+/// Claim 5: settling times of the paper-ic starts against T_max and their spread.
+fn claim5(r: &mut Reader, rows: &Rows) -> Outcome {
+    let runs: Vec<String> = rows
+        .rows
+        .iter()
+        .filter(|(_, o)| o.get("scenario") == Some(&Value::String("paper-ic".into())))
+        .filter(|(_, o)| o.get("controller") == Some(&Value::String("proposed".into())))
+        .map(|(k, _)| k.clone())
+        .collect();
+    if runs.is_empty() {
+        return Err("no paper-ic runs".into());
+    }
+    let mut parts = Vec::new();
+    let mut times_s = Vec::new();
+    let mut late = Vec::new();
+    let mut below = true;
+    for run in &runs {
+        let ts = r.field(run, "settling_time")?;
+        let tmax = r.num(run, "fixed_time_bound")?;
+        let case = run.split('/').nth(1).unwrap_or(run);
+        parts.push(format!("{case}: {}", secs(ts)));
+        match ts {
+            Some(t) => {
+                below &= t < tmax;
+                if t >= tmax {
+                    late.push(format!("{case} settles at {t:.3} s ≥ T_max"));
+                }
+                times_s.push(t);
+            }
+            None => {
+                below = false;
+                late.push(format!("{case} never settles"));
+            }
+        }
+    }
+    let tmax = r.num(&runs[0], "fixed_time_bound")?;
+    let all = times_s.len() == runs.len();
+    let (spread, mean, rel) = if all {
+        let max = times_s.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let min = times_s.iter().copied().fold(f64::INFINITY, f64::min);
+        let mean = times_s.iter().sum::<f64>() / times_s.len() as f64;
+        (Some(max - min), Some(mean), Some((max - min) / mean))
+    } else {
+        (None, None, None)
+    };
+    r.derived("spread max−min (s)", spread);
+    r.derived("mean (s)", mean);
+    r.derived("spread/mean", rel);
+    let measured = format!(
+        "{}; spread {} over mean {} = {}; T_max = {tmax:.3} s{}",
+        parts.join(", "),
+        secs(spread),
+        secs(mean),
+        rel.map(|x| format!("{x:.3}")).unwrap_or_else(|| "—".into()),
+        if below {
+            ", all below T_max"
+        } else {
+            ", not all below T_max"
+        }
+    );
+    let mut why = late;
+    if let Some(x) = rel.filter(|&x| x > SETTLING_SPREAD_LIMIT) {
+        why.push(format!(
+            "the settling times spread by {x:.3} of their mean (limit {SETTLING_SPREAD_LIMIT})"
+        ));
+    }
+    Ok(Verdict {
+        measured,
+        holds: all && below && rel.is_some_and(|x| x <= SETTLING_SPREAD_LIMIT),
+        why: why.join("; "),
+    })
+}
+
+/// Claims 1, 6 and 13: the run stays inside its constraint; why not: when it first leaves,
+/// how long the motors saturate and how often the barrier was clamped.
+pub(super) fn inside(r: &mut Reader, run: &str) -> Outcome {
     let v = r.num(run, "violations")?;
     let n = r.num(run, "samples")?;
     let m = r.num(run, "min_margin")?;
     let first = r.field(run, "first_violation")?;
-    Ok((
-        format!(
+    let sat = r.axes(run, "saturated_fraction")?;
+    let clamps = r.num(run, "controller_violations")?;
+    Ok(Verdict {
+        measured: format!(
             "{v} of {n} samples with ‖z1‖ ≥ c{}; min margin c − ‖z1‖ = {} rad",
             when(first),
             e3(m)
         ),
-        v == 0.0,
-    ))
+        holds: v == 0.0,
+        why: format!(
+            "the error leaves c{} and is outside for {:.1} % of the run; the voltages are \
+             saturated {:.1} % (V_f) and {:.1} % (V_d) of the time{}",
+            when(first).replace(", first", ""),
+            100.0 * v / n.max(1.0),
+            100.0 * sat[0],
+            100.0 * sat[1],
+            if clamps > 0.0 {
+                format!(" and the barrier was clamped {clamps} times")
+            } else {
+                String::new()
+            }
+        ),
+    })
+}
+
+/// Claim 6a's why: what the feasibility map shows, its numbers recorded.
+fn map_why(r: &mut Reader, map: &FeasibilityMap) -> String {
+    for c in map.cells.iter().chain(&map.ideal) {
+        r.cell(c, "violations");
+    }
+    let mut text = map.summary();
+    let rest = Start::Rest;
+    match (map.paper(rest), map.ideal(rest)) {
+        (Some(p), Some(i)) if !p.feasible() && i.violations < p.violations => {
+            r.cell(i, "min_margin");
+            text.push_str(&format!(
+                ". The sensor is what the constraint cannot absorb: with exact angles and rates \
+                 the violations drop from {} to {}",
+                p.violations, i.violations
+            ));
+        }
+        _ => {}
+    }
+    if let (Some(p), Some(q)) = (map.paper(rest), map.paper(Start::Reference)) {
+        if q.violations < p.violations {
+            text.push_str(&format!(
+                "; starting on the reference instead of at rest they drop from {} to {}",
+                p.violations, q.violations
+            ));
+        } else {
+            text.push_str(&format!(
+                "; starting on the reference does not help ({} violations vs {} from rest)",
+                q.violations, p.violations
+            ));
+        }
+    }
+    text
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::paper_cmd::report::feasibility::{Cell, FeasibilityMap, Start};
     use helictl_sim::run::Summary;
 
     fn row(run: &str, scenario: &str, controller: &str) -> MetricsRow {
@@ -441,14 +703,14 @@ mod tests {
         ];
         rows[1].psi_rms = 0.2;
         rows[1].theta_rms = 0.2;
-        let c = claims(&rows, &BTreeMap::new());
+        let c = claims(&rows, &BTreeMap::new(), None);
         let get = |id: &str| c.iter().find(|c| c.id == id).unwrap().clone();
         assert!(get("1").holds, "{:?}", get("1"));
         assert!(get("2").holds);
         assert!(!get("3").holds);
         assert!(get("3").measured.contains("not measured"));
         rows[1].complete = false;
-        let c = claims(&rows, &BTreeMap::new());
+        let c = claims(&rows, &BTreeMap::new(), None);
         let two = c.iter().find(|c| c.id == "2").unwrap();
         assert!(!two.holds && two.measured.contains("incomplete"), "{two:?}");
     }
@@ -462,7 +724,7 @@ mod tests {
             rows.push(r);
         }
         let five = |rows: &[MetricsRow]| {
-            claims(rows, &BTreeMap::new())
+            claims(rows, &BTreeMap::new(), None)
                 .into_iter()
                 .find(|c| c.id == "5")
                 .unwrap()
@@ -475,5 +737,252 @@ mod tests {
         assert!(!five(&rows).holds);
         rows[3].settling_time = None;
         assert!(!five(&rows).holds);
+    }
+
+    /// Sets `theta_{metric}` and `psi_{metric}` of a row.
+    fn set(r: &mut MetricsRow, metric: &str, v: [f64; 2]) {
+        match metric {
+            "sign_changes_start" => {
+                r.theta_sign_changes_start = v[0] as u64;
+                r.psi_sign_changes_start = v[1] as u64;
+            }
+            "u_ripple_rms" => (r.theta_u_ripple_rms, r.psi_u_ripple_rms) = (v[0], v[1]),
+            "v_ripple_rms" => (r.theta_v_ripple_rms, r.psi_v_ripple_rms) = (v[0], v[1]),
+            "tv_per_s" => (r.theta_tv_per_s, r.psi_tv_per_s) = (v[0], v[1]),
+            other => panic!("no metric {other}"),
+        }
+    }
+
+    /// Every run claims 8–15 read.
+    fn oscillation_rows() -> Vec<MetricsRow> {
+        let mut rows = Vec::new();
+        for s in ["paper-sim", "paper-exp", "paper-exp-relaxed"] {
+            for c in ["proposed", "proposed-unconstrained", "finite-time"] {
+                rows.push(row(&format!("{s}/{c}"), s, c));
+            }
+        }
+        rows
+    }
+
+    fn verdict(rows: &[MetricsRow], id: &str) -> Claim {
+        claims(rows, &BTreeMap::new(), None)
+            .into_iter()
+            .find(|c| c.id == id)
+            .unwrap_or_else(|| panic!("no claim {id}"))
+    }
+
+    #[test]
+    fn oscillation_verdicts_flip_when_their_inputs_are_swapped() {
+        // (claim, run that should be lower, run it is compared with, metric)
+        let table = [
+            (
+                "8",
+                "paper-sim/proposed",
+                "paper-sim/finite-time",
+                "sign_changes_start",
+            ),
+            (
+                "9",
+                "paper-sim/proposed",
+                "paper-sim/finite-time",
+                "u_ripple_rms",
+            ),
+            (
+                "10",
+                "paper-sim/proposed",
+                "paper-sim/finite-time",
+                "v_ripple_rms",
+            ),
+            (
+                "11a",
+                "paper-exp/proposed",
+                "paper-exp/proposed-unconstrained",
+                "tv_per_s",
+            ),
+            (
+                "11b",
+                "paper-exp-relaxed/proposed",
+                "paper-exp-relaxed/proposed-unconstrained",
+                "tv_per_s",
+            ),
+            (
+                "12a",
+                "paper-exp/proposed",
+                "paper-exp/proposed-unconstrained",
+                "v_ripple_rms",
+            ),
+            (
+                "12b",
+                "paper-exp-relaxed/proposed",
+                "paper-exp-relaxed/proposed-unconstrained",
+                "v_ripple_rms",
+            ),
+            (
+                "14a",
+                "paper-exp/proposed",
+                "paper-exp/finite-time",
+                "tv_per_s",
+            ),
+            (
+                "14b",
+                "paper-exp-relaxed/proposed",
+                "paper-exp-relaxed/finite-time",
+                "tv_per_s",
+            ),
+            (
+                "15a",
+                "paper-exp/proposed",
+                "paper-exp/finite-time",
+                "v_ripple_rms",
+            ),
+            (
+                "15b",
+                "paper-exp-relaxed/proposed",
+                "paper-exp-relaxed/finite-time",
+                "v_ripple_rms",
+            ),
+        ];
+        for (id, low, high, metric) in table {
+            let mut rows = oscillation_rows();
+            let idx =
+                |rows: &[MetricsRow], run: &str| rows.iter().position(|r| r.run == run).unwrap();
+            let (l, h) = (idx(&rows, low), idx(&rows, high));
+            set(&mut rows[l], metric, [2.0, 3.0]);
+            set(&mut rows[h], metric, [5.0, 7.0]);
+            let c = verdict(&rows, id);
+            assert!(c.holds, "{id}: {c:?}");
+            assert!(c.why.is_none(), "{id}: a claim that holds has no why");
+            // Every number it shows is a field of the rows it names.
+            for n in c.numbers.iter().filter(|n| n.source == FROM_METRICS) {
+                let r = &rows[idx(&rows, n.run.as_deref().unwrap())];
+                let v = serde_json::to_value(r).unwrap();
+                assert_eq!(v[n.field.as_deref().unwrap()], n.value, "{id}");
+            }
+            // Swapped: the verdict flips and says on which axes, with the numbers.
+            set(&mut rows[l], metric, [5.0, 7.0]);
+            set(&mut rows[h], metric, [2.0, 3.0]);
+            let c = verdict(&rows, id);
+            assert!(!c.holds, "{id}: {c:?}");
+            let why = c.why.as_deref().unwrap_or_default();
+            assert!(why.contains("z11") && why.contains("z12"), "{id}: {why}");
+            // One axis swapped back is still not "both axes".
+            set(&mut rows[h], metric, [2.0, 9.0]);
+            let c = verdict(&rows, id);
+            assert!(!c.holds, "{id} with one axis: {c:?}");
+            let why = c.why.as_deref().unwrap_or_default();
+            assert!(
+                why.contains("z11") && !why.contains("on z12"),
+                "{id}: {why}"
+            );
+        }
+    }
+
+    #[test]
+    fn finite_time_constraint_verdicts_follow_violations() {
+        for (id, run) in [
+            ("13a", "paper-exp/finite-time"),
+            ("13b", "paper-exp-relaxed/finite-time"),
+        ] {
+            let mut rows = oscillation_rows();
+            let k = rows.iter().position(|r| r.run == run).unwrap();
+            assert!(verdict(&rows, id).holds, "{id}");
+            rows[k].violations = 12;
+            rows[k].first_violation = Some(0.25);
+            let c = verdict(&rows, id);
+            assert!(!c.holds, "{id}");
+            assert!(c.why.unwrap().contains("t = 0.250 s"), "{id}");
+        }
+    }
+
+    fn cell(start: Start, counts: Option<[u32; 2]>, cutoff: Option<f64>, v: u64) -> Cell {
+        let mut s = Summary {
+            scenario: "paper-exp".into(),
+            controller: "proposed".into(),
+            kind: "proposed".into(),
+            complete: true,
+            termination: helictl_sim::simulation::Termination::Completed,
+            metrics: Default::default(),
+            fixed_time_bound: Some(5.0),
+            controller_violations: v,
+            quantizer_switches: [0, 0],
+            wall_time: 0.0,
+            steps_per_second: 1.0,
+            real_time_factor: 1.0,
+            rhs_evals: 0,
+        };
+        s.metrics.samples = 1000;
+        s.metrics.violations = v;
+        Cell::new(start, counts, cutoff, Vec::new(), String::new(), &s)
+    }
+
+    #[test]
+    fn claim_6a_says_why_from_the_feasibility_map() {
+        let paper = [4096, 8192];
+        let fine = [65536, 131072];
+        let mut map = FeasibilityMap {
+            scenario: "paper-exp".into(),
+            controller: "proposed".into(),
+            constraint: "c = 0.02".into(),
+            counts: vec![paper, fine],
+            cutoffs: vec![20.0],
+            paper_counts: paper,
+            paper_cutoff: 20.0,
+            cells: vec![
+                cell(Start::Rest, Some(paper), Some(20.0), 700),
+                cell(Start::Rest, Some(fine), Some(20.0), 40),
+                cell(Start::Reference, Some(paper), Some(20.0), 300),
+                cell(Start::Reference, Some(fine), Some(20.0), 0),
+            ],
+            ideal: vec![
+                cell(Start::Rest, None, None, 9),
+                cell(Start::Reference, None, None, 0),
+            ],
+        };
+        let mut rows = vec![row("paper-exp/proposed", "paper-exp", "proposed")];
+        rows[0].violations = 700;
+        let six = |rows: &[MetricsRow], map: &FeasibilityMap| {
+            claims(rows, &BTreeMap::new(), Some(map))
+                .into_iter()
+                .find(|c| c.id == "6a")
+                .unwrap()
+        };
+        let c = six(&rows, &map);
+        assert!(!c.holds);
+        let why = c.why.clone().unwrap();
+        assert!(
+            why.contains("700 of 1000 samples violate at the paper's setting"),
+            "{why}"
+        );
+        assert!(
+            why.contains("the fewest violations are 40 (65536/131072 counts, 20 Hz)"),
+            "{why}"
+        );
+        assert!(
+            why.contains("feasible (0 violations) at 1 of 2 settings"),
+            "{why}"
+        );
+        assert!(why.contains("drop from 700 to 9"), "{why}");
+        assert!(why.contains("drop from 700 to 300"), "{why}");
+        // Every cell's violations are among the claim's numbers, by cell id.
+        for cl in map.cells.iter().chain(&map.ideal) {
+            assert!(c.numbers.iter().any(|n| n.source == FROM_FEASIBILITY
+                && n.run.as_deref() == Some(cl.id.as_str())
+                && n.value == cl.violations));
+        }
+        // Other results, other text.
+        map.cells[0] = cell(Start::Rest, Some(paper), Some(20.0), 0);
+        map.cells[2] = cell(Start::Reference, Some(paper), Some(20.0), 800);
+        let why = six(&rows, &map).why.unwrap();
+        assert!(
+            why.contains("feasible (0 violations) at 1 of 2 settings: 4096/8192"),
+            "{why}"
+        );
+        assert!(
+            why.contains("starting on the reference does not help"),
+            "{why}"
+        );
+        // Holding, it has no why.
+        rows[0].violations = 0;
+        assert!(six(&rows, &map).why.is_none());
     }
 }

@@ -79,6 +79,8 @@ pub struct Report<'a> {
     pub sections: &'a [ReportSection],
     /// Settling band (rad), for the captions.
     pub settle_band: f64,
+    /// The feasibility map of claim 6a, when it was drawn.
+    pub feasibility: Option<&'a ReportFigure>,
 }
 
 const STYLE: &str = "body{font-family:sans-serif;max-width:1400px;margin:2em auto;padding:0 1em;\
@@ -270,6 +272,36 @@ pub fn html(rep: &Report) -> String {
         );
     }
     h.push_str("</table>\n");
+    let failing: Vec<&Claim> = rep.claims.iter().filter(|c| c.why.is_some()).collect();
+    if !failing.is_empty() {
+        h.push_str(
+            "<h3 id=\"why\">Why the claims that do not hold fail</h3>\n<p>Generated from the \
+             runs' numbers (each is in <code>claims.json</code> with its source).</p>\n<ul>\n",
+        );
+        for c in failing {
+            let _ = writeln!(
+                h,
+                "<li><b>{}.</b> {}</li>",
+                esc(&c.id),
+                esc(c.why.as_deref().unwrap_or_default())
+            );
+        }
+        h.push_str("</ul>\n");
+    }
+    if let Some(f) = rep.feasibility {
+        let _ = writeln!(
+            h,
+            "<figure id=\"{}\"><img alt=\"{}\" src=\"data:image/png;base64,{}\">\
+             <figcaption>{} ({}.png, {}.svg; every cell in feasibility.json with the \
+             <code>helictl run</code> command that repeats it)</figcaption></figure>",
+            esc(&f.stem),
+            esc(&f.caption),
+            base64(&f.png),
+            esc(&f.caption),
+            esc(&f.stem),
+            esc(&f.stem)
+        );
+    }
 
     let _ = writeln!(
         h,

@@ -6,15 +6,19 @@
 //! field), so `claims.json` and `metrics.json` agree by construction and a reader can check
 //! each verdict against the rows.
 //!
-//! Split by concern: [`rows`] (the metrics rows), [`claims`] (the claims and their rules),
+//! Split by concern: [`rows`] (the metrics rows), [`claims`] (the claims and their rules;
+//! claims 8–15 on oscillations in [`figure_claims`]), [`feasibility`] (the map of claim 6a),
 //! [`text`] (the claims for the terminal and as Markdown) and [`html`] (`report.html`).
 
 mod claims;
+mod feasibility;
+mod figure_claims;
 mod html;
 mod rows;
 mod text;
 
 pub use claims::claims;
+pub use feasibility::{Cell, FeasibilityMap, Start};
 pub use html::{Report, ReportFigure, ReportSection, html};
 pub use rows::{MetricsRow, ScenarioFacts, constraint_text};
 pub use text::{claims_markdown, claims_text};

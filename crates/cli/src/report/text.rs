@@ -10,6 +10,9 @@ pub fn claims_text(claims: &[Claim]) -> String {
     for c in claims {
         let _ = writeln!(s, "{:>3}  {:<13}  {}", c.id, c.verdict(), c.claim);
         let _ = writeln!(s, "{:>3}  {:<13}  {}", "", "", c.measured);
+        if let Some(why) = &c.why {
+            let _ = writeln!(s, "{:>3}  {:<13}  why: {why}", "", "");
+        }
     }
     s
 }
@@ -32,6 +35,18 @@ pub fn claims_markdown(claims: &[Claim]) -> String {
             md_cell(&c.measured),
             c.verdict()
         );
+    }
+    let failing: Vec<&Claim> = claims.iter().filter(|c| c.why.is_some()).collect();
+    if !failing.is_empty() {
+        s.push_str("\nWhy the claims that do not hold fail, from the runs:\n\n");
+        for c in failing {
+            let _ = writeln!(
+                s,
+                "- **{}.** {}",
+                c.id,
+                c.why.as_deref().unwrap_or_default().replace('\n', " ")
+            );
+        }
     }
     s
 }
