@@ -152,7 +152,7 @@ struct FlySummary {
 }
 
 fn ms_to_ns(flag: &str, ms: f64) -> CliResult<u64> {
-    if !(ms.is_finite() && ms >= 0.0 && ms <= 60_000.0) {
+    if !(0.0..=60_000.0).contains(&ms) {
         return Err(input(anyhow!(
             "{flag} {ms} is out of range: must be in [0, 60000] ms"
         )));

@@ -407,12 +407,12 @@ fn a_rig_flooded_with_garbage_keeps_serving_the_controller() {
                 x ^= x << 17;
                 let n = (x % 100) as usize;
                 let mut buf: Vec<u8> = (0..n).map(|i| (x >> (i % 8 * 8)) as u8).collect();
-                if sent % 3 == 0 && n > 6 {
+                if sent.is_multiple_of(3) && n > 6 {
                     buf[..6].copy_from_slice(b"HLCT\x01\x04");
                 }
                 let _ = sock.send_to(&buf, &addr);
                 sent += 1;
-                if sent % 20 == 0 {
+                if sent.is_multiple_of(20) {
                     std::thread::sleep(Duration::from_micros(500));
                 }
             }

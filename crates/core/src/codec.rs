@@ -99,11 +99,15 @@ impl LevelCodec {
             Codec::Logarithmic(lv) => candidates(lv, 1)?,
             Codec::Uniform(step) => {
                 let k = libm::round(a / step);
-                if !(k.abs() < 9.0e15) {
+                if k.is_nan() || k.abs() >= 9.0e15 {
                     return None;
                 }
                 let k = k as i64;
-                if step * k as Real == a { k } else { return None }
+                if step * k as Real == a {
+                    k
+                } else {
+                    return None;
+                }
             }
             Codec::None => return None,
         };

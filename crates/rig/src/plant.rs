@@ -70,10 +70,10 @@ impl VirtualPlant {
     /// Integrates to time `t1` (s) with the held voltages; a `t1` in the past does nothing.
     pub fn advance_to(&mut self, t1: Real) -> Result<(), IntegrateError> {
         let span = t1 - self.t;
-        if !(span > 0.0) {
+        if span.is_nan() || span <= 0.0 {
             return Ok(());
         }
-        let n = (span / self.max_step).ceil().max(1.0).min(1e6) as u32;
+        let n = (span / self.max_step).ceil().clamp(1.0, 1e6) as u32;
         let h = span / Real::from(n);
         let v = Vec2::new(self.v[0], self.v[1]);
         let plant = &self.plant;

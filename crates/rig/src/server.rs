@@ -346,17 +346,15 @@ impl Server {
         let _ = self.sock.send_to(&out[..n], peer);
     }
 
-    fn ack(
-        &mut self,
-        peer: SocketAddr,
-        session: u32,
-        answers: u32,
+    /// An ack with the rig's own terms and `status`, `encoding`, `quantizer`, `nonce`.
+    fn ack_body(
+        &self,
         status: AckStatus,
         encoding: Encoding,
         quantizer: QuantizerParams,
         nonce: u64,
-    ) {
-        let body = Body::Ack(Ack {
+    ) -> Ack {
+        Ack {
             status,
             sample_period_ns: self.ts_ns as u32,
             encoding,
@@ -364,7 +362,11 @@ impl Server {
             v_max: self.v_max,
             counts_per_rev: self.counts_per_rev,
             nonce,
-        });
+        }
+    }
+
+    fn ack(&mut self, peer: SocketAddr, session: u32, answers: u32, ack: Ack) {
+        let body = Body::Ack(ack);
         let header = Header {
             session,
             seq: 1,
@@ -456,29 +458,15 @@ impl Server {
             if s.peer == from && s.nonce == h.nonce {
                 // A repeated hello (the ack was lost): answer again.
                 let (id, enc) = (s.id, s.encoding);
-                self.ack(
-                    from,
-                    id,
-                    hdr.seq,
-                    AckStatus::Accepted,
-                    enc,
-                    h.quantizer,
-                    h.nonce,
-                );
+                let ack = self.ack_body(AckStatus::Accepted, enc, h.quantizer, h.nonce);
+                self.ack(from, id, hdr.seq, ack);
                 return;
             }
             if s.peer != from {
                 let (id, peer) = (s.id, s.peer);
                 self.summary.refused += 1;
-                self.ack(
-                    from,
-                    0,
-                    hdr.seq,
-                    AckStatus::Busy,
-                    h.encoding,
-                    h.quantizer,
-                    0,
-                );
+                let ack = self.ack_body(AckStatus::Busy, h.encoding, h.quantizer, 0);
+                self.ack(from, 0, hdr.seq, ack);
                 self.event(
                     id,
                     "busy",
@@ -499,7 +487,8 @@ impl Server {
             } else {
                 self.quantizer
             };
-            self.ack(from, 0, hdr.seq, AckStatus::Rejected, h.encoding, q, 0);
+            let ack = self.ack_body(AckStatus::Rejected, h.encoding, q, 0);
+            self.ack(from, 0, hdr.seq, ack);
             self.event(0, "rejected", &format!("hello from {from}: {why}"));
             return;
         }
@@ -535,15 +524,8 @@ impl Server {
         });
         self.summary.sessions += 1;
         self.events_logged = 0;
-        self.ack(
-            from,
-            id,
-            hdr.seq,
-            AckStatus::Accepted,
-            h.encoding,
-            h.quantizer,
-            now_ns(),
-        );
+        let ack = self.ack_body(AckStatus::Accepted, h.encoding, h.quantizer, now_ns());
+        self.ack(from, id, hdr.seq, ack);
         self.event(
             id,
             "hello",

@@ -203,6 +203,9 @@ impl EncoderModel {
 /// The offline sensor: the true state, or the simulated encoder read through the
 /// [`EncoderModel`].
 #[derive(Debug, Clone)]
+// One sensor per run, built once and never moved in the loop: boxing the encoder would add
+// an indirection to every measurement for nothing.
+#[allow(clippy::large_enum_variant)]
 pub enum Sensor {
     /// The true state.
     Ideal,
