@@ -8,7 +8,7 @@ use std::path::Path;
 use assert_cmd::Command;
 use serde_json::Value;
 
-const FIGURES: [&str; 13] = [
+const FIGURES: [&str; 14] = [
     "fig3",
     "fig4",
     "fig5",
@@ -22,6 +22,7 @@ const FIGURES: [&str; 13] = [
     "fig10-relaxed",
     "quanser",
     "quantizer",
+    "feasibility",
 ];
 
 const RUNS: [&str; 18] = [
@@ -210,8 +211,30 @@ fn paper_reproduces_figures_metrics_claims_and_report() {
     let claims = json(&out.join("claims.json"));
     let claims = claims.as_array().unwrap();
     let ids: Vec<&str> = claims.iter().map(|c| c["id"].as_str().unwrap()).collect();
-    assert_eq!(ids, ["1", "2", "3", "4", "5", "6a", "6b", "7"]);
+    assert_eq!(
+        ids,
+        [
+            "1", "2", "3", "4", "5", "6a", "6b", "7", "8", "9", "10", "11a", "11b", "12a", "12b",
+            "13a", "13b", "14a", "14b", "15a", "15b"
+        ]
+    );
     let num = |run: &str, field: &str| by_run[run][field].as_f64().unwrap();
+    // Both axes of a metric.
+    let axes = |run: &str, metric: &str| {
+        [
+            num(run, &format!("theta_{metric}")),
+            num(run, &format!("psi_{metric}")),
+        ]
+    };
+    let below = |a: [f64; 2], b: [f64; 2]| a[0] < b[0] && a[1] < b[1];
+    let feasibility = json(&out.join("feasibility.json"));
+    let cells: BTreeMap<&str, &Value> = feasibility["cells"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .chain(feasibility["ideal"].as_array().unwrap())
+        .map(|c| (c["id"].as_str().unwrap(), c))
+        .collect();
     let html = fs::read_to_string(out.join("report.html")).unwrap();
     let markdown = fs::read_to_string(out.join("claims.md")).unwrap();
     for c in claims {
@@ -220,8 +243,29 @@ fn paper_reproduces_figures_metrics_claims_and_report() {
         assert!(!numbers.is_empty(), "claim {id}");
         for n in numbers {
             if let (Some(run), Some(field)) = (n["run"].as_str(), n["field"].as_str()) {
-                assert_eq!(n["value"], by_run[run][field], "claim {id}: {run} {field}");
+                let source = match n["source"].as_str() {
+                    Some("metrics.json") => by_run.get(run),
+                    Some("feasibility.json") => cells.get(run),
+                    other => panic!("claim {id}: number from {other:?}"),
+                };
+                let source = source.unwrap_or_else(|| panic!("claim {id}: no {run}"));
+                assert_eq!(n["value"], source[field], "claim {id}: {run} {field}");
+            } else {
+                assert_eq!(n["source"], "derived", "claim {id}");
             }
+        }
+        // A claim that does not hold says why, in every output; one that holds does not.
+        match c["why"].as_str() {
+            Some(why) => {
+                assert!(!c["holds"].as_bool().unwrap(), "claim {id}");
+                assert!(
+                    html.contains(&esc(why)),
+                    "claim {id}: why not in report.html"
+                );
+                assert!(markdown.contains(why), "claim {id}: why not in claims.md");
+                assert!(stdout.contains(why), "claim {id}: why not printed");
+            }
+            None => assert!(c["holds"].as_bool().unwrap(), "claim {id} has no why"),
         }
         let holds = c["holds"].as_bool().unwrap();
         let verdict = if holds { "holds" } else { "does not hold" };
@@ -267,6 +311,52 @@ fn paper_reproduces_figures_metrics_claims_and_report() {
             "6a" => num("paper-exp/proposed", "violations") == 0.0,
             "6b" => num("paper-exp-relaxed/proposed", "violations") == 0.0,
             "7" => num("paper-exp/proposed-unconstrained", "violations") > 0.0,
+            "8" => below(
+                axes("paper-sim/proposed", "sign_changes_start"),
+                axes("paper-sim/finite-time", "sign_changes_start"),
+            ),
+            "9" => below(
+                axes("paper-sim/proposed", "u_ripple_rms"),
+                axes("paper-sim/finite-time", "u_ripple_rms"),
+            ),
+            "10" => below(
+                axes("paper-sim/proposed", "v_ripple_rms"),
+                axes("paper-sim/finite-time", "v_ripple_rms"),
+            ),
+            "11a" | "11b" | "12a" | "12b" => {
+                let s = if id.ends_with('a') {
+                    "paper-exp"
+                } else {
+                    "paper-exp-relaxed"
+                };
+                let m = if id.starts_with("11") {
+                    "tv_per_s"
+                } else {
+                    "v_ripple_rms"
+                };
+                below(
+                    axes(&format!("{s}/proposed"), m),
+                    axes(&format!("{s}/proposed-unconstrained"), m),
+                )
+            }
+            "13a" => num("paper-exp/finite-time", "violations") == 0.0,
+            "13b" => num("paper-exp-relaxed/finite-time", "violations") == 0.0,
+            "14a" | "14b" | "15a" | "15b" => {
+                let s = if id.ends_with('a') {
+                    "paper-exp"
+                } else {
+                    "paper-exp-relaxed"
+                };
+                let m = if id.starts_with("14") {
+                    "tv_per_s"
+                } else {
+                    "v_ripple_rms"
+                };
+                below(
+                    axes(&format!("{s}/proposed"), m),
+                    axes(&format!("{s}/finite-time"), m),
+                )
+            }
             other => panic!("unexpected claim {other}"),
         };
         assert_eq!(holds, expected, "claim {id}: {measured}");
@@ -313,4 +403,74 @@ fn paper_reproduces_figures_metrics_claims_and_report() {
             "{run} not in a metrics table"
         );
     }
+}
+
+#[test]
+fn feasibility_map_cells_equal_separate_runs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("paper");
+    Command::cargo_bin("helictl")
+        .unwrap()
+        .args(["paper", "--set", "sim.duration=2", "--out"])
+        .arg(&out)
+        .assert()
+        .success();
+    let map = json(&out.join("feasibility.json"));
+    let grid = map["cells"].as_array().unwrap();
+    let ideal = map["ideal"].as_array().unwrap();
+    let (n_counts, n_cutoffs) = (
+        map["counts"].as_array().unwrap().len(),
+        map["cutoffs"].as_array().unwrap().len(),
+    );
+    // Two starts × the grid, and the ideal sensor per start; the paper's setting is a cell.
+    assert_eq!(grid.len(), 2 * n_counts * n_cutoffs);
+    assert_eq!(ideal.len(), 2);
+    for start in ["rest", "reference"] {
+        assert!(
+            grid.iter().any(|c| c["start"] == start
+                && c["counts_per_rev"] == map["paper_counts"]
+                && c["rate_cutoff_hz"] == map["paper_cutoff"]),
+            "no paper cell {start}"
+        );
+    }
+    // Every cell is what `helictl run` of the same settings measures.
+    for (k, cell) in grid.iter().chain(ideal).enumerate() {
+        let dir = tmp.path().join(format!("cell{k}"));
+        let mut cmd = Command::cargo_bin("helictl").unwrap();
+        cmd.args(["run", "paper-exp", "--controller", "proposed"]);
+        cmd.args(["--set", "sim.duration=2"]);
+        for s in cell["sets"].as_array().unwrap() {
+            cmd.args(["--set", s.as_str().unwrap()]);
+        }
+        cmd.arg("--out").arg(&dir).assert().success();
+        let s = json(&dir.join("summary.json"));
+        let m = &s["metrics"];
+        let id = cell["id"].as_str().unwrap();
+        for k in ["violations", "min_margin", "first_violation", "samples"] {
+            assert_eq!(cell[k], m[k], "{id}: {k}");
+        }
+        assert_eq!(
+            cell["controller_violations"], s["controller_violations"],
+            "{id}"
+        );
+        assert_eq!(cell["complete"], s["complete"], "{id}");
+        for axis in ["theta", "psi"] {
+            for k in ["v_ripple_rms", "saturated_fraction"] {
+                assert_eq!(cell[format!("{axis}_{k}")], m[axis][k], "{id}: {axis}.{k}");
+            }
+        }
+        // The command it prints is the one just run.
+        let command = cell["command"].as_str().unwrap();
+        assert!(
+            command.starts_with("helictl run paper-exp --controller proposed --set sim.duration=2"),
+            "{command}"
+        );
+        for s in cell["sets"].as_array().unwrap() {
+            assert!(command.contains(s.as_str().unwrap()), "{command}");
+        }
+    }
+    // The report draws the map and states its result.
+    let html = fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(html.contains("<figure id=\"feasibility\"><img"));
+    assert!(out.join("feasibility.svg").is_file());
 }
