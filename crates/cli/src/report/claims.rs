@@ -495,7 +495,7 @@ fn claim3(r: &mut Reader) -> Outcome {
     let mut why = not_below(
         a,
         b,
-        "proposed control's whole-run RMS",
+        "the proposed control's whole-run RMS",
         "the finite-time control's",
     );
     if pa[0] > pb[0] || pa[1] > pb[1] {
