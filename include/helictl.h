@@ -391,9 +391,9 @@ int32_t helictl_params_default(int32_t kind, struct HelictlParams *out);
 int32_t helictl_plant_params_preset(const char *name, struct HelictlPlantParams *out);
 
 /**
- * Creates the controller `controller` (NULL: the first) of a scenario given as a preset
- * name (`paper-sim`) or a file path, with `overrides` (NULL, or `key.path=value` lines
- * separated by newlines or `;`, as `--set`). On success `*out` is the new handle.
+ * Creates the controller `controller` (NULL or "": the first) of a scenario given as a preset
+ * name (`paper-sim`) or a file path, with `overrides` (NULL, "", or `key.path=value`
+ * lines separated by newlines or `;`, as `--set`). On success `*out` is the new handle.
  *
  * # Safety
  * Strings must be NULL or NUL-terminated; `out` NULL or a writable pointer.

@@ -397,12 +397,13 @@ unsafe fn text<'a>(p: *const c_char, what: &str) -> Result<&'a str, Error> {
         .map_err(|_| Error::input(what, format!("{what} is not valid UTF-8")))
 }
 
+/// An optional string: NULL or "" (what MATLAB and Simulink pass for "none") is `None`.
 unsafe fn opt_text<'a>(p: *const c_char, what: &str) -> Result<Option<&'a str>, Error> {
     if p.is_null() {
         Ok(None)
     } else {
         // SAFETY: as for `text`.
-        unsafe { text(p, what) }.map(Some)
+        unsafe { text(p, what) }.map(|s| Some(s).filter(|s| !s.is_empty()))
     }
 }
 
@@ -763,9 +764,9 @@ pub unsafe extern "C" fn helictl_plant_params_preset(
 // ---------------------------------------------------------------------------------------
 // Controller
 
-/// Creates the controller `controller` (NULL: the first) of a scenario given as a preset
-/// name (`paper-sim`) or a file path, with `overrides` (NULL, or `key.path=value` lines
-/// separated by newlines or `;`, as `--set`). On success `*out` is the new handle.
+/// Creates the controller `controller` (NULL or "": the first) of a scenario given as a preset
+/// name (`paper-sim`) or a file path, with `overrides` (NULL, "", or `key.path=value`
+/// lines separated by newlines or `;`, as `--set`). On success `*out` is the new handle.
 ///
 /// # Safety
 /// Strings must be NULL or NUL-terminated; `out` NULL or a writable pointer.

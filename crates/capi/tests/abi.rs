@@ -351,7 +351,7 @@ fn last_error_is_per_thread() {
         unsafe { helictl_controller_from_file(bad.as_ptr(), null(), null(), &mut c) },
         HELICTL_ERR_INPUT
     );
-    let other = std::thread::spawn(|| last_error()).join().unwrap();
+    let other = std::thread::spawn(last_error).join().unwrap();
     assert_eq!(other, "");
     assert!(last_error().contains("no-such-preset"));
 }
