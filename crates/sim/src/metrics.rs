@@ -345,12 +345,11 @@ pub fn ripple_half_width(ts: Real) -> usize {
 }
 
 /// Sum of the window `x_lo, …, x_{lo+2h}` (`m = 2h + 1` values) from the previous window's
-/// sum `prev`: summed afresh when `lo` is a multiple of `m`, else `prev + x_{lo+2h} − x_{lo−1}`.
-/// Starting afresh every `m` windows keeps the running sum's rounding from accumulating over a
-/// long run, at the cost of one more pass.
-#[allow(clippy::manual_is_multiple_of)] // `is_multiple_of` needs Rust 1.87; the MSRV is 1.85
-fn window_sum(prev: Real, lo: usize, m: usize, x: impl Fn(usize) -> Real) -> Real {
-    if lo % m == 0 {
+/// sum `prev`: summed afresh when `fresh` (every `m`-th window, `lo` a multiple of `m`), else
+/// `prev + x_{lo+2h} − x_{lo−1}`. Starting afresh every `m` windows keeps the running sum's
+/// rounding from accumulating over a long run, at the cost of one more pass.
+fn window_sum(prev: Real, lo: usize, m: usize, fresh: bool, x: impl Fn(usize) -> Real) -> Real {
+    if fresh {
         sum((lo..lo + m).map(&x))
     } else {
         prev + x(lo + m - 1) - x(lo - 1)
@@ -373,8 +372,13 @@ pub fn ripple_rms(x: &[Real], h: usize) -> Real {
     }
     let mut win = 0.0;
     let mut sq = 0.0;
+    let mut fresh_at = 0;
     for lo in 0..=n - m {
-        win = window_sum(win, lo, m, |j| x[j]);
+        let fresh = lo == fresh_at;
+        if fresh {
+            fresh_at += m;
+        }
+        win = window_sum(win, lo, m, fresh, |j| x[j]);
         let dev = x[lo + h] - win / m as Real;
         sq += dev * dev;
     }
@@ -462,6 +466,8 @@ pub fn compute(trace: &Trace, cfg: &MetricsConfig) -> Metrics {
     let mut in_start = 0usize;
     let h = ripple_half_width(ts);
     let m = 2 * h + 1;
+    // the next window summed afresh (see `window_sum`)
+    let mut fresh_at = 0usize;
     let mut min_margin: Option<Real> = None;
     let mut violations = 0u64;
     let mut first_violation = None;
@@ -499,8 +505,9 @@ pub fn compute(trace: &Trace, cfg: &MetricsConfig) -> Metrics {
             if k + 1 >= m {
                 // the window [k − 2h, k] is complete: its centre is k − h
                 let lo = k + 1 - m;
-                a.u_win = window_sum(a.u_win, lo, m, |j| samples[j].u_cmd[i]);
-                a.v_win = window_sum(a.v_win, lo, m, |j| samples[j].v_app[i]);
+                let fresh = lo == fresh_at;
+                a.u_win = window_sum(a.u_win, lo, m, fresh, |j| samples[j].u_cmd[i]);
+                a.v_win = window_sum(a.v_win, lo, m, fresh, |j| samples[j].v_app[i]);
                 let c = &samples[lo + h];
                 let du = c.u_cmd[i] - a.u_win / m as Real;
                 let dv = c.v_app[i] - a.v_win / m as Real;
@@ -513,6 +520,9 @@ pub fn compute(trace: &Trace, cfg: &MetricsConfig) -> Metrics {
             if abs > cfg.settle_band || abs.is_nan() {
                 a.last_outside = Some(k);
             }
+        }
+        if k + 1 >= m && k + 1 - m == fresh_at {
+            fresh_at += m;
         }
         let norm = z_norm(s);
         let margin = s.c - norm;
