@@ -541,3 +541,44 @@ fn bad_flags_exit_2_before_touching_a_rig() {
     assert_eq!(st.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&st.stderr).contains("--insecure"));
 }
+
+#[test]
+fn reordered_datagrams_are_dropped_as_stale_and_never_applied() {
+    let dir = tempfile::tempdir().unwrap();
+    let (rig_log, out) = (dir.path().join("rig"), dir.path().join("fly"));
+    // ±1.5 ms of jitter at a 1 ms period reorders datagrams in both directions.
+    let serve = Serve::start(
+        "paper-sim",
+        &rig_log,
+        &["--delay-ms", "1.5", "--jitter-ms", "1.5", "--seed", "5"],
+    );
+    let (code, err) = fly(&[
+        "paper-sim",
+        "--controller",
+        "finite-time",
+        "--rig",
+        &serve.rig(),
+        "--duration",
+        "1.5",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    serve.stop();
+    assert!(code == 0 || code == 3, "{err}");
+    let s = json(&out.join("summary.json"));
+    let rig = json(&rig_log.join("rig-summary.json"));
+    let fly_stale = s["network"]["stale"].as_u64().unwrap();
+    let rig_stale = rig["stale"].as_u64().unwrap();
+    assert!(
+        fly_stale > 0 && rig_stale > 0,
+        "stale: {fly_stale} here, {rig_stale} at the rig"
+    );
+    // The rig applied commands in strictly increasing sequence order only.
+    let (h, cmds) = csv(&rig_log.join("commands.csv"));
+    let seq = col(&h, "seq");
+    assert!(cmds.windows(2).all(|w| w[1][seq] > w[0][seq]));
+    // And the controller used measurements in strictly increasing sample order.
+    let (h, rows) = csv(&out.join("trace.csv"));
+    let t = col(&h, "t");
+    assert!(rows.windows(2).all(|w| w[1][t] > w[0][t]));
+}

@@ -1,0 +1,79 @@
+//! The real-time loop allocates nothing per step: a flight five times longer makes exactly
+//! as many heap allocations as a short one (the trace, the histograms and the rest are
+//! allocated once, before the loop starts). A counting global allocator proves it.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::atomic::AtomicBool;
+
+use helictl_rig::protocol::Encoding;
+use helictl_rig::runtime::{FlyConfig, StopReason, fly};
+use helictl_rig::sim_rig::SimRig;
+use helictl_sim::control::ControlPath;
+use helictl_sim::scenario::Scenario;
+
+/// Counts the allocations of the current thread only (the harness's threads allocate at
+/// any time).
+struct Counting;
+
+thread_local! {
+    static ALLOCS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn count() {
+    let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+}
+
+fn allocations() -> usize {
+    ALLOCS.with(|c| c.get())
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        count();
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        count();
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Allocations of one flight of `duration` seconds (set-up and teardown included).
+fn flight_allocations(s: &Scenario, encoding: Encoding, duration: f64) -> usize {
+    let entry = s.controllers[0].clone();
+    let mut control = ControlPath::new(s, &entry).unwrap();
+    let mut rig = SimRig::new(s);
+    let cfg = FlyConfig {
+        duration,
+        encoding,
+        safety: s.safety,
+        spin_ns: 0,
+    };
+    let stop = AtomicBool::new(false);
+    let before = allocations();
+    let out = fly(&mut rig, &mut control, &cfg, &stop, None).unwrap();
+    let n = allocations() - before;
+    assert_eq!(out.reason, StopReason::Completed);
+    assert!(out.trace.samples.len() as f64 >= 0.5 * duration / s.sim.sample_period);
+    n
+}
+
+#[test]
+fn the_loop_allocates_nothing_per_step() {
+    let s = Scenario::load("paper-sim", &[]).unwrap();
+    for encoding in [Encoding::Float, Encoding::Levels] {
+        let short = flight_allocations(&s, encoding, 0.1);
+        let long = flight_allocations(&s, encoding, 0.5);
+        assert_eq!(
+            short, long,
+            "{encoding:?}: {short} allocations for 0.1 s, {long} for 0.5 s"
+        );
+    }
+}
