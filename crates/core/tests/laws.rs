@@ -305,12 +305,9 @@ fn eq38_and_eq39_advance_by_one_explicit_step_per_sample() {
     let theta1 = [0, 1].map(|j| [0, 1].map(|i| kg * phi[j] * z2[i]));
     let drive_delta = z2[0] * th[0] + z2[1] * th[1];
     let delta1 = kd * drive_delta;
-    for j in 0..2 {
-        for i in 0..2 {
-            assert!(
-                close(c.theta_hat(j)[i], theta1[j][i], 1e-14),
-                "Θ̂1[{j}][{i}]"
-            );
+    for (j, row) in theta1.iter().enumerate() {
+        for (i, want) in row.iter().enumerate() {
+            assert!(close(c.theta_hat(j)[i], *want, 1e-14), "Θ̂1[{j}][{i}]");
         }
     }
     assert!(close(c.delta_hat(), delta1, 1e-14), "δ̂1 {}", c.delta_hat());

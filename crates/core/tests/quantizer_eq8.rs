@@ -38,7 +38,7 @@ fn up_edge(l: &[Real], n: usize, u_min: Real, eps: Real) -> Real {
 
 /// Where a monotone decrease leaves level n + 1 for level n (Eq. 8, u̇ < 0 rows).
 fn down_edge(l: &[Real], n: usize, eps: Real) -> Real {
-    if n % 2 == 0 {
+    if n.is_multiple_of(2) {
         l[n + 1] / (1.0 + eps) // u_{i+1} → u_i(1+ε), and u_1 → 0
     } else {
         l[n] // u_i(1+ε) → u_i
