@@ -1,0 +1,303 @@
+//! `helictl merge`: the shards of one sweep into one `sweep.csv`.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, anyhow};
+
+use super::{MergeArgs, ShardInfo};
+use crate::errors::{CliResult, failed, input};
+use crate::output::{ensure_dir, write_atomic_with, write_json};
+
+/// A reason to refuse a merge (bad input, exit 2).
+#[derive(Debug)]
+struct Refused(String);
+
+impl fmt::Display for Refused {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for Refused {}
+
+fn refuse(msg: String) -> crate::errors::CliError {
+    input(anyhow!(msg))
+}
+
+/// `(index, count)` from a file name `sweep-shard-I-of-N.csv`.
+pub(super) fn shard_of_name(name: &str) -> Option<(u64, u64)> {
+    let rest = name.strip_prefix("sweep-shard-")?.strip_suffix(".csv")?;
+    let (i, n) = rest.split_once("-of-")?;
+    Some((i.parse().ok()?, n.parse().ok()?))
+}
+
+struct ShardFile {
+    csv: PathBuf,
+    info: ShardInfo,
+}
+
+fn find_shards(inputs: &[PathBuf]) -> CliResult<Vec<ShardFile>> {
+    let mut csvs: Vec<PathBuf> = Vec::new();
+    for p in inputs {
+        if p.is_dir() {
+            let mut found: Vec<PathBuf> = std::fs::read_dir(p)
+                .with_context(|| format!("cannot list {}", p.display()))
+                .map_err(input)?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|f| {
+                    f.file_name()
+                        .and_then(|n| n.to_str())
+                        .and_then(shard_of_name)
+                        .is_some()
+                })
+                .collect();
+            if found.is_empty() {
+                return Err(refuse(format!(
+                    "no shard files (sweep-shard-I-of-N.csv) in {}",
+                    p.display()
+                )));
+            }
+            found.sort();
+            csvs.extend(found);
+        } else if p.is_file() {
+            let csv = if p.extension().is_some_and(|e| e == "json") {
+                p.with_extension("csv")
+            } else {
+                p.clone()
+            };
+            csvs.push(csv);
+        } else {
+            return Err(refuse(format!(
+                "no such file or directory: {}",
+                p.display()
+            )));
+        }
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    let mut out = Vec::new();
+    for csv in csvs {
+        let key = std::fs::canonicalize(&csv).unwrap_or_else(|_| csv.clone());
+        if !seen.insert(key) {
+            continue;
+        }
+        let json = csv.with_extension("json");
+        let text = std::fs::read_to_string(&json).map_err(|e| {
+            refuse(format!(
+                "{}: cannot read its sidecar {} ({e}); did the shard finish?",
+                csv.display(),
+                json.display()
+            ))
+        })?;
+        let info: ShardInfo = serde_json::from_str(&text).map_err(|e| {
+            refuse(format!(
+                "{}: not a helictl sweep sidecar: {e}",
+                json.display()
+            ))
+        })?;
+        if !csv.is_file() {
+            return Err(refuse(format!(
+                "{}: missing (its sidecar {} exists)",
+                csv.display(),
+                json.display()
+            )));
+        }
+        out.push(ShardFile { csv, info });
+    }
+    Ok(out)
+}
+
+/// Checks that the shards are all the shards of one sweep.
+fn check_shards(shards: &mut [ShardFile]) -> CliResult<u64> {
+    let (f_path, f) = (shards[0].csv.display().to_string(), shards[0].info.clone());
+    for s in shards.iter().skip(1) {
+        let i = &s.info;
+        let p = s.csv.display();
+        let differ = |what: &str, a: &dyn fmt::Display, b: &dyn fmt::Display| {
+            refuse(format!(
+                "the shards come from different sweeps: {f_path} has {what} {a}, {p} has {b}; merge only the shards of one sweep file"
+            ))
+        };
+        if i.sweep_sha256 != f.sweep_sha256 {
+            return Err(differ(
+                "sweep file SHA-256",
+                &f.sweep_sha256,
+                &i.sweep_sha256,
+            ));
+        }
+        if i.scenario_sha256 != f.scenario_sha256 {
+            return Err(differ(
+                "base scenario SHA-256",
+                &f.scenario_sha256,
+                &i.scenario_sha256,
+            ));
+        }
+        if i.helictl_version != f.helictl_version {
+            return Err(differ(
+                "helictl version",
+                &f.helictl_version,
+                &i.helictl_version,
+            ));
+        }
+        if i.shard_count != f.shard_count {
+            return Err(differ("shard count", &f.shard_count, &i.shard_count));
+        }
+        if i.runs_total != f.runs_total {
+            return Err(differ("run count", &f.runs_total, &i.runs_total));
+        }
+    }
+    let n = f.shard_count;
+    shards.sort_by_key(|s| s.info.shard_index);
+    for w in shards.windows(2) {
+        if w[0].info.shard_index == w[1].info.shard_index {
+            return Err(refuse(format!(
+                "shard {} of {n} appears twice: {} and {}",
+                w[0].info.shard_index,
+                w[0].csv.display(),
+                w[1].csv.display()
+            )));
+        }
+    }
+    if let Some(bad) = shards.iter().find(|s| s.info.shard_index >= n) {
+        return Err(refuse(format!(
+            "{}: shard index {} is out of range for {n} shards",
+            bad.csv.display(),
+            bad.info.shard_index
+        )));
+    }
+    let have: Vec<u64> = shards.iter().map(|s| s.info.shard_index).collect();
+    let missing: Vec<String> = (0..n)
+        .filter(|i| !have.contains(i))
+        .map(|i| i.to_string())
+        .collect();
+    if !missing.is_empty() {
+        let dir = shards[0].csv.parent().unwrap_or(Path::new("."));
+        return Err(refuse(format!(
+            "missing shard(s) {} of {n} (expected sweep-shard-I-of-{n}.csv with its .json in {} or among the inputs); every shard must finish before the merge",
+            missing.join(", "),
+            dir.display()
+        )));
+    }
+    Ok(n)
+}
+
+/// Runs `helictl merge`.
+pub fn merge(a: &MergeArgs, quiet: bool) -> CliResult {
+    let mut shards = find_shards(&a.dirs)?;
+    let n = check_shards(&mut shards)?;
+    let info0 = shards[0].info.clone();
+    let total = info0.runs_total;
+    let out = match &a.out {
+        Some(o) => o.clone(),
+        None if a.dirs[0].is_dir() => a.dirs[0].join("sweep.csv"),
+        None => shards[0]
+            .csv
+            .parent()
+            .unwrap_or(Path::new("."))
+            .join("sweep.csv"),
+    };
+    let mut readers = Vec::new();
+    for s in &shards {
+        let r = csv::ReaderBuilder::new()
+            .from_path(&s.csv)
+            .map_err(|e| refuse(format!("{}: {e}", s.csv.display())))?;
+        readers.push(r);
+    }
+    let header = readers[0]
+        .headers()
+        .map_err(|e| refuse(format!("{}: {e}", shards[0].csv.display())))?
+        .clone();
+    for (r, s) in readers.iter_mut().zip(&shards).skip(1) {
+        let h = r
+            .headers()
+            .map_err(|e| refuse(format!("{}: {e}", s.csv.display())))?;
+        if *h != header {
+            return Err(refuse(format!(
+                "{} has different columns from {}",
+                s.csv.display(),
+                shards[0].csv.display()
+            )));
+        }
+    }
+    let status_col = header.iter().position(|c| c == "status");
+    let mut counts = (0u64, 0u64, 0u64);
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        ensure_dir(dir).map_err(failed)?;
+    }
+    let written = write_atomic_with(&out, |w| {
+        let mut wtr = csv::Writer::from_writer(w);
+        wtr.write_record(&header)?;
+        let mut recs: Vec<csv::StringRecordsIntoIter<std::fs::File>> =
+            readers.into_iter().map(|r| r.into_records()).collect();
+        for r in 0..total {
+            let k = (r % n) as usize;
+            let path = shards[k].csv.display();
+            let rec = match recs[k].next() {
+                None => {
+                    return Err(Refused(format!(
+                        "{path} ends before run {r}: the shard is missing rows"
+                    ))
+                    .into());
+                }
+                Some(rec) => rec.map_err(|e| Refused(format!("{path}: {e}")))?,
+            };
+            let id = rec.get(0).and_then(|s| s.parse::<u64>().ok());
+            if id != Some(r) {
+                return Err(Refused(format!(
+                    "{path}: expected run {r}, found run {} (a duplicate or missing run id)",
+                    rec.get(0).unwrap_or("")
+                ))
+                .into());
+            }
+            match status_col.and_then(|c| rec.get(c)) {
+                Some("ok") => counts.0 += 1,
+                Some("incomplete") => counts.1 += 1,
+                _ => counts.2 += 1,
+            }
+            wtr.write_record(&rec)?;
+        }
+        for (k, it) in recs.iter_mut().enumerate() {
+            if let Some(rec) = it.next() {
+                let id = rec.ok().and_then(|r| r.get(0).map(str::to_string));
+                return Err(Refused(format!(
+                    "{} has rows beyond the sweep's {total} runs (run {})",
+                    shards[k].csv.display(),
+                    id.unwrap_or_default()
+                ))
+                .into());
+            }
+        }
+        wtr.flush()?;
+        Ok(())
+    });
+    if let Err(e) = written {
+        return Err(if e.downcast_ref::<Refused>().is_some() {
+            input(e)
+        } else {
+            failed(e)
+        });
+    }
+    let info = ShardInfo {
+        shard_index: 0,
+        shard_count: 1,
+        runs: total,
+        ok: counts.0,
+        incomplete: counts.1,
+        error: counts.2,
+        wall_time_s: shards.iter().map(|s| s.info.wall_time_s).sum(),
+        threads: 0,
+        merged_from: Some(n),
+        ..info0
+    };
+    write_json(&out.with_extension("json"), &info).map_err(failed)?;
+    if !quiet {
+        println!(
+            "merged {n} shard(s), {total} runs ({} ok, {} incomplete, {} error) into {}",
+            counts.0,
+            counts.1,
+            counts.2,
+            out.display()
+        );
+    }
+    Ok(())
+}

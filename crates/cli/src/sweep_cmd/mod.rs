@@ -1,0 +1,460 @@
+//! `helictl sweep` and `helictl merge`: parameter sweeps run in parallel, one row per run,
+//! optionally one shard of a cluster array job; and the merge of the shards.
+//!
+//! Files in the output directory:
+//!
+//! - `sweep.csv` + `sweep.json` (a whole sweep, or the merge of its shards), or
+//!   `sweep-shard-I-of-N.csv` + `sweep-shard-I-of-N.json` (shard I: runs r with r mod N = I);
+//!   the JSON sidecar records the SHA-256 of the sweep file and of the base scenario, the
+//!   helictl version, the shard, the run counts and the wall time;
+//! - `sweep-run-ID.csv` for `--only ID`;
+//! - `traces/run-ID.csv` with `--keep-traces`.
+//!
+//! Runs that fail are rows (status `error` or `incomplete`, with the message); the command
+//! exits 0 once every row is written. Bad input (the sweep file, the shard settings, a run 0
+//! that does not parse) exits 2 before anything runs; an output error exits 1.
+//!
+//! The shard is taken from `--shard-index/--shard-count`, else from the environment:
+//! `SLURM_ARRAY_TASK_ID` with `SLURM_ARRAY_TASK_COUNT` (the array must be `0-(N-1)`);
+//! `JOB_COMPLETION_INDEX` (Kubernetes Indexed Jobs) with `HELICTL_SHARD_COUNT`;
+//! `AWS_BATCH_JOB_ARRAY_INDEX` with `AWS_BATCH_JOB_ARRAY_SIZE` or `HELICTL_SHARD_COUNT`;
+//! `HELICTL_SHARD_INDEX` with `HELICTL_SHARD_COUNT`. A flag overrides its variable.
+
+mod merge;
+mod shard;
+mod stats;
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::anyhow;
+use helictl_sim::csvio::write_trace;
+use helictl_sim::sweep::{self, RunRecord, Selection, Sweep};
+use helictl_sim::trace::Trace;
+use indicatif::ProgressBar;
+use serde::{Deserialize, Serialize};
+
+use crate::errors::{CliResult, failed, input};
+use crate::output::{ensure_dir, write_atomic_with, write_json};
+
+pub use merge::merge;
+#[cfg(test)]
+use merge::shard_of_name;
+pub use shard::resolve_shard;
+use stats::Stats;
+
+/// Arguments of `helictl sweep`.
+#[derive(clap::Args)]
+pub struct SweepArgs {
+    /// Sweep file (format: sweeps/README.md).
+    pub sweep: PathBuf,
+    /// Output directory (default: out/sweep-<file stem>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Worker threads (default: every core).
+    #[arg(long, short = 'j', value_name = "N")]
+    pub jobs: Option<usize>,
+    /// Run only this run (writes DIR/sweep-run-<ID>.csv, the same row as in the sweep).
+    #[arg(long, value_name = "RUN_ID", conflicts_with_all = ["shard_index", "shard_count"])]
+    pub only: Option<u64>,
+    /// Also write every run's trace as DIR/traces/run-<ID>.csv.
+    #[arg(long)]
+    pub keep_traces: bool,
+    /// This shard's index I in 0..N (default: from the scheduler's environment).
+    #[arg(long, value_name = "I")]
+    pub shard_index: Option<u64>,
+    /// Number of shards N (default: from the scheduler's environment).
+    #[arg(long, value_name = "N")]
+    pub shard_count: Option<u64>,
+}
+
+/// Arguments of `helictl merge`.
+#[derive(clap::Args)]
+pub struct MergeArgs {
+    /// Shard directories (every sweep-shard-I-of-N.csv in them) or shard files.
+    #[arg(required = true)]
+    pub dirs: Vec<PathBuf>,
+    /// Merged file (default: sweep.csv in the first directory, or beside the first file).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// The sidecar JSON of a shard (or of a whole or merged sweep).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ShardInfo {
+    /// helictl's version.
+    pub helictl_version: String,
+    /// The sweep file as given.
+    pub sweep_file: String,
+    /// SHA-256 of the sweep file's bytes.
+    pub sweep_sha256: String,
+    /// Base scenario (preset or path).
+    pub scenario: String,
+    /// SHA-256 of the base scenario's text.
+    pub scenario_sha256: String,
+    /// Runs of the whole sweep.
+    pub runs_total: u64,
+    /// This shard's index.
+    pub shard_index: u64,
+    /// Number of shards.
+    pub shard_count: u64,
+    /// Rows in this file.
+    pub runs: u64,
+    /// Rows with status ok.
+    pub ok: u64,
+    /// Rows with status incomplete.
+    pub incomplete: u64,
+    /// Rows with status error.
+    pub error: u64,
+    /// Wall time (s; the sum over shards for a merge).
+    pub wall_time_s: f64,
+    /// Worker threads (0 for a merge).
+    pub threads: usize,
+    /// For a merge: the number of shards merged.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub merged_from: Option<u64>,
+}
+
+/// Quotes a word for a POSIX shell if it needs it.
+fn shell_quote(s: &str) -> String {
+    let plain = !s.is_empty()
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || "_-./=:,+@%".contains(c));
+    if plain {
+        s.to_string()
+    } else {
+        format!("'{}'", s.replace('\'', r"'\''"))
+    }
+}
+
+/// A sweep output error: the run id's row could not be written.
+fn sweep_error(e: sweep::SweepError) -> crate::errors::CliError {
+    match e {
+        sweep::SweepError::Output { .. } => failed(e),
+        other => input(other),
+    }
+}
+
+/// Runs `helictl sweep`.
+pub fn sweep(a: &SweepArgs, quiet: bool) -> CliResult {
+    let sw = Sweep::load(&a.sweep).map_err(input)?;
+    sw.check().map_err(input)?;
+    let total = sw.total_runs();
+    // One run alone ignores the scheduler's variables (--only conflicts with the flags).
+    let shard = match a.only {
+        Some(_) => None,
+        None => resolve_shard(a.shard_index, a.shard_count, &|v| std::env::var(v).ok())
+            .map_err(|e| input(anyhow!(e)))?,
+    };
+    if let Some(id) = a.only
+        && id >= total
+    {
+        return Err(input(anyhow!(
+            "--only {id}: the sweep has {total} runs (ids 0..={})",
+            total.saturating_sub(1)
+        )));
+    }
+    if a.jobs == Some(0) {
+        return Err(input(anyhow!("--jobs 0 is out of range: must be ≥ 1")));
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(a.jobs.unwrap_or(0))
+        .build()
+        .map_err(|e| failed(anyhow!("cannot start worker threads: {e}")))?;
+    let threads = pool.current_num_threads();
+
+    let stem = a
+        .sweep
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("sweep");
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out").join(format!("sweep-{stem}")));
+    let (selection, base_name, shard_col) = match (a.only, &shard) {
+        (Some(id), _) => (Selection::only(id), format!("sweep-run-{id}"), 0),
+        (None, Some(s)) => (
+            Selection::shard(total, s.index, s.count),
+            format!("sweep-shard-{}-of-{}", s.index, s.count),
+            s.index,
+        ),
+        (None, None) => (Selection::all(total), "sweep".to_string(), 0),
+    };
+    ensure_dir(&out).map_err(failed)?;
+    let traces_dir = out.join("traces");
+    if a.keep_traces {
+        ensure_dir(&traces_dir).map_err(failed)?;
+    }
+    if !quiet {
+        let what = match &shard {
+            Some(s) => format!(
+                "shard {} of {} ({} of {total} runs; from {})",
+                s.index, s.count, selection.len, s.source
+            ),
+            None if a.only.is_some() => format!("run {} of {total}", selection.first),
+            None => format!("{total} runs"),
+        };
+        eprintln!(
+            "sweep {}: {what}, {} controller(s) × {} grid point(s) × {} draw(s), {threads} thread(s)",
+            a.sweep.display(),
+            sw.controllers.len(),
+            sw.grid_points(),
+            sw.draws
+        );
+    }
+
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        let b = ProgressBar::new(selection.len);
+        b.set_style(crate::progress::style());
+        b.set_message("sweep");
+        b
+    };
+    let done = |_: &RunRecord| bar.inc(1);
+    let write_one = |id: u64, trace: &Trace| -> Result<(), String> {
+        write_atomic_with(&traces_dir.join(format!("run-{id}.csv")), |w| {
+            write_trace(w, trace, true).map_err(Into::into)
+        })
+        .map_err(|e| format!("{e:#}"))
+    };
+    let traces: Option<sweep::TraceSink<'_>> = if a.keep_traces {
+        Some(&write_one)
+    } else {
+        None
+    };
+
+    let csv_path = out.join(format!("{base_name}.csv"));
+    let json_path = out.join(format!("{base_name}.json"));
+    // A sidecar left by an earlier run of this shard must not vouch for the new file before
+    // it is complete.
+    match std::fs::remove_file(&json_path) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            return Err(failed(anyhow!(
+                "cannot remove {}: {e}",
+                json_path.display()
+            )));
+        }
+        _ => {}
+    }
+    let columns = sw.columns();
+    let mut stats = Stats::new(&sw.controllers);
+    let mut only_row: Option<Vec<String>> = None;
+    let start = Instant::now();
+    let mut run_error = None;
+    write_atomic_with(&csv_path, |w| {
+        let mut wtr = csv::Writer::from_writer(w);
+        wtr.write_record(&columns)?;
+        let result = sweep::execute(&sw, &selection, &pool, traces, Some(&done), |rec| {
+            let cells = sw.cells(&rec, shard_col);
+            wtr.write_record(&cells).map_err(|e| e.to_string())?;
+            stats.add(&rec);
+            if a.only.is_some() {
+                only_row = Some(cells);
+            }
+            Ok(())
+        });
+        if let Err(e) = result {
+            let msg = e.to_string();
+            run_error = Some(e);
+            return Err(anyhow!(msg));
+        }
+        wtr.flush()?;
+        Ok(())
+    })
+    .map_err(|e| match run_error.take() {
+        Some(se) => sweep_error(se),
+        None => failed(e),
+    })?;
+    bar.finish_and_clear();
+    let wall = start.elapsed().as_secs_f64();
+    let (ok, incomplete, error) = stats.counts();
+
+    if a.only.is_none() {
+        let (index, count) = shard.as_ref().map_or((0, 1), |s| (s.index, s.count));
+        let info = ShardInfo {
+            helictl_version: env!("CARGO_PKG_VERSION").to_string(),
+            sweep_file: a.sweep.display().to_string(),
+            sweep_sha256: sw.file_sha256.clone(),
+            scenario: sw.scenario.clone(),
+            scenario_sha256: sw.scenario_sha256.clone(),
+            runs_total: total,
+            shard_index: index,
+            shard_count: count,
+            runs: selection.len,
+            ok,
+            incomplete,
+            error,
+            wall_time_s: wall,
+            threads,
+            merged_from: None,
+        };
+        write_json(&json_path, &info).map_err(failed)?;
+    }
+
+    if let Some(row) = &only_row {
+        for (c, v) in columns.iter().zip(row) {
+            if !v.is_empty() {
+                println!("{c} = {v}");
+            }
+        }
+    } else {
+        print!("{stats}");
+    }
+    if !quiet {
+        let rate = selection.len as f64 / wall.max(1e-9);
+        println!(
+            "{} runs in {wall:.2} s ({rate:.1} runs/s, {threads} threads): {ok} ok, {incomplete} incomplete, {error} error",
+            selection.len
+        );
+        println!("wrote {}", csv_path.display());
+        let pick = match (stats.first_bad, stats.slowest) {
+            (Some((id, st)), _) => Some((id, format!("first run with status {}", st.as_str()))),
+            (None, Some((id, _))) if a.only.is_none() => {
+                Some((id, "the slowest to settle".to_string()))
+            }
+            _ => None,
+        };
+        if let Some((id, why)) = pick {
+            println!("reproduce run {id} ({why}) alone:");
+            for line in reproduce(&sw, a, id) {
+                println!("  {line}");
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The two command lines that repeat run `id` alone.
+fn reproduce(sw: &Sweep, a: &SweepArgs, id: u64) -> Vec<String> {
+    let mut first = format!(
+        "helictl sweep {} --only {id}",
+        shell_quote(&a.sweep.display().to_string())
+    );
+    if let Some(o) = &a.out {
+        first.push_str(&format!(" --out {}", shell_quote(&o.display().to_string())));
+    }
+    let Ok(spec) = sw.spec(id) else {
+        return vec![first];
+    };
+    let mut second = format!("helictl run {}", shell_quote(&sw.scenario));
+    if let Some(c) = &sw.case {
+        second.push_str(&format!(" --case {}", shell_quote(c)));
+    }
+    second.push_str(&format!(" --controller {}", shell_quote(&spec.controller)));
+    for o in sw.overrides(&spec) {
+        second.push_str(&format!(" --set {}", shell_quote(&o)));
+    }
+    vec![first, second]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::stats::quantile;
+    use super::*;
+
+    fn env(vars: &[(&str, &str)]) -> impl Fn(&str) -> Option<String> {
+        let v: Vec<(String, String)> = vars
+            .iter()
+            .map(|(a, b)| (a.to_string(), b.to_string()))
+            .collect();
+        move |k| v.iter().find(|(a, _)| a == k).map(|(_, b)| b.clone())
+    }
+
+    #[test]
+    fn shard_from_flags_and_schedulers() {
+        let none = env(&[]);
+        assert_eq!(resolve_shard(None, None, &none), Ok(None));
+        let s = resolve_shard(Some(1), Some(3), &none).unwrap().unwrap();
+        assert_eq!((s.index, s.count), (1, 3));
+        let slurm = env(&[
+            ("SLURM_ARRAY_TASK_ID", "5"),
+            ("SLURM_ARRAY_TASK_COUNT", "8"),
+            ("SLURM_ARRAY_TASK_MIN", "0"),
+        ]);
+        let s = resolve_shard(None, None, &slurm).unwrap().unwrap();
+        assert_eq!((s.index, s.count), (5, 8));
+        assert!(s.source.contains("SLURM_ARRAY_TASK_ID"), "{}", s.source);
+        // --array=1-8, --array=5 (one task redone), --array=0-14:2: refused, with the fix.
+        for (id, count, min, max) in [
+            ("8", "8", "1", "8"),
+            ("5", "1", "5", "5"),
+            ("4", "8", "0", "14"),
+        ] {
+            let e = resolve_shard(
+                None,
+                None,
+                &env(&[
+                    ("SLURM_ARRAY_TASK_ID", id),
+                    ("SLURM_ARRAY_TASK_COUNT", count),
+                    ("SLURM_ARRAY_TASK_MIN", min),
+                    ("SLURM_ARRAY_TASK_MAX", max),
+                ]),
+            )
+            .unwrap_err();
+            assert!(
+                e.contains("--array=0-") && e.contains("--shard-index"),
+                "{e}"
+            );
+        }
+        // Flags redo one shard inside such an array task.
+        let redo = env(&[
+            ("SLURM_ARRAY_TASK_ID", "5"),
+            ("SLURM_ARRAY_TASK_COUNT", "1"),
+            ("SLURM_ARRAY_TASK_MIN", "5"),
+        ]);
+        let s = resolve_shard(Some(5), Some(8), &redo).unwrap().unwrap();
+        assert_eq!((s.index, s.count), (5, 8));
+        let k8s = env(&[("JOB_COMPLETION_INDEX", "2"), ("HELICTL_SHARD_COUNT", "4")]);
+        let s = resolve_shard(None, None, &k8s).unwrap().unwrap();
+        assert_eq!((s.index, s.count), (2, 4));
+        let k8s_no_count = env(&[("JOB_COMPLETION_INDEX", "2")]);
+        let e = resolve_shard(None, None, &k8s_no_count).unwrap_err();
+        assert!(e.contains("--shard-count"), "{e}");
+        let s = resolve_shard(None, Some(4), &k8s_no_count)
+            .unwrap()
+            .unwrap();
+        assert_eq!((s.index, s.count), (2, 4));
+        let aws = env(&[
+            ("AWS_BATCH_JOB_ARRAY_INDEX", "3"),
+            ("AWS_BATCH_JOB_ARRAY_SIZE", "10"),
+        ]);
+        let s = resolve_shard(None, None, &aws).unwrap().unwrap();
+        assert_eq!((s.index, s.count), (3, 10));
+        // Flags win over the environment.
+        let s = resolve_shard(Some(0), Some(2), &slurm).unwrap().unwrap();
+        assert_eq!((s.index, s.count), (0, 2));
+        assert!(resolve_shard(Some(3), Some(3), &none).is_err());
+        assert!(resolve_shard(None, Some(3), &none).is_err());
+        assert!(resolve_shard(Some(0), Some(0), &none).is_err());
+        let bad = env(&[
+            ("SLURM_ARRAY_TASK_ID", "x"),
+            ("SLURM_ARRAY_TASK_COUNT", "2"),
+        ]);
+        assert!(
+            resolve_shard(None, None, &bad)
+                .unwrap_err()
+                .contains("SLURM_ARRAY_TASK_ID")
+        );
+        // A count alone in the environment does not shard.
+        let count_only = env(&[("HELICTL_SHARD_COUNT", "4")]);
+        assert_eq!(resolve_shard(None, None, &count_only), Ok(None));
+    }
+
+    #[test]
+    fn quoting_and_quantiles() {
+        assert_eq!(shell_quote("sim.duration=0.5"), "sim.duration=0.5");
+        assert_eq!(
+            shell_quote("initial.q1=[0.1, 0.2]"),
+            "'initial.q1=[0.1, 0.2]'"
+        );
+        assert_eq!(shell_quote("it's"), r"'it'\''s'");
+        let v = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0];
+        assert_eq!(quantile(&v, 0.5), 5.0);
+        assert_eq!(quantile(&v, 0.95), 10.0);
+        assert_eq!(quantile(&[3.0], 0.95), 3.0);
+        assert_eq!(shard_of_name("sweep-shard-2-of-8.csv"), Some((2, 8)));
+        assert_eq!(shard_of_name("sweep.csv"), None);
+    }
+}
