@@ -152,6 +152,67 @@ unsafe fn diagonal_gaussians_avx2(out: &mut [Real], values: &[Real], g: Gaussian
     diagonal_gaussians_generic(out, values, g);
 }
 
+/// `out[j₀ + k] = (K·ρ^k)·w_|k|` for every node (the geometric form of the diagonal basis,
+/// see `RbfNetwork::basis`): powers of ρ above j₀, of 1/ρ below it, four lanes at a time.
+#[inline]
+pub(crate) fn geometric_gaussians(out: &mut [Real], j0: usize, k: Real, rho: Real, w: &[Real]) {
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    {
+        if has_avx2() {
+            // SAFETY: the processor supports AVX2, checked just above.
+            unsafe { geometric_gaussians_avx2(out, j0, k, rho, w) };
+            return;
+        }
+    }
+    geometric_gaussians_generic(out, j0, k, rho, w);
+}
+
+#[inline(always)]
+fn geometric_gaussians_generic(out: &mut [Real], j0: usize, k: Real, rho: Real, w: &[Real]) {
+    let n = out.len();
+    let (below, above) = out.split_at_mut(j0);
+    scaled_powers(above, k, rho, &w[..n - j0]);
+    if j0 > 0 {
+        let inv = 1.0 / rho;
+        let mut tmp = [0.0; crate::rbf::MAX_NODES];
+        let tmp = &mut tmp[..j0];
+        scaled_powers(tmp, k * inv, inv, &w[1..=j0]);
+        for (o, &t) in below.iter_mut().rev().zip(tmp.iter()) {
+            *o = t;
+        }
+    }
+}
+
+/// `dst[i] = (s·r^i)·w[i]`, the powers in four lanes with stride r⁴ (a dependency chain a
+/// quarter of the length).
+#[inline(always)]
+fn scaled_powers(dst: &mut [Real], s: Real, r: Real, w: &[Real]) {
+    let r2 = r * r;
+    let r4 = r2 * r2;
+    let mut p = [s, s * r, s * r2, (s * r2) * r];
+    let mut d = dst.chunks_exact_mut(4);
+    let mut wc = w.chunks_exact(4);
+    for (d, wv) in (&mut d).zip(&mut wc) {
+        for l in 0..4 {
+            d[l] = p[l] * wv[l];
+            p[l] *= r4;
+        }
+    }
+    for ((o, &wv), pl) in d.into_remainder().iter_mut().zip(wc.remainder()).zip(p) {
+        *o = pl * wv;
+    }
+}
+
+/// [`geometric_gaussians_generic`] compiled with AVX2.
+///
+/// # Safety
+/// The processor must support AVX2.
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[target_feature(enable = "avx2")]
+unsafe fn geometric_gaussians_avx2(out: &mut [Real], j0: usize, k: Real, rho: Real, w: &[Real]) {
+    geometric_gaussians_generic(out, j0, k, rho, w);
+}
+
 const S1: Real = Real::from_bits(0xbfc55555_55555549);
 const S2: Real = Real::from_bits(0x3f811111_1110f8a6);
 const S3: Real = Real::from_bits(0xbf2a01a0_19c161d5);

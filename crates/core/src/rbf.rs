@@ -56,6 +56,62 @@ pub struct RbfNetwork {
     on_diagonal: bool,
     /// `v_j = c_j[0]`, contiguous for the vectorized diagonal basis.
     diagonal: [Real; MAX_NODES],
+    /// Diagonal centres evenly spaced, `v_j = v_0 + j·d`: the basis is then a geometric
+    /// sequence (see [`RbfNetwork::basis`]).
+    geometric: Option<Geometric>,
+}
+
+/// What the geometric form of the basis needs of evenly spaced diagonal centres.
+#[derive(Debug, Clone, PartialEq)]
+struct Geometric {
+    /// The spacing `d = v_1 − v_0` (may be negative).
+    step: Real,
+    /// `1/d`.
+    inv_step: Real,
+    /// `16·d/b²`: `ln ρ = r·16d/b²`.
+    rate: Real,
+    /// `w_k = e^(−8 k² d²/b²)`, `k = 0..N`.
+    weights: [Real; MAX_NODES],
+}
+
+/// Largest |ln ρ|·(N − 1) for which the geometric form is used: `ρ^k` and `K·ρ^k` then stay
+/// far from overflow (e^600 ≈ 10^260).
+const GEOMETRIC_MAX_LOG: Real = 600.0;
+
+impl Geometric {
+    /// The geometric form of `values[..nodes]`, if they are evenly spaced (to rounding) and
+    /// the sequence cannot overflow at the centres' own range.
+    fn of(values: &[Real], inv_width_sq: Real) -> Option<Geometric> {
+        let n = values.len();
+        if n < 2 {
+            return None;
+        }
+        let (v0, last) = (values[0], values[n - 1]);
+        let step = (last - v0) / (n - 1) as Real;
+        let scale = v0.abs().max(last.abs());
+        let even = step != 0.0
+            && values
+                .iter()
+                .enumerate()
+                .all(|(j, &v)| (v - (v0 + j as Real * step)).abs() <= 8.0 * Real::EPSILON * scale);
+        // Inside the centres' range |r| ≤ |d|/2, so |ln ρ|·(N − 1) ≤ 8 d² (N − 1)/b².
+        let dim = INPUT_DIM as Real;
+        let spread = dim * step * step * inv_width_sq;
+        if !even || !(spread * (n - 1) as Real <= GEOMETRIC_MAX_LOG) {
+            return None;
+        }
+        let mut weights = [0.0; MAX_NODES];
+        for (k, w) in weights.iter_mut().enumerate().take(n) {
+            let k = k as Real;
+            *w = crate::math::exp(-spread * k * k);
+        }
+        Some(Geometric {
+            step,
+            inv_step: 1.0 / step,
+            rate: 2.0 * dim * step * inv_width_sq,
+            weights,
+        })
+    }
 }
 
 impl RbfNetwork {
@@ -126,12 +182,20 @@ impl RbfNetwork {
             }
         }
         let on_diagonal = c[..nodes].iter().all(|cj| cj.iter().all(|&v| v == cj[0]));
+        let diagonal = c.map(|cj| cj[0]);
+        let inv_width_sq = 1.0 / width_sq;
+        let geometric = if on_diagonal {
+            Geometric::of(&diagonal[..nodes], inv_width_sq)
+        } else {
+            None
+        };
         Ok(RbfNetwork {
             nodes,
-            diagonal: c.map(|cj| cj[0]),
+            diagonal,
             centers: c,
-            inv_width_sq: 1.0 / width_sq,
+            inv_width_sq,
             on_diagonal,
+            geometric,
         })
     }
 
@@ -152,11 +216,59 @@ impl RbfNetwork {
     /// `‖Z − v_j 1‖² = 8 (m − v_j)² + Σ_k (z_k − m)²` with `m` the mean of Z: the same value up
     /// to rounding, one subtraction per node instead of eight, still ≥ 0 and exactly 0 at a
     /// centre (m is then v_j exactly). The exponentials run as one vectorized pass.
+    ///
+    /// For evenly spaced diagonal centres, `v_j = v_0 + j·d` (the default layout), the basis
+    /// is a geometric sequence times fixed weights. With `j₀` the node nearest m and
+    /// `r = m − v_{j₀}`, node `j = j₀ + k` has `8(m − v_j)² = 8r² − 16rdk + 8d²k²`, so
+    ///
+    /// ```text
+    /// Φ_j = K·ρ^k·w_|k|,  K = e^(−(8r² + Σ_k (z_k − m)²)/b²),  ρ = e^(16rd/b²),  w_k = e^(−8d²k²/b²)
+    /// ```
+    ///
+    /// with `w_k` computed once: two exponentials per evaluation (K and ρ; `ρ⁻¹ = 1/ρ` for
+    /// the nodes below j₀) instead of N. Centred on j₀, `K·ρ^k ≥ Φ_j`, so no partial product
+    /// underflows where Φ_j does not, and `Φ_{j₀} = 1` exactly at a centre. The value agrees
+    /// with the direct form to about 10⁻¹⁴ relative (N rounding steps of the powers); inputs
+    /// so far outside the centres that `ρ^(N−1)` could overflow take the direct form.
     #[inline]
     pub fn basis<'a>(&self, z: &[Real; INPUT_DIM], out: &'a mut [Real; MAX_NODES]) -> &'a [Real] {
         let out = &mut out[..self.nodes];
         if self.on_diagonal {
             // Pairwise sum: exact for eight equal values, so that m = v_j at a centre.
+            let sum = ((z[0] + z[1]) + (z[2] + z[3])) + ((z[4] + z[5]) + (z[6] + z[7]));
+            let m = sum * (1.0 / INPUT_DIM as Real);
+            let spread: Real = z.iter().map(|&zk| (zk - m) * (zk - m)).sum();
+            if let Some(g) = &self.geometric {
+                let last = (self.nodes - 1) as Real;
+                let j0 = ((m - self.diagonal[0]) * g.inv_step)
+                    .round()
+                    .clamp(0.0, last);
+                // `clamp` keeps a NaN; it fails the range test below and takes the direct form.
+                let r = m - self.diagonal[j0 as usize];
+                let log_rho = r * g.rate;
+                if log_rho.abs() * last <= GEOMETRIC_MAX_LOG {
+                    let dim = INPUT_DIM as Real;
+                    let k = crate::math::exp(-(dim * r * r + spread) * self.inv_width_sq);
+                    let rho = crate::math::exp(log_rho);
+                    crate::math::geometric_gaussians(
+                        out,
+                        j0 as usize,
+                        k,
+                        rho,
+                        &g.weights[..self.nodes],
+                    );
+                    return out;
+                }
+            }
+        }
+        self.basis_direct(z, out)
+    }
+
+    /// [`basis`](Self::basis) without the geometric form: the exponentials node by node (for
+    /// diagonal centres from one distance per node).
+    #[inline]
+    fn basis_direct<'a>(&self, z: &[Real; INPUT_DIM], out: &'a mut [Real]) -> &'a [Real] {
+        if self.on_diagonal {
             let sum = ((z[0] + z[1]) + (z[2] + z[3])) + ((z[4] + z[5]) + (z[6] + z[7]));
             let m = sum * (1.0 / INPUT_DIM as Real);
             let spread: Real = z.iter().map(|&zk| (zk - m) * (zk - m)).sum();
@@ -294,6 +406,76 @@ mod tests {
                 for (j, (&g, &w)) in got.iter().zip(&want).enumerate() {
                     assert!((g - w).abs() <= 1e-14 * w, "node {j}: {g} vs {w}");
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn geometric_form_agrees_with_the_direct_form() {
+        // Random inputs (a fixed LCG), node counts and widths; the geometric form must be the
+        // one taken for the default layout, and agree with the direct form to 1e-12 relative.
+        let mut s: u64 = 0x2545_f491_4f6c_dd1d;
+        let mut unit = || {
+            s = s
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (s >> 11) as Real / (1u64 << 53) as Real
+        };
+        let mut geo = [0.0; MAX_NODES];
+        let mut direct = [0.0; MAX_NODES];
+        let mut compared = 0u64;
+        for case in 0..4000 {
+            let nodes = [64, 2, 3, 17, 100, 256][case % 6];
+            let b2 = [16.0, 0.5, 2.0, 50.0][case % 4];
+            let n = RbfNetwork::new(nodes, &CenterSpec::default(), b2).unwrap();
+            assert!(n.geometric.is_some(), "{nodes} nodes, b² = {b2}");
+            let spread = [0.5, 1.5, 3.0][case % 3];
+            let z: [Real; 8] = core::array::from_fn(|_| spread * (2.0 * unit() - 1.0));
+            let g = n.basis(&z, &mut geo);
+            let d = n.basis_direct(&z, &mut direct);
+            for (j, (&a, &b)) in g.iter().zip(d.iter()).enumerate() {
+                if b < 1e-300 {
+                    assert!(a < 1e-290, "case {case} node {j}: {a} vs {b}");
+                    continue;
+                }
+                assert!(
+                    (a - b).abs() <= 1e-12 * b,
+                    "case {case}, {nodes} nodes, b² = {b2}, node {j}: geometric {a} vs direct {b} (rel {:e})",
+                    (a - b).abs() / b
+                );
+                compared += 1;
+            }
+        }
+        assert!(compared > 100_000, "{compared}");
+    }
+
+    #[test]
+    fn geometric_form_only_for_evenly_spaced_diagonal_centres() {
+        let grid = RbfNetwork::new(256, &CenterSpec::Layout(CenterLayout::Grid), 16.0).unwrap();
+        assert!(grid.geometric.is_none());
+        let uneven: heapless::Vec<[Real; 8], MAX_NODES> =
+            [-1.0, 0.0, 0.1, 1.0].iter().map(|&v| [v; 8]).collect();
+        let n = RbfNetwork::new(4, &CenterSpec::Explicit(uneven), 16.0).unwrap();
+        assert!(n.on_diagonal && n.geometric.is_none());
+        let even: heapless::Vec<[Real; 8], MAX_NODES> =
+            [-0.5, 0.0, 0.5, 1.0].iter().map(|&v| [v; 8]).collect();
+        let n = RbfNetwork::new(4, &CenterSpec::Explicit(even), 16.0).unwrap();
+        assert!(n.geometric.is_some());
+        // So narrow that the powers could overflow: the direct form.
+        let narrow = RbfNetwork::new(256, &CenterSpec::default(), 1e-4).unwrap();
+        assert!(narrow.geometric.is_none());
+        // Far outside the centres, and NaN, also take the direct form.
+        let n = RbfNetwork::new(64, &CenterSpec::default(), 16.0).unwrap();
+        let mut a = [0.0; MAX_NODES];
+        let mut b = [0.0; MAX_NODES];
+        for z in [[1e6; 8], [-1e6; 8], [Real::NAN; 8]] {
+            let g = n.basis(&z, &mut a);
+            let d = n.basis_direct(&z, &mut b);
+            for (x, y) in g.iter().zip(d.iter()) {
+                assert!(
+                    x.to_bits() == y.to_bits() || (x.is_nan() && y.is_nan()),
+                    "{x} vs {y}"
+                );
             }
         }
     }
