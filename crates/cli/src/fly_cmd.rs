@@ -73,6 +73,10 @@ pub struct FlyArgs {
     /// Busy-wait this many microseconds before each deadline of a host-paced rig.
     #[arg(long, default_value_t = 0)]
     pub spin_us: u64,
+    /// Sign every datagram with the key in this file and accept only signed ones (a UDP rig
+    /// started with the same key; see docs/protocol.md, "Security").
+    #[arg(long)]
+    pub key: Option<PathBuf>,
 }
 
 /// `helictl rig …`.
@@ -86,6 +90,11 @@ pub struct RigArgs {
 enum RigCommand {
     /// Simulate the scenario's true plant in wall-clock time as a rig on a UDP port.
     Serve(ServeArgs),
+    /// Write a new random key for signed datagrams to FILE (mode 0600; never overwrites).
+    Keygen {
+        /// The key file to create.
+        file: PathBuf,
+    },
 }
 
 /// `helictl rig serve`.
@@ -127,8 +136,12 @@ pub struct ServeArgs {
     /// Exit after this many sessions have ended (default: serve until SIGINT/SIGTERM).
     #[arg(long)]
     pub sessions: Option<u32>,
-    /// Allow listening on a non-loopback address (the protocol has no authentication yet:
-    /// anyone who reaches the port can drive the rig).
+    /// Accept only datagrams signed with the key in this file (required to listen on a
+    /// non-loopback address unless --insecure; see docs/protocol.md, "Security").
+    #[arg(long)]
+    pub key: Option<PathBuf>,
+    /// Allow listening on a non-loopback address without a key (anyone who reaches the port
+    /// could then drive the rig).
     #[arg(long)]
     pub insecure: bool,
 }
@@ -249,7 +262,8 @@ pub fn fly(a: &FlyArgs, quiet: bool) -> CliResult {
             counts_per_rev: s.sensor.counts_per_rev,
         };
         let timeout = f64::from(s.safety.max_lost) * ts;
-        Box::new(UdpRig::new(addr, terms, timeout).map_err(failed)?)
+        let key = a.key.as_deref().map(read_key).transpose()?;
+        Box::new(UdpRig::new(addr, terms, timeout, key).map_err(failed)?)
     } else {
         return Err(input(anyhow!(
             "--rig {}: expected `sim` or `udp://HOST:PORT`",
@@ -398,7 +412,7 @@ fn print_flight(s: &FlySummary, dir: &Path) {
     );
     if let Some(n) = &s.network {
         println!(
-            "  network ({} channel): sent {}, received {}, lost {} ({:.1} %), late {}, stale {}, malformed {}; payload {:.0}/{:.0} B/s, wire {:.0}/{:.0} B/s (tx/rx); round trip p50/p99 {}/{} µs",
+            "  network ({} channel): sent {}, received {}, lost {} ({:.1} %), late {}, stale {}, malformed {}, bad tags {}, foreign {}; payload {:.0}/{:.0} B/s, wire {:.0}/{:.0} B/s (tx/rx); round trip p50/p99 {}/{} µs",
             s.channel,
             n.sent,
             n.received,
@@ -407,6 +421,8 @@ fn print_flight(s: &FlySummary, dir: &Path) {
             n.late,
             n.stale,
             n.malformed,
+            n.bad_tag,
+            n.foreign,
             n.payload_bytes_per_s.tx,
             n.payload_bytes_per_s.rx,
             n.wire_bytes_per_s.tx,
@@ -447,16 +463,31 @@ fn status_line(live: &Live, done: &AtomicBool, ts: f64) {
 pub fn rig(a: &RigArgs, quiet: bool) -> CliResult {
     match &a.command {
         RigCommand::Serve(s) => serve(s, quiet),
+        RigCommand::Keygen { file } => {
+            helictl_rig::keyfile::write_new_key(file).map_err(input)?;
+            if !quiet {
+                println!(
+                    "wrote a new key to {} (mode 0600); copy it to the other end over a secure channel (scp) and keep it private",
+                    file.display()
+                );
+            }
+            Ok(())
+        }
     }
 }
 
+fn read_key(path: &Path) -> CliResult<helictl_rig::protocol::Key> {
+    helictl_rig::keyfile::read_key(path).map_err(input)
+}
+
 fn serve(a: &ServeArgs, quiet: bool) -> CliResult {
-    if !a.listen.ip().is_loopback() && !a.insecure {
+    if !a.listen.ip().is_loopback() && !a.insecure && a.key.is_none() {
         return Err(input(anyhow!(
-            "--listen {}: not a loopback address; the protocol has no authentication, so anyone who reaches the port could drive the rig; pass --insecure to listen there anyway",
+            "--listen {}: not a loopback address; without a key anyone who reaches the port could drive the rig: pass --key FILE (make one with `helictl rig keygen FILE`), or --insecure to listen there anyway",
             a.listen
         )));
     }
+    let key = a.key.as_deref().map(read_key).transpose()?;
     let s = single(&a.scenario, &a.sets, a.case.as_deref(), None)?;
     let faults = FaultConfig {
         loss: a.loss,
@@ -479,14 +510,24 @@ fn serve(a: &ServeArgs, quiet: bool) -> CliResult {
         seed: a.seed,
         out: a.out.clone(),
         sessions: a.sessions,
+        key,
     };
     let mut server = Server::bind(&s, cfg).map_err(|e| match e {
         helictl_rig::server::ServeError::Config(m) => input(anyhow!(m)),
         e => failed(anyhow!(e)),
     })?;
     let addr = server.local_addr().map_err(failed)?;
-    if a.insecure && !a.listen.ip().is_loopback() && !quiet {
-        eprintln!("warning: listening on {addr} without authentication (--insecure)");
+    if !quiet {
+        match &a.key {
+            Some(k) => eprintln!(
+                "accepting only datagrams signed with the key in {}",
+                k.display()
+            ),
+            None if !a.listen.ip().is_loopback() => {
+                eprintln!("warning: listening on {addr} without authentication (--insecure)")
+            }
+            None => {}
+        }
     }
     println!("listening on {addr}");
     let _ = std::io::stdout().flush();
@@ -496,12 +537,13 @@ fn serve(a: &ServeArgs, quiet: bool) -> CliResult {
         .map_err(failed)?;
     if !quiet {
         println!(
-            "rig stopped: {} sessions, {} measurements sent, {} commands applied, {} late, {} malformed, {} stale, {} foreign, {} refused unarmed, {} watchdog expiries",
+            "rig stopped: {} sessions, {} measurements sent, {} commands applied, {} late, {} malformed, {} bad tags, {} stale, {} foreign, {} refused unarmed, {} watchdog expiries",
             summary.sessions,
             summary.measurements_sent,
             summary.commands_applied,
             summary.late,
             summary.malformed,
+            summary.bad_tag,
             summary.stale,
             summary.foreign,
             summary.unarmed,

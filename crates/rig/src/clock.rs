@@ -134,12 +134,22 @@ mod tests {
         let period = 2_000_000;
         let start = now_ns() + period;
         let mut p = Pacer::new(start, period, 0);
-        for k in 0..20 {
+        let mut last = None;
+        for _ in 0..20 {
             let t = p.wait();
-            assert_eq!(t.index, k);
-            assert!(now_ns() >= p.deadline(k), "woke before deadline {k}");
+            // Never before its deadline; indices increase (a loaded machine may make the
+            // pacer skip some, and then counts them).
+            assert!(
+                now_ns() >= p.deadline(t.index),
+                "woke before deadline {}",
+                t.index
+            );
+            if let Some(l) = last {
+                assert_eq!(t.index, l + 1 + t.missed, "{t:?} after {l}");
+            }
+            last = Some(t.index);
         }
-        // 20 periods take at least 19 periods: no deadline was shortened.
+        // The 20 waits reached deadline 19 or later: no deadline was shortened.
         assert!(now_ns() >= start + 19 * period);
     }
 

@@ -19,6 +19,7 @@
 
 pub mod clock;
 pub mod faults;
+pub mod keyfile;
 pub mod net;
 pub mod plant;
 pub mod protocol;

@@ -24,6 +24,8 @@ pub struct NetStats {
     pub stale: u64,
     /// Datagrams that did not decode (length, magic, version, CRC, fields).
     pub malformed: u64,
+    /// Datagrams whose authentication tag is missing or does not verify.
+    pub bad_tag: u64,
     /// Datagrams from an address other than the peer's, or of another session.
     pub foreign: u64,
     /// Datagrams the rig reports it dropped (its own count).

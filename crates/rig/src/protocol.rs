@@ -33,8 +33,12 @@ pub const VERSION: u8 = 1;
 pub const HEADER_LEN: usize = 28;
 /// CRC length (bytes).
 pub const CRC_LEN: usize = 4;
-/// The longest datagram (a hello or an ack).
-pub const MAX_LEN: usize = HEADER_LEN + 64 + CRC_LEN;
+/// Length of the authentication tag of a signed datagram (bytes): HMAC-SHA256 truncated.
+pub const TAG_LEN: usize = 16;
+/// Header flag: the payload is followed by an authentication tag.
+pub const FLAG_SIGNED: u16 = 1;
+/// The longest datagram (a signed hello or ack).
+pub const MAX_LEN: usize = HEADER_LEN + 64 + TAG_LEN + CRC_LEN;
 /// IPv4 + UDP header bytes added to every datagram on the wire, for the on-wire rates.
 pub const UDP_IPV4_OVERHEAD: usize = 28;
 
@@ -132,6 +136,12 @@ pub enum AckStatus {
     Busy,
     /// The proposed terms do not fit the rig; the ack carries the rig's own.
     Rejected,
+    /// The rig requires signed datagrams (it has a key) and the hello was not signed.
+    KeyRequired,
+    /// The hello was signed but the rig has no key.
+    NoKey,
+    /// The hello's tag does not verify with the rig's key (the keys differ).
+    BadKey,
 }
 
 /// Rig → controller: the answer to a hello, with the terms in force.
@@ -289,9 +299,71 @@ impl Body {
     }
 }
 
-/// Bytes of a whole datagram carrying `body`.
+/// Bytes of a whole unsigned datagram carrying `body` (signed: [`TAG_LEN`] more).
 pub fn datagram_len(body: &Body) -> usize {
     HEADER_LEN + body.payload_len() + CRC_LEN
+}
+
+/// A shared secret of 32 bytes for signed datagrams. Its `Debug` form hides it: a key never
+/// appears in logs, traces or summaries.
+#[derive(Clone, PartialEq, Eq)]
+pub struct Key([u8; 32]);
+
+impl std::fmt::Debug for Key {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Key(..)")
+    }
+}
+
+type HmacSha256 = hmac::Hmac<sha2::Sha256>;
+
+impl Key {
+    /// A key of these bytes.
+    pub fn new(bytes: [u8; 32]) -> Self {
+        Key(bytes)
+    }
+
+    fn mac(&self, parts: &[&[u8]]) -> HmacSha256 {
+        use hmac::{KeyInit, Mac};
+        let mut m = HmacSha256::new_from_slice(&self.0).expect("HMAC takes keys of any length");
+        for p in parts {
+            m.update(p);
+        }
+        m
+    }
+
+    /// HMAC-SHA256 of the concatenated `parts`, truncated to [`TAG_LEN`] bytes.
+    pub fn tag(&self, parts: &[&[u8]]) -> [u8; TAG_LEN] {
+        use hmac::Mac;
+        let full = self.mac(parts).finalize().into_bytes();
+        let mut t = [0; TAG_LEN];
+        t.copy_from_slice(&full[..TAG_LEN]);
+        t
+    }
+
+    /// Whether `tag` is the truncated HMAC of `parts` (constant-time comparison).
+    pub fn verify(&self, parts: &[&[u8]], tag: &[u8]) -> bool {
+        use hmac::Mac;
+        tag.len() == TAG_LEN && self.mac(parts).verify_truncated_left(tag).is_ok()
+    }
+
+    /// The key of one session: HMAC-SHA256(key, "helictl session" ‖ controller nonce ‖ rig
+    /// nonce ‖ session id), so that no datagram of one session verifies in another.
+    pub fn session(&self, controller_nonce: u64, rig_nonce: u64, session: u32) -> Key {
+        use hmac::Mac;
+        let full = self
+            .mac(&[
+                b"helictl session",
+                &controller_nonce.to_le_bytes(),
+                &rig_nonce.to_le_bytes(),
+                &session.to_le_bytes(),
+            ])
+            .finalize()
+            .into_bytes();
+        let mut k = [0; 32];
+        k.copy_from_slice(&full);
+        Key(k)
+    }
 }
 
 struct Writer<'a> {
@@ -332,13 +404,46 @@ impl Writer<'_> {
     }
 }
 
-/// Writes `d` into `buf` and returns its length.
+/// Writes `d`, unsigned, into `buf` and returns its length.
 pub fn encode(d: &Datagram, buf: &mut [u8; MAX_LEN]) -> usize {
+    encode_frame(d, None, buf)
+}
+
+/// Writes `d` signed with `key` into `buf` and returns its length: the tag is
+/// HMAC-SHA256(key, header ‖ payload ‖ `bind`) truncated to [`TAG_LEN`] bytes, written
+/// after the payload, and the CRC covers it too. `bind` ties a datagram to context the
+/// receiver knows (an ack to the hello's nonce) without sending it.
+pub fn encode_signed(d: &Datagram, key: &Key, bind: &[u8], buf: &mut [u8; MAX_LEN]) -> usize {
+    let n = encode_frame(d, Some(&[0; TAG_LEN]), buf);
+    let signed = n - TAG_LEN - CRC_LEN;
+    let tag = key.tag(&[&buf[..signed], bind]);
+    buf[signed..signed + TAG_LEN].copy_from_slice(&tag);
+    let crc = crc32fast::hash(&buf[..n - CRC_LEN]);
+    buf[n - CRC_LEN..n].copy_from_slice(&crc.to_le_bytes());
+    n
+}
+
+/// Whether `bytes` (a datagram [`decode`] accepted) is signed.
+pub fn is_signed(bytes: &[u8]) -> bool {
+    bytes.len() >= 8 && u16::from_le_bytes([bytes[6], bytes[7]]) & FLAG_SIGNED != 0
+}
+
+/// Whether the tag of `bytes` (a signed datagram [`decode`] accepted) verifies with `key`
+/// and `bind`, compared in constant time.
+pub fn verify(bytes: &[u8], key: &Key, bind: &[u8]) -> bool {
+    if !is_signed(bytes) || bytes.len() < HEADER_LEN + TAG_LEN + CRC_LEN {
+        return false;
+    }
+    let signed = bytes.len() - TAG_LEN - CRC_LEN;
+    key.verify(&[&bytes[..signed], bind], &bytes[signed..signed + TAG_LEN])
+}
+
+fn encode_frame(d: &Datagram, tag: Option<&[u8; TAG_LEN]>, buf: &mut [u8; MAX_LEN]) -> usize {
     let mut w = Writer { buf, at: 0 };
     w.bytes(&MAGIC);
     w.u8(VERSION);
     w.u8(d.body.kind());
-    w.u16(0);
+    w.u16(if tag.is_some() { FLAG_SIGNED } else { 0 });
     w.u32(d.header.session);
     w.u32(d.header.seq);
     w.u32(d.header.answers);
@@ -361,6 +466,9 @@ pub fn encode(d: &Datagram, buf: &mut [u8; MAX_LEN]) -> usize {
                 AckStatus::Accepted => 0,
                 AckStatus::Busy => 1,
                 AckStatus::Rejected => 2,
+                AckStatus::KeyRequired => 3,
+                AckStatus::NoKey => 4,
+                AckStatus::BadKey => 5,
             });
             w.u8(a.encoding.code());
             w.u8(quantizer_code(a.quantizer.kind));
@@ -395,6 +503,9 @@ pub fn encode(d: &Datagram, buf: &mut [u8; MAX_LEN]) -> usize {
         }
         Body::Bye => {}
     }
+    if let Some(t) = tag {
+        w.bytes(t);
+    }
     let crc = crc32fast::hash(&w.buf[..w.at]);
     w.u32(crc);
     w.at
@@ -414,9 +525,6 @@ impl Reader<'_> {
     }
     fn u8(&mut self) -> u8 {
         self.take::<1>()[0]
-    }
-    fn u16(&mut self) -> u16 {
-        u16::from_le_bytes(self.take())
     }
     fn u32(&mut self) -> u32 {
         u32::from_le_bytes(self.take())
@@ -471,7 +579,13 @@ pub fn decode(bytes: &[u8]) -> Result<Datagram, DecodeError> {
         return Err(DecodeError::BadVersion(bytes[4]));
     }
     let kind = bytes[5];
-    let expected = HEADER_LEN + payload_len(kind).ok_or(DecodeError::UnknownKind(kind))? + CRC_LEN;
+    let flags = u16::from_le_bytes([bytes[6], bytes[7]]);
+    if flags & !FLAG_SIGNED != 0 {
+        return Err(DecodeError::BadField("flags"));
+    }
+    let tag_len = if flags & FLAG_SIGNED != 0 { TAG_LEN } else { 0 };
+    let expected =
+        HEADER_LEN + payload_len(kind).ok_or(DecodeError::UnknownKind(kind))? + tag_len + CRC_LEN;
     if bytes.len() != expected {
         return Err(DecodeError::BadLength {
             kind,
@@ -489,10 +603,7 @@ pub fn decode(bytes: &[u8]) -> Result<Datagram, DecodeError> {
     if crc32fast::hash(&bytes[..body_end]) != crc {
         return Err(DecodeError::BadCrc);
     }
-    let mut r = Reader { buf: bytes, at: 6 };
-    if r.u16() != 0 {
-        return Err(DecodeError::BadField("flags"));
-    }
+    let mut r = Reader { buf: bytes, at: 8 };
     let header = Header {
         session: r.u32(),
         seq: r.u32(),
@@ -522,6 +633,9 @@ pub fn decode(bytes: &[u8]) -> Result<Datagram, DecodeError> {
                 0 => AckStatus::Accepted,
                 1 => AckStatus::Busy,
                 2 => AckStatus::Rejected,
+                3 => AckStatus::KeyRequired,
+                4 => AckStatus::NoKey,
+                5 => AckStatus::BadKey,
                 _ => return Err(DecodeError::BadField("status")),
             };
             let encoding = r.encoding()?;
@@ -632,8 +746,14 @@ mod tests {
             )
                 .prop_map(
                     |(s, sample_period_ns, encoding, quantizer, v_max, counts_per_rev, nonce)| {
-                        let status =
-                            [AckStatus::Accepted, AckStatus::Busy, AckStatus::Rejected][s as usize];
+                        let status = [
+                            AckStatus::Accepted,
+                            AckStatus::Busy,
+                            AckStatus::Rejected,
+                            AckStatus::KeyRequired,
+                            AckStatus::NoKey,
+                            AckStatus::BadKey,
+                        ][s as usize];
                         Body::Ack(Ack {
                             status,
                             sample_period_ns,
@@ -693,14 +813,46 @@ mod tests {
             prop_assert!(same(&back, &d));
         }
 
-        /// Arbitrary bytes never panic, and whatever is accepted re-encodes to the same bytes.
+        /// Arbitrary bytes never panic, and whatever is accepted re-encodes to the same bytes
+        /// (a signed one with the tag it carries).
         #[test]
-        fn arbitrary_bytes_are_rejected_or_exact(bytes in proptest::collection::vec(any::<u8>(), 0..120)) {
+        fn arbitrary_bytes_are_rejected_or_exact(bytes in proptest::collection::vec(any::<u8>(), 0..140)) {
             if let Ok(d) = decode(&bytes) {
                 let mut buf = [0; MAX_LEN];
-                let n = encode(&d, &mut buf);
+                let n = if is_signed(&bytes) {
+                    let mut tag = [0; TAG_LEN];
+                    tag.copy_from_slice(&bytes[bytes.len() - TAG_LEN - CRC_LEN..bytes.len() - CRC_LEN]);
+                    encode_frame(&d, Some(&tag), &mut buf)
+                } else {
+                    encode(&d, &mut buf)
+                };
                 prop_assert_eq!(&buf[..n], &bytes[..]);
             }
+        }
+
+        /// A signed datagram verifies with its key and binding, and with no other; any bit
+        /// flipped (the CRC fixed up, as an attacker would) makes it fail: decoding or the tag.
+        #[test]
+        fn any_flipped_bit_of_a_signed_datagram_is_rejected(
+            header in header(), body in body(), key in any::<[u8; 32]>(), other in any::<[u8; 32]>(),
+            bind in any::<u64>(), at in 0usize..MAX_LEN, bit in 0u8..8,
+        ) {
+            let (key, other) = (Key::new(key), Key::new(other));
+            let d = Datagram { header, body };
+            let mut buf = [0; MAX_LEN];
+            let n = encode_signed(&d, &key, &bind.to_le_bytes(), &mut buf);
+            prop_assert!(decode(&buf[..n]).is_ok());
+            prop_assert!(verify(&buf[..n], &key, &bind.to_le_bytes()));
+            prop_assert!(!verify(&buf[..n], &key, &(bind ^ 1).to_le_bytes()));
+            if other != key {
+                prop_assert!(!verify(&buf[..n], &other, &bind.to_le_bytes()));
+            }
+            let at = at % (n - CRC_LEN);
+            buf[at] ^= 1 << bit;
+            let crc = crc32fast::hash(&buf[..n - CRC_LEN]);
+            buf[n - CRC_LEN..n].copy_from_slice(&crc.to_le_bytes());
+            let accepted = decode(&buf[..n]).is_ok() && verify(&buf[..n], &key, &bind.to_le_bytes());
+            prop_assert!(!accepted, "a datagram with byte {} flipped was accepted", at);
         }
 
         /// A valid datagram with a corrupted byte (CRC fixed up or not) is never accepted
@@ -733,6 +885,13 @@ mod tests {
             long.extend(std::iter::repeat_n(0u8, cut));
             prop_assert!(decode(&long).is_err());
         }
+    }
+
+    #[test]
+    fn keys_never_print() {
+        let k = Key::new([7; 32]);
+        assert_eq!(format!("{k:?}"), "Key(..)");
+        assert_ne!(k.session(1, 2, 3), k.session(1, 2, 4));
     }
 
     #[test]

@@ -163,6 +163,8 @@ pub struct NetworkReport {
     pub stale: u64,
     /// Datagrams that did not decode.
     pub malformed: u64,
+    /// Datagrams whose authentication tag was missing or did not verify.
+    pub bad_tag: u64,
     /// Datagrams from another address or session.
     pub foreign: u64,
     /// Datagrams the rig reports it dropped.
@@ -189,6 +191,7 @@ impl NetworkReport {
             superseded: s.superseded,
             stale: s.stale,
             malformed: s.malformed,
+            bad_tag: s.bad_tag,
             foreign: s.foreign,
             rig_rejected: s.rig_rejected,
             payload_bytes_per_s: Rates {

@@ -15,7 +15,11 @@
 //!   session at 0 V;
 //! - malformed, stale (duplicated, reordered), foreign and unarmed datagrams are dropped and
 //!   counted, never applied;
-//! - faults ([`Faults`]) are injected on both directions, seeded.
+//! - faults ([`Faults`]) are injected on both directions, seeded;
+//! - with a key, every datagram must be signed (docs/protocol.md, "Security"): a hello with
+//!   the shared key, everything after it with the session's key (derived from the key and
+//!   both sides' nonces); a missing or wrong tag is dropped and counted, and an unsigned
+//!   hello or one signed with another key is answered with the reason.
 //!
 //! With a log directory it writes `rig.csv` (per sample: the true state and the voltages
 //! held), `commands.csv` (per applied command), `events.jsonl` and, at exit,
@@ -37,7 +41,7 @@ use crate::faults::{FaultConfig, Faults};
 use crate::net::wait_readable;
 use crate::plant::VirtualPlant;
 use crate::protocol::{
-    self, Ack, AckStatus, Body, Command, Datagram, Encoding, Header, Hello, MAX_LEN, status,
+    self, Ack, AckStatus, Body, Command, Datagram, Encoding, Header, Hello, Key, MAX_LEN, status,
 };
 
 /// Settings of a virtual rig.
@@ -57,6 +61,8 @@ pub struct ServeConfig {
     pub out: Option<PathBuf>,
     /// Exit after this many sessions have ended.
     pub sessions: Option<u32>,
+    /// The shared key: every datagram must be signed with it (docs/protocol.md, "Security").
+    pub key: Option<Key>,
 }
 
 /// Totals of a server's life (`rig-summary.json`).
@@ -72,6 +78,8 @@ pub struct ServeSummary {
     pub late: u64,
     /// Datagrams that did not decode.
     pub malformed: u64,
+    /// Datagrams whose authentication tag was missing or did not verify.
+    pub bad_tag: u64,
     /// Duplicated or reordered datagrams.
     pub stale: u64,
     /// Datagrams from another address or session, or of the wrong direction.
@@ -90,6 +98,8 @@ struct Session {
     peer: SocketAddr,
     id: u32,
     nonce: u64,
+    rig_nonce: u64,
+    key: Option<Key>,
     encoding: Encoding,
     codec: LevelCodec,
     max_index: u64,
@@ -339,10 +349,19 @@ impl Server {
         }
     }
 
-    fn send_now(&mut self, peer: SocketAddr, header: Header, body: Body) {
+    fn send_now(
+        &mut self,
+        peer: SocketAddr,
+        header: Header,
+        body: Body,
+        sign: Option<(&Key, &[u8])>,
+    ) {
         let d = Datagram { header, body };
         let mut out = [0u8; MAX_LEN];
-        let n = protocol::encode(&d, &mut out);
+        let n = match sign {
+            Some((k, bind)) => protocol::encode_signed(&d, k, bind, &mut out),
+            None => protocol::encode(&d, &mut out),
+        };
         let _ = self.sock.send_to(&out[..n], peer);
     }
 
@@ -365,7 +384,14 @@ impl Server {
         }
     }
 
-    fn ack(&mut self, peer: SocketAddr, session: u32, answers: u32, ack: Ack) {
+    /// Sends `ack` answering hello `answers` with nonce `hello_nonce`; signed with the
+    /// shared key and bound to that nonce, except the key-mismatch refusals, which the
+    /// controller could not verify anyway.
+    fn ack(&mut self, peer: SocketAddr, session: u32, answers: u32, ack: Ack, hello_nonce: u64) {
+        let sign = !matches!(
+            ack.status,
+            AckStatus::KeyRequired | AckStatus::NoKey | AckStatus::BadKey
+        );
         let body = Body::Ack(ack);
         let header = Header {
             session,
@@ -373,7 +399,68 @@ impl Server {
             answers,
             send_time_ns: now_ns(),
         };
-        self.send_now(peer, header, body);
+        let key = self.cfg.key.clone();
+        let bind = hello_nonce.to_le_bytes();
+        let sign = key.as_ref().filter(|_| sign).map(|k| (k, &bind[..]));
+        self.send_now(peer, header, body, sign);
+    }
+
+    /// Checks the signature rules of the module docs; counts and answers what fails them.
+    fn authentic(&mut self, d: &Datagram, bytes: &[u8], from: SocketAddr) -> bool {
+        let signed = protocol::is_signed(bytes);
+        let fail = |srv: &mut Server, status: Option<AckStatus>, why: &str| {
+            srv.summary.bad_tag += 1;
+            let sid = srv.session.as_ref().map_or(0, |s| s.id);
+            if let Some(s) = &mut srv.session {
+                s.rejected += 1;
+            }
+            srv.event(sid, "bad-tag", why);
+            if let (Some(st), Body::Hello(h)) = (status, &d.body) {
+                let ack = srv.ack_body(st, h.encoding, h.quantizer, 0);
+                srv.ack(from, 0, d.header.seq, ack, h.nonce);
+            }
+            false
+        };
+        match (&self.cfg.key, &d.body) {
+            (None, _) if signed => fail(
+                self,
+                Some(AckStatus::NoKey),
+                "a signed datagram, and the rig has no key",
+            ),
+            (None, _) => true,
+            (Some(_), Body::Hello(_)) if !signed => fail(
+                self,
+                Some(AckStatus::KeyRequired),
+                "an unsigned hello; the rig requires signed datagrams",
+            ),
+            (Some(k), Body::Hello(_)) => {
+                if protocol::verify(bytes, k, &[]) {
+                    true
+                } else {
+                    fail(
+                        self,
+                        Some(AckStatus::BadKey),
+                        "a hello whose tag does not verify with the rig's key",
+                    )
+                }
+            }
+            (Some(_), _) => match &self.session {
+                // Datagrams of the session must verify with its key; others are foreign and
+                // are counted as such by their handlers (peer pinning comes first).
+                Some(s) if s.peer == from && s.id == d.header.session => {
+                    let ok = signed
+                        && s.key
+                            .as_ref()
+                            .is_some_and(|k| protocol::verify(bytes, k, &[]));
+                    ok || fail(
+                        self,
+                        None,
+                        "a datagram whose tag does not verify with the session's key",
+                    )
+                }
+                _ => true,
+            },
+        }
     }
 
     /// Whether the rig accepts `h`'s terms, and why not.
@@ -421,6 +508,9 @@ impl Server {
                 return Ok(());
             }
         };
+        if !self.authentic(&d, bytes, from) {
+            return Ok(());
+        }
         match d.body {
             Body::Hello(h) => self.on_hello(&d.header, &h, from, at),
             Body::Command(c) => self.on_command(&d.header, &c, from, at),
@@ -457,16 +547,16 @@ impl Server {
         if let Some(s) = &self.session {
             if s.peer == from && s.nonce == h.nonce {
                 // A repeated hello (the ack was lost): answer again.
-                let (id, enc) = (s.id, s.encoding);
-                let ack = self.ack_body(AckStatus::Accepted, enc, h.quantizer, h.nonce);
-                self.ack(from, id, hdr.seq, ack);
+                let (id, enc, rn) = (s.id, s.encoding, s.rig_nonce);
+                let ack = self.ack_body(AckStatus::Accepted, enc, h.quantizer, rn);
+                self.ack(from, id, hdr.seq, ack, h.nonce);
                 return;
             }
             if s.peer != from {
                 let (id, peer) = (s.id, s.peer);
                 self.summary.refused += 1;
                 let ack = self.ack_body(AckStatus::Busy, h.encoding, h.quantizer, 0);
-                self.ack(from, 0, hdr.seq, ack);
+                self.ack(from, 0, hdr.seq, ack, h.nonce);
                 self.event(
                     id,
                     "busy",
@@ -488,7 +578,7 @@ impl Server {
                 self.quantizer
             };
             let ack = self.ack_body(AckStatus::Rejected, h.encoding, q, 0);
-            self.ack(from, 0, hdr.seq, ack);
+            self.ack(from, 0, hdr.seq, ack, h.nonce);
             self.event(0, "rejected", &format!("hello from {from}: {why}"));
             return;
         }
@@ -501,10 +591,20 @@ impl Server {
         ];
         let max_index = codec.max_index(v_max[0].max(v_max[1])).unwrap_or(0);
         self.plant.reset();
+        // A fresh nonce per session: with the controller's, it makes the session's key.
+        let rig_nonce =
+            crate::keyfile::random_u64().unwrap_or_else(|_| now_ns() ^ u64::from(id) << 40);
+        let key = self
+            .cfg
+            .key
+            .as_ref()
+            .map(|k| k.session(h.nonce, rig_nonce, id));
         self.session = Some(Session {
             peer: from,
             id,
             nonce: h.nonce,
+            rig_nonce,
+            key,
             encoding: h.encoding,
             codec,
             max_index,
@@ -524,8 +624,8 @@ impl Server {
         });
         self.summary.sessions += 1;
         self.events_logged = 0;
-        let ack = self.ack_body(AckStatus::Accepted, h.encoding, h.quantizer, now_ns());
-        self.ack(from, id, hdr.seq, ack);
+        let ack = self.ack_body(AckStatus::Accepted, h.encoding, h.quantizer, rig_nonce);
+        self.ack(from, id, hdr.seq, ack, h.nonce);
         self.event(
             id,
             "hello",
@@ -695,6 +795,7 @@ impl Server {
             send_time_ns: now,
         };
         let (peer, id, sample, armed, tripped) = (s.peer, s.id, s.sample, s.armed, s.tripped);
+        let key = s.key.clone();
         s.sample += 1;
         let x = self.plant.x;
         let v = self.plant.v;
@@ -735,7 +836,10 @@ impl Server {
                     peer,
                 };
                 let mut out = [0u8; MAX_LEN];
-                let n = protocol::encode(&dg, &mut out);
+                let n = match &key {
+                    Some(k) => protocol::encode_signed(&dg, k, &[], &mut out),
+                    None => protocol::encode(&dg, &mut out),
+                };
                 p.buf[..n].copy_from_slice(&out[..n]);
                 p.len = n;
                 if d == 0 {

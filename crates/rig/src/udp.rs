@@ -10,7 +10,7 @@ use helictl_core::quantizer::QuantizerParams;
 use crate::clock::now_ns;
 use crate::net::{NetStats, latency_histogram, wait_readable};
 use crate::protocol::{
-    self, Ack, AckStatus, Body, Command, Datagram, Encoding, Header, Hello, MAX_LEN, status,
+    self, Ack, AckStatus, Body, Command, Datagram, Encoding, Header, Hello, Key, MAX_LEN, status,
 };
 use crate::rig::{Pacing, Reading, Rig, RigError, RigInfo};
 
@@ -45,12 +45,23 @@ pub struct UdpRig {
     last_rtt: u32,
     timeout_ns: u64,
     buf: [u8; MAX_LEN],
+    /// The shared key, if datagrams are signed.
+    key: Option<Key>,
+    /// The key of the open session (derived from `key` and both nonces).
+    session_key: Option<Key>,
+    nonce: u64,
 }
 
 impl UdpRig {
     /// A rig at `peer` (`HOST:PORT`), to be opened with [`Rig::open`]. A read waits at most
-    /// `timeout` seconds for a measurement.
-    pub fn new(peer: SocketAddr, terms: Terms, timeout: Real) -> Result<Self, RigError> {
+    /// `timeout` seconds for a measurement. With a `key`, every datagram is signed and
+    /// every datagram received must verify (docs/protocol.md, "Security").
+    pub fn new(
+        peer: SocketAddr,
+        terms: Terms,
+        timeout: Real,
+        key: Option<Key>,
+    ) -> Result<Self, RigError> {
         let bind: SocketAddr = if peer.is_ipv4() {
             "0.0.0.0:0".parse().expect("address")
         } else {
@@ -71,6 +82,9 @@ impl UdpRig {
             last_rtt: 0,
             timeout_ns: (timeout.max(1e-3) * 1e9) as u64,
             buf: [0; MAX_LEN],
+            key,
+            session_key: None,
+            nonce: crate::keyfile::random_u64()?,
         })
     }
 
@@ -90,7 +104,11 @@ impl UdpRig {
             },
             body,
         };
-        let n = protocol::encode(&d, &mut self.buf);
+        let n = match (&self.session_key, &self.key) {
+            (Some(k), _) => protocol::encode_signed(&d, k, &[], &mut self.buf),
+            (None, Some(k)) => protocol::encode_signed(&d, k, &[], &mut self.buf),
+            (None, None) => protocol::encode(&d, &mut self.buf),
+        };
         match self.sock.send_to(&self.buf[..n], self.peer) {
             Ok(_) => {
                 self.stats.on_sent(n, body.payload_len());
@@ -112,13 +130,17 @@ impl UdpRig {
                         self.stats.foreign += 1;
                         continue;
                     }
-                    match protocol::decode(&buf[..n]) {
-                        Ok(d) => return Ok(Some(d)),
+                    let d = match protocol::decode(&buf[..n]) {
+                        Ok(d) => d,
                         Err(_) => {
                             self.stats.malformed += 1;
                             continue;
                         }
+                    };
+                    if self.authentic(&d, &buf[..n]) {
+                        return Ok(Some(d));
                     }
+                    self.stats.bad_tag += 1;
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => return Ok(None),
                 // ICMP port unreachable surfaces as ConnectionRefused on Linux: the rig is
@@ -127,6 +149,33 @@ impl UdpRig {
                 Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
                 Err(e) => return Err(e.into()),
             }
+        }
+    }
+
+    /// Whether a decoded datagram is authentic: without a key, unsigned; with one, signed
+    /// and verified (an ack with the shared key, bound to the hello's nonce; anything else
+    /// with the session's key). The rig's refusals for a key mismatch cannot be signed with
+    /// a key this end shares, so they are taken unsigned: at worst a forged one stops a
+    /// handshake, which a flood could do anyway.
+    fn authentic(&self, d: &Datagram, bytes: &[u8]) -> bool {
+        let signed = protocol::is_signed(bytes);
+        let Some(key) = &self.key else {
+            return !signed;
+        };
+        match d.body {
+            Body::Ack(a)
+                if matches!(
+                    a.status,
+                    AckStatus::KeyRequired | AckStatus::NoKey | AckStatus::BadKey
+                ) =>
+            {
+                true
+            }
+            Body::Ack(_) => signed && protocol::verify(bytes, key, &self.nonce.to_le_bytes()),
+            _ => match &self.session_key {
+                Some(k) => signed && protocol::verify(bytes, k, &[]),
+                None => false,
+            },
         }
     }
 
@@ -178,7 +227,7 @@ impl UdpRig {
 
 impl Rig for UdpRig {
     fn open(&mut self) -> Result<RigInfo, RigError> {
-        let nonce = now_ns() ^ (u64::from(std::process::id()) << 32);
+        let nonce = self.nonce;
         let t = self.terms;
         let hello = Body::Hello(Hello {
             sample_period_ns: (t.sample_period * 1e9).round() as u32,
@@ -219,6 +268,24 @@ impl Rig for UdpRig {
                                 Self::describe(&ack)
                             )));
                         }
+                        AckStatus::KeyRequired => {
+                            return Err(RigError::Refused(format!(
+                                "the rig at {} accepts signed datagrams only: pass --key FILE with the rig's key",
+                                self.peer
+                            )));
+                        }
+                        AckStatus::NoKey => {
+                            return Err(RigError::Refused(format!(
+                                "the rig at {} has no key: start it with --key FILE, or fly without --key",
+                                self.peer
+                            )));
+                        }
+                        AckStatus::BadKey => {
+                            return Err(RigError::Refused(format!(
+                                "the rig at {} does not accept this key: the controller's and the rig's keys differ",
+                                self.peer
+                            )));
+                        }
                         AckStatus::Accepted => {}
                     }
                     if ack.counts_per_rev != t.counts_per_rev {
@@ -231,6 +298,10 @@ impl Rig for UdpRig {
                         )));
                     }
                     self.session = d.header.session;
+                    self.session_key = self
+                        .key
+                        .as_ref()
+                        .map(|k| k.session(nonce, ack.nonce, d.header.session));
                     return Ok(RigInfo {
                         name: format!("udp://{}", self.peer),
                         pacing: Pacing::Rig,
@@ -239,6 +310,12 @@ impl Rig for UdpRig {
                     });
                 }
             }
+        }
+        if self.stats.bad_tag > 0 {
+            return Err(RigError::Refused(format!(
+                "the rig at {} answered, but its answers do not verify with this key: the controller's and the rig's keys differ",
+                self.peer
+            )));
         }
         Err(RigError::Refused(format!(
             "no answer from a rig at {} within 2 s (is `helictl rig serve` running there?)",

@@ -1,0 +1,438 @@
+//! Signed datagrams, peer pinning and replay protection between `helictl fly` and `helictl
+//! rig serve`, on loopback only, each flight a couple of seconds.
+
+use std::io::{BufRead, BufReader};
+use std::net::{SocketAddr, UdpSocket};
+use std::os::unix::fs::PermissionsExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+fn bin() -> PathBuf {
+    assert_cmd::cargo::cargo_bin("helictl")
+}
+
+struct Serve {
+    child: Child,
+    addr: String,
+}
+
+impl Serve {
+    fn start(out: &Path, extra: &[&str]) -> Serve {
+        let mut child = Command::new(bin())
+            .args([
+                "rig",
+                "serve",
+                "paper-sim",
+                "--listen",
+                "127.0.0.1:0",
+                "-q",
+                "--out",
+            ])
+            .arg(out)
+            .args(extra)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let mut line = String::new();
+        BufReader::new(child.stdout.take().unwrap())
+            .read_line(&mut line)
+            .unwrap();
+        let addr = line
+            .trim()
+            .strip_prefix("listening on ")
+            .unwrap()
+            .to_string();
+        Serve { child, addr }
+    }
+    fn stop(mut self) -> Value {
+        // SAFETY: kill(2) on our own child.
+        unsafe {
+            libc::kill(self.child.id() as i32, libc::SIGINT);
+        }
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while self.child.try_wait().unwrap().is_none() {
+            assert!(Instant::now() < deadline, "the rig did not stop");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        Value::Null
+    }
+}
+
+impl Drop for Serve {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn keygen(path: &Path) {
+    let st = Command::new(bin())
+        .args(["rig", "keygen", "-q"])
+        .arg(path)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let mode = std::fs::metadata(path).unwrap().permissions().mode() & 0o777;
+    assert_eq!(mode, 0o600);
+}
+
+fn fly(rig: &str, out: &Path, extra: &[&str]) -> (i32, String) {
+    let o = Command::new(bin())
+        .args([
+            "fly",
+            "paper-sim",
+            "--controller",
+            "finite-time",
+            "--rig",
+            rig,
+            "--duration",
+            "1.5",
+            "-q",
+            "--out",
+        ])
+        .arg(out)
+        .args(extra)
+        .output()
+        .unwrap();
+    (
+        o.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+fn json(p: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+}
+
+fn csv(p: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(p).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap().split(',').map(String::from).collect();
+    (
+        header,
+        lines
+            .map(|l| l.split(',').map(|c| c.parse().unwrap()).collect())
+            .collect(),
+    )
+}
+
+fn col(h: &[String], name: &str) -> usize {
+    h.iter().position(|c| c == name).unwrap()
+}
+
+/// The rig applied exactly the controller's voltages, in order (after the arming 0 V).
+fn assert_applied_equals_controller(rig_log: &Path, out: &Path) {
+    let (h, rows) = csv(&out.join("trace.csv"));
+    let (q1, q2) = (col(&h, "qu1"), col(&h, "qu2"));
+    let (ch, cmds) = csv(&rig_log.join("commands.csv"));
+    let (v1, v2, seq) = (col(&ch, "v1"), col(&ch, "v2"), col(&ch, "seq"));
+    assert!(
+        cmds.windows(2).all(|w| w[1][seq] > w[0][seq]),
+        "applied in sequence order"
+    );
+    assert_eq!(
+        cmds.len(),
+        rows.len() + 1,
+        "one applied command per row, plus arming"
+    );
+    for (r, c) in rows.iter().zip(&cmds[1..]) {
+        assert!(
+            r[q1] == c[v1] && r[q2] == c[v2],
+            "{} {} vs {} {}",
+            r[q1],
+            r[q2],
+            c[v1],
+            c[v2]
+        );
+    }
+}
+
+#[test]
+fn a_signed_flight_completes_and_a_second_sender_is_never_applied() {
+    let dir = tempfile::tempdir().unwrap();
+    let key = dir.path().join("rig.key");
+    keygen(&key);
+    let (rig_log, out) = (dir.path().join("rig"), dir.path().join("fly"));
+    let serve = Serve::start(&rig_log, &["--key", key.to_str().unwrap()]);
+    // A second socket sends well-formed commands: unsigned and signed with the shared key,
+    // with plausible session ids and rising sequence numbers.
+    let stop = Arc::new(AtomicBool::new(false));
+    let sent = Arc::new(AtomicU64::new(0));
+    let intruder = {
+        let (stop, sent, addr) = (stop.clone(), sent.clone(), serve.addr.clone());
+        let key_hex = std::fs::read_to_string(&key).unwrap();
+        std::thread::spawn(move || {
+            let mut k = [0u8; 32];
+            for (i, b) in k.iter_mut().enumerate() {
+                *b = u8::from_str_radix(&key_hex.trim()[2 * i..2 * i + 2], 16).unwrap();
+            }
+            let key = helictl_rig::protocol::Key::new(k);
+            let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+            let mut seq = 1_000_000;
+            while !stop.load(Ordering::Relaxed) {
+                for session in 1..4 {
+                    seq += 1;
+                    let d = helictl_rig::protocol::Datagram {
+                        header: helictl_rig::protocol::Header {
+                            session,
+                            seq,
+                            answers: 0,
+                            send_time_ns: 0,
+                        },
+                        body: helictl_rig::protocol::Body::Command(
+                            helictl_rig::protocol::Command::Float([24.0, -24.0]),
+                        ),
+                    };
+                    let mut buf = [0u8; helictl_rig::protocol::MAX_LEN];
+                    let n = if seq.is_multiple_of(2) {
+                        helictl_rig::protocol::encode(&d, &mut buf)
+                    } else {
+                        helictl_rig::protocol::encode_signed(&d, &key, &[], &mut buf)
+                    };
+                    let _ = sock.send_to(&buf[..n], &addr);
+                    sent.fetch_add(1, Ordering::Relaxed);
+                }
+                std::thread::sleep(Duration::from_micros(700));
+            }
+        })
+    };
+    let (code, err) = fly(
+        &format!("udp://{}", serve.addr),
+        &out,
+        &["--key", key.to_str().unwrap()],
+    );
+    stop.store(true, Ordering::Relaxed);
+    intruder.join().unwrap();
+    serve.stop();
+    assert_eq!(code, 0, "{err}");
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["stop_reason"], "completed");
+    assert_eq!(s["network"]["bad_tag"], 0);
+    let rig = json(&rig_log.join("rig-summary.json"));
+    let intruded = sent.load(Ordering::Relaxed);
+    assert!(intruded > 500);
+    assert!(
+        rig["foreign"].as_u64().unwrap() >= intruded,
+        "{rig} vs {intruded} sent"
+    );
+    assert_applied_equals_controller(&rig_log, &out);
+    // The key never appears in anything written.
+    let key_text = std::fs::read_to_string(&key).unwrap();
+    for f in ["summary.json", "trace.csv", "scenario.toml"] {
+        assert!(
+            !std::fs::read_to_string(out.join(f))
+                .unwrap()
+                .contains(key_text.trim())
+        );
+    }
+    for f in ["events.jsonl", "rig-summary.json"] {
+        assert!(
+            !std::fs::read_to_string(rig_log.join(f))
+                .unwrap()
+                .contains(key_text.trim())
+        );
+    }
+}
+
+#[test]
+fn replayed_datagrams_are_dropped_and_counted() {
+    let dir = tempfile::tempdir().unwrap();
+    let key = dir.path().join("rig.key");
+    keygen(&key);
+    let (rig_log, out) = (dir.path().join("rig"), dir.path().join("fly"));
+    let serve = Serve::start(&rig_log, &["--key", key.to_str().unwrap()]);
+    let rig_addr: SocketAddr = serve.addr.parse().unwrap();
+    // A relay between the controller and the rig records the controller's datagrams and
+    // sends old ones again from the same address: only sequence numbers can catch them.
+    let proxy = UdpSocket::bind("127.0.0.1:0").unwrap();
+    proxy
+        .set_read_timeout(Some(Duration::from_millis(20)))
+        .unwrap();
+    let proxy_addr = proxy.local_addr().unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let replayed = Arc::new(AtomicU64::new(0));
+    let relay = {
+        let (stop, replayed) = (stop.clone(), replayed.clone());
+        std::thread::spawn(move || {
+            let mut controller: Option<SocketAddr> = None;
+            let mut recorded: Vec<Vec<u8>> = Vec::new();
+            let mut forwarded = 0u64;
+            let mut buf = [0u8; 2048];
+            while !stop.load(Ordering::Relaxed) {
+                let Ok((n, from)) = proxy.recv_from(&mut buf) else {
+                    continue;
+                };
+                if from == rig_addr {
+                    if let Some(c) = controller {
+                        let _ = proxy.send_to(&buf[..n], c);
+                    }
+                    continue;
+                }
+                controller = Some(from);
+                let _ = proxy.send_to(&buf[..n], rig_addr);
+                forwarded += 1;
+                if forwarded.is_multiple_of(7) && recorded.len() < 64 {
+                    recorded.push(buf[..n].to_vec());
+                }
+                if forwarded.is_multiple_of(50) {
+                    for old in recorded.iter().take(8) {
+                        let _ = proxy.send_to(old, rig_addr);
+                        replayed.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+            }
+        })
+    };
+    let (code, err) = fly(
+        &format!("udp://{proxy_addr}"),
+        &out,
+        &["--key", key.to_str().unwrap()],
+    );
+    stop.store(true, Ordering::Relaxed);
+    relay.join().unwrap();
+    serve.stop();
+    assert_eq!(code, 0, "{err}");
+    let replays = replayed.load(Ordering::Relaxed);
+    assert!(replays > 100, "{replays}");
+    let rig = json(&rig_log.join("rig-summary.json"));
+    // Every replay is dropped: as stale (at or below the last sequence number) or, for a
+    // replayed hello of this session, answered again without effect.
+    let stale = rig["stale"].as_u64().unwrap();
+    assert!(stale + 8 >= replays, "{stale} stale of {replays} replayed");
+    assert_applied_equals_controller(&rig_log, &out);
+}
+
+#[test]
+fn a_wrong_key_fails_the_handshake_and_applies_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let (ka, kb) = (dir.path().join("a.key"), dir.path().join("b.key"));
+    keygen(&ka);
+    keygen(&kb);
+    let rig_log = dir.path().join("rig");
+    let serve = Serve::start(&rig_log, &["--key", ka.to_str().unwrap()]);
+    let rig = format!("udp://{}", serve.addr);
+    let (code, err) = fly(
+        &rig,
+        &dir.path().join("f1"),
+        &["--key", kb.to_str().unwrap()],
+    );
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("keys differ"), "{err}");
+    let (code, err) = fly(&rig, &dir.path().join("f2"), &[]);
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("signed datagrams only") && err.contains("--key"),
+        "{err}"
+    );
+    serve.stop();
+    let (_, cmds) = csv(&rig_log.join("commands.csv"));
+    assert!(cmds.is_empty(), "no voltage was ever applied");
+    let s = json(&rig_log.join("rig-summary.json"));
+    assert!(s["bad_tag"].as_u64().unwrap() > 0);
+    assert_eq!(s["sessions"], 0);
+
+    // A keyed controller against a rig without a key is told so.
+    let rig_log = dir.path().join("rig-nokey");
+    let serve = Serve::start(&rig_log, &[]);
+    let (code, err) = fly(
+        &format!("udp://{}", serve.addr),
+        &dir.path().join("f3"),
+        &["--key", ka.to_str().unwrap()],
+    );
+    serve.stop();
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("has no key"), "{err}");
+}
+
+#[test]
+fn a_key_readable_by_others_is_refused_and_so_is_an_open_address_without_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let key = dir.path().join("rig.key");
+    keygen(&key);
+    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o644)).unwrap();
+    for args in [
+        vec![
+            "rig",
+            "serve",
+            "paper-sim",
+            "--listen",
+            "127.0.0.1:0",
+            "--key",
+            key.to_str().unwrap(),
+        ],
+        vec![
+            "fly",
+            "paper-sim",
+            "--rig",
+            "udp://127.0.0.1:9",
+            "--key",
+            key.to_str().unwrap(),
+        ],
+    ] {
+        let o = Command::new(bin()).args(&args).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains("too open") && err.contains("chmod 600"),
+            "{err}"
+        );
+    }
+    let o = Command::new(bin())
+        .args(["rig", "serve", "paper-sim", "--listen", "0.0.0.0:0"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("--key") && err.contains("--insecure"), "{err}");
+    // keygen never overwrites.
+    let o = Command::new(bin())
+        .args(["rig", "keygen"])
+        .arg(&key)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn a_second_controller_is_told_the_rig_is_busy() {
+    let dir = tempfile::tempdir().unwrap();
+    let rig_log = dir.path().join("rig");
+    let serve = Serve::start(&rig_log, &[]);
+    let rig = format!("udp://{}", serve.addr);
+    let mut first = Command::new(bin())
+        .args([
+            "fly",
+            "paper-sim",
+            "--controller",
+            "finite-time",
+            "--rig",
+            &rig,
+            "--duration",
+            "2",
+            "-q",
+            "--out",
+        ])
+        .arg(dir.path().join("first"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(700));
+    let (code, err) = fly(&rig, &dir.path().join("second"), &[]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("busy"), "{err}");
+    assert_eq!(
+        first.wait().unwrap().code(),
+        Some(0),
+        "the first flight is undisturbed"
+    );
+    serve.stop();
+    let s = json(&dir.path().join("first").join("summary.json"));
+    assert_eq!(s["stop_reason"], "completed");
+}
