@@ -137,17 +137,32 @@ fn a_flight_against_the_virtual_rig_tracks_like_the_offline_run() {
     assert_eq!(s["stop_reason"], "completed");
     let (h, rows) = csv(&out.join("trace.csv"));
     assert_eq!(rows.len() as u64, s["rows"].as_u64().unwrap());
-    // One row per sample flown: the rows of the controlled part and the periods the loop
-    // could not take (superseded or lost measurements) make up the 3000 samples.
-    let controlled = s["controlled_rows"].as_u64().unwrap();
-    let missed = s["timing"]["missed_periods"].as_u64().unwrap();
-    assert!(
-        (2999..=3001).contains(&(controlled + missed)),
-        "{controlled} + {missed}"
-    );
+    // One row per sample flown: the times are whole sample periods, increasing; the
+    // periods the loop never saw (superseded or lost measurements) are the gaps, and the
+    // timing section counts them (plus any between arming and the first controlled row).
+    let controlled = s["controlled_rows"].as_u64().unwrap() as usize;
     assert!(controlled >= 2700, "{controlled} rows of 3000");
     let t = col(&h, "t");
-    assert!(rows.windows(2).all(|w| w[1][t] > w[0][t]), "time increases");
+    let k: Vec<i64> = rows.iter().map(|r| (r[t] / 1e-3).round() as i64).collect();
+    assert!(
+        rows.iter()
+            .zip(&k)
+            .all(|(r, k)| (r[t] - *k as f64 * 1e-3).abs() < 1e-9)
+    );
+    assert!(k.windows(2).all(|w| w[1] > w[0]), "time increases");
+    let gaps: i64 = k.windows(2).map(|w| w[1] - w[0] - 1).sum();
+    let missed = s["timing"]["missed_periods"].as_i64().unwrap();
+    assert!(
+        gaps <= missed && missed <= gaps + 5,
+        "{gaps} gaps, {missed} missed periods"
+    );
+    // The controlled part is the scenario's 3 s: its last row before 3 s, the ramp from 3 s.
+    assert!(
+        k[controlled - 1] < 3000 && k[controlled] >= 3000,
+        "{} {}",
+        k[controlled - 1],
+        k[controlled]
+    );
 
     // The offline run of the same controller through the same encoder model.
     let st = Command::new(bin())
