@@ -122,6 +122,9 @@ fn vec_n<const N: usize>(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<[f64; N
     })
 }
 
+/// `(u_cmd, u_applied)` of a controller step.
+type Pair<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
+
 fn array<'py>(py: Python<'py>, v: &[f64]) -> Bound<'py, PyArray1<f64>> {
     PyArray1::from_vec(py, v.to_vec())
 }
@@ -301,7 +304,7 @@ impl PyController {
         t: f64,
         measurement: &Bound<'py, PyAny>,
         reference: Option<&Bound<'py, PyAny>>,
-    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+    ) -> PyResult<Pair<'py>> {
         let y = vec_n::<4>(measurement, "measurement")?;
         let r = match reference {
             Some(r) if !r.is_none() => {
