@@ -901,3 +901,109 @@ fn earliest_due(q: &[Pending], now: u64) -> Option<usize> {
         .min_by_key(|(_, p)| p.due_ns)
         .map(|(i, _)| i)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::protocol::Hello;
+
+    fn signed(d: &Datagram, key: &Key, bind: &[u8]) -> Vec<u8> {
+        let mut buf = [0u8; MAX_LEN];
+        let n = protocol::encode_signed(d, key, bind, &mut buf);
+        buf[..n].to_vec()
+    }
+
+    fn command(session: u32, seq: u32, v: [Real; 2]) -> Datagram {
+        Datagram {
+            header: Header {
+                session,
+                seq,
+                answers: 0,
+                send_time_ns: 0,
+            },
+            body: Body::Command(Command::Float(v)),
+        }
+    }
+
+    /// Once a controller holds the rig, a datagram from another address is dropped even
+    /// when its tag verifies with the session's own key; a tag made with any other key and
+    /// a replayed sequence number are dropped too; only the controller's valid commands move
+    /// the voltages.
+    #[test]
+    fn only_the_controller_that_armed_the_rig_drives_it() {
+        let s = Scenario::load("paper-sim", &[]).unwrap();
+        let key = Key::new([42; 32]);
+        let cfg = ServeConfig {
+            listen: "127.0.0.1:0".parse().unwrap(),
+            watchdog_ns: 50_000_000,
+            faults_in: FaultConfig::default(),
+            faults_out: FaultConfig::default(),
+            seed: 1,
+            out: None,
+            sessions: None,
+            key: Some(key.clone()),
+        };
+        let mut srv = Server::bind(&s, cfg).unwrap();
+        let ctrl = UdpSocket::bind("127.0.0.1:0").unwrap();
+        ctrl.set_read_timeout(Some(std::time::Duration::from_secs(2)))
+            .unwrap();
+        let (a, b) = (ctrl.local_addr().unwrap(), "127.0.0.1:9".parse().unwrap());
+        let nonce = 0x1234_5678_9abc_def0;
+        let hello = Datagram {
+            header: Header {
+                session: 0,
+                seq: 1,
+                answers: 0,
+                send_time_ns: 0,
+            },
+            body: Body::Hello(Hello {
+                sample_period_ns: 1_000_000,
+                encoding: Encoding::Float,
+                quantizer: s.quantizer,
+                v_max: s.v_max(),
+                counts_per_rev: s.sensor.counts_per_rev,
+                nonce,
+            }),
+        };
+        srv.handle(&signed(&hello, &key, &[]), a, now_ns()).unwrap();
+        let mut buf = [0u8; 2048];
+        let (n, _) = ctrl.recv_from(&mut buf).unwrap();
+        assert!(protocol::verify(&buf[..n], &key, &nonce.to_le_bytes()));
+        let ack = protocol::decode(&buf[..n]).unwrap();
+        let Body::Ack(body) = ack.body else {
+            panic!("not an ack")
+        };
+        assert_eq!(body.status, AckStatus::Accepted);
+        let id = ack.header.session;
+        let ks = key.session(nonce, body.nonce, id);
+
+        srv.handle(&signed(&command(id, 2, [0.0; 2]), &ks, &[]), a, now_ns())
+            .unwrap();
+        assert!(srv.session.as_ref().unwrap().armed);
+        // A valid tag from the wrong address.
+        srv.handle(&signed(&command(id, 3, [5.0, 5.0]), &ks, &[]), b, now_ns())
+            .unwrap();
+        assert_eq!(srv.summary.foreign, 1);
+        assert_eq!(srv.plant.v, [0.0; 2]);
+        // The shared key is not the session's key.
+        srv.handle(&signed(&command(id, 4, [6.0, 6.0]), &key, &[]), a, now_ns())
+            .unwrap();
+        assert_eq!(srv.summary.bad_tag, 1);
+        assert_eq!(srv.plant.v, [0.0; 2]);
+        // The controller's command applies; the same datagram again is a replay.
+        let good = signed(&command(id, 5, [1.0, -1.0]), &ks, &[]);
+        srv.handle(&good, a, now_ns()).unwrap();
+        assert_eq!(srv.plant.v, [1.0, -1.0]);
+        srv.handle(&signed(&command(id, 6, [0.5, 0.5]), &ks, &[]), a, now_ns())
+            .unwrap();
+        srv.handle(&good, a, now_ns()).unwrap();
+        assert_eq!(srv.summary.stale, 1);
+        assert_eq!(srv.plant.v, [0.5, 0.5]);
+        // Unsigned: refused.
+        let mut raw = [0u8; MAX_LEN];
+        let n = protocol::encode(&command(id, 7, [9.0, 9.0]), &mut raw);
+        srv.handle(&raw[..n], a, now_ns()).unwrap();
+        assert_eq!(srv.summary.bad_tag, 2);
+        assert_eq!(srv.plant.v, [0.5, 0.5]);
+    }
+}
