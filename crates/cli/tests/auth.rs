@@ -1,74 +1,24 @@
 //! Signed datagrams, peer pinning and replay protection between `helictl fly` and `helictl
 //! rig serve`, on loopback only, each flight a couple of seconds.
 
-use std::io::{BufRead, BufReader};
+mod common;
+
 use std::net::{SocketAddr, UdpSocket};
 use std::os::unix::fs::PermissionsExt;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::path::Path;
+use std::process::{Command, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use serde_json::Value;
+use common::*;
 
-fn bin() -> PathBuf {
-    assert_cmd::cargo::cargo_bin("helictl")
+fn start(out: &Path, extra: &[&str]) -> Serve {
+    Serve::start("paper-sim", out, extra)
 }
 
-struct Serve {
-    child: Child,
-    addr: String,
-}
-
-impl Serve {
-    fn start(out: &Path, extra: &[&str]) -> Serve {
-        let mut child = Command::new(bin())
-            .args([
-                "rig",
-                "serve",
-                "paper-sim",
-                "--listen",
-                "127.0.0.1:0",
-                "-q",
-                "--out",
-            ])
-            .arg(out)
-            .args(extra)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
-        let mut line = String::new();
-        BufReader::new(child.stdout.take().unwrap())
-            .read_line(&mut line)
-            .unwrap();
-        let addr = line
-            .trim()
-            .strip_prefix("listening on ")
-            .unwrap()
-            .to_string();
-        Serve { child, addr }
-    }
-    fn stop(mut self) -> Value {
-        // SAFETY: kill(2) on our own child.
-        unsafe {
-            libc::kill(self.child.id() as i32, libc::SIGINT);
-        }
-        let deadline = Instant::now() + Duration::from_secs(10);
-        while self.child.try_wait().unwrap().is_none() {
-            assert!(Instant::now() < deadline, "the rig did not stop");
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        Value::Null
-    }
-}
-
-impl Drop for Serve {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
+fn flight(rig: &str, out: &Path, extra: &[&str]) -> (i32, String) {
+    fly_finite_time(rig, "1.5", out, extra)
 }
 
 fn keygen(path: &Path) {
@@ -82,84 +32,13 @@ fn keygen(path: &Path) {
     assert_eq!(mode, 0o600);
 }
 
-fn fly(rig: &str, out: &Path, extra: &[&str]) -> (i32, String) {
-    let o = Command::new(bin())
-        .args([
-            "fly",
-            "paper-sim",
-            "--controller",
-            "finite-time",
-            "--rig",
-            rig,
-            "--duration",
-            "1.5",
-            "-q",
-            "--out",
-        ])
-        .arg(out)
-        .args(extra)
-        .output()
-        .unwrap();
-    (
-        o.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
-}
-
-fn json(p: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
-}
-
-fn csv(p: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
-    let text = std::fs::read_to_string(p).unwrap();
-    let mut lines = text.lines();
-    let header = lines.next().unwrap().split(',').map(String::from).collect();
-    (
-        header,
-        lines
-            .map(|l| l.split(',').map(|c| c.parse().unwrap()).collect())
-            .collect(),
-    )
-}
-
-fn col(h: &[String], name: &str) -> usize {
-    h.iter().position(|c| c == name).unwrap()
-}
-
-/// The rig applied exactly the controller's voltages, in order (after the arming 0 V).
-fn assert_applied_equals_controller(rig_log: &Path, out: &Path) {
-    let (h, rows) = csv(&out.join("trace.csv"));
-    let (q1, q2) = (col(&h, "qu1"), col(&h, "qu2"));
-    let (ch, cmds) = csv(&rig_log.join("commands.csv"));
-    let (v1, v2, seq) = (col(&ch, "v1"), col(&ch, "v2"), col(&ch, "seq"));
-    assert!(
-        cmds.windows(2).all(|w| w[1][seq] > w[0][seq]),
-        "applied in sequence order"
-    );
-    assert_eq!(
-        cmds.len(),
-        rows.len() + 1,
-        "one applied command per row, plus arming"
-    );
-    for (r, c) in rows.iter().zip(&cmds[1..]) {
-        assert!(
-            r[q1] == c[v1] && r[q2] == c[v2],
-            "{} {} vs {} {}",
-            r[q1],
-            r[q2],
-            c[v1],
-            c[v2]
-        );
-    }
-}
-
 #[test]
 fn a_signed_flight_completes_and_a_second_sender_is_never_applied() {
     let dir = tempfile::tempdir().unwrap();
     let key = dir.path().join("rig.key");
     keygen(&key);
     let (rig_log, out) = (dir.path().join("rig"), dir.path().join("fly"));
-    let serve = Serve::start(&rig_log, &["--key", key.to_str().unwrap()]);
+    let serve = start(&rig_log, &["--key", key.to_str().unwrap()]);
     // A second socket sends well-formed commands: unsigned and signed with the shared key,
     // with plausible session ids and rising sequence numbers.
     let stop = Arc::new(AtomicBool::new(false));
@@ -202,7 +81,7 @@ fn a_signed_flight_completes_and_a_second_sender_is_never_applied() {
             }
         })
     };
-    let (code, err) = fly(
+    let (code, err) = flight(
         &format!("udp://{}", serve.addr),
         &out,
         &["--key", key.to_str().unwrap()],
@@ -246,7 +125,7 @@ fn replayed_datagrams_are_dropped_and_counted() {
     let key = dir.path().join("rig.key");
     keygen(&key);
     let (rig_log, out) = (dir.path().join("rig"), dir.path().join("fly"));
-    let serve = Serve::start(&rig_log, &["--key", key.to_str().unwrap()]);
+    let serve = start(&rig_log, &["--key", key.to_str().unwrap()]);
     let rig_addr: SocketAddr = serve.addr.parse().unwrap();
     // A relay between the controller and the rig records the controller's datagrams and
     // sends old ones again from the same address: only sequence numbers can catch them.
@@ -289,7 +168,7 @@ fn replayed_datagrams_are_dropped_and_counted() {
             }
         })
     };
-    let (code, err) = fly(
+    let (code, err) = flight(
         &format!("udp://{proxy_addr}"),
         &out,
         &["--key", key.to_str().unwrap()],
@@ -315,16 +194,16 @@ fn a_wrong_key_fails_the_handshake_and_applies_nothing() {
     keygen(&ka);
     keygen(&kb);
     let rig_log = dir.path().join("rig");
-    let serve = Serve::start(&rig_log, &["--key", ka.to_str().unwrap()]);
+    let serve = start(&rig_log, &["--key", ka.to_str().unwrap()]);
     let rig = format!("udp://{}", serve.addr);
-    let (code, err) = fly(
+    let (code, err) = flight(
         &rig,
         &dir.path().join("f1"),
         &["--key", kb.to_str().unwrap()],
     );
     assert_eq!(code, 1, "{err}");
     assert!(err.contains("keys differ"), "{err}");
-    let (code, err) = fly(&rig, &dir.path().join("f2"), &[]);
+    let (code, err) = flight(&rig, &dir.path().join("f2"), &[]);
     assert_eq!(code, 1, "{err}");
     assert!(
         err.contains("signed datagrams only") && err.contains("--key"),
@@ -339,8 +218,8 @@ fn a_wrong_key_fails_the_handshake_and_applies_nothing() {
 
     // A keyed controller against a rig without a key is told so.
     let rig_log = dir.path().join("rig-nokey");
-    let serve = Serve::start(&rig_log, &[]);
-    let (code, err) = fly(
+    let serve = start(&rig_log, &[]);
+    let (code, err) = flight(
         &format!("udp://{}", serve.addr),
         &dir.path().join("f3"),
         &["--key", ka.to_str().unwrap()],
@@ -403,7 +282,7 @@ fn a_key_readable_by_others_is_refused_and_so_is_an_open_address_without_one() {
 fn a_second_controller_is_told_the_rig_is_busy() {
     let dir = tempfile::tempdir().unwrap();
     let rig_log = dir.path().join("rig");
-    let serve = Serve::start(&rig_log, &[]);
+    let serve = start(&rig_log, &[]);
     let rig = format!("udp://{}", serve.addr);
     let mut first = Command::new(bin())
         .args([
@@ -424,7 +303,7 @@ fn a_second_controller_is_told_the_rig_is_busy() {
         .spawn()
         .unwrap();
     std::thread::sleep(Duration::from_millis(700));
-    let (code, err) = fly(&rig, &dir.path().join("second"), &[]);
+    let (code, err) = flight(&rig, &dir.path().join("second"), &[]);
     assert_eq!(code, 1, "{err}");
     assert!(err.contains("busy"), "{err}");
     assert_eq!(

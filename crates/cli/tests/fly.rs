@@ -2,108 +2,14 @@
 //! Every flight lasts a few seconds and every process is stopped by the test (or by itself);
 //! the bounds are loose enough to hold on a loaded two-core machine.
 
-use std::io::{BufRead, BufReader};
+mod common;
+
 use std::net::UdpSocket;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::path::Path;
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use serde_json::Value;
-
-fn bin() -> PathBuf {
-    assert_cmd::cargo::cargo_bin("helictl")
-}
-
-/// A virtual rig on a free loopback port, killed when dropped.
-struct Serve {
-    child: Child,
-    addr: String,
-}
-
-impl Serve {
-    fn start(scenario: &str, out: &Path, extra: &[&str]) -> Serve {
-        let mut child = Command::new(bin())
-            .args(["rig", "serve", scenario, "--listen", "127.0.0.1:0", "--out"])
-            .arg(out)
-            .args(extra)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
-            .spawn()
-            .unwrap();
-        let mut line = String::new();
-        BufReader::new(child.stdout.take().unwrap())
-            .read_line(&mut line)
-            .unwrap();
-        let addr = line
-            .trim()
-            .strip_prefix("listening on ")
-            .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
-            .to_string();
-        Serve { child, addr }
-    }
-    fn rig(&self) -> String {
-        format!("udp://{}", self.addr)
-    }
-    /// SIGINT, then wait (the server flushes its logs and writes its summary).
-    fn stop(mut self) {
-        signal(&self.child, libc::SIGINT);
-        let deadline = Instant::now() + Duration::from_secs(10);
-        while self.child.try_wait().unwrap().is_none() {
-            assert!(Instant::now() < deadline, "the rig did not stop on SIGINT");
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-}
-
-impl Drop for Serve {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-fn signal(child: &Child, sig: i32) {
-    // SAFETY: kill(2) on our own child's pid.
-    unsafe {
-        libc::kill(child.id() as i32, sig);
-    }
-}
-
-fn fly(args: &[&str]) -> (i32, String) {
-    let out = Command::new(bin())
-        .arg("fly")
-        .args(args)
-        .arg("-q")
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
-fn json(p: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
-}
-
-/// Rows of a CSV as (header, rows of floats); every row must have every field.
-fn csv(p: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
-    let text = std::fs::read_to_string(p).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
-    let rows = lines
-        .map(|l| {
-            let r: Vec<f64> = l.split(',').map(|c| c.parse::<f64>().unwrap()).collect();
-            assert_eq!(r.len(), header.len(), "incomplete row {l:?}");
-            r
-        })
-        .collect();
-    (header, rows)
-}
-
-fn col(h: &[String], name: &str) -> usize {
-    h.iter().position(|c| c == name).unwrap()
-}
+use common::*;
 
 fn rms_after(p: &Path, t0: f64) -> f64 {
     let (h, rows) = csv(p);
@@ -216,17 +122,7 @@ fn loss_is_counted_near_its_injected_rate_and_delay_makes_commands_late() {
     let dir = tempfile::tempdir().unwrap();
     let (rig_log, out) = (dir.path().join("rig"), dir.path().join("fly"));
     let serve = Serve::start("paper-sim", &rig_log, &["--loss", "0.15", "--seed", "3"]);
-    let (code, err) = fly(&[
-        "paper-sim",
-        "--controller",
-        "finite-time",
-        "--rig",
-        &serve.rig(),
-        "--duration",
-        "3",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let (code, err) = fly_finite_time(&serve.rig(), "3", &out, &[]);
     serve.stop();
     assert_eq!(code, 0, "{err}");
     let s = json(&out.join("summary.json"));
@@ -240,17 +136,7 @@ fn loss_is_counted_near_its_injected_rate_and_delay_makes_commands_late() {
     // longer the newest when it arrives.
     let (rig_log, out) = (dir.path().join("rig-d"), dir.path().join("fly-d"));
     let serve = Serve::start("paper-sim", &rig_log, &["--delay-ms", "3"]);
-    let (code, err) = fly(&[
-        "paper-sim",
-        "--controller",
-        "finite-time",
-        "--rig",
-        &serve.rig(),
-        "--duration",
-        "1",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let (code, err) = fly_finite_time(&serve.rig(), "1", &out, &[]);
     serve.stop();
     assert!(code == 0 || code == 3, "{err}");
     let s = json(&out.join("summary.json"));
@@ -434,17 +320,7 @@ fn a_rig_flooded_with_garbage_keeps_serving_the_controller() {
             sent
         })
     };
-    let (code, err) = fly(&[
-        "paper-sim",
-        "--controller",
-        "finite-time",
-        "--rig",
-        &serve.rig(),
-        "--duration",
-        "2",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let (code, err) = fly_finite_time(&serve.rig(), "2", &out, &[]);
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let sent = flood.join().unwrap();
     serve.stop();
@@ -487,28 +363,9 @@ fn the_level_channel_moves_fewer_bytes_and_the_rig_applies_the_quantized_voltage
         let s = json(&out.join("summary.json"));
         assert_eq!(s["channel"], channel);
         payload.push(s["network"]["payload_bytes_per_s"]["tx"].as_f64().unwrap());
-        // The rig applied, command by command, the controller's quantized voltages (the
-        // first command is the arming 0 V; loopback without faults keeps their order).
-        let (h, rows) = csv(&out.join("trace.csv"));
-        let (q1, q2) = (col(&h, "qu1"), col(&h, "qu2"));
-        let (ch, cmds) = csv(&rig_log.join("commands.csv"));
-        let (v1, v2) = (col(&ch, "v1"), col(&ch, "v2"));
-        assert_eq!(cmds[0][v1], 0.0);
-        let applied = &cmds[1..];
-        assert_eq!(applied.len(), rows.len(), "{channel}: one command per row");
-        for (r, c) in rows.iter().zip(applied) {
-            assert!(
-                r[q1] == c[v1] && r[q2] == c[v2],
-                "{channel}: {} {} vs {} {}",
-                r[q1],
-                r[q2],
-                c[v1],
-                c[v2]
-            );
-            if r[q1] != 0.0 {
-                assert_eq!(r[q1].to_bits(), c[v1].to_bits());
-            }
-        }
+        // The rig applied, command by command, the controller's quantized voltages
+        // (loopback without faults keeps their order).
+        assert_applied_equals_controller(&rig_log, &out);
     }
     assert!(
         payload[0] < payload[1] / 3.0,
@@ -567,17 +424,7 @@ fn reordered_datagrams_are_dropped_as_stale_and_never_applied() {
         &rig_log,
         &["--delay-ms", "1.5", "--jitter-ms", "1.5", "--seed", "5"],
     );
-    let (code, err) = fly(&[
-        "paper-sim",
-        "--controller",
-        "finite-time",
-        "--rig",
-        &serve.rig(),
-        "--duration",
-        "1.5",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let (code, err) = fly_finite_time(&serve.rig(), "1.5", &out, &[]);
     serve.stop();
     assert!(code == 0 || code == 3, "{err}");
     let s = json(&out.join("summary.json"));

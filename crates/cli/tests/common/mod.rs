@@ -1,0 +1,181 @@
+//! What the rig tests (`fly.rs`, `auth.rs`) share: a virtual rig on a free loopback port,
+//! `helictl fly` runs, and readers for the files they write.
+#![allow(dead_code)]
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+/// The `helictl` binary under test.
+pub fn bin() -> PathBuf {
+    assert_cmd::cargo::cargo_bin("helictl")
+}
+
+/// A virtual rig on a free loopback port, killed when dropped.
+pub struct Serve {
+    pub child: Child,
+    pub addr: String,
+}
+
+impl Serve {
+    /// `helictl rig serve SCENARIO --listen 127.0.0.1:0 --out OUT EXTRA…`; waits for the
+    /// address it prints.
+    pub fn start(scenario: &str, out: &Path, extra: &[&str]) -> Serve {
+        let mut child = Command::new(bin())
+            .args([
+                "rig",
+                "serve",
+                scenario,
+                "--listen",
+                "127.0.0.1:0",
+                "-q",
+                "--out",
+            ])
+            .arg(out)
+            .args(extra)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .unwrap();
+        let mut line = String::new();
+        BufReader::new(child.stdout.take().unwrap())
+            .read_line(&mut line)
+            .unwrap();
+        let addr = line
+            .trim()
+            .strip_prefix("listening on ")
+            .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
+            .to_string();
+        Serve { child, addr }
+    }
+    /// `udp://ADDR`.
+    pub fn rig(&self) -> String {
+        format!("udp://{}", self.addr)
+    }
+    /// SIGINT, then wait (the server flushes its logs and writes its summary).
+    pub fn stop(mut self) {
+        signal(&self.child, libc::SIGINT);
+        wait_for(&mut self.child, "the rig did not stop on SIGINT");
+    }
+}
+
+impl Drop for Serve {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Sends `sig` to a child process.
+pub fn signal(child: &Child, sig: i32) {
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe {
+        libc::kill(child.id() as i32, sig);
+    }
+}
+
+/// Waits at most 10 s for `child` to exit and returns its exit code.
+pub fn wait_for(child: &mut Child, what: &str) -> Option<i32> {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            return s.code();
+        }
+        assert!(Instant::now() < deadline, "{what}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// `helictl fly ARGS… -q`: exit code and stderr.
+pub fn fly(args: &[&str]) -> (i32, String) {
+    let out = Command::new(bin())
+        .arg("fly")
+        .args(args)
+        .arg("-q")
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// paper-sim's finite-time controller (robust to delay and loss) flown for `duration`
+/// seconds against `rig`, writing to `out`.
+pub fn fly_finite_time(rig: &str, duration: &str, out: &Path, extra: &[&str]) -> (i32, String) {
+    let mut args = vec![
+        "paper-sim",
+        "--controller",
+        "finite-time",
+        "--rig",
+        rig,
+        "--duration",
+        duration,
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    fly(&args)
+}
+
+/// A JSON file.
+pub fn json(p: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+}
+
+/// Rows of a CSV as (header, rows of floats); every row must have every field.
+pub fn csv(p: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(p).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    let rows = lines
+        .map(|l| {
+            let r: Vec<f64> = l.split(',').map(|c| c.parse::<f64>().unwrap()).collect();
+            assert_eq!(r.len(), header.len(), "incomplete row {l:?}");
+            r
+        })
+        .collect();
+    (header, rows)
+}
+
+/// The index of column `name`.
+pub fn col(h: &[String], name: &str) -> usize {
+    h.iter().position(|c| c == name).unwrap()
+}
+
+/// The rig applied exactly the controller's quantized voltages, command by command, in
+/// sequence order (the first command is the arming 0 V). Bitwise but for the sign of zero.
+pub fn assert_applied_equals_controller(rig_log: &Path, out: &Path) {
+    let (h, rows) = csv(&out.join("trace.csv"));
+    let (q1, q2) = (col(&h, "qu1"), col(&h, "qu2"));
+    let (ch, cmds) = csv(&rig_log.join("commands.csv"));
+    let (v1, v2, seq) = (col(&ch, "v1"), col(&ch, "v2"), col(&ch, "seq"));
+    assert!(
+        cmds.windows(2).all(|w| w[1][seq] > w[0][seq]),
+        "applied in sequence order"
+    );
+    assert_eq!(cmds[0][v1], 0.0);
+    assert_eq!(
+        cmds.len(),
+        rows.len() + 1,
+        "one applied command per row, plus arming"
+    );
+    for (r, c) in rows.iter().zip(&cmds[1..]) {
+        assert!(
+            r[q1] == c[v1] && r[q2] == c[v2],
+            "{} {} vs {} {}",
+            r[q1],
+            r[q2],
+            c[v1],
+            c[v2]
+        );
+        for (a, b) in [(r[q1], c[v1]), (r[q2], c[v2])] {
+            if a != 0.0 {
+                assert_eq!(a.to_bits(), b.to_bits());
+            }
+        }
+    }
+}
