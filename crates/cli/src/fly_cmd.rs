@@ -40,11 +40,25 @@ pub enum Channel {
     Levels,
 }
 
+/// The scenario a flight or a virtual rig uses: a file or preset, one of its cases, and
+/// `--set` overrides.
+#[derive(Debug, Args)]
+pub struct ScenarioArgs {
+    /// Scenario file or preset name.
+    pub scenario: String,
+    /// The [[case]] of the scenario (required when it has cases).
+    #[arg(long)]
+    pub case: Option<String>,
+    /// Override a value: --set key.path=value.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+}
+
 /// `helictl fly`.
 #[derive(Debug, Args)]
 pub struct FlyArgs {
-    /// Scenario file or preset name.
-    pub scenario: String,
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
     /// The rig: `sim` (in this process) or `udp://HOST:PORT` (a rig speaking the wire
     /// protocol, e.g. `helictl rig serve`).
     #[arg(long)]
@@ -52,12 +66,6 @@ pub struct FlyArgs {
     /// Controller name in the scenario (default: its first controller).
     #[arg(long)]
     pub controller: Option<String>,
-    /// The [[case]] of the scenario to fly (required when it has cases).
-    #[arg(long)]
-    pub case: Option<String>,
-    /// Override a value: --set key.path=value.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub sets: Vec<String>,
     /// Output directory (default: out/fly-<scenario>).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -100,18 +108,13 @@ enum RigCommand {
 /// `helictl rig serve`.
 #[derive(Debug, Args)]
 pub struct ServeArgs {
-    /// Scenario file or preset name (its true plant, initial state, encoder, sample period
-    /// and voltage limits).
-    pub scenario: String,
+    /// The scenario whose true plant, initial state, encoder, sample period and voltage
+    /// limits the rig simulates.
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
     /// UDP address to listen on (port 0: any free port; the address is printed).
     #[arg(long, default_value = "127.0.0.1:9100")]
     pub listen: SocketAddr,
-    /// The [[case]] of the scenario (required when it has cases).
-    #[arg(long)]
-    pub case: Option<String>,
-    /// Override a value: --set key.path=value.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub sets: Vec<String>,
     /// Log directory: rig.csv, commands.csv, events.jsonl, rig-summary.json.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -173,13 +176,15 @@ fn ms_to_ns(flag: &str, ms: f64) -> CliResult<u64> {
     Ok((ms * 1e6).round() as u64)
 }
 
+/// The single-case scenario of `a` with `extra_sets` applied after its own `--set`s, reduced
+/// to `controller` if given.
 fn single(
-    spec: &str,
-    sets: &[String],
-    case: Option<&str>,
+    a: &ScenarioArgs,
+    extra_sets: &[String],
     controller: Option<&str>,
 ) -> CliResult<Scenario> {
-    let s = commands::load(spec, sets, case, controller)?;
+    let sets: Vec<String> = a.sets.iter().chain(extra_sets).cloned().collect();
+    let s = commands::load(&a.scenario, &sets, a.case.as_deref(), controller)?;
     if !s.cases.is_empty() {
         let names: Vec<&str> = s.cases.iter().map(|c| c.name.as_str()).collect();
         return Err(input(anyhow!(
@@ -193,7 +198,7 @@ fn single(
 
 /// `helictl fly`.
 pub fn fly(a: &FlyArgs, quiet: bool) -> CliResult {
-    let mut sets = a.sets.clone();
+    let mut sets = Vec::new();
     if let Some(d) = a.duration {
         if !(d.is_finite() && d > 0.0) {
             return Err(input(anyhow!(
@@ -202,12 +207,7 @@ pub fn fly(a: &FlyArgs, quiet: bool) -> CliResult {
         }
         sets.push(format!("sim.duration={d}"));
     }
-    let s = single(
-        &a.scenario,
-        &sets,
-        a.case.as_deref(),
-        a.controller.as_deref(),
-    )?;
+    let s = single(&a.scenario, &sets, a.controller.as_deref())?;
     let job = commands::jobs(&s, true)?.remove(0);
     let entry = job.scenario.controllers[job.controller].clone();
     let mut control =
@@ -414,15 +414,15 @@ fn print_flight(s: &FlySummary, dir: &Path) {
         println!(
             "  network ({} channel): sent {}, received {}, lost {} ({:.1} %), late {}, stale {}, malformed {}, bad tags {}, foreign {}; payload {:.0}/{:.0} B/s, wire {:.0}/{:.0} B/s (tx/rx); round trip p50/p99 {}/{} µs",
             s.channel,
-            n.sent,
-            n.received,
-            n.lost,
+            n.counts.sent,
+            n.counts.received,
+            n.counts.lost,
             100.0 * n.loss_rate,
-            n.late,
-            n.stale,
-            n.malformed,
-            n.bad_tag,
-            n.foreign,
+            n.counts.late,
+            n.counts.stale,
+            n.counts.malformed,
+            n.counts.bad_tag,
+            n.counts.foreign,
             n.payload_bytes_per_s.tx,
             n.payload_bytes_per_s.rx,
             n.wire_bytes_per_s.tx,
@@ -488,7 +488,7 @@ fn serve(a: &ServeArgs, quiet: bool) -> CliResult {
         )));
     }
     let key = a.key.as_deref().map(read_key).transpose()?;
-    let s = single(&a.scenario, &a.sets, a.case.as_deref(), None)?;
+    let s = single(&a.scenario, &[], None)?;
     let faults = FaultConfig {
         loss: a.loss,
         burst: a.burst,

@@ -7,12 +7,12 @@ use serde::Serialize;
 
 use crate::protocol::UDP_IPV4_OVERHEAD;
 
-/// What crossed (or failed to cross) the network, as counted by one end.
-#[derive(Debug, Clone, Default)]
-pub struct NetStats {
+/// The datagram counters of one end of a link (`summary.json` → `network`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct NetCounts {
     /// Datagrams sent.
     pub sent: u64,
-    /// Valid datagrams received and used.
+    /// Valid measurements received and used.
     pub received: u64,
     /// Measurements that never arrived (gaps in the rig's sample index).
     pub lost: u64,
@@ -20,7 +20,8 @@ pub struct NetStats {
     pub late: u64,
     /// Measurements that arrived after a newer one and were skipped.
     pub superseded: u64,
-    /// Datagrams at or below the last accepted sequence number (duplicates, reordered).
+    /// Datagrams at or below the last accepted sequence number: replayed, duplicated or
+    /// reordered.
     pub stale: u64,
     /// Datagrams that did not decode (length, magic, version, CRC, fields).
     pub malformed: u64,
@@ -30,6 +31,13 @@ pub struct NetStats {
     pub foreign: u64,
     /// Datagrams the rig reports it dropped (its own count).
     pub rig_rejected: u64,
+}
+
+/// What crossed (or failed to cross) the network, as counted by one end.
+#[derive(Debug, Clone, Default)]
+pub struct NetStats {
+    /// The counters.
+    pub counts: NetCounts,
     /// Payload bytes sent / received.
     pub payload_bytes: [u64; 2],
     /// Datagram bytes sent / received, plus the IPv4 and UDP headers.
@@ -41,13 +49,13 @@ pub struct NetStats {
 impl NetStats {
     /// Counts one datagram of `len` bytes (payload `payload`) sent.
     pub fn on_sent(&mut self, len: usize, payload: usize) {
-        self.sent += 1;
+        self.counts.sent += 1;
         self.payload_bytes[0] += payload as u64;
         self.wire_bytes[0] += (len + UDP_IPV4_OVERHEAD) as u64;
     }
     /// Counts one valid datagram received.
     pub fn on_received(&mut self, len: usize, payload: usize) {
-        self.received += 1;
+        self.counts.received += 1;
         self.payload_bytes[1] += payload as u64;
         self.wire_bytes[1] += (len + UDP_IPV4_OVERHEAD) as u64;
     }

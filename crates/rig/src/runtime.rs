@@ -36,7 +36,7 @@ use helictl_sim::trace::{Sample, Trace};
 use serde::Serialize;
 
 use crate::clock::{Pacer, now_ns, sleep_until};
-use crate::net::{NetStats, Percentiles, latency_histogram};
+use crate::net::{NetCounts, NetStats, Percentiles, latency_histogram};
 use crate::protocol::{Command, Encoding};
 use crate::rig::{Pacing, Reading, Rig, RigError, RigInfo};
 use crate::supervisor::{Supervisor, SupervisorState};
@@ -144,31 +144,14 @@ pub struct Rates {
     pub rx: Real,
 }
 
-/// The link's counters (`summary.json` → `network`).
+/// The link's counters and rates (`summary.json` → `network`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct NetworkReport {
-    /// Datagrams sent.
-    pub sent: u64,
-    /// Valid measurements received.
-    pub received: u64,
-    /// Measurements never received.
-    pub lost: u64,
+    /// Datagram counts.
+    #[serde(flatten)]
+    pub counts: NetCounts,
     /// `lost / (received + lost)`.
     pub loss_rate: Real,
-    /// Commands the rig applied after it had sent the next sample (its count).
-    pub late: u64,
-    /// Measurements skipped because a newer one had arrived.
-    pub superseded: u64,
-    /// Duplicated or reordered datagrams dropped.
-    pub stale: u64,
-    /// Datagrams that did not decode.
-    pub malformed: u64,
-    /// Datagrams whose authentication tag was missing or did not verify.
-    pub bad_tag: u64,
-    /// Datagrams from another address or session.
-    pub foreign: u64,
-    /// Datagrams the rig reports it dropped.
-    pub rig_rejected: u64,
     /// Payload bytes per second.
     pub payload_bytes_per_s: Rates,
     /// Bytes per second on the wire (datagrams plus IPv4 and UDP headers).
@@ -182,18 +165,10 @@ impl NetworkReport {
     /// The report of `s` over `seconds` of flight.
     pub fn new(s: &NetStats, seconds: Real) -> Self {
         let per_s = |b: u64| b as Real / seconds.max(1e-9);
+        let c = s.counts;
         NetworkReport {
-            sent: s.sent,
-            received: s.received,
-            lost: s.lost,
-            loss_rate: s.lost as Real / ((s.received + s.lost) as Real).max(1.0),
-            late: s.late,
-            superseded: s.superseded,
-            stale: s.stale,
-            malformed: s.malformed,
-            bad_tag: s.bad_tag,
-            foreign: s.foreign,
-            rig_rejected: s.rig_rejected,
+            counts: c,
+            loss_rate: c.lost as Real / ((c.received + c.lost) as Real).max(1.0),
             payload_bytes_per_s: Rates {
                 tx: per_s(s.payload_bytes[0]),
                 rx: per_s(s.payload_bytes[1]),
@@ -340,16 +315,8 @@ struct Loop<'a> {
     ts_ns: u64,
     pacing: Pacing,
     supervisor: Supervisor,
-    trace: Trace,
-    reason: Option<StopReason>,
-    stopped_at: Real,
-    controlled_rows: Option<usize>,
-    lateness: Histogram<u64>,
-    compute: Histogram<u64>,
-    deadline_misses: u64,
-    missed_periods: u64,
     best_offset: Option<i128>,
-    wall_ns: u64,
+    out: Finished,
 }
 
 impl<'a> Loop<'a> {
@@ -363,41 +330,33 @@ impl<'a> Loop<'a> {
             ts_ns: (ts * 1e9).round() as u64,
             pacing: info.pacing,
             supervisor,
-            trace: Trace {
-                sample_period: ts,
-                samples: Vec::with_capacity(rows),
-            },
-            reason: None,
-            stopped_at: 0.0,
-            controlled_rows: None,
-            lateness: latency_histogram(),
-            compute: latency_histogram(),
-            deadline_misses: 0,
-            missed_periods: 0,
             best_offset: None,
-            wall_ns: 0,
+            out: Finished {
+                trace: Trace {
+                    sample_period: ts,
+                    samples: Vec::with_capacity(rows),
+                },
+                reason: None,
+                stopped_at: 0.0,
+                controlled_rows: None,
+                lateness: latency_histogram(),
+                compute: latency_histogram(),
+                deadline_misses: 0,
+                missed_periods: 0,
+                wall_ns: 0,
+            },
         }
     }
 
     fn finish(self) -> Finished {
-        Finished {
-            trace: self.trace,
-            reason: self.reason,
-            stopped_at: self.stopped_at,
-            controlled_rows: self.controlled_rows,
-            lateness: self.lateness,
-            compute: self.compute,
-            deadline_misses: self.deadline_misses,
-            missed_periods: self.missed_periods,
-            wall_ns: self.wall_ns,
-        }
+        self.out
     }
 
     fn stop_with(&mut self, reason: StopReason, t: Real) {
-        if self.reason.is_none() {
-            self.reason = Some(reason);
-            self.stopped_at = t;
-            self.controlled_rows = Some(self.trace.samples.len());
+        if self.out.reason.is_none() {
+            self.out.reason = Some(reason);
+            self.out.stopped_at = t;
+            self.out.controlled_rows = Some(self.out.trace.samples.len());
         }
         self.supervisor.begin_stop();
     }
@@ -429,7 +388,7 @@ impl<'a> Loop<'a> {
         let (deadline, lateness) = match pacer {
             Some(p) => {
                 let tick = p.wait();
-                self.missed_periods += tick.missed;
+                self.out.missed_periods += tick.missed;
                 (tick.index, Some(tick.lateness_ns))
             }
             None => (0, None),
@@ -453,7 +412,7 @@ impl<'a> Loop<'a> {
         let (first, _) = match self.read(rig, &mut pacer) {
             Ok(r) => r,
             Err(e) => {
-                self.reason = Some(lost_or_failed(e));
+                self.out.reason = Some(lost_or_failed(e));
                 return;
             }
         };
@@ -468,7 +427,7 @@ impl<'a> Loop<'a> {
             })
             .and_then(|_| rig.arm().map_err(|e| StopReason::Failed(e.to_string())));
         if let Err(r) = arm {
-            self.reason = Some(r);
+            self.out.reason = Some(r);
             return;
         }
         if let Err(e) = self.supervisor.arm(&y0) {
@@ -476,7 +435,7 @@ impl<'a> Loop<'a> {
                 crate::supervisor::ArmError::Outside { limit, .. } => *limit,
                 crate::supervisor::ArmError::NotZero(_) => "arm",
             };
-            self.reason = Some(StopReason::Safety(limit));
+            self.out.reason = Some(StopReason::Safety(limit));
             return;
         }
         self.control.encoder_model.reset();
@@ -486,13 +445,13 @@ impl<'a> Loop<'a> {
         let start = now_ns();
         loop {
             if stop.load(Ordering::Relaxed) && self.supervisor.state() == SupervisorState::Armed {
-                let t = self.trace.samples.last().map_or(0.0, |s| s.t);
+                let t = self.out.trace.samples.last().map_or(0.0, |s| s.t);
                 self.stop_with(StopReason::Interrupted, t);
             }
             let (r, lateness) = match self.read(rig, &mut pacer) {
                 Ok(x) => x,
                 Err(e) => {
-                    let t = self.trace.samples.last().map_or(0.0, |s| s.t);
+                    let t = self.out.trace.samples.last().map_or(0.0, |s| s.t);
                     self.stop_with(lost_or_failed(e), t);
                     self.blind_ramp(rig, last_sample);
                     break;
@@ -501,7 +460,7 @@ impl<'a> Loop<'a> {
             let periods = r.sample.saturating_sub(last_sample).max(1);
             last_sample = r.sample;
             if self.pacing == Pacing::Rig && periods > 1 {
-                self.missed_periods += periods - 1;
+                self.out.missed_periods += periods - 1;
             }
             let k0 = *sample0.get_or_insert(r.sample);
             let t = (r.sample - k0) as Real * self.ts;
@@ -550,14 +509,14 @@ impl<'a> Loop<'a> {
                 .and_then(|c| rig.write(r.sample, &c, v).map_err(|e| e.to_string()));
             let done = now_ns();
             let compute = done.saturating_sub(r.received_ns);
-            self.lateness.saturating_record(lateness.max(1));
-            self.compute.saturating_record(compute.max(1));
+            self.out.lateness.saturating_record(lateness.max(1));
+            self.out.compute.saturating_record(compute.max(1));
             if lateness + compute > self.ts_ns {
-                self.deadline_misses += 1;
+                self.out.deadline_misses += 1;
             }
             let d = self.control.controller.diagnostics();
             let z1 = [y.q1[0] - qd[0], y.q1[1] - qd[1]];
-            self.trace.samples.push(Sample {
+            self.out.trace.samples.push(Sample {
                 t,
                 x: [y.q1[0], y.q1[1], y.q2[0], y.q2[1]],
                 qd,
@@ -572,10 +531,10 @@ impl<'a> Loop<'a> {
                 live.store(t, (z1[0] * z1[0] + z1[1] * z1[1]).sqrt(), v);
                 live.steps.fetch_add(1, Ordering::Relaxed);
                 live.misses.store(
-                    self.deadline_misses + self.missed_periods,
+                    self.out.deadline_misses + self.out.missed_periods,
                     Ordering::Relaxed,
                 );
-                live.lost.store(self.missed_periods, Ordering::Relaxed);
+                live.lost.store(self.out.missed_periods, Ordering::Relaxed);
             }
             if let Err(e) = written {
                 self.stop_with(StopReason::Failed(e), t);
@@ -585,7 +544,7 @@ impl<'a> Loop<'a> {
                 break;
             }
         }
-        self.wall_ns = now_ns() - start;
+        self.out.wall_ns = now_ns() - start;
     }
 
     /// The ramp to 0 V without measurements, one command per period on the monotonic

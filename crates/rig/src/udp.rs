@@ -127,20 +127,20 @@ impl UdpRig {
             match self.sock.recv_from(&mut buf) {
                 Ok((n, from)) => {
                     if from != self.peer {
-                        self.stats.foreign += 1;
+                        self.stats.counts.foreign += 1;
                         continue;
                     }
                     let d = match protocol::decode(&buf[..n]) {
                         Ok(d) => d,
                         Err(_) => {
-                            self.stats.malformed += 1;
+                            self.stats.counts.malformed += 1;
                             continue;
                         }
                     };
                     if self.authentic(&d, &buf[..n]) {
                         return Ok(Some(d));
                     }
-                    self.stats.bad_tag += 1;
+                    self.stats.counts.bad_tag += 1;
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => return Ok(None),
                 // ICMP port unreachable surfaces as ConnectionRefused on Linux: the rig is
@@ -185,24 +185,24 @@ impl UdpRig {
             return None;
         };
         if d.header.session != self.session {
-            self.stats.foreign += 1;
+            self.stats.counts.foreign += 1;
             return None;
         }
         if let Some((seq, sample)) = self.last_rx
             && (d.header.seq <= seq || m.sample <= sample)
         {
-            self.stats.stale += 1;
+            self.stats.counts.stale += 1;
             return None;
         }
         self.stats
             .on_received(protocol::datagram_len(&d.body), d.body.payload_len());
         if let Some((_, sample)) = self.last_rx {
-            self.stats.lost += m.sample - sample - 1;
+            self.stats.counts.lost += m.sample - sample - 1;
         }
         self.last_rx = Some((d.header.seq, m.sample));
         self.answer_seq = d.header.seq;
-        self.stats.late = u64::from(m.late);
-        self.stats.rig_rejected = u64::from(m.rejected);
+        self.stats.counts.late = u64::from(m.late);
+        self.stats.counts.rig_rejected = u64::from(m.rejected);
         if m.last_rtt_ns != 0 && m.last_rtt_ns != self.last_rtt {
             self.rtt.saturating_record(u64::from(m.last_rtt_ns));
             self.last_rtt = m.last_rtt_ns;
@@ -251,7 +251,7 @@ impl Rig for UdpRig {
                         continue;
                     };
                     if d.header.answers != hello_seq && d.header.answers != 0 {
-                        self.stats.stale += 1;
+                        self.stats.counts.stale += 1;
                         continue;
                     }
                     match ack.status {
@@ -311,7 +311,7 @@ impl Rig for UdpRig {
                 }
             }
         }
-        if self.stats.bad_tag > 0 {
+        if self.stats.counts.bad_tag > 0 {
             return Err(RigError::Refused(format!(
                 "the rig at {} answered, but its answers do not verify with this key: the controller's and the rig's keys differ",
                 self.peer
@@ -336,7 +336,7 @@ impl Rig for UdpRig {
             while let Some(d) = self.try_recv()? {
                 if let Some(m) = self.accept(&d) {
                     if got.is_some() {
-                        self.stats.superseded += 1;
+                        self.stats.counts.superseded += 1;
                     }
                     got = Some((m, now_ns()));
                 }
