@@ -88,8 +88,13 @@ pub struct AxisMetrics {
     pub rms_last_half: Real,
     /// [`settling_time`] into [`MetricsConfig::settle_band`] (s); `None` if never settled.
     pub settling_time: Option<Real>,
-    /// [`control_energy`] of `u_cmd_i` (V²·s).
+    /// [`control_energy`]: energy of the applied voltage `v_app_i`, `∫ v_app² dt` (V²·s);
+    /// at most `v_max²·T`.
     pub control_energy: Real,
+    /// [`command_energy`]: energy of the unsaturated command `u_cmd_i`, `∫ u_cmd² dt`
+    /// (V²·s); unbounded (it grows without limit as the error nears the barrier).
+    #[serde(default)]
+    pub command_energy: Real,
     /// [`switches`] of `v_app_i`.
     pub switches: u64,
     /// [`switches_per_s`] (1/s).
@@ -239,8 +244,15 @@ pub fn first_violation(trace: &Trace) -> Option<Real> {
     trace.samples.iter().find(|s| z_norm(s) >= s.c).map(|s| s.t)
 }
 
-/// Control energy of the commanded input, `∫ u_cmd_i² dt ≈ Σ_k u_k² Ts` (V²·s).
+/// Control energy of the applied voltage, `∫ v_app_i² dt ≈ Σ_k v_k² Ts` (V²·s): what the
+/// motor receives, so at most `v_max²·T`.
 pub fn control_energy(trace: &Trace, axis: Axis) -> Real {
+    sum(trace.samples.iter().map(|s| s.v_app[axis.index()].powi(2))) * trace.sample_period
+}
+
+/// Energy of the controller's command before saturation and quantization,
+/// `∫ u_cmd_i² dt ≈ Σ_k u_k² Ts` (V²·s).
+pub fn command_energy(trace: &Trace, axis: Axis) -> Real {
     sum(trace.samples.iter().map(|s| s.u_cmd[axis.index()].powi(2))) * trace.sample_period
 }
 
@@ -416,6 +428,7 @@ pub fn axis_metrics(trace: &Trace, axis: Axis, cfg: &MetricsConfig) -> AxisMetri
         rms_last_half: rms_last_half(trace, axis),
         settling_time: settling_time(trace, axis, cfg.settle_band),
         control_energy: control_energy(trace, axis),
+        command_energy: command_energy(trace, axis),
         switches: switches(trace, axis),
         switches_per_s: switches_per_s(trace, axis),
         saturated_fraction: saturated_fraction(trace, axis, cfg.v_max[axis.index()]),
@@ -437,6 +450,7 @@ struct AxisAcc {
     max_abs: Real,
     sq_half: Real,
     energy: Real,
+    command_energy: Real,
     switches: u64,
     saturated: usize,
     last_outside: Option<usize>,
@@ -486,7 +500,8 @@ pub fn compute(trace: &Trace, cfg: &MetricsConfig) -> Metrics {
             if second_half {
                 a.sq_half += zi.powi(2);
             }
-            a.energy += s.u_cmd[i].powi(2);
+            a.energy += s.v_app[i].powi(2);
+            a.command_energy += s.u_cmd[i].powi(2);
             if k > 0 {
                 let p = &samples[k - 1];
                 if s.v_app[i] != p.v_app[i] {
@@ -549,6 +564,7 @@ pub fn compute(trace: &Trace, cfg: &MetricsConfig) -> Metrics {
                 Some(j) => samples.get(j + 1).map(|s| s.t),
             },
             control_energy: a.energy * ts,
+            command_energy: a.command_energy * ts,
             switches,
             switches_per_s: if t > 0.0 { switches as Real / t } else { 0.0 },
             saturated_fraction: mean(a.saturated as Real, n),
@@ -722,7 +738,9 @@ mod tests {
             ];
             s.v_app = [if (k / 2) % 2 == 1 { 1.0 } else { 0.0 }, 5.0];
         });
-        assert!(close(control_energy(&tr, Axis::Theta), 4.0 * 10.0 * TS));
+        // Energy of the applied voltage (four samples at 1 V), and of the command (2 V).
+        assert!(close(control_energy(&tr, Axis::Theta), 4.0 * TS));
+        assert!(close(command_energy(&tr, Axis::Theta), 4.0 * 10.0 * TS));
         assert_eq!(switches(&tr, Axis::Theta), 4);
         assert!(close(switches_per_s(&tr, Axis::Theta), 40.0));
         assert_eq!(switches(&tr, Axis::Psi), 0);
@@ -888,6 +906,7 @@ mod tests {
             "rms_last_half",
             "settling_time",
             "control_energy",
+            "command_energy",
             "switches",
             "switches_per_s",
             "saturated_fraction",

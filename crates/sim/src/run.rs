@@ -36,7 +36,10 @@ pub struct Summary {
     pub fixed_time_bound: Option<Real>,
     /// Barrier clamps counted by the controller (‖z1‖ ≥ c at a control step).
     pub controller_violations: u64,
-    /// Quantizer output switches per channel, counted by the quantizers.
+    /// Quantizer output switches per channel, counted by the quantizers between consecutive
+    /// samples (`#{k ≥ 1 : q_k ≠ q_{k−1}}`, the definition of `metrics.*.switches`, which
+    /// counts the same on the recorded `v_app`; the two differ only where the final ±v_max
+    /// clamp hides a change of level).
     pub quantizer_switches: [u64; 2],
     /// Wall-clock time of the loop (s).
     pub wall_time: Real,
@@ -148,5 +151,65 @@ pub fn summarize(
         steps_per_second: report.samples as Real / wall,
         real_time_factor: report.samples as Real * scenario.sim.sample_period / wall,
         rhs_evals: report.rhs_evals,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn applied_energy_is_bounded_when_the_command_saturates() {
+        // paper-exp's constrained controller saturates nearly all the time (its constraint is
+        // infeasible there, docs/claims.md claim 6a): its command energy is far above what the
+        // motor can receive, the applied-voltage energy stays within v_max²·T.
+        let s = Scenario::load("paper-exp", &["sim.duration=2".to_string()]).unwrap();
+        let entry = s.controllers.iter().find(|c| c.name == "proposed").unwrap();
+        let r = run(&s, entry, None).unwrap();
+        let m = &r.summary.metrics;
+        let t = m.duration;
+        for (i, a) in [&m.theta, &m.psi].into_iter().enumerate() {
+            let bound = s.v_max()[i].powi(2) * t;
+            assert!(
+                a.saturated_fraction > 0.5,
+                "axis {i}: {}",
+                a.saturated_fraction
+            );
+            assert!(
+                a.command_energy > bound,
+                "axis {i}: {} vs {bound}",
+                a.command_energy
+            );
+            assert!(
+                a.control_energy <= bound,
+                "axis {i}: {} > {bound}",
+                a.control_energy
+            );
+            assert!(a.control_energy > 0.0);
+            let applied: Real = r.trace.samples.iter().map(|x| x.v_app[i].powi(2)).sum();
+            assert_eq!(a.control_energy, applied * s.sim.sample_period);
+        }
+    }
+
+    #[test]
+    fn switch_counts_have_one_definition() {
+        // The quantizers' count and the trace's count of v_app changes agree (SPEC §8).
+        for (scenario, controller) in [
+            ("paper-sim", "proposed"),
+            ("paper-sim", "pd"),
+            ("paper-exp", "proposed"),
+            ("paper-exp", "finite-time"),
+        ] {
+            let s = Scenario::load(scenario, &["sim.duration=2".to_string()]).unwrap();
+            let entry = s.controllers.iter().find(|c| c.name == controller).unwrap();
+            let r = run(&s, entry, None).unwrap();
+            let m = &r.summary.metrics;
+            assert!(m.theta.switches > 0, "{scenario}");
+            assert_eq!(
+                r.summary.quantizer_switches,
+                [m.theta.switches, m.psi.switches],
+                "{scenario}/{controller}"
+            );
+        }
     }
 }

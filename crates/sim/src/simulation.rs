@@ -172,7 +172,9 @@ pub struct RunReport {
     pub wall_time: Real,
     /// Right-hand-side evaluations of the integrator.
     pub rhs_evals: u64,
-    /// Quantizer output switches per channel.
+    /// Quantizer output switches per channel between consecutive recorded samples, `#{k ≥ 1 :
+    /// q_k ≠ q_{k−1}}` (the step from the quantizer's initial 0 V to the first sample's
+    /// level is not one): the definition of the trace's `switches` metric (SPEC §8).
     pub switches: [u64; 2],
     /// Violations counted by the controller itself (barrier clamp events).
     pub controller_violations: u64,
@@ -220,6 +222,8 @@ impl Simulation {
         let mut rhs_evals = 0;
         let mut termination = Termination::Completed;
         let mut done = 0;
+        // the quantizers' counts at the first sample: switches are counted from there on
+        let mut first_switches = None;
         for k in 0..self.samples {
             let t = k as Real * ts;
             let (cmd, v) = match self.control.step_true(t, &x) {
@@ -246,6 +250,9 @@ impl Simulation {
                 delta_hat: diag.delta_hat,
             };
             observer.on_sample(k, &sample);
+            if k == 0 {
+                first_switches = Some(self.control.actuator.switches());
+            }
             done = k + 1;
             let mut rhs = HeldInput {
                 plant: &self.plant,
@@ -271,12 +278,14 @@ impl Simulation {
             }
         }
         observer.on_finish(&termination);
+        let now = self.control.actuator.switches();
+        let first = first_switches.unwrap_or(now);
         RunReport {
             termination,
             samples: done,
             wall_time: start.elapsed().as_secs_f64(),
             rhs_evals,
-            switches: self.control.actuator.switches(),
+            switches: [now[0] - first[0], now[1] - first[1]],
             controller_violations: self.control.diagnostics().violations,
         }
     }

@@ -7,7 +7,7 @@ use super::{RunRecord, Sweep};
 use crate::run::Summary;
 
 /// The metric columns of a row, after the swept keys (see [`metric_cells`]).
-pub const METRIC_COLUMNS: [&str; 40] = [
+pub const METRIC_COLUMNS: [&str; 42] = [
     "theta.rms",
     "theta.iae",
     "theta.ise",
@@ -16,6 +16,7 @@ pub const METRIC_COLUMNS: [&str; 40] = [
     "theta.rms_last_half",
     "theta.settling_time",
     "theta.control_energy",
+    "theta.command_energy",
     "theta.switches",
     "theta.switches_per_s",
     "theta.saturated_fraction",
@@ -33,6 +34,7 @@ pub const METRIC_COLUMNS: [&str; 40] = [
     "psi.rms_last_half",
     "psi.settling_time",
     "psi.control_energy",
+    "psi.command_energy",
     "psi.switches",
     "psi.switches_per_s",
     "psi.saturated_fraction",
@@ -73,6 +75,7 @@ pub fn metric_cells(s: &Summary) -> Vec<String> {
             fmt_real(a.rms_last_half),
             fmt_opt(a.settling_time),
             fmt_real(a.control_energy),
+            fmt_real(a.command_energy),
             a.switches.to_string(),
             fmt_real(a.switches_per_s),
             fmt_real(a.saturated_fraction),
