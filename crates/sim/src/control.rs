@@ -14,7 +14,11 @@
 //!    error naming the channel;
 //! 3. [`ControlPath::actuate`]: `v_app = clamp(Q(clamp(u)))` (Eq. 8, SPEC §2).
 //!
-//! [`ControlPath::step_true`] is the offline composition of the three.
+//! Between 2 and 3 sits the optional dither of the scenario's `[excitation]`
+//! ([`ControlPath::excite`]: `u = u_cmd + d(t_k)`, for identification records); without
+//! one it returns `u_cmd` unchanged, bit for bit.
+//!
+//! [`ControlPath::step_true`] is the offline composition of the three (with the dither).
 
 use helictl_core::constraint::Constraint;
 use helictl_core::controller::{AnyController, Controller, Diagnostics};
@@ -23,7 +27,7 @@ use helictl_core::quantizer::{ActuatorChain, LevelCodec};
 use helictl_core::reference::{RefSample, Reference};
 use helictl_core::{Real, Vec2};
 
-use crate::scenario::{ControllerEntry, Scenario, ScenarioError};
+use crate::scenario::{ControllerEntry, Excitation, Scenario, ScenarioError};
 use crate::sensor::{EncoderModel, Sensor};
 
 /// A non-finite controller output: which channel of `u_cmd` (0: V_f, 1: V_d).
@@ -69,6 +73,8 @@ pub struct ControlPath {
     pub codec: LevelCodec,
     /// Sample period Ts (s) of the controller.
     pub sample_period: Real,
+    /// The dither of `[excitation]` added to `u_cmd` (zero without the section).
+    pub excitation: Excitation,
 }
 
 impl ControlPath {
@@ -97,6 +103,7 @@ impl ControlPath {
             constraint: scenario.constraint,
             codec: LevelCodec::new(&scenario.quantizer),
             sample_period: ts,
+            excitation: Excitation::new(&scenario.excitation),
         })
     }
 
@@ -140,6 +147,17 @@ impl ControlPath {
         Ok(Command { r: *r, u_cmd: u })
     }
 
+    /// The stage between steps 2 and 3: `u_cmd + d(t)` with the dither `d` of the
+    /// scenario's `[excitation]`; `u` itself (the same bits) without one.
+    #[inline]
+    pub fn excite(&self, t: Real, u: [Real; 2]) -> [Real; 2] {
+        if self.excitation.is_none() {
+            return u;
+        }
+        let d = self.excitation.at(t);
+        [u[0] + d[0], u[1] + d[1]]
+    }
+
     /// Step 3: the actuator chain, `v_app = clamp(Q(clamp(u)))`.
     #[inline]
     pub fn actuate(&mut self, u: [Real; 2]) -> [Real; 2] {
@@ -160,7 +178,9 @@ impl ControlPath {
         self.controller.diagnostics()
     }
 
-    /// Steps 1–3 offline, from the true state `x` at `t`: measurement, command, `v_app`.
+    /// Steps 1–3 offline, from the true state `x` at `t`: measurement, command, dither,
+    /// `v_app`. The returned command's `u_cmd` is what entered the actuator chain (the
+    /// controller's output plus the dither, if any).
     #[inline]
     pub fn step_true(
         &mut self,
@@ -168,8 +188,10 @@ impl ControlPath {
         x: &[Real; 4],
     ) -> Result<(Command, [Real; 2]), NonFiniteCommand> {
         let y = self.measure_true(x);
-        let c = self.command(t, &y)?;
-        let v = self.actuate([c.u_cmd[0], c.u_cmd[1]]);
+        let mut c = self.command(t, &y)?;
+        let u = self.excite(t, [c.u_cmd[0], c.u_cmd[1]]);
+        c.u_cmd = Vec2::new(u[0], u[1]);
+        let v = self.actuate(u);
         Ok((c, v))
     }
 

@@ -12,6 +12,7 @@
 
 pub mod control;
 pub mod csvio;
+pub mod identify;
 pub mod integrate;
 pub mod metrics;
 pub mod run;

@@ -13,11 +13,13 @@
 //! ```
 
 mod error;
+mod excitation;
 mod overrides;
 mod safety;
 mod sections;
 
 pub use error::ScenarioError;
+pub use excitation::{Excitation, ExcitationConfig, MAX_DITHER_TERMS};
 pub use overrides::{parse_value, read_source, set_path};
 pub use safety::SafetyConfig;
 pub use sections::{
@@ -42,7 +44,7 @@ use error::classify;
 pub const MAX_SAMPLES: usize = 2_000_000;
 
 /// The shipped presets: name and TOML text.
-pub const PRESETS: [(&str, &str); 5] = [
+pub const PRESETS: [(&str, &str); 6] = [
     (
         "paper-sim",
         include_str!("../../../../scenarios/paper-sim.toml"),
@@ -62,6 +64,10 @@ pub const PRESETS: [(&str, &str); 5] = [
     (
         "quanser",
         include_str!("../../../../scenarios/quanser.toml"),
+    ),
+    (
+        "identify-excitation",
+        include_str!("../../../../scenarios/identify-excitation.toml"),
     ),
 ];
 
@@ -94,6 +100,8 @@ struct RawScenario {
     metrics: MetricsSettings,
     #[serde(default)]
     safety: SafetyConfig,
+    #[serde(default)]
+    excitation: ExcitationConfig,
     #[serde(default)]
     controller: Vec<ControllerParams>,
     #[serde(default)]
@@ -134,6 +142,8 @@ pub struct Scenario {
     pub metrics: MetricsSettings,
     /// `[safety]` (the rig runtime's supervisor; ignored offline).
     pub safety: SafetyConfig,
+    /// `[excitation]`: the dither added to `u_cmd` (none by default).
+    pub excitation: ExcitationConfig,
     /// `[[controller]]`.
     pub controllers: Vec<ControllerEntry>,
     /// `[[case]]`.
@@ -225,6 +235,7 @@ impl Scenario {
             sensor: raw.sensor,
             metrics: raw.metrics,
             safety: raw.safety,
+            excitation: raw.excitation,
             controllers,
             cases: raw.case,
             table,
@@ -385,6 +396,7 @@ impl Scenario {
         self.sensor.validate().map_err(|e| range("sensor", e))?;
         pos("metrics.settle_band", self.metrics.settle_band)?;
         self.safety.validate()?;
+        self.excitation.validate()?;
         if self.controllers.is_empty() {
             return Err(ScenarioError::Range {
                 field: "controller".into(),
@@ -441,6 +453,11 @@ impl Scenario {
         t.insert("sensor".into(), val(Value::try_from(self.sensor)));
         t.insert("metrics".into(), val(Value::try_from(self.metrics)));
         t.insert("safety".into(), val(Value::try_from(self.safety)));
+        // written only when present, so the resolved form of a scenario without a dither
+        // is what it was before the section existed
+        if !self.excitation.is_none() {
+            t.insert("excitation".into(), val(Value::try_from(self.excitation)));
+        }
         let ctrl: Vec<Value> = self
             .controllers
             .iter()

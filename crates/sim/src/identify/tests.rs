@@ -1,0 +1,127 @@
+//! Identification on synthetic records of `identify-excitation` (Quanser plant with scaled
+//! true parameters, encoder-quantized angles).
+
+use helictl_core::Real;
+use helictl_core::plant::{PlantParams, PlantPreset};
+
+use super::*;
+use crate::sensor::{Encoder, SensorConfig};
+
+/// True-plant scale factors of the synthetic records: every estimated parameter off its
+/// nominal value by 5–10 %.
+pub(crate) const SCALE: [(&str, Real); 8] = [
+    ("J_f", 1.08),
+    ("D_f", 0.9),
+    ("K_pp", 1.05),
+    ("K_py", 0.9),
+    ("J_d", 0.93),
+    ("D_d", 1.1),
+    ("K_yp", 1.1),
+    ("K_yy", 0.95),
+];
+
+/// A record of `identify-excitation` with `extra` overrides and dither seed `seed`, its
+/// angles quantized by the scenario's encoder; returns it, the scenario and the true plant.
+pub(crate) fn synthetic(
+    seed: u64,
+    duration: Real,
+    extra: &[&str],
+) -> (Record, Scenario, PlantParams) {
+    let mut sets: Vec<String> = SCALE
+        .iter()
+        .map(|(k, v)| format!("true_plant.scale.{k}={v}"))
+        .collect();
+    sets.push(format!("excitation.seed={seed}"));
+    sets.push(format!("sim.duration={duration}"));
+    sets.extend(extra.iter().map(|s| s.to_string()));
+    let s = Scenario::load("identify-excitation", &sets).unwrap();
+    s.validate().unwrap();
+    let r = run::run(&s, &s.controllers[0], None).unwrap();
+    assert!(r.summary.complete, "{:?}", r.summary.termination);
+    let mut rec = Record::from_trace(&r.trace);
+    let mut enc = Encoder::new(&SensorConfig {
+        noise_std: [0.0; 2],
+        ..s.sensor
+    });
+    let res = crate::sensor::resolution(s.sensor.counts_per_rev);
+    for k in 0..rec.len() {
+        let c = enc.counts([rec.theta[k], rec.psi[k]]);
+        rec.theta[k] = c[0] as Real * res[0];
+        rec.psi[k] = c[1] as Real * res[1];
+    }
+    let truth = s.plant.params().scaled(&s.true_plant.scale);
+    (rec, s, truth)
+}
+
+#[test]
+fn recovers_the_quanser_parameters_within_tolerance_and_3_sigma() {
+    // 20 s records: long enough for 2 % on every pitch parameter (the weakest, K_py, has a
+    // relative standard error near 0.3 % at 20 s) and short enough for three seeds in a few
+    // seconds of release time.
+    for seed in [1, 2, 3] {
+        let (rec, _, truth) = synthetic(seed, 20.0, &[]);
+        let id = identify(&rec, &IdentifyConfig::new(PlantPreset::Quanser)).unwrap();
+        assert!(
+            id.identifiability.yaw_identifiable,
+            "{}",
+            id.identifiability.message
+        );
+        for (i, e) in id.estimates.iter().enumerate() {
+            let t = get(&truth, i);
+            let rel = (e.value - t).abs() / t.abs();
+            let tol = if i < 4 { 0.02 } else { 0.05 };
+            eprintln!(
+                "seed {seed} {}: {:.6} true {:.6} rel err {:.2e} se {:.2e} ({:.2} sigma)",
+                e.name,
+                e.value,
+                t,
+                rel,
+                e.std_error,
+                (e.value - t).abs() / e.std_error
+            );
+            assert!(
+                rel < tol,
+                "seed {seed} {}: {} vs {t} ({rel})",
+                e.name,
+                e.value
+            );
+            assert!(
+                (e.value - t).abs() < 3.0 * e.std_error,
+                "seed {seed} {}: {} vs {t}, 3 sigma = {}",
+                e.name,
+                e.value,
+                3.0 * e.std_error
+            );
+        }
+        eprintln!(
+            "seed {seed} fit {:?} cond {:.3e} cf {:.2}",
+            id.fit, id.condition_number, id.correlation_factor
+        );
+    }
+}
+
+#[test]
+fn the_paper_preset_yaw_is_flagged_not_identifiable() {
+    let (rec, _, truth) = synthetic(1, 20.0, &["plant.preset=paper"]);
+    let id = identify(&rec, &IdentifyConfig::new(PlantPreset::Paper)).unwrap();
+    eprintln!("{}", id.identifiability.message);
+    assert!(!id.identifiability.yaw_identifiable);
+    assert!(id.identifiability.message.contains("not identifiable"));
+    assert!(id.estimates[4].fixed && id.estimates[4].std_error == 0.0);
+    assert_eq!(id.params.j_d, PlantParams::paper().j_d);
+    // the ratios are what the record determines
+    let jy = truth.j_d + truth.m * truth.l * truth.l;
+    for (r, i) in id.ratios.iter().zip([5, 6, 7]) {
+        let t = get(&truth, i) / jy;
+        eprintln!("{}: {} vs {t} (se {})", r.name, r.value, r.std_error);
+    }
+}
+
+#[test]
+fn the_identified_plant_reproduces_the_closed_loop_record() {
+    let (rec, s, _) = synthetic(2, 20.0, &[]);
+    let id = identify(&rec, &IdentifyConfig::new(PlantPreset::Quanser)).unwrap();
+    let (_, fit) = resimulate(&s, &id.params, &rec).unwrap();
+    eprintln!("closed loop {fit:?}, segments {:?}", id.fit);
+    assert!(fit.nrmse[0] < 0.05 && fit.nrmse[1] < 0.05, "{fit:?}");
+}
