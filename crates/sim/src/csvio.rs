@@ -67,31 +67,101 @@ fn mandatory_values(s: &Sample) -> [Real; 14] {
     ]
 }
 
-/// Writes `trace` as CSV: the [`TRACE_HEADER`] columns, then, if `diagnostics`, the
-/// [`DIAGNOSTIC_HEADER`] columns; one row per sample. `u1,u2` are `u_cmd`, `qu1,qu2` are
-/// `v_app`.
-pub fn write_trace<W: Write>(w: W, trace: &Trace, diagnostics: bool) -> Result<(), CsvError> {
-    let mut out = std::io::BufWriter::new(w);
-    out.write_all(TRACE_HEADER.join(",").as_bytes())?;
+/// Rows formatted per block: a block is formatted on one thread into one buffer.
+const ROWS_PER_BLOCK: usize = 2048;
+
+/// Blocks of rows formatted on more threads than one only from this many samples on.
+const PARALLEL_FROM: usize = 4 * ROWS_PER_BLOCK;
+
+/// The header line of a trace, with its newline.
+pub fn header_line(diagnostics: bool) -> String {
+    let mut h = TRACE_HEADER.join(",");
     if diagnostics {
-        write!(out, ",{}", DIAGNOSTIC_HEADER.join(","))?;
+        h.push(',');
+        h.push_str(&DIAGNOSTIC_HEADER.join(","));
     }
-    out.write_all(b"\n")?;
-    for s in &trace.samples {
-        // `{:?}` is the shortest string that parses back to the same f64, and switches to
-        // exponent notation for very small or large magnitudes, unlike `{}`.
-        for (i, v) in mandatory_values(s).iter().enumerate() {
-            if i > 0 {
-                out.write_all(b",")?;
-            }
-            write!(out, "{v:?}")?;
+    h.push('\n');
+    h
+}
+
+/// Appends one number in its shortest round-trip form (the digits that parse back to the
+/// same `f64`; `NaN`, `inf`, `-inf` for the others).
+#[inline]
+fn push_real(out: &mut Vec<u8>, buf: &mut zmij::Buffer, v: Real) {
+    out.extend_from_slice(buf.format(v).as_bytes());
+}
+
+/// Appends the CSV rows of `samples` (no header) to `out`, one line per sample.
+pub fn format_rows(samples: &[Sample], diagnostics: bool, out: &mut Vec<u8>) {
+    let mut buf = zmij::Buffer::new();
+    // at most 24 bytes a number and its separator
+    out.reserve(samples.len() * 24 * (TRACE_HEADER.len() + 2));
+    for s in samples {
+        let v = mandatory_values(s);
+        push_real(out, &mut buf, v[0]);
+        for &x in &v[1..] {
+            out.push(b',');
+            push_real(out, &mut buf, x);
         }
         if diagnostics {
-            write!(out, ",{:?},{:?}", s.theta_hat_norm, s.delta_hat)?;
+            out.push(b',');
+            push_real(out, &mut buf, s.theta_hat_norm);
+            out.push(b',');
+            push_real(out, &mut buf, s.delta_hat);
         }
-        out.write_all(b"\n")?;
+        out.push(b'\n');
     }
-    out.flush()?;
+}
+
+/// The whole CSV text of `trace` (header and rows). Blocks of rows are formatted on up to
+/// `threads` threads (0: as many as the machine has, at most 4) and joined in order, so the
+/// text does not depend on the thread count.
+pub fn format_trace(trace: &Trace, diagnostics: bool, threads: usize) -> Vec<u8> {
+    let samples = &trace.samples;
+    let threads = match threads {
+        0 => std::thread::available_parallelism().map_or(1, |n| n.get().min(4)),
+        n => n,
+    };
+    let mut out = header_line(diagnostics).into_bytes();
+    if threads <= 1 || samples.len() < PARALLEL_FROM {
+        format_rows(samples, diagnostics, &mut out);
+        return out;
+    }
+    // One contiguous range of blocks per thread; the first range is appended in place.
+    let per = samples.len().div_ceil(threads);
+    let parts: Vec<&[Sample]> = samples.chunks(per).collect();
+    let rest: Vec<Vec<u8>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = parts[1..]
+            .iter()
+            .map(|part| {
+                scope.spawn(move || {
+                    let mut v = Vec::new();
+                    format_rows(part, diagnostics, &mut v);
+                    v
+                })
+            })
+            .collect();
+        format_rows(parts[0], diagnostics, &mut out);
+        handles
+            .into_iter()
+            .map(|h| h.join().unwrap_or_default())
+            .collect()
+    });
+    out.reserve(rest.iter().map(Vec::len).sum());
+    for r in rest {
+        out.extend_from_slice(&r);
+    }
+    out
+}
+
+/// Writes `trace` as CSV: the [`TRACE_HEADER`] columns, then, if `diagnostics`, the
+/// [`DIAGNOSTIC_HEADER`] columns; one row per sample. `u1,u2` are `u_cmd`, `qu1,qu2` are
+/// `v_app`. Numbers are in their shortest round-trip form; the text is formatted in memory
+/// (on several threads for long traces, [`format_trace`]) and written in one call.
+pub fn write_trace<W: Write>(mut w: W, trace: &Trace, diagnostics: bool) -> Result<(), CsvError> {
+    let text = format_trace(trace, diagnostics, 0);
+    w.write_all(&text)?;
+    w.flush()?;
     Ok(())
 }
 
@@ -207,6 +277,97 @@ mod tests {
         Trace {
             sample_period: 0.001,
             samples,
+        }
+    }
+
+    /// The previous writer: `{:?}` per number through a `BufWriter`.
+    fn write_trace_debug_fmt(trace: &Trace, diagnostics: bool) -> Vec<u8> {
+        use std::io::Write;
+        let mut out = Vec::new();
+        out.write_all(TRACE_HEADER.join(",").as_bytes()).unwrap();
+        if diagnostics {
+            write!(out, ",{}", DIAGNOSTIC_HEADER.join(",")).unwrap();
+        }
+        out.write_all(b"\n").unwrap();
+        for s in &trace.samples {
+            for (i, v) in mandatory_values(s).iter().enumerate() {
+                if i > 0 {
+                    out.write_all(b",").unwrap();
+                }
+                write!(out, "{v:?}").unwrap();
+            }
+            if diagnostics {
+                write!(out, ",{:?},{:?}", s.theta_hat_norm, s.delta_hat).unwrap();
+            }
+            out.write_all(b"\n").unwrap();
+        }
+        out
+    }
+
+    /// A long trace of awkward values: random bit patterns (every exponent, subnormals,
+    /// NaN payloads, infinities), the specials, and the kind of values a run records.
+    fn random_trace(n: usize) -> Trace {
+        let mut state: u64 = 0x853c_49e6_748f_ea9b;
+        let mut next = move || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            state ^ (state >> 29)
+        };
+        let specials = awkward_trace().samples;
+        let samples = (0..n)
+            .map(|k| {
+                let mut f = |j: usize| match (k + j) % 4 {
+                    0 => f64::from_bits(next()),
+                    1 => (next() >> 11) as f64 / (1u64 << 53) as f64 - 0.5,
+                    2 => k as f64 * 0.001,
+                    _ => bits(&specials[k % specials.len()])[j % 16] as f64,
+                };
+                Sample {
+                    t: k as f64 * 0.001,
+                    x: [f(1), f(2), f(3), f(4)],
+                    qd: [f(5), f(6)],
+                    z1: [f(7), f(8)],
+                    c: f(9),
+                    u_cmd: [f(10), f(11)],
+                    v_app: [f(12), f(13)],
+                    theta_hat_norm: f(14),
+                    delta_hat: f(15),
+                }
+            })
+            .collect();
+        Trace {
+            sample_period: 0.001,
+            samples,
+        }
+    }
+
+    #[test]
+    fn fast_writer_keeps_the_previous_writers_values() {
+        // The shortest round-trip text of the fast path may be spelled differently from
+        // `{:?}` (e.g. 1e15 for 1000000000000000.0); the values it reads back as are the same,
+        // bit for bit (NaN as NaN), on every thread count.
+        for trace in [awkward_trace(), random_trace(30_000)] {
+            for diagnostics in [false, true] {
+                let old = write_trace_debug_fmt(&trace, diagnostics);
+                let old = read_trace(old.as_slice()).unwrap();
+                let mut new = Vec::new();
+                write_trace(&mut new, &trace, diagnostics).unwrap();
+                for threads in [1, 2, 3, 7] {
+                    assert_eq!(format_trace(&trace, diagnostics, threads), new, "{threads}");
+                }
+                let new = read_trace(new.as_slice()).unwrap();
+                assert_eq!(new.samples.len(), trace.samples.len());
+                for (k, (a, b)) in old.samples.iter().zip(&new.samples).enumerate() {
+                    for (x, y) in bits(a).into_iter().zip(bits(b)) {
+                        let (x, y) = (f64::from_bits(x), f64::from_bits(y));
+                        assert!(
+                            x.to_bits() == y.to_bits() || (x.is_nan() && y.is_nan()),
+                            "row {k}: {x:?} vs {y:?}"
+                        );
+                    }
+                }
+            }
         }
     }
 

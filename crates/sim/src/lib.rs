@@ -3,7 +3,7 @@
 //! The sampled-data simulation of the 2-DOF helicopter under the controllers of
 //! `helictl-core` (SPEC §6–9): integrators restarted at every sample, the true plant with
 //! parameter scale factors and disturbances, sensors, observers, metrics, scenario files,
-//! trace CSV files and parameter sweeps.
+//! trace files (CSV and Parquet) and parameter sweeps.
 //!
 //! The plant, the controller and the loop are separate: [`simulation::Simulation`] owns the
 //! order of operations (written in its docs), observers receive the samples, and
@@ -15,6 +15,7 @@ pub mod csvio;
 pub mod identify;
 pub mod integrate;
 pub mod metrics;
+pub mod parquetio;
 pub mod run;
 pub mod scenario;
 pub mod sensor;
