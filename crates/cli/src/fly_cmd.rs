@@ -29,7 +29,7 @@ use serde::Serialize;
 
 use crate::commands::{self, Job};
 use crate::errors::{CliError, CliResult, failed, input};
-use crate::output::{ensure_dir, write_atomic, write_atomic_with, write_json};
+use crate::output::{ensure_dir, write_atomic, write_json};
 
 /// The command channel's encoding (`--channel`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -85,6 +85,9 @@ pub struct FlyArgs {
     /// started with the same key; see docs/protocol.md, "Security").
     #[arg(long)]
     pub key: Option<PathBuf>,
+    /// Trace file format: trace.csv or trace.parquet.
+    #[arg(long, value_enum, default_value_t)]
+    pub format: crate::output::TraceFormat,
 }
 
 /// `helictl rig …`.
@@ -350,7 +353,7 @@ pub fn fly(a: &FlyArgs, quiet: bool) -> CliResult {
         network: net,
         realtime: rt,
     };
-    write_outputs(&base, &job, &outcome.trace, &summary)?;
+    write_outputs(&base, &job, &outcome.trace, &summary, a.format)?;
     if !quiet {
         print_flight(&summary, &base);
     }
@@ -369,11 +372,15 @@ pub fn fly(a: &FlyArgs, quiet: bool) -> CliResult {
     }
 }
 
-fn write_outputs(dir: &Path, job: &Job, trace: &Trace, summary: &FlySummary) -> CliResult {
-    write_atomic_with(&dir.join("trace.csv"), |w| {
-        helictl_sim::csvio::write_trace(w, trace, true).map_err(Into::into)
-    })
-    .map_err(failed)?;
+fn write_outputs(
+    dir: &Path,
+    job: &Job,
+    trace: &Trace,
+    summary: &FlySummary,
+    format: crate::output::TraceFormat,
+) -> CliResult {
+    let path = dir.join(format!("trace.{}", format.extension()));
+    crate::output::write_trace_file(&path, trace, format, None).map_err(failed)?;
     write_json(&dir.join("summary.json"), summary).map_err(failed)?;
     write_atomic(
         &dir.join("scenario.toml"),
