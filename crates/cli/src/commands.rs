@@ -8,7 +8,7 @@ use helictl_sim::scenario::{PRESETS, Scenario};
 use rayon::prelude::*;
 
 use crate::errors::{CliResult, failed, input};
-use crate::output::{ensure_dir, write_atomic, write_atomic_with, write_json};
+use crate::output::{TraceFormat, ensure_dir, write_atomic, write_json, write_trace_file};
 use crate::progress::Progress;
 
 /// Loads, applies `--set`, and optionally picks one case and one controller.
@@ -89,18 +89,40 @@ pub fn jobs(s: &Scenario, only_first_controller: bool) -> CliResult<Vec<Job>> {
 
 /// Runs one job with a delayed progress bar.
 pub fn run_job(job: &Job, quiet: bool) -> CliResult<RunResult> {
-    let entry = &job.scenario.controllers[job.controller];
-    let mut progress = Progress::new(&job.label(), job.scenario.sim.samples(), quiet);
-    run::run(&job.scenario, entry, Some(&mut progress)).map_err(input)
+    run_job_formatting(job, quiet, false).map(|(r, _)| r)
 }
 
-/// Writes `trace.csv`, `summary.json` and `scenario.toml` of one run into `dir`.
-pub fn write_run(dir: &Path, job: &Job, result: &RunResult) -> CliResult {
+/// Runs one job; with `csv`, its trace's CSV text is formatted while the run goes on
+/// (`None` when that could not be done: [`write_run`] then formats it).
+pub fn run_job_formatting(
+    job: &Job,
+    quiet: bool,
+    csv: bool,
+) -> CliResult<(RunResult, Option<Vec<u8>>)> {
+    let entry = &job.scenario.controllers[job.controller];
+    let mut progress = Progress::new(&job.label(), job.scenario.sim.samples(), quiet);
+    if !csv {
+        let r = run::run(&job.scenario, entry, Some(&mut progress)).map_err(input)?;
+        return Ok((r, None));
+    }
+    let mut text = helictl_sim::csvio::StreamingCsv::new(true);
+    let mut both = helictl_sim::simulation::Observers(vec![&mut progress, &mut text]);
+    let r = run::run(&job.scenario, entry, Some(&mut both)).map_err(input)?;
+    Ok((r, text.finish()))
+}
+
+/// Writes `trace.csv` (or `trace.parquet`), `summary.json` and `scenario.toml` of one run
+/// into `dir`; `csv` is the trace's CSV text if it is already formatted.
+pub fn write_run(
+    dir: &Path,
+    job: &Job,
+    result: &RunResult,
+    format: TraceFormat,
+    csv: Option<Vec<u8>>,
+) -> CliResult {
     ensure_dir(dir).map_err(failed)?;
-    write_atomic_with(&dir.join("trace.csv"), |w| {
-        helictl_sim::csvio::write_trace(w, &result.trace, true).map_err(Into::into)
-    })
-    .map_err(failed)?;
+    let trace = dir.join(format!("trace.{}", format.extension()));
+    write_trace_file(&trace, &result.trace, format, csv).map_err(failed)?;
     write_json(&dir.join("summary.json"), &result.summary).map_err(failed)?;
     let toml = job.resolved().to_resolved_toml();
     write_atomic(&dir.join("scenario.toml"), toml.as_bytes()).map_err(failed)?;
@@ -118,6 +140,7 @@ pub fn cmd_run(
     case: Option<&str>,
     out: Option<&Path>,
     sets: &[String],
+    format: TraceFormat,
     quiet: bool,
 ) -> CliResult {
     let s = load(spec, sets, case, controller)?;
@@ -127,9 +150,9 @@ pub fn cmd_run(
         .unwrap_or_else(|| default_out(&s));
     let mut incomplete = Vec::new();
     for job in &list {
-        let result = run_job(job, quiet)?;
+        let (result, csv) = run_job_formatting(job, quiet, format == TraceFormat::Csv)?;
         let dir = job.dir(&base, false);
-        write_run(&dir, job, &result)?;
+        write_run(&dir, job, &result, format, csv)?;
         if !quiet {
             print_summary_line(&job.label(), &result.summary);
             println!("  wrote {}", dir.display());
@@ -159,7 +182,13 @@ fn fail_if_incomplete(runs: &[(String, Summary)]) -> CliResult {
 }
 
 /// `helictl compare`.
-pub fn cmd_compare(spec: &str, out: Option<&Path>, sets: &[String], quiet: bool) -> CliResult {
+pub fn cmd_compare(
+    spec: &str,
+    out: Option<&Path>,
+    sets: &[String],
+    format: TraceFormat,
+    quiet: bool,
+) -> CliResult {
     let s = load(spec, sets, None, None)?;
     let list = jobs(&s, false)?;
     let base = out
@@ -169,7 +198,7 @@ pub fn cmd_compare(spec: &str, out: Option<&Path>, sets: &[String], quiet: bool)
     let mut summaries = Vec::new();
     for (job, r) in list.iter().zip(results) {
         let r = r?;
-        write_run(&job.dir(&base, true), job, &r)?;
+        write_run(&job.dir(&base, true), job, &r, format, None)?;
         summaries.push((job.label(), r.summary));
     }
     let table = comparison_table(&summaries);

@@ -31,7 +31,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Run one controller of a scenario (the first, or --controller) and write
-    /// trace.csv, summary.json and the resolved scenario.toml.
+    /// trace.csv (or trace.parquet), summary.json and the resolved scenario.toml.
     Run {
         /// Scenario file or preset name (see `helictl scenarios`).
         scenario: String,
@@ -48,6 +48,9 @@ enum Command {
         /// controller.proposed.k21=10).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         sets: Vec<String>,
+        /// Trace file format: trace.csv or trace.parquet.
+        #[arg(long, value_enum, default_value_t)]
+        format: output::TraceFormat,
     },
     /// Run every controller (and case) of a scenario; print and save a comparison table.
     Compare {
@@ -59,6 +62,9 @@ enum Command {
         /// Override a value: --set key.path=value.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         sets: Vec<String>,
+        /// Trace file format: trace.csv or trace.parquet.
+        #[arg(long, value_enum, default_value_t)]
+        format: output::TraceFormat,
     },
     /// List the shipped scenario presets.
     Scenarios,
@@ -72,7 +78,7 @@ enum Command {
     },
     /// Reproduce every figure of the paper with a self-contained HTML report.
     Paper(paper_cmd::PaperArgs),
-    /// Plot trace.csv files (overlaid) as PNG or SVG.
+    /// Plot trace files (trace.csv or trace.parquet, overlaid) as PNG or SVG.
     Plot(plot_cmd::PlotArgs),
     /// Run a parameter sweep (grid or Monte Carlo) in parallel, optionally one shard.
     Sweep(sweep_cmd::SweepArgs),
@@ -96,19 +102,22 @@ fn main() {
             case,
             out,
             sets,
+            format,
         } => commands::cmd_run(
             scenario,
             controller.as_deref(),
             case.as_deref(),
             out.as_deref(),
             sets,
+            *format,
             q,
         ),
         Command::Compare {
             scenario,
             out,
             sets,
-        } => commands::cmd_compare(scenario, out.as_deref(), sets, q),
+            format,
+        } => commands::cmd_compare(scenario, out.as_deref(), sets, *format, q),
         Command::Scenarios => commands::cmd_scenarios(),
         Command::Check { scenario, sets } => commands::cmd_check(scenario, sets),
         Command::Paper(a) => paper_cmd::paper(a, q),

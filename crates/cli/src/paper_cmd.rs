@@ -542,7 +542,15 @@ pub fn paper(a: &PaperArgs, quiet: bool) -> CliResult {
             tasks
                 .par_iter()
                 .zip(results.par_iter())
-                .map(|((_, job, key), r)| write_run(&runs_dir.join(key), job, r))
+                .map(|((_, job, key), r)| {
+                    write_run(
+                        &runs_dir.join(key),
+                        job,
+                        r,
+                        crate::output::TraceFormat::Csv,
+                        None,
+                    )
+                })
                 .collect::<CliResult<Vec<()>>>()
         },
         || {

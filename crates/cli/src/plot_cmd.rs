@@ -15,7 +15,8 @@ use crate::plot::{FigureSpec, Layout, Series, render};
 /// Arguments of `helictl plot`.
 #[derive(clap::Args)]
 pub struct PlotArgs {
-    /// trace.csv files to overlay; the first also supplies the reference and the bound ±c.
+    /// Trace files to overlay (trace.csv or trace.parquet, told apart by their content); the
+    /// first also supplies the reference and the bound ±c.
     #[arg(required = true, value_name = "TRACE.csv")]
     pub traces: Vec<PathBuf>,
     /// Output file: .png or .svg.
@@ -119,10 +120,7 @@ fn labels(paths: &[PathBuf], given: &[String]) -> Vec<String> {
 }
 
 fn read(path: &Path) -> CliResult<Trace> {
-    let file = std::fs::File::open(path)
-        .with_context(|| format!("cannot open {}", path.display()))
-        .map_err(input)?;
-    helictl_sim::csvio::read_trace(std::io::BufReader::new(file))
+    crate::output::read_trace_file(path)
         .with_context(|| format!("cannot plot {}", path.display()))
         .map_err(input)
 }

@@ -165,6 +165,72 @@ pub fn write_trace<W: Write>(mut w: W, trace: &Trace, diagnostics: bool) -> Resu
     Ok(())
 }
 
+/// A CSV trace formatted while it is recorded: blocks of rows are formatted on a thread of
+/// its own as the samples arrive, so that formatting overlaps the simulation producing them.
+/// Feed it as an observer of the run, then [`finish`](StreamingCsv::finish) it.
+pub struct StreamingCsv {
+    diagnostics: bool,
+    pending: Vec<Sample>,
+    tx: Option<std::sync::mpsc::Sender<Vec<Sample>>>,
+    worker: Option<std::thread::JoinHandle<Vec<u8>>>,
+}
+
+impl StreamingCsv {
+    /// A streaming writer of a trace with or without the diagnostic columns.
+    pub fn new(diagnostics: bool) -> StreamingCsv {
+        let (tx, rx) = std::sync::mpsc::channel::<Vec<Sample>>();
+        let worker = std::thread::Builder::new()
+            .name("trace-csv".into())
+            .spawn(move || {
+                let mut out = header_line(diagnostics).into_bytes();
+                for block in rx {
+                    format_rows(&block, diagnostics, &mut out);
+                }
+                out
+            })
+            .ok();
+        StreamingCsv {
+            diagnostics,
+            pending: Vec::with_capacity(ROWS_PER_BLOCK),
+            tx: worker.as_ref().map(|_| tx),
+            worker,
+        }
+    }
+
+    /// Adds the next sample (row).
+    pub fn push(&mut self, s: &Sample) {
+        self.pending.push(*s);
+        if self.pending.len() == ROWS_PER_BLOCK
+            && let Some(tx) = &self.tx
+        {
+            let block = std::mem::replace(&mut self.pending, Vec::with_capacity(ROWS_PER_BLOCK));
+            if tx.send(block).is_err() {
+                // the worker is gone; `finish` reports it
+                self.tx = None;
+            }
+        }
+    }
+
+    /// The text of every row pushed, header first, the same bytes as [`format_trace`] of
+    /// the same samples; `None` if the formatting thread could not start or failed (the
+    /// caller then formats the recorded trace itself).
+    pub fn finish(mut self) -> Option<Vec<u8>> {
+        let alive = self.tx.take().is_some();
+        let mut out = self.worker.take()?.join().ok()?;
+        if !alive {
+            return None;
+        }
+        format_rows(&self.pending, self.diagnostics, &mut out);
+        Some(out)
+    }
+}
+
+impl crate::simulation::Observer for StreamingCsv {
+    fn on_sample(&mut self, _k: usize, s: &Sample) {
+        self.push(s);
+    }
+}
+
 /// Reads a trace written by [`write_trace`] (or any CSV with the [`TRACE_HEADER`] columns, in
 /// any order; unknown columns are ignored; absent diagnostic columns read as 0).
 ///
@@ -356,6 +422,11 @@ mod tests {
                 for threads in [1, 2, 3, 7] {
                     assert_eq!(format_trace(&trace, diagnostics, threads), new, "{threads}");
                 }
+                let mut streamed = StreamingCsv::new(diagnostics);
+                for x in &trace.samples {
+                    streamed.push(x);
+                }
+                assert_eq!(streamed.finish().unwrap(), new);
                 let new = read_trace(new.as_slice()).unwrap();
                 assert_eq!(new.samples.len(), trace.samples.len());
                 for (k, (a, b)) in old.samples.iter().zip(&new.samples).enumerate() {
