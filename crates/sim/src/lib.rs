@@ -22,4 +22,5 @@ pub mod sensor;
 pub mod simulation;
 pub mod sweep;
 pub mod trace;
+pub mod tune;
 pub mod uncertainty;
