@@ -14,7 +14,7 @@
 //! (level 0 is +0 V; the controller may hold −0 V there, an equal voltage).
 
 use crate::Real;
-use crate::quantizer::{Levels, QuantizerKind, QuantizerParams};
+use crate::quantizer::{Levels, QuantizerKind, QuantizerParams, UNIFORM_MAX_INDEX};
 
 /// Integer indices of a quantizer's output levels (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -85,7 +85,8 @@ impl LevelCodec {
         let a = v.abs();
         let candidates = |lv: &Levels, per_level: i64| -> Option<i64> {
             // a ≈ u_{i}, i − 1 = log_{1/ζ}(a / u_min); look around the estimate.
-            let x = libm::log(a / lv.u_min) / lv.ln_inv_zeta + 1.0;
+            // ln a − ln u_min: the quotient a/u_min overflows for a tiny u_min
+            let x = (libm::log(a) - libm::log(lv.u_min)) / lv.ln_inv_zeta + 1.0;
             if !(x.is_finite() && x > -2.0 && x < 1e15) {
                 return None;
             }
@@ -99,7 +100,7 @@ impl LevelCodec {
             Codec::Logarithmic(lv) => candidates(lv, 1)?,
             Codec::Uniform(step) => {
                 let k = libm::round(a / step);
-                if k.is_nan() || k.abs() >= 9.0e15 {
+                if k.is_nan() || k.abs() > UNIFORM_MAX_INDEX as Real {
                     return None;
                 }
                 let k = k as i64;
@@ -118,18 +119,41 @@ impl LevelCodec {
     /// actuator chain saturates before quantizing): a level channel must be able to carry
     /// it. `None` without a level set.
     pub fn max_index(&self, v_max: Real) -> Option<u64> {
+        // a NaN limit is no voltage at all, an infinite one the largest finite
+        let v_max = if v_max.is_nan() {
+            0.0
+        } else {
+            v_max.min(Real::MAX)
+        };
         match &self.0 {
             // A walk down to v_max ends on level_down(v_max), at or above level_up(v_max),
             // where a rise ends; no input of magnitude ≤ v_max reaches a higher level.
             Codec::Loop(lv) => Some(lv.level_down(v_max)),
             Codec::Logarithmic(lv) => {
-                let mut i = 1;
-                while lv.u(i) / (1.0 + lv.eps) < v_max && i < u64::MAX / 2 {
-                    i += 1;
-                }
+                // The smallest i ≥ 1 with u_i/(1+ε) ≥ v_max: (i−1) ln(1/ζ) ≥ ln(v_max(1+ε)/u_min),
+                // estimated from logarithms and corrected level by level (a walk from i = 1
+                // takes ~10¹² steps for ε near its lower end).
+                let ok = |i: u64| lv.u(i) / (1.0 + lv.eps) >= v_max;
+                let i = if v_max <= 0.0 {
+                    1
+                } else {
+                    let x = (libm::log(v_max) + libm::log(1.0 + lv.eps) - libm::log(lv.u_min))
+                        / lv.ln_inv_zeta
+                        + 1.0;
+                    let mut i = (libm::floor(x.clamp(1.0, (1u64 << 50) as Real)) as u64).max(1);
+                    while i > 1 && ok(i - 1) {
+                        i -= 1;
+                    }
+                    while !ok(i) {
+                        i += 1;
+                    }
+                    i
+                };
                 Some(i)
             }
-            Codec::Uniform(step) => Some(libm::round(v_max / step).min(1e18) as u64),
+            Codec::Uniform(step) => {
+                Some(libm::round(v_max / step).min(UNIFORM_MAX_INDEX as Real) as u64)
+            }
             Codec::None => None,
         }
     }
@@ -181,6 +205,35 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Regression: the logarithmic codec's largest index was found by a walk from level 1,
+    /// about 7·10⁹ steps at ε = 1e-9 (`helictl fly --channel levels` and the rig server hung
+    /// on a valid quantizer); it is now estimated from logarithms and corrected locally.
+    #[test]
+    fn logarithmic_max_index_at_the_smallest_epsilon_is_the_first_level_above_the_limit() {
+        for (u_min, eps, v_max) in [
+            (0.02, crate::quantizer::EPSILON_MIN, 24.0),
+            (Real::MIN_POSITIVE, crate::quantizer::EPSILON_MIN, Real::MAX),
+            (Real::MIN_POSITIVE, 0.5, 1e300),
+            (0.02, 0.1, 24.0),
+            (1e300, 0.3, 24.0),
+        ] {
+            let p = QuantizerParams {
+                kind: QuantizerKind::Logarithmic,
+                u_min,
+                epsilon: eps,
+                step: 1.0,
+            };
+            let codec = LevelCodec::new(&p);
+            let i = codec.max_index(v_max).unwrap();
+            let top = |i: u64| codec.value(i as i64).unwrap() / (1.0 + eps);
+            assert!(top(i) >= v_max, "{u_min} {eps} {v_max}: {i}");
+            assert!(i == 1 || top(i - 1) < v_max, "{u_min} {eps} {v_max}: {i}");
+        }
+        let codec = LevelCodec::new(&params(QuantizerKind::Hysteresis));
+        assert_eq!(codec.max_index(Real::NAN), Some(0));
+        assert!(codec.max_index(Real::INFINITY).is_some());
     }
 
     #[test]

@@ -79,25 +79,67 @@ impl Default for QuantizerParams {
     }
 }
 
+/// Smallest valid `ε` (documented range `ε ∈ [1e-9, 1)`). Below it the level ratio
+/// `ζ = (1−ε)/(1+ε)` is too close to 1 for `f64`: at ε ≈ 1.1e-16 it rounds to 1 (every level
+/// equals u_min and a level walk never ends), and well before that the loop indices spanning
+/// the `f64` range exceed 2^53 (where consecutive indices round to the same level) and the
+/// rounding of a level's exponent becomes a visible part of the level spacing. From 1e-9 on
+/// the spacing ln(1/ζ) ≥ 2e-9 is more than 10⁴ times that rounding (≤ 1.2e-13).
+pub const EPSILON_MIN: Real = 1e-9;
+
+/// Smallest valid `u_min` (`f64::MIN_POSITIVE`, the smallest normal number): a subnormal
+/// dead zone has fewer significant bits than the level ratio needs.
+pub const U_MIN_MIN: Real = Real::MIN_POSITIVE;
+
+/// Largest valid uniform step Δ: with it every multiple kΔ, |k| ≤ [`UNIFORM_MAX_INDEX`], is
+/// finite.
+pub const STEP_MAX: Real = 1e290;
+
+/// Largest |k| of a uniform level kΔ: 2^53, the last integer that `f64` holds exactly. A
+/// uniform quantizer's output saturates at ±2^53 Δ (reached only by |u| ≥ 2^53 Δ).
+pub const UNIFORM_MAX_INDEX: u64 = 1 << 53;
+
 impl QuantizerParams {
-    /// `u_min > 0`, `ε ∈ (0, 1)`, `step > 0` (checked for the kinds that use them).
+    /// `u_min ∈ [U_MIN_MIN, ∞)`, `ε ∈ [EPSILON_MIN, 1)`, `step ∈ (0, STEP_MAX]` (checked for
+    /// the kinds that use them); the error says why a narrowed end is there.
     pub fn validate(&self) -> Result<(), ParamError> {
         match self.kind {
             QuantizerKind::Hysteresis
             | QuantizerKind::HysteresisLiteral
             | QuantizerKind::Logarithmic => {
                 positive("u_min", self.u_min)?;
+                if self.u_min < U_MIN_MIN {
+                    return Err(ParamError::OutOfRange {
+                        field: "u_min",
+                        value: self.u_min,
+                        valid: ">= 2.2250738585072014e-308 (a normal f64: a subnormal dead zone has too few significant bits for the level ratio)",
+                    });
+                }
                 finite("epsilon", self.epsilon)?;
                 if !(self.epsilon > 0.0 && self.epsilon < 1.0) {
                     return Err(ParamError::OutOfRange {
                         field: "epsilon",
                         value: self.epsilon,
-                        valid: "in the open interval (0, 1)",
+                        valid: "in [1e-9, 1)",
+                    });
+                }
+                if self.epsilon < EPSILON_MIN {
+                    return Err(ParamError::OutOfRange {
+                        field: "epsilon",
+                        value: self.epsilon,
+                        valid: "in [1e-9, 1): below 1e-9 the level ratio (1-epsilon)/(1+epsilon) is too close to 1 for f64 (it rounds to 1 near 1e-16, and the level indices leave the exact integers of f64 long before)",
                     });
                 }
             }
             QuantizerKind::Uniform => {
                 positive("step", self.step)?;
+                if self.step > STEP_MAX {
+                    return Err(ParamError::OutOfRange {
+                        field: "step",
+                        value: self.step,
+                        valid: "in (0, 1e290]: above 1e290 the levels k*step with |k| <= 2^53 overflow f64",
+                    });
+                }
             }
             QuantizerKind::None => {}
         }
@@ -122,6 +164,13 @@ pub trait Quantizer {
 /// u_min = 0.02, ε = 0.1 the table reaches u_64 ≈ 6·10³ V, far beyond any voltage limit;
 /// higher levels are computed.
 const LEVEL_TABLE: usize = 64;
+
+/// The largest level number i of u_i an index estimate may give: with ε ≥ [`EPSILON_MIN`]
+/// every finite |u| lies below u_i with i < 10¹³, far inside the exact integers of `f64`.
+const MAX_LEVEL: u64 = 1 << 50;
+
+/// e^700, a factor of the levels far above u_min (see [`Levels::u_exact`]).
+const E_700: Real = 1.0142320547350045e304;
 
 /// Geometry of the logarithmic level set: `u_i = u_min ζ^(1−i)`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -149,7 +198,16 @@ impl Levels {
     /// `u_i`, i ≥ 1, from its formula.
     #[inline]
     pub(crate) fn u_exact(&self, i: u64) -> Real {
-        self.u_min * libm::exp((i - 1) as Real * self.ln_inv_zeta)
+        let mut x = (i - 1) as Real * self.ln_inv_zeta;
+        let mut u = self.u_min;
+        // exp(x) alone overflows at x ≈ 709.8 while u_min·exp(x) is finite up to x ≈ 1418 for
+        // the smallest u_min: take e^700 out as factors first (never below x = 700, so the
+        // levels of every ordinary u_min are u_min·exp(x) as before).
+        while x > 700.0 && u.is_finite() {
+            u *= E_700;
+            x -= 700.0;
+        }
+        u * libm::exp(x)
     }
     /// `u_i`, i ≥ 1 (bitwise the value of [`Levels::u_exact`]).
     #[inline]
@@ -199,9 +257,15 @@ impl Levels {
         if a.is_nan() || a <= self.u_min {
             return 0;
         }
-        let k = libm::log(a / self.u_min) / self.ln_inv_zeta; // a = u_{k+1}
+        // a = u_{k+1}; ln a − ln u_min, not ln(a/u_min), whose quotient overflows for a tiny
+        // u_min. The estimate is capped so that a non-finite a cannot produce a wrapped index.
+        let k = (libm::log(a) - libm::log(self.u_min)) / self.ln_inv_zeta;
         let i = libm::floor(k) - 1.0;
-        if i >= 1.0 { (2.0 * i) as u64 } else { 0 }
+        if i >= 1.0 {
+            (2.0 * i.min(MAX_LEVEL as Real)) as u64
+        } else {
+            0
+        }
     }
     /// The level a monotone increase of |u| up to `a` ends on: smallest n with upper(n) >= a.
     pub(crate) fn level_up(&self, a: Real) -> u64 {
@@ -435,15 +499,22 @@ impl Logarithmic {
             return 0.0;
         }
         // u_i/(1+ε) < a ≤ u_i/(1−ε)  ⇔  i − 1 < log_{1/ζ}(a(1+ε)/u_min) ≤ i
-        let x = libm::log(a * (1.0 + lv.eps) / lv.u_min) / lv.ln_inv_zeta;
-        let mut i = (libm::ceil(x) as u64).max(1);
+        // ln(a(1+ε)/u_min) as a sum of logarithms: the quotient overflows for a tiny u_min
+        let x = (libm::log(a) + libm::log(1.0 + lv.eps) - libm::log(lv.u_min)) / lv.ln_inv_zeta;
+        let mut i = (libm::ceil(x.min(MAX_LEVEL as Real)) as u64).max(1);
         while i > 1 && a <= lv.u(i) / (1.0 + lv.eps) {
             i -= 1;
         }
         while a > lv.u(i) / (1.0 - lv.eps) {
             i += 1;
         }
-        let m = lv.u(i);
+        // Within a factor 1 + ε of f64::MAX the nearest level can overflow: the largest
+        // finite level is the output there.
+        let mut m = lv.u(i);
+        while !m.is_finite() && i > 1 {
+            i -= 1;
+            m = lv.u(i);
+        }
         if u < 0.0 { -m } else { m }
     }
 }
@@ -467,14 +538,27 @@ pub struct Uniform {
 }
 
 impl Uniform {
-    /// A uniform quantizer with step `step > 0`.
+    /// A uniform quantizer with step `step ∈ (0, STEP_MAX]`.
     pub fn new(step: Real, initial_input: Real) -> Result<Self, ParamError> {
-        positive("step", step)?;
+        QuantizerParams {
+            kind: QuantizerKind::Uniform,
+            step,
+            ..QuantizerParams::default()
+        }
+        .validate()?;
         finite("initial_input", initial_input)?;
         Ok(Uniform {
             step,
-            output: Output::new(step * libm::round(initial_input / step)),
+            output: Output::new(Self::map(step, initial_input)),
         })
+    }
+
+    /// `Δ·round(u/Δ)`, the multiple index saturated at ±[`UNIFORM_MAX_INDEX`] so that the
+    /// output stays finite where `u/Δ` overflows.
+    #[inline]
+    pub(crate) fn map(step: Real, u: Real) -> Real {
+        let m = UNIFORM_MAX_INDEX as Real;
+        step * libm::round(u / step).clamp(-m, m)
     }
 }
 
@@ -483,7 +567,7 @@ impl Quantizer for Uniform {
         if !u.is_finite() {
             return self.output.level;
         }
-        let out = self.step * libm::round(u / self.step);
+        let out = Self::map(self.step, u);
         self.output.emit(out)
     }
     output_accessors!(self =>);
@@ -904,6 +988,88 @@ mod tests {
         assert!(v[0].is_finite());
     }
 
+    /// Regression: ε below its narrowed range. At ε = 1e-17 the ratio ζ rounded to 1, every
+    /// level was u_min and the first quantize above u_min walked the level index forever.
+    #[test]
+    fn epsilon_too_close_to_zero_is_rejected_with_the_reason() {
+        for eps in [1e-17, 1.1e-16, 1e-12, 9.99e-10] {
+            let p = QuantizerParams {
+                epsilon: eps,
+                ..Default::default()
+            };
+            let e = p.validate().unwrap_err();
+            assert_eq!(e.field(), "epsilon");
+            assert!(e.to_string().contains("rounds to 1"), "{e}");
+            assert!(Hysteresis::new(0.02, eps, 0.0).is_err());
+        }
+        assert!(Hysteresis::new(0.02, EPSILON_MIN, 0.0).is_ok());
+        let e = Hysteresis::new(5e-324, 0.1, 0.0).unwrap_err();
+        assert_eq!(e.field(), "u_min");
+        assert!(e.to_string().contains("subnormal"), "{e}");
+        let e = Uniform::new(1e300, 0.0).unwrap_err();
+        assert_eq!(e.field(), "step");
+        assert!(e.to_string().contains("overflow"), "{e}");
+    }
+
+    /// Regression: a tiny u_min made `a/u_min` overflow to ∞ in the level estimates: the
+    /// logarithmic quantizer then walked down from index 2^64 one level at a time (a hang),
+    /// and the loop jumped to a level of infinite voltage.
+    #[test]
+    fn smallest_u_min_with_large_inputs_stays_finite_and_in_omega() {
+        for eps in [EPSILON_MIN, 1e-3, 0.1, 0.5, 1.0 - 1e-9] {
+            for kind in [
+                QuantizerKind::Hysteresis,
+                QuantizerKind::HysteresisLiteral,
+                QuantizerKind::Logarithmic,
+            ] {
+                let p = QuantizerParams {
+                    kind,
+                    u_min: U_MIN_MIN,
+                    epsilon: eps,
+                    step: 1.0,
+                };
+                let codec = LevelCodec::new(&p);
+                let mut q = AnyQuantizer::new(&p, 24.0).unwrap();
+                for u in [
+                    24.0,
+                    -1e300,
+                    Real::MAX,
+                    3e-308,
+                    1.0,
+                    -Real::MAX,
+                    0.0,
+                    1e-200,
+                ] {
+                    let v = q.quantize(u);
+                    assert!(v.is_finite(), "{kind:?} ε={eps} u={u}: {v}");
+                    let n = codec.index_of(v).expect("a level");
+                    assert_eq!(codec.value(n), Some(v + 0.0), "{kind:?} ε={eps} u={u}");
+                }
+                assert!(codec.max_index(24.0).is_some());
+            }
+        }
+    }
+
+    /// Regression: the uniform quantizer's u/Δ overflowed to ∞ for a tiny step and returned
+    /// ±∞; its index now saturates at 2^53.
+    #[test]
+    fn uniform_with_tiny_step_saturates_its_index_finitely() {
+        let mut q = Uniform::new(5e-324, 0.0).unwrap();
+        let v = q.quantize(1.0);
+        assert!(v.is_finite() && v > 0.0, "{v}");
+        assert_eq!(v, 5e-324 * UNIFORM_MAX_INDEX as Real);
+        let mut q = Uniform::new(STEP_MAX, 0.0).unwrap();
+        assert!(q.quantize(Real::MAX).is_finite());
+        assert!(q.quantize(-Real::MAX).is_finite());
+        let codec = LevelCodec::new(&QuantizerParams {
+            kind: QuantizerKind::Uniform,
+            step: 5e-324,
+            ..Default::default()
+        });
+        assert_eq!(codec.index_of(v), Some(UNIFORM_MAX_INDEX as i64));
+        assert_eq!(codec.max_index(24.0), Some(UNIFORM_MAX_INDEX));
+    }
+
     /// A tiny deterministic generator so this no_std crate needs no RNG dependency.
     mod rand_like {
         pub struct Lcg(pub u64);
@@ -959,6 +1125,51 @@ mod tests {
                     prop_assert!((w - u).abs() <= eps * u.abs() * (1.0 + 1e-12));
                 } else {
                     prop_assert!((w - u).abs() <= u_min * (1.0 + 1e-12));
+                }
+            }
+        }
+
+        /// Every quantizer at the edges of its documented ranges (ε from 1e-9 to 1 − 1e-9,
+        /// u_min over the whole normal f64 range, any finite input): the output is finite, a
+        /// level of Ω (the codec finds its index and maps it back bitwise), and within
+        /// Lemma 1's bound up to the rounding of the level exponent (i − 1)·ln(1/ζ), at most
+        /// half an ulp of 1490, 1.2e-13 relative, plus one ulp of |u|.
+        #[test]
+        fn every_quantizer_at_its_range_edges_stays_finite_in_omega_and_in_sector(
+            log_eps in -9.0f64..-1e-9,
+            near_one in any::<bool>(),
+            log_u_min in -307.0f64..307.0,
+            kind in prop_oneof![
+                Just(QuantizerKind::Hysteresis),
+                Just(QuantizerKind::HysteresisLiteral),
+                Just(QuantizerKind::Logarithmic),
+            ],
+            seq in proptest::collection::vec((any::<bool>(), -320.0f64..308.2), 1..100),
+        ) {
+            let e = libm::pow(10.0, log_eps);
+            let eps = if near_one { (1.0 - e).max(0.5) } else { e.max(EPSILON_MIN) };
+            let u_min = libm::pow(10.0, log_u_min);
+            let p = QuantizerParams { kind, u_min, epsilon: eps, step: 1.0 };
+            let codec = LevelCodec::new(&p);
+            let mut q = AnyQuantizer::new(&p, 0.0).unwrap();
+            for &(neg, lu) in &seq {
+                let a = libm::pow(10.0, lu).min(Real::MAX);
+                let u = if neg { -a } else { a };
+                let v = q.quantize(u);
+                prop_assert!(v.is_finite(), "u={} v={}", u, v);
+                let n = codec.index_of(v);
+                prop_assert!(n.is_some(), "v={} not a level", v);
+                prop_assert_eq!(codec.value(n.unwrap()).map(Real::abs), Some(v.abs()));
+                let err = (v - u).abs();
+                let slack = 1.2e-13 * a + 2.0 * Real::EPSILON * a;
+                // (the sector holds where the nearest level is finite: not within 1 + ε of MAX)
+                let sector = kind == QuantizerKind::Hysteresis || kind == QuantizerKind::Logarithmic;
+                if sector && a <= Real::MAX / 2.0 {
+                    if a > u_min {
+                        prop_assert!(err <= eps * a + slack, "u={} v={} err/εu={}", u, v, err / (eps * a));
+                    } else {
+                        prop_assert!(err <= u_min, "u={} v={}", u, v);
+                    }
                 }
             }
         }
