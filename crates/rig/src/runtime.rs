@@ -10,8 +10,9 @@
 //! 3. the encoder model turns counts into angles and filtered rates (as offline);
 //! 4. the supervisor checks the measured angles and rates; the controller computes `u_cmd`
 //!    from `(t_k, y_k, q_d(t_k))`;
-//! 5. the supervisor clamps and slew-limits it (or, once stopping, replaces it by the ramp
-//!    to 0 V); the actuator chain quantizes it;
+//! 5. the scenario's `[excitation]` dither is added (as offline), the supervisor clamps and
+//!    slew-limits the result (or, once stopping, replaces it by the ramp to 0 V), and the
+//!    actuator chain quantizes it;
 //! 6. the command is written (voltages, or level indices on a level channel) answering
 //!    sample k, and the row of sample k is recorded.
 //!
@@ -501,7 +502,13 @@ impl<'a> Loop<'a> {
                 ([qd[0], qd[1]], [0.0; 2])
             };
             let stopping = self.supervisor.state() != SupervisorState::Armed;
-            let u = self.supervisor.filter(u_cmd);
+            // The scenario's [excitation] dither, as offline (identification records).
+            let u = if stopping {
+                u_cmd
+            } else {
+                self.control.excite(t, u_cmd)
+            };
+            let u = self.supervisor.filter(u);
             let u_cmd = if stopping { u } else { u_cmd };
             let v = self.control.actuate(u);
             let written = self
