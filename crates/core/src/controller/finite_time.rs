@@ -163,16 +163,21 @@ impl Controller for FiniteTime {
             None => Vec2::zeros(),
         };
         // Θ̂̇ = Γ(Φ z2ᵀ − σ_Θ Θ̂), one explicit step of Ts, after u, which does not need it.
-        let norm_sq =
+        let mut norm_sq =
             self.theta_hat
                 .update::<false>(&self.phi, z2, self.ts * p.gamma_theta, p.sigma_theta);
+        if !norm_sq.is_finite() {
+            // an overflowing step restarts the weights from 0 (see the proposed controller)
+            self.theta_hat = Weights::zero();
+            norm_sq = 0.0;
+        }
 
         self.diag.theta_hat_norm = libm::sqrt(norm_sq);
         self.diag.v1 = 0.5 * z1.norm_squared();
         self.diag.barrier_gap = gap(self.constraint.c(t), &z1);
         self.diag.z2 = z2;
         self.diag.alpha_dot = alpha_dot;
-        u
+        super::finite_command(u)
     }
 
     fn reset(&mut self) {

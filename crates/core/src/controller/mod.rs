@@ -180,6 +180,22 @@ impl Controller for AnyController {
     }
 }
 
+/// The command a controller returns, made finite: a NaN component (no information, e.g.
+/// ∞ − ∞ from a gain and a state that overflow) becomes 0 V, ±∞ becomes ±`Real::MAX` (the
+/// actuator chain saturates it to ±V_max). Finite commands pass unchanged, bit for bit.
+#[inline]
+pub fn finite_command(u: Vec2) -> Vec2 {
+    u.map(|v| {
+        if v.is_finite() {
+            v
+        } else if v.is_nan() {
+            0.0
+        } else {
+            v.signum() * Real::MAX
+        }
+    })
+}
+
 /// The RBF input `Z = [q1, q2, q̇_d, q̈_d]` of Eq. 32.
 #[inline]
 pub(crate) fn nn_input(y: &State, r: &RefSample) -> [Real; 8] {

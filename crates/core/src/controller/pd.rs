@@ -69,7 +69,7 @@ impl Controller for Pd {
         }
         self.diag.v1 = 0.5 * z1.norm_squared();
         self.diag.barrier_gap = gap(self.ctx.constraint.c(t), &z1);
-        u
+        super::finite_command(u)
     }
     fn reset(&mut self) {
         self.diag = Diagnostics::default();

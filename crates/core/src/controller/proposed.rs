@@ -274,11 +274,21 @@ impl Controller for Proposed {
         };
 
         // Eq. 38 and 39, one explicit step of Ts each, after u, which does not need them.
-        let norm_sq =
+        let mut norm_sq =
             self.theta_hat
                 .update::<true>(&self.phi, z2, self.ts * p.gamma_theta, p.sigma_theta);
+        if !norm_sq.is_finite() {
+            // The step overflowed (a state or gain far out of scale): the weights restart
+            // from 0 rather than carry ∞ or NaN into every later command.
+            self.theta_hat = Weights::zero();
+            norm_sq = 0.0;
+        }
         let dh = self.delta_hat;
-        self.delta_hat += self.ts * p.phi_delta * (z2.dot(&th) - dh * dh * dh - p.sigma_delta * dh);
+        let next = dh + self.ts * p.phi_delta * (z2.dot(&th) - dh * dh * dh - p.sigma_delta * dh);
+        // likewise δ̂ holds its value through a step that would make it non-finite
+        if next.is_finite() {
+            self.delta_hat = next;
+        }
 
         self.diag.theta_hat_norm = libm::sqrt(norm_sq);
         self.diag.delta_hat = self.delta_hat;
@@ -289,7 +299,7 @@ impl Controller for Proposed {
         }
         self.diag.z2 = z2;
         self.diag.alpha_dot = alpha_dot;
-        u
+        super::finite_command(u)
     }
 
     fn reset(&mut self) {
