@@ -4,12 +4,16 @@
 mod commands;
 mod errors;
 mod fly_cmd;
+mod identify_cmd;
+mod identify_plot;
 mod output;
 mod paper_cmd;
 mod plot;
 mod plot_cmd;
 mod progress;
 mod sweep_cmd;
+mod tune_cmd;
+mod tune_plot;
 
 use std::path::PathBuf;
 
@@ -89,6 +93,12 @@ enum Command {
     Fly(fly_cmd::FlyArgs),
     /// Virtual rigs: `helictl rig serve SCENARIO --listen 127.0.0.1:PORT`.
     Rig(fly_cmd::RigArgs),
+    /// Fit the plant parameters of Eq. 1-7 to a record (trace.csv of run or fly, or any CSV):
+    /// plant.toml, identify.json and a figure.
+    Identify(identify_cmd::IdentifyArgs),
+    /// Tune a controller's gains by CMA-ES on full simulations (optionally on Monte Carlo
+    /// plants): best.toml, tune.csv and figures.
+    Tune(tune_cmd::TuneArgs),
 }
 
 fn main() {
@@ -126,6 +136,8 @@ fn main() {
         Command::Merge(a) => sweep_cmd::merge(a, q),
         Command::Fly(a) => fly_cmd::fly(a, q),
         Command::Rig(a) => fly_cmd::rig(a, q),
+        Command::Identify(a) => identify_cmd::identify(a, q),
+        Command::Tune(a) => tune_cmd::tune(a, q),
     };
     if let Err(e) = result {
         eprintln!("error: {e}");
