@@ -97,7 +97,9 @@ impl Geometric {
         // Inside the centres' range |r| ≤ |d|/2, so |ln ρ|·(N − 1) ≤ 8 d² (N − 1)/b².
         let dim = INPUT_DIM as Real;
         let spread = dim * step * step * inv_width_sq;
-        if !even || !(spread * (n - 1) as Real <= GEOMETRIC_MAX_LOG) {
+        // false for a NaN too
+        let fits = spread * (n - 1) as Real <= GEOMETRIC_MAX_LOG;
+        if !even || !fits {
             return None;
         }
         let mut weights = [0.0; MAX_NODES];

@@ -306,7 +306,7 @@ pub fn write_table<W: Write + Send>(
             };
             match types[j] {
                 CellType::Text => {
-                    let v: Vec<ByteArray> = cells.map(|c| ByteArray::from(c)).collect();
+                    let v: Vec<ByteArray> = cells.map(ByteArray::from).collect();
                     col.typed::<ByteArrayType>().write_batch(&v, None, None)?;
                 }
                 CellType::Int => {

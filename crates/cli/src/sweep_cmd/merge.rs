@@ -289,6 +289,9 @@ pub fn merge(a: &MergeArgs, quiet: bool) -> CliResult {
         merged_from: Some(n),
         ..info0
     };
+    if a.format == crate::output::TraceFormat::Parquet {
+        super::table::csv_to_parquet(&out, &out.with_extension("parquet")).map_err(failed)?;
+    }
     write_json(&out.with_extension("json"), &info).map_err(failed)?;
     if !quiet {
         println!(

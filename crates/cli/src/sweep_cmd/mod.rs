@@ -7,12 +7,21 @@
 //!   `sweep-shard-I-of-N.csv` + `sweep-shard-I-of-N.json` (shard I: runs r with r mod N = I);
 //!   the JSON sidecar records the SHA-256 of the sweep file and of the base scenario, the
 //!   helictl version, the shard, the run counts and the wall time;
+//! - `sweep.journal` (or `sweep-shard-I-of-N.journal`): the append-only journal of finished
+//!   runs (`helictl_sim::sweep::journal`), written as the runs finish; `--resume` continues
+//!   from it;
+//! - `sweep.parquet` (or `sweep-shard-I-of-N.parquet`) with `--format parquet`: the table
+//!   of the CSV as Parquet;
 //! - `sweep-run-ID.csv` for `--only ID`;
-//! - `traces/run-ID.csv` with `--keep-traces`.
+//! - `traces/run-ID.csv` (`.parquet` with `--format parquet`) with `--keep-traces`.
 //!
 //! Runs that fail are rows (status `error` or `incomplete`, with the message); the command
 //! exits 0 once every row is written. Bad input (the sweep file, the shard settings, a run 0
-//! that does not parse) exits 2 before anything runs; an output error exits 1.
+//! that does not parse, a journal of another sweep) exits 2 before anything runs; an output
+//! error exits 1. SIGTERM (what Slurm sends at a time limit or a preemption) or SIGINT stops
+//! the sweep: no run starts after it, the runs in flight finish and are journaled, and the
+//! command exits 3 without a CSV; `--resume` then continues it. The CSV of a resumed sweep
+//! equals an uninterrupted one's byte for byte.
 //!
 //! The shard is taken from `--shard-index/--shard-count`, else from the environment:
 //! `SLURM_ARRAY_TASK_ID` with `SLURM_ARRAY_TASK_COUNT` (the array must be `0-(N-1)`);
@@ -22,20 +31,22 @@
 
 mod merge;
 mod shard;
+mod signal;
 mod stats;
+mod table;
 
 use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::anyhow;
-use helictl_sim::csvio::write_trace;
-use helictl_sim::sweep::{self, RunRecord, Selection, Sweep};
+use helictl_sim::sweep::journal::{Journal, JournalError, JournalHeader, JournalRows};
+use helictl_sim::sweep::{self, RunList, RunRecord, Selection, Sweep};
 use helictl_sim::trace::Trace;
 use indicatif::ProgressBar;
 use serde::{Deserialize, Serialize};
 
-use crate::errors::{CliResult, failed, input};
-use crate::output::{ensure_dir, write_atomic_with, write_json};
+use crate::errors::{CliError, CliResult, failed, input};
+use crate::output::{TraceFormat, ensure_dir, write_atomic_with, write_json, write_trace_file};
 
 pub use merge::merge;
 #[cfg(test)]
@@ -57,9 +68,18 @@ pub struct SweepArgs {
     /// Run only this run (writes DIR/sweep-run-<ID>.csv, the same row as in the sweep).
     #[arg(long, value_name = "RUN_ID", conflicts_with_all = ["shard_index", "shard_count"])]
     pub only: Option<u64>,
-    /// Also write every run's trace as DIR/traces/run-<ID>.csv.
+    /// Also write every run's trace as DIR/traces/run-<ID>.csv (or .parquet).
     #[arg(long)]
     pub keep_traces: bool,
+    /// Format of the kept traces; `parquet` also writes the table as sweep.parquet (beside
+    /// sweep.csv, which a merge and a resume read).
+    #[arg(long, value_enum, default_value_t)]
+    pub format: TraceFormat,
+    /// Continue a sweep (or shard) that was stopped or killed: the runs in its journal
+    /// (DIR/sweep[-shard-I-of-N].journal) are kept, the others run; the journal must be of
+    /// the same sweep file, shard and helictl. Without a journal the sweep starts afresh.
+    #[arg(long, conflicts_with = "only")]
+    pub resume: bool,
     /// This shard's index I in 0..N (default: from the scheduler's environment).
     #[arg(long, value_name = "I")]
     pub shard_index: Option<u64>,
@@ -77,6 +97,9 @@ pub struct MergeArgs {
     /// Merged file (default: sweep.csv in the first directory, or beside the first file).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// `parquet` also writes the merged table as Parquet beside it (sweep.parquet).
+    #[arg(long, value_enum, default_value_t)]
+    pub format: TraceFormat,
 }
 
 /// The sidecar JSON of a shard (or of a whole or merged sweep).
@@ -126,6 +149,18 @@ fn shell_quote(s: &str) -> String {
         format!("'{}'", s.replace('\'', r"'\''"))
     }
 }
+
+/// The marker of a sweep stopped by a signal before its last run.
+#[derive(Debug)]
+struct StoppedEarly;
+
+impl std::fmt::Display for StoppedEarly {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("stopped by a signal")
+    }
+}
+
+impl std::error::Error for StoppedEarly {}
 
 /// A sweep output error: the run id's row could not be written.
 fn sweep_error(e: sweep::SweepError) -> crate::errors::CliError {
@@ -204,20 +239,58 @@ pub fn sweep(a: &SweepArgs, quiet: bool) -> CliResult {
         );
     }
 
+    let csv_path = out.join(format!("{base_name}.csv"));
+    let json_path = out.join(format!("{base_name}.json"));
+    let columns = sw.columns();
+    // The journal of finished runs (not for --only): resumed, or started afresh.
+    let journal_path = out.join(format!("{base_name}.journal"));
+    let header = JournalHeader::new(&sw, &selection, env!("CARGO_PKG_VERSION"));
+    let (mut journal, done_rows) = if a.only.is_some() {
+        (None, JournalRows::new())
+    } else if a.resume && journal_path.exists() {
+        let (j, rows) = Journal::resume(&journal_path, &header).map_err(|e| match e {
+            JournalError::Io { .. } => failed(e),
+            other => input(other),
+        })?;
+        (Some(j), rows)
+    } else {
+        let j = Journal::create(&journal_path, &header).map_err(failed)?;
+        (Some(j), JournalRows::new())
+    };
+    let remaining = if done_rows.is_empty() {
+        RunList::Selection(selection)
+    } else {
+        RunList::Ids(
+            selection
+                .iter()
+                .filter(|id| !done_rows.contains_key(id))
+                .collect(),
+        )
+    };
+    if !quiet && a.resume {
+        eprintln!(
+            "resuming {}: {} of {} runs done, {} to run",
+            journal_path.display(),
+            done_rows.len(),
+            selection.len,
+            remaining.len()
+        );
+    }
+
     let bar = if quiet {
         ProgressBar::hidden()
     } else {
         let b = ProgressBar::new(selection.len);
         b.set_style(crate::progress::style());
         b.set_message("sweep");
+        b.set_position(done_rows.len() as u64);
         b
     };
     let done = |_: &RunRecord| bar.inc(1);
+    let trace_ext = a.format.extension();
     let write_one = |id: u64, trace: &Trace| -> Result<(), String> {
-        write_atomic_with(&traces_dir.join(format!("run-{id}.csv")), |w| {
-            write_trace(w, trace, true).map_err(Into::into)
-        })
-        .map_err(|e| format!("{e:#}"))
+        let path = traces_dir.join(format!("run-{id}.{trace_ext}"));
+        write_trace_file(&path, trace, a.format, None).map_err(|e| format!("{e:#}"))
     };
     let traces: Option<sweep::TraceSink<'_>> = if a.keep_traces {
         Some(&write_one)
@@ -225,49 +298,113 @@ pub fn sweep(a: &SweepArgs, quiet: bool) -> CliResult {
         None
     };
 
-    let csv_path = out.join(format!("{base_name}.csv"));
-    let json_path = out.join(format!("{base_name}.json"));
     // A sidecar left by an earlier run of this shard must not vouch for the new file before
     // it is complete.
-    match std::fs::remove_file(&json_path) {
-        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-            return Err(failed(anyhow!(
-                "cannot remove {}: {e}",
-                json_path.display()
-            )));
+    for stale in [json_path.clone(), csv_path.with_extension("parquet")] {
+        match std::fs::remove_file(&stale) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                return Err(failed(anyhow!("cannot remove {}: {e}", stale.display())));
+            }
+            _ => {}
         }
-        _ => {}
     }
-    let columns = sw.columns();
-    let mut stats = Stats::new(&sw.controllers);
+    let mut stats = Stats::new(&sw.controllers, &columns);
     let mut only_row: Option<Vec<String>> = None;
     let start = Instant::now();
+    let stop = signal::stop_on_term();
+    // A fresh sweep streams its rows into the CSV as they come; a resumed one writes the CSV
+    // from the journal at the end (its old rows and the new ones, in run-id order).
+    let stream_csv = done_rows.is_empty();
     let mut run_error = None;
-    write_atomic_with(&csv_path, |w| {
-        let mut wtr = csv::Writer::from_writer(w);
-        wtr.write_record(&columns)?;
-        let result = sweep::execute(&sw, &selection, &pool, traces, Some(&done), |rec| {
-            let cells = sw.cells(&rec, shard_col);
-            wtr.write_record(&cells).map_err(|e| e.to_string())?;
-            stats.add(&rec);
-            if a.only.is_some() {
-                only_row = Some(cells);
-            }
-            Ok(())
-        });
-        if let Err(e) = result {
-            let msg = e.to_string();
-            run_error = Some(e);
-            return Err(anyhow!(msg));
+    let mut handed = 0u64;
+    let mut body = |wtr: Option<&mut csv::Writer<&mut dyn std::io::Write>>| -> anyhow::Result<()> {
+        let mut wtr = wtr;
+        if let Some(w) = wtr.as_deref_mut() {
+            w.write_record(&columns)?;
         }
-        wtr.flush()?;
+        let result =
+            sweep::execute_list(&sw, &remaining, &pool, traces, Some(&done), stop, |rec| {
+                let cells = sw.cells(&rec, shard_col);
+                if let Some(j) = journal.as_mut() {
+                    j.append(&cells).map_err(|e| e.to_string())?;
+                }
+                if let Some(w) = wtr.as_deref_mut() {
+                    w.write_record(&cells).map_err(|e| e.to_string())?;
+                    stats.add(&cells);
+                }
+                if a.only.is_some() {
+                    only_row = Some(cells);
+                }
+                Ok(())
+            });
+        match result {
+            Ok(n) => handed = n,
+            Err(e) => {
+                let msg = e.to_string();
+                run_error = Some(e);
+                return Err(anyhow!(msg));
+            }
+        }
+        if let Some(j) = journal.as_mut() {
+            j.sync()?;
+        }
+        if handed < remaining.len() {
+            // Stopped by a signal: the journal has every finished run; no CSV yet.
+            return Err(anyhow::Error::new(StoppedEarly));
+        }
+        if let Some(w) = wtr {
+            w.flush()?;
+        }
         Ok(())
-    })
-    .map_err(|e| match run_error.take() {
-        Some(se) => sweep_error(se),
-        None => failed(e),
-    })?;
+    };
+    let outcome = if stream_csv {
+        write_atomic_with(&csv_path, |w| {
+            let mut wtr = csv::Writer::from_writer(w);
+            body(Some(&mut wtr))
+        })
+    } else {
+        body(None)
+    };
     bar.finish_and_clear();
+    if let Err(e) = outcome {
+        if e.downcast_ref::<StoppedEarly>().is_some() {
+            let finished = done_rows.len() as u64 + handed;
+            return Err(CliError::Stopped(anyhow!(
+                "sweep stopped by a signal after {finished} of {} runs (the runs in flight finished); their rows are in {}: continue with the same command and --resume",
+                selection.len,
+                journal_path.display()
+            )));
+        }
+        return Err(match run_error.take() {
+            Some(se) => sweep_error(se),
+            None => failed(e),
+        });
+    }
+    if !stream_csv {
+        let (_, rows) = Journal::resume(&journal_path, &header).map_err(failed)?;
+        if rows.len() as u64 != selection.len {
+            return Err(failed(anyhow!(
+                "{} holds {} of the {} runs after the resumed sweep",
+                journal_path.display(),
+                rows.len(),
+                selection.len
+            )));
+        }
+        write_atomic_with(&csv_path, |w| {
+            let mut wtr = csv::Writer::from_writer(w);
+            wtr.write_record(&columns)?;
+            for cells in rows.values() {
+                wtr.write_record(cells)?;
+                stats.add(cells);
+            }
+            wtr.flush()?;
+            Ok(())
+        })
+        .map_err(failed)?;
+    }
+    if a.format == TraceFormat::Parquet && a.only.is_none() {
+        table::csv_to_parquet(&csv_path, &csv_path.with_extension("parquet")).map_err(failed)?;
+    }
     let wall = start.elapsed().as_secs_f64();
     let (ok, incomplete, error) = stats.counts();
 
@@ -303,9 +440,14 @@ pub fn sweep(a: &SweepArgs, quiet: bool) -> CliResult {
         print!("{stats}");
     }
     if !quiet {
-        let rate = selection.len as f64 / wall.max(1e-9);
+        let rate = (selection.len - done_rows.len() as u64) as f64 / wall.max(1e-9);
+        let resumed = if done_rows.is_empty() {
+            String::new()
+        } else {
+            format!(" ({} of them from the journal)", done_rows.len())
+        };
         println!(
-            "{} runs in {wall:.2} s ({rate:.1} runs/s, {threads} threads): {ok} ok, {incomplete} incomplete, {error} error",
+            "{} runs{resumed} in {wall:.2} s ({rate:.1} runs/s, {threads} threads): {ok} ok, {incomplete} incomplete, {error} error",
             selection.len
         );
         println!("wrote {}", csv_path.display());

@@ -2,7 +2,7 @@
 
 use std::fmt;
 
-use helictl_sim::sweep::{RunRecord, RunStatus};
+use helictl_sim::sweep::RunStatus;
 
 /// One metric of the end-of-sweep table.
 struct TableMetric {
@@ -11,7 +11,14 @@ struct TableMetric {
     larger_is_worse: bool,
     /// Format: 0 = `{:.3e}`, 1 = seconds, 2 = count.
     format: u8,
-    get: fn(&helictl_sim::run::Summary) -> f64,
+    /// The value from a row's cells (`cell(column)` parses one; `None` when it is empty).
+    get: fn(&dyn Fn(&str) -> Option<f64>) -> f64,
+}
+
+/// A cell's number, NaN when it does not parse (a metric of an ok run is never empty but
+/// for a settling time that never happened).
+fn num(cell: &dyn Fn(&str) -> Option<f64>, column: &str) -> f64 {
+    cell(column).unwrap_or(f64::NAN)
 }
 
 const TABLE: [TableMetric; 11] = [
@@ -19,67 +26,67 @@ const TABLE: [TableMetric; 11] = [
         name: "settling_time (s)",
         larger_is_worse: true,
         format: 1,
-        get: |s| s.metrics.settling_time.unwrap_or(f64::INFINITY),
+        get: |c| c("settling_time").unwrap_or(f64::INFINITY),
     },
     TableMetric {
         name: "theta.rms",
         larger_is_worse: true,
         format: 0,
-        get: |s| s.metrics.theta.rms,
+        get: |c| num(c, "theta.rms"),
     },
     TableMetric {
         name: "psi.rms",
         larger_is_worse: true,
         format: 0,
-        get: |s| s.metrics.psi.rms,
+        get: |c| num(c, "psi.rms"),
     },
     TableMetric {
         name: "theta.rms_last_half",
         larger_is_worse: true,
         format: 0,
-        get: |s| s.metrics.theta.rms_last_half,
+        get: |c| num(c, "theta.rms_last_half"),
     },
     TableMetric {
         name: "psi.rms_last_half",
         larger_is_worse: true,
         format: 0,
-        get: |s| s.metrics.psi.rms_last_half,
+        get: |c| num(c, "psi.rms_last_half"),
     },
     TableMetric {
         name: "theta.max_abs",
         larger_is_worse: true,
         format: 0,
-        get: |s| s.metrics.theta.max_abs,
+        get: |c| num(c, "theta.max_abs"),
     },
     TableMetric {
         name: "psi.max_abs",
         larger_is_worse: true,
         format: 0,
-        get: |s| s.metrics.psi.max_abs,
+        get: |c| num(c, "psi.max_abs"),
     },
     TableMetric {
         name: "min_margin",
         larger_is_worse: false,
         format: 0,
-        get: |s| s.metrics.min_margin,
+        get: |c| num(c, "min_margin"),
     },
     TableMetric {
         name: "violations",
         larger_is_worse: true,
         format: 2,
-        get: |s| s.metrics.violations as f64,
+        get: |c| num(c, "violations"),
     },
     TableMetric {
         name: "control_energy (θ+ψ)",
         larger_is_worse: true,
         format: 0,
-        get: |s| s.metrics.theta.control_energy + s.metrics.psi.control_energy,
+        get: |c| num(c, "theta.control_energy") + num(c, "psi.control_energy"),
     },
     TableMetric {
         name: "switches_per_s (θ+ψ)",
         larger_is_worse: true,
         format: 0,
-        get: |s| s.metrics.theta.switches_per_s + s.metrics.psi.switches_per_s,
+        get: |c| num(c, "theta.switches_per_s") + num(c, "psi.switches_per_s"),
     },
 ];
 
@@ -107,6 +114,8 @@ struct ControllerStats {
 pub(super) struct Stats {
     controllers: Vec<String>,
     per: Vec<ControllerStats>,
+    /// Column index by name, of the rows added.
+    columns: std::collections::HashMap<String, usize>,
     /// First run that did not end ok: id and status.
     pub(super) first_bad: Option<(u64, RunStatus)>,
     /// Ok run with the worst settling time: id and time.
@@ -114,7 +123,8 @@ pub(super) struct Stats {
 }
 
 impl Stats {
-    pub(super) fn new(controllers: &[String]) -> Stats {
+    /// Statistics of rows with these `columns` (`Sweep::columns`).
+    pub(super) fn new(controllers: &[String], columns: &[String]) -> Stats {
         Stats {
             controllers: controllers.to_vec(),
             per: controllers
@@ -124,37 +134,58 @@ impl Stats {
                     ..ControllerStats::default()
                 })
                 .collect(),
+            columns: columns
+                .iter()
+                .enumerate()
+                .map(|(i, c)| (c.clone(), i))
+                .collect(),
             first_bad: None,
             slowest: None,
         }
     }
 
-    pub(super) fn add(&mut self, rec: &RunRecord) {
+    /// Adds one row of `sweep.csv` (its cells). The metrics are read back from the cells,
+    /// which hold every value exactly (shortest round-trip text), so a row read from a
+    /// journal counts as the run that wrote it.
+    pub(super) fn add(&mut self, cells: &[String]) {
+        let text = |name: &str| {
+            self.columns
+                .get(name)
+                .and_then(|&i| cells.get(i))
+                .map_or("", String::as_str)
+        };
         let Some(c) = self
             .controllers
             .iter()
-            .position(|c| *c == rec.spec.controller)
+            .position(|c| c == text("controller"))
         else {
             return;
         };
+        let Ok(id) = text("run_id").parse::<u64>() else {
+            return;
+        };
+        let status = match text("status") {
+            "ok" => RunStatus::Ok,
+            "incomplete" => RunStatus::Incomplete,
+            _ => RunStatus::Error,
+        };
+        let cell = |name: &str| text(name).parse::<f64>().ok();
         let st = &mut self.per[c];
-        match rec.status {
+        match status {
             RunStatus::Ok => st.ok += 1,
             RunStatus::Incomplete => st.incomplete += 1,
             RunStatus::Error => st.error += 1,
         }
-        if rec.status != RunStatus::Ok {
-            self.first_bad.get_or_insert((rec.spec.run_id, rec.status));
+        if status != RunStatus::Ok {
+            self.first_bad.get_or_insert((id, status));
             return;
         }
-        if let Some(s) = &rec.summary {
-            for (m, v) in TABLE.iter().zip(st.values.iter_mut()) {
-                v.push((m.get)(s));
-            }
-            let t = (TABLE[0].get)(s);
-            if self.slowest.is_none_or(|(_, w)| t > w) {
-                self.slowest = Some((rec.spec.run_id, t));
-            }
+        for (m, v) in TABLE.iter().zip(st.values.iter_mut()) {
+            v.push((m.get)(&cell));
+        }
+        let t = (TABLE[0].get)(&cell);
+        if self.slowest.is_none_or(|(_, w)| t > w) {
+            self.slowest = Some((id, t));
         }
     }
 

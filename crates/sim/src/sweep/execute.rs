@@ -145,11 +145,64 @@ pub fn execute<F>(
     pool: &rayon::ThreadPool,
     traces: Option<TraceSink<'_>>,
     done: Option<DoneHook<'_>>,
-    mut sink: F,
+    sink: F,
 ) -> Result<(), SweepError>
 where
     F: FnMut(RunRecord) -> Result<(), String>,
 {
+    let ids = RunList::Selection(*selection);
+    let never = AtomicBool::new(false);
+    execute_list(sweep, &ids, pool, traces, done, &never, sink).map(|_| ())
+}
+
+/// The runs [`execute_list`] executes, in order.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum RunList {
+    /// Every run of a selection.
+    Selection(Selection),
+    /// These run ids (e.g. the runs of a selection a journal does not have yet).
+    Ids(Vec<u64>),
+}
+
+impl RunList {
+    /// Number of runs.
+    pub fn len(&self) -> u64 {
+        match self {
+            RunList::Selection(s) => s.len,
+            RunList::Ids(v) => v.len() as u64,
+        }
+    }
+
+    /// Whether there are no runs.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The `k`-th run id.
+    pub fn get(&self, k: u64) -> u64 {
+        match self {
+            RunList::Selection(s) => s.get(k),
+            RunList::Ids(v) => v[k as usize],
+        }
+    }
+}
+
+/// [`execute`] over any list of runs, stopping early when `stop` becomes true: no run starts
+/// after that, the runs in flight finish and every run started reaches `sink`, in order.
+/// Returns the number of runs handed to `sink` (the whole list unless stopped).
+pub fn execute_list<F>(
+    sweep: &Sweep,
+    selection: &RunList,
+    pool: &rayon::ThreadPool,
+    traces: Option<TraceSink<'_>>,
+    done: Option<DoneHook<'_>>,
+    stop: &AtomicBool,
+    mut sink: F,
+) -> Result<u64, SweepError>
+where
+    F: FnMut(RunRecord) -> Result<(), String>,
+{
+    let total = selection.len();
     let next = AtomicU64::new(0);
     let written = AtomicU64::new(0);
     let abort = AtomicBool::new(false);
@@ -163,12 +216,19 @@ where
                     if abort.load(Ordering::Relaxed) {
                         break;
                     }
+                    if stop.load(Ordering::Relaxed) {
+                        break;
+                    }
                     let k = next.fetch_add(1, Ordering::Relaxed);
-                    if k >= selection.len {
+                    if k >= total {
                         break;
                     }
                     while k >= written.load(Ordering::Acquire) + REORDER_WINDOW {
                         if abort.load(Ordering::Relaxed) {
+                            return;
+                        }
+                        if stop.load(Ordering::Relaxed) {
+                            // not started; runs after it that finish are not handed on
                             return;
                         }
                         std::thread::sleep(Duration::from_millis(2));
@@ -211,7 +271,7 @@ where
                     written.store(want, Ordering::Release);
                 }
             }
-            Ok(())
+            Ok(want)
         })();
         if result.is_err() {
             abort.store(true, Ordering::Relaxed);
