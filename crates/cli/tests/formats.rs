@@ -1,0 +1,196 @@
+//! Trace formats end to end: `--format parquet` on run, compare and sweep writes traces
+//! whose values equal the CSV traces bit for bit, `plot` draws both, a sweep's table as
+//! sweep.parquet, and the energy and switch counts of summary.json.
+
+use std::path::Path;
+
+use assert_cmd::Command;
+use helictl_sim::trace::Trace;
+
+fn helictl() -> Command {
+    let mut c = Command::cargo_bin("helictl").unwrap();
+    for v in [
+        "SLURM_ARRAY_TASK_ID",
+        "SLURM_ARRAY_TASK_COUNT",
+        "HELICTL_SHARD_INDEX",
+        "HELICTL_SHARD_COUNT",
+    ] {
+        c.env_remove(v);
+    }
+    c
+}
+
+fn read_csv(p: &Path) -> Trace {
+    helictl_sim::csvio::read_trace(std::fs::File::open(p).unwrap()).unwrap()
+}
+
+fn read_parquet(p: &Path) -> Trace {
+    helictl_sim::parquetio::read_trace_bytes(std::fs::read(p).unwrap()).unwrap()
+}
+
+fn bits(t: &Trace) -> Vec<u64> {
+    t.samples
+        .iter()
+        .flat_map(|s| {
+            [
+                s.t,
+                s.x[0],
+                s.x[1],
+                s.x[2],
+                s.x[3],
+                s.qd[0],
+                s.qd[1],
+                s.z1[0],
+                s.z1[1],
+                s.c,
+                s.u_cmd[0],
+                s.u_cmd[1],
+                s.v_app[0],
+                s.v_app[1],
+                s.theta_hat_norm,
+                s.delta_hat,
+            ]
+        })
+        .map(f64::to_bits)
+        .collect()
+}
+
+#[test]
+fn parquet_traces_equal_the_csv_traces_bit_for_bit_and_plot_reads_both() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (cmd, scenario) in [("run", "paper-sim"), ("compare", "paper-exp")] {
+        let dir = |f: &str| tmp.path().join(format!("{cmd}-{f}"));
+        for f in ["csv", "parquet"] {
+            helictl()
+                .args([
+                    cmd,
+                    scenario,
+                    "--set",
+                    "sim.duration=2",
+                    "-q",
+                    "--format",
+                    f,
+                ])
+                .arg("--out")
+                .arg(dir(f))
+                .assert()
+                .success();
+        }
+        let sub = if cmd == "run" { "" } else { "proposed" };
+        let csv = dir("csv").join(sub).join("trace.csv");
+        let pq = dir("parquet").join(sub).join("trace.parquet");
+        assert!(!dir("parquet").join(sub).join("trace.csv").exists());
+        let (a, b) = (read_csv(&csv), read_parquet(&pq));
+        assert_eq!(a.samples.len(), 2000);
+        assert_eq!(bits(&a), bits(&b), "{cmd}");
+        assert_eq!(std::fs::read(&pq).unwrap()[..4], *b"PAR1");
+        // the summaries do not depend on the trace format
+        let summary = |d: &Path| {
+            let mut v: serde_json::Value =
+                serde_json::from_slice(&std::fs::read(d.join(sub).join("summary.json")).unwrap())
+                    .unwrap();
+            for k in ["wall_time", "steps_per_second", "real_time_factor"] {
+                v[k] = serde_json::Value::Null;
+            }
+            v
+        };
+        assert_eq!(summary(&dir("csv")), summary(&dir("parquet")));
+
+        let png = tmp.path().join(format!("{cmd}.png"));
+        helictl()
+            .arg("plot")
+            .arg(&pq)
+            .arg(&csv)
+            .args(["--label", "parquet", "--label", "csv", "-q", "--out"])
+            .arg(&png)
+            .assert()
+            .success();
+        assert_eq!(std::fs::read(&png).unwrap()[1..4], *b"PNG");
+    }
+    // Neither CSV nor Parquet: the error names the file.
+    let bad = tmp.path().join("bad.parquet");
+    std::fs::write(&bad, b"PAR1 not really").unwrap();
+    let o = helictl()
+        .arg("plot")
+        .arg(&bad)
+        .arg("--out")
+        .arg(tmp.path().join("x.png"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("bad.parquet"));
+}
+
+#[test]
+fn a_parquet_sweep_keeps_parquet_traces_and_writes_its_table_as_parquet() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("s.toml");
+    std::fs::write(
+        &file,
+        r#"
+scenario = "paper-sim"
+set = ["sim.duration=0.5"]
+controllers = ["proposed", "pd"]
+[[grid]]
+key = "controller.proposed.k21"
+values = [8, 12]
+"#,
+    )
+    .unwrap();
+    let run = |f: &str| {
+        let out = tmp.path().join(f);
+        helictl()
+            .arg("sweep")
+            .arg(&file)
+            .args(["--keep-traces", "-q", "--format", f, "--out"])
+            .arg(&out)
+            .assert()
+            .success();
+        out
+    };
+    let (csv, pq) = (run("csv"), run("parquet"));
+    assert_eq!(
+        std::fs::read(csv.join("sweep.csv")).unwrap(),
+        std::fs::read(pq.join("sweep.csv")).unwrap()
+    );
+    assert!(!csv.join("sweep.parquet").exists());
+    assert_eq!(
+        std::fs::read(pq.join("sweep.parquet")).unwrap()[..4],
+        *b"PAR1"
+    );
+    for id in 0..4 {
+        let a = read_csv(&csv.join(format!("traces/run-{id}.csv")));
+        let b = read_parquet(&pq.join(format!("traces/run-{id}.parquet")));
+        assert_eq!(bits(&a), bits(&b), "run {id}");
+    }
+}
+
+#[test]
+fn a_saturated_run_reports_an_applied_energy_within_v_max_squared_times_t() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("exp");
+    helictl()
+        .args(["run", "paper-exp", "--set", "sim.duration=2", "-q", "--out"])
+        .arg(&out)
+        .assert()
+        .success();
+    let s: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let t = s["metrics"]["duration"].as_f64().unwrap();
+    let trace = read_csv(&out.join("trace.csv"));
+    for (i, axis) in ["theta", "psi"].into_iter().enumerate() {
+        let m = &s["metrics"][axis];
+        let (applied, command) = (
+            m["control_energy"].as_f64().unwrap(),
+            m["command_energy"].as_f64().unwrap(),
+        );
+        let v_max = 24.0_f64;
+        assert!(m["saturated_fraction"].as_f64().unwrap() > 0.5);
+        assert!(applied <= v_max * v_max * t, "{axis}: {applied}");
+        assert!(command > v_max * v_max * t, "{axis}: {command}");
+        let from_trace: f64 = trace.samples.iter().map(|x| x.v_app[i].powi(2)).sum();
+        assert_eq!(applied, from_trace * trace.sample_period);
+        // one definition of a switch
+        assert_eq!(m["switches"], s["quantizer_switches"][i], "{axis}");
+    }
+}
