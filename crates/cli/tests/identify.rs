@@ -29,6 +29,7 @@ const SCALE: [(&str, f64); 8] = [
 ];
 
 /// Quanser values (SPEC §1) of the parameters of [`SCALE`].
+#[allow(clippy::approx_constant)] // D_d = 0.318 is a measured value, not 1/π
 const QUANSER: [f64; 8] = [0.0384, 0.800, 0.204, 0.0068, 0.0432, 0.318, 0.0219, 0.072];
 
 /// Records `identify-excitation` with the scaled true plant into `dir` and quantizes the
@@ -58,8 +59,8 @@ fn record(dir: &Path, seed: u64, extra: &[&str]) -> PathBuf {
         std::f64::consts::TAU / 8192.0,
     ];
     for s in &mut trace.samples {
-        for a in 0..2 {
-            s.x[a] = (s.x[a] / res[a]).round() * res[a];
+        for (x, r) in s.x.iter_mut().zip(res) {
+            *x = (*x / r).round() * r;
         }
     }
     let out = std::fs::File::create(&path).unwrap();

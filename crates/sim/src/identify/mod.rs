@@ -223,7 +223,7 @@ impl IdentifyConfig {
                 ));
             }
         }
-        if !(self.m > 0.0) {
+        if self.m <= 0.0 {
             return Err(bad("known", format!("m = {}: must be > 0", self.m)));
         }
         if !(self.lambda.is_finite() && self.lambda > 0.0) {
@@ -529,8 +529,8 @@ fn equation_error(
         ],
         y,
     )?;
-    for i in 0..4 {
-        values[i] = pf.p[i] * pr(i);
+    for (i, v) in values.iter_mut().enumerate().take(4) {
+        *v = pf.p[i] * pr(i);
     }
     // yaw
     let jd = pr(4);

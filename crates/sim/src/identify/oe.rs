@@ -63,8 +63,8 @@ impl Problem<'_> {
 
     fn params(&self, p: &DVector<Real>, base: &[Real; 8]) -> PlantParams {
         let mut q = self.prior;
-        for i in 0..8 {
-            set(&mut q, i, base[i]);
+        for (i, &v) in base.iter().enumerate() {
+            set(&mut q, i, v);
         }
         for (k, &i) in self.free.iter().enumerate() {
             set(&mut q, i, p[k] * get(&self.prior, i));

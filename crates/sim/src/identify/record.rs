@@ -202,7 +202,7 @@ impl Record {
             });
         }
         let ts = self.sample_period;
-        if !(ts > 0.0) {
+        if ts.is_nan() || ts <= 0.0 {
             return Err(IdentifyError::NonUniform {
                 t: self.t[1],
                 step: ts,
