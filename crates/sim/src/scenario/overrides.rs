@@ -7,30 +7,32 @@ use toml::{Table, Value};
 
 use super::{PRESETS, ScenarioError};
 
+/// Largest scenario file [`read_source`] reads: 16 MiB (the shipped scenarios are a few
+/// kB; a larger file is a mistake, and reading it whole would allocate without bound).
+pub const MAX_SCENARIO_BYTES: u64 = 16 << 20;
+
 /// Reads a scenario given as a file path or a preset name, returning its TOML text and a
-/// display name.
+/// display name. Only regular files are read, at most [`MAX_SCENARIO_BYTES`]: a device or a
+/// FIFO (`/dev/zero`, a pipe) is refused without reading it, so it can neither hang nor
+/// fill memory.
 pub fn read_source(spec: &str) -> Result<(String, String), ScenarioError> {
     let path = Path::new(spec);
+    let io = |message: String| ScenarioError::Io {
+        path: spec.to_string(),
+        message,
+    };
     if path.is_file() {
-        return std::fs::read_to_string(path)
-            .map(|t| (t, spec.to_string()))
-            .map_err(|e| ScenarioError::Io {
-                path: spec.to_string(),
-                message: e.to_string(),
-            });
+        return read_capped(path).map(|t| (t, spec.to_string())).map_err(io);
     }
     if let Some((name, text)) = PRESETS.iter().find(|(n, _)| *n == spec) {
         return Ok((text.to_string(), format!("preset {name}")));
     }
     if path.exists() || spec.contains('/') || spec.ends_with(".toml") {
-        let message = match std::fs::read_to_string(path) {
+        let message = match std::fs::metadata(path) {
             Err(e) => e.to_string(),
             Ok(_) => "not a regular file".into(),
         };
-        return Err(ScenarioError::Io {
-            path: spec.to_string(),
-            message,
-        });
+        return Err(io(message));
     }
     Err(ScenarioError::NotFound {
         name: spec.to_string(),
@@ -40,6 +42,29 @@ pub fn read_source(spec: &str) -> Result<(String, String), ScenarioError> {
             .collect::<Vec<_>>()
             .join(", "),
     })
+}
+
+/// The text of a regular file of at most [`MAX_SCENARIO_BYTES`].
+fn read_capped(path: &Path) -> Result<String, String> {
+    use std::io::Read;
+    let too_big = |n: u64| {
+        format!(
+            "the file has {n} bytes or more, above the limit of {MAX_SCENARIO_BYTES} bytes (16 MiB) for a scenario file"
+        )
+    };
+    let f = std::fs::File::open(path).map_err(|e| e.to_string())?;
+    let len = f.metadata().map_err(|e| e.to_string())?.len();
+    if len > MAX_SCENARIO_BYTES {
+        return Err(too_big(len));
+    }
+    let mut text = String::new();
+    f.take(MAX_SCENARIO_BYTES + 1)
+        .read_to_string(&mut text)
+        .map_err(|e| e.to_string())?;
+    if text.len() as u64 > MAX_SCENARIO_BYTES {
+        return Err(too_big(text.len() as u64));
+    }
+    Ok(text)
 }
 
 /// Parses a `--set` value: a TOML value (`10`, `"none"`, `[0.1, 0.2]`, `{ m = 1.1 }`), or a
@@ -121,4 +146,31 @@ fn entry_name(v: &Value, index: usize) -> String {
         .or_else(|| t.and_then(|t| t.get("kind")).and_then(|v| v.as_str()))
         .map(str::to_string)
         .unwrap_or_else(|| index.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Regression: a path that exists but is not a regular file was read whole to phrase
+    /// the error, so `/dev/zero` (or a sweep file naming it) read forever and filled memory.
+    #[test]
+    fn a_device_is_refused_without_being_read() {
+        if Path::new("/dev/zero").exists() {
+            let e = read_source("/dev/zero").unwrap_err();
+            assert!(e.to_string().contains("not a regular file"), "{e}");
+        }
+    }
+
+    #[test]
+    fn a_file_above_the_limit_is_refused_with_its_size() {
+        let dir = std::env::temp_dir().join(format!("helictl-big-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("big.toml");
+        let f = std::fs::File::create(&p).unwrap();
+        f.set_len(MAX_SCENARIO_BYTES + 1).unwrap();
+        let e = read_source(p.to_str().unwrap()).unwrap_err();
+        std::fs::remove_dir_all(&dir).ok();
+        assert!(e.to_string().contains("16 MiB"), "{e}");
+    }
 }
