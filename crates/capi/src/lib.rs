@@ -900,7 +900,9 @@ pub unsafe extern "C" fn helictl_controller_step(
         }
         .map_err(|e| Error::run(format!("non-finite value of {} at t = {t} s", e.variable())))?;
         let u = [cmd.u_cmd[0], cmd.u_cmd[1]];
-        let v = c.path.actuate(u);
+        // The scenario's [excitation] dither between controller and actuator chain, as
+        // in `helictl_simulate` (the identity without one).
+        let v = c.path.actuate(c.path.excite(t, u));
         if !u_cmd.is_null() {
             // SAFETY: non-NULL, room for 2 doubles.
             unsafe { write(u_cmd, &u) };

@@ -386,7 +386,9 @@ impl Controller {
             message: format!("non-finite value of {} at t = {t} s", e.variable()),
         })?;
         let u = [cmd.u_cmd[0], cmd.u_cmd[1]];
-        let v = self.path.actuate(u);
+        // The scenario's [excitation] dither between controller and actuator chain, as
+        // in `simulate` (the identity without one).
+        let v = self.path.actuate(self.path.excite(t, u));
         Ok(StepOutput {
             u_cmd: u,
             u_applied: v,
@@ -627,6 +629,28 @@ mod tests {
         }
         assert!(Plant::preset("quanser").is_ok());
         assert!(Plant::preset("nope").is_err());
+    }
+
+    /// With an `[excitation]` section the binding's step adds the dither as `simulate`
+    /// does: the applied voltages of a whole short record agree sample by sample.
+    #[test]
+    fn controller_steps_apply_the_excitation_dither_as_simulate() {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../scenarios/identify-excitation.toml"
+        );
+        let s = resolve(&Source::from_text(path), None, None, &quick()).unwrap();
+        let out = simulate(&s).unwrap();
+        let mut c = Controller::new(s.clone()).unwrap();
+        let n = out.n;
+        assert!(n > 100);
+        for k in 0..n {
+            let x = [1, 2, 3, 4].map(|j| out.columns[j * n + k]);
+            let y = c.measure(&x);
+            let step = c.step(out.columns[k], &y, None).unwrap();
+            let applied = [out.columns[12 * n + k], out.columns[13 * n + k]];
+            assert_eq!(step.u_applied, applied, "sample {k}");
+        }
     }
 
     #[test]
