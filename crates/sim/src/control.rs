@@ -203,3 +203,39 @@ impl ControlPath {
         self.encoder_model.reset();
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_dither_is_added_to_u_cmd_and_absent_means_the_same_bits() {
+        let plain = Scenario::load("paper-sim", &[]).unwrap();
+        let dithered = Scenario::load(
+            "paper-sim",
+            &["excitation={ kind = \"prbs\", amplitude = [1.5, 0.5], hold = 0.01 }".into()],
+        )
+        .unwrap();
+        dithered.validate().unwrap();
+        let mut a = ControlPath::new(&plain, &plain.controllers[0]).unwrap();
+        let mut b = ControlPath::new(&dithered, &dithered.controllers[0]).unwrap();
+        let mut c = ControlPath::new(&plain, &plain.controllers[0]).unwrap();
+        let x = [0.01, 0.01, 0.01, 0.01];
+        for k in 0..50 {
+            let t = k as Real * 0.001;
+            let (ca, _) = a.step_true(t, &x).unwrap();
+            let (cb, _) = b.step_true(t, &x).unwrap();
+            // the same controller output, plus the dither
+            let d = b.excitation.at(t);
+            assert_eq!(cb.u_cmd[0], ca.u_cmd[0] + d[0]);
+            assert_eq!(cb.u_cmd[1], ca.u_cmd[1] + d[1]);
+            assert!(d[0].abs() == 1.5 && d[1].abs() == 0.5);
+            // without an excitation the three-call path and step_true agree bit for bit
+            let y = c.measure_true(&x);
+            let cc = c.command(t, &y).unwrap();
+            let u = c.excite(t, [cc.u_cmd[0], cc.u_cmd[1]]);
+            assert_eq!(u[0].to_bits(), ca.u_cmd[0].to_bits());
+            assert_eq!(u[1].to_bits(), ca.u_cmd[1].to_bits());
+        }
+    }
+}
