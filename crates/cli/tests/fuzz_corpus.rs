@@ -1,0 +1,82 @@
+//! Replays the whole fuzz corpus (`fuzz/corpus/<target>/`: the seeds and every case the
+//! fuzzers found) through the fuzz targets' invariants on the stable toolchain, so that CI
+//! covers them without nightly. The invariants are `fuzz/src/lib.rs`, included as is.
+
+#[allow(dead_code)]
+#[path = "../../../fuzz/src/lib.rs"]
+mod invariants;
+
+use std::path::Path;
+
+/// Every file of `fuzz/corpus/<target>`, at least `min` of them.
+fn replay(target: &str, min: usize, check: fn(&[u8])) {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../fuzz/corpus")
+        .join(target);
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.is_file())
+        .collect();
+    files.sort();
+    assert!(
+        files.len() >= min,
+        "{target}: {} corpus files, expected at least {min}",
+        files.len()
+    );
+    for f in &files {
+        let data = std::fs::read(f).unwrap();
+        let r = std::panic::catch_unwind(|| check(&data));
+        assert!(r.is_ok(), "{target}: invariant broken by {}", f.display());
+    }
+}
+
+#[test]
+fn scenario_corpus() {
+    replay("scenario", 6, invariants::scenario);
+}
+
+#[test]
+fn sweep_corpus() {
+    replay("sweep", 2, invariants::sweep);
+}
+
+#[test]
+fn set_override_corpus() {
+    replay("set_override", 3, invariants::set_override);
+}
+
+#[test]
+fn trace_csv_corpus() {
+    replay("trace_csv", 4, invariants::trace_csv);
+}
+
+#[test]
+fn protocol_corpus() {
+    replay("protocol", 12, invariants::protocol);
+}
+
+#[test]
+fn identify_record_corpus() {
+    replay("identify_record", 3, invariants::identify_record);
+}
+
+/// The corpus's regression cases are still what they were found as: the scenarios that hung
+/// or overflowed before the fixes are accepted or rejected as stated.
+#[test]
+fn regression_cases_keep_their_outcome() {
+    use helictl_sim::scenario::Scenario;
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/corpus/scenario");
+    let load = |name: &str| {
+        let text = std::fs::read_to_string(dir.join(name)).unwrap();
+        Scenario::from_toml(&text, name, &[]).unwrap()
+    };
+    let e = load("regression-epsilon-rounds-to-one.toml")
+        .validate()
+        .unwrap_err();
+    assert!(e.to_string().contains("quantizer.epsilon"), "{e}");
+    load("regression-logarithmic-smallest-u-min.toml")
+        .validate()
+        .unwrap();
+    load("regression-overflowing-gain.toml").validate().unwrap();
+}
