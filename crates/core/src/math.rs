@@ -174,12 +174,7 @@ fn geometric_gaussians_generic(out: &mut [Real], j0: usize, k: Real, rho: Real, 
     scaled_powers(above, k, rho, &w[..n - j0]);
     if j0 > 0 {
         let inv = 1.0 / rho;
-        let mut tmp = [0.0; crate::rbf::MAX_NODES];
-        let tmp = &mut tmp[..j0];
-        scaled_powers(tmp, k * inv, inv, &w[1..=j0]);
-        for (o, &t) in below.iter_mut().rev().zip(tmp.iter()) {
-            *o = t;
-        }
+        scaled_powers_reversed(below, k * inv, inv, &w[1..=j0]);
     }
 }
 
@@ -200,6 +195,27 @@ fn scaled_powers(dst: &mut [Real], s: Real, r: Real, w: &[Real]) {
     }
     for ((o, &wv), pl) in d.into_remainder().iter_mut().zip(wc.remainder()).zip(p) {
         *o = pl * wv;
+    }
+}
+
+/// [`scaled_powers`] written back to front: `dst[len − 1 − i] = (s·r^i)·w[i]`, the same
+/// operations in the same order.
+#[inline(always)]
+fn scaled_powers_reversed(dst: &mut [Real], s: Real, r: Real, w: &[Real]) {
+    let n = dst.len().min(w.len());
+    let r2 = r * r;
+    let r4 = r2 * r2;
+    let mut p = [s, s * r, s * r2, (s * r2) * r];
+    let mut i = 0;
+    while i + 4 <= n {
+        for l in 0..4 {
+            dst[n - 1 - i - l] = p[l] * w[i + l];
+            p[l] *= r4;
+        }
+        i += 4;
+    }
+    for (l, &pl) in p.iter().enumerate().take(n - i) {
+        dst[n - 1 - i - l] = pl * w[i + l];
     }
 }
 
