@@ -2,9 +2,10 @@
 //!
 //! A trace file has the columns of `trace.csv` (SPEC §8) under the same names, in the same
 //! order: [`TRACE_HEADER`], then, when written with diagnostics, [`DIAGNOSTIC_HEADER`]; every
-//! column a required `DOUBLE` holding the value bit for bit. Pages are compressed with zstd
-//! and the rows are cut into row groups of [`ROW_GROUP_ROWS`], so a reader can stream a long
-//! trace one group at a time. Any Parquet reader opens them (pandas, pyarrow, polars,
+//! column a required `DOUBLE` holding the value bit for bit. Pages are plain-encoded (a
+//! dictionary of f64 values costs twice the time and makes the file larger) and compressed
+//! with zstd, and the rows are cut into row groups of [`ROW_GROUP_ROWS`], so a reader can
+//! stream a long trace one group at a time. Any Parquet reader opens them (pandas, pyarrow, polars,
 //! DuckDB).
 //!
 //! The reader finds columns by name, in any order, and ignores the others; `DOUBLE`
@@ -80,6 +81,7 @@ fn properties() -> Result<WriterPropertiesPtr, ParquetError> {
         WriterProperties::builder()
             .set_compression(Compression::ZSTD(ZstdLevel::try_new(ZSTD_LEVEL)?))
             .set_max_row_group_row_count(Some(ROW_GROUP_ROWS))
+            .set_dictionary_enabled(false)
             .set_created_by(format!("helictl {}", env!("CARGO_PKG_VERSION")))
             .build(),
     ))
