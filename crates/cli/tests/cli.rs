@@ -208,7 +208,7 @@ fn out_of_range_and_non_finite_values_name_field_value_and_range() {
         &tmp.path().join("o"),
     );
     assert!(
-        e.contains("quantizer.epsilon") && e.contains("1.5") && e.contains("(0, 1)"),
+        e.contains("quantizer.epsilon") && e.contains("1.5") && e.contains("[1e-9, 1)"),
         "{e}"
     );
     let e = rejected(

@@ -582,7 +582,7 @@ mod tests {
             .unwrap_err();
         let m = e.to_string();
         assert!(
-            m.contains("quantizer.epsilon") && m.contains("1.5") && m.contains("(0, 1)"),
+            m.contains("quantizer.epsilon") && m.contains("1.5") && m.contains("[1e-9, 1)"),
             "{m}"
         );
         let e = Scenario::load("paper-sim", &["controller.proposed.k11=nan".into()])
