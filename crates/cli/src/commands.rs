@@ -8,7 +8,9 @@ use helictl_sim::scenario::{PRESETS, Scenario};
 use rayon::prelude::*;
 
 use crate::errors::{CliResult, failed, input};
-use crate::output::{TraceFormat, ensure_dir, write_atomic, write_json, write_trace_file};
+use crate::output::{
+    TraceFormat, ensure_dir, write_json, write_json_unsynced, write_trace_file, write_unsynced,
+};
 use crate::progress::Progress;
 
 /// Loads, applies `--set`, and optionally picks one case and one controller.
@@ -123,9 +125,9 @@ pub fn write_run(
     ensure_dir(dir).map_err(failed)?;
     let trace = dir.join(format!("trace.{}", format.extension()));
     write_trace_file(&trace, &result.trace, format, csv).map_err(failed)?;
-    write_json(&dir.join("summary.json"), &result.summary).map_err(failed)?;
+    write_json_unsynced(&dir.join("summary.json"), &result.summary).map_err(failed)?;
     let toml = job.resolved().to_resolved_toml();
-    write_atomic(&dir.join("scenario.toml"), toml.as_bytes()).map_err(failed)?;
+    write_unsynced(&dir.join("scenario.toml"), toml.as_bytes()).map_err(failed)?;
     Ok(())
 }
 
