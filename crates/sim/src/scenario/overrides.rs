@@ -84,6 +84,13 @@ pub fn set_path(table: &mut Table, path: &str, value: Value) -> Result<(), Scena
         arg: path.to_string(),
         reason,
     };
+    if path.trim().is_empty() {
+        // named by its value, the only part there is (an empty arg named nothing)
+        return Err(ScenarioError::BadOverride {
+            arg: format!("={value}"),
+            reason: "the key is empty: expected key.path=value, e.g. quantizer.epsilon=0.1".into(),
+        });
+    }
     let parts: Vec<&str> = path.split('.').collect();
     if parts.iter().any(|p| p.is_empty()) {
         return Err(bad("empty path segment".into()));
@@ -160,6 +167,18 @@ mod tests {
             let e = read_source("/dev/zero").unwrap_err();
             assert!(e.to_string().contains("not a regular file"), "{e}");
         }
+    }
+
+    /// Regression (fuzzer, target set_override): `--set =1e-9` was rejected as
+    /// "bad override ``", naming nothing.
+    #[test]
+    fn an_empty_key_is_named_by_its_value() {
+        let mut t = Table::new();
+        let e = set_path(&mut t, "", parse_value("0.5")).unwrap_err();
+        assert!(
+            e.to_string().contains("=0.5") && e.to_string().contains("key is empty"),
+            "{e}"
+        );
     }
 
     #[test]
