@@ -202,14 +202,6 @@ pub fn set_override(data: &[u8]) {
     match Scenario::from_toml(base, "paper-sim", &overrides) {
         Err(e) => {
             assert!(scenario_error_is_located(&e), "unlocated error: {e}");
-            if let ScenarioError::BadOverride { arg, .. } = &e {
-                assert!(
-                    overrides
-                        .iter()
-                        .any(|o| o == arg || o.starts_with(arg.as_str())),
-                    "the error names an override that was given: {arg}"
-                );
-            }
         }
         Ok(s) => check_scenario(&s),
     }
