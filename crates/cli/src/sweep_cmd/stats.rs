@@ -12,12 +12,15 @@ struct TableMetric {
     /// Format: 0 = `{:.3e}`, 1 = seconds, 2 = count.
     format: u8,
     /// The value from a row's cells (`cell(column)` parses one; `None` when it is empty).
-    get: fn(&dyn Fn(&str) -> Option<f64>) -> f64,
+    get: fn(&Cell) -> f64,
 }
+
+/// Looks up a cell of a row by column name, as a number (`None` when empty).
+type Cell<'a> = dyn Fn(&str) -> Option<f64> + 'a;
 
 /// A cell's number, NaN when it does not parse (a metric of an ok run is never empty but
 /// for a settling time that never happened).
-fn num(cell: &dyn Fn(&str) -> Option<f64>, column: &str) -> f64 {
+fn num(cell: &Cell, column: &str) -> f64 {
     cell(column).unwrap_or(f64::NAN)
 }
 
