@@ -199,23 +199,24 @@ fn scaled_powers(dst: &mut [Real], s: Real, r: Real, w: &[Real]) {
 }
 
 /// [`scaled_powers`] written back to front: `dst[len − 1 − i] = (s·r^i)·w[i]`, the same
-/// operations in the same order.
+/// operations in the same order (`dst` and `w` of one length).
 #[inline(always)]
 fn scaled_powers_reversed(dst: &mut [Real], s: Real, r: Real, w: &[Real]) {
-    let n = dst.len().min(w.len());
     let r2 = r * r;
     let r4 = r2 * r2;
     let mut p = [s, s * r, s * r2, (s * r2) * r];
-    let mut i = 0;
-    while i + 4 <= n {
+    let mut d = dst.rchunks_exact_mut(4);
+    let mut wc = w.chunks_exact(4);
+    for (d, wv) in (&mut d).zip(&mut wc) {
         for l in 0..4 {
-            dst[n - 1 - i - l] = p[l] * w[i + l];
+            d[3 - l] = p[l] * wv[l];
             p[l] *= r4;
         }
-        i += 4;
     }
-    for (l, &pl) in p.iter().enumerate().take(n - i) {
-        dst[n - 1 - i - l] = pl * w[i + l];
+    let rest = d.into_remainder();
+    let m = rest.len();
+    for (l, (&wv, pl)) in wc.remainder().iter().zip(p).enumerate().take(m) {
+        rest[m - 1 - l] = pl * wv;
     }
 }
 
