@@ -899,10 +899,10 @@ pub unsafe extern "C" fn helictl_controller_step(
             None => c.path.command(t, &state),
         }
         .map_err(|e| Error::run(format!("non-finite value of {} at t = {t} s", e.variable())))?;
-        let u = [cmd.u_cmd[0], cmd.u_cmd[1]];
-        // The scenario's [excitation] dither between controller and actuator chain, as
-        // in `helictl_simulate` (the identity without one).
-        let v = c.path.actuate(c.path.excite(t, u));
+        // The scenario's [excitation] dither is part of the command, as in
+        // `helictl_simulate` (the identity without one).
+        let u = c.path.excite(t, [cmd.u_cmd[0], cmd.u_cmd[1]]);
+        let v = c.path.actuate(u);
         if !u_cmd.is_null() {
             // SAFETY: non-NULL, room for 2 doubles.
             unsafe { write(u_cmd, &u) };

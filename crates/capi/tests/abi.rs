@@ -92,7 +92,7 @@ fn null_pointers_are_error_codes() {
             helictl_controller_step(c, 0.0, nan.as_ptr(), null(), u.as_mut_ptr(), null_mut()),
             HELICTL_ERR_RUN
         );
-        assert!(last_error().contains("u_cmd"), "{}", last_error());
+        assert!(last_error().contains("measurement[0]"), "{}", last_error());
         helictl_controller_free(c);
     }
 }

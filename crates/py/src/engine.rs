@@ -385,10 +385,10 @@ impl Controller {
         .map_err(|e| BindError::Run {
             message: format!("non-finite value of {} at t = {t} s", e.variable()),
         })?;
-        let u = [cmd.u_cmd[0], cmd.u_cmd[1]];
-        // The scenario's [excitation] dither between controller and actuator chain, as
-        // in `simulate` (the identity without one).
-        let v = self.path.actuate(self.path.excite(t, u));
+        // The scenario's [excitation] dither is part of the command, as in `simulate`
+        // (the identity without one).
+        let u = self.path.excite(t, [cmd.u_cmd[0], cmd.u_cmd[1]]);
+        let v = self.path.actuate(u);
         Ok(StepOutput {
             u_cmd: u,
             u_applied: v,
@@ -648,7 +648,9 @@ mod tests {
             let x = [1, 2, 3, 4].map(|j| out.columns[j * n + k]);
             let y = c.measure(&x);
             let step = c.step(out.columns[k], &y, None).unwrap();
+            let cmd = [out.columns[10 * n + k], out.columns[11 * n + k]];
             let applied = [out.columns[12 * n + k], out.columns[13 * n + k]];
+            assert_eq!(step.u_cmd, cmd, "sample {k}");
             assert_eq!(step.u_applied, applied, "sample {k}");
         }
     }

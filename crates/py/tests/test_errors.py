@@ -66,7 +66,7 @@ def test_other_bad_inputs():
 
 def test_non_finite_measurement_is_a_run_error_not_a_panic():
     c = helictl.Controller("paper-sim", controller="pd")
-    with pytest.raises(helictl.RunError, match="u_cmd"):
+    with pytest.raises(helictl.RunError, match=r"measurement\[0\]"):
         c.step(0.0, [float("nan"), 0.0, 0.0, 0.0])
     with pytest.raises(helictl.ScenarioError) as e:
         c.step(float("inf"), [0.0] * 4)

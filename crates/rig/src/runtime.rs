@@ -484,7 +484,12 @@ impl<'a> Loop<'a> {
             }
             let (qd, u_cmd) = if self.supervisor.state() == SupervisorState::Armed {
                 match self.control.command(t, &y) {
-                    Ok(c) => ([c.r.qd[0], c.r.qd[1]], [c.u_cmd[0], c.u_cmd[1]]),
+                    // The scenario's [excitation] dither is part of the command, as offline
+                    // (`ControlPath::step_true`): identification records include it.
+                    Ok(c) => (
+                        [c.r.qd[0], c.r.qd[1]],
+                        self.control.excite(t, [c.u_cmd[0], c.u_cmd[1]]),
+                    ),
                     Err(e) => {
                         self.stop_with(
                             StopReason::NonFinite {
@@ -502,13 +507,7 @@ impl<'a> Loop<'a> {
                 ([qd[0], qd[1]], [0.0; 2])
             };
             let stopping = self.supervisor.state() != SupervisorState::Armed;
-            // The scenario's [excitation] dither, as offline (identification records).
-            let u = if stopping {
-                u_cmd
-            } else {
-                self.control.excite(t, u_cmd)
-            };
-            let u = self.supervisor.filter(u);
+            let u = self.supervisor.filter(u_cmd);
             let u_cmd = if stopping { u } else { u_cmd };
             let v = self.control.actuate(u);
             let written = self

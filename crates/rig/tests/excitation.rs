@@ -46,26 +46,22 @@ fn the_flight_applies_the_excitation_dither_as_offline() {
     let rows = &out.trace.samples[..out.controlled_rows];
     assert!(rows.len() > 250);
 
-    // Replay the recorded commands through a fresh control path: with the dither every
-    // applied voltage is reproduced, without it some are not.
-    let replay = |dither: bool| {
-        let mut p = ControlPath::new(&s, &entry).unwrap();
-        // The arming command of 0 V went through the chain first.
-        p.actuate([0.0; 2]);
-        rows.iter()
-            .filter(|r| {
-                let u = if dither {
-                    p.excite(r.t, r.u_cmd)
-                } else {
-                    r.u_cmd
-                };
-                p.actuate(u) != r.v_app
-            })
-            .count()
-    };
-    assert_eq!(replay(true), 0);
-    assert!(
-        replay(false) > 10,
-        "the dither changes the applied voltages"
-    );
+    // Replay the recorded measurements through a fresh control path: the controller's
+    // output plus the dither is the recorded command, and the actuator chain turns it into
+    // the applied voltage, row by row, bit for bit.
+    let mut p = ControlPath::new(&s, &entry).unwrap();
+    // The arming command of 0 V went through the chain first.
+    p.actuate([0.0; 2]);
+    let mut dithered = 0;
+    for r in rows {
+        let y = helictl_core::plant::State::from_array(r.x);
+        let c = p.command(r.t, &y).unwrap();
+        let u = p.excite(r.t, [c.u_cmd[0], c.u_cmd[1]]);
+        assert_eq!(u, r.u_cmd, "t = {}", r.t);
+        assert_eq!(p.actuate(u), r.v_app, "t = {}", r.t);
+        if u != [c.u_cmd[0], c.u_cmd[1]] {
+            dithered += 1;
+        }
+    }
+    assert_eq!(dithered, rows.len(), "the dither is on every sample");
 }

@@ -33,14 +33,21 @@ use crate::sensor::{EncoderModel, Sensor};
 /// A non-finite controller output: which channel of `u_cmd` (0: V_f, 1: V_d).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct NonFiniteCommand {
-    /// The channel index.
+    /// The channel index (of `u_cmd`, or of the measurement `[θ, ψ, θ̇, ψ̇]`).
     pub channel: usize,
+    /// Whether the measurement, not the command, was non-finite.
+    pub in_measurement: bool,
 }
 
 impl NonFiniteCommand {
-    /// `u_cmd[i]`, the variable's name in traces and errors.
+    /// `u_cmd[i]` or `measurement[i]`, the variable's name in traces and errors.
     pub fn variable(&self) -> String {
-        format!("u_cmd[{}]", self.channel)
+        let what = if self.in_measurement {
+            "measurement"
+        } else {
+            "u_cmd"
+        };
+        format!("{what}[{}]", self.channel)
     }
 }
 
@@ -140,9 +147,21 @@ impl ControlPath {
         y: &State,
         r: &RefSample,
     ) -> Result<Command, NonFiniteCommand> {
+        // A measurement is checked where it enters: the controllers map non-finite values to
+        // finite commands, which must not hide a broken sensor.
+        let m = [y.q1[0], y.q1[1], y.q2[0], y.q2[1]];
+        if let Some(channel) = (0..4).find(|&i| !m[i].is_finite()) {
+            return Err(NonFiniteCommand {
+                channel,
+                in_measurement: true,
+            });
+        }
         let u = self.controller.step(t, y, r);
         if let Some(channel) = (0..2).find(|&i| !u[i].is_finite()) {
-            return Err(NonFiniteCommand { channel });
+            return Err(NonFiniteCommand {
+                channel,
+                in_measurement: false,
+            });
         }
         Ok(Command { r: *r, u_cmd: u })
     }
@@ -236,6 +255,28 @@ mod tests {
             let u = c.excite(t, [cc.u_cmd[0], cc.u_cmd[1]]);
             assert_eq!(u[0].to_bits(), ca.u_cmd[0].to_bits());
             assert_eq!(u[1].to_bits(), ca.u_cmd[1].to_bits());
+        }
+    }
+
+    #[test]
+    fn a_non_finite_measurement_is_named_and_never_reaches_the_controller() {
+        let s = Scenario::load("paper-sim", &[]).unwrap();
+        for entry in &s.controllers {
+            let mut p = ControlPath::new(&s, entry).unwrap();
+            for i in 0..4 {
+                let mut m = [0.01, 0.01, 0.0, 0.0];
+                m[i] = if i % 2 == 0 {
+                    Real::NAN
+                } else {
+                    Real::INFINITY
+                };
+                let e = p.command(0.0, &State::from_array(m)).unwrap_err();
+                assert_eq!(e.variable(), format!("measurement[{i}]"), "{}", entry.name);
+            }
+            // The controller was not stepped: its first real step is the one of a fresh path.
+            let y = State::from_array([0.01, 0.01, 0.0, 0.0]);
+            let mut fresh = ControlPath::new(&s, entry).unwrap();
+            assert_eq!(p.command(0.0, &y).unwrap(), fresh.command(0.0, &y).unwrap());
         }
     }
 }

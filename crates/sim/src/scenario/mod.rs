@@ -175,7 +175,12 @@ impl Scenario {
             let (k, v) = o
                 .split_once('=')
                 .ok_or_else(|| ScenarioError::BadOverride {
-                    arg: o.clone(),
+                    // An empty argument still gets a name the user can find.
+                    arg: if o.trim().is_empty() {
+                        format!("--set {o:?}")
+                    } else {
+                        o.clone()
+                    },
                     reason: "expected key.path=value".into(),
                 })?;
             set_path(&mut table, k.trim(), parse_value(v.trim()))?;
@@ -607,6 +612,18 @@ mod tests {
                 assert!((excess - 0.03).abs() < 1e-12);
             }
             other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn an_empty_override_is_named() {
+        for o in ["", "   "] {
+            let e = Scenario::load("paper-sim", &[o.to_string()]).unwrap_err();
+            let ScenarioError::BadOverride { arg, .. } = &e else {
+                panic!("{e}")
+            };
+            assert!(arg.starts_with("--set \""), "{e}");
+            assert!(e.to_string().contains("key.path=value"), "{e}");
         }
     }
 
