@@ -200,7 +200,9 @@ log "merged: $(same_rows "${W}/r1/sweep.csv" "${W}/all/sweep.csv")"
 #    time-limit signal, which requeues itself.
 job=$(submit "${W}/r2")
 job=${job%%;*}
-log "submitted array ${job}"
+# Task 2 waits (held) until task 1 is dealt with, so that it cannot finish unobserved.
+scontrol hold "${job}_2"
+log "submitted array ${job} (task 2 held)"
 wait_mid_run() { # task, journal: until the task has journaled some runs but not all
     local t=0 n
     while :; do
@@ -226,6 +228,7 @@ done
 scontrol requeue "${job}_1"
 scontrol update JobId="${job}_1" StartTime=now >/dev/null 2>&1 || true
 log "task 1 requeued"
+scontrol release "${job}_2"
 n2=$(wait_mid_run 2)
 scancel --signal=TERM --batch "${job}_2"
 log "task 2 sent SIGTERM after ${n2} of 120 runs"
