@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Real-time loop on loopback at 1 kHz: `helictl fly` against `helictl rig serve` with the
-# float and the level channel, and against the in-process rig with and without a spin
+# float and the level channel and with signed datagrams (float), and against the in-process rig with and without a spin
 # window. Prints one line per case: lateness, compute time and round trip (p50/p99/max,
 # µs), deadline misses, payload and on-wire bytes per second (controller → rig).
 # Usage: scripts/bench-rig.sh [SECONDS] (default 10), after `cargo build --release`.
@@ -24,13 +24,20 @@ print(line)
 PY
 }
 
-for ch in float levels; do
-    "$H" rig serve paper-sim --listen 127.0.0.1:0 --sessions 1 -q >"$tmp/serve-$ch" &
-    for _ in $(seq 50); do [[ -s "$tmp/serve-$ch" ]] && break; sleep 0.1; done
-    addr="$(head -1 "$tmp/serve-$ch" | awk '{print $3}')"
-    "$H" fly paper-sim --rig "udp://$addr" --duration "$secs" --channel "$ch" --out "$tmp/$ch" -q
+"$H" rig keygen "$tmp/rig.key" -q
+for case in float levels signed; do
+    ch="$case"
+    key=()
+    if [[ "$case" == signed ]]; then
+        ch=float
+        key=(--key "$tmp/rig.key")
+    fi
+    "$H" rig serve paper-sim --listen 127.0.0.1:0 --sessions 1 -q "${key[@]}" >"$tmp/serve-$case" &
+    for _ in $(seq 50); do [[ -s "$tmp/serve-$case" ]] && break; sleep 0.1; done
+    addr="$(head -1 "$tmp/serve-$case" | awk '{print $3}')"
+    "$H" fly paper-sim --rig "udp://$addr" --duration "$secs" --channel "$ch" --out "$tmp/$case" -q "${key[@]}"
     wait
-    report "udp $ch" "$tmp/$ch"
+    report "udp $case" "$tmp/$case"
 done
 for spin in 0 50; do
     "$H" fly paper-sim --rig sim --duration "$secs" --spin-us "$spin" --out "$tmp/sim$spin" -q
