@@ -145,12 +145,12 @@ pub fn sweep(data: &[u8]) {
         return;
     }
     // The base scenario must be a preset: a fuzzed path would read the machine's files.
-    if let Ok(t) = text.parse::<toml::Table>() {
-        if let Some(toml::Value::String(sc)) = t.get("scenario") {
-            if !PRESETS.iter().any(|(n, _)| n == sc) && (sc.contains('/') || sc.contains('.')) {
-                return;
-            }
-        }
+    if let Ok(t) = text.parse::<toml::Table>()
+        && let Some(toml::Value::String(sc)) = t.get("scenario")
+        && !PRESETS.iter().any(|(n, _)| n == sc)
+        && (sc.contains('/') || sc.contains('.'))
+    {
+        return;
     }
     let dir = std::path::Path::new("/nonexistent-helictl-fuzz");
     let sw = match Sweep::from_toml(text, "fuzz-sweep.toml", dir) {

@@ -235,7 +235,7 @@ impl Rng {
     /// Mostly values of the rig's scale, one in 64 anywhere from 10^-300 to 10^300.
     fn value(&mut self) -> Real {
         let s = if self.next() & 1 == 0 { 1.0 } else { -1.0 };
-        if self.next() % 64 == 0 {
+        if self.next().is_multiple_of(64) {
             s * libm::pow(10.0, 600.0 * self.unit() - 300.0)
         } else {
             s * 2.0 * self.unit()
