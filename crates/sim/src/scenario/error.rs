@@ -113,6 +113,18 @@ pub(super) fn classify(path: String, message: String) -> ScenarioError {
             .or_else(|| message.find(marker).map(|p| &message[p + marker.len()..]))
         {
             let key = rest.split('`').next().unwrap_or("").to_string();
+            if key.is_empty() {
+                // A key with a backtick (or nothing) in it: the message cannot be taken
+                // apart, so it is passed on whole, with where it happened.
+                return ScenarioError::Invalid {
+                    path: if path.is_empty() {
+                        "(top level)".into()
+                    } else {
+                        path
+                    },
+                    message: message.escape_debug().to_string(),
+                };
+            }
             let valid: Vec<String> = rest
                 .split('`')
                 .skip(1)
@@ -155,7 +167,14 @@ pub(super) fn classify(path: String, message: String) -> ScenarioError {
             };
         }
     }
-    ScenarioError::Invalid { path, message }
+    ScenarioError::Invalid {
+        path: if path.is_empty() {
+            "(top level)".into()
+        } else {
+            path
+        },
+        message,
+    }
 }
 
 impl ScenarioError {

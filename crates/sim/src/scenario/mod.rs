@@ -615,6 +615,20 @@ mod tests {
         }
     }
 
+    /// Found by fuzzing: a key with a backtick and NULs in it broke the unknown-key message
+    /// apart into an error that named nothing.
+    #[test]
+    fn a_key_with_a_backtick_is_still_located() {
+        for o in ["`\0\0\0ocnation=0.05", "sim.`x=1"] {
+            let e = Scenario::load("paper-sim", &[o.to_string()]).unwrap_err();
+            match &e {
+                ScenarioError::Invalid { path, .. } => assert!(!path.is_empty(), "{e}"),
+                ScenarioError::UnknownKey { key, .. } => assert!(!key.is_empty(), "{e}"),
+                other => panic!("{other}"),
+            }
+        }
+    }
+
     #[test]
     fn an_empty_override_is_named() {
         for o in ["", "   "] {
