@@ -477,3 +477,14 @@ fn the_shipped_sweeps_load_and_check() {
         s.validate().unwrap_or_else(|e| panic!("run {id}: {e}"));
     }
 }
+
+/// A device or a directory named as a sweep file is refused without being read (reading
+/// `/dev/zero` whole would never end and fill memory).
+#[test]
+fn a_sweep_file_that_is_not_a_regular_file_is_refused_at_once() {
+    for p in ["/dev/zero", "/tmp"] {
+        let e = helictl_sim::sweep::Sweep::load(std::path::Path::new(p)).unwrap_err();
+        let m = e.to_string();
+        assert!(m.contains(p) && m.contains("not a regular file"), "{m}");
+    }
+}

@@ -44,14 +44,22 @@ pub fn read_source(spec: &str) -> Result<(String, String), ScenarioError> {
     })
 }
 
-/// The text of a regular file of at most [`MAX_SCENARIO_BYTES`].
-fn read_capped(path: &Path) -> Result<String, String> {
+/// The text of a regular file of at most [`MAX_SCENARIO_BYTES`] (scenario and sweep files):
+/// anything else (a device, a FIFO, a directory, a larger file) is an error in words,
+/// without reading it.
+pub fn read_capped(path: &Path) -> Result<String, String> {
     use std::io::Read;
     let too_big = |n: u64| {
         format!(
-            "the file has {n} bytes or more, above the limit of {MAX_SCENARIO_BYTES} bytes (16 MiB) for a scenario file"
+            "the file has {n} bytes or more, above the limit of {MAX_SCENARIO_BYTES} bytes (16 MiB) for a scenario or sweep file"
         )
     };
+    if !path.is_file() {
+        return Err(match std::fs::metadata(path) {
+            Err(e) => e.to_string(),
+            Ok(_) => "not a regular file".into(),
+        });
+    }
     let f = std::fs::File::open(path).map_err(|e| e.to_string())?;
     let len = f.metadata().map_err(|e| e.to_string())?.len();
     if len > MAX_SCENARIO_BYTES {

@@ -99,12 +99,13 @@ fn sha256_hex(bytes: &[u8]) -> String {
 }
 
 impl Sweep {
-    /// Reads and parses the sweep file at `path`; a relative scenario path is resolved
-    /// against the file's folder.
+    /// Reads and parses the sweep file at `path` (a regular file of at most 16 MiB, so a
+    /// device or a huge file can neither hang nor fill memory); a relative scenario path is
+    /// resolved against the file's folder.
     pub fn load(path: &Path) -> Result<Sweep, SweepError> {
-        let text = std::fs::read_to_string(path).map_err(|e| SweepError::Io {
+        let text = crate::scenario::read_capped(path).map_err(|message| SweepError::Io {
             path: path.display().to_string(),
-            message: e.to_string(),
+            message,
         })?;
         let dir = path.parent().unwrap_or(Path::new(""));
         Sweep::from_toml(&text, &path.display().to_string(), dir)
