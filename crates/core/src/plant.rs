@@ -113,6 +113,25 @@ impl State {
 }
 
 impl PlantParams {
+    /// The eleven parameters with their scenario-format names (`J_f`, `J_d`, `l`, `m`, `D_f`,
+    /// `D_d`, `K_pp`, `K_py`, `K_yp`, `K_yy`, `g`), in that order: one list for every
+    /// binding or table that spells them out.
+    pub fn named(&self) -> [(&'static str, Real); 11] {
+        [
+            ("J_f", self.j_f),
+            ("J_d", self.j_d),
+            ("l", self.l),
+            ("m", self.m),
+            ("D_f", self.d_f),
+            ("D_d", self.d_d),
+            ("K_pp", self.k_pp),
+            ("K_py", self.k_py),
+            ("K_yp", self.k_yp),
+            ("K_yy", self.k_yy),
+            ("g", self.g),
+        ]
+    }
+
     /// Table II of the paper.
     pub fn paper() -> Self {
         PlantParams {

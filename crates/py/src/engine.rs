@@ -228,24 +228,7 @@ pub fn trace_columns(trace: &Trace) -> Vec<Real> {
     let n = trace.samples.len();
     let mut out = vec![0.0; COLUMNS * n];
     for (k, s) in trace.samples.iter().enumerate() {
-        let row = [
-            s.t,
-            s.x[0],
-            s.x[1],
-            s.x[2],
-            s.x[3],
-            s.qd[0],
-            s.qd[1],
-            s.z1[0],
-            s.z1[1],
-            s.c,
-            s.u_cmd[0],
-            s.u_cmd[1],
-            s.v_app[0],
-            s.v_app[1],
-            s.theta_hat_norm,
-            s.delta_hat,
-        ];
+        let row = s.columns();
         for (j, v) in row.into_iter().enumerate() {
             out[j * n + k] = v;
         }

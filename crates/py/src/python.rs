@@ -239,19 +239,7 @@ impl PyPlant {
     fn parameters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let p = self.inner.parameters();
         let d = PyDict::new(py);
-        for (k, v) in [
-            ("J_f", p.j_f),
-            ("J_d", p.j_d),
-            ("l", p.l),
-            ("m", p.m),
-            ("D_f", p.d_f),
-            ("D_d", p.d_d),
-            ("K_pp", p.k_pp),
-            ("K_py", p.k_py),
-            ("K_yp", p.k_yp),
-            ("K_yy", p.k_yy),
-            ("g", p.g),
-        ] {
+        for (k, v) in p.named() {
             d.set_item(k, v)?;
         }
         Ok(d)

@@ -47,6 +47,30 @@ pub struct Sample {
     pub delta_hat: Real,
 }
 
+impl Sample {
+    /// The row's values in the order of [`TRACE_HEADER`] then [`DIAGNOSTIC_HEADER`].
+    pub fn columns(&self) -> [Real; TRACE_HEADER.len() + DIAGNOSTIC_HEADER.len()] {
+        [
+            self.t,
+            self.x[0],
+            self.x[1],
+            self.x[2],
+            self.x[3],
+            self.qd[0],
+            self.qd[1],
+            self.z1[0],
+            self.z1[1],
+            self.c,
+            self.u_cmd[0],
+            self.u_cmd[1],
+            self.v_app[0],
+            self.v_app[1],
+            self.theta_hat_norm,
+            self.delta_hat,
+        ]
+    }
+}
+
 /// A recorded run: samples in time order plus the sample period.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Trace {
