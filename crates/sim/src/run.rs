@@ -80,6 +80,7 @@ pub fn build(scenario: &Scenario, entry: &ControllerEntry) -> Result<Simulation,
         sample_period: scenario.sim.sample_period,
         samples: scenario.sim.samples(),
         x0: [i.q1[0], i.q1[1], i.q2[0], i.q2[1]],
+        rhs_budget: crate::scenario::MAX_RHS_EVALS,
     })
 }
 
@@ -189,6 +190,38 @@ mod tests {
             let applied: Real = r.trace.samples.iter().map(|x| x.v_app[i].powi(2)).sum();
             assert_eq!(a.control_energy, applied * s.sim.sample_period);
         }
+    }
+
+    #[test]
+    fn an_adaptive_run_past_its_work_budget_stops_with_an_integrator_error() {
+        let sets = [
+            "sim.duration=0.5".to_string(),
+            "sim.integrator=\"dopri5\"".into(),
+        ];
+        let s = Scenario::load("paper-sim", &sets).unwrap();
+        let entry = s.controllers.iter().find(|c| c.name == "proposed").unwrap();
+        struct Discard;
+        impl Observer for Discard {
+            fn on_sample(&mut self, _: usize, _: &crate::trace::Sample) {}
+            fn on_finish(&mut self, _: &Termination) {}
+        }
+        let mut sim = build(&s, entry).unwrap();
+        let full = sim.run(&mut Discard).rhs_evals;
+        assert!(full > 500, "{full}");
+        let mut sim = build(&s, entry).unwrap();
+        sim.rhs_budget = full / 2;
+        let r = sim.run(&mut Discard);
+        let Termination::Integrator { t, message } = &r.termination else {
+            panic!("{:?}", r.termination)
+        };
+        assert!(message.contains("work budget"), "{message}");
+        assert!(*t > 0.1 && *t < 0.5, "stopped at {t}");
+        assert!(
+            r.rhs_evals > full / 2 && r.rhs_evals < full,
+            "{}",
+            r.rhs_evals
+        );
+        assert_eq!(r.samples, (t / s.sim.sample_period).round() as usize);
     }
 
     #[test]

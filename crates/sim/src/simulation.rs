@@ -211,6 +211,11 @@ pub struct Simulation {
     pub samples: usize,
     /// Initial true state x_0.
     pub x0: [Real; 4],
+    /// Most right-hand-side evaluations the run may take (the work budget,
+    /// [`MAX_RHS_EVALS`](crate::scenario::MAX_RHS_EVALS) from a scenario): once the
+    /// integrator has used more, the run ends with [`Termination::Integrator`] at the sample
+    /// reached. It bounds an adaptive integrator whose tolerances make every sample costly.
+    pub rhs_budget: u64,
 }
 
 impl Simulation {
@@ -260,7 +265,22 @@ impl Simulation {
             };
             let t1 = (k + 1) as Real * ts;
             match self.integrator.advance(&mut rhs, t, t1, &mut x) {
-                Ok(stats) => rhs_evals += stats.rhs_evals,
+                Ok(stats) => {
+                    rhs_evals += stats.rhs_evals;
+                    if rhs_evals > self.rhs_budget {
+                        termination = Termination::Integrator {
+                            t: t1,
+                            message: format!(
+                                "the run used {rhs_evals} right-hand-side evaluations by \
+                                 t = {t1} s, more than its work budget of {} \
+                                 (MAX_RHS_EVALS); loosen sim.rtol/sim.atol or shorten \
+                                 sim.duration",
+                                self.rhs_budget
+                            ),
+                        };
+                        break;
+                    }
+                }
                 Err(IntegrateError::NonFinite { t, index }) => {
                     termination = Termination::NonFinite {
                         t,

@@ -43,6 +43,13 @@ use error::classify;
 /// (a recorded trace of that length takes about 256 MB).
 pub const MAX_SAMPLES: usize = 2_000_000;
 
+/// Most right-hand-side evaluations of the true plant one run may take: 10⁹, the work
+/// budget (10–20 s of computing on one core). With `integrator = "rk4"` a run needs exactly
+/// 4 · samples · substeps, checked by validation (`sim.substeps`); with `"dopri5"` the count
+/// depends on the trajectory and the run stops with an integrator error once it passes the
+/// budget ([`Simulation::rhs_budget`](crate::simulation::Simulation::rhs_budget)).
+pub const MAX_RHS_EVALS: u64 = 1_000_000_000;
+
 /// The shipped presets: name and TOML text.
 pub const PRESETS: [(&str, &str); 6] = [
     (
@@ -363,6 +370,23 @@ impl Scenario {
                 cap: MAX_SAMPLES,
             });
         }
+        if sim.integrator == IntegratorKind::Rk4 {
+            let evals = 4 * sim.samples() as u64 * u64::from(sim.substeps);
+            if evals > MAX_RHS_EVALS {
+                return Err(ScenarioError::Range {
+                    field: "sim.substeps".into(),
+                    message: format!(
+                        "{} is out of range here: {} samples × {} RK4 steps × 4 evaluations = \
+                         {evals} right-hand-side evaluations exceed the work budget of \
+                         {MAX_RHS_EVALS} (MAX_RHS_EVALS); lower sim.substeps, shorten \
+                         sim.duration or lengthen sim.sample_period",
+                        sim.substeps,
+                        sim.samples(),
+                        sim.substeps
+                    ),
+                });
+            }
+        }
         self.plant
             .params()
             .validate()
@@ -648,6 +672,46 @@ mod tests {
             .validate()
             .unwrap_err();
         assert!(matches!(e, ScenarioError::TooManySteps { .. }), "{e}");
+    }
+
+    #[test]
+    fn rk4_work_beyond_the_budget_is_rejected_naming_substeps() {
+        // 2e6 samples (the MAX_SAMPLES cap) × 10 000 substeps: 8e10 evaluations, hours of
+        // computing, every value inside its own range.
+        let sets = ["sim.duration=2000".to_string(), "sim.substeps=10000".into()];
+        let e = Scenario::load("paper-sim", &sets)
+            .unwrap()
+            .validate()
+            .unwrap_err();
+        let ScenarioError::Range { field, message } = &e else {
+            panic!("{e}")
+        };
+        assert_eq!(field, "sim.substeps");
+        assert!(message.contains("80000000000"), "{message}");
+        assert!(message.contains("work budget"), "{message}");
+        // the largest RK4 run inside the budget is accepted: 2e6 samples × 125 substeps
+        let sets = ["sim.duration=2000".to_string(), "sim.substeps=125".into()];
+        Scenario::load("paper-sim", &sets)
+            .unwrap()
+            .validate()
+            .unwrap();
+        let sets = ["sim.duration=2000".to_string(), "sim.substeps=126".into()];
+        assert!(
+            Scenario::load("paper-sim", &sets)
+                .unwrap()
+                .validate()
+                .is_err()
+        );
+        // Dormand–Prince ignores substeps: its work is bounded while it runs
+        let sets = [
+            "sim.duration=2000".to_string(),
+            "sim.substeps=10000".into(),
+            "sim.integrator=\"dopri5\"".into(),
+        ];
+        Scenario::load("paper-sim", &sets)
+            .unwrap()
+            .validate()
+            .unwrap();
     }
 
     #[test]
