@@ -99,10 +99,11 @@ fn finite_time_with_default_leakage_stays_bounded() {
         "finite-time: max ratio {} rms {:?} max state {}",
         o.max_ratio, o.rms_last_half, o.max_abs_state
     );
-    assert!(o.max_abs_state < 10.0, "state grew to {}", o.max_abs_state);
-    assert!(
-        o.rms_last_half.iter().all(|r| *r < 0.05),
-        "{:?}",
-        o.rms_last_half
-    );
+    // measured: RMS 9.6e-6 / 1.2e-5 rad, largest state 0.34; the bounds are those of the
+    // proposed law above (an order of magnitude over the result), so that a wrong term
+    // which still keeps the loop bounded is caught
+    assert!(o.max_abs_state < 0.5, "state grew to {}", o.max_abs_state);
+    for (axis, rms) in o.rms_last_half.iter().enumerate() {
+        assert!(*rms < 1e-4, "axis {axis}: RMS over the last 10 s = {rms}");
+    }
 }

@@ -1,5 +1,6 @@
-//! paper-sim through the library: integrators agree, the proposed controller stays inside
-//! c, PD shows its steady offset, every controller and both plant presets run.
+//! paper-sim through the library: the proposed controller stays inside c, PD shows its
+//! steady offset, every controller and both plant presets run. (The integrators' agreement
+//! is pinned to fourth order in `paper_bounds.rs`.)
 
 use helictl_core::controller::ControllerParams;
 use helictl_sim::run::{RunResult, run};
@@ -18,24 +19,6 @@ fn load(sets: &[&str]) -> Scenario {
 fn run_named(s: &Scenario, name: &str) -> RunResult {
     let e = s.controllers.iter().find(|c| c.name == name).unwrap();
     run(s, e, None).unwrap()
-}
-
-#[test]
-fn rk4_and_dormand_prince_agree_to_a_microradian() {
-    let a = load(&["sim.duration=5"]);
-    let b = load(&["sim.duration=5", "sim.integrator=dopri5"]);
-    let ra = run_named(&a, "proposed");
-    let rb = run_named(&b, "proposed");
-    assert!(ra.summary.complete && rb.summary.complete);
-    let mut worst: f64 = 0.0;
-    for (x, y) in ra.trace.samples.iter().zip(&rb.trace.samples) {
-        assert_eq!(x.t, y.t);
-        worst = worst
-            .max((x.x[0] - y.x[0]).abs())
-            .max((x.x[1] - y.x[1]).abs());
-    }
-    assert!(worst < 1e-6, "max angle difference {worst} rad");
-    assert!(rb.summary.rhs_evals > 0);
 }
 
 #[test]
