@@ -59,7 +59,7 @@ for entry in "${RUNS[@]}"; do
     --package "$package" \
     --file "$file" \
     --test-package "$tests" \
-    --profile release \
+    --profile mutants \
     --timeout "$TIMEOUT" \
     --jobs "$JOBS" \
     --output "$OUT/$name" \
