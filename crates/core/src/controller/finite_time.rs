@@ -84,14 +84,34 @@ impl FiniteTimeParams {
     }
 }
 
-/// `sig^a(x)` with its linear core, on a dual number.
-#[inline]
-pub(crate) fn sig_dual(x: Dual, a: Real, v: Real) -> Dual {
-    if x.re.abs() < v {
-        x.scale(libm::pow(v, a - 1.0))
-    } else {
-        let m = Dual::new(x.re.abs(), x.du * x.re.signum()).powf(a);
-        if x.re < 0.0 { -m } else { m }
+/// `sig^a(x)` with its linear core `x·v^(a−1)` for |x| < v: the exponent, the core's
+/// half-width and its slope, computed once (the slope is what every step in the core uses).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Sig {
+    a: Real,
+    v: Real,
+    slope: Real,
+}
+
+impl Sig {
+    /// sig^a with its linear core on |x| < v.
+    pub(crate) fn new(a: Real, v: Real) -> Self {
+        Sig {
+            a,
+            v,
+            slope: libm::pow(v, a - 1.0),
+        }
+    }
+
+    /// `sig^a(x)` on a dual number.
+    #[inline]
+    pub(crate) fn eval(&self, x: Dual) -> Dual {
+        if x.re.abs() < self.v {
+            x.scale(self.slope)
+        } else {
+            let m = Dual::new(x.re.abs(), x.du * x.re.signum()).powf(self.a);
+            if x.re < 0.0 { -m } else { m }
+        }
     }
 }
 
@@ -103,6 +123,8 @@ pub struct FiniteTime {
     constraint: Constraint,
     ts: Real,
     net: RbfNetwork,
+    /// sig^(2γ−1) of α and u.
+    sig: Sig,
     theta_hat: Weights,
     phi: Basis,
     diag: Diagnostics,
@@ -119,6 +141,7 @@ impl FiniteTime {
             constraint: ctx.constraint,
             ts: ctx.sample_period,
             net: RbfNetwork::new(p.nodes, &p.centers, p.width_sq)?,
+            sig: Sig::new(2.0 * p.gamma - 1.0, p.sig_linear),
             theta_hat: Weights::zero(),
             phi: Basis::new(p.nodes),
             diag: Diagnostics::default(),
@@ -127,9 +150,7 @@ impl FiniteTime {
 
     /// α and α̇ from z1 (seeded with ż1) and q̇_d (seeded with q̈_d).
     pub(crate) fn virtual_control(&self, z1: [Dual; 2], qd_dot: [Dual; 2]) -> [Dual; 2] {
-        let a = 2.0 * self.p.gamma - 1.0;
-        let v = self.p.sig_linear;
-        [0, 1].map(|i| qd_dot[i] - z1[i].scale(0.5) - sig_dual(z1[i], a, v).scale(self.p.k1))
+        [0, 1].map(|i| qd_dot[i] - z1[i].scale(0.5) - self.sig.eval(z1[i]).scale(self.p.k1))
     }
 }
 
@@ -148,10 +169,9 @@ impl Controller for FiniteTime {
         let alpha = Vec2::new(al[0].re, al[1].re);
         let alpha_dot = Vec2::new(al[0].du, al[1].du);
         let z2 = y.q2 - alpha;
-        let a = 2.0 * p.gamma - 1.0;
         let sig2 = Vec2::new(
-            sig_dual(Dual::constant(z2[0]), a, p.sig_linear).re,
-            sig_dual(Dual::constant(z2[1]), a, p.sig_linear).re,
+            self.sig.eval(Dual::constant(z2[0])).re,
+            self.sig.eval(Dual::constant(z2[1])).re,
         );
 
         self.phi.eval(&self.net, &nn_input(y, r));
