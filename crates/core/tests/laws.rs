@@ -393,3 +393,61 @@ fn finite_time_weights_follow_their_sigma_modification_law() {
         u2 - u1
     );
 }
+
+// ---------------------------------------------------------------------------------------
+// reset
+
+/// `reset` returns every controller to the state it was built in: after some steps and a
+/// reset its diagnostics are a fresh controller's, and from there it gives bit for bit the
+/// commands and diagnostics of a fresh one (a sweep or a binding reuses controllers).
+#[test]
+fn reset_returns_every_controller_to_its_initial_state() {
+    use helictl_core::controller::{AnyController, ControllerParams};
+    let mut steps = heapless::Vec::new();
+    steps.push([0.002, 2.0, 3.0]).unwrap();
+    let kinds = [
+        ControllerParams::Proposed(ProposedParams::default()),
+        ControllerParams::ProposedUnconstrained(ProposedParams::default()),
+        ControllerParams::Pd(PdParams::default()),
+        ControllerParams::PdGravity(PdParams::default()),
+        ControllerParams::FiniteTime(FiniteTimeParams::default()),
+        ControllerParams::OpenLoop(OpenLoopParams {
+            voltage: [1.0, -1.0],
+            steps,
+        }),
+    ];
+    let c = ctx(1e-3);
+    // states near the reference, inside the constraint c = 0.02
+    let path = |k: usize| {
+        let s = k as Real * 1e-3;
+        (
+            s,
+            State::from_array([0.01 * (3.0 * s).cos(), -0.008, 0.2 * s, -0.1]),
+            sample([0.0, 0.0], [0.0, 0.0]),
+        )
+    };
+    for params in &kinds {
+        let name = params.kind_name();
+        let mut used = AnyController::new(params, &c).unwrap();
+        for k in 0..50 {
+            let (t, y, r) = path(k);
+            used.step(t, &y, &r);
+        }
+        used.reset();
+        let mut fresh = AnyController::new(params, &c).unwrap();
+        assert_eq!(
+            used.diagnostics(),
+            fresh.diagnostics(),
+            "{name}: after reset"
+        );
+        for k in 0..50 {
+            let (t, y, r) = path(k);
+            let (a, b) = (used.step(t, &y, &r), fresh.step(t, &y, &r));
+            assert_eq!(
+                (a[0].to_bits(), a[1].to_bits()),
+                (b[0].to_bits(), b[1].to_bits())
+            );
+            assert_eq!(used.diagnostics(), fresh.diagnostics(), "{name}: step {k}");
+        }
+    }
+}
