@@ -7,7 +7,9 @@ use std::path::{Path, PathBuf};
 use anyhow::anyhow;
 use helictl_core::Real;
 use helictl_core::plant::PlantPreset;
-use helictl_sim::identify::{self, Columns, Fit, Identification, IdentifyConfig, Record};
+use helictl_sim::identify::{
+    self, Columns, Fit, Identification, IdentifyConfig, Record, Refinement,
+};
 use helictl_sim::scenario::Scenario;
 use serde::Serialize;
 
@@ -37,6 +39,12 @@ pub struct IdentifyArgs {
     /// beside the record, when present).
     #[arg(long)]
     pub scenario: Option<String>,
+    /// Refine by re-simulating the record's closed loop (its scenario's controller,
+    /// reference, excitation, sensor model and quantizer) instead of the open-loop
+    /// segments; needs the scenario and a controller that is not open loop. Off by default:
+    /// on encoder-quantized records it is measured to be less accurate (docs/identify.md).
+    #[arg(long)]
+    pub closed_loop: bool,
     /// Output directory (default: out/identify).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -132,7 +140,8 @@ pub fn identify(a: &IdentifyArgs, quiet: bool) -> CliResult {
         cfg.m = m.unwrap_or(cfg.m);
         cfg.l = l.unwrap_or(cfg.l);
     }
-    let id = identify::identify(&rec, &cfg).map_err(|e| match e {
+    cfg.closed_loop = a.closed_loop;
+    let id = identify::identify_with(&rec, &cfg, scenario.as_ref()).map_err(|e| match e {
         identify::IdentifyError::Fit { .. } => failed(anyhow!("{}: {e}", a.data.display())),
         e => input(anyhow!("{}: {e}", a.data.display())),
     })?;
@@ -168,7 +177,7 @@ pub fn identify(a: &IdentifyArgs, quiet: bool) -> CliResult {
         measured: [&rec.theta, &rec.psi],
         segments: [&id.simulated[0], &id.simulated[1]],
         closed_loop: cl,
-        nrmse: (id.fit.nrmse, closed.as_ref().map(|c| c.1.nrmse)),
+        nrmse: (id.segments_fit.nrmse, closed.as_ref().map(|c| c.1.nrmse)),
     };
     identify_plot::render(&fig, &out.join("identify")).map_err(failed)?;
     if !quiet {
@@ -209,8 +218,13 @@ fn print_table(id: &Identification, closed: Option<&Fit>, out: &Path) {
         }
     }
     println!("{}", id.identifiability.message);
+    println!("refinement: {}", id.refinement_note);
+    let what = match id.refinement {
+        Refinement::ClosedLoop => "closed-loop refinement",
+        Refinement::OpenLoopSegments => "segment simulations",
+    };
     println!(
-        "condition number {:.3e}; NRMSE θ {:.3e}, ψ {:.3e} (segment simulations)",
+        "condition number {:.3e}; NRMSE θ {:.3e}, ψ {:.3e} ({what})",
         id.condition_number, id.fit.nrmse[0], id.fit.nrmse[1]
     );
     if let Some(c) = closed {

@@ -18,15 +18,29 @@
 //!    local-line slope. A least-squares fit per axis ([`lm::linear_least_squares`], columns
 //!    scaled by the prior's values) gives the start.
 //! 2. **Output error.** Levenberg–Marquardt ([`lm::levenberg_marquardt`]) on the simulated
-//!    response: the record is cut into segments of [`IdentifyConfig::segment`] seconds, each
-//!    simulated from its own initial state (estimated along with the parameters) with the
-//!    recorded voltages held over each sample, by the simulator's RK4 and the true-plant model
+//!    response, in two forms:
+//!
+//!    a. *Open-loop segments* (the default, and always the start of b): the record is cut
+//!    into segments of [`IdentifyConfig::segment`] seconds, each simulated from its own
+//!    initial state (estimated along with the parameters) with the recorded voltages held
+//!    over each sample, by the simulator's RK4 and the true-plant model
 //!    (`uncertainty::TruePlant`, the code every run integrates). The residuals are the
 //!    simulated minus the measured angles, each axis weighted by the inverse of its residual
 //!    RMS. Segments because a 40 s open-loop simulation of the yaw axis, which has no
-//!    restoring torque, drifts away from the record on any parameter error, and a closed-loop
-//!    re-simulation through the quantizer and the encoder is not differentiable; the
-//!    closed-loop re-simulation ([`resimulate`]) is how the fit is judged instead.
+//!    restoring torque, drifts away from the record on any parameter error.
+//!
+//!    b. *Closed loop* ([`IdentifyConfig::closed_loop`], with the record's scenario given to
+//!    [`identify_with`] and a controller that is not open loop): every residual evaluation
+//!    re-simulates the whole record with the scenario's controller, reference, excitation,
+//!    sensor model (its noise off) and quantizer, the candidate plant as the true plant
+//!    (module `cl`). Its inputs are the reference and the dither, which the measurement
+//!    noise does not reach; but the re-simulation is not differentiable (an encoder count
+//!    or a quantizer level that switches one sample earlier moves the trajectory), so its
+//!    Jacobian is a central difference of step [`IdentifyConfig::closed_loop_step`] over a
+//!    cost that is rough on the scale of one count. Measured on the synthetic records it
+//!    is less accurate than a (docs/identify.md), hence not the default.
+//!
+//!    The closed-loop re-simulation ([`resimulate`]) judges the fit either way.
 //! 3. **Uncertainty.** `s² (JᵀJ)⁻¹` over all estimated quantities (so the segments' initial
 //!    states are accounted for), its parameter block multiplied by the residuals' correlation
 //!    factor `1 + 2 Σ_k ρ_k` (encoder quantization makes consecutive residuals correlated, and
@@ -42,6 +56,7 @@
 //! [`IdentifyConfig::max_rel_std_error`]; `J_d` is then held at the prior, the other yaw
 //! values are reported as ratios, and the absolute values are marked as fixed by that choice.
 
+mod cl;
 pub mod lm;
 mod oe;
 pub mod record;
@@ -182,6 +197,14 @@ pub struct IdentifyConfig {
     pub substeps: u32,
     /// Most Levenberg–Marquardt iterations per pass.
     pub max_iterations: usize,
+    /// Refine by re-simulating the record's closed loop (step 2b of the module docs) when
+    /// [`identify_with`] is given a scenario whose controller closes the loop. Off by
+    /// default: on encoder-quantized records that refinement is measured to be less
+    /// accurate than the open-loop segments (docs/identify.md, "Closed-loop refinement").
+    pub closed_loop: bool,
+    /// Step of the closed-loop refinement's central-difference Jacobian, in parameters
+    /// scaled by the prior (0.005: 0.5 % of each prior value).
+    pub closed_loop_step: Real,
     /// Smallest `m l² (max cos²θ − min cos²θ)/J_d` for which the yaw axis counts as
     /// anchored.
     pub min_anchor: Real,
@@ -204,6 +227,8 @@ impl IdentifyConfig {
             max_rows: 10_000,
             substeps: 2,
             max_iterations: 40,
+            closed_loop: false,
+            closed_loop_step: 5e-3,
             min_anchor: 1e-2,
             max_rel_std_error: 0.1,
         }
@@ -230,6 +255,18 @@ impl IdentifyConfig {
             return Err(bad(
                 "lambda",
                 format!("{}: must be finite and > 0 (rad/s)", self.lambda),
+            ));
+        }
+        if !(self.closed_loop_step.is_finite()
+            && self.closed_loop_step > 0.0
+            && self.closed_loop_step < 0.5)
+        {
+            return Err(bad(
+                "closed-loop-step",
+                format!(
+                    "{}: must be finite, > 0 and < 0.5 (a fraction of each prior value)",
+                    self.closed_loop_step
+                ),
             ));
         }
         if !(self.segment.is_finite() && self.segment > 0.0) {
@@ -284,6 +321,9 @@ pub struct ParamEstimate {
     pub rel_std_error: Real,
     /// The equation-error (start) estimate (for `J_d` the prior, which that stage holds).
     pub equation_error: Real,
+    /// The open-loop segments' estimate (the start of the closed-loop refinement; `value`
+    /// itself when the refinement is the segments').
+    pub open_loop_segments: Real,
     /// The prior's value.
     pub prior: Real,
     /// Whether it was held at the prior (not identifiable from the record).
@@ -359,6 +399,17 @@ pub struct Identifiability {
     pub message: String,
 }
 
+/// Which output-error fit gave the estimates (`identify.json`, `refinement`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Refinement {
+    /// The record's closed loop re-simulated with its scenario's controller, reference and
+    /// excitation (step 2b of the module docs).
+    ClosedLoop,
+    /// Open-loop segments driven by the recorded voltages (step 2a).
+    OpenLoopSegments,
+}
+
 /// The result of [`identify`] (`identify.json`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Identification {
@@ -387,11 +438,18 @@ pub struct Identification {
     pub identifiability: Identifiability,
     /// Identifiable yaw ratios (always reported; the only yaw result when not identifiable).
     pub ratios: Vec<RatioEstimate>,
-    /// Output-error fit of the segment simulations.
+    /// Which output-error fit gave the estimates and their uncertainty.
+    pub refinement: Refinement,
+    /// Why that one: the closed loop was re-simulated, or why it could not be.
+    pub refinement_note: String,
+    /// Output-error fit of the refinement's simulation (the closed loop's, or the segments').
     pub fit: Fit,
+    /// Fit of the open-loop segment simulations (the same as `fit` without closed loop).
+    pub segments_fit: Fit,
     /// Equation-error fit (the filtered equations' residual relative to their left side).
     pub equation_error_nrmse: [Real; 2],
-    /// Levenberg–Marquardt iterations (both passes).
+    /// Levenberg–Marquardt iterations of the refinement (both passes of the segments, or
+    /// the closed loop's).
     pub iterations: usize,
     /// Whether LM met a tolerance.
     pub converged: bool,
@@ -402,6 +460,10 @@ pub struct Identification {
     /// The segment-simulated angles `[θ, ψ]` per sample (for figures; not in the JSON).
     #[serde(skip)]
     pub simulated: [Vec<Real>; 2],
+    /// The closed-loop simulated angles per sample with the estimates, when that was the
+    /// refinement (for figures; not in the JSON).
+    #[serde(skip)]
+    pub simulated_closed_loop: Option<[Vec<Real>; 2]>,
 }
 
 impl Identification {
@@ -555,8 +617,22 @@ fn equation_error(
     })
 }
 
-/// Identifies the plant from `rec` (see the module docs).
+/// Identifies the plant from `rec` alone (no scenario: the open-loop segments are the
+/// output-error fit); [`identify_with`] with `None`.
 pub fn identify(rec: &Record, cfg: &IdentifyConfig) -> Result<Identification, IdentifyError> {
+    identify_with(rec, cfg, None)
+}
+
+/// Identifies the plant from `rec` (see the module docs). With the record's `scenario`
+/// (the `scenario.toml` beside a helictl trace) whose controller closes the loop, the
+/// open-loop segments' estimate is refined by re-simulating that closed loop (step 2b);
+/// otherwise, or when the scenario cannot be aligned with the record (the reason is in
+/// [`Identification::refinement_note`]), the segments' estimate is the result.
+pub fn identify_with(
+    rec: &Record,
+    cfg: &IdentifyConfig,
+    scenario: Option<&Scenario>,
+) -> Result<Identification, IdentifyError> {
     cfg.validate()?;
     rec.check()?;
     let ts = rec.sample_period;
@@ -578,16 +654,67 @@ pub fn identify(rec: &Record, cfg: &IdentifyConfig) -> Result<Identification, Id
     // part, which the filtered products bias; the output error frees J_d.
     let ee = equation_error(rec, cfg, &rates, true)?;
     let mut j_d_rel = None;
-    let mut out = oe::fit(rec, cfg, &rates, &ee.values, fix_j_d)?;
+    let rel_j_d = |o: &oe::OeOutput| {
+        let k = o.free.iter().position(|&i| i == 4).unwrap_or(0);
+        o.std_errors[k] / o.values[4].abs()
+    };
+    let mut seg = oe::fit(rec, cfg, &rates, &ee.values, fix_j_d)?;
     if !fix_j_d {
-        let k = out.free.iter().position(|&i| i == 4).unwrap_or(0);
-        let rel = out.std_errors[k] / out.values[4].abs();
+        let rel = rel_j_d(&seg);
         j_d_rel = Some(rel);
         if rel > cfg.max_rel_std_error {
             fix_j_d = true;
-            out = oe::fit(rec, cfg, &rates, &ee.values, true)?;
+            seg = oe::fit(rec, cfg, &rates, &ee.values, true)?;
         }
     }
+    let prepared = match scenario {
+        _ if !cfg.closed_loop => Err("the closed-loop refinement was not asked for (--closed-loop)".to_string()),
+        Some(sc) => cl::prepare(rec, sc),
+        None => Err("no scenario is known for the record (a plain CSV; a helictl trace has its scenario.toml beside it)".to_string()),
+    };
+    let (refinement, refinement_note, closed) = match prepared {
+        Ok((sc, entry)) => {
+            let mut c = cl::fit(rec, cfg, &sc, &entry, &seg.values, fix_j_d)?;
+            if !fix_j_d {
+                let rel = rel_j_d(&c);
+                j_d_rel = Some(rel);
+                if rel > cfg.max_rel_std_error {
+                    fix_j_d = true;
+                    seg = oe::fit(rec, cfg, &rates, &ee.values, true)?;
+                    c = cl::fit(rec, cfg, &sc, &entry, &seg.values, true)?;
+                }
+            }
+            (
+                Refinement::ClosedLoop,
+                format!(
+                    "closed loop: the record re-simulated with its scenario's controller `{}`, reference, excitation and sensor model (sensor noise off), from the open-loop segments' estimate",
+                    entry.name
+                ),
+                Some(c),
+            )
+        }
+        Err(why) => (
+            Refinement::OpenLoopSegments,
+            format!("open-loop segments: {why}"),
+            None,
+        ),
+    };
+    let segments_fit = Fit::of(
+        [&rec.theta, &rec.psi],
+        [&seg.simulated[0], &seg.simulated[1]],
+    );
+    let seg_values = seg.values;
+    let segments = seg.segments;
+    let (out, simulated, simulated_closed_loop) = match closed {
+        Some(mut c) => {
+            let sim = std::mem::take(&mut c.simulated);
+            (c, seg.simulated, Some(sim))
+        }
+        None => {
+            let sim = std::mem::take(&mut seg.simulated);
+            (seg, sim, None)
+        }
+    };
 
     let mut params = cfg.prior;
     params.m = cfg.m;
@@ -610,6 +737,7 @@ pub fn identify(rec: &Record, cfg: &IdentifyConfig) -> Result<Identification, Id
                 std_error: se,
                 rel_std_error: se / out.values[i].abs().max(Real::MIN_POSITIVE),
                 equation_error: ee.values[i],
+                open_loop_segments: seg_values[i],
                 prior: get(&cfg.prior, i),
                 fixed: !out.free.contains(&i),
             }
@@ -650,10 +778,11 @@ pub fn identify(rec: &Record, cfg: &IdentifyConfig) -> Result<Identification, Id
             j_d_rel.unwrap_or(0.0)
         )
     };
-    let fit = Fit::of(
-        [&rec.theta, &rec.psi],
-        [&out.simulated[0], &out.simulated[1]],
-    );
+    let fit = match &simulated_closed_loop {
+        Some(c) => Fit::of([&rec.theta, &rec.psi], [&c[0], &c[1]]),
+        None => segments_fit.clone(),
+    };
+
     let rows = |m: &DMatrix<Real>| {
         (0..m.nrows())
             .map(|i| m.row(i).iter().copied().collect())
@@ -681,13 +810,17 @@ pub fn identify(rec: &Record, cfg: &IdentifyConfig) -> Result<Identification, Id
             message,
         },
         ratios,
+        refinement,
+        refinement_note,
         fit,
+        segments_fit,
         equation_error_nrmse: ee.nrmse,
         iterations: out.iterations,
         converged: out.converged,
-        segments: out.segments,
+        segments,
         segment_seconds: cfg.segment,
-        simulated: out.simulated,
+        simulated,
+        simulated_closed_loop,
     })
 }
 

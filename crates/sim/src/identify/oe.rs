@@ -212,15 +212,23 @@ fn correlation_factor(pb: &Problem, r: &DVector<Real>, axis: usize) -> Real {
                 .collect()
         })
         .collect();
+    correlation_factor_of(&seqs, 200)
+}
+
+/// `1 + 2 Σ_k ρ_k` of residual sequences `seqs` (their autocorrelation pooled over the
+/// sequences), summed over the lags `1..max_lag` until `ρ_k` first drops below 0.05: the
+/// factor by which correlated residuals inflate the variance of a least-squares estimate
+/// over what `s²(JᵀJ)⁻¹` (independent residuals) says.
+pub(super) fn correlation_factor_of(seqs: &[Vec<Real>], max_lag: usize) -> Real {
     let var: Real = seqs.iter().flatten().map(|x| x * x).sum::<Real>()
         / seqs.iter().map(Vec::len).sum::<usize>().max(1) as Real;
     if var <= 0.0 {
         return 1.0;
     }
     let mut f = 1.0;
-    for lag in 1..200 {
+    for lag in 1..max_lag {
         let (mut num, mut cnt) = (0.0, 0usize);
-        for s in &seqs {
+        for s in seqs {
             for k in lag..s.len() {
                 num += s[k] * s[k - lag];
                 cnt += 1;
@@ -287,11 +295,7 @@ pub(super) fn fit(
     let mut upper = DVector::from_element(p.len(), Real::INFINITY);
     for (k, &i) in pb.free.iter().enumerate() {
         let pr = get(&cfg.prior, i);
-        let (lo, hi) = match i {
-            0 | 4 => (1e-3, 1e3), // inertias > 0
-            1 | 5 => (0.0, 1e3),  // frictions ≥ 0
-            _ => (-1e3, 1e3),     // thrust constants: either sign
-        };
+        let (lo, hi) = bounds(i);
         lower[k] = lo;
         upper[k] = hi;
         p[k] = (start[i] / pr).clamp(lo, hi);
@@ -346,22 +350,7 @@ pub(super) fn fit(
         * (correlation_factor(&pb, &out.residuals, 0) + correlation_factor(&pb, &out.residuals, 1));
     let cf = cf.max(1.0);
     let cov_g = cov.cov.view((0, 0), (ng, ng)).into_owned() * cf;
-    let prior: Vec<Real> = pb.free.iter().map(|&i| get(&cfg.prior, i)).collect();
-    let covariance = DMatrix::from_fn(ng, ng, |a, b| cov_g[(a, b)] * prior[a] * prior[b]);
-    let std_errors: Vec<Real> = (0..ng)
-        .map(|a| covariance[(a, a)].max(0.0).sqrt())
-        .collect();
-    let correlations = DMatrix::from_fn(ng, ng, |a, b| {
-        let d = std_errors[a] * std_errors[b];
-        if d > 0.0 {
-            covariance[(a, b)] / d
-        } else if a == b {
-            1.0
-        } else {
-            0.0
-        }
-    });
-    let condition = condition_sym(&cov_g);
+    let (covariance, std_errors, correlations, condition) = uncertainty(&cov_g, &pb.free, cfg);
     let mut values = base;
     for (k, &i) in pb.free.iter().enumerate() {
         values[i] = out.p[k] * get(&cfg.prior, i);
@@ -391,4 +380,42 @@ pub(super) fn fit(
         segments: nseg,
         simulated,
     })
+}
+
+/// The physical covariance, standard errors and correlations of the free parameters from
+/// the covariance `cov_g` of their scaled values (each scaled by the prior's value), and the
+/// condition number of the scaled information matrix.
+pub(super) fn uncertainty(
+    cov_g: &DMatrix<Real>,
+    free: &[usize],
+    cfg: &IdentifyConfig,
+) -> (DMatrix<Real>, Vec<Real>, DMatrix<Real>, Real) {
+    let ng = free.len();
+    let prior: Vec<Real> = free.iter().map(|&i| get(&cfg.prior, i)).collect();
+    let covariance = DMatrix::from_fn(ng, ng, |a, b| cov_g[(a, b)] * prior[a] * prior[b]);
+    let std_errors: Vec<Real> = (0..ng)
+        .map(|a| covariance[(a, a)].max(0.0).sqrt())
+        .collect();
+    let correlations = DMatrix::from_fn(ng, ng, |a, b| {
+        let d = std_errors[a] * std_errors[b];
+        if d > 0.0 {
+            covariance[(a, b)] / d
+        } else if a == b {
+            1.0
+        } else {
+            0.0
+        }
+    });
+    let condition = condition_sym(cov_g);
+    (covariance, std_errors, correlations, condition)
+}
+
+/// Bounds of parameter `i` (of `PARAM_NAMES`) scaled by its prior: inertias positive,
+/// frictions non-negative, thrust constants of either sign, all within 1e3 of the prior.
+pub(super) fn bounds(i: usize) -> (Real, Real) {
+    match i {
+        0 | 4 => (1e-3, 1e3),
+        1 | 5 => (0.0, 1e3),
+        _ => (-1e3, 1e3),
+    }
 }

@@ -125,3 +125,135 @@ fn the_identified_plant_reproduces_the_closed_loop_record() {
     eprintln!("closed loop {fit:?}, segments {:?}", id.fit);
     assert!(fit.nrmse[0] < 0.05 && fit.nrmse[1] < 0.05, "{fit:?}");
 }
+
+#[test]
+fn the_closed_loop_refinement_is_used_when_asked_for_and_recovers_within_tolerance() {
+    let mut cfg = IdentifyConfig::new(PlantPreset::Quanser);
+    cfg.closed_loop = true;
+    for seed in [1, 2, 3] {
+        let (rec, s, truth) = synthetic(seed, 20.0, &[]);
+        let id = identify_with(&rec, &cfg, Some(&s)).unwrap();
+        assert_eq!(
+            id.refinement,
+            Refinement::ClosedLoop,
+            "{}",
+            id.refinement_note
+        );
+        assert!(
+            id.refinement_note.contains("pd-gravity"),
+            "{}",
+            id.refinement_note
+        );
+        let sim = id.simulated_closed_loop.as_ref().unwrap();
+        assert_eq!(sim[0].len(), rec.len());
+        assert!(
+            id.fit.nrmse[0] < 0.01 && id.fit.nrmse[1] < 0.01,
+            "{:?}",
+            id.fit
+        );
+        for (i, e) in id.estimates.iter().enumerate() {
+            let t = get(&truth, i);
+            let rel = (e.value - t).abs() / t.abs();
+            let seg = (e.open_loop_segments - t).abs() / t.abs();
+            eprintln!(
+                "seed {seed} {}: closed loop {rel:.2e} ({:.2} sigma), segments {seg:.2e}",
+                e.name,
+                (e.value - t).abs() / e.std_error
+            );
+            let tol = if i < 4 { 0.02 } else { 0.05 };
+            assert!(rel < tol, "seed {seed} {}: {} vs {t}", e.name, e.value);
+        }
+    }
+}
+
+#[test]
+fn the_refinement_falls_back_to_the_segments_and_says_why() {
+    let (rec, s, _) = synthetic(1, 20.0, &[]);
+    let mut cfg = IdentifyConfig::new(PlantPreset::Quanser);
+    // not asked for
+    let id = identify_with(&rec, &cfg, Some(&s)).unwrap();
+    assert_eq!(id.refinement, Refinement::OpenLoopSegments);
+    assert!(
+        id.refinement_note.contains("not asked for"),
+        "{}",
+        id.refinement_note
+    );
+    assert!(id.simulated_closed_loop.is_none());
+    assert_eq!(id.fit, id.segments_fit);
+    cfg.closed_loop = true;
+    // no scenario (a plain CSV)
+    let id = identify_with(&rec, &cfg, None).unwrap();
+    assert_eq!(id.refinement, Refinement::OpenLoopSegments);
+    assert!(
+        id.refinement_note.contains("no scenario"),
+        "{}",
+        id.refinement_note
+    );
+    for e in &id.estimates {
+        assert_eq!(e.value, e.open_loop_segments);
+    }
+    // a scenario whose sample period is not the record's
+    let mut other = s.clone();
+    other.sim.sample_period = 0.002;
+    let why = cl::prepare(&rec, &other).unwrap_err();
+    assert!(why.contains("sample period"), "{why}");
+    // an open-loop controller: the recorded voltages are the input
+    let mut open = s.clone();
+    open.controllers[0].params = helictl_core::controller::ControllerParams::OpenLoop(
+        helictl_core::controller::OpenLoopParams::default(),
+    );
+    let id = identify_with(&rec, &cfg, Some(&open)).unwrap();
+    assert_eq!(id.refinement, Refinement::OpenLoopSegments);
+    assert!(
+        id.refinement_note.contains("open loop"),
+        "{}",
+        id.refinement_note
+    );
+}
+
+#[test]
+fn the_method_is_exact_on_exact_angles_and_the_j_f_bias_needs_the_encoder_in_the_loop() {
+    // exact (unquantized) angles: every parameter back to rounding error, so neither the
+    // filter, the interpolation nor the integrator biases the fit
+    let (_, s, truth) = synthetic(1, 20.0, &[]);
+    let r = run::run(&s, &s.controllers[0], None).unwrap();
+    let id = identify(
+        &Record::from_trace(&r.trace),
+        &IdentifyConfig::new(PlantPreset::Quanser),
+    )
+    .unwrap();
+    for (i, e) in id.estimates.iter().enumerate() {
+        let t = get(&truth, i);
+        assert!(
+            (e.value - t).abs() < 1e-9 * t.abs(),
+            "{}: {} vs {t}",
+            e.name,
+            e.value
+        );
+    }
+    // quantized angles, with the encoder in the loop and with the controller fed the true
+    // state: the J_f error over 4 seeds, its mean against the standard error of that mean
+    let mean_error = |extra: &[&str]| {
+        let (mut sum, mut se2) = (0.0, 0.0);
+        for seed in [1, 2, 3, 4] {
+            let (rec, _, truth) = synthetic(seed, 20.0, extra);
+            let id = identify(&rec, &IdentifyConfig::new(PlantPreset::Quanser)).unwrap();
+            let e = &id.estimates[0];
+            sum += (e.value - truth.j_f) / truth.j_f / 4.0;
+            se2 += (e.rel_std_error / 4.0).powi(2);
+            eprintln!(
+                "{extra:?} seed {seed}: J_f {:+.3e}",
+                (e.value - truth.j_f) / truth.j_f
+            );
+        }
+        (sum, se2.sqrt())
+    };
+    let (enc, enc_se) = mean_error(&[]);
+    let (ideal, ideal_se) = mean_error(&["sensor.kind=ideal"]);
+    eprintln!(
+        "J_f mean error: encoder loop {enc:+.3e} (se {enc_se:.1e}), ideal {ideal:+.3e} (se {ideal_se:.1e})"
+    );
+    // the encoder loop's bias stands out of the noise; without it there is none to see
+    assert!(enc > 3.0 * enc_se, "{enc} vs {enc_se}");
+    assert!(ideal.abs() < 2.0 * ideal_se, "{ideal} vs {ideal_se}");
+}
