@@ -1,7 +1,8 @@
 //! `helictl tune SCENARIO --controller NAME --param KEY=LO..HI …`: CMA-ES over a
 //! controller's gains on full simulations (the math is `helictl_sim::tune`), written as
-//! `best.toml`, `tune.csv`, `tune.json` and two figures, with a table of the starting vs
-//! the tuned gains on held-out draws.
+//! `best.toml`, `tune.csv`, `tune.json` and two figures (and, with `--from-identify`,
+//! `plants.csv`: the drawn plants), with a table of the starting vs the tuned gains on
+//! held-out draws.
 
 use std::path::{Path, PathBuf};
 
@@ -183,6 +184,9 @@ pub fn tune(a: &TuneArgs, quiet: bool) -> CliResult {
     )
     .map_err(failed)?;
     write_csv(&out.join("tune.csv"), &result).map_err(failed)?;
+    if let Draws::Identified(d) = &cfg.source {
+        write_plants(&out.join("plants.csv"), d, &cfg).map_err(failed)?;
+    }
     write_json(&out.join("tune.json"), &result).map_err(failed)?;
     crate::tune_plot::render(&result, &out).map_err(failed)?;
     print_table(&result, &cfg, &out, quiet);
@@ -221,6 +225,29 @@ fn write_csv(path: &Path, r: &TuneResult) -> anyhow::Result<()> {
                 fmt_real(e.psi_rms),
                 fmt_real(e.energy),
             ]);
+            c.write_record(&row)?;
+        }
+        c.flush()?;
+        Ok(())
+    })
+}
+
+/// `plants.csv` of `--from-identify`: the drawn values of the identified parameters, one
+/// row per Monte Carlo plant (training draws `0..N`, then held-out draws `N..N+H`).
+fn write_plants(path: &Path, d: &IdentifiedDraws, cfg: &TuneConfig) -> anyhow::Result<()> {
+    write_atomic_with(path, |w| {
+        let mut c = csv::Writer::from_writer(w);
+        let mut head = vec!["draw".to_string(), "role".to_string()];
+        head.extend(d.names.iter().cloned());
+        c.write_record(&head)?;
+        for draw in 0..cfg.draws + cfg.holdout {
+            let role = if draw < cfg.draws {
+                "training"
+            } else {
+                "held-out"
+            };
+            let mut row = vec![draw.to_string(), role.to_string()];
+            row.extend(d.sample(cfg.sweep.seed, draw).into_iter().map(fmt_real));
             c.write_record(&row)?;
         }
         c.flush()?;

@@ -274,3 +274,189 @@ fn bad_records_fail_with_a_clear_error() {
     assert!(e.contains("too short"), "{e}");
     assert!(!d.join("o").exists(), "nothing is written on bad input");
 }
+
+#[test]
+fn identify_json_says_which_refinement_was_used() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = record(&tmp.path().join("rec"), 1, &[]);
+    let j = identify(&data, &tmp.path().join("id"), &[]);
+    assert_eq!(
+        j["refinement"], "open_loop_segments",
+        "{}",
+        j["refinement_note"]
+    );
+    let j = identify(&data, &tmp.path().join("idcl"), &["--closed-loop"]);
+    assert_eq!(j["refinement"], "closed_loop", "{}", j["refinement_note"]);
+    assert!(
+        j["refinement_note"]
+            .as_str()
+            .unwrap()
+            .contains("pd-gravity")
+    );
+    // a plain CSV (no scenario.toml beside it) falls back, and says why
+    let plain = tmp.path().join("plain");
+    std::fs::create_dir_all(&plain).unwrap();
+    std::fs::copy(&data, plain.join("data.csv")).unwrap();
+    let j = identify(
+        &plain.join("data.csv"),
+        &tmp.path().join("idp"),
+        &["--closed-loop"],
+    );
+    assert_eq!(j["refinement"], "open_loop_segments");
+    assert!(
+        j["refinement_note"]
+            .as_str()
+            .unwrap()
+            .contains("no scenario"),
+        "{}",
+        j["refinement_note"]
+    );
+}
+
+/// Reads a CSV into its header and rows.
+fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let mut r = csv::Reader::from_path(path).unwrap();
+    let head = r.headers().unwrap().iter().map(String::from).collect();
+    let rows = r
+        .records()
+        .map(|x| x.unwrap().iter().map(String::from).collect())
+        .collect();
+    (head, rows)
+}
+
+#[test]
+fn tune_from_identify_draws_the_plants_from_the_identified_covariance() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = record(&tmp.path().join("rec"), 2, &[]);
+    let id = tmp.path().join("id");
+    let j = identify(&data, &id, &[]);
+    let out = tmp.path().join("tune");
+    let (draws, holdout) = (3u64, 2u64);
+    helictl()
+        .arg("tune")
+        .arg(tmp.path().join("rec/scenario.toml"))
+        .args([
+            "--controller",
+            "pd-gravity",
+            "--param",
+            "kp[0]=20..60",
+            "--generations",
+            "1",
+            "--population",
+            "2",
+            "--draws",
+            &draws.to_string(),
+            "--holdout",
+            &holdout.to_string(),
+            "--seed",
+            "5",
+            "--quiet",
+            "--from-identify",
+        ])
+        .arg(&id)
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .success();
+    // the plants the runs used are the sampler's draws from identify.json
+    let sampler = helictl_sim::tune::IdentifiedDraws::load(&id).unwrap();
+    let free: Vec<String> = j["free"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s.as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(sampler.names, free);
+    let (head, rows) = read_csv(&out.join("plants.csv"));
+    assert_eq!(head[2..], free[..]);
+    assert_eq!(rows.len() as u64, draws + holdout);
+    let est = j["estimates"].as_array().unwrap();
+    for (k, row) in rows.iter().enumerate() {
+        assert_eq!(row[0], k.to_string());
+        assert_eq!(
+            row[1],
+            if (k as u64) < draws {
+                "training"
+            } else {
+                "held-out"
+            }
+        );
+        let x = sampler.sample(5, k as u64);
+        for (i, name) in free.iter().enumerate() {
+            let v: f64 = row[2 + i].parse().unwrap();
+            assert_eq!(v, x[i], "draw {k} {name}");
+            // within 6 standard errors of the estimate (a Gaussian draw beyond that: 2e-9)
+            let e = est.iter().find(|e| e["name"] == name.as_str()).unwrap();
+            let (m, se) = (
+                e["value"].as_f64().unwrap(),
+                e["std_error"].as_f64().unwrap(),
+            );
+            assert!(
+                (v - m).abs() < 6.0 * se,
+                "draw {k} {name}: {v} vs {m} ± {se}"
+            );
+        }
+        // and the draws differ: a real distribution, not the estimate repeated
+        if k > 0 {
+            assert_ne!(rows[k][2..], rows[k - 1][2..]);
+        }
+    }
+    // tune.json's held-out table ran on those plants
+    let t: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("tune.json")).unwrap()).unwrap();
+    assert_eq!(
+        t["holdout_best"]["draws"].as_array().unwrap().len() as u64,
+        holdout
+    );
+}
+
+#[test]
+fn tune_from_identify_refuses_a_bad_directory_naming_the_file_and_field() {
+    let tmp = tempfile::tempdir().unwrap();
+    let tune = |dir: &Path| {
+        let o = helictl()
+            .args([
+                "tune",
+                "paper-sim",
+                "--controller",
+                "pd",
+                "--param",
+                "kp[0]=5..300",
+                "--draws",
+                "2",
+                "--quiet",
+                "--from-identify",
+            ])
+            .arg(dir)
+            .arg("--out")
+            .arg(tmp.path().join("never"))
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(2), "{}", dir.display());
+        String::from_utf8_lossy(&o.stderr).to_string()
+    };
+    let empty = tmp.path().join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let e = tune(&empty);
+    assert!(
+        e.contains("identify.json") && e.contains("cannot read"),
+        "{e}"
+    );
+    let bad = |name: &str, text: &str| {
+        let d = tmp.path().join(name);
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::write(d.join("identify.json"), text).unwrap();
+        d
+    };
+    let e = tune(&bad("malformed", "{\"free\": [\"J_f\""));
+    assert!(e.contains("identify.json is not valid JSON"), "{e}");
+    let e = tune(&bad(
+        "singular",
+        r#"{"free": ["J_f", "D_f"], "estimates": [{"name": "J_f", "value": 0.04}, {"name": "D_f", "value": 0.7}], "covariance": [[1e-8, 1e-8], [1e-8, 1e-8]]}"#,
+    ));
+    assert!(
+        e.contains("identify.json: field `covariance` is not positive definite"),
+        "{e}"
+    );
+    assert!(!tmp.path().join("never").exists());
+}

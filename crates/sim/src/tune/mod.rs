@@ -263,71 +263,163 @@ pub enum Robust {
 }
 
 /// Plants drawn from an identification (`identify.json`): `N(θ̂, Σ)` over its free
-/// parameters, as `true_plant.scale` factors over the scenario's nominal model.
+/// parameters (`free`, their `estimates` and the `covariance` of the output-error fit,
+/// `s²(JᵀJ)⁻¹` with the residuals' correlation factor), as `true_plant.scale` factors over
+/// the scenario's nominal model. The parameters `identify` held fixed (`J_d` when the yaw
+/// axis is not identifiable) are not drawn.
 #[derive(Debug, Clone, PartialEq)]
 pub struct IdentifiedDraws {
     /// The free parameters' names (`J_f`, …).
     pub names: Vec<String>,
     /// Their estimates.
     pub mean: Vec<Real>,
-    /// The lower Cholesky factor of their covariance.
+    /// The lower Cholesky factor `L` of their covariance (`Σ = L Lᵀ`).
     pub chol: DMatrix<Real>,
 }
 
 impl IdentifiedDraws {
-    /// Reads `DIR/identify.json`.
+    /// Reads `DIR/identify.json`; an error names the file, the field and what is wrong.
     pub fn load(dir: &Path) -> Result<IdentifiedDraws, TuneError> {
         let path = dir.join("identify.json");
+        let file = path.display().to_string();
         let err = |message: String| TuneError::Identify {
             path: dir.display().to_string(),
             message,
         };
-        let text = std::fs::read_to_string(&path)
-            .map_err(|e| err(format!("cannot read {}: {e}", path.display())))?;
-        let v: serde_json::Value =
-            serde_json::from_str(&text).map_err(|e| err(format!("identify.json: {e}")))?;
-        let names: Vec<String> = v["free"]
+        let text = std::fs::read_to_string(&path).map_err(|e| {
+            err(format!(
+                "cannot read {file}: {e} (the --out directory of `helictl identify`)"
+            ))
+        })?;
+        let v: serde_json::Value = serde_json::from_str(&text)
+            .map_err(|e| err(format!("{file} is not valid JSON: {e}")))?;
+        let field = |name: &str, what: &str| err(format!("{file}: field `{name}` {what}"));
+        let free = v["free"]
             .as_array()
-            .ok_or_else(|| err("identify.json has no `free` list".into()))?
-            .iter()
-            .filter_map(|s| s.as_str().map(str::to_string))
-            .collect();
+            .ok_or_else(|| field("free", "is missing or not a list of parameter names"))?;
+        let mut names = Vec::with_capacity(free.len());
+        for (k, n) in free.iter().enumerate() {
+            let n = n
+                .as_str()
+                .filter(|n| crate::identify::PARAM_NAMES.contains(n))
+                .ok_or_else(|| {
+                    field(
+                        &format!("free[{k}]"),
+                        &format!(
+                            "= {n} is not an identified parameter (valid: {})",
+                            crate::identify::PARAM_NAMES.join(", ")
+                        ),
+                    )
+                })?;
+            names.push(n.to_string());
+        }
+        if names.is_empty() {
+            return Err(field("free", "is empty: no parameter was estimated"));
+        }
         let est = v["estimates"]
             .as_array()
-            .ok_or_else(|| err("identify.json has no `estimates`".into()))?;
+            .ok_or_else(|| field("estimates", "is missing or not a list"))?;
         let mean: Vec<Real> = names
             .iter()
             .map(|n| {
                 est.iter()
                     .find(|e| e["name"].as_str() == Some(n))
                     .and_then(|e| e["value"].as_f64())
-                    .ok_or_else(|| err(format!("no estimate of {n}")))
+                    .filter(|x| x.is_finite())
+                    .ok_or_else(|| {
+                        field(
+                            "estimates",
+                            &format!("has no finite `value` for {n}, which `free` lists"),
+                        )
+                    })
             })
             .collect::<Result<_, _>>()?;
         let k = names.len();
         let rows = v["covariance"]
             .as_array()
-            .ok_or_else(|| err("identify.json has no `covariance`".into()))?;
-        let cov = DMatrix::from_fn(k, k, |i, j| {
-            rows.get(i)
-                .and_then(|r| r.get(j))
-                .and_then(|x| x.as_f64())
-                .unwrap_or(Real::NAN)
+            .ok_or_else(|| field("covariance", "is missing or not a matrix"))?;
+        let shape_ok = rows.len() == k
+            && rows
+                .iter()
+                .all(|r| r.as_array().is_some_and(|r| r.len() == k));
+        if !shape_ok {
+            return Err(field(
+                "covariance",
+                &format!("must be a {k} x {k} matrix (one row and column per `free` parameter)"),
+            ));
+        }
+        let mut cov = DMatrix::zeros(k, k);
+        for i in 0..k {
+            for j in 0..k {
+                cov[(i, j)] = rows[i][j]
+                    .as_f64()
+                    .filter(|x| x.is_finite())
+                    .ok_or_else(|| {
+                        field(
+                            &format!("covariance[{i}][{j}]"),
+                            &format!("= {} is not a finite number", rows[i][j]),
+                        )
+                    })?;
+            }
+        }
+        for i in 0..k {
+            for j in 0..i {
+                let scale = (cov[(i, i)].abs() * cov[(j, j)].abs()).sqrt();
+                if (cov[(i, j)] - cov[(j, i)]).abs() > 1e-9 * scale {
+                    return Err(field(
+                        "covariance",
+                        &format!(
+                            "is not symmetric: [{i}][{j}] = {} but [{j}][{i}] = {}",
+                            cov[(i, j)],
+                            cov[(j, i)]
+                        ),
+                    ));
+                }
+            }
+        }
+        // positive definite, judged on the correlation matrix (scale-free: the parameters'
+        // variances span decades) with a margin for rounding, so that a singular covariance
+        // that Cholesky passes on a rounding-error pivot is refused too
+        let not_pd = |why: String| {
+            field(
+                "covariance",
+                &format!("is not positive definite ({why}): no Gaussian can be drawn from it"),
+            )
+        };
+        if let Some(i) = (0..k).find(|&i| cov[(i, i)] <= 0.0) {
+            return Err(not_pd(format!(
+                "the variance of {} is {:e}",
+                names[i],
+                cov[(i, i)]
+            )));
+        }
+        let corr = DMatrix::from_fn(k, k, |i, j| {
+            cov[(i, j)] / (cov[(i, i)] * cov[(j, j)]).sqrt()
         });
-        if cov.iter().any(|x| !x.is_finite()) {
-            return Err(err(format!(
-                "the covariance is not a finite {k} x {k} matrix"
+        let lo = nalgebra::SymmetricEigen::new(corr)
+            .eigenvalues
+            .iter()
+            .cloned()
+            .fold(Real::INFINITY, Real::min);
+        if lo.is_nan() || lo < 1e-10 {
+            return Err(not_pd(format!(
+                "the smallest eigenvalue of its correlation matrix is {lo:e}"
             )));
         }
         let chol = cov
             .cholesky()
-            .ok_or_else(|| err("the covariance is not positive definite".into()))?
-            .l();
-        Ok(IdentifiedDraws { names, mean, chol })
+            .ok_or_else(|| not_pd("Cholesky factorization failed".into()))?;
+        Ok(IdentifiedDraws {
+            names,
+            mean,
+            chol: chol.l(),
+        })
     }
 
-    /// The `true_plant.scale.NAME` values of draw `draw` (seeded as the sweep's draws).
-    fn values(&self, seed: u64, draw: u64, nominal: &Scenario) -> Vec<(String, Value)> {
+    /// The physical values of the free parameters in draw `draw`: `θ̂ + L z` with `z`
+    /// standard normal (Box–Muller on the sweep's stream of that draw,
+    /// [`crate::sweep::draw_rng`]`(seed, draw)`), so every candidate sees the same plants.
+    pub fn sample(&self, seed: u64, draw: u64) -> Vec<Real> {
         let mut rng = draw_rng(seed, draw);
         let mut normal = || {
             let u1 = 1.0 - (rng.next_u64() >> 11) as Real / (1u64 << 53) as Real;
@@ -336,17 +428,24 @@ impl IdentifiedDraws {
         };
         let z = DVector::from_fn(self.names.len(), |_, _| normal());
         let x = &self.chol * z;
+        (0..self.names.len()).map(|i| self.mean[i] + x[i]).collect()
+    }
+
+    /// The `true_plant.scale.NAME` values of draw `draw`: [`sample`](Self::sample) over the
+    /// nominal model's values (a scale factor at least 1e-6: a draw cannot flip a sign).
+    fn values(&self, seed: u64, draw: u64, nominal: &Scenario) -> Vec<(String, Value)> {
+        let x = self.sample(seed, draw);
         let p = nominal.plant.params();
         self.names
             .iter()
-            .enumerate()
-            .map(|(i, n)| {
+            .zip(x)
+            .map(|(n, v)| {
                 let idx = crate::identify::PARAM_NAMES
                     .iter()
                     .position(|m| m == n)
                     .unwrap_or(0);
                 let nom = crate::identify::get(&p, idx);
-                let scale = ((self.mean[i] + x[i]) / nom).max(1e-6);
+                let scale = (v / nom).max(1e-6);
                 (format!("true_plant.scale.{n}"), Value::Float(scale))
             })
             .collect()
@@ -889,5 +988,147 @@ impl TuneResult {
             .map(|o| format!("--set '{o}'"))
             .collect::<Vec<_>>()
             .join(" ")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A fresh empty directory under the system's temp dir (removed on drop).
+    struct TempDir(std::path::PathBuf);
+
+    impl TempDir {
+        fn new() -> TempDir {
+            static N: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+            let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            let p =
+                std::env::temp_dir().join(format!("helictl-tune-test-{}-{n}", std::process::id()));
+            let _ = std::fs::remove_dir_all(&p);
+            std::fs::create_dir_all(&p).unwrap();
+            TempDir(p)
+        }
+
+        fn path(&self) -> &Path {
+            &self.0
+        }
+    }
+
+    impl Drop for TempDir {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+
+    /// Writes an `identify.json` into a fresh directory.
+    fn write(json: &str) -> TempDir {
+        let d = TempDir::new();
+        std::fs::write(d.path().join("identify.json"), json).unwrap();
+        d
+    }
+
+    fn json(cov: &str) -> String {
+        format!(
+            r#"{{"free": ["J_f", "D_f", "K_pp"],
+                "estimates": [{{"name": "J_f", "value": 0.04}}, {{"name": "D_f", "value": 0.7}},
+                              {{"name": "K_pp", "value": 0.2}}, {{"name": "J_d", "value": 0.04}}],
+                "covariance": {cov}}}"#
+        )
+    }
+
+    #[test]
+    fn draws_have_the_identified_mean_and_covariance() {
+        // strongly correlated, scales a decade apart, as identify's are
+        let sigma = [4e-4, 3e-3, 1e-3];
+        let rho = [[1.0, 0.8, -0.5], [0.8, 1.0, -0.3], [-0.5, -0.3, 1.0]];
+        let cov: Vec<Vec<Real>> = (0..3)
+            .map(|i| (0..3).map(|j| rho[i][j] * sigma[i] * sigma[j]).collect())
+            .collect();
+        let d = write(&json(&serde_json::to_string(&cov).unwrap()));
+        let draws = IdentifiedDraws::load(d.path()).unwrap();
+        assert_eq!(draws.names, ["J_f", "D_f", "K_pp"]);
+        let n = 4000;
+        let xs: Vec<Vec<Real>> = (0..n).map(|k| draws.sample(7, k)).collect();
+        // deterministic: the same (seed, draw) is the same plant
+        assert_eq!(draws.sample(7, 3), xs[3]);
+        assert_ne!(draws.sample(8, 3), xs[3]);
+        let mean: Vec<Real> = (0..3)
+            .map(|i| xs.iter().map(|x| x[i]).sum::<Real>() / n as Real)
+            .collect();
+        for (i, m) in mean.iter().enumerate() {
+            // the sample mean of n draws has standard error σ/√n; 4 of them: a false alarm
+            // once in 16 000 runs
+            let se = sigma[i] / (n as Real).sqrt();
+            assert!((m - draws.mean[i]).abs() < 4.0 * se, "{i}: {m}");
+        }
+        for i in 0..3 {
+            for j in 0..3 {
+                let c = xs
+                    .iter()
+                    .map(|x| (x[i] - mean[i]) * (x[j] - mean[j]))
+                    .sum::<Real>()
+                    / (n - 1) as Real;
+                // a sample covariance of n Gaussian draws has standard error
+                // √((Σii Σjj + Σij²)/n) ≤ √(2/n) σi σj = 0.022 σi σj; 4 of them
+                let scale = sigma[i] * sigma[j];
+                let se = ((1.0 + rho[i][j] * rho[i][j]) / n as Real).sqrt() * scale;
+                assert!(
+                    (c - cov[i][j]).abs() < 4.0 * se,
+                    "{i},{j}: {c} vs {}",
+                    cov[i][j]
+                );
+            }
+        }
+    }
+
+    fn load_err(json: Option<&str>) -> String {
+        let d = match json {
+            Some(j) => write(j),
+            None => TempDir::new(),
+        };
+        IdentifiedDraws::load(d.path()).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn bad_identify_json_is_an_error_naming_the_file_and_the_field() {
+        let e = load_err(None);
+        assert!(
+            e.contains("identify.json") && e.contains("cannot read"),
+            "{e}"
+        );
+        let e = load_err(Some("{ not json"));
+        assert!(e.contains("identify.json is not valid JSON"), "{e}");
+        let e = load_err(Some(r#"{"estimates": [], "covariance": []}"#));
+        assert!(e.contains("field `free`"), "{e}");
+        let e = load_err(Some(&json("[[1e-8, 0], [0, 1e-8]]")));
+        assert!(
+            e.contains("field `covariance`") && e.contains("3 x 3"),
+            "{e}"
+        );
+        let e = load_err(Some(&json("[[1e-8, 0, 0], [0, 1e-8, 0], [0, 0, \"x\"]]")));
+        assert!(e.contains("field `covariance[2][2]`"), "{e}");
+        // rank 2: not positive definite
+        let e = load_err(Some(&json(
+            "[[1e-8, 1e-8, 0], [1e-8, 1e-8, 0], [0, 0, 1e-8]]",
+        )));
+        assert!(
+            e.contains("field `covariance`") && e.contains("not positive definite"),
+            "{e}"
+        );
+        let e = load_err(Some(&json("[[1e-8, 0, 0], [0, -1e-8, 0], [0, 0, 1e-8]]")));
+        assert!(e.contains("not positive definite"), "{e}");
+        let e = load_err(Some(&json("[[1e-8, 5e-9, 0], [0, 1e-8, 0], [0, 0, 1e-8]]")));
+        assert!(e.contains("not symmetric"), "{e}");
+        let e = load_err(Some(
+            r#"{"free": ["J_f", "mass"], "estimates": [], "covariance": []}"#,
+        ));
+        assert!(
+            e.contains("field `free[1]`") && e.contains("\"mass\""),
+            "{e}"
+        );
+        let e = load_err(Some(
+            r#"{"free": ["J_f"], "estimates": [{"name": "D_f", "value": 1}], "covariance": [[1]]}"#,
+        ));
+        assert!(e.contains("field `estimates`") && e.contains("J_f"), "{e}");
     }
 }
