@@ -45,6 +45,12 @@ pub struct IdentifyArgs {
     /// on encoder-quantized records it is measured to be less accurate (docs/identify.md).
     #[arg(long)]
     pub closed_loop: bool,
+    /// Closed-loop re-simulations of the record that estimate the segments' bias (the
+    /// controller turns the encoder's error into voltages), subtracted from the estimate;
+    /// used when the record's scenario is known and has an encoder sensor; 0: no
+    /// correction.
+    #[arg(long, default_value_t = 4, value_name = "N")]
+    pub bias_replicates: usize,
     /// Output directory (default: out/identify).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -141,6 +147,7 @@ pub fn identify(a: &IdentifyArgs, quiet: bool) -> CliResult {
         cfg.l = l.unwrap_or(cfg.l);
     }
     cfg.closed_loop = a.closed_loop;
+    cfg.bias_replicates = a.bias_replicates;
     let id = identify::identify_with(&rec, &cfg, scenario.as_ref()).map_err(|e| match e {
         identify::IdentifyError::Fit { .. } => failed(anyhow!("{}: {e}", a.data.display())),
         e => input(anyhow!("{}: {e}", a.data.display())),
@@ -221,7 +228,9 @@ fn print_table(id: &Identification, closed: Option<&Fit>, out: &Path) {
     println!("refinement: {}", id.refinement_note);
     let what = match id.refinement {
         Refinement::ClosedLoop => "closed-loop refinement",
-        Refinement::OpenLoopSegments => "segment simulations",
+        Refinement::OpenLoopSegments | Refinement::OpenLoopSegmentsBiasCorrected => {
+            "segment simulations"
+        }
     };
     println!(
         "condition number {:.3e}; NRMSE θ {:.3e}, ψ {:.3e} ({what})",

@@ -281,6 +281,13 @@ fn identify_json_says_which_refinement_was_used() {
     let data = record(&tmp.path().join("rec"), 1, &[]);
     let j = identify(&data, &tmp.path().join("id"), &[]);
     assert_eq!(
+        j["refinement"], "open_loop_segments_bias_corrected",
+        "{}",
+        j["refinement_note"]
+    );
+    assert_eq!(j["bias_replicates"], 4);
+    let j = identify(&data, &tmp.path().join("id0"), &["--bias-replicates", "0"]);
+    assert_eq!(
         j["refinement"], "open_loop_segments",
         "{}",
         j["refinement_note"]

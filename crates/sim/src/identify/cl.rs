@@ -31,7 +31,8 @@
 //! that roughness. Measured on the synthetic records the estimates are within 1.1 % of the
 //! truth but less accurate than the segments', and the standard errors, from a Jacobian
 //! the roughness inflates, are too small (docs/identify.md): the refinement is available,
-//! not the default.
+//! not the default. The default use of the closed loop is to measure the segments' bias
+//! (module `bias`), which needs no derivative of the re-simulation.
 //!
 //! Feeding the simulated controller the unquantized angles instead (through the same rate
 //! filter) makes the cost smooth in the encoder but not in the quantizer, and biases the

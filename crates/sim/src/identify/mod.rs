@@ -40,6 +40,14 @@
 //!    cost that is rough on the scale of one count. Measured on the synthetic records it
 //!    is less accurate than a (docs/identify.md), hence not the default.
 //!
+//!    c. *Bias-corrected segments* (the default when [`identify_with`] is given the record's
+//!    scenario, its controller closes the loop and its sensor is an encoder): the segments
+//!    are driven by recorded voltages that carry the encoder's error (the controller turns
+//!    every count into a voltage at the same sample), which biases them (J_f about
+//!    +0.5 %). Module `bias` measures that bias by re-simulating the record's closed loop
+//!    [`IdentifyConfig::bias_replicates`] times with the segments' estimate and
+//!    re-identifying each replicate, and subtracts it; the covariance grows by `1 + 1/R`.
+//!
 //!    The closed-loop re-simulation ([`resimulate`]) judges the fit either way.
 //! 3. **Uncertainty.** `s² (JᵀJ)⁻¹` over all estimated quantities (so the segments' initial
 //!    states are accounted for), its parameter block multiplied by the residuals' correlation
@@ -56,6 +64,7 @@
 //! [`IdentifyConfig::max_rel_std_error`]; `J_d` is then held at the prior, the other yaw
 //! values are reported as ratios, and the absolute values are marked as fixed by that choice.
 
+mod bias;
 mod cl;
 pub mod lm;
 mod oe;
@@ -202,6 +211,9 @@ pub struct IdentifyConfig {
     /// default: on encoder-quantized records that refinement is measured to be less
     /// accurate than the open-loop segments (docs/identify.md, "Closed-loop refinement").
     pub closed_loop: bool,
+    /// Closed-loop re-simulations of the segments' bias correction (step 2c of the module
+    /// docs; 0: no correction).
+    pub bias_replicates: usize,
     /// Step of the closed-loop refinement's central-difference Jacobian, in parameters
     /// scaled by the prior (0.005: 0.5 % of each prior value).
     pub closed_loop_step: Real,
@@ -228,6 +240,7 @@ impl IdentifyConfig {
             substeps: 2,
             max_iterations: 40,
             closed_loop: false,
+            bias_replicates: 4,
             closed_loop_step: 5e-3,
             min_anchor: 1e-2,
             max_rel_std_error: 0.1,
@@ -321,9 +334,12 @@ pub struct ParamEstimate {
     pub rel_std_error: Real,
     /// The equation-error (start) estimate (for `J_d` the prior, which that stage holds).
     pub equation_error: Real,
-    /// The open-loop segments' estimate (the start of the closed-loop refinement; `value`
-    /// itself when the refinement is the segments').
+    /// The open-loop segments' estimate before any bias correction (the start of the
+    /// closed-loop refinement; `value` itself when the refinement is the plain segments').
     pub open_loop_segments: Real,
+    /// The closed-loop bias of the segments, estimated by re-simulation and subtracted
+    /// (`open_loop_segments − value`; 0 without the correction).
+    pub bias_correction: Real,
     /// The prior's value.
     pub prior: Real,
     /// Whether it was held at the prior (not identifiable from the record).
@@ -408,6 +424,9 @@ pub enum Refinement {
     ClosedLoop,
     /// Open-loop segments driven by the recorded voltages (step 2a).
     OpenLoopSegments,
+    /// The segments with their closed-loop bias, estimated by re-simulating the record's
+    /// closed loop, subtracted (step 2c).
+    OpenLoopSegmentsBiasCorrected,
 }
 
 /// The result of [`identify`] (`identify.json`).
@@ -442,6 +461,8 @@ pub struct Identification {
     pub refinement: Refinement,
     /// Why that one: the closed loop was re-simulated, or why it could not be.
     pub refinement_note: String,
+    /// Replicates of the closed-loop bias correction (0: none).
+    pub bias_replicates: usize,
     /// Output-error fit of the refinement's simulation (the closed loop's, or the segments').
     pub fit: Fit,
     /// Fit of the open-loop segment simulations (the same as `fit` without closed loop).
@@ -617,6 +638,20 @@ fn equation_error(
     })
 }
 
+/// The segments' estimate of `rec` by the procedure of [`identify_with`] with the yaw
+/// decision `fix_j_d` already taken (a replicate of the bias correction).
+fn segments_estimate(
+    rec: &Record,
+    cfg: &IdentifyConfig,
+    fix_j_d: bool,
+) -> Result<[Real; 8], IdentifyError> {
+    let ts = rec.sample_period;
+    let h = ((0.01 / ts).round() as usize).max(1);
+    let rates = [slope(&rec.theta, ts, h), slope(&rec.psi, ts, h)];
+    let ee = equation_error(rec, cfg, &rates, true)?;
+    Ok(oe::fit(rec, cfg, &rates, &ee.values, fix_j_d)?.values)
+}
+
 /// Identifies the plant from `rec` alone (no scenario: the open-loop segments are the
 /// output-error fit); [`identify_with`] with `None`.
 pub fn identify(rec: &Record, cfg: &IdentifyConfig) -> Result<Identification, IdentifyError> {
@@ -625,7 +660,8 @@ pub fn identify(rec: &Record, cfg: &IdentifyConfig) -> Result<Identification, Id
 
 /// Identifies the plant from `rec` (see the module docs). With the record's `scenario`
 /// (the `scenario.toml` beside a helictl trace) whose controller closes the loop, the
-/// open-loop segments' estimate is refined by re-simulating that closed loop (step 2b);
+/// open-loop segments' estimate is bias-corrected by re-simulating that closed loop (step
+/// 2c; an encoder sensor), or with [`IdentifyConfig::closed_loop`] refined by it (step 2b);
 /// otherwise, or when the scenario cannot be aligned with the record (the reason is in
 /// [`Identification::refinement_note`]), the segments' estimate is the result.
 pub fn identify_with(
@@ -668,11 +704,60 @@ pub fn identify_with(
         }
     }
     let prepared = match scenario {
-        _ if !cfg.closed_loop => Err("the closed-loop refinement was not asked for (--closed-loop)".to_string()),
         Some(sc) => cl::prepare(rec, sc),
         None => Err("no scenario is known for the record (a plain CSV; a helictl trace has its scenario.toml beside it)".to_string()),
     };
+    let mut bias = [0.0; 8];
+    let mut bias_replicates = 0;
     let (refinement, refinement_note, closed) = match prepared {
+        Ok((sc, entry)) if !cfg.closed_loop => match bias::not_applicable(&sc) {
+            _ if cfg.bias_replicates == 0 => (
+                Refinement::OpenLoopSegments,
+                "open-loop segments: the closed-loop bias correction is off (--bias-replicates 0)"
+                    .to_string(),
+                None,
+            ),
+            Some(why) => (
+                Refinement::OpenLoopSegments,
+                format!("open-loop segments: {why}"),
+                None,
+            ),
+            None => {
+                let noise = scenario.map_or([0.0; 2], |s| s.sensor.noise_std);
+                let estimate = |r: &Record| segments_estimate(r, cfg, fix_j_d);
+                let reps = bias::replicate_estimates(
+                    rec,
+                    cfg,
+                    &sc,
+                    &entry,
+                    noise,
+                    &seg.values,
+                    cfg.bias_replicates,
+                    estimate,
+                )?;
+                let r = reps.len() as Real;
+                for &i in &seg.free {
+                    let mean = reps.iter().map(|v| v[i]).sum::<Real>() / r;
+                    bias[i] = mean - seg.values[i];
+                }
+                let inflate = 1.0 + 1.0 / r;
+                seg.covariance *= inflate;
+                for se in &mut seg.std_errors {
+                    *se *= inflate.sqrt();
+                }
+                bias_replicates = reps.len();
+                (
+                    Refinement::OpenLoopSegmentsBiasCorrected,
+                    format!(
+                        "open-loop segments, bias-corrected: the record's closed loop (controller `{}`) re-simulated {} times with the segments' estimate and re-identified; the mean difference (estimates' `bias_correction`) is subtracted and the covariance multiplied by 1 + 1/{}",
+                        entry.name,
+                        reps.len(),
+                        reps.len()
+                    ),
+                    None,
+                )
+            }
+        },
         Ok((sc, entry)) => {
             let mut c = cl::fit(rec, cfg, &sc, &entry, &seg.values, fix_j_d)?;
             if !fix_j_d {
@@ -704,6 +789,9 @@ pub fn identify_with(
         [&seg.simulated[0], &seg.simulated[1]],
     );
     let seg_values = seg.values;
+    for (v, b) in seg.values.iter_mut().zip(bias) {
+        *v -= b;
+    }
     let segments = seg.segments;
     let (out, simulated, simulated_closed_loop) = match closed {
         Some(mut c) => {
@@ -738,6 +826,7 @@ pub fn identify_with(
                 rel_std_error: se / out.values[i].abs().max(Real::MIN_POSITIVE),
                 equation_error: ee.values[i],
                 open_loop_segments: seg_values[i],
+                bias_correction: bias[i],
                 prior: get(&cfg.prior, i),
                 fixed: !out.free.contains(&i),
             }
@@ -812,6 +901,7 @@ pub fn identify_with(
         ratios,
         refinement,
         refinement_note,
+        bias_replicates,
         fit,
         segments_fit,
         equation_error_nrmse: ee.nrmse,

@@ -170,16 +170,28 @@ fn the_closed_loop_refinement_is_used_when_asked_for_and_recovers_within_toleran
 fn the_refinement_falls_back_to_the_segments_and_says_why() {
     let (rec, s, _) = synthetic(1, 20.0, &[]);
     let mut cfg = IdentifyConfig::new(PlantPreset::Quanser);
-    // not asked for
+    // the bias correction switched off
+    cfg.bias_replicates = 0;
     let id = identify_with(&rec, &cfg, Some(&s)).unwrap();
     assert_eq!(id.refinement, Refinement::OpenLoopSegments);
+    assert!(id.refinement_note.contains("off"), "{}", id.refinement_note);
+    assert!(id.simulated_closed_loop.is_none());
+    assert_eq!(id.fit, id.segments_fit);
+    assert_eq!(id.bias_replicates, 0);
+    for e in &id.estimates {
+        assert_eq!((e.value, e.bias_correction), (e.open_loop_segments, 0.0));
+    }
+    // an ideal sensor: the measurement error never reaches the voltages
+    cfg.bias_replicates = 4;
+    let mut ideal = s.clone();
+    ideal.sensor.kind = crate::sensor::SensorKind::Ideal;
+    let id = identify_with(&rec, &cfg, Some(&ideal)).unwrap();
+    assert_eq!(id.refinement, Refinement::OpenLoopSegments);
     assert!(
-        id.refinement_note.contains("not asked for"),
+        id.refinement_note.contains("ideal sensor"),
         "{}",
         id.refinement_note
     );
-    assert!(id.simulated_closed_loop.is_none());
-    assert_eq!(id.fit, id.segments_fit);
     cfg.closed_loop = true;
     // no scenario (a plain CSV)
     let id = identify_with(&rec, &cfg, None).unwrap();
@@ -256,4 +268,56 @@ fn the_method_is_exact_on_exact_angles_and_the_j_f_bias_needs_the_encoder_in_the
     // the encoder loop's bias stands out of the noise; without it there is none to see
     assert!(enc > 3.0 * enc_se, "{enc} vs {enc_se}");
     assert!(ideal.abs() < 2.0 * ideal_se, "{ideal} vs {ideal_se}");
+}
+
+#[test]
+fn the_bias_corrected_segments_recover_within_tolerance_and_3_sigma_without_the_j_f_bias() {
+    // the default with the record's scenario known: the segments with their closed-loop
+    // bias, estimated by re-simulating the record's closed loop, subtracted
+    let cfg = IdentifyConfig::new(PlantPreset::Quanser);
+    let (mut mean, mut se2, mut mean_before) = (0.0, 0.0, 0.0);
+    let seeds = [1, 2, 3, 4];
+    for seed in seeds {
+        let (rec, s, truth) = synthetic(seed, 20.0, &[]);
+        let id = identify_with(&rec, &cfg, Some(&s)).unwrap();
+        assert_eq!(
+            id.refinement,
+            Refinement::OpenLoopSegmentsBiasCorrected,
+            "{}",
+            id.refinement_note
+        );
+        assert_eq!(id.bias_replicates, 4);
+        assert!(id.identifiability.yaw_identifiable);
+        for (i, e) in id.estimates.iter().enumerate() {
+            let t = get(&truth, i);
+            let rel = (e.value - t).abs() / t.abs();
+            eprintln!(
+                "seed {seed} {}: corrected {:+.2e} ({:.2} sigma), segments {:+.2e}",
+                e.name,
+                (e.value - t) / t,
+                (e.value - t).abs() / e.std_error,
+                (e.open_loop_segments - t) / t
+            );
+            assert!((e.open_loop_segments - e.bias_correction - e.value).abs() < 1e-15);
+            let tol = if i < 4 { 0.02 } else { 0.05 };
+            assert!(rel < tol, "seed {seed} {}: {} vs {t}", e.name, e.value);
+            assert!(
+                (e.value - t).abs() < 3.0 * e.std_error,
+                "seed {seed} {}: {} vs {t}, 3 sigma = {}",
+                e.name,
+                e.value,
+                3.0 * e.std_error
+            );
+        }
+        let e = &id.estimates[0];
+        let n = seeds.len() as Real;
+        mean += (e.value - truth.j_f) / truth.j_f / n;
+        mean_before += (e.open_loop_segments - truth.j_f) / truth.j_f / n;
+        se2 += (e.rel_std_error / n).powi(2);
+    }
+    let se = se2.sqrt();
+    eprintln!("J_f mean error: corrected {mean:+.3e}, segments {mean_before:+.3e} (se {se:.1e})");
+    // the segments' bias stands out of the noise; corrected, it does not
+    assert!(mean_before > 3.0 * se / (1.0 + 1.0 / 4.0 as Real).sqrt());
+    assert!(mean.abs() < 2.0 * se, "{mean} vs {se}");
 }
