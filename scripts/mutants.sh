@@ -54,11 +54,15 @@ for entry in "${RUNS[@]}"; do
   [[ -f "$file" ]] || { echo "skipping $name: no $file" >&2; continue; }
   echo "== $name ($file)"
   mkdir -p "$OUT/$name"
+  # one --test-package per package: cargo-mutants does not split a comma list
+  test_args=()
+  IFS=',' read -ra test_pkgs <<<"$tests"
+  for p in "${test_pkgs[@]}"; do test_args+=(--test-package "$p"); done
   # exit codes 2 (mutants missed) and 3 (timeouts) are results, not failures of the run
   cargo mutants \
     --package "$package" \
     --file "$file" \
-    --test-package "$tests" \
+    "${test_args[@]}" \
     --profile mutants \
     --timeout "$TIMEOUT" \
     --jobs "$JOBS" \
