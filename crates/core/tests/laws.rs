@@ -451,3 +451,21 @@ fn reset_returns_every_controller_to_its_initial_state() {
         }
     }
 }
+
+/// A non-finite command becomes a finite one with the sign it had: NaN → 0 V, ±∞ → ±f64::MAX
+/// (which the actuator chain saturates to ±V_max); a finite command passes bit for bit.
+#[test]
+fn non_finite_commands_become_finite_with_their_sign() {
+    use helictl_core::controller::finite_command;
+    let u = finite_command(Vec2::new(Real::INFINITY, Real::NEG_INFINITY));
+    assert_eq!((u[0], u[1]), (Real::MAX, -Real::MAX));
+    let u = finite_command(Vec2::new(Real::NAN, -Real::NAN));
+    assert_eq!((u[0].to_bits(), u[1].to_bits()), (0, 0));
+    for x in [0.0, -0.0, 5e-324, -1.5, 1e300, -Real::MAX] {
+        let u = finite_command(Vec2::new(x, -x));
+        assert_eq!(
+            (u[0].to_bits(), u[1].to_bits()),
+            (x.to_bits(), (-x).to_bits())
+        );
+    }
+}
