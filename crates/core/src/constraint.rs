@@ -45,6 +45,13 @@ impl Constraint {
     pub fn c_dot(&self, t: Real) -> Real {
         -self.rho * self.k * self.decay(t)
     }
+    /// `(c(t), ċ(t))` from one evaluation of `e^(−ρ t)`: bitwise [`c`](Self::c) and
+    /// [`c_dot`](Self::c_dot).
+    #[inline]
+    pub fn c_and_c_dot(&self, t: Real) -> (Real, Real) {
+        let d = self.decay(t);
+        (self.k * d + self.h, -self.rho * self.k * d)
+    }
     /// `e^(−ρ t)`, or 1 where its value cannot matter: with `k = 0` it is multiplied by 0
     /// and with `ρ = 0` it is exactly 1. The constant bound (`k = 0`, the paper's c = 0.02)
     /// then costs no `exp`, with bitwise the same c and ċ for every finite `e^(−ρ t)`.
@@ -74,6 +81,23 @@ mod tests {
             assert!((fd - c.c_dot(t)).abs() < 1e-8);
         }
         assert_eq!(c.c(0.0), 0.52);
+    }
+
+    #[test]
+    fn c_and_c_dot_are_c_and_c_dot_bitwise() {
+        for (k, rho, h) in [
+            (0.5, 1.3, 0.02),
+            (0.0, 1.0, 0.02),
+            (0.5, 0.0, 0.1),
+            (2.0, 7.0, 1e-3),
+        ] {
+            let c = Constraint { k, rho, h };
+            for t in [0.0, 1e-3, 0.37, 2.0, 1e3] {
+                let (a, b) = c.c_and_c_dot(t);
+                assert_eq!(a.to_bits(), c.c(t).to_bits(), "c at {t}");
+                assert_eq!(b.to_bits(), c.c_dot(t).to_bits(), "c_dot at {t}");
+            }
+        }
     }
 
     #[test]

@@ -237,7 +237,8 @@ impl Controller for Proposed {
         let p = &self.p;
         let z1 = y.q1 - r.qd;
         let z1_dot = y.q2 - r.qd_dot;
-        let c = Dual::new(self.constraint.c(t), self.constraint.c_dot(t));
+        let (c, c_dot) = self.constraint.c_and_c_dot(t);
+        let c = Dual::new(c, c_dot);
         let vc = self.virtual_control(
             [Dual::new(z1[0], z1_dot[0]), Dual::new(z1[1], z1_dot[1])],
             c,
