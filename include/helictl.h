@@ -322,7 +322,8 @@ typedef struct HelictlParams {
    */
   double quantizer_u_min;
   /**
-   * Quantizer relative spacing ε ∈ (0, 1).
+   * Quantizer relative spacing ε ∈ [1e-9, 1): the paper's (0, 1) narrowed (SPEC §2; below
+   * 1e-9 the level ratio rounds too close to 1 in f64).
    */
   double quantizer_epsilon;
   /**

@@ -196,7 +196,8 @@ pub struct HelictlParams {
     pub quantizer: i32,
     /// Quantizer dead zone u_min > 0 (V).
     pub quantizer_u_min: f64,
-    /// Quantizer relative spacing ε ∈ (0, 1).
+    /// Quantizer relative spacing ε ∈ [1e-9, 1): the paper's (0, 1) narrowed (SPEC §2; below
+    /// 1e-9 the level ratio rounds too close to 1 in f64).
     pub quantizer_epsilon: f64,
     /// Uniform quantizer step (V).
     pub quantizer_step: f64,
@@ -491,38 +492,31 @@ unsafe fn put<T>(out: *mut *mut T, value: Box<T>) {
 // ---------------------------------------------------------------------------------------
 // Parameters
 
-fn plant_c(p: &PlantParams) -> HelictlPlantParams {
-    HelictlPlantParams {
-        j_f: p.j_f,
-        j_d: p.j_d,
-        l: p.l,
-        m: p.m,
-        d_f: p.d_f,
-        d_d: p.d_d,
-        k_pp: p.k_pp,
-        k_py: p.k_py,
-        k_yp: p.k_yp,
-        k_yy: p.k_yy,
-        g: p.g,
-    }
+// The conversions spell out no field: they are expanded from the one list of the plant's
+// parameters (`helictl_core::plant_fields!`), so a parameter missing from
+// `HelictlPlantParams` (which cbindgen must read as written) fails to compile here.
+macro_rules! plant_conversions {
+    (
+        scaled { $( $f:ident : $name:literal, $bound:ident, $unit:literal, $doc:literal; )* }
+        fixed { $( $x:ident : $xname:literal, $xbound:ident, $xunit:literal, $xdoc:literal
+                   default $xdefault:literal; )* }
+    ) => {
+        fn plant_c(p: &PlantParams) -> HelictlPlantParams {
+            HelictlPlantParams { $( $f: p.$f, )* $( $x: p.$x, )* }
+        }
+
+        fn plant_rust(p: &HelictlPlantParams) -> PlantParams {
+            PlantParams { $( $f: p.$f, )* $( $x: p.$x, )* }
+        }
+    };
 }
+
+helictl_core::plant_fields!(plant_conversions);
 
 fn plant_table(p: &HelictlPlantParams) -> Table {
     let mut t = Table::new();
     t.insert("preset".into(), Value::String("paper".into()));
-    for (k, v) in [
-        ("J_f", p.j_f),
-        ("J_d", p.j_d),
-        ("l", p.l),
-        ("m", p.m),
-        ("D_f", p.d_f),
-        ("D_d", p.d_d),
-        ("K_pp", p.k_pp),
-        ("K_py", p.k_py),
-        ("K_yp", p.k_yp),
-        ("K_yy", p.k_yy),
-        ("g", p.g),
-    ] {
+    for (k, v) in plant_rust(p).named() {
         t.insert(k.into(), Value::Float(v));
     }
     t

@@ -9,45 +9,188 @@ use crate::{Mat2, Real, Vec2};
 /// Standard gravity (m/s²) used by the presets.
 pub const GRAVITY: Real = 9.81;
 
-/// Physical parameters of the 2-DOF helicopter (Eq. 1–2, Table II).
+/// The plant's parameters, written once: every struct, table and binding that spells them out
+/// is generated from this list, so a parameter added here appears in all of them.
 ///
-/// The serde names are those of the scenario format (`J_f`, `D_f`, `K_pp`, …).
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
-#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
-pub struct PlantParams {
-    /// Moment of inertia about the pitch axis, `J_f` (kg·m²).
-    #[cfg_attr(feature = "serde", serde(rename = "J_f"))]
-    pub j_f: Real,
-    /// Moment of inertia about the yaw axis, `J_d` (kg·m²).
-    #[cfg_attr(feature = "serde", serde(rename = "J_d"))]
-    pub j_d: Real,
-    /// Distance from the pivot to the centre of mass, `l_v` (m).
-    pub l: Real,
-    /// Moving mass, `m_a` (kg).
-    pub m: Real,
-    /// Viscous friction on pitch, `D_f` (N·m·s/rad; printed as N/V in Table II).
-    #[cfg_attr(feature = "serde", serde(rename = "D_f"))]
-    pub d_f: Real,
-    /// Viscous friction on yaw, `D_d` (N·m·s/rad).
-    #[cfg_attr(feature = "serde", serde(rename = "D_d"))]
-    pub d_d: Real,
-    /// Thrust torque constant, pitch motor on pitch, `K_pp` (N·m/V).
-    #[cfg_attr(feature = "serde", serde(rename = "K_pp"))]
-    pub k_pp: Real,
-    /// Thrust torque constant, yaw motor on pitch, `K_py` (N·m/V).
-    #[cfg_attr(feature = "serde", serde(rename = "K_py"))]
-    pub k_py: Real,
-    /// Thrust torque constant, pitch motor on yaw, `K_yp` (N·m/V).
-    #[cfg_attr(feature = "serde", serde(rename = "K_yp"))]
-    pub k_yp: Real,
-    /// Thrust torque constant, yaw motor on yaw, `K_yy` (N·m/V).
-    #[cfg_attr(feature = "serde", serde(rename = "K_yy"))]
-    pub k_yy: Real,
-    /// Gravitational acceleration `g` (m/s²).
-    #[cfg_attr(feature = "serde", serde(default = "default_gravity"))]
-    pub g: Real,
+/// `plant_fields!(callback)` expands to `callback! { scaled { .. } fixed { .. } }`, one entry
+/// per parameter in the order of Eq. 1–2 and Table II:
+///
+/// ```text
+/// field: "serde name", Bound, "unit", "doc";
+/// ```
+///
+/// `field` is the Rust field name (`j_f`), the serde name is the scenario format's (`J_f`),
+/// `Bound` is a [`ParamBound`] variant (the physical range [`PlantParams::validate`] checks),
+/// the unit is SI. The `scaled` parameters have a factor in [`PlantScale`]; the `fixed` ones
+/// (only `g`) do not, and each carries `default "path"`, the serde default of a scenario that
+/// omits it. The callback is a `macro_rules!` macro of the calling crate: the simulator's
+/// `[plant]` section, the C ABI's conversions and this module's structs are all expanded
+/// from it.
+#[macro_export]
+macro_rules! plant_fields {
+    ($callback:ident) => {
+        $callback! {
+            scaled {
+                j_f: "J_f", Positive, "kg·m²", "Moment of inertia about the pitch axis, `J_f`";
+                j_d: "J_d", Positive, "kg·m²", "Moment of inertia about the yaw axis, `J_d`";
+                l: "l", NonNegative, "m", "Distance from the pivot to the centre of mass, `l_v`";
+                m: "m", Positive, "kg", "Moving mass, `m_a`";
+                d_f: "D_f", NonNegative, "N·m·s/rad",
+                    "Viscous friction on pitch, `D_f` (printed as N/V in Table II)";
+                d_d: "D_d", NonNegative, "N·m·s/rad", "Viscous friction on yaw, `D_d`";
+                k_pp: "K_pp", Finite, "N·m/V", "Thrust torque constant, pitch motor on pitch, `K_pp`";
+                k_py: "K_py", Finite, "N·m/V", "Thrust torque constant, yaw motor on pitch, `K_py`";
+                k_yp: "K_yp", Finite, "N·m/V", "Thrust torque constant, pitch motor on yaw, `K_yp`";
+                k_yy: "K_yy", Finite, "N·m/V", "Thrust torque constant, yaw motor on yaw, `K_yy`";
+            }
+            fixed {
+                g: "g", Positive, "m/s²", "Gravitational acceleration `g`" default "default_gravity";
+            }
+        }
+    };
 }
+
+/// The physical range of one plant parameter (checked by [`PlantParams::validate`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ParamBound {
+    /// Finite and `> 0` (inertias, mass, `g`).
+    Positive,
+    /// Finite and `>= 0` (length, frictions).
+    NonNegative,
+    /// Finite, of either sign (thrust constants).
+    Finite,
+}
+
+impl ParamBound {
+    /// Checks `value` against this bound; the error names `field`.
+    pub fn check(self, field: &'static str, value: Real) -> Result<Real, ParamError> {
+        match self {
+            ParamBound::Positive => positive(field, value),
+            ParamBound::NonNegative => non_negative(field, value),
+            ParamBound::Finite => finite(field, value),
+        }
+    }
+}
+
+/// One entry of [`PlantParams::FIELDS`]: what the list of [`plant_fields!`] says of a
+/// parameter, for tables and bindings that describe the parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PlantField {
+    /// The scenario-format name (`J_f`).
+    pub name: &'static str,
+    /// The SI unit (`kg·m²`).
+    pub unit: &'static str,
+    /// The physical range.
+    pub bound: ParamBound,
+    /// Whether [`PlantScale`] has a factor on it (all but `g`).
+    pub scaled: bool,
+    /// What it is.
+    pub doc: &'static str,
+}
+
+macro_rules! define_plant_types {
+    (
+        scaled { $( $f:ident : $name:literal, $bound:ident, $unit:literal, $doc:literal; )* }
+        fixed { $( $x:ident : $xname:literal, $xbound:ident, $xunit:literal, $xdoc:literal
+                   default $xdefault:literal; )* }
+    ) => {
+        /// Physical parameters of the 2-DOF helicopter (Eq. 1–2, Table II).
+        ///
+        /// The serde names are those of the scenario format (`J_f`, `D_f`, `K_pp`, …); the
+        /// fields, their units and ranges are listed once, in [`plant_fields!`].
+        #[derive(Debug, Clone, Copy, PartialEq)]
+        #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+        #[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+        pub struct PlantParams {
+            $(
+                #[doc = concat!($doc, " (", $unit, ").")]
+                #[cfg_attr(feature = "serde", serde(rename = $name))]
+                pub $f: Real,
+            )*
+            $(
+                #[doc = concat!($xdoc, " (", $xunit, ").")]
+                #[cfg_attr(feature = "serde", serde(rename = $xname, default = $xdefault))]
+                pub $x: Real,
+            )*
+        }
+
+        /// Per-parameter scale factors of the true plant relative to the nominal model
+        /// (1 = equal): one factor for each parameter of [`PlantParams`] but `g`.
+        #[derive(Debug, Clone, Copy, PartialEq)]
+        #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+        #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+        pub struct PlantScale {
+            $(
+                #[doc = concat!("Factor on `", $name, "`.")]
+                #[cfg_attr(feature = "serde", serde(rename = $name))]
+                pub $f: Real,
+            )*
+        }
+
+        impl PlantParams {
+            /// Every parameter, in the order of [`named`](Self::named).
+            pub const FIELDS: [PlantField; [$($name,)* $($xname,)*].len()] = [
+                $( PlantField { name: $name, unit: $unit, bound: ParamBound::$bound, scaled: true, doc: $doc }, )*
+                $( PlantField { name: $xname, unit: $xunit, bound: ParamBound::$xbound, scaled: false, doc: $xdoc }, )*
+            ];
+
+            /// The eleven parameters with their scenario-format names (`J_f`, `J_d`, `l`, `m`,
+            /// `D_f`, `D_d`, `K_pp`, `K_py`, `K_yp`, `K_yy`, `g`), in that order: one list for
+            /// every binding or table that spells them out.
+            pub fn named(&self) -> [(&'static str, Real); Self::FIELDS.len()] {
+                [ $( ($name, self.$f), )* $( ($xname, self.$x), )* ]
+            }
+
+            /// Each field checked against its physical range, in the order of the fields.
+            fn validate_fields(&self) -> Result<(), ParamError> {
+                $( ParamBound::$bound.check($name, self.$f)?; )*
+                $( ParamBound::$xbound.check($xname, self.$x)?; )*
+                Ok(())
+            }
+
+            /// Multiplies each field by the matching factor of `scale` (uncertainty model of
+            /// SPEC §1); `g` is kept.
+            pub fn scaled(&self, scale: &PlantScale) -> PlantParams {
+                PlantParams {
+                    $( $f: self.$f * scale.$f, )*
+                    $( $x: self.$x, )*
+                }
+            }
+        }
+
+        impl Default for PlantScale {
+            fn default() -> Self {
+                PlantScale { $( $f: 1.0, )* }
+            }
+        }
+
+        impl PlantScale {
+            /// The factors with their scenario-format names, in the order of
+            /// [`PlantParams::named`] (without `g`).
+            pub fn named(&self) -> [(&'static str, Real); [$($name,)*].len()] {
+                [ $( ($name, self.$f), )* ]
+            }
+
+            /// Every factor must be finite and `> 0`.
+            pub fn validate(&self) -> Result<(), ParamError> {
+                $( positive($name, self.$f)?; )*
+                Ok(())
+            }
+
+            /// The factors that take `nominal` to `target`, each computed by
+            /// `factor(name, target value, nominal value)`; the first error is returned.
+            pub fn try_between<E>(
+                target: &PlantParams,
+                nominal: &PlantParams,
+                mut factor: impl FnMut(&'static str, Real, Real) -> Result<Real, E>,
+            ) -> Result<PlantScale, E> {
+                Ok(PlantScale { $( $f: factor($name, target.$f, nominal.$f)?, )* })
+            }
+        }
+    };
+}
+
+plant_fields!(define_plant_types);
 
 #[cfg(feature = "serde")]
 fn default_gravity() -> Real {
@@ -113,25 +256,6 @@ impl State {
 }
 
 impl PlantParams {
-    /// The eleven parameters with their scenario-format names (`J_f`, `J_d`, `l`, `m`, `D_f`,
-    /// `D_d`, `K_pp`, `K_py`, `K_yp`, `K_yy`, `g`), in that order: one list for every
-    /// binding or table that spells them out.
-    pub fn named(&self) -> [(&'static str, Real); 11] {
-        [
-            ("J_f", self.j_f),
-            ("J_d", self.j_d),
-            ("l", self.l),
-            ("m", self.m),
-            ("D_f", self.d_f),
-            ("D_d", self.d_d),
-            ("K_pp", self.k_pp),
-            ("K_py", self.k_py),
-            ("K_yp", self.k_yp),
-            ("K_yy", self.k_yy),
-            ("g", self.g),
-        ]
-    }
-
     /// Table II of the paper.
     pub fn paper() -> Self {
         PlantParams {
@@ -171,17 +295,7 @@ impl PlantParams {
     /// thrust constants finite with an invertible thrust matrix `[[K_pp, K_py], [K_yp, K_yy]]`
     /// (otherwise H of Eq. 7 is singular and no controller can invert it).
     pub fn validate(&self) -> Result<(), ParamError> {
-        positive("J_f", self.j_f)?;
-        positive("J_d", self.j_d)?;
-        non_negative("l", self.l)?;
-        positive("m", self.m)?;
-        non_negative("D_f", self.d_f)?;
-        non_negative("D_d", self.d_d)?;
-        finite("K_pp", self.k_pp)?;
-        finite("K_py", self.k_py)?;
-        finite("K_yp", self.k_yp)?;
-        finite("K_yy", self.k_yy)?;
-        positive("g", self.g)?;
+        self.validate_fields()?;
         let det = self.k_pp * self.k_yy - self.k_py * self.k_yp;
         if det.abs()
             <= 1e-12 * (self.k_pp.abs() + self.k_py.abs()) * (self.k_yp.abs() + self.k_yy.abs())
@@ -312,102 +426,11 @@ impl PlantParams {
         let tau = self.m * self.g * self.l * libm::cos(theta);
         Vec2::new(self.k_yy * tau / det, -self.k_yp * tau / det)
     }
-
-    /// Multiplies each field by the matching factor of `scale` (uncertainty model of SPEC §1).
-    pub fn scaled(&self, scale: &PlantScale) -> PlantParams {
-        PlantParams {
-            j_f: self.j_f * scale.j_f,
-            j_d: self.j_d * scale.j_d,
-            l: self.l * scale.l,
-            m: self.m * scale.m,
-            d_f: self.d_f * scale.d_f,
-            d_d: self.d_d * scale.d_d,
-            k_pp: self.k_pp * scale.k_pp,
-            k_py: self.k_py * scale.k_py,
-            k_yp: self.k_yp * scale.k_yp,
-            k_yy: self.k_yy * scale.k_yy,
-            g: self.g,
-        }
-    }
 }
 
 impl Default for PlantParams {
     fn default() -> Self {
         PlantParams::paper()
-    }
-}
-
-/// Per-parameter scale factors of the true plant relative to the nominal model (1 = equal).
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
-#[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
-#[allow(missing_docs)]
-pub struct PlantScale {
-    /// Factor on `J_f`.
-    #[cfg_attr(feature = "serde", serde(rename = "J_f"))]
-    pub j_f: Real,
-    /// Factor on `J_d`.
-    #[cfg_attr(feature = "serde", serde(rename = "J_d"))]
-    pub j_d: Real,
-    /// Factor on `l`.
-    pub l: Real,
-    /// Factor on `m`.
-    pub m: Real,
-    /// Factor on `D_f`.
-    #[cfg_attr(feature = "serde", serde(rename = "D_f"))]
-    pub d_f: Real,
-    /// Factor on `D_d`.
-    #[cfg_attr(feature = "serde", serde(rename = "D_d"))]
-    pub d_d: Real,
-    /// Factor on `K_pp`.
-    #[cfg_attr(feature = "serde", serde(rename = "K_pp"))]
-    pub k_pp: Real,
-    /// Factor on `K_py`.
-    #[cfg_attr(feature = "serde", serde(rename = "K_py"))]
-    pub k_py: Real,
-    /// Factor on `K_yp`.
-    #[cfg_attr(feature = "serde", serde(rename = "K_yp"))]
-    pub k_yp: Real,
-    /// Factor on `K_yy`.
-    #[cfg_attr(feature = "serde", serde(rename = "K_yy"))]
-    pub k_yy: Real,
-}
-
-impl Default for PlantScale {
-    fn default() -> Self {
-        PlantScale {
-            j_f: 1.0,
-            j_d: 1.0,
-            l: 1.0,
-            m: 1.0,
-            d_f: 1.0,
-            d_d: 1.0,
-            k_pp: 1.0,
-            k_py: 1.0,
-            k_yp: 1.0,
-            k_yy: 1.0,
-        }
-    }
-}
-
-impl PlantScale {
-    /// Every factor must be finite and `> 0`.
-    pub fn validate(&self) -> Result<(), ParamError> {
-        for (name, v) in [
-            ("J_f", self.j_f),
-            ("J_d", self.j_d),
-            ("l", self.l),
-            ("m", self.m),
-            ("D_f", self.d_f),
-            ("D_d", self.d_d),
-            ("K_pp", self.k_pp),
-            ("K_py", self.k_py),
-            ("K_yp", self.k_yp),
-            ("K_yy", self.k_yy),
-        ] {
-            positive(name, v)?;
-        }
-        Ok(())
     }
 }
 
@@ -469,6 +492,66 @@ mod tests {
         // the numbers themselves, so a sign error in both the code and the test above shows up
         assert!((d[2] - (-1.373_504_775_5)).abs() < 1e-9, "{}", d[2]);
         assert!((d[3] - 0.265_658_007_3).abs() < 1e-9, "{}", d[3]);
+    }
+
+    /// The one list of [`plant_fields!`] is what every generated item spells out: the names,
+    /// their order and the scaled subset agree, and each bound is the one `validate` checks.
+    #[test]
+    fn one_list_of_fields() {
+        let p = PlantParams::paper();
+        let names: Vec<_> = p.named().iter().map(|(n, _)| *n).collect();
+        let fields: Vec<_> = PlantParams::FIELDS.iter().map(|f| f.name).collect();
+        assert_eq!(names, fields);
+        assert_eq!(
+            names,
+            [
+                "J_f", "J_d", "l", "m", "D_f", "D_d", "K_pp", "K_py", "K_yp", "K_yy", "g"
+            ]
+        );
+        let scaled: Vec<_> = PlantParams::FIELDS
+            .iter()
+            .filter(|f| f.scaled)
+            .map(|f| f.name)
+            .collect();
+        let scale: Vec<_> = PlantScale::default()
+            .named()
+            .iter()
+            .map(|(n, _)| *n)
+            .collect();
+        assert_eq!(scaled, scale);
+        assert!(PlantScale::default().named().iter().all(|(_, v)| *v == 1.0));
+        // scaling by 2 doubles exactly the scaled fields
+        let two = PlantScale::try_between::<()>(&p, &p, |_, _, _| Ok(2.0)).unwrap();
+        for (f, ((_, a), (_, b))) in PlantParams::FIELDS
+            .iter()
+            .zip(p.named().iter().zip(p.scaled(&two).named().iter()))
+        {
+            assert_eq!(*b, if f.scaled { 2.0 * a } else { *a }, "{}", f.name);
+        }
+        // the bound of each field is what validate enforces, and the error names the field
+        for (i, f) in PlantParams::FIELDS.iter().enumerate() {
+            let bad = match f.bound {
+                ParamBound::Positive => 0.0,
+                ParamBound::NonNegative => -1.0,
+                ParamBound::Finite => Real::NAN,
+            };
+            let mut values = p.named().map(|(_, v)| v);
+            values[i] = bad;
+            let q = PlantParams {
+                j_f: values[0],
+                j_d: values[1],
+                l: values[2],
+                m: values[3],
+                d_f: values[4],
+                d_d: values[5],
+                k_pp: values[6],
+                k_py: values[7],
+                k_yp: values[8],
+                k_yy: values[9],
+                g: values[10],
+            };
+            assert_eq!(q.validate().unwrap_err().field(), f.name);
+        }
     }
 
     #[test]

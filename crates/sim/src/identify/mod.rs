@@ -500,19 +500,7 @@ impl Identification {
         }
         s.push_str("[plant]\n");
         s.push_str(&format!("preset = \"{}\"\n", self.prior_preset));
-        for (name, v) in [
-            ("J_f", p.j_f),
-            ("J_d", p.j_d),
-            ("l", p.l),
-            ("m", p.m),
-            ("D_f", p.d_f),
-            ("D_d", p.d_d),
-            ("K_pp", p.k_pp),
-            ("K_py", p.k_py),
-            ("K_yp", p.k_yp),
-            ("K_yy", p.k_yy),
-            ("g", p.g),
-        ] {
+        for (name, v) in p.named() {
             s.push_str(&format!("{name} = {v:?}\n"));
         }
         s
@@ -937,18 +925,7 @@ pub fn resimulate(
             })
         }
     };
-    s.true_plant.scale = PlantScale {
-        j_f: ratio("J_f", params.j_f, nominal.j_f)?,
-        j_d: ratio("J_d", params.j_d, nominal.j_d)?,
-        l: ratio("l", params.l, nominal.l)?,
-        m: ratio("m", params.m, nominal.m)?,
-        d_f: ratio("D_f", params.d_f, nominal.d_f)?,
-        d_d: ratio("D_d", params.d_d, nominal.d_d)?,
-        k_pp: ratio("K_pp", params.k_pp, nominal.k_pp)?,
-        k_py: ratio("K_py", params.k_py, nominal.k_py)?,
-        k_yp: ratio("K_yp", params.k_yp, nominal.k_yp)?,
-        k_yy: ratio("K_yy", params.k_yy, nominal.k_yy)?,
-    };
+    s.true_plant.scale = PlantScale::try_between(params, &nominal, ratio)?;
     s.true_plant.disturbance = Default::default();
     s.validate()?;
     let entry = s

@@ -60,101 +60,69 @@ impl SimConfig {
     }
 }
 
-/// `[plant]`: the controller's nominal model, a preset with optional per-field overrides.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-#[allow(missing_docs)]
-pub struct PlantConfig {
-    /// `paper` or `quanser`.
-    #[serde(default = "default_preset")]
-    pub preset: PlantPreset,
-    #[serde(rename = "J_f", default, skip_serializing_if = "Option::is_none")]
-    pub j_f: Option<Real>,
-    #[serde(rename = "J_d", default, skip_serializing_if = "Option::is_none")]
-    pub j_d: Option<Real>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub l: Option<Real>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub m: Option<Real>,
-    #[serde(rename = "D_f", default, skip_serializing_if = "Option::is_none")]
-    pub d_f: Option<Real>,
-    #[serde(rename = "D_d", default, skip_serializing_if = "Option::is_none")]
-    pub d_d: Option<Real>,
-    #[serde(rename = "K_pp", default, skip_serializing_if = "Option::is_none")]
-    pub k_pp: Option<Real>,
-    #[serde(rename = "K_py", default, skip_serializing_if = "Option::is_none")]
-    pub k_py: Option<Real>,
-    #[serde(rename = "K_yp", default, skip_serializing_if = "Option::is_none")]
-    pub k_yp: Option<Real>,
-    #[serde(rename = "K_yy", default, skip_serializing_if = "Option::is_none")]
-    pub k_yy: Option<Real>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub g: Option<Real>,
+macro_rules! define_plant_config {
+    (
+        scaled { $( $f:ident : $name:literal, $bound:ident, $unit:literal, $doc:literal; )* }
+        fixed { $( $x:ident : $xname:literal, $xbound:ident, $xunit:literal, $xdoc:literal
+                   default $xdefault:literal; )* }
+    ) => {
+        /// `[plant]`: the controller's nominal model, a preset with optional per-field
+        /// overrides (the fields of [`PlantParams`], listed once in
+        /// [`helictl_core::plant_fields!`]).
+        #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+        #[serde(deny_unknown_fields)]
+        pub struct PlantConfig {
+            /// `paper` or `quanser`.
+            #[serde(default = "default_preset")]
+            pub preset: PlantPreset,
+            $(
+                #[doc = concat!("Override of the preset's `", $name, "` (", $unit, ").")]
+                #[serde(rename = $name, default, skip_serializing_if = "Option::is_none")]
+                pub $f: Option<Real>,
+            )*
+            $(
+                #[doc = concat!("Override of the preset's `", $xname, "` (", $xunit, ").")]
+                #[serde(rename = $xname, default, skip_serializing_if = "Option::is_none")]
+                pub $x: Option<Real>,
+            )*
+        }
+
+        impl Default for PlantConfig {
+            fn default() -> Self {
+                PlantConfig {
+                    preset: PlantPreset::Paper,
+                    $( $f: None, )*
+                    $( $x: None, )*
+                }
+            }
+        }
+
+        impl PlantConfig {
+            /// The preset with the overrides applied.
+            pub fn params(&self) -> PlantParams {
+                let p = self.preset.params();
+                PlantParams {
+                    $( $f: self.$f.unwrap_or(p.$f), )*
+                    $( $x: self.$x.unwrap_or(p.$x), )*
+                }
+            }
+            /// Every field written out (the resolved form).
+            pub fn resolved(&self) -> PlantConfig {
+                let p = self.params();
+                PlantConfig {
+                    preset: self.preset,
+                    $( $f: Some(p.$f), )*
+                    $( $x: Some(p.$x), )*
+                }
+            }
+        }
+    };
 }
+
+helictl_core::plant_fields!(define_plant_config);
 
 fn default_preset() -> PlantPreset {
     PlantPreset::Paper
-}
-
-impl Default for PlantConfig {
-    fn default() -> Self {
-        PlantConfig {
-            preset: PlantPreset::Paper,
-            j_f: None,
-            j_d: None,
-            l: None,
-            m: None,
-            d_f: None,
-            d_d: None,
-            k_pp: None,
-            k_py: None,
-            k_yp: None,
-            k_yy: None,
-            g: None,
-        }
-    }
-}
-
-impl PlantConfig {
-    /// The preset with the overrides applied.
-    pub fn params(&self) -> PlantParams {
-        let mut p = self.preset.params();
-        let set = |dst: &mut Real, v: Option<Real>| {
-            if let Some(v) = v {
-                *dst = v;
-            }
-        };
-        set(&mut p.j_f, self.j_f);
-        set(&mut p.j_d, self.j_d);
-        set(&mut p.l, self.l);
-        set(&mut p.m, self.m);
-        set(&mut p.d_f, self.d_f);
-        set(&mut p.d_d, self.d_d);
-        set(&mut p.k_pp, self.k_pp);
-        set(&mut p.k_py, self.k_py);
-        set(&mut p.k_yp, self.k_yp);
-        set(&mut p.k_yy, self.k_yy);
-        set(&mut p.g, self.g);
-        p
-    }
-    /// Every field written out (the resolved form).
-    pub fn resolved(&self) -> PlantConfig {
-        let p = self.params();
-        PlantConfig {
-            preset: self.preset,
-            j_f: Some(p.j_f),
-            j_d: Some(p.j_d),
-            l: Some(p.l),
-            m: Some(p.m),
-            d_f: Some(p.d_f),
-            d_d: Some(p.d_d),
-            k_pp: Some(p.k_pp),
-            k_py: Some(p.k_py),
-            k_yp: Some(p.k_yp),
-            k_yy: Some(p.k_yy),
-            g: Some(p.g),
-        }
-    }
 }
 
 /// `[true_plant]`: how the simulated plant differs from the nominal model.
@@ -227,4 +195,34 @@ pub struct Case {
     /// `"key.path" = value` overrides, as for `--set`.
     #[serde(default)]
     pub set: Table,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `[plant]` has a key for every parameter of the one list, in its order, and no other.
+    #[test]
+    fn plant_config_has_every_parameter() {
+        let resolved = toml::Value::try_from(PlantConfig::default().resolved()).unwrap();
+        let keys: Vec<&str> = resolved
+            .as_table()
+            .unwrap()
+            .keys()
+            .map(|k| k.as_str())
+            .collect();
+        let mut expected = vec!["preset"];
+        expected.extend(PlantParams::FIELDS.iter().map(|f| f.name));
+        let (mut a, mut b) = (keys.clone(), expected.clone());
+        a.sort_unstable();
+        b.sort_unstable();
+        assert_eq!(a, b);
+        assert_eq!(PlantConfig::default().params(), PlantParams::paper());
+        let m = PlantConfig {
+            m: Some(2.0),
+            ..PlantConfig::default()
+        };
+        assert_eq!(m.params().m, 2.0);
+        assert_eq!(m.resolved().params(), m.params());
+    }
 }
