@@ -71,6 +71,99 @@ impl Default for MetricsConfig {
     }
 }
 
+/// The value of one metric, as [`AxisMetrics::values`] gives it: the visitor of the one list
+/// of metric fields that the sweep's columns and the report's rows are made from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum MetricValue {
+    /// A real number.
+    Real(Real),
+    /// A real number that may be absent (a settling time that never happened).
+    Optional(Option<Real>),
+    /// A count.
+    Count(u64),
+}
+
+impl MetricValue {
+    /// The value as a real number (`None` for an absent one).
+    pub fn as_real(self) -> Option<Real> {
+        match self {
+            MetricValue::Real(x) => Some(x),
+            MetricValue::Optional(x) => x,
+            MetricValue::Count(n) => Some(n as Real),
+        }
+    }
+}
+
+impl From<Real> for MetricValue {
+    fn from(x: Real) -> Self {
+        MetricValue::Real(x)
+    }
+}
+
+impl From<Option<Real>> for MetricValue {
+    fn from(x: Option<Real>) -> Self {
+        MetricValue::Optional(x)
+    }
+}
+
+impl From<u64> for MetricValue {
+    fn from(n: u64) -> Self {
+        MetricValue::Count(n)
+    }
+}
+
+/// Serialized as the field it was read from (`f64`, `Option<f64>`, `u64`), so a table made
+/// of [`MetricValue`]s reads as one made of the fields.
+impl Serialize for MetricValue {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            MetricValue::Real(x) => s.serialize_f64(*x),
+            MetricValue::Optional(x) => x.serialize(s),
+            MetricValue::Count(n) => s.serialize_u64(*n),
+        }
+    }
+}
+
+/// Defines [`AxisMetrics`] and, from the same list of fields, its names and its visitor:
+/// a metric added to the struct is a column of `sweep.csv`, `metrics.csv` and `metrics.json`
+/// without another edit.
+macro_rules! axis_metrics {
+    (
+        $(#[$sattr:meta])*
+        pub struct AxisMetrics {
+            $( $(#[$fattr:meta])* pub $f:ident : $t:ty, )*
+        }
+    ) => {
+        $(#[$sattr])*
+        pub struct AxisMetrics {
+            $( $(#[$fattr])* pub $f: $t, )*
+        }
+
+        impl AxisMetrics {
+            /// The number of metrics of an axis.
+            pub const COUNT: usize = [$(stringify!($f)),*].len();
+            /// The metrics' names (their field and serde names), in the order of the struct.
+            pub const NAMES: [&'static str; Self::COUNT] = [$(stringify!($f)),*];
+            /// The names as columns of a table of both axes, per axis of [`Axis::ALL`]:
+            /// `theta.rms`, … (`sweep.csv`).
+            pub const DOTTED: [[&'static str; Self::COUNT]; 2] = [
+                [$(concat!("theta.", stringify!($f))),*],
+                [$(concat!("psi.", stringify!($f))),*],
+            ];
+            /// The same with an underscore: `theta_rms`, … (`metrics.csv`, `metrics.json`).
+            pub const UNDERSCORED: [[&'static str; Self::COUNT]; 2] = [
+                [$(concat!("theta_", stringify!($f))),*],
+                [$(concat!("psi_", stringify!($f))),*],
+            ];
+            /// Every metric's value, in the order of [`NAMES`](Self::NAMES).
+            pub fn values(&self) -> [MetricValue; Self::COUNT] {
+                [$( MetricValue::from(self.$f) ),*]
+            }
+        }
+    };
+}
+
+axis_metrics! {
 /// The metrics of one axis; see the function of the same name for each definition.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct AxisMetrics {
@@ -114,6 +207,7 @@ pub struct AxisMetrics {
     pub v_ripple_rms: Real,
     /// [`v_tv_per_s`]: total variation of `v_app_i` per second over the run (V/s).
     pub v_tv_per_s: Real,
+}
 }
 
 /// All metrics of a run (the metric part of `summary.json`, SPEC §8).
@@ -927,6 +1021,44 @@ mod tests {
         assert_eq!(cfg.v_max, [24.0, 24.0]);
         let err = toml::from_str::<MetricsConfig>("settle = 0.01").unwrap_err();
         assert!(err.to_string().contains("settle"), "{err}");
+    }
+
+    /// The one list of axis metrics: the names, the serde fields, the visitor's values and the
+    /// table names all come from the struct definition, so a field added to it is in all of
+    /// them (and in sweep.csv and metrics.csv, whose columns are made of them).
+    #[test]
+    fn names_and_values_are_the_struct_fields() {
+        let tr = trace_with(300, |k, s| {
+            s.z1 = [0.01 * (k as Real * 0.05).sin(), -0.02];
+            s.u_cmd = [30.0 * (k as Real * 0.1).cos(), 1.0];
+        });
+        let m = compute(&tr, &MetricsConfig::default());
+        let json = serde_json::to_value(&m.theta).unwrap();
+        let obj = json.as_object().unwrap();
+        let keys: Vec<&str> = obj.keys().map(String::as_str).collect();
+        let mut names = AxisMetrics::NAMES.to_vec();
+        let mut sorted = keys.clone();
+        names.sort_unstable();
+        sorted.sort_unstable();
+        assert_eq!(sorted, names, "NAMES are the serde fields");
+        for (name, value) in AxisMetrics::NAMES.iter().zip(m.theta.values()) {
+            assert_eq!(serde_json::to_value(value).unwrap(), obj[*name], "{name}");
+            assert_eq!(value.as_real(), obj[*name].as_f64(), "{name}");
+        }
+        for (i, axis) in ["theta", "psi"].iter().enumerate() {
+            for (k, name) in AxisMetrics::NAMES.iter().enumerate() {
+                assert_eq!(AxisMetrics::DOTTED[i][k], format!("{axis}.{name}"));
+                assert_eq!(AxisMetrics::UNDERSCORED[i][k], format!("{axis}_{name}"));
+            }
+        }
+        let cols = crate::sweep::METRIC_COLUMNS;
+        assert_eq!(cols[..AxisMetrics::COUNT], AxisMetrics::DOTTED[0]);
+        assert_eq!(
+            cols[AxisMetrics::COUNT..2 * AxisMetrics::COUNT],
+            AxisMetrics::DOTTED[1]
+        );
+        let run: Vec<&str> = crate::sweep::RUN_METRICS.iter().map(|(n, _)| *n).collect();
+        assert_eq!(cols[2 * AxisMetrics::COUNT..], run[..]);
     }
 
     #[test]

@@ -701,8 +701,8 @@ mod tests {
             row("paper-sim/proposed", "paper-sim", "proposed"),
             row("paper-sim/pd", "paper-sim", "pd"),
         ];
-        rows[1].psi_rms = 0.2;
-        rows[1].theta_rms = 0.2;
+        rows[1].psi.rms = 0.2;
+        rows[1].theta.rms = 0.2;
         let c = claims(&rows, &BTreeMap::new(), None);
         let get = |id: &str| c.iter().find(|c| c.id == id).unwrap().clone();
         assert!(get("1").holds, "{:?}", get("1"));
@@ -743,12 +743,12 @@ mod tests {
     fn set(r: &mut MetricsRow, metric: &str, v: [f64; 2]) {
         match metric {
             "sign_changes_start" => {
-                r.theta_sign_changes_start = v[0] as u64;
-                r.psi_sign_changes_start = v[1] as u64;
+                r.theta.sign_changes_start = v[0] as u64;
+                r.psi.sign_changes_start = v[1] as u64;
             }
-            "u_ripple_rms" => (r.theta_u_ripple_rms, r.psi_u_ripple_rms) = (v[0], v[1]),
-            "v_ripple_rms" => (r.theta_v_ripple_rms, r.psi_v_ripple_rms) = (v[0], v[1]),
-            "tv_per_s" => (r.theta_tv_per_s, r.psi_tv_per_s) = (v[0], v[1]),
+            "u_ripple_rms" => (r.theta.u_ripple_rms, r.psi.u_ripple_rms) = (v[0], v[1]),
+            "v_ripple_rms" => (r.theta.v_ripple_rms, r.psi.v_ripple_rms) = (v[0], v[1]),
+            "tv_per_s" => (r.theta.tv_per_s, r.psi.tv_per_s) = (v[0], v[1]),
             other => panic!("no metric {other}"),
         }
     }

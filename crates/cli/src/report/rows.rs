@@ -1,14 +1,15 @@
 //! The flat metrics rows of `metrics.json` and `metrics.csv`, and the scenario facts the
 //! claims need.
 
+use helictl_sim::metrics::AxisMetrics;
 use helictl_sim::run::Summary;
-use serde::Serialize;
+use serde::ser::{Serialize, SerializeStruct, Serializer};
 
 /// One run's metrics, flattened: one row of `metrics.csv` and one object of `metrics.json`.
 ///
 /// Axis fields are those of `AxisMetrics` with a `theta_` or `psi_` prefix; times are in s,
 /// errors in rad, energies in V²·s.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone)]
 pub struct MetricsRow {
     /// `scenario/case/controller` or `scenario/controller`; also the run folder under `runs/`.
     pub run: String,
@@ -24,42 +25,11 @@ pub struct MetricsRow {
     pub complete: bool,
     /// Why the run ended.
     pub termination: String,
-    pub theta_rms: f64,
-    pub theta_iae: f64,
-    pub theta_ise: f64,
-    pub theta_itae: f64,
-    pub theta_max_abs: f64,
-    pub theta_rms_last_half: f64,
-    pub theta_settling_time: Option<f64>,
-    pub theta_control_energy: f64,
-    pub theta_command_energy: f64,
-    pub theta_switches: u64,
-    pub theta_switches_per_s: f64,
-    pub theta_saturated_fraction: f64,
-    pub theta_tv_per_s: f64,
-    pub theta_tv_per_s_start: f64,
-    pub theta_sign_changes_start: u64,
-    pub theta_u_ripple_rms: f64,
-    pub theta_v_ripple_rms: f64,
-    pub theta_v_tv_per_s: f64,
-    pub psi_rms: f64,
-    pub psi_iae: f64,
-    pub psi_ise: f64,
-    pub psi_itae: f64,
-    pub psi_max_abs: f64,
-    pub psi_rms_last_half: f64,
-    pub psi_settling_time: Option<f64>,
-    pub psi_control_energy: f64,
-    pub psi_command_energy: f64,
-    pub psi_switches: u64,
-    pub psi_switches_per_s: f64,
-    pub psi_saturated_fraction: f64,
-    pub psi_tv_per_s: f64,
-    pub psi_tv_per_s_start: f64,
-    pub psi_sign_changes_start: u64,
-    pub psi_u_ripple_rms: f64,
-    pub psi_v_ripple_rms: f64,
-    pub psi_v_tv_per_s: f64,
+    /// The pitch axis' metrics: the columns `theta_NAME` for every name of
+    /// [`AxisMetrics::NAMES`].
+    pub theta: AxisMetrics,
+    /// The yaw axis' metrics: the columns `psi_NAME`.
+    pub psi: AxisMetrics,
     /// Settling time of both axes (s).
     pub settling_time: Option<f64>,
     /// min over samples of c − ‖z1‖ (rad).
@@ -99,42 +69,8 @@ impl MetricsRow {
             kind: s.kind.clone(),
             complete: s.complete,
             termination: s.termination.to_string(),
-            theta_rms: t.rms,
-            theta_iae: t.iae,
-            theta_ise: t.ise,
-            theta_itae: t.itae,
-            theta_max_abs: t.max_abs,
-            theta_rms_last_half: t.rms_last_half,
-            theta_settling_time: t.settling_time,
-            theta_control_energy: t.control_energy,
-            theta_command_energy: t.command_energy,
-            theta_switches: t.switches,
-            theta_switches_per_s: t.switches_per_s,
-            theta_saturated_fraction: t.saturated_fraction,
-            theta_tv_per_s: t.tv_per_s,
-            theta_tv_per_s_start: t.tv_per_s_start,
-            theta_sign_changes_start: t.sign_changes_start,
-            theta_u_ripple_rms: t.u_ripple_rms,
-            theta_v_ripple_rms: t.v_ripple_rms,
-            theta_v_tv_per_s: t.v_tv_per_s,
-            psi_rms: p.rms,
-            psi_iae: p.iae,
-            psi_ise: p.ise,
-            psi_itae: p.itae,
-            psi_max_abs: p.max_abs,
-            psi_rms_last_half: p.rms_last_half,
-            psi_settling_time: p.settling_time,
-            psi_control_energy: p.control_energy,
-            psi_command_energy: p.command_energy,
-            psi_switches: p.switches,
-            psi_switches_per_s: p.switches_per_s,
-            psi_saturated_fraction: p.saturated_fraction,
-            psi_tv_per_s: p.tv_per_s,
-            psi_tv_per_s_start: p.tv_per_s_start,
-            psi_sign_changes_start: p.sign_changes_start,
-            psi_u_ripple_rms: p.u_ripple_rms,
-            psi_v_ripple_rms: p.v_ripple_rms,
-            psi_v_tv_per_s: p.v_tv_per_s,
+            theta: t.clone(),
+            psi: p.clone(),
             settling_time: m.settling_time,
             min_margin: m.min_margin,
             violations: m.violations,
@@ -148,6 +84,43 @@ impl MetricsRow {
             fixed_time_bound: s.fixed_time_bound,
             wall_time: s.wall_time,
         }
+    }
+}
+
+/// Flat, as one record of `metrics.csv` and one object of `metrics.json`: the run's
+/// identification, every metric of both axes (`theta_NAME`, then `psi_NAME`, from the one
+/// list of [`AxisMetrics`]), then the run-level fields.
+impl Serialize for MetricsRow {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let mut st = s.serialize_struct("MetricsRow", 2 * AxisMetrics::COUNT + 19)?;
+        st.serialize_field("run", &self.run)?;
+        st.serialize_field("scenario", &self.scenario)?;
+        st.serialize_field("case", &self.case)?;
+        st.serialize_field("controller", &self.controller)?;
+        st.serialize_field("kind", &self.kind)?;
+        st.serialize_field("complete", &self.complete)?;
+        st.serialize_field("termination", &self.termination)?;
+        for (names, axis) in AxisMetrics::UNDERSCORED
+            .iter()
+            .zip([&self.theta, &self.psi])
+        {
+            for (name, value) in names.iter().zip(axis.values()) {
+                st.serialize_field(name, &value)?;
+            }
+        }
+        st.serialize_field("settling_time", &self.settling_time)?;
+        st.serialize_field("min_margin", &self.min_margin)?;
+        st.serialize_field("violations", &self.violations)?;
+        st.serialize_field("first_violation", &self.first_violation)?;
+        st.serialize_field("duration", &self.duration)?;
+        st.serialize_field("samples", &self.samples)?;
+        st.serialize_field("controller_violations", &self.controller_violations)?;
+        st.serialize_field("quantizer_switches_theta", &self.quantizer_switches_theta)?;
+        st.serialize_field("quantizer_switches_psi", &self.quantizer_switches_psi)?;
+        st.serialize_field("quantizer_switches_total", &self.quantizer_switches_total)?;
+        st.serialize_field("fixed_time_bound", &self.fixed_time_bound)?;
+        st.serialize_field("wall_time", &self.wall_time)?;
+        st.end()
     }
 }
 
@@ -171,5 +144,56 @@ pub fn constraint_text(c: &helictl_core::constraint::Constraint) -> String {
             format!("{} ", c.rho)
         };
         format!("c(t) = {} e^(−{rate}t) + {}", c.k, c.h)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use helictl_sim::metrics::AxisMetrics;
+
+    /// metrics.csv and metrics.json have a column for every axis metric of the one list, in
+    /// its order, between the run's identification and the run-level fields; the CSV header
+    /// is the JSON object's keys.
+    #[test]
+    fn rows_have_every_axis_metric() {
+        let summary = Summary {
+            scenario: "s".into(),
+            controller: "c".into(),
+            kind: "proposed".into(),
+            complete: true,
+            termination: helictl_sim::simulation::Termination::Completed,
+            metrics: Default::default(),
+            fixed_time_bound: None,
+            controller_violations: 0,
+            quantizer_switches: [0, 0],
+            wall_time: 0.0,
+            steps_per_second: 0.0,
+            real_time_factor: 0.0,
+            rhs_evals: 0,
+        };
+        let mut row = MetricsRow::new("s/c".into(), "s", None, &summary);
+        row.psi.rms = 0.25;
+        let mut w = csv::Writer::from_writer(Vec::new());
+        w.serialize(&row).unwrap();
+        let text = String::from_utf8(w.into_inner().unwrap()).unwrap();
+        let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+        let start = header.iter().position(|k| *k == "termination").unwrap() + 1;
+        let axis: Vec<&str> = AxisMetrics::UNDERSCORED.iter().flatten().copied().collect();
+        assert_eq!(header[start..start + axis.len()], axis[..]);
+        assert_eq!(header[start + axis.len()], "settling_time");
+
+        let json = serde_json::to_value(&row).unwrap();
+        let mut keys: Vec<&str> = json
+            .as_object()
+            .unwrap()
+            .keys()
+            .map(String::as_str)
+            .collect();
+        let mut sorted = header.clone();
+        keys.sort_unstable();
+        sorted.sort_unstable();
+        assert_eq!(keys, sorted, "metrics.json has the fields of metrics.csv");
+        assert_eq!(json["psi_rms"], 0.25);
     }
 }

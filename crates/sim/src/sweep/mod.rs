@@ -91,7 +91,7 @@ use crate::scenario::{Scenario, ScenarioError, set_path};
 use crate::run::Summary;
 pub use axes::{Distribution, GridAxis, RandomAxis, draw_rng};
 pub use execute::{DoneHook, REORDER_WINDOW, RunList, Selection, TraceSink, execute, execute_list};
-pub use row::{METRIC_COLUMNS, fmt_real, metric_cells, toml_inline, value_cell};
+pub use row::{METRIC_COLUMNS, RUN_METRICS, fmt_real, metric_cells, toml_inline, value_cell};
 
 /// Everything that can be wrong with a sweep file, or with writing its rows.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -4,53 +4,44 @@ use helictl_core::Real;
 use toml::Value;
 
 use super::{RunRecord, Sweep};
+use crate::metrics::{AxisMetrics, MetricValue};
 use crate::run::Summary;
 
-/// The metric columns of a row, after the swept keys (see [`metric_cells`]).
-pub const METRIC_COLUMNS: [&str; 42] = [
-    "theta.rms",
-    "theta.iae",
-    "theta.ise",
-    "theta.itae",
-    "theta.max_abs",
-    "theta.rms_last_half",
-    "theta.settling_time",
-    "theta.control_energy",
-    "theta.command_energy",
-    "theta.switches",
-    "theta.switches_per_s",
-    "theta.saturated_fraction",
-    "theta.tv_per_s",
-    "theta.tv_per_s_start",
-    "theta.sign_changes_start",
-    "theta.u_ripple_rms",
-    "theta.v_ripple_rms",
-    "theta.v_tv_per_s",
-    "psi.rms",
-    "psi.iae",
-    "psi.ise",
-    "psi.itae",
-    "psi.max_abs",
-    "psi.rms_last_half",
-    "psi.settling_time",
-    "psi.control_energy",
-    "psi.command_energy",
-    "psi.switches",
-    "psi.switches_per_s",
-    "psi.saturated_fraction",
-    "psi.tv_per_s",
-    "psi.tv_per_s_start",
-    "psi.sign_changes_start",
-    "psi.u_ripple_rms",
-    "psi.v_ripple_rms",
-    "psi.v_tv_per_s",
-    "settling_time",
-    "min_margin",
-    "violations",
-    "first_violation",
-    "controller_violations",
-    "fixed_time_bound",
+/// How a run-level metric is read from a summary.
+pub type RunMetric = fn(&Summary) -> MetricValue;
+
+/// The run-level metric columns, after both axes' [`AxisMetrics`] columns: each name with
+/// the summary's value (the second part of the one list [`METRIC_COLUMNS`] and
+/// [`metric_cells`] are made of).
+pub const RUN_METRICS: [(&str, RunMetric); 6] = [
+    ("settling_time", |s| s.metrics.settling_time.into()),
+    ("min_margin", |s| s.metrics.min_margin.into()),
+    ("violations", |s| s.metrics.violations.into()),
+    ("first_violation", |s| s.metrics.first_violation.into()),
+    ("controller_violations", |s| s.controller_violations.into()),
+    ("fixed_time_bound", |s| s.fixed_time_bound.into()),
 ];
+
+/// The number of [`METRIC_COLUMNS`].
+const METRIC_COUNT: usize = 2 * AxisMetrics::COUNT + RUN_METRICS.len();
+
+/// The metric columns of a row, after the swept keys (see [`metric_cells`]): every metric of
+/// [`AxisMetrics`] as `theta.NAME`, then as `psi.NAME`, then the [`RUN_METRICS`].
+pub const METRIC_COLUMNS: [&str; METRIC_COUNT] = {
+    let mut out = [""; METRIC_COUNT];
+    let mut i = 0;
+    while i < AxisMetrics::COUNT {
+        out[i] = AxisMetrics::DOTTED[0][i];
+        out[AxisMetrics::COUNT + i] = AxisMetrics::DOTTED[1][i];
+        i += 1;
+    }
+    let mut j = 0;
+    while j < RUN_METRICS.len() {
+        out[2 * AxisMetrics::COUNT + j] = RUN_METRICS[j].0;
+        j += 1;
+    }
+    out
+};
 
 /// `f64` as the shortest text that parses back to the same value (`{:?}`).
 pub fn fmt_real(x: Real) -> String {
@@ -61,41 +52,24 @@ fn fmt_opt(x: Option<Real>) -> String {
     x.map(fmt_real).unwrap_or_default()
 }
 
+/// The text of a metric's cell: numbers as [`fmt_real`], counts as integers, an absent value
+/// as an empty cell.
+fn metric_cell(v: MetricValue) -> String {
+    match v {
+        MetricValue::Real(x) => fmt_real(x),
+        MetricValue::Optional(x) => fmt_opt(x),
+        MetricValue::Count(n) => n.to_string(),
+    }
+}
+
 /// The [`METRIC_COLUMNS`] cells of a summary: metrics of SPEC §8 (an empty cell for a
 /// settling time that never happened, or a missing value).
 pub fn metric_cells(s: &Summary) -> Vec<String> {
     let mut out = Vec::with_capacity(METRIC_COLUMNS.len());
     for a in [&s.metrics.theta, &s.metrics.psi] {
-        out.extend([
-            fmt_real(a.rms),
-            fmt_real(a.iae),
-            fmt_real(a.ise),
-            fmt_real(a.itae),
-            fmt_real(a.max_abs),
-            fmt_real(a.rms_last_half),
-            fmt_opt(a.settling_time),
-            fmt_real(a.control_energy),
-            fmt_real(a.command_energy),
-            a.switches.to_string(),
-            fmt_real(a.switches_per_s),
-            fmt_real(a.saturated_fraction),
-            fmt_real(a.tv_per_s),
-            fmt_real(a.tv_per_s_start),
-            a.sign_changes_start.to_string(),
-            fmt_real(a.u_ripple_rms),
-            fmt_real(a.v_ripple_rms),
-            fmt_real(a.v_tv_per_s),
-        ]);
+        out.extend(a.values().map(metric_cell));
     }
-    let m = &s.metrics;
-    out.extend([
-        fmt_opt(m.settling_time),
-        fmt_real(m.min_margin),
-        m.violations.to_string(),
-        fmt_opt(m.first_violation),
-        s.controller_violations.to_string(),
-        fmt_opt(s.fixed_time_bound),
-    ]);
+    out.extend(RUN_METRICS.iter().map(|(_, value)| metric_cell(value(s))));
     out
 }
 
