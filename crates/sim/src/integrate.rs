@@ -360,73 +360,35 @@ impl Dopri5 {
                 });
             }
             steps += 1;
-
-            let remaining = (t1 - t).abs();
-            let last = remaining <= LAST_STEP_STRETCH * h;
-            let h_try = if last { remaining } else { h };
-            let h_min = (16.0 * Real::EPSILON * t.abs().max(t1.abs())).max(Real::MIN_POSITIVE);
-            if !last && h_try < h_min {
-                return Err(IntegrateError::StepSizeUnderflow { t, h: h_try });
-            }
-            let t_new = if last { t1 } else { t + dir * h_try };
-            let hs = dir * h_try;
-
-            let k2 = f.eval(t + C2 * hs, &stage(x, hs, [A21], [&k1]));
-            let k3 = f.eval(t + C3 * hs, &stage(x, hs, [A31, A32], [&k1, &k2]));
-            let k4 = f.eval(t + C4 * hs, &stage(x, hs, [A41, A42, A43], [&k1, &k2, &k3]));
-            let k5 = f.eval(
-                t + C5 * hs,
-                &stage(x, hs, [A51, A52, A53, A54], [&k1, &k2, &k3, &k4]),
-            );
-            let k6 = f.eval(
-                t_new,
-                &stage(x, hs, [A61, A62, A63, A64, A65], [&k1, &k2, &k3, &k4, &k5]),
-            );
-            let x_new = stage(x, hs, [B1, B3, B4, B5, B6], [&k1, &k3, &k4, &k5, &k6]);
-            let k7 = f.eval(t_new, &x_new);
+            let step = StepPlan::new(t, t1, h, dir)?;
+            let hs = dir * step.h_try;
+            let trial = self.trial(f, t, step.t_new, hs, x, &k1);
             stats.rhs_evals += 6;
-
-            let mut sum = 0.0;
-            let mut bad = None;
-            for i in 0..N {
-                let e = hs
-                    * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]);
-                if bad.is_none() && !(x_new[i].is_finite() && e.is_finite()) {
-                    bad = Some(i);
+            let err = match trial.err {
+                Ok(err) => err,
+                Err(index) => {
+                    stats.rejected += 1;
+                    h = FAC_MIN * step.h_try;
+                    after_reject = true;
+                    if h < step.h_min {
+                        return Err(IntegrateError::NonFinite {
+                            t: step.t_new,
+                            index,
+                        });
+                    }
+                    continue;
                 }
-                let sc = self.atol + self.rtol * x[i].abs().max(x_new[i].abs());
-                sum += (e / sc) * (e / sc);
-            }
-
-            if let Some(index) = bad {
-                stats.rejected += 1;
-                h = FAC_MIN * h_try;
-                after_reject = true;
-                if h < h_min {
-                    return Err(IntegrateError::NonFinite { t: t_new, index });
-                }
-                continue;
-            }
-
-            let err = (sum / N as Real).sqrt();
+            };
             if err <= 1.0 {
                 stats.accepted += 1;
-                *x = x_new;
-                k1 = k7;
-                t = t_new;
-                let mut fac = if err == 0.0 {
-                    FAC_MAX
-                } else {
-                    (SAFETY * err.powf(-0.2)).clamp(FAC_MIN, FAC_MAX)
-                };
-                if after_reject {
-                    fac = fac.min(1.0);
-                }
-                let h_new = h_try * fac;
-                if last {
+                *x = trial.x_new;
+                k1 = trial.k7;
+                t = step.t_new;
+                let h_new = step.h_try * accept_factor(err, after_reject);
+                if step.last {
                     // A shortened last step says little about the step the solution allows,
                     // so keep the larger of the two estimates.
-                    self.h_suggest = if h_try < h { h_new.max(h) } else { h_new };
+                    self.h_suggest = if step.h_try < h { h_new.max(h) } else { h_new };
                     return Ok(stats);
                 }
                 h = h_new;
@@ -434,10 +396,54 @@ impl Dopri5 {
             } else {
                 stats.rejected += 1;
                 // NaN-free here: err is finite and > 1.
-                h = h_try * (SAFETY * err.powf(-0.2)).max(FAC_MIN);
+                h = step.h_try * (SAFETY * err.powf(-0.2)).max(FAC_MIN);
                 after_reject = true;
             }
         }
+    }
+
+    /// One trial step of size `hs` (signed) from `(t, x)` with first stage `k1`: the seven
+    /// stages of the tableau, the fifth-order solution and the RMS error estimate.
+    #[inline(always)]
+    fn trial<const N: usize, R: Rhs<N>>(
+        &self,
+        f: &mut R,
+        t: Real,
+        t_new: Real,
+        hs: Real,
+        x: &[Real; N],
+        k1: &[Real; N],
+    ) -> Trial<N> {
+        let k2 = f.eval(t + C2 * hs, &stage(x, hs, [A21], [k1]));
+        let k3 = f.eval(t + C3 * hs, &stage(x, hs, [A31, A32], [k1, &k2]));
+        let k4 = f.eval(t + C4 * hs, &stage(x, hs, [A41, A42, A43], [k1, &k2, &k3]));
+        let k5 = f.eval(
+            t + C5 * hs,
+            &stage(x, hs, [A51, A52, A53, A54], [k1, &k2, &k3, &k4]),
+        );
+        let k6 = f.eval(
+            t_new,
+            &stage(x, hs, [A61, A62, A63, A64, A65], [k1, &k2, &k3, &k4, &k5]),
+        );
+        let x_new = stage(x, hs, [B1, B3, B4, B5, B6], [k1, &k3, &k4, &k5, &k6]);
+        let k7 = f.eval(t_new, &x_new);
+
+        let mut sum = 0.0;
+        let mut bad = None;
+        for i in 0..N {
+            let e =
+                hs * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]);
+            if bad.is_none() && !(x_new[i].is_finite() && e.is_finite()) {
+                bad = Some(i);
+            }
+            let sc = self.atol + self.rtol * x[i].abs().max(x_new[i].abs());
+            sum += (e / sc) * (e / sc);
+        }
+        let err = match bad {
+            Some(index) => Err(index),
+            None => Ok((sum / N as Real).sqrt()),
+        };
+        Trial { x_new, k7, err }
     }
 
     /// Hairer's starting step size (HNW I, §II.4; DOPRI5's `HINIT`), with `p = 5`:
@@ -479,6 +485,61 @@ impl Dopri5 {
         };
         (100.0 * h0).min(h1).min(span)
     }
+}
+
+/// The size of the next trial step of [`Dopri5::advance`] and where it lands.
+struct StepPlan {
+    /// The step's length (unsigned): `h`, or what remains of the interval for the last step.
+    h_try: Real,
+    /// Whether this step lands on `t1` (what remains is at most [`LAST_STEP_STRETCH`]·h).
+    last: bool,
+    /// The shortest step that still moves `t` in floating point.
+    h_min: Real,
+    /// The time the step reaches: `t1` exactly for the last step.
+    t_new: Real,
+}
+
+impl StepPlan {
+    /// The step of length `h` from `t` towards `t1` (direction `dir`, ±1), or [`IntegrateError::StepSizeUnderflow`]
+    /// when a step that is not the last is too short to move `t`.
+    #[inline(always)]
+    fn new(t: Real, t1: Real, h: Real, dir: Real) -> Result<StepPlan, IntegrateError> {
+        let remaining = (t1 - t).abs();
+        let last = remaining <= LAST_STEP_STRETCH * h;
+        let h_try = if last { remaining } else { h };
+        let h_min = (16.0 * Real::EPSILON * t.abs().max(t1.abs())).max(Real::MIN_POSITIVE);
+        if !last && h_try < h_min {
+            return Err(IntegrateError::StepSizeUnderflow { t, h: h_try });
+        }
+        let t_new = if last { t1 } else { t + dir * h_try };
+        Ok(StepPlan {
+            h_try,
+            last,
+            h_min,
+            t_new,
+        })
+    }
+}
+
+/// One trial step of [`Dopri5`]: the fifth-order solution, the FSAL stage `f(t_new, x_new)`
+/// and the scaled RMS error (or the first component that is not finite).
+struct Trial<const N: usize> {
+    x_new: [Real; N],
+    k7: [Real; N],
+    err: Result<Real, usize>,
+}
+
+/// The step-size factor after an accepted step with error `err ≤ 1`:
+/// `clamp(0.9 · err^(−1/5), 0.2, 10)` (10 for a zero error), at most 1 right after a
+/// rejection.
+#[inline(always)]
+fn accept_factor(err: Real, after_reject: bool) -> Real {
+    let fac = if err == 0.0 {
+        FAC_MAX
+    } else {
+        (SAFETY * err.powf(-0.2)).clamp(FAC_MIN, FAC_MAX)
+    };
+    if after_reject { fac.min(1.0) } else { fac }
 }
 
 /// `sqrt((1/N) Σ_i v(i)²)`.

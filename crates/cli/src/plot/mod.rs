@@ -277,128 +277,36 @@ struct Figure {
 /// Which trace quantity a line shows.
 type Field = fn(&Sample) -> f64;
 
-impl Figure {
-    fn build(spec: &FigureSpec) -> anyhow::Result<Self> {
-        let Some(first) = spec.series.first() else {
-            bail!(
-                "figure `{}` has no series to plot; give at least one run",
-                spec.title
-            );
-        };
-        for s in spec.series {
-            if s.trace.samples.is_empty() {
-                bail!(
-                    "figure `{}`: series `{}` has an empty trace (no samples), nothing to plot",
-                    spec.title,
-                    s.label
-                );
-            }
-        }
-        let theta: Field = |s| s.x[0];
-        let psi: Field = |s| s.x[1];
-        let z11: Field = |s| s.z1[0];
-        let z12: Field = |s| s.z1[1];
-        let u1: Field = |s| s.u_cmd[0];
-        let u2: Field = |s| s.u_cmd[1];
-        let v1: Field = |s| s.v_app[0];
-        let v2: Field = |s| s.v_app[1];
-        let theta_d: Field = |s| s.qd[0];
-        let psi_d: Field = |s| s.qd[1];
+/// The trace quantities the figures show.
+mod fields {
+    use super::Field;
 
+    pub(super) const THETA: Field = |s| s.x[0];
+    pub(super) const PSI: Field = |s| s.x[1];
+    pub(super) const Z11: Field = |s| s.z1[0];
+    pub(super) const Z12: Field = |s| s.z1[1];
+    pub(super) const U1: Field = |s| s.u_cmd[0];
+    pub(super) const U2: Field = |s| s.u_cmd[1];
+    pub(super) const V1: Field = |s| s.v_app[0];
+    pub(super) const V2: Field = |s| s.v_app[1];
+    pub(super) const THETA_D: Field = |s| s.qd[0];
+    pub(super) const PSI_D: Field = |s| s.qd[1];
+}
+
+impl Figure {
+    /// The figure of `spec`: its layout's panels, finished, on the time range of every
+    /// series.
+    fn build(spec: &FigureSpec) -> anyhow::Result<Self> {
+        let first = check_series(spec)?;
         let b = PanelBuilder {
             series: spec.series,
-            first: *first,
+            first,
         };
-        let tracking = |letter: &str, name: &str, field: Field, reference: Field| {
-            let mut p = b.panel(
-                format!("({letter}) tracking result of {name}"),
-                format!("{name} (rad)"),
-                &[(name, field)],
-                false,
-            );
-            p.overlays
-                .push(b.reference(&format!("{name}_d"), reference));
-            p
+        let (rows, cols, mut panels) = match spec.layout {
+            Layout::Sim6 => (3, 2, b.sim6()),
+            Layout::Exp4 => (2, 2, b.exp4()),
+            Layout::Compare2 => (2, 1, b.compare2()),
         };
-        let errors = |caption: String, y_desc: &str, fields: &[(&str, Field)]| {
-            let mut p = b.panel(caption, y_desc.to_string(), fields, false);
-            p.overlays.extend(b.bounds());
-            p
-        };
-
-        let (rows, cols, panels) = match spec.layout {
-            Layout::Sim6 => (
-                3,
-                2,
-                vec![
-                    tracking("a", "θ", theta, theta_d),
-                    tracking("b", "ψ", psi, psi_d),
-                    errors(
-                        "(c) tracking error z11".into(),
-                        "z11 (rad)",
-                        &[("z11", z11)],
-                    ),
-                    errors(
-                        "(d) tracking error z12".into(),
-                        "z12 (rad)",
-                        &[("z12", z12)],
-                    ),
-                    Panel {
-                        clip_outliers: true,
-                        ..b.panel(
-                            "(e) control inputs u1 and u2".into(),
-                            "u (V)".into(),
-                            &[("u1", u1), ("u2", u2)],
-                            false,
-                        )
-                    },
-                    b.panel(
-                        "(f) quantized inputs Q(u1) and Q(u2)".into(),
-                        "Q(u) (V)".into(),
-                        &[("Q(u1)", v1), ("Q(u2)", v2)],
-                        true,
-                    ),
-                ],
-            ),
-            Layout::Exp4 => (
-                2,
-                2,
-                vec![
-                    tracking("a", "θ", theta, theta_d),
-                    tracking("b", "ψ", psi, psi_d),
-                    errors(
-                        "(c) tracking errors z11 and z12".into(),
-                        "z11, z12 (rad)",
-                        &[("z11", z11), ("z12", z12)],
-                    ),
-                    b.panel(
-                        "(d) input voltages V_f and V_d".into(),
-                        "V_f, V_d (V)".into(),
-                        &[("V_f", v1), ("V_d", v2)],
-                        true,
-                    ),
-                ],
-            ),
-            Layout::Compare2 => (
-                2,
-                1,
-                vec![
-                    errors(
-                        "(a) comparison of errors z11 and z12".into(),
-                        "z11, z12 (rad)",
-                        &[("z11", z11), ("z12", z12)],
-                    ),
-                    b.panel(
-                        "(b) comparison of input voltages V_f and V_d".into(),
-                        "V_f, V_d (V)".into(),
-                        &[("V_f", v1), ("V_d", v2)],
-                        true,
-                    ),
-                ],
-            ),
-        };
-
-        let mut panels = panels;
         for p in &mut panels {
             p.finish();
         }
@@ -415,6 +323,114 @@ impl Figure {
             x_range,
             panels,
         })
+    }
+}
+
+/// The first series of a figure, after checking that there is one and that no series is
+/// empty.
+fn check_series<'a>(spec: &FigureSpec<'a>) -> anyhow::Result<Series<'a>> {
+    let Some(first) = spec.series.first() else {
+        bail!(
+            "figure `{}` has no series to plot; give at least one run",
+            spec.title
+        );
+    };
+    for s in spec.series {
+        if s.trace.samples.is_empty() {
+            bail!(
+                "figure `{}`: series `{}` has an empty trace (no samples), nothing to plot",
+                spec.title,
+                s.label
+            );
+        }
+    }
+    Ok(*first)
+}
+
+/// The panels of each layout.
+impl PanelBuilder<'_> {
+    /// A tracking panel: the angle `name` of every series and its reference, dashed.
+    fn tracking(&self, letter: &str, name: &str, field: Field, reference: Field) -> Panel {
+        let mut p = self.panel(
+            format!("({letter}) tracking result of {name}"),
+            format!("{name} (rad)"),
+            &[(name, field)],
+            false,
+        );
+        p.overlays
+            .push(self.reference(&format!("{name}_d"), reference));
+        p
+    }
+
+    /// An error panel: the errors of every series and the bound ±c, dashed.
+    fn errors(&self, caption: &str, y_desc: &str, fields: &[(&str, Field)]) -> Panel {
+        let mut p = self.panel(caption.to_string(), y_desc.to_string(), fields, false);
+        p.overlays.extend(self.bounds());
+        p
+    }
+
+    /// [`Layout::Sim6`] (Figs. 3–5): tracking, errors, commands and quantized inputs.
+    fn sim6(&self) -> Vec<Panel> {
+        use fields::*;
+        vec![
+            self.tracking("a", "θ", THETA, THETA_D),
+            self.tracking("b", "ψ", PSI, PSI_D),
+            self.errors("(c) tracking error z11", "z11 (rad)", &[("z11", Z11)]),
+            self.errors("(d) tracking error z12", "z12 (rad)", &[("z12", Z12)]),
+            Panel {
+                clip_outliers: true,
+                ..self.panel(
+                    "(e) control inputs u1 and u2".into(),
+                    "u (V)".into(),
+                    &[("u1", U1), ("u2", U2)],
+                    false,
+                )
+            },
+            self.panel(
+                "(f) quantized inputs Q(u1) and Q(u2)".into(),
+                "Q(u) (V)".into(),
+                &[("Q(u1)", V1), ("Q(u2)", V2)],
+                true,
+            ),
+        ]
+    }
+
+    /// [`Layout::Exp4`] (Figs. 7–9): tracking, both errors and the input voltages.
+    fn exp4(&self) -> Vec<Panel> {
+        use fields::*;
+        vec![
+            self.tracking("a", "θ", THETA, THETA_D),
+            self.tracking("b", "ψ", PSI, PSI_D),
+            self.errors(
+                "(c) tracking errors z11 and z12",
+                "z11, z12 (rad)",
+                &[("z11", Z11), ("z12", Z12)],
+            ),
+            self.panel(
+                "(d) input voltages V_f and V_d".into(),
+                "V_f, V_d (V)".into(),
+                &[("V_f", V1), ("V_d", V2)],
+                true,
+            ),
+        ]
+    }
+
+    /// [`Layout::Compare2`] (Fig. 10): errors and input voltages compared.
+    fn compare2(&self) -> Vec<Panel> {
+        use fields::*;
+        vec![
+            self.errors(
+                "(a) comparison of errors z11 and z12",
+                "z11, z12 (rad)",
+                &[("z11", Z11), ("z12", Z12)],
+            ),
+            self.panel(
+                "(b) comparison of input voltages V_f and V_d".into(),
+                "V_f, V_d (V)".into(),
+                &[("V_f", V1), ("V_d", V2)],
+                true,
+            ),
+        ]
     }
 }
 

@@ -283,7 +283,7 @@ fn decide(rows: &Rows, map: Option<&FeasibilityMap>, d: ClaimDef) -> Claim {
     }
 }
 
-/// Claims 1–7: constraint, tracking, quantizer and settling.
+/// Claims 1–7: constraint, tracking, quantizer and settling, one small function each.
 fn paper_claims<'a>(rows: &'a Rows, facts: &BTreeMap<String, ScenarioFacts>) -> Vec<ClaimDef<'a>> {
     let c_of = |s: &str| {
         facts
@@ -292,125 +292,163 @@ fn paper_claims<'a>(rows: &'a Rows, facts: &BTreeMap<String, ScenarioFacts>) -> 
             .unwrap_or_else(|| "c".to_string())
     };
     let band = facts.get("paper-ic").map(|f| f.settle_band).unwrap_or(0.0);
-    let def = |id: &str,
-               claim: String,
-               rule: String,
-               measure: Box<dyn Fn(&mut Reader) -> Outcome + 'a>| {
-        ClaimDef {
-            id: id.to_string(),
-            claim,
-            rule,
-            measure,
-        }
-    };
-    let mut out = vec![
-        def(
-            "1",
-            format!(
-                "The proposed control keeps the tracking error inside the constraint {} \
-                 (paper-sim, Fig. 3(c)–(d))",
-                c_of("paper-sim")
-            ),
-            "holds if no sample has ‖z1‖ ≥ c (0 violations)".into(),
-            Box::new(|r| inside(r, "paper-sim/proposed")),
-        ),
-        def(
-            "2",
-            "The proposed control tracks with smaller errors than PD (paper-sim, Fig. 3)".into(),
-            "holds if the proposed control's whole-run RMS of z11 and of z12 are both below PD's"
-                .into(),
-            Box::new(|r| {
-                let (p, q) = ("paper-sim/proposed", "paper-sim/pd");
-                let a = r.axes(p, "rms")?;
-                let b = r.axes(q, "rms")?;
-                Ok(Verdict {
-                    measured: format!(
-                        "RMS z11: {} (proposed) vs {} rad (PD); RMS z12: {} vs {} rad",
-                        e3(a[0]),
-                        e3(b[0]),
-                        e3(a[1]),
-                        e3(b[1])
-                    ),
-                    holds: a[0] < b[0] && a[1] < b[1],
-                    why: not_below(a, b, "the proposed control's RMS", "PD's"),
-                })
-            }),
-        ),
-        def(
-            "3",
-            "The proposed control tracks better than the finite-time control (paper-sim, Fig. 4)"
-                .into(),
-            "holds if the proposed control's whole-run RMS of z11 and of z12 are both below the \
-             finite-time control's; the last-half RMS is shown for the steady state"
-                .into(),
-            Box::new(claim3),
-        ),
-        def(
-            "4",
-            "The hysteresis quantizer switches less often than a logarithmic quantizer \
-             (paper-sim, proposed control)"
-                .into(),
-            "holds if the total quantizer switches (both channels) with the hysteresis quantizer \
-             are fewer than with the logarithmic one on the same run"
-                .into(),
-            Box::new(|r| {
-                let h = r.num("paper-sim/proposed", "quantizer_switches_total")?;
-                let l = r.num("paper-sim-logarithmic/proposed", "quantizer_switches_total")?;
-                let ratio = if l > 0.0 { Some(h / l) } else { None };
-                r.derived("hysteresis/logarithmic", ratio);
-                Ok(Verdict {
-                    measured: format!(
-                        "{h} switches (hysteresis) vs {l} (logarithmic){}",
-                        ratio.map(|x| format!(", ratio {x:.3}")).unwrap_or_default()
-                    ),
-                    holds: h < l,
-                    why: format!(
-                        "the hysteresis quantizer switched {} as often as the logarithmic one",
-                        times(h, l)
-                    ),
-                })
-            }),
-        ),
-        def(
-            "5",
-            "The settling time is nearly independent of the initial condition and below the \
-             fixed-time bound T_max (paper-ic, Fig. 5)"
-                .into(),
-            format!(
-                "settling time: both axes stay within |z1_i| ≤ {band} rad from then on; holds if \
-                 every start settles before T_max (Eq. 57, ε' = {T_MAX_EPSILON}) and \
-                 (max − min)/mean of the settling times ≤ {SETTLING_SPREAD_LIMIT}"
-            ),
-            Box::new(move |r| claim5(r, rows)),
-        ),
-    ];
-    for (id, s) in [("6a", "paper-exp"), ("6b", "paper-exp-relaxed")] {
-        out.push(def(
-            id,
-            format!(
-                "On the rig-like plant, the constrained proposed control keeps the errors inside {} \
-                 ({s}, Fig. 7(c))",
-                c_of(s)
-            ),
-            "holds if no sample has ‖z1‖ ≥ c (0 violations)".into(),
-            Box::new(move |r| {
-                let mut v = inside(r, &format!("{s}/proposed"))?;
-                if let Some(map) = r.map.filter(|m| m.scenario == s) {
-                    v.why = format!("{}. {}", v.why, map_why(r, map));
-                }
-                Ok(v)
-            }),
-        ));
+    vec![
+        claim1(&c_of),
+        claim2(),
+        claim3(),
+        claim4(),
+        claim5(rows, band),
+        claim6("6a", "paper-exp", &c_of),
+        claim6("6b", "paper-exp-relaxed", &c_of),
+        claim7(&c_of),
+    ]
+}
+
+/// A claim row from its parts.
+fn def<'a>(
+    id: &str,
+    claim: String,
+    rule: &str,
+    measure: impl Fn(&mut Reader) -> Outcome + 'a,
+) -> ClaimDef<'a> {
+    ClaimDef {
+        id: id.to_string(),
+        claim,
+        rule: rule.to_string(),
+        measure: Box::new(measure),
     }
-    out.push(def(
+}
+
+/// The rule of every "inside the constraint" claim.
+pub(super) const INSIDE_RULE: &str = "holds if no sample has ‖z1‖ ≥ c (0 violations)";
+
+/// Claim 1: the proposed control stays inside c on paper-sim.
+fn claim1<'a>(c_of: &dyn Fn(&str) -> String) -> ClaimDef<'a> {
+    def(
+        "1",
+        format!(
+            "The proposed control keeps the tracking error inside the constraint {} \
+             (paper-sim, Fig. 3(c)–(d))",
+            c_of("paper-sim")
+        ),
+        INSIDE_RULE,
+        |r| inside(r, "paper-sim/proposed"),
+    )
+}
+
+/// Claim 2: the proposed control's RMS below PD's on both axes.
+fn claim2<'a>() -> ClaimDef<'a> {
+    def(
+        "2",
+        "The proposed control tracks with smaller errors than PD (paper-sim, Fig. 3)".into(),
+        "holds if the proposed control's whole-run RMS of z11 and of z12 are both below PD's",
+        |r| {
+            let (p, q) = ("paper-sim/proposed", "paper-sim/pd");
+            let a = r.axes(p, "rms")?;
+            let b = r.axes(q, "rms")?;
+            Ok(Verdict {
+                measured: format!(
+                    "RMS z11: {} (proposed) vs {} rad (PD); RMS z12: {} vs {} rad",
+                    e3(a[0]),
+                    e3(b[0]),
+                    e3(a[1]),
+                    e3(b[1])
+                ),
+                holds: a[0] < b[0] && a[1] < b[1],
+                why: not_below(a, b, "the proposed control's RMS", "PD's"),
+            })
+        },
+    )
+}
+
+/// Claim 3: the proposed control's RMS below the finite-time control's.
+fn claim3<'a>() -> ClaimDef<'a> {
+    def(
+        "3",
+        "The proposed control tracks better than the finite-time control (paper-sim, Fig. 4)"
+            .into(),
+        "holds if the proposed control's whole-run RMS of z11 and of z12 are both below the \
+         finite-time control's; the last-half RMS is shown for the steady state",
+        measure3,
+    )
+}
+
+/// Claim 4: hysteresis against logarithmic quantizer switches.
+fn claim4<'a>() -> ClaimDef<'a> {
+    def(
+        "4",
+        "The hysteresis quantizer switches less often than a logarithmic quantizer \
+         (paper-sim, proposed control)"
+            .into(),
+        "holds if the total quantizer switches (both channels) with the hysteresis quantizer \
+         are fewer than with the logarithmic one on the same run",
+        |r| {
+            let h = r.num("paper-sim/proposed", "quantizer_switches_total")?;
+            let l = r.num("paper-sim-logarithmic/proposed", "quantizer_switches_total")?;
+            let ratio = if l > 0.0 { Some(h / l) } else { None };
+            r.derived("hysteresis/logarithmic", ratio);
+            Ok(Verdict {
+                measured: format!(
+                    "{h} switches (hysteresis) vs {l} (logarithmic){}",
+                    ratio.map(|x| format!(", ratio {x:.3}")).unwrap_or_default()
+                ),
+                holds: h < l,
+                why: format!(
+                    "the hysteresis quantizer switched {} as often as the logarithmic one",
+                    times(h, l)
+                ),
+            })
+        },
+    )
+}
+
+/// Claim 5: the paper-ic settling times, below T_max and nearly equal.
+fn claim5(rows: &Rows, band: f64) -> ClaimDef<'_> {
+    def(
+        "5",
+        "The settling time is nearly independent of the initial condition and below the \
+         fixed-time bound T_max (paper-ic, Fig. 5)"
+            .into(),
+        &format!(
+            "settling time: both axes stay within |z1_i| ≤ {band} rad from then on; holds if \
+             every start settles before T_max (Eq. 57, ε' = {T_MAX_EPSILON}) and \
+             (max − min)/mean of the settling times ≤ {SETTLING_SPREAD_LIMIT}"
+        ),
+        move |r| measure5(r, rows),
+    )
+}
+
+/// Claims 6a, 6b: the constrained proposed control stays inside c on scenario `s`; why
+/// not, with the feasibility map when it is of `s`.
+fn claim6<'a>(id: &str, s: &'static str, c_of: &dyn Fn(&str) -> String) -> ClaimDef<'a> {
+    def(
+        id,
+        format!(
+            "On the rig-like plant, the constrained proposed control keeps the errors inside {} \
+             ({s}, Fig. 7(c))",
+            c_of(s)
+        ),
+        INSIDE_RULE,
+        move |r| {
+            let mut v = inside(r, &format!("{s}/proposed"))?;
+            if let Some(map) = r.map.filter(|m| m.scenario == s) {
+                v.why = format!("{}. {}", v.why, map_why(r, map));
+            }
+            Ok(v)
+        },
+    )
+}
+
+/// Claim 7: without the constraint the errors leave c on paper-exp.
+fn claim7<'a>(c_of: &dyn Fn(&str) -> String) -> ClaimDef<'a> {
+    def(
         "7",
         format!(
             "Without the output constraint the errors leave the bound {} (paper-exp, Fig. 8(c))",
             c_of("paper-exp")
         ),
-        "holds if the unconstrained proposed control has samples with ‖z1‖ ≥ c (violations > 0)"
-            .into(),
-        Box::new(|r| {
+        "holds if the unconstrained proposed control has samples with ‖z1‖ ≥ c (violations > 0)",
+        |r| {
             let run = "paper-exp/proposed-unconstrained";
             let v = r.num(run, "violations")?;
             let n = r.num(run, "samples")?;
@@ -434,9 +472,8 @@ fn paper_claims<'a>(rows: &'a Rows, facts: &BTreeMap<String, ScenarioFacts>) -> 
                     e3(peak[1])
                 ),
             })
-        }),
-    ));
-    out
+        },
+    )
 }
 
 /// Why a "below on both axes" comparison failed: the axes where `a` is not below `b`.
@@ -460,9 +497,9 @@ pub(super) fn not_below(a: [f64; 2], b: [f64; 2], what: &str, other: &str) -> St
     }
 }
 
-/// Claim 3: the proposed control's whole-run RMS against the finite-time control's, and
-/// where the difference comes from (peak and last half).
-fn claim3(r: &mut Reader) -> Outcome {
+/// Claim 3's measure: the proposed control's whole-run RMS against the finite-time
+/// control's, and where the difference comes from (peak and last half).
+fn measure3(r: &mut Reader) -> Outcome {
     let (p, q) = ("paper-sim/proposed", "paper-sim/finite-time");
     let a = r.axes(p, "rms")?;
     let b = r.axes(q, "rms")?;
@@ -527,8 +564,8 @@ fn claim3(r: &mut Reader) -> Outcome {
     })
 }
 
-/// Claim 5: settling times of the paper-ic starts against T_max and their spread.
-fn claim5(r: &mut Reader, rows: &Rows) -> Outcome {
+/// Claim 5's measure: settling times of the paper-ic starts against T_max and their spread.
+fn measure5(r: &mut Reader, rows: &Rows) -> Outcome {
     let runs: Vec<String> = rows
         .rows
         .iter()

@@ -3,7 +3,9 @@
 //! of z1, sign changes of z1 in the first 2 s, ripple of u and of the applied voltage about a
 //! 0.1 s moving mean).
 
-use super::claims::{AXIS, ClaimDef, Outcome, Reader, Verdict, inside, not_below, times};
+use super::claims::{
+    AXIS, ClaimDef, INSIDE_RULE, Outcome, Reader, Verdict, inside, not_below, times,
+};
 use super::e3;
 use super::feasibility::Start;
 
@@ -351,7 +353,7 @@ pub(super) fn claims<'a>(c_of: &dyn Fn(&str) -> String) -> Vec<ClaimDef<'a>> {
                  Fig. 9(c))",
                 c_of(s)
             ),
-            rule: "holds if no sample has ‖z1‖ ≥ c (0 violations)".into(),
+            rule: INSIDE_RULE.into(),
             measure: Box::new(move |r| inside(r, &run)),
         });
     }

@@ -170,59 +170,74 @@ fn sweep_error(e: sweep::SweepError) -> crate::errors::CliError {
     }
 }
 
-/// Runs `helictl sweep`.
-pub fn sweep(a: &SweepArgs, quiet: bool) -> CliResult {
-    let sw = Sweep::load(&a.sweep).map_err(input)?;
-    sw.check().map_err(input)?;
-    let total = sw.total_runs();
-    // One run alone ignores the scheduler's variables (--only conflicts with the flags).
-    let shard = match a.only {
-        Some(_) => None,
-        None => resolve_shard(a.shard_index, a.shard_count, &|v| std::env::var(v).ok())
-            .map_err(|e| input(anyhow!(e)))?,
-    };
-    if let Some(id) = a.only
-        && id >= total
-    {
-        return Err(input(anyhow!(
-            "--only {id}: the sweep has {total} runs (ids 0..={})",
-            total.saturating_sub(1)
-        )));
-    }
-    if a.jobs == Some(0) {
-        return Err(input(anyhow!("--jobs 0 is out of range: must be ≥ 1")));
-    }
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(a.jobs.unwrap_or(0))
-        .build()
-        .map_err(|e| failed(anyhow!("cannot start worker threads: {e}")))?;
-    let threads = pool.current_num_threads();
+/// What one invocation of `helictl sweep` runs: the checked sweep, the runs selected (all,
+/// one shard or `--only` one) and the worker pool.
+struct Plan {
+    sw: Sweep,
+    total: u64,
+    shard: Option<shard::Shard>,
+    selection: Selection,
+    /// The stem of the output files (`sweep`, `sweep-shard-I-of-N`, `sweep-run-ID`).
+    base_name: String,
+    /// The value of the `shard` column.
+    shard_col: u64,
+    pool: rayon::ThreadPool,
+    threads: usize,
+}
 
-    let stem = a
-        .sweep
-        .file_stem()
-        .and_then(|s| s.to_str())
-        .unwrap_or("sweep");
-    let out = a
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("out").join(format!("sweep-{stem}")));
-    let (selection, base_name, shard_col) = match (a.only, &shard) {
-        (Some(id), _) => (Selection::only(id), format!("sweep-run-{id}"), 0),
-        (None, Some(s)) => (
-            Selection::shard(total, s.index, s.count),
-            format!("sweep-shard-{}-of-{}", s.index, s.count),
-            s.index,
-        ),
-        (None, None) => (Selection::all(total), "sweep".to_string(), 0),
-    };
-    ensure_dir(&out).map_err(failed)?;
-    let traces_dir = out.join("traces");
-    if a.keep_traces {
-        ensure_dir(&traces_dir).map_err(failed)?;
+impl Plan {
+    /// Loads and checks the sweep and the arguments; nothing is written.
+    fn new(a: &SweepArgs) -> Result<Plan, CliError> {
+        let sw = Sweep::load(&a.sweep).map_err(input)?;
+        sw.check().map_err(input)?;
+        let total = sw.total_runs();
+        // One run alone ignores the scheduler's variables (--only conflicts with the flags).
+        let shard = match a.only {
+            Some(_) => None,
+            None => resolve_shard(a.shard_index, a.shard_count, &|v| std::env::var(v).ok())
+                .map_err(|e| input(anyhow!(e)))?,
+        };
+        if let Some(id) = a.only
+            && id >= total
+        {
+            return Err(input(anyhow!(
+                "--only {id}: the sweep has {total} runs (ids 0..={})",
+                total.saturating_sub(1)
+            )));
+        }
+        if a.jobs == Some(0) {
+            return Err(input(anyhow!("--jobs 0 is out of range: must be ≥ 1")));
+        }
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(a.jobs.unwrap_or(0))
+            .build()
+            .map_err(|e| failed(anyhow!("cannot start worker threads: {e}")))?;
+        let threads = pool.current_num_threads();
+        let (selection, base_name, shard_col) = match (a.only, &shard) {
+            (Some(id), _) => (Selection::only(id), format!("sweep-run-{id}"), 0),
+            (None, Some(s)) => (
+                Selection::shard(total, s.index, s.count),
+                format!("sweep-shard-{}-of-{}", s.index, s.count),
+                s.index,
+            ),
+            (None, None) => (Selection::all(total), "sweep".to_string(), 0),
+        };
+        Ok(Plan {
+            sw,
+            total,
+            shard,
+            selection,
+            base_name,
+            shard_col,
+            pool,
+            threads,
+        })
     }
-    if !quiet {
-        let what = match &shard {
+
+    /// The line that says what runs, on stderr.
+    fn announce(&self, a: &SweepArgs) {
+        let (total, selection) = (self.total, &self.selection);
+        let what = match &self.shard {
             Some(s) => format!(
                 "shard {} of {} ({} of {total} runs; from {})",
                 s.index, s.count, selection.len, s.source
@@ -231,56 +246,128 @@ pub fn sweep(a: &SweepArgs, quiet: bool) -> CliResult {
             None => format!("{total} runs"),
         };
         eprintln!(
-            "sweep {}: {what}, {} controller(s) × {} grid point(s) × {} draw(s), {threads} thread(s)",
+            "sweep {}: {what}, {} controller(s) × {} grid point(s) × {} draw(s), {} thread(s)",
             a.sweep.display(),
-            sw.controllers.len(),
-            sw.grid_points(),
-            sw.draws
+            self.sw.controllers.len(),
+            self.sw.grid_points(),
+            self.sw.draws,
+            self.threads
         );
     }
+}
 
-    let csv_path = out.join(format!("{base_name}.csv"));
-    let json_path = out.join(format!("{base_name}.json"));
-    let columns = sw.columns();
-    // The journal of finished runs (not for --only): resumed, or started afresh.
-    let journal_path = out.join(format!("{base_name}.journal"));
-    let header = JournalHeader::new(&sw, &selection, env!("CARGO_PKG_VERSION"));
-    let (mut journal, done_rows) = if a.only.is_some() {
-        (None, JournalRows::new())
-    } else if a.resume && journal_path.exists() {
-        let (j, rows) = Journal::resume(&journal_path, &header).map_err(|e| match e {
+/// The output files of a sweep (SPEC of the module docs) and the CSV's columns.
+struct Files {
+    traces_dir: PathBuf,
+    csv: PathBuf,
+    json: PathBuf,
+    journal: PathBuf,
+    columns: Vec<String>,
+}
+
+impl Files {
+    /// Creates the output directory (and `traces/` with `--keep-traces`).
+    fn create(a: &SweepArgs, plan: &Plan) -> Result<Files, CliError> {
+        let stem = a
+            .sweep
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or("sweep");
+        let out = a
+            .out
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("out").join(format!("sweep-{stem}")));
+        ensure_dir(&out).map_err(failed)?;
+        let traces_dir = out.join("traces");
+        if a.keep_traces {
+            ensure_dir(&traces_dir).map_err(failed)?;
+        }
+        let base_name = &plan.base_name;
+        Ok(Files {
+            traces_dir,
+            csv: out.join(format!("{base_name}.csv")),
+            json: out.join(format!("{base_name}.json")),
+            journal: out.join(format!("{base_name}.journal")),
+            columns: plan.sw.columns(),
+        })
+    }
+
+    /// Removes a sidecar left by an earlier run of this shard: it must not vouch for the new
+    /// file before that is complete.
+    fn remove_stale(&self) -> Result<(), CliError> {
+        for stale in [self.json.clone(), self.csv.with_extension("parquet")] {
+            match std::fs::remove_file(&stale) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    return Err(failed(anyhow!("cannot remove {}: {e}", stale.display())));
+                }
+                _ => {}
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The journal of finished runs (not for `--only`), resumed or started afresh, and the rows
+/// it already holds.
+fn open_journal(
+    a: &SweepArgs,
+    files: &Files,
+    header: &JournalHeader,
+) -> Result<(Option<Journal>, JournalRows), CliError> {
+    if a.only.is_some() {
+        Ok((None, JournalRows::new()))
+    } else if a.resume && files.journal.exists() {
+        let (j, rows) = Journal::resume(&files.journal, header).map_err(|e| match e {
             JournalError::Io { .. } => failed(e),
             other => input(other),
         })?;
-        (Some(j), rows)
+        Ok((Some(j), rows))
     } else {
-        let j = Journal::create(&journal_path, &header).map_err(failed)?;
-        (Some(j), JournalRows::new())
-    };
-    let remaining = if done_rows.is_empty() {
-        RunList::Selection(selection)
+        let j = Journal::create(&files.journal, header).map_err(failed)?;
+        Ok((Some(j), JournalRows::new()))
+    }
+}
+
+/// The selected runs that the journal does not hold yet.
+fn remaining_runs(selection: &Selection, done: &JournalRows) -> RunList {
+    if done.is_empty() {
+        RunList::Selection(*selection)
     } else {
         RunList::Ids(
             selection
                 .iter()
-                .filter(|id| !done_rows.contains_key(id))
+                .filter(|id| !done.contains_key(id))
                 .collect(),
         )
-    };
+    }
+}
+
+/// Runs the remaining runs: each row journaled and, for a fresh sweep, streamed into the CSV
+/// as it comes (a resumed one writes the CSV from the journal afterwards, see
+/// [`csv_from_journal`]). Returns the row of `--only`.
+fn run_rows(
+    a: &SweepArgs,
+    quiet: bool,
+    plan: &Plan,
+    files: &Files,
+    mut journal: Option<Journal>,
+    done_rows: &JournalRows,
+    stats: &mut Stats,
+) -> Result<Option<Vec<String>>, CliError> {
+    let remaining = remaining_runs(&plan.selection, done_rows);
     if !quiet && a.resume {
         eprintln!(
             "resuming {}: {} of {} runs done, {} to run",
-            journal_path.display(),
+            files.journal.display(),
             done_rows.len(),
-            selection.len,
+            plan.selection.len,
             remaining.len()
         );
     }
-
     let bar = if quiet {
         ProgressBar::hidden()
     } else {
-        let b = ProgressBar::new(selection.len);
+        let b = ProgressBar::new(plan.selection.len);
         b.set_style(crate::progress::style());
         b.set_message("sweep");
         b.set_position(done_rows.len() as u64);
@@ -289,7 +376,7 @@ pub fn sweep(a: &SweepArgs, quiet: bool) -> CliResult {
     let done = |_: &RunRecord| bar.inc(1);
     let trace_ext = a.format.extension();
     let write_one = |id: u64, trace: &Trace| -> Result<(), String> {
-        let path = traces_dir.join(format!("run-{id}.{trace_ext}"));
+        let path = files.traces_dir.join(format!("run-{id}.{trace_ext}"));
         write_trace_file(&path, trace, a.format, None).map_err(|e| format!("{e:#}"))
     };
     let traces: Option<sweep::TraceSink<'_>> = if a.keep_traces {
@@ -298,33 +385,27 @@ pub fn sweep(a: &SweepArgs, quiet: bool) -> CliResult {
         None
     };
 
-    // A sidecar left by an earlier run of this shard must not vouch for the new file before
-    // it is complete.
-    for stale in [json_path.clone(), csv_path.with_extension("parquet")] {
-        match std::fs::remove_file(&stale) {
-            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-                return Err(failed(anyhow!("cannot remove {}: {e}", stale.display())));
-            }
-            _ => {}
-        }
-    }
-    let mut stats = Stats::new(&sw.controllers, &columns);
+    files.remove_stale()?;
+    let sw = &plan.sw;
     let mut only_row: Option<Vec<String>> = None;
-    let start = Instant::now();
     let stop = signal::stop_on_term();
-    // A fresh sweep streams its rows into the CSV as they come; a resumed one writes the CSV
-    // from the journal at the end (its old rows and the new ones, in run-id order).
     let stream_csv = done_rows.is_empty();
     let mut run_error = None;
     let mut handed = 0u64;
     let mut body = |wtr: Option<&mut csv::Writer<&mut dyn std::io::Write>>| -> anyhow::Result<()> {
         let mut wtr = wtr;
         if let Some(w) = wtr.as_deref_mut() {
-            w.write_record(&columns)?;
+            w.write_record(&files.columns)?;
         }
-        let result =
-            sweep::execute_list(&sw, &remaining, &pool, traces, Some(&done), stop, |rec| {
-                let cells = sw.cells(&rec, shard_col);
+        let result = sweep::execute_list(
+            sw,
+            &remaining,
+            &plan.pool,
+            traces,
+            Some(&done),
+            stop,
+            |rec| {
+                let cells = sw.cells(&rec, plan.shard_col);
                 if let Some(j) = journal.as_mut() {
                     j.append(&cells).map_err(|e| e.to_string())?;
                 }
@@ -336,7 +417,8 @@ pub fn sweep(a: &SweepArgs, quiet: bool) -> CliResult {
                     only_row = Some(cells);
                 }
                 Ok(())
-            });
+            },
+        );
         match result {
             Ok(n) => handed = n,
             Err(e) => {
@@ -358,7 +440,7 @@ pub fn sweep(a: &SweepArgs, quiet: bool) -> CliResult {
         Ok(())
     };
     let outcome = if stream_csv {
-        write_atomic_with(&csv_path, |w| {
+        write_atomic_with(&files.csv, |w| {
             let mut wtr = csv::Writer::from_writer(w);
             body(Some(&mut wtr))
         })
@@ -366,72 +448,97 @@ pub fn sweep(a: &SweepArgs, quiet: bool) -> CliResult {
         body(None)
     };
     bar.finish_and_clear();
-    if let Err(e) = outcome {
-        if e.downcast_ref::<StoppedEarly>().is_some() {
+    match outcome {
+        Ok(()) => Ok(only_row),
+        Err(e) if e.downcast_ref::<StoppedEarly>().is_some() => {
             let finished = done_rows.len() as u64 + handed;
-            return Err(CliError::Stopped(anyhow!(
+            Err(CliError::Stopped(anyhow!(
                 "sweep stopped by a signal after {finished} of {} runs (the runs in flight finished); their rows are in {}: continue with the same command and --resume",
-                selection.len,
-                journal_path.display()
-            )));
+                plan.selection.len,
+                files.journal.display()
+            )))
         }
-        return Err(match run_error.take() {
+        Err(e) => Err(match run_error.take() {
             Some(se) => sweep_error(se),
             None => failed(e),
-        });
+        }),
     }
-    if !stream_csv {
-        let (_, rows) = Journal::resume(&journal_path, &header).map_err(failed)?;
-        if rows.len() as u64 != selection.len {
-            return Err(failed(anyhow!(
-                "{} holds {} of the {} runs after the resumed sweep",
-                journal_path.display(),
-                rows.len(),
-                selection.len
-            )));
+}
+
+/// The CSV of a resumed sweep, from its journal (its old rows and the new ones, in run-id
+/// order), which must hold every selected run.
+fn csv_from_journal(
+    plan: &Plan,
+    files: &Files,
+    header: &JournalHeader,
+    stats: &mut Stats,
+) -> Result<(), CliError> {
+    let (_, rows) = Journal::resume(&files.journal, header).map_err(failed)?;
+    if rows.len() as u64 != plan.selection.len {
+        return Err(failed(anyhow!(
+            "{} holds {} of the {} runs after the resumed sweep",
+            files.journal.display(),
+            rows.len(),
+            plan.selection.len
+        )));
+    }
+    write_atomic_with(&files.csv, |w| {
+        let mut wtr = csv::Writer::from_writer(w);
+        wtr.write_record(&files.columns)?;
+        for cells in rows.values() {
+            wtr.write_record(cells)?;
+            stats.add(cells);
         }
-        write_atomic_with(&csv_path, |w| {
-            let mut wtr = csv::Writer::from_writer(w);
-            wtr.write_record(&columns)?;
-            for cells in rows.values() {
-                wtr.write_record(cells)?;
-                stats.add(cells);
-            }
-            wtr.flush()?;
-            Ok(())
-        })
-        .map_err(failed)?;
-    }
-    if a.format == TraceFormat::Parquet && a.only.is_none() {
-        table::csv_to_parquet(&csv_path, &csv_path.with_extension("parquet")).map_err(failed)?;
-    }
-    let wall = start.elapsed().as_secs_f64();
-    let (ok, incomplete, error) = stats.counts();
+        wtr.flush()?;
+        Ok(())
+    })
+    .map_err(failed)
+}
 
-    if a.only.is_none() {
-        let (index, count) = shard.as_ref().map_or((0, 1), |s| (s.index, s.count));
-        let info = ShardInfo {
-            helictl_version: env!("CARGO_PKG_VERSION").to_string(),
-            sweep_file: a.sweep.display().to_string(),
-            sweep_sha256: sw.file_sha256.clone(),
-            scenario: sw.scenario.clone(),
-            scenario_sha256: sw.scenario_sha256.clone(),
-            runs_total: total,
-            shard_index: index,
-            shard_count: count,
-            runs: selection.len,
-            ok,
-            incomplete,
-            error,
-            wall_time_s: wall,
-            threads,
-            merged_from: None,
-        };
-        write_json(&json_path, &info).map_err(failed)?;
-    }
+/// The sidecar JSON of a whole sweep or a shard.
+fn write_info(
+    a: &SweepArgs,
+    plan: &Plan,
+    files: &Files,
+    (ok, incomplete, error): (u64, u64, u64),
+    wall: f64,
+) -> Result<(), CliError> {
+    let (index, count) = plan.shard.as_ref().map_or((0, 1), |s| (s.index, s.count));
+    let info = ShardInfo {
+        helictl_version: env!("CARGO_PKG_VERSION").to_string(),
+        sweep_file: a.sweep.display().to_string(),
+        sweep_sha256: plan.sw.file_sha256.clone(),
+        scenario: plan.sw.scenario.clone(),
+        scenario_sha256: plan.sw.scenario_sha256.clone(),
+        runs_total: plan.total,
+        shard_index: index,
+        shard_count: count,
+        runs: plan.selection.len,
+        ok,
+        incomplete,
+        error,
+        wall_time_s: wall,
+        threads: plan.threads,
+        merged_from: None,
+    };
+    write_json(&files.json, &info).map_err(failed)
+}
 
-    if let Some(row) = &only_row {
-        for (c, v) in columns.iter().zip(row) {
+/// What a sweep prints on stdout: the `--only` row, or the statistics table; unless quiet,
+/// the counts, the CSV written and how to reproduce a notable run alone.
+#[allow(clippy::too_many_arguments)]
+fn print_results(
+    a: &SweepArgs,
+    quiet: bool,
+    plan: &Plan,
+    files: &Files,
+    stats: &Stats,
+    only_row: Option<&[String]>,
+    from_journal: usize,
+    wall: f64,
+) {
+    if let Some(row) = only_row {
+        for (c, v) in files.columns.iter().zip(row) {
             if !v.is_empty() {
                 println!("{c} = {v}");
             }
@@ -439,32 +546,69 @@ pub fn sweep(a: &SweepArgs, quiet: bool) -> CliResult {
     } else {
         print!("{stats}");
     }
-    if !quiet {
-        let rate = (selection.len - done_rows.len() as u64) as f64 / wall.max(1e-9);
-        let resumed = if done_rows.is_empty() {
-            String::new()
-        } else {
-            format!(" ({} of them from the journal)", done_rows.len())
-        };
-        println!(
-            "{} runs{resumed} in {wall:.2} s ({rate:.1} runs/s, {threads} threads): {ok} ok, {incomplete} incomplete, {error} error",
-            selection.len
-        );
-        println!("wrote {}", csv_path.display());
-        let pick = match (stats.first_bad, stats.slowest) {
-            (Some((id, st)), _) => Some((id, format!("first run with status {}", st.as_str()))),
-            (None, Some((id, _))) if a.only.is_none() => {
-                Some((id, "the slowest to settle".to_string()))
-            }
-            _ => None,
-        };
-        if let Some((id, why)) = pick {
-            println!("reproduce run {id} ({why}) alone:");
-            for line in reproduce(&sw, a, id) {
-                println!("  {line}");
-            }
+    if quiet {
+        return;
+    }
+    let (ok, incomplete, error) = stats.counts();
+    let (runs, threads) = (plan.selection.len, plan.threads);
+    let rate = (runs - from_journal as u64) as f64 / wall.max(1e-9);
+    let resumed = if from_journal == 0 {
+        String::new()
+    } else {
+        format!(" ({from_journal} of them from the journal)")
+    };
+    println!(
+        "{runs} runs{resumed} in {wall:.2} s ({rate:.1} runs/s, {threads} threads): {ok} ok, {incomplete} incomplete, {error} error"
+    );
+    println!("wrote {}", files.csv.display());
+    let pick = match (stats.first_bad, stats.slowest) {
+        (Some((id, st)), _) => Some((id, format!("first run with status {}", st.as_str()))),
+        (None, Some((id, _))) if a.only.is_none() => {
+            Some((id, "the slowest to settle".to_string()))
+        }
+        _ => None,
+    };
+    if let Some((id, why)) = pick {
+        println!("reproduce run {id} ({why}) alone:");
+        for line in reproduce(&plan.sw, a, id) {
+            println!("  {line}");
         }
     }
+}
+
+/// Runs `helictl sweep`: plan, output files, journal, the runs, the CSV (from the journal
+/// when resumed), the Parquet table and the sidecar, then the printed results.
+pub fn sweep(a: &SweepArgs, quiet: bool) -> CliResult {
+    let plan = Plan::new(a)?;
+    let files = Files::create(a, &plan)?;
+    if !quiet {
+        plan.announce(a);
+    }
+    let header = JournalHeader::new(&plan.sw, &plan.selection, env!("CARGO_PKG_VERSION"));
+    let (journal, done_rows) = open_journal(a, &files, &header)?;
+    let mut stats = Stats::new(&plan.sw.controllers, &files.columns);
+    let start = Instant::now();
+    let only_row = run_rows(a, quiet, &plan, &files, journal, &done_rows, &mut stats)?;
+    if !done_rows.is_empty() {
+        csv_from_journal(&plan, &files, &header, &mut stats)?;
+    }
+    if a.format == TraceFormat::Parquet && a.only.is_none() {
+        table::csv_to_parquet(&files.csv, &files.csv.with_extension("parquet")).map_err(failed)?;
+    }
+    let wall = start.elapsed().as_secs_f64();
+    if a.only.is_none() {
+        write_info(a, &plan, &files, stats.counts(), wall)?;
+    }
+    print_results(
+        a,
+        quiet,
+        &plan,
+        &files,
+        &stats,
+        only_row.as_deref(),
+        done_rows.len(),
+        wall,
+    );
     Ok(())
 }
 
