@@ -7,7 +7,7 @@
 //! differences (see [`exp`]).
 //!
 //! [`exp_in_place`] applies [`exp`] to a slice; with the `std` feature on x86-64 the loop
-//! runs in a build for AVX2 when the processor has it ([`has_avx2`]), with the same bits as
+//! runs in a build for AVX2 when the processor has it ([`Avx2`]), with the same bits as
 //! results.
 //!
 //! [`sincos`] inlines libm's sine and cosine kernels for |x| ≤ π/4, with libm's results to the bit.
@@ -64,25 +64,61 @@ pub(crate) fn exp(x0: Real) -> Real {
     if x0 < UNDERFLOW { 0.0 } else { v }
 }
 
-/// Whether loops over the RBF nodes should run in their AVX2 build: with the `std` feature
-/// on x86-64, when the processor has AVX2 (detected once, then cached by std). LLVM
+/// The proof that the processor has AVX2: [`Avx2::detect`], which asks the processor (once,
+/// then cached by std), is the only way to make one, so code that holds an `Avx2` may run
+/// AVX2 instructions. Loops over the RBF nodes run in their AVX2 build with it: LLVM
 /// vectorizes such loops 4 lanes wide with AVX2 and 2 wide with the baseline SSE2. The AVX2
 /// build changes no result: the same IEEE operations run in the same order, and fused
 /// multiply-add (which would round differently) is a separate feature that stays off.
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
-#[inline(always)]
-pub(crate) fn has_avx2() -> bool {
-    std::is_x86_feature_detected!("avx2")
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Avx2 {
+    /// Private: no `Avx2` but from [`Avx2::detect`].
+    _detected: (),
 }
+
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+impl Avx2 {
+    /// The token, when the processor has AVX2.
+    #[inline(always)]
+    pub(crate) fn detect() -> Option<Avx2> {
+        std::is_x86_feature_detected!("avx2").then_some(Avx2 { _detected: () })
+    }
+}
+
+/// `fn name(avx2: Avx2, args..) -> R { body }`: a safe function whose body is compiled for
+/// AVX2 (`#[target_feature(enable = "avx2")]`). It is sound because its first argument is
+/// an [`Avx2`], which exists only where the processor has AVX2.
+macro_rules! avx2_fn {
+    (
+        $(#[$meta:meta])*
+        fn $name:ident $(<$(const $c:ident : $ct:ty),*>)?
+            ($tok:ident : Avx2 $(, $arg:ident : $ty:ty)* $(,)?) $(-> $ret:ty)? $body:block
+    ) => {
+        $(#[$meta])*
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        #[inline]
+        fn $name $(<$(const $c : $ct),*>)? (
+            $tok: crate::math::Avx2 $(, $arg: $ty)*
+        ) $(-> $ret)? {
+            #[target_feature(enable = "avx2")]
+            unsafe fn build $(<$(const $c : $ct),*>)? (
+                $tok: crate::math::Avx2 $(, $arg: $ty)*
+            ) $(-> $ret)? $body
+            // SAFETY: the token `Avx2` exists only where the processor has AVX2.
+            unsafe { build $(::<$($c),*>)? ($tok $(, $arg)*) }
+        }
+    };
+}
+pub(crate) use avx2_fn;
 
 /// `x ← e^x` for every element (see the module docs).
 #[inline]
 pub(crate) fn exp_in_place(xs: &mut [Real]) {
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
     {
-        if has_avx2() {
-            // SAFETY: the processor supports AVX2, checked just above.
-            unsafe { exp_in_place_avx2(xs) };
+        if let Some(avx2) = Avx2::detect() {
+            exp_in_place_avx2(avx2, xs);
             return;
         }
     }
@@ -96,14 +132,11 @@ fn exp_in_place_generic(xs: &mut [Real]) {
     }
 }
 
-/// [`exp_in_place_generic`] compiled with AVX2.
-///
-/// # Safety
-/// The processor must support AVX2.
-#[cfg(all(feature = "std", target_arch = "x86_64"))]
-#[target_feature(enable = "avx2")]
-unsafe fn exp_in_place_avx2(xs: &mut [Real]) {
-    exp_in_place_generic(xs);
+avx2_fn! {
+    /// [`exp_in_place_generic`] compiled with AVX2.
+    fn exp_in_place_avx2(_avx2: Avx2, xs: &mut [Real]) {
+        exp_in_place_generic(xs);
+    }
 }
 
 /// The parameters of [`diagonal_gaussians`].
@@ -125,9 +158,8 @@ pub(crate) struct Gaussian {
 pub(crate) fn diagonal_gaussians(out: &mut [Real], values: &[Real], g: Gaussian) {
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
     {
-        if has_avx2() {
-            // SAFETY: the processor supports AVX2, checked just above.
-            unsafe { diagonal_gaussians_avx2(out, values, g) };
+        if let Some(avx2) = Avx2::detect() {
+            diagonal_gaussians_avx2(avx2, out, values, g);
             return;
         }
     }
@@ -142,14 +174,11 @@ fn diagonal_gaussians_generic(out: &mut [Real], values: &[Real], g: Gaussian) {
     }
 }
 
-/// [`diagonal_gaussians_generic`] compiled with AVX2.
-///
-/// # Safety
-/// The processor must support AVX2.
-#[cfg(all(feature = "std", target_arch = "x86_64"))]
-#[target_feature(enable = "avx2")]
-unsafe fn diagonal_gaussians_avx2(out: &mut [Real], values: &[Real], g: Gaussian) {
-    diagonal_gaussians_generic(out, values, g);
+avx2_fn! {
+    /// [`diagonal_gaussians_generic`] compiled with AVX2.
+    fn diagonal_gaussians_avx2(_avx2: Avx2, out: &mut [Real], values: &[Real], g: Gaussian) {
+        diagonal_gaussians_generic(out, values, g);
+    }
 }
 
 /// `out[j₀ + k] = (K·ρ^k)·w_|k|` for every node (the geometric form of the diagonal basis,
@@ -158,9 +187,8 @@ unsafe fn diagonal_gaussians_avx2(out: &mut [Real], values: &[Real], g: Gaussian
 pub(crate) fn geometric_gaussians(out: &mut [Real], j0: usize, k: Real, rho: Real, w: &[Real]) {
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
     {
-        if has_avx2() {
-            // SAFETY: the processor supports AVX2, checked just above.
-            unsafe { geometric_gaussians_avx2(out, j0, k, rho, w) };
+        if let Some(avx2) = Avx2::detect() {
+            geometric_gaussians_avx2(avx2, out, j0, k, rho, w);
             return;
         }
     }
@@ -220,14 +248,18 @@ fn scaled_powers_reversed(dst: &mut [Real], s: Real, r: Real, w: &[Real]) {
     }
 }
 
-/// [`geometric_gaussians_generic`] compiled with AVX2.
-///
-/// # Safety
-/// The processor must support AVX2.
-#[cfg(all(feature = "std", target_arch = "x86_64"))]
-#[target_feature(enable = "avx2")]
-unsafe fn geometric_gaussians_avx2(out: &mut [Real], j0: usize, k: Real, rho: Real, w: &[Real]) {
-    geometric_gaussians_generic(out, j0, k, rho, w);
+avx2_fn! {
+    /// [`geometric_gaussians_generic`] compiled with AVX2.
+    fn geometric_gaussians_avx2(
+        _avx2: Avx2,
+        out: &mut [Real],
+        j0: usize,
+        k: Real,
+        rho: Real,
+        w: &[Real],
+    ) {
+        geometric_gaussians_generic(out, j0, k, rho, w);
+    }
 }
 
 const S1: Real = Real::from_bits(0xbfc55555_55555549);
@@ -374,9 +406,9 @@ mod tests {
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
     #[test]
     fn avx2_gaussians_are_bitwise_the_portable_ones() {
-        if !has_avx2() {
+        let Some(avx2) = Avx2::detect() else {
             return;
-        }
+        };
         let values: [Real; 67] = core::array::from_fn(|j| -1.0 + 2.0 * j as Real / 66.0);
         for k in 0..200 {
             let g = Gaussian {
@@ -387,8 +419,7 @@ mod tests {
             };
             let (mut a, mut b) = ([0.0; 67], [0.0; 67]);
             diagonal_gaussians_generic(&mut a, &values, g);
-            // SAFETY: AVX2 checked above.
-            unsafe { diagonal_gaussians_avx2(&mut b, &values, g) };
+            diagonal_gaussians_avx2(avx2, &mut b, &values, g);
             assert_eq!(a.map(Real::to_bits), b.map(Real::to_bits));
         }
     }

@@ -11,6 +11,9 @@
 //! sum with one partial sum per lane. Each weight's update is the same arithmetic as node by
 //! node; only the sums are added in a different order (the results agree to rounding).
 
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+use crate::math::Avx2;
+use crate::math::avx2_fn;
 use crate::rbf::{INPUT_DIM, MAX_NODES, RbfNetwork};
 use crate::{Real, Vec2};
 
@@ -86,12 +89,11 @@ impl Weights {
         let (wa, wb, phi) = (&wa[..n], &wb[..n], &basis.phi[..n]);
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
         {
-            if crate::math::has_avx2() {
-                // SAFETY: the processor supports AVX2, checked just above.
-                return unsafe { output_avx2(wa, wb, phi) };
+            if let Some(avx2) = Avx2::detect() {
+                return output_avx2(avx2, wa, wb, phi);
             }
         }
-        output_kernel::<Lanes>(wa, wb, phi)
+        output_kernel::<Lanes>((), wa, wb, phi)
     }
 
     /// One explicit step of `Θ̂ ← Θ̂ + kg (Φ z2ᵀ − [Θ̂Θ̂ᵀΘ̂] − σ Θ̂)`, the bracketed cubic term
@@ -114,14 +116,12 @@ impl Weights {
         let n = basis.chunks;
         let (wa, wb, phi) = (&mut wa[..n], &mut wb[..n], &basis.phi[..n]);
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        let [aa, ab, bb] = if crate::math::has_avx2() {
-            // SAFETY: the processor supports AVX2, checked just above.
-            unsafe { update_avx2::<CUBIC>(wa, wb, phi, &law) }
-        } else {
-            update_kernel::<Lanes, CUBIC>(wa, wb, phi, &law)
+        let [aa, ab, bb] = match Avx2::detect() {
+            Some(avx2) => update_avx2::<CUBIC>(avx2, wa, wb, phi, &law),
+            None => update_kernel::<Lanes, CUBIC>((), wa, wb, phi, &law),
         };
         #[cfg(not(all(feature = "std", target_arch = "x86_64")))]
-        let [aa, ab, bb] = update_kernel::<Lanes, CUBIC>(wa, wb, phi, &law);
+        let [aa, ab, bb] = update_kernel::<Lanes, CUBIC>((), wa, wb, phi, &law);
         self.gram = [[aa, ab], [ab, bb]];
         aa + bb
     }
@@ -140,10 +140,17 @@ struct Law {
 /// Four lanes of f64 and the operations the kernels use, lane by lane: plain arrays, and
 /// AVX2 registers where the processor has them. The kernels are written once over this
 /// trait, so both builds do the same IEEE operations in the same order and agree to the bit.
+///
+/// A value of a lane type exists only after [`load`](Lanes4::load) or
+/// [`splat`](Lanes4::splat), which take the type's [`Token`](Lanes4::Token): the proof that
+/// its instructions may run (`()` for arrays, [`Avx2`] for AVX2 registers). So the methods
+/// on a value are safe to call: the token was there when it was made.
 trait Lanes4: Copy {
-    fn load(v: &Lanes) -> Self;
+    /// The proof that this lane type's instructions may run.
+    type Token: Copy;
+    fn load(t: Self::Token, v: &Lanes) -> Self;
     fn store(self, v: &mut Lanes);
-    fn splat(v: Real) -> Self;
+    fn splat(t: Self::Token, v: Real) -> Self;
     fn add(self, o: Self) -> Self;
     fn sub(self, o: Self) -> Self;
     fn mul(self, o: Self) -> Self;
@@ -151,8 +158,9 @@ trait Lanes4: Copy {
 }
 
 impl Lanes4 for Lanes {
+    type Token = ();
     #[inline(always)]
-    fn load(v: &Lanes) -> Self {
+    fn load((): (), v: &Lanes) -> Self {
         *v
     }
     #[inline(always)]
@@ -160,7 +168,7 @@ impl Lanes4 for Lanes {
         *v = self;
     }
     #[inline(always)]
-    fn splat(v: Real) -> Self {
+    fn splat((): (), v: Real) -> Self {
         [v; LANES]
     }
     #[inline(always)]
@@ -181,34 +189,47 @@ impl Lanes4 for Lanes {
     }
 }
 
-// SAFETY (every method): only reached from functions compiled with AVX2 (`output_avx2`,
-// `update_avx2`), which are only called where the processor has it; loads and stores go
-// through `Lanes`, 4 contiguous f64, with the unaligned instructions.
+/// Four lanes in an AVX2 register. Made only by [`Lanes4::load`] and [`Lanes4::splat`] with
+/// an [`Avx2`] token, so every value proves that the processor has AVX2 (and the AVX it
+/// implies), which is what each intrinsic below requires; loads and stores go through
+/// `Lanes`, 4 contiguous f64, with the unaligned instructions.
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
-impl Lanes4 for core::arch::x86_64::__m256d {
+#[derive(Clone, Copy)]
+#[repr(transparent)]
+struct Avx2Lanes(core::arch::x86_64::__m256d);
+
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+impl Lanes4 for Avx2Lanes {
+    type Token = Avx2;
     #[inline(always)]
-    fn load(v: &Lanes) -> Self {
-        unsafe { core::arch::x86_64::_mm256_loadu_pd(v.as_ptr()) }
+    fn load(_: Avx2, v: &Lanes) -> Self {
+        // SAFETY: the token proves AVX2; `v` is 4 readable f64 (unaligned load).
+        Avx2Lanes(unsafe { core::arch::x86_64::_mm256_loadu_pd(v.as_ptr()) })
     }
     #[inline(always)]
     fn store(self, v: &mut Lanes) {
-        unsafe { core::arch::x86_64::_mm256_storeu_pd(v.as_mut_ptr(), self) }
+        // SAFETY: `self` was made with the token; `v` is 4 writable f64 (unaligned store).
+        unsafe { core::arch::x86_64::_mm256_storeu_pd(v.as_mut_ptr(), self.0) }
     }
     #[inline(always)]
-    fn splat(v: Real) -> Self {
-        unsafe { core::arch::x86_64::_mm256_set1_pd(v) }
+    fn splat(_: Avx2, v: Real) -> Self {
+        // SAFETY: the token proves AVX2.
+        Avx2Lanes(unsafe { core::arch::x86_64::_mm256_set1_pd(v) })
     }
     #[inline(always)]
     fn add(self, o: Self) -> Self {
-        unsafe { core::arch::x86_64::_mm256_add_pd(self, o) }
+        // SAFETY: `self` was made with the token.
+        Avx2Lanes(unsafe { core::arch::x86_64::_mm256_add_pd(self.0, o.0) })
     }
     #[inline(always)]
     fn sub(self, o: Self) -> Self {
-        unsafe { core::arch::x86_64::_mm256_sub_pd(self, o) }
+        // SAFETY: `self` was made with the token.
+        Avx2Lanes(unsafe { core::arch::x86_64::_mm256_sub_pd(self.0, o.0) })
     }
     #[inline(always)]
     fn mul(self, o: Self) -> Self {
-        unsafe { core::arch::x86_64::_mm256_mul_pd(self, o) }
+        // SAFETY: `self` was made with the token.
+        Avx2Lanes(unsafe { core::arch::x86_64::_mm256_mul_pd(self.0, o.0) })
     }
     #[inline(always)]
     fn lanes(self) -> Lanes {
@@ -220,12 +241,12 @@ impl Lanes4 for core::arch::x86_64::__m256d {
 
 /// Θ̂ᵀΦ, one partial sum per lane (lane l sums the nodes j ≡ l mod [`LANES`] in order).
 #[inline(always)]
-fn output_kernel<V: Lanes4>(wa: &[Lanes], wb: &[Lanes], phi: &[Lanes]) -> Vec2 {
-    let (mut acc_a, mut acc_b) = (V::splat(0.0), V::splat(0.0));
+fn output_kernel<V: Lanes4>(t: V::Token, wa: &[Lanes], wb: &[Lanes], phi: &[Lanes]) -> Vec2 {
+    let (mut acc_a, mut acc_b) = (V::splat(t, 0.0), V::splat(t, 0.0));
     for ((a, b), p) in wa.iter().zip(wb).zip(phi) {
-        let p = V::load(p);
-        acc_a = acc_a.add(V::load(a).mul(p));
-        acc_b = acc_b.add(V::load(b).mul(p));
+        let p = V::load(t, p);
+        acc_a = acc_a.add(V::load(t, a).mul(p));
+        acc_b = acc_b.add(V::load(t, b).mul(p));
     }
     Vec2::new(total(acc_a.lanes()), total(acc_b.lanes()))
 }
@@ -234,17 +255,19 @@ fn output_kernel<V: Lanes4>(wa: &[Lanes], wb: &[Lanes], phi: &[Lanes]) -> Vec2 {
 /// returns `[Σa², Σab, Σb²]` of the new ones (partial sums as in [`output_kernel`]).
 #[inline(always)]
 fn update_kernel<V: Lanes4, const CUBIC: bool>(
+    t: V::Token,
     wa: &mut [Lanes],
     wb: &mut [Lanes],
     phi: &[Lanes],
     law: &Law,
 ) -> [Real; 3] {
-    let m = law.gram.map(|row| row.map(V::splat));
-    let (z0, z1) = (V::splat(law.z2[0]), V::splat(law.z2[1]));
-    let (kg, sigma) = (V::splat(law.kg), V::splat(law.sigma));
-    let (mut aa, mut ab, mut bb) = (V::splat(0.0), V::splat(0.0), V::splat(0.0));
+    let splat = |v| V::splat(t, v);
+    let m = law.gram.map(|row| row.map(splat));
+    let (z0, z1) = (splat(law.z2[0]), splat(law.z2[1]));
+    let (kg, sigma) = (splat(law.kg), splat(law.sigma));
+    let (mut aa, mut ab, mut bb) = (splat(0.0), splat(0.0), splat(0.0));
     for ((ca, cb), cp) in wa.iter_mut().zip(wb.iter_mut()).zip(phi) {
-        let (a, b, ph) = (V::load(ca), V::load(cb), V::load(cp));
+        let (a, b, ph) = (V::load(t, ca), V::load(t, cb), V::load(t, cp));
         let (drive_a, drive_b) = if CUBIC {
             let cubic_a = a.mul(m[0][0]).add(b.mul(m[1][0]));
             let cubic_b = a.mul(m[0][1]).add(b.mul(m[1][1]));
@@ -263,29 +286,24 @@ fn update_kernel<V: Lanes4, const CUBIC: bool>(
     [total(aa.lanes()), total(ab.lanes()), total(bb.lanes())]
 }
 
-/// [`output_kernel`] on AVX2 registers.
-///
-/// # Safety
-/// The processor must support AVX2.
-#[cfg(all(feature = "std", target_arch = "x86_64"))]
-#[target_feature(enable = "avx2")]
-unsafe fn output_avx2(wa: &[Lanes], wb: &[Lanes], phi: &[Lanes]) -> Vec2 {
-    output_kernel::<core::arch::x86_64::__m256d>(wa, wb, phi)
+avx2_fn! {
+    /// [`output_kernel`] on AVX2 registers.
+    fn output_avx2(avx2: Avx2, wa: &[Lanes], wb: &[Lanes], phi: &[Lanes]) -> Vec2 {
+        output_kernel::<Avx2Lanes>(avx2, wa, wb, phi)
+    }
 }
 
-/// [`update_kernel`] on AVX2 registers.
-///
-/// # Safety
-/// The processor must support AVX2.
-#[cfg(all(feature = "std", target_arch = "x86_64"))]
-#[target_feature(enable = "avx2")]
-unsafe fn update_avx2<const CUBIC: bool>(
-    wa: &mut [Lanes],
-    wb: &mut [Lanes],
-    phi: &[Lanes],
-    law: &Law,
-) -> [Real; 3] {
-    update_kernel::<core::arch::x86_64::__m256d, CUBIC>(wa, wb, phi, law)
+avx2_fn! {
+    /// [`update_kernel`] on AVX2 registers.
+    fn update_avx2<const CUBIC: bool>(
+        avx2: Avx2,
+        wa: &mut [Lanes],
+        wb: &mut [Lanes],
+        phi: &[Lanes],
+        law: &Law,
+    ) -> [Real; 3] {
+        update_kernel::<Avx2Lanes, CUBIC>(avx2, wa, wb, phi, law)
+    }
 }
 
 /// The partial sums added pairwise, the upper half onto the lower one first (the natural
@@ -335,9 +353,9 @@ mod tests {
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
     #[test]
     fn avx2_kernels_are_bitwise_the_generic_ones() {
-        if !crate::math::has_avx2() {
+        let Some(avx2) = Avx2::detect() else {
             return;
-        }
+        };
         let phi: [Lanes; 16] = core::array::from_fn(|c| {
             core::array::from_fn(|l| libm::exp(-((c * 4 + l) as Real) * 0.05))
         });
@@ -356,20 +374,17 @@ mod tests {
         for _ in 0..50 {
             let [a1, b1] = &mut w1;
             let [a2, b2] = &mut w2;
-            let o1 = output_kernel::<Lanes>(a1, b1, &phi);
-            // SAFETY: AVX2 checked above.
-            let o2 = unsafe { output_avx2(a2, b2, &phi) };
+            let o1 = output_kernel::<Lanes>((), a1, b1, &phi);
+            let o2 = output_avx2(avx2, a2, b2, &phi);
             assert_eq!(
                 (o1[0].to_bits(), o1[1].to_bits()),
                 (o2[0].to_bits(), o2[1].to_bits())
             );
-            let g1 = update_kernel::<Lanes, true>(a1, b1, &phi, &law);
-            // SAFETY: AVX2 checked above.
-            let g2 = unsafe { update_avx2::<true>(a2, b2, &phi, &law) };
+            let g1 = update_kernel::<Lanes, true>((), a1, b1, &phi, &law);
+            let g2 = update_avx2::<true>(avx2, a2, b2, &phi, &law);
             assert_eq!(g1.map(Real::to_bits), g2.map(Real::to_bits));
-            let g1 = update_kernel::<Lanes, false>(a1, b1, &phi, &law);
-            // SAFETY: AVX2 checked above.
-            let g2 = unsafe { update_avx2::<false>(a2, b2, &phi, &law) };
+            let g1 = update_kernel::<Lanes, false>((), a1, b1, &phi, &law);
+            let g2 = update_avx2::<false>(avx2, a2, b2, &phi, &law);
             assert_eq!(g1.map(Real::to_bits), g2.map(Real::to_bits));
         }
         assert_eq!(
