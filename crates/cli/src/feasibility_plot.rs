@@ -3,16 +3,14 @@
 //! share of samples that violate the constraint and labelled with the count; the paper's
 //! setting is outlined, the ideal sensor shown below each panel.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use anyhow::Context;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::report::{Cell, FeasibilityMap, Start};
-use crate::output::temp_path;
-use crate::plot::{FIGURE_SIZE, FONT_FAMILY, ensure_font};
+use crate::plot::{FIGURE_SIZE, FONT_FAMILY, write_png_and_svg};
 
 /// Colour of a cell without violations.
 const FEASIBLE: RGBColor = RGBColor(120, 200, 130);
@@ -208,39 +206,9 @@ where
     Ok(())
 }
 
-/// Writes `stem.png` and `stem.svg` of the map (each through a temporary file, renamed) and
-/// returns the PNG bytes.
+/// Writes `stem.png` and `stem.svg` of the map (each rendered in memory and written
+/// atomically) and returns the PNG bytes.
 pub fn render(map: &FeasibilityMap, stem: &Path) -> anyhow::Result<Vec<u8>> {
-    ensure_font()?;
-    let with_ext = |ext: &str| {
-        let mut name = stem.as_os_str().to_owned();
-        name.push(".");
-        name.push(ext);
-        PathBuf::from(name)
-    };
-    let (png, svg) = (with_ext("png"), with_ext("svg"));
-    let tmp = temp_path(&png);
-    // The PNG encoder picks the format from the extension, so the temporary file keeps it.
-    let tmp = tmp.with_extension("png");
-    let drawn = (|| -> anyhow::Result<()> {
-        let root = BitMapBackend::new(&tmp, FIGURE_SIZE).into_drawing_area();
-        draw_map(&root, map)?;
-        root.present()?;
-        Ok(())
-    })();
-    let moved = drawn.and_then(|()| {
-        std::fs::rename(&tmp, &png).with_context(|| format!("moving {}", tmp.display()))
-    });
-    if moved.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    moved.with_context(|| format!("drawing {}", png.display()))?;
-    let mut text = String::new();
-    {
-        let root = SVGBackend::with_string(&mut text, FIGURE_SIZE).into_drawing_area();
-        draw_map(&root, map)?;
-        root.present()?;
-    }
-    crate::output::write_atomic(&svg, text.as_bytes())?;
-    std::fs::read(&png).with_context(|| format!("reading back {}", png.display()))
+    let r = write_png_and_svg(stem, |root| draw_map(root, map), |root| draw_map(root, map))?;
+    Ok(r.png_bytes)
 }

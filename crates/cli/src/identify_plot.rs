@@ -4,18 +4,16 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
 use helictl_core::Real;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::output::temp_path;
-use crate::plot::{FIGURE_SIZE, FONT_FAMILY, ensure_font};
+use crate::plot::{FONT_FAMILY, write_png_and_svg};
 
 /// Most points drawn per line (longer series are decimated by min/max buckets).
 const MAX_POINTS: usize = 3000;
 
-/// Writes `stem.png` and `stem.svg` (each through a temporary file, renamed into place),
+/// Writes `stem.png` and `stem.svg` (each rendered in memory and written atomically),
 /// drawing both with `draw_png` and `draw_svg` (the same drawing on the two backends).
 pub fn render_both<F, G>(
     stem: &Path,
@@ -26,37 +24,8 @@ where
     F: Fn(&DrawingArea<BitMapBackend, Shift>) -> anyhow::Result<()>,
     G: Fn(&DrawingArea<SVGBackend, Shift>) -> anyhow::Result<()>,
 {
-    ensure_font()?;
-    let with_ext = |ext: &str| {
-        let mut name = stem.as_os_str().to_owned();
-        name.push(".");
-        name.push(ext);
-        PathBuf::from(name)
-    };
-    let (png, svg) = (with_ext("png"), with_ext("svg"));
-    // the PNG encoder picks the format from the extension, so the temporary file keeps it
-    let tmp = temp_path(&png).with_extension("png");
-    let drawn = (|| -> anyhow::Result<()> {
-        let root = BitMapBackend::new(&tmp, FIGURE_SIZE).into_drawing_area();
-        draw_png(&root)?;
-        root.present()?;
-        Ok(())
-    })();
-    let moved = drawn.and_then(|()| {
-        std::fs::rename(&tmp, &png).with_context(|| format!("moving {}", tmp.display()))
-    });
-    if moved.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    moved.with_context(|| format!("drawing {}", png.display()))?;
-    let mut text = String::new();
-    {
-        let root = SVGBackend::with_string(&mut text, FIGURE_SIZE).into_drawing_area();
-        draw_svg(&root)?;
-        root.present()?;
-    }
-    crate::output::write_atomic(&svg, text.as_bytes())?;
-    Ok((png, svg))
+    let r = write_png_and_svg(stem, draw_png, draw_svg)?;
+    Ok((r.png, r.svg))
 }
 
 /// Min/max-bucket decimation of `(x, y)` to about [`MAX_POINTS`], skipping non-finite `y`.

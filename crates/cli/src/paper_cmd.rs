@@ -707,6 +707,5 @@ fn draw(
         layout: plan.layout,
         series: &series,
     };
-    let (png, _svg) = render_both(&spec, &out.join(&plan.stem))?;
-    std::fs::read(&png).with_context(|| format!("reading back {}", png.display()))
+    Ok(render_both(&spec, &out.join(&plan.stem))?.png_bytes)
 }

@@ -9,16 +9,18 @@
 //! bucketing so spikes survive; non-finite points are skipped.
 
 use std::ffi::OsString;
-use std::fs;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
-use std::sync::atomic::{AtomicU64, Ordering};
 
 use anyhow::{Context, bail};
 use helictl_sim::trace::{Sample, Trace};
+use image::codecs::png::PngEncoder;
+use image::{ColorType, ImageEncoder};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::{FontStyle, register_font};
+
+use crate::output::write_atomic;
 
 mod draw;
 #[cfg(test)]
@@ -98,27 +100,102 @@ const BOUND_COLOR: RGBColor = RGBColor(110, 110, 110);
 
 /// Draws `spec` to `path`, as PNG or SVG according to its extension.
 ///
-/// The figure is written to a temporary file in the same directory and renamed, so a failed
-/// render leaves no partial file behind.
+/// The figure is rendered in memory and written with [`write_atomic`] (a temporary file in
+/// the same directory, synced and renamed), so a failed render leaves no partial file behind.
 pub fn render(spec: &FigureSpec, path: &Path) -> anyhow::Result<()> {
     let format = Format::of(path)?;
     let figure = Figure::build(spec)?;
-    write_figure(&figure, format, path)
+    write_figure(&figure, format, path).map(drop)
 }
 
-/// Draws `spec` to `stem.png` and `stem.svg` and returns both paths (PNG first).
-pub fn render_both(spec: &FigureSpec, stem: &Path) -> anyhow::Result<(PathBuf, PathBuf)> {
+/// The files of a figure written as PNG and SVG, and the PNG's bytes (for a report that
+/// embeds it).
+#[derive(Debug, Clone)]
+pub struct Rendered {
+    /// `stem.png`.
+    pub png: PathBuf,
+    /// `stem.svg`.
+    pub svg: PathBuf,
+    /// The PNG file's contents.
+    pub png_bytes: Vec<u8>,
+}
+
+/// Draws `spec` to `stem.png` and `stem.svg`.
+pub fn render_both(spec: &FigureSpec, stem: &Path) -> anyhow::Result<Rendered> {
     let figure = Figure::build(spec)?;
-    let with_ext = |ext: &str| {
-        let mut name: OsString = stem.as_os_str().to_owned();
-        name.push(".");
-        name.push(ext);
-        PathBuf::from(name)
-    };
-    let (png, svg) = (with_ext("png"), with_ext("svg"));
-    write_figure(&figure, Format::Png, &png)?;
+    let (png, svg) = (with_extension(stem, "png"), with_extension(stem, "svg"));
+    let png_bytes = write_figure(&figure, Format::Png, &png)?;
     write_figure(&figure, Format::Svg, &svg)?;
-    Ok((png, svg))
+    Ok(Rendered {
+        png,
+        svg,
+        png_bytes,
+    })
+}
+
+/// `stem.ext`, the extension added to the whole name (a stem may contain dots).
+pub(crate) fn with_extension(stem: &Path, ext: &str) -> PathBuf {
+    let mut name: OsString = stem.as_os_str().to_owned();
+    name.push(".");
+    name.push(ext);
+    PathBuf::from(name)
+}
+
+/// A PNG of [`FIGURE_SIZE`] drawn by `draw` on an RGB buffer in memory, encoded as plotters'
+/// bitmap backend encodes the files it saves (image's PNG encoder, its defaults).
+pub(crate) fn png_bytes<F>(draw: F) -> anyhow::Result<Vec<u8>>
+where
+    F: FnOnce(&DrawingArea<BitMapBackend, Shift>) -> anyhow::Result<()>,
+{
+    ensure_font()?;
+    let (w, h) = FIGURE_SIZE;
+    let mut rgb = vec![0u8; w as usize * h as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, FIGURE_SIZE).into_drawing_area();
+        draw(&root)?;
+        root.present()?;
+    }
+    let mut out = Vec::new();
+    PngEncoder::new(&mut out).write_image(&rgb, w, h, ColorType::Rgb8)?;
+    Ok(out)
+}
+
+/// An SVG of [`FIGURE_SIZE`] drawn by `draw`.
+pub(crate) fn svg_text<F>(draw: F) -> anyhow::Result<String>
+where
+    F: FnOnce(&DrawingArea<SVGBackend, Shift>) -> anyhow::Result<()>,
+{
+    ensure_font()?;
+    let mut text = String::new();
+    {
+        let root = SVGBackend::with_string(&mut text, FIGURE_SIZE).into_drawing_area();
+        draw(&root)?;
+        root.present()?;
+    }
+    Ok(text)
+}
+
+/// Writes `stem.png` and `stem.svg`, drawn by `draw_png` and `draw_svg` (the same drawing on
+/// the two backends), each rendered in memory and written with [`write_atomic`].
+pub(crate) fn write_png_and_svg<F, G>(
+    stem: &Path,
+    draw_png: F,
+    draw_svg: G,
+) -> anyhow::Result<Rendered>
+where
+    F: FnOnce(&DrawingArea<BitMapBackend, Shift>) -> anyhow::Result<()>,
+    G: FnOnce(&DrawingArea<SVGBackend, Shift>) -> anyhow::Result<()>,
+{
+    let (png, svg) = (with_extension(stem, "png"), with_extension(stem, "svg"));
+    let png_bytes = png_bytes(draw_png).with_context(|| format!("drawing {}", png.display()))?;
+    write_atomic(&png, &png_bytes)?;
+    let text = svg_text(draw_svg).with_context(|| format!("drawing {}", svg.display()))?;
+    write_atomic(&svg, text.as_bytes())?;
+    Ok(Rendered {
+        png,
+        svg,
+        png_bytes,
+    })
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -143,13 +220,6 @@ impl Format {
             ),
         }
     }
-
-    fn extension(self) -> &'static str {
-        match self {
-            Format::Png => "png",
-            Format::Svg => "svg",
-        }
-    }
 }
 
 /// Registers the bundled font for [`FONT_FAMILY`] once per process; plotters' `ab_glyph`
@@ -165,24 +235,8 @@ pub(crate) fn ensure_font() -> anyhow::Result<()> {
         .map_err(anyhow::Error::msg)
 }
 
-/// A temporary path next to `path`. It keeps the real extension because the PNG encoder picks
-/// the format from it.
-fn temp_path(path: &Path, format: Format) -> PathBuf {
-    static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = format!(
-        ".{name}.{}-{n}.tmp.{}",
-        std::process::id(),
-        format.extension()
-    );
-    path.with_file_name(tmp)
-}
-
-fn write_figure(figure: &Figure, format: Format, path: &Path) -> anyhow::Result<()> {
+/// Renders `figure` in memory and writes it to `path`; returns the file's bytes.
+fn write_figure(figure: &Figure, format: Format, path: &Path) -> anyhow::Result<Vec<u8>> {
     ensure_font()?;
     if path.file_name().is_none() {
         bail!("cannot plot to {}: not a file path", path.display());
@@ -198,38 +252,13 @@ fn write_figure(figure: &Figure, format: Format, path: &Path) -> anyhow::Result<
             dir.display()
         );
     }
-    let tmp = temp_path(path, format);
-    let drawn = match format {
-        Format::Png => draw_png(figure, &tmp),
-        Format::Svg => draw_svg(figure, &tmp),
+    let bytes = match format {
+        Format::Png => png_bytes(|root| draw_figure(root, figure, true)),
+        Format::Svg => svg_text(|root| draw_figure(root, figure, false)).map(String::into_bytes),
     }
-    .with_context(|| format!("rendering figure `{}` to {}", figure.title, path.display()));
-    let result = drawn.and_then(|()| {
-        fs::rename(&tmp, path)
-            .with_context(|| format!("moving {} to {}", tmp.display(), path.display()))
-    });
-    if result.is_err() {
-        // The PNG backend saves what it has when dropped; never leave that behind.
-        let _ = fs::remove_file(&tmp);
-    }
-    result
-}
-
-fn draw_png(figure: &Figure, tmp: &Path) -> anyhow::Result<()> {
-    let root = BitMapBackend::new(tmp, FIGURE_SIZE).into_drawing_area();
-    draw_figure(&root, figure, true)?;
-    root.present()?;
-    Ok(())
-}
-
-fn draw_svg(figure: &Figure, tmp: &Path) -> anyhow::Result<()> {
-    let mut text = String::new();
-    {
-        let root = SVGBackend::with_string(&mut text, FIGURE_SIZE).into_drawing_area();
-        draw_figure(&root, figure, false)?;
-        root.present()?;
-    }
-    fs::write(tmp, text).with_context(|| format!("writing {}", tmp.display()))
+    .with_context(|| format!("rendering figure `{}` to {}", figure.title, path.display()))?;
+    write_atomic(path, &bytes)?;
+    Ok(bytes)
 }
 
 /// What a line shows; references and bounds are drawn dashed.

@@ -1,6 +1,7 @@
 //! Tests of the figure model and its drawing.
 
 use super::*;
+use std::fs;
 
 /// A plausible run of `n` samples: sinusoidal references, decaying errors with a spike,
 /// quantized inputs. `gain` separates the two runs of a figure.
@@ -128,7 +129,13 @@ fn every_layout_renders_png_and_svg_with_two_series() {
             series: &series,
         };
         let stem = dir.path().join(format!("{layout:?}"));
-        let (png_path, svg_path) = render_both(&spec, &stem).unwrap();
+        let rendered = render_both(&spec, &stem).unwrap();
+        let (png_path, svg_path) = (rendered.png.clone(), rendered.svg.clone());
+        assert_eq!(
+            fs::read(&png_path).unwrap(),
+            rendered.png_bytes,
+            "{layout:?}: the bytes returned are the file"
+        );
         let (w, h, _, _) = decode_png(&png_path);
         assert_eq!((w, h), FIGURE_SIZE, "{layout:?}");
         let svg = fs::read_to_string(&svg_path).unwrap();
