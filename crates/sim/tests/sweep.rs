@@ -488,3 +488,51 @@ fn a_sweep_file_that_is_not_a_regular_file_is_refused_at_once() {
         assert!(m.contains(p) && m.contains("not a regular file"), "{m}");
     }
 }
+
+/// A sink's failure is a typed error: the sweep stops with `SweepError::Output` for the run
+/// being written, whose error is the sink's own (here an I/O error), with its message.
+#[test]
+fn a_failing_sink_stops_the_sweep_with_its_typed_error() {
+    let sw = parse(SMALL);
+    let e = sweep::execute(&sw, &Selection::all(7), &pool(2), None, None, |r| {
+        if r.spec.run_id == 2 {
+            Err(sweep::SinkError::row(std::io::Error::other("disk full")))
+        } else {
+            Ok(())
+        }
+    })
+    .unwrap_err();
+    assert_eq!(e.to_string(), "run 2: disk full");
+    let SweepError::Output { run_id, error } = &e else {
+        panic!("{e:?}");
+    };
+    assert_eq!(*run_id, 2);
+    assert!(matches!(error, sweep::SinkError::Row(_)));
+    let io = error.error().downcast_ref::<std::io::Error>().unwrap();
+    assert_eq!(io.kind(), std::io::ErrorKind::Other);
+
+    let write = |id: u64, _: &helictl_sim::trace::Trace| {
+        if id == 1 {
+            Err(sweep::SinkError::trace("no room for the trace"))
+        } else {
+            Ok(())
+        }
+    };
+    let e = sweep::execute(
+        &sw,
+        &Selection::all(7),
+        &pool(1),
+        Some(&write),
+        None,
+        |_| Ok(()),
+    )
+    .unwrap_err();
+    assert_eq!(e.to_string(), "run 1: no room for the trace");
+    assert!(matches!(
+        e,
+        SweepError::Output {
+            run_id: 1,
+            error: sweep::SinkError::Trace(_)
+        }
+    ));
+}

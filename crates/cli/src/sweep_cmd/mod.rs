@@ -40,7 +40,7 @@ use std::time::Instant;
 
 use anyhow::anyhow;
 use helictl_sim::sweep::journal::{Journal, JournalError, JournalHeader, JournalRows};
-use helictl_sim::sweep::{self, RunList, RunRecord, Selection, Sweep};
+use helictl_sim::sweep::{self, RunList, RunRecord, Selection, SinkError, Sweep};
 use helictl_sim::trace::Trace;
 use indicatif::ProgressBar;
 use serde::{Deserialize, Serialize};
@@ -375,9 +375,11 @@ fn run_rows(
     };
     let done = |_: &RunRecord| bar.inc(1);
     let trace_ext = a.format.extension();
-    let write_one = |id: u64, trace: &Trace| -> Result<(), String> {
+    let write_one = |id: u64, trace: &Trace| -> Result<(), SinkError> {
         let path = files.traces_dir.join(format!("run-{id}.{trace_ext}"));
-        write_trace_file(&path, trace, a.format, None).map_err(|e| format!("{e:#}"))
+        // The message with its causes, as the command prints errors.
+        write_trace_file(&path, trace, a.format, None)
+            .map_err(|e| SinkError::trace(format!("{e:#}")))
     };
     let traces: Option<sweep::TraceSink<'_>> = if a.keep_traces {
         Some(&write_one)
@@ -407,10 +409,10 @@ fn run_rows(
             |rec| {
                 let cells = sw.cells(&rec, plan.shard_col);
                 if let Some(j) = journal.as_mut() {
-                    j.append(&cells).map_err(|e| e.to_string())?;
+                    j.append(&cells).map_err(SinkError::row)?;
                 }
                 if let Some(w) = wtr.as_deref_mut() {
-                    w.write_record(&cells).map_err(|e| e.to_string())?;
+                    w.write_record(&cells).map_err(SinkError::row)?;
                     stats.add(&cells);
                 }
                 if a.only.is_some() {

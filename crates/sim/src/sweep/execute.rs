@@ -6,7 +6,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc;
 use std::time::Duration;
 
-use super::{RunRecord, RunSpec, RunStatus, Sweep, SweepError};
+use super::{RunRecord, RunSpec, RunStatus, SinkError, Sweep, SweepError};
 use crate::run;
 use crate::trace::Trace;
 
@@ -127,7 +127,7 @@ impl Selection {
 }
 
 /// Writes one kept trace (`run_id`, trace); an error stops the sweep.
-pub type TraceSink<'a> = &'a (dyn Fn(u64, &Trace) -> Result<(), String> + Sync);
+pub type TraceSink<'a> = &'a (dyn Fn(u64, &Trace) -> Result<(), SinkError> + Sync);
 
 /// Called on a worker thread as each run finishes (any order), e.g. to advance a bar.
 pub type DoneHook<'a> = &'a (dyn Fn(&RunRecord) + Sync);
@@ -148,7 +148,7 @@ pub fn execute<F>(
     sink: F,
 ) -> Result<(), SweepError>
 where
-    F: FnMut(RunRecord) -> Result<(), String>,
+    F: FnMut(RunRecord) -> Result<(), SinkError>,
 {
     let ids = RunList::Selection(*selection);
     let never = AtomicBool::new(false);
@@ -200,7 +200,7 @@ pub fn execute_list<F>(
     mut sink: F,
 ) -> Result<u64, SweepError>
 where
-    F: FnMut(RunRecord) -> Result<(), String>,
+    F: FnMut(RunRecord) -> Result<(), SinkError>,
 {
     let total = selection.len();
     let next = AtomicU64::new(0);
@@ -236,10 +236,8 @@ where
                     let id = selection.get(k);
                     let msg = sweep.run(id, traces.is_some()).and_then(|(rec, trace)| {
                         if let (Some(write), Some(trace)) = (traces, &trace) {
-                            write(id, trace).map_err(|message| SweepError::Output {
-                                run_id: id,
-                                message,
-                            })?;
+                            write(id, trace)
+                                .map_err(|error| SweepError::Output { run_id: id, error })?;
                         }
                         if let Some(d) = done {
                             d(&rec);
@@ -263,10 +261,7 @@ where
                 pending.insert(k, rec);
                 while let Some(rec) = pending.remove(&want) {
                     let id = rec.spec.run_id;
-                    sink(rec).map_err(|message| SweepError::Output {
-                        run_id: id,
-                        message,
-                    })?;
+                    sink(rec).map_err(|error| SweepError::Output { run_id: id, error })?;
                     want += 1;
                     written.store(want, Ordering::Release);
                 }

@@ -84,6 +84,8 @@ mod file;
 pub mod journal;
 mod row;
 
+use std::sync::Arc;
+
 use toml::{Table, Value};
 
 use crate::scenario::{Scenario, ScenarioError, set_path};
@@ -137,13 +139,54 @@ pub enum SweepError {
         total: u64,
     },
     /// Writing a row or a trace failed.
-    #[error("run {run_id}: {message}")]
+    #[error("run {run_id}: {error}")]
     Output {
         /// The run being written.
         run_id: u64,
-        /// The error.
-        message: String,
+        /// What the sink reported.
+        error: SinkError,
     },
+}
+
+/// Why a sink of [`execute`] failed: the writer of a kept trace ([`TraceSink`]) or the
+/// receiver of the rows. It keeps the writer's own error (shared, so that a [`SweepError`]
+/// stays `Clone`); its message is that error's.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum SinkError {
+    /// Writing the run's kept trace failed.
+    #[error("{0}")]
+    Trace(Arc<dyn std::error::Error + Send + Sync>),
+    /// Handing on the run's row failed (its journal entry, its CSV row, or the caller's own
+    /// use of it).
+    #[error("{0}")]
+    Row(Arc<dyn std::error::Error + Send + Sync>),
+}
+
+impl SinkError {
+    /// A failed trace writer.
+    pub fn trace(e: impl Into<Box<dyn std::error::Error + Send + Sync>>) -> Self {
+        SinkError::Trace(Arc::from(e.into()))
+    }
+
+    /// A failed row receiver.
+    pub fn row(e: impl Into<Box<dyn std::error::Error + Send + Sync>>) -> Self {
+        SinkError::Row(Arc::from(e.into()))
+    }
+
+    /// The writer's error.
+    pub fn error(&self) -> &(dyn std::error::Error + Send + Sync + 'static) {
+        match self {
+            SinkError::Trace(e) | SinkError::Row(e) => e.as_ref(),
+        }
+    }
+}
+
+/// Two sink errors are equal when they are of the same sink and say the same.
+impl PartialEq for SinkError {
+    fn eq(&self, other: &Self) -> bool {
+        core::mem::discriminant(self) == core::mem::discriminant(other)
+            && self.to_string() == other.to_string()
+    }
 }
 
 /// What one run is: its position in the sweep and its overrides.
