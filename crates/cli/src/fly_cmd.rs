@@ -42,6 +42,9 @@ pub enum Channel {
 
 /// The scenario a flight or a virtual rig uses: a file or preset, one of its cases, and
 /// `--set` overrides.
+// The doc comments of the arguments are clap's `--help` text, written for a terminal
+// (`[[case]]`, `<scenario>`), not rustdoc Markdown.
+#[allow(rustdoc::broken_intra_doc_links, rustdoc::invalid_html_tags)]
 #[derive(Debug, Args)]
 pub struct ScenarioArgs {
     /// Scenario file or preset name.
@@ -55,6 +58,9 @@ pub struct ScenarioArgs {
 }
 
 /// `helictl fly`.
+// The doc comments of the arguments are clap's `--help` text, written for a terminal
+// (`[[case]]`, `<scenario>`), not rustdoc Markdown.
+#[allow(rustdoc::broken_intra_doc_links, rustdoc::invalid_html_tags)]
 #[derive(Debug, Args)]
 pub struct FlyArgs {
     #[command(flatten)]

@@ -32,6 +32,9 @@ struct Cli {
     command: Command,
 }
 
+// The doc comments of the arguments are clap's `--help` text, written for a terminal
+// (`[[case]]`, `<scenario>`), not rustdoc Markdown.
+#[allow(rustdoc::broken_intra_doc_links, rustdoc::invalid_html_tags)]
 #[derive(Subcommand)]
 enum Command {
     /// Run one controller of a scenario (the first, or --controller) and write

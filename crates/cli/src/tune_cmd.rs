@@ -18,6 +18,9 @@ use crate::errors::{CliResult, failed, input};
 use crate::output::{ensure_dir, write_atomic, write_atomic_with, write_json};
 
 /// Arguments of `helictl tune`.
+// The doc comments of the arguments are clap's `--help` text, written for a terminal
+// (`[[case]]`, `<scenario>`), not rustdoc Markdown.
+#[allow(rustdoc::broken_intra_doc_links, rustdoc::invalid_html_tags)]
 #[derive(clap::Args)]
 pub struct TuneArgs {
     /// Scenario file or preset; or a sweep file, whose scenario, `set`, seed and [[random]]

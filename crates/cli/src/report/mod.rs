@@ -6,9 +6,10 @@
 //! field), so `claims.json` and `metrics.json` agree by construction and a reader can check
 //! each verdict against the rows.
 //!
-//! Split by concern: [`rows`] (the metrics rows), [`claims`] (the claims and their rules;
-//! claims 8–15 on oscillations in [`figure_claims`]), [`feasibility`] (the map of claim 6a),
-//! [`text`] (the claims for the terminal and as Markdown) and [`html`] (`report.html`).
+//! Split by concern: [`rows`] (the metrics rows), [`claims`](mod@claims) (the claims and
+//! their rules; claims 8–15 on oscillations in [`figure_claims`]), [`feasibility`] (the map
+//! of claim 6a), [`text`] (the claims for the terminal and as Markdown) and
+//! [`html`](mod@html) (`report.html`).
 
 mod claims;
 mod feasibility;

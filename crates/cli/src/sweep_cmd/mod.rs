@@ -55,6 +55,9 @@ pub use shard::resolve_shard;
 use stats::Stats;
 
 /// Arguments of `helictl sweep`.
+// The doc comments of the arguments are clap's `--help` text, written for a terminal
+// (`[[case]]`, `<scenario>`), not rustdoc Markdown.
+#[allow(rustdoc::broken_intra_doc_links, rustdoc::invalid_html_tags)]
 #[derive(clap::Args)]
 pub struct SweepArgs {
     /// Sweep file (format: sweeps/README.md).

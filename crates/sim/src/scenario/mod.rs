@@ -20,7 +20,7 @@ mod sections;
 
 pub use error::ScenarioError;
 pub use excitation::{Excitation, ExcitationConfig, MAX_DITHER_TERMS};
-pub use overrides::{parse_value, read_capped, read_source, set_path};
+pub use overrides::{MAX_SCENARIO_BYTES, parse_value, read_capped, read_source, set_path};
 pub use safety::SafetyConfig;
 pub use sections::{
     ActuatorConfig, Case, ControllerEntry, Initial, IntegratorKind, MetricsSettings, PlantConfig,
