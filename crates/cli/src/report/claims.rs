@@ -914,6 +914,55 @@ mod tests {
         }
     }
 
+    /// The conclusions of a why are the numbers', not fixed text: claim 9's about the
+    /// quantizer follows the ripples, and a constrained run outside c names its own claim.
+    #[test]
+    fn why_conclusions_follow_the_numbers() {
+        let mut rows = oscillation_rows();
+        let at = |rows: &[MetricsRow], run: &str| rows.iter().position(|r| r.run == run).unwrap();
+        let (p, f) = (
+            at(&rows, "paper-sim/proposed"),
+            at(&rows, "paper-sim/finite-time"),
+        );
+        set(&mut rows[p], "u_ripple_rms", [1.0, 1.0]);
+        set(&mut rows[f], "u_ripple_rms", [0.5, 0.5]);
+        set(&mut rows[f], "v_ripple_rms", [3.0, 3.0]);
+        // the applied voltage ripples more than the command: nothing is held back
+        set(&mut rows[p], "v_ripple_rms", [2.0, 0.1]);
+        let why = verdict(&rows, "9").why.unwrap();
+        assert!(
+            why.contains("passes the command's fluctuations on"),
+            "{why}"
+        );
+        assert!(!why.contains("holds its level"), "{why}");
+        // smoothed, but not below the finite-time control's applied ripple
+        set(&mut rows[p], "u_ripple_rms", [5.0, 5.0]);
+        set(&mut rows[p], "v_ripple_rms", [0.1, 4.0]);
+        let why = verdict(&rows, "9").why.unwrap();
+        assert!(why.contains("but not to below"), "{why}");
+        // smoothed and below: the quantizer holds its level
+        set(&mut rows[p], "v_ripple_rms", [0.1, 0.1]);
+        let why = verdict(&rows, "9").why.unwrap();
+        assert!(why.contains("holds its level"), "{why}");
+
+        for (claim, scenario, named) in [
+            ("11a", "paper-exp", "6a"),
+            ("11b", "paper-exp-relaxed", "6b"),
+        ] {
+            let mut rows = oscillation_rows();
+            let k = at(&rows, &format!("{scenario}/proposed"));
+            rows[k].violations = 5;
+            let why = verdict(&rows, claim).why.unwrap();
+            assert!(
+                why.contains(&format!("not feasible there (claim {named})")),
+                "{why}"
+            );
+            rows[k].violations = 0;
+            let why = verdict(&rows, claim).why.unwrap();
+            assert!(why.contains("it stays inside its constraint"), "{why}");
+        }
+    }
+
     #[test]
     fn finite_time_constraint_verdicts_follow_violations() {
         for (id, run) in [
@@ -950,6 +999,46 @@ mod tests {
         s.metrics.samples = 1000;
         s.metrics.violations = v;
         Cell::new(start, counts, cutoff, Vec::new(), String::new(), &s)
+    }
+
+    /// Claim 12a's why says the encoder drives the ripple only when the ideal sensor's
+    /// ripple is lower on both channels.
+    #[test]
+    fn the_sensor_why_follows_the_feasibility_runs() {
+        let paper = [4096, 8192];
+        let mut rest = cell(Start::Rest, Some(paper), Some(20.0), 700);
+        (rest.theta_v_ripple_rms, rest.psi_v_ripple_rms) = (2.0, 2.0);
+        let mut ideal = cell(Start::Rest, None, None, 9);
+        (ideal.theta_v_ripple_rms, ideal.psi_v_ripple_rms) = (1.0, 1.0);
+        let mut map = FeasibilityMap {
+            scenario: "paper-exp".into(),
+            controller: "proposed".into(),
+            constraint: "c = 0.02".into(),
+            counts: vec![paper],
+            cutoffs: vec![20.0],
+            paper_counts: paper,
+            paper_cutoff: 20.0,
+            cells: vec![rest],
+            ideal: vec![ideal],
+        };
+        let rows = oscillation_rows();
+        let why = |map: &FeasibilityMap| {
+            claims(&rows, &BTreeMap::new(), Some(map))
+                .into_iter()
+                .find(|c| c.id == "12a")
+                .unwrap()
+                .why
+                .unwrap()
+        };
+        let w = why(&map);
+        assert!(w.contains("falls from") && w.contains("drive it"), "{w}");
+        map.ideal[0].psi_v_ripple_rms = 3.0;
+        let w = why(&map);
+        assert!(
+            w.contains("does not fall") && w.contains("not what drives it"),
+            "{w}"
+        );
+        assert!(!w.contains("amplified"), "{w}");
     }
 
     #[test]

@@ -150,15 +150,32 @@ fn scenario_of(run: &str) -> &str {
 fn through_quantizer(r: &mut Reader, c: &Compare) -> Result<String, String> {
     let (ua, ub) = (r.axes(&c.a, "u_ripple_rms")?, r.axes(&c.b, "u_ripple_rms")?);
     let (va, vb) = (r.axes(&c.a, "v_ripple_rms")?, r.axes(&c.b, "v_ripple_rms")?);
-    let passes = if va[0] < vb[0] && va[1] < vb[1] {
+    let below = va[0] < vb[0] && va[1] < vb[1];
+    let passes = if below {
         "yet the applied voltage's ripple is below the finite-time control's on both axes"
     } else {
         "and the applied voltage's ripple is not below the finite-time control's on both axes"
     };
+    // What the numbers say the quantizer does with the command's fluctuations.
+    let smooths = ua[0] > va[0] && ua[1] > va[1];
+    let conclusion = match (smooths, below) {
+        (true, true) => {
+            "the hysteresis quantizer holds its level through the command's fast small \
+             fluctuations"
+        }
+        (true, false) => {
+            "the quantizer smooths the command, but not to below the finite-time control's \
+             applied ripple"
+        }
+        (false, _) => {
+            "the quantizer passes the command's fluctuations on: on at least one axis the \
+             applied voltage ripples as much as the command"
+        }
+    };
     Ok(format!(
         "{}'s command fluctuates {} and {} as much as its applied voltage (ripple of u {} and {} \
-         V, of V_f, V_d {} and {} V; {}: {} and {}); {passes} ({} and {} vs {} and {} V): the \
-         hysteresis quantizer holds its level through the command's fast small fluctuations",
+         V, of V_f, V_d {} and {} V; {}: {} and {}); {passes} ({} and {} vs {} and {} V): \
+         {conclusion}",
         c.names[0],
         times(ua[0], va[0]),
         times(ua[1], va[1]),
@@ -184,9 +201,15 @@ fn constrained(r: &mut Reader, c: &Compare) -> Result<String, String> {
     let clamps = r.num(&run, "controller_violations")?;
     let sat = r.axes(&run, "saturated_fraction")?;
     let state = if v > 0.0 {
-        "its constraint is not feasible there (claim 6a)"
+        // The claim that measures this run's constraint: 6a on paper-exp, 6b on the relaxed one.
+        let claim = match scenario_of(&c.a) {
+            "paper-exp" => " (claim 6a)",
+            "paper-exp-relaxed" => " (claim 6b)",
+            _ => "",
+        };
+        format!("its constraint is not feasible there{claim}")
     } else {
-        "it stays inside its constraint"
+        "it stays inside its constraint".to_string()
     };
     Ok(format!(
         "the constrained control ({run}) has {v} of {n} samples outside c, its barrier was \
@@ -214,15 +237,18 @@ fn sensor(r: &mut Reader, _: &Compare) -> Result<String, String> {
         r.cell(i, "theta_v_ripple_rms"),
         r.cell(i, "psi_v_ripple_rms"),
     ];
-    let verb = if iv[0] < pv[0] && iv[1] < pv[1] {
-        "falls"
+    let (verb, cause) = if iv[0] < pv[0] && iv[1] < pv[1] {
+        (
+            "falls",
+            "the encoder-derived rates, amplified by the barrier's gain, drive it",
+        )
     } else {
-        "does not fall"
+        ("does not fall", "the encoder is not what drives it")
     };
     Ok(format!(
         "on {} the constrained control's voltage ripple (V_f, V_d) {verb} from {} and {} V with \
          the paper's encoder ({}) to {} and {} V with exact angles and rates (feasibility runs \
-         {} and {}): the encoder-derived rates, amplified by the barrier's gain, drive it",
+         {} and {}): {cause}",
         map.scenario,
         e3(pv[0]),
         e3(pv[1]),
