@@ -367,15 +367,7 @@ fn run_rows(
             remaining.len()
         );
     }
-    let bar = if quiet {
-        ProgressBar::hidden()
-    } else {
-        let b = ProgressBar::new(plan.selection.len);
-        b.set_style(crate::progress::style());
-        b.set_message("sweep");
-        b.set_position(done_rows.len() as u64);
-        b
-    };
+    let bar = progress_bar(quiet, plan.selection.len, done_rows.len() as u64);
     let done = |_: &RunRecord| bar.inc(1);
     let trace_ext = a.format.extension();
     let write_one = |id: u64, trace: &Trace| -> Result<(), SinkError> {
@@ -455,18 +447,48 @@ fn run_rows(
     bar.finish_and_clear();
     match outcome {
         Ok(()) => Ok(only_row),
-        Err(e) if e.downcast_ref::<StoppedEarly>().is_some() => {
-            let finished = done_rows.len() as u64 + handed;
-            Err(CliError::Stopped(anyhow!(
-                "sweep stopped by a signal after {finished} of {} runs (the runs in flight finished); their rows are in {}: continue with the same command and --resume",
-                plan.selection.len,
-                files.journal.display()
-            )))
-        }
-        Err(e) => Err(match run_error.take() {
-            Some(se) => sweep_error(se),
-            None => failed(e),
-        }),
+        Err(e) => Err(run_failure(
+            e,
+            run_error,
+            done_rows.len() as u64 + handed,
+            plan,
+            files,
+        )),
+    }
+}
+
+/// The progress bar of `runs` runs, `done` of them already in the journal (hidden if quiet).
+fn progress_bar(quiet: bool, runs: u64, done: u64) -> ProgressBar {
+    if quiet {
+        return ProgressBar::hidden();
+    }
+    let b = ProgressBar::new(runs);
+    b.set_style(crate::progress::style());
+    b.set_message("sweep");
+    b.set_position(done);
+    b
+}
+
+/// The command's error when the runs did not all finish: stopped by a signal after
+/// `finished` runs (exit 3, resumable), a run's row or trace that could not be written
+/// (`run_error`), or an output error of the CSV.
+fn run_failure(
+    e: anyhow::Error,
+    run_error: Option<sweep::SweepError>,
+    finished: u64,
+    plan: &Plan,
+    files: &Files,
+) -> CliError {
+    if e.downcast_ref::<StoppedEarly>().is_some() {
+        return CliError::Stopped(anyhow!(
+            "sweep stopped by a signal after {finished} of {} runs (the runs in flight finished); their rows are in {}: continue with the same command and --resume",
+            plan.selection.len,
+            files.journal.display()
+        ));
+    }
+    match run_error {
+        Some(se) => sweep_error(se),
+        None => failed(e),
     }
 }
 
