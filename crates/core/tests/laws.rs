@@ -469,3 +469,29 @@ fn non_finite_commands_become_finite_with_their_sign() {
         );
     }
 }
+
+/// Eq. 57: T_max = 2/μ1 + 4/((1−ε')μ2), μ1 = min(k11, k21), μ2 = min(k12, k22), at gains
+/// where no factor is 1 (the paper's gains make (1−ε')μ2 = 1 at ε' = ½).
+#[test]
+fn the_fixed_time_bound_is_eq57() {
+    let p = ProposedParams {
+        k11: 1.5,
+        k12: 3.0,
+        k21: 2.5,
+        k22: 8.0,
+        ..ProposedParams::default()
+    };
+    // μ1 = 1.5, μ2 = 3: 2/1.5 + 4/(0.75·3) = 4/3 + 16/9 = 28/9
+    assert!(close(p.fixed_time_bound(0.25), 28.0 / 9.0, 1e-15));
+    // the minima are taken across the two stages: swap which gain is smaller
+    let q = ProposedParams {
+        k11: 2.5,
+        k21: 1.5,
+        k12: 8.0,
+        k22: 3.0,
+        ..p.clone()
+    };
+    assert_eq!(q.fixed_time_bound(0.25), p.fixed_time_bound(0.25));
+    // and ε' enters only the second term: 2/1.5 + 4/(0.5·3)
+    assert!(close(p.fixed_time_bound(0.5), 4.0 / 3.0 + 8.0 / 3.0, 1e-15));
+}
