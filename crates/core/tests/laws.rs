@@ -495,3 +495,16 @@ fn the_fixed_time_bound_is_eq57() {
     // and ε' enters only the second term: 2/1.5 + 4/(0.5·3)
     assert!(close(p.fixed_time_bound(0.5), 4.0 / 3.0 + 8.0 / 3.0, 1e-15));
 }
+
+/// The finite-time controller's diagnostics: V1 = ½‖z1‖² and the gap c − ‖z1‖ of the state
+/// it was given (what the bindings report after each step).
+#[test]
+fn finite_time_diagnostics_are_v1_and_the_gap() {
+    let mut c = FiniteTime::new(&FiniteTimeParams::default(), &ctx(1e-3)).unwrap();
+    // z1 = [0.2, −0.25]
+    let y = State::from_array([0.3, -0.2, 0.5, -1.2]);
+    c.step(0.0, &y, &sample([0.1, 0.05], [0.2, -0.3]));
+    let d = c.diagnostics();
+    assert!(close(d.v1, 0.05125, 1e-14), "{}", d.v1);
+    assert!(close(d.barrier_gap, 0.02 - 0.1025_f64.sqrt(), 1e-14));
+}
