@@ -225,12 +225,7 @@ pub(super) fn fit(
     };
     // each axis weighted by the inverse RMS of its residuals at the start
     let r0 = pb.residuals(&p).ok_or_else(diverged)?;
-    let mut ss = [0.0; 2];
-    for k in 0..r0.len() {
-        ss[k % 2] += r0[k] * r0[k];
-    }
-    let rms = ss.map(|s| (s / (r0.len() / 2).max(1) as Real).sqrt());
-    pb.weights = rms.map(|r| if r > 0.0 { 1.0 / r } else { 1.0 });
+    pb.weights = oe::axis_weights(r0.as_slice());
     let h = cfg.closed_loop_step;
     let opts = LmOptions {
         max_iterations: cfg.max_iterations,
@@ -264,10 +259,7 @@ pub(super) fn fit(
     let cf = cf.max(1.0);
     let cov_g = &cov.cov * cf;
     let (covariance, std_errors, correlations, condition) = oe::uncertainty(&cov_g, &pb.free, cfg);
-    let mut values = base;
-    for (k, &i) in pb.free.iter().enumerate() {
-        values[i] = out.p[k] * get(&cfg.prior, i);
-    }
+    let values = oe::unscaled(base, &pb.free, out.p.as_slice(), cfg);
     let sim = pb.simulate(&out.p).ok_or_else(diverged)?;
     let simulated = [
         sim.iter().map(|y| y[0]).collect(),

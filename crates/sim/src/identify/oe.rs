@@ -333,12 +333,7 @@ pub(super) fn fit(
         iterations += out.iterations;
         p = out.p.clone();
         if pass == 0 {
-            let mut ss = [0.0; 2];
-            for k in 0..pb.rows {
-                ss[k % 2] += out.residuals[k] * out.residuals[k];
-            }
-            let rms = ss.map(|s| (s / (pb.rows / 2).max(1) as Real).sqrt());
-            pb.weights = rms.map(|r| if r > 0.0 { 1.0 / r } else { 1.0 });
+            pb.weights = axis_weights(out.residuals.as_slice());
         }
         result = Some(out);
     }
@@ -351,10 +346,7 @@ pub(super) fn fit(
     let cf = cf.max(1.0);
     let cov_g = cov.cov.view((0, 0), (ng, ng)).into_owned() * cf;
     let (covariance, std_errors, correlations, condition) = uncertainty(&cov_g, &pb.free, cfg);
-    let mut values = base;
-    for (k, &i) in pb.free.iter().enumerate() {
-        values[i] = out.p[k] * get(&cfg.prior, i);
-    }
+    let values = unscaled(base, &pb.free, out.p.as_slice(), cfg);
     let plant = pb.plant(&out.p, &base);
     let mut simulated = [vec![Real::NAN; n], vec![Real::NAN; n]];
     for s in 0..nseg {
@@ -380,6 +372,32 @@ pub(super) fn fit(
         segments: nseg,
         simulated,
     })
+}
+
+/// Each axis's weight, 1/RMS of its rows of the interleaved residuals `[θ₀, ψ₀, θ₁, …]` (1
+/// where an axis's residuals are all 0): the fits' second pass weighs the two axes equally.
+pub(super) fn axis_weights(residuals: &[Real]) -> [Real; 2] {
+    let mut ss = [0.0; 2];
+    for (k, r) in residuals.iter().enumerate() {
+        ss[k % 2] += r * r;
+    }
+    let rms = ss.map(|s| (s / (residuals.len() / 2).max(1) as Real).sqrt());
+    rms.map(|r| if r > 0.0 { 1.0 / r } else { 1.0 })
+}
+
+/// The parameters in their units: `base` with each free parameter `free[k]` set to the
+/// scaled estimate `p[k]` times its prior.
+pub(super) fn unscaled(
+    base: [Real; 8],
+    free: &[usize],
+    p: &[Real],
+    cfg: &IdentifyConfig,
+) -> [Real; 8] {
+    let mut values = base;
+    for (k, &i) in free.iter().enumerate() {
+        values[i] = p[k] * get(&cfg.prior, i);
+    }
+    values
 }
 
 /// The physical covariance, standard errors and correlations of the free parameters from
