@@ -8,6 +8,12 @@
 #   scripts/mutants.sh                 # every file below
 #   scripts/mutants.sh core/plant      # only the entries whose name contains the argument
 #   TIMEOUT=300 JOBS=1 scripts/mutants.sh
+#   SKIP=identify:: scripts/mutants.sh core/plant   # leave out tests whose name contains SKIP
+#   MUTANTS_ARGS=--iterate scripts/mutants.sh core/plant   # go on after an interrupted run
+#
+# With SKIP the pass is quicker (the simulator's identify tests take ~26 s of the ~28 s
+# suite) but may miss kills those tests would make: re-run each survivor with the whole
+# suite (scripts/mutants-recheck.sh) before calling it missed.
 #
 # Requires `cargo install cargo-mutants --locked`. cargo-mutants builds and tests in a copy
 # of the tree, so the checkout is never modified.
@@ -18,6 +24,8 @@ TIMEOUT="${TIMEOUT:-240}"          # s per mutant's test run (the suite takes ~2
 JOBS="${JOBS:-1}"                  # parallel mutants; each builds the workspace
 OUT="${OUT:-mutants.out}"
 FILTER="${1:-}"
+SKIP="${SKIP:-}"
+read -ra extra <<<"${MUTANTS_ARGS:-}"
 
 # name | package whose code is mutated | file | packages whose tests judge the mutant
 #
@@ -58,6 +66,8 @@ for entry in "${RUNS[@]}"; do
   test_args=()
   IFS=',' read -ra test_pkgs <<<"$tests"
   for p in "${test_pkgs[@]}"; do test_args+=(--test-package "$p"); done
+  harness_args=()
+  [[ -n "$SKIP" ]] && harness_args=(-- -- --skip "$SKIP")
   # exit codes 2 (mutants missed) and 3 (timeouts) are results, not failures of the run
   cargo mutants \
     --package "$package" \
@@ -68,6 +78,8 @@ for entry in "${RUNS[@]}"; do
     --jobs "$JOBS" \
     --output "$OUT/$name" \
     --no-shuffle \
+    "${extra[@]}" \
+    "${harness_args[@]}" \
     || { rc=$?; [[ $rc -eq 2 || $rc -eq 3 ]]; }
   for outcome in caught missed timeout unviable; do
     f="$OUT/$name/mutants.out/$outcome.txt"

@@ -2,14 +2,15 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::anyhow;
+use anyhow::{Context, anyhow};
 use helictl_sim::run::{self, RunResult, Summary};
 use helictl_sim::scenario::{PRESETS, Scenario};
 use rayon::prelude::*;
 
 use crate::errors::{CliResult, failed, input};
 use crate::output::{
-    TraceFormat, ensure_dir, write_json, write_json_unsynced, write_trace_file, write_unsynced,
+    PendingFile, TraceFormat, ensure_dir, write_json, write_json_unsynced, write_trace_file,
+    write_unsynced,
 };
 use crate::progress::Progress;
 
@@ -91,40 +92,63 @@ pub fn jobs(s: &Scenario, only_first_controller: bool) -> CliResult<Vec<Job>> {
 
 /// Runs one job with a delayed progress bar.
 pub fn run_job(job: &Job, quiet: bool) -> CliResult<RunResult> {
-    run_job_formatting(job, quiet, false).map(|(r, _)| r)
-}
-
-/// Runs one job; with `csv`, its trace's CSV text is formatted while the run goes on
-/// (`None` when that could not be done: [`write_run`] then formats it).
-pub fn run_job_formatting(
-    job: &Job,
-    quiet: bool,
-    csv: bool,
-) -> CliResult<(RunResult, Option<Vec<u8>>)> {
     let entry = &job.scenario.controllers[job.controller];
     let mut progress = Progress::new(&job.label(), job.scenario.sim.samples(), quiet);
-    if !csv {
-        let r = run::run(&job.scenario, entry, Some(&mut progress)).map_err(input)?;
-        return Ok((r, None));
+    run::run(&job.scenario, entry, Some(&mut progress)).map_err(input)
+}
+
+/// Runs one job with its trace's CSV text formatted and written to `path` under a
+/// temporary name while the run goes on (`helictl_sim::csvio::StreamingCsv`); the pending
+/// file is renamed into place by [`write_run`]. `path`'s directory is created first, and
+/// removed again if the run fails before producing anything and the directory was new.
+pub fn run_job_streaming(
+    job: &Job,
+    quiet: bool,
+    path: &Path,
+) -> CliResult<(RunResult, PendingFile, std::fs::File)> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let new_dir = !dir.exists();
+    ensure_dir(dir).map_err(failed)?;
+    let run = || -> CliResult<(RunResult, PendingFile, std::fs::File)> {
+        let (pending, file) = PendingFile::create(path).map_err(failed)?;
+        let entry = &job.scenario.controllers[job.controller];
+        let mut progress = Progress::new(&job.label(), job.scenario.sim.samples(), quiet);
+        let mut text = helictl_sim::csvio::StreamingCsv::to_sink(true, file);
+        let mut both = helictl_sim::simulation::Observers(vec![&mut progress, &mut text]);
+        let r = run::run(&job.scenario, entry, Some(&mut both)).map_err(input)?;
+        let file = text
+            .finish()
+            .with_context(|| format!("writing {}", path.display()))
+            .map_err(failed)?;
+        Ok((r, pending, file))
+    };
+    let result = run();
+    if result.is_err() && new_dir {
+        // only an empty directory is removed: nothing of a user's is lost
+        let _ = std::fs::remove_dir(dir);
     }
-    let mut text = helictl_sim::csvio::StreamingCsv::new(true);
-    let mut both = helictl_sim::simulation::Observers(vec![&mut progress, &mut text]);
-    let r = run::run(&job.scenario, entry, Some(&mut both)).map_err(input)?;
-    Ok((r, text.finish()))
+    result
+}
+
+/// How [`write_run`] gets the trace file.
+pub enum TraceOut {
+    /// Written from the run's recorded trace, in this format.
+    Format(TraceFormat),
+    /// Written during the run ([`run_job_streaming`]): only renamed into place.
+    Streamed(PendingFile, std::fs::File),
 }
 
 /// Writes `trace.csv` (or `trace.parquet`), `summary.json` and `scenario.toml` of one run
-/// into `dir`; `csv` is the trace's CSV text if it is already formatted.
-pub fn write_run(
-    dir: &Path,
-    job: &Job,
-    result: &RunResult,
-    format: TraceFormat,
-    csv: Option<Vec<u8>>,
-) -> CliResult {
+/// into `dir`.
+pub fn write_run(dir: &Path, job: &Job, result: &RunResult, trace: TraceOut) -> CliResult {
     ensure_dir(dir).map_err(failed)?;
-    let trace = dir.join(format!("trace.{}", format.extension()));
-    write_trace_file(&trace, &result.trace, format, csv).map_err(failed)?;
+    match trace {
+        TraceOut::Format(format) => {
+            let path = dir.join(format!("trace.{}", format.extension()));
+            write_trace_file(&path, &result.trace, format).map_err(failed)?;
+        }
+        TraceOut::Streamed(pending, file) => pending.commit(file, false).map_err(failed)?,
+    }
     write_json_unsynced(&dir.join("summary.json"), &result.summary).map_err(failed)?;
     let toml = job.resolved().to_resolved_toml();
     write_unsynced(&dir.join("scenario.toml"), toml.as_bytes()).map_err(failed)?;
@@ -152,9 +176,15 @@ pub fn cmd_run(
         .unwrap_or_else(|| default_out(&s));
     let mut incomplete = Vec::new();
     for job in &list {
-        let (result, csv) = run_job_formatting(job, quiet, format == TraceFormat::Csv)?;
         let dir = job.dir(&base, false);
-        write_run(&dir, job, &result, format, csv)?;
+        let (result, trace) = match format {
+            TraceFormat::Csv => {
+                let (r, pending, file) = run_job_streaming(job, quiet, &dir.join("trace.csv"))?;
+                (r, TraceOut::Streamed(pending, file))
+            }
+            TraceFormat::Parquet => (run_job(job, quiet)?, TraceOut::Format(format)),
+        };
+        write_run(&dir, job, &result, trace)?;
         if !quiet {
             print_summary_line(&job.label(), &result.summary);
             println!("  wrote {}", dir.display());
@@ -200,7 +230,7 @@ pub fn cmd_compare(
     let mut summaries = Vec::new();
     for (job, r) in list.iter().zip(results) {
         let r = r?;
-        write_run(&job.dir(&base, true), job, &r, format, None)?;
+        write_run(&job.dir(&base, true), job, &r, TraceOut::Format(format))?;
         summaries.push((job.label(), r.summary));
     }
     let table = comparison_table(&summaries);

@@ -386,7 +386,7 @@ fn write_outputs(
     format: crate::output::TraceFormat,
 ) -> CliResult {
     let path = dir.join(format!("trace.{}", format.extension()));
-    crate::output::write_trace_file(&path, trace, format, None).map_err(failed)?;
+    crate::output::write_trace_file(&path, trace, format).map_err(failed)?;
     write_json(&dir.join("summary.json"), summary).map_err(failed)?;
     write_atomic(
         &dir.join("scenario.toml"),

@@ -36,29 +36,65 @@ where
     write_renamed(path, true, f)
 }
 
+/// A file being written under a temporary name beside its destination: [`commit`] renames
+/// it into place; dropped uncommitted (an error, a panic unwinding), it is removed, so the
+/// destination is never a partial file.
+///
+/// [`commit`]: PendingFile::commit
+#[derive(Debug)]
+pub struct PendingFile {
+    tmp: PathBuf,
+    path: PathBuf,
+    committed: bool,
+}
+
+impl PendingFile {
+    /// Creates the temporary file for `path` and returns it with the file to write.
+    pub fn create(path: &Path) -> anyhow::Result<(PendingFile, std::fs::File)> {
+        let tmp = temp_path(path);
+        let file = std::fs::File::create(&tmp)
+            .with_context(|| format!("cannot create {}", tmp.display()))?;
+        let pending = PendingFile {
+            tmp,
+            path: path.to_path_buf(),
+            committed: false,
+        };
+        Ok((pending, file))
+    }
+
+    /// Syncs `file` (the one [`create`](PendingFile::create) returned, written completely)
+    /// to disk if `sync`, and renames it into place.
+    pub fn commit(mut self, file: std::fs::File, sync: bool) -> anyhow::Result<()> {
+        if sync {
+            file.sync_all()
+                .with_context(|| format!("cannot sync {}", self.tmp.display()))?;
+        }
+        drop(file);
+        std::fs::rename(&self.tmp, &self.path)
+            .with_context(|| format!("cannot move {} into place", self.path.display()))?;
+        self.committed = true;
+        Ok(())
+    }
+}
+
+impl Drop for PendingFile {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}
+
 /// Writes to a temporary file through `f`, syncs it if `sync`, and renames it to `path`.
 fn write_renamed<F>(path: &Path, sync: bool, f: F) -> anyhow::Result<()>
 where
     F: FnOnce(&mut dyn Write) -> anyhow::Result<()>,
 {
-    let tmp = temp_path(path);
-    let result = (|| {
-        let file = std::fs::File::create(&tmp)
-            .with_context(|| format!("cannot create {}", tmp.display()))?;
-        let mut w = std::io::BufWriter::new(file);
-        f(&mut w)?;
-        let file = w.into_inner().map_err(|e| e.into_error())?;
-        if sync {
-            file.sync_all()?;
-        }
-        std::fs::rename(&tmp, path)
-            .with_context(|| format!("cannot move {} into place", path.display()))?;
-        Ok(())
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+    let (pending, file) = PendingFile::create(path)?;
+    let mut w = std::io::BufWriter::new(file);
+    f(&mut w)?;
+    let file = w.into_inner().map_err(|e| e.into_error())?;
+    pending.commit(file, sync)
 }
 
 /// Writes `bytes` to `path` through a temporary file renamed into place, without syncing
@@ -108,19 +144,16 @@ impl TraceFormat {
 }
 
 /// Writes `trace` (with its diagnostic columns) to `path` in `format`, renamed into place
-/// but not synced (see the module docs). `csv` is the trace's CSV text when it is already
-/// formatted (e.g. while the run went on, `helictl_sim::csvio::StreamingCsv`).
+/// but not synced (see the module docs). CSV text is formatted in memory in one buffer
+/// (on several threads for long traces); `helictl run` writes it during the run instead
+/// (`helictl_sim::csvio::StreamingCsv` into a [`PendingFile`]).
 pub fn write_trace_file(
     path: &Path,
     trace: &helictl_sim::trace::Trace,
     format: TraceFormat,
-    csv: Option<Vec<u8>>,
 ) -> anyhow::Result<()> {
     write_renamed(path, false, |w| match format {
-        TraceFormat::Csv => match csv {
-            Some(text) => w.write_all(&text).map_err(Into::into),
-            None => helictl_sim::csvio::write_trace(w, trace, true).map_err(Into::into),
-        },
+        TraceFormat::Csv => helictl_sim::csvio::write_trace(w, trace, true).map_err(Into::into),
         TraceFormat::Parquet => {
             let mut bytes = Vec::new();
             helictl_sim::parquetio::write_trace(&mut bytes, trace, true)?;

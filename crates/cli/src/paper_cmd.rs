@@ -23,7 +23,7 @@ use helictl_sim::run::{self, RunResult};
 use helictl_sim::scenario::Scenario;
 use rayon::prelude::*;
 
-use crate::commands::{Job, jobs, write_run};
+use crate::commands::{Job, TraceOut, jobs, write_run};
 use crate::errors::{CliResult, failed, input};
 use crate::output::{ensure_dir, write_atomic, write_atomic_with, write_json};
 use crate::plot::{FigureSpec, Layout, Series, render_both};
@@ -547,8 +547,7 @@ pub fn paper(a: &PaperArgs, quiet: bool) -> CliResult {
                         &runs_dir.join(key),
                         job,
                         r,
-                        crate::output::TraceFormat::Csv,
-                        None,
+                        TraceOut::Format(crate::output::TraceFormat::Csv),
                     )
                 })
                 .collect::<CliResult<Vec<()>>>()

@@ -194,3 +194,58 @@ fn a_saturated_run_reports_an_applied_energy_within_v_max_squared_times_t() {
         assert_eq!(m["switches"], s["quantizer_switches"][i], "{axis}");
     }
 }
+
+#[test]
+fn the_trace_written_during_a_run_equals_the_one_formatted_after_it() {
+    // `run` streams trace.csv to disk while it simulates; `compare` formats the recorded
+    // trace afterwards: the same scenario gives the same bytes
+    let tmp = tempfile::tempdir().unwrap();
+    let args = ["--set", "sim.duration=5", "-q", "--out"];
+    helictl()
+        .args(["run", "paper-sim", "--controller", "proposed"])
+        .args(args)
+        .arg(tmp.path().join("run"))
+        .assert()
+        .success();
+    helictl()
+        .args(["compare", "paper-sim"])
+        .args(args)
+        .arg(tmp.path().join("compare"))
+        .assert()
+        .success();
+    let streamed = std::fs::read(tmp.path().join("run/trace.csv")).unwrap();
+    let formatted = std::fs::read(tmp.path().join("compare/proposed/trace.csv")).unwrap();
+    assert_eq!(
+        read_csv(&tmp.path().join("run/trace.csv")).samples.len(),
+        5000
+    );
+    assert!(streamed == formatted, "the two trace.csv differ");
+    let names: Vec<String> = std::fs::read_dir(tmp.path().join("run"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(names.len(), 3, "{names:?}");
+}
+
+#[test]
+fn a_trace_that_cannot_be_put_in_place_fails_the_run_and_leaves_no_temporary_file() {
+    // a directory where trace.csv should go: the streamed file cannot be renamed onto it
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    std::fs::create_dir_all(out.join("trace.csv").join("keep")).unwrap();
+    let o = helictl()
+        .args(["run", "paper-sim", "--set", "sim.duration=1", "-q", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1), "{o:?}");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("trace.csv"), "{err}");
+    let mut names: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(names, ["trace.csv"], "only the directory that was there");
+    assert!(out.join("trace.csv/keep").is_dir());
+}

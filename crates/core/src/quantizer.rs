@@ -1003,6 +1003,16 @@ mod tests {
             assert!(Hysteresis::new(0.02, eps, 0.0).is_err());
         }
         assert!(Hysteresis::new(0.02, EPSILON_MIN, 0.0).is_ok());
+        // outside (0, 1) altogether the range is all the message needs
+        for eps in [0.0, -0.5, 1.0, 2.0] {
+            let p = QuantizerParams {
+                epsilon: eps,
+                ..Default::default()
+            };
+            let e = p.validate().unwrap_err();
+            assert_eq!(e.field(), "epsilon");
+            assert!(!e.to_string().contains("rounds to 1"), "{eps}: {e}");
+        }
         let e = Hysteresis::new(5e-324, 0.1, 0.0).unwrap_err();
         assert_eq!(e.field(), "u_min");
         assert!(e.to_string().contains("subnormal"), "{e}");

@@ -68,7 +68,7 @@ fn mandatory_values(s: &Sample) -> [Real; 14] {
 }
 
 /// Rows formatted per block: a block is formatted on one thread into one buffer.
-const ROWS_PER_BLOCK: usize = 2048;
+pub const ROWS_PER_BLOCK: usize = 2048;
 
 /// Blocks of rows formatted on more threads than one only from this many samples on.
 const PARALLEL_FROM: usize = 4 * ROWS_PER_BLOCK;
@@ -94,8 +94,7 @@ fn push_real(out: &mut Vec<u8>, buf: &mut zmij::Buffer, v: Real) {
 /// Appends the CSV rows of `samples` (no header) to `out`, one line per sample.
 pub fn format_rows(samples: &[Sample], diagnostics: bool, out: &mut Vec<u8>) {
     let mut buf = zmij::Buffer::new();
-    // at most 24 bytes a number and its separator
-    out.reserve(samples.len() * 24 * (TRACE_HEADER.len() + 2));
+    out.reserve(samples.len() * BYTES_PER_ROW);
     for s in samples {
         let v = mandatory_values(s);
         push_real(out, &mut buf, v[0]);
@@ -166,66 +165,176 @@ pub fn write_trace<W: Write>(mut w: W, trace: &Trace, diagnostics: bool) -> Resu
 }
 
 /// A CSV trace formatted while it is recorded: blocks of rows are formatted on a thread of
-/// its own as the samples arrive, so that formatting overlaps the simulation producing them.
-/// Feed it as an observer of the run, then [`finish`](StreamingCsv::finish) it.
-pub struct StreamingCsv {
+/// its own as the samples arrive and written to a sink (a file, or memory), so that
+/// formatting and writing overlap the simulation producing them. Feed it as an observer of
+/// the run, then [`finish`](StreamingCsv::finish) it.
+///
+/// The blocks of samples go back to the recording thread once formatted, and the thread
+/// formats every block into the same buffer: after the first blocks neither thread touches
+/// fresh memory, so the formatting does not slow the simulation with page faults. If the
+/// thread cannot be started, the rows are formatted and written by the caller as they come.
+pub struct StreamingCsv<W: Write + Send + 'static> {
     diagnostics: bool,
     pending: Vec<Sample>,
-    tx: Option<std::sync::mpsc::Sender<Vec<Sample>>>,
-    worker: Option<std::thread::JoinHandle<Vec<u8>>>,
+    stream: Stream<W>,
 }
 
-impl StreamingCsv {
-    /// A streaming writer of a trace with or without the diagnostic columns.
-    pub fn new(diagnostics: bool) -> StreamingCsv {
+/// Where a [`StreamingCsv`]'s blocks go.
+enum Stream<W: Write + Send + 'static> {
+    /// To the formatting thread (`tx` is `None` once it has stopped early because its sink
+    /// failed); emptied blocks come back on `back`.
+    Thread {
+        tx: Option<std::sync::mpsc::Sender<Vec<Sample>>>,
+        back: std::sync::mpsc::Receiver<Vec<Sample>>,
+        worker: std::thread::JoinHandle<std::io::Result<W>>,
+    },
+    /// Formatted and written on the caller's thread (the thread could not start).
+    Inline {
+        sink: W,
+        buf: Vec<u8>,
+        error: Option<std::io::Error>,
+    },
+}
+
+/// Bytes reserved per row of a block: 16 numbers of at most 24 bytes with their separators.
+const BYTES_PER_ROW: usize = 24 * (TRACE_HEADER.len() + 2);
+
+/// The formatting thread: takes its sink, then formats each block into one reused buffer,
+/// writes it, and hands the emptied block back.
+fn formatter<W: Write>(
+    diagnostics: bool,
+    sink: std::sync::mpsc::Receiver<W>,
+    rx: std::sync::mpsc::Receiver<Vec<Sample>>,
+    give_back: std::sync::mpsc::Sender<Vec<Sample>>,
+) -> std::io::Result<W> {
+    let mut sink = sink
+        .recv()
+        .map_err(|_| std::io::Error::other("the trace formatter got no sink"))?;
+    let mut out = header_line(diagnostics).into_bytes();
+    out.reserve(ROWS_PER_BLOCK * BYTES_PER_ROW);
+    for mut block in rx {
+        format_rows(&block, diagnostics, &mut out);
+        sink.write_all(&out)?;
+        out.clear();
+        block.clear();
+        // the recorder may be done already; the block is then simply freed
+        let _ = give_back.send(block);
+    }
+    sink.write_all(&out)?;
+    sink.flush()?;
+    Ok(sink)
+}
+
+impl StreamingCsv<Vec<u8>> {
+    /// A streaming writer into memory of a trace with or without the diagnostic columns.
+    pub fn new(diagnostics: bool) -> StreamingCsv<Vec<u8>> {
+        StreamingCsv::to_sink(diagnostics, Vec::new())
+    }
+}
+
+impl<W: Write + Send + 'static> StreamingCsv<W> {
+    /// A streaming writer of a trace with or without the diagnostic columns into `sink`:
+    /// the header, then the rows, written in blocks of [`ROWS_PER_BLOCK`] rows (`sink` needs
+    /// no buffering of its own).
+    pub fn to_sink(diagnostics: bool, sink: W) -> StreamingCsv<W> {
+        let (sink_tx, sink_rx) = std::sync::mpsc::channel::<W>();
         let (tx, rx) = std::sync::mpsc::channel::<Vec<Sample>>();
-        let worker = std::thread::Builder::new()
+        let (give_back, back) = std::sync::mpsc::channel::<Vec<Sample>>();
+        let spawned = std::thread::Builder::new()
             .name("trace-csv".into())
-            .spawn(move || {
-                let mut out = header_line(diagnostics).into_bytes();
-                for block in rx {
-                    format_rows(&block, diagnostics, &mut out);
-                }
-                out
-            })
-            .ok();
+            .spawn(move || formatter(diagnostics, sink_rx, rx, give_back));
+        // the sink is handed over only to a running thread: if there is none, it is still
+        // here (in the send error) and the rows are formatted on this thread
+        let stream = match spawned {
+            Ok(worker) => match sink_tx.send(sink) {
+                Ok(()) => Stream::Thread {
+                    tx: Some(tx),
+                    back,
+                    worker,
+                },
+                Err(std::sync::mpsc::SendError(sink)) => Self::inline(diagnostics, sink),
+            },
+            Err(_) => Self::inline(diagnostics, sink),
+        };
         StreamingCsv {
             diagnostics,
             pending: Vec::with_capacity(ROWS_PER_BLOCK),
-            tx: worker.as_ref().map(|_| tx),
-            worker,
+            stream,
+        }
+    }
+
+    /// Formatting on the caller's thread, the header written already.
+    fn inline(diagnostics: bool, mut sink: W) -> Stream<W> {
+        let error = sink.write_all(header_line(diagnostics).as_bytes()).err();
+        Stream::Inline {
+            sink,
+            buf: Vec::new(),
+            error,
         }
     }
 
     /// Adds the next sample (row).
     pub fn push(&mut self, s: &Sample) {
         self.pending.push(*s);
-        if self.pending.len() == ROWS_PER_BLOCK
-            && let Some(tx) = &self.tx
-        {
-            let block = std::mem::replace(&mut self.pending, Vec::with_capacity(ROWS_PER_BLOCK));
-            if tx.send(block).is_err() {
-                // the worker is gone; `finish` reports it
-                self.tx = None;
+        if self.pending.len() == ROWS_PER_BLOCK {
+            self.hand_over();
+        }
+    }
+
+    /// Sends the pending block on (or formats it here), an emptied one taking its place.
+    fn hand_over(&mut self) {
+        match &mut self.stream {
+            Stream::Thread {
+                tx: Some(tx), back, ..
+            } => {
+                let fresh = back
+                    .try_recv()
+                    .unwrap_or_else(|_| Vec::with_capacity(ROWS_PER_BLOCK));
+                let block = std::mem::replace(&mut self.pending, fresh);
+                if tx.send(block).is_err() {
+                    // the thread stopped (its sink failed): `finish` says why
+                    if let Stream::Thread { tx, .. } = &mut self.stream {
+                        *tx = None;
+                    }
+                }
+            }
+            Stream::Thread { tx: None, .. } => self.pending.clear(),
+            Stream::Inline { sink, buf, error } => {
+                if error.is_none() {
+                    format_rows(&self.pending, self.diagnostics, buf);
+                    *error = sink.write_all(buf).err();
+                    buf.clear();
+                }
+                self.pending.clear();
             }
         }
     }
 
-    /// The text of every row pushed, header first, the same bytes as [`format_trace`] of
-    /// the same samples; `None` if the formatting thread could not start or failed (the
-    /// caller then formats the recorded trace itself).
-    pub fn finish(mut self) -> Option<Vec<u8>> {
-        let alive = self.tx.take().is_some();
-        let mut out = self.worker.take()?.join().ok()?;
-        if !alive {
-            return None;
+    /// Writes the rows still pending and returns the sink, which has received the whole
+    /// text, header first: the same bytes as [`format_trace`] of the samples pushed. An
+    /// error of the sink (e.g. a full disk) is returned here, whenever it happened.
+    pub fn finish(mut self) -> std::io::Result<W> {
+        if !self.pending.is_empty() {
+            self.hand_over();
         }
-        format_rows(&self.pending, self.diagnostics, &mut out);
-        Some(out)
+        match self.stream {
+            Stream::Thread { tx, worker, .. } => {
+                drop(tx);
+                worker.join().unwrap_or_else(|_| {
+                    Err(std::io::Error::other("the trace formatting thread failed"))
+                })
+            }
+            Stream::Inline {
+                mut sink, error, ..
+            } => match error {
+                Some(e) => Err(e),
+                None => sink.flush().map(|()| sink),
+            },
+        }
     }
 }
 
-impl crate::simulation::Observer for StreamingCsv {
+impl<W: Write + Send + 'static> crate::simulation::Observer for StreamingCsv<W> {
     fn on_sample(&mut self, _k: usize, s: &Sample) {
         self.push(s);
     }
@@ -440,6 +549,96 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A sink that takes `room` bytes and then fails, as a full disk does.
+    struct FullDisk {
+        taken: Vec<u8>,
+        room: usize,
+    }
+
+    impl Write for FullDisk {
+        fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+            if self.taken.len() + buf.len() > self.room {
+                return Err(std::io::Error::new(
+                    std::io::ErrorKind::StorageFull,
+                    "no space left on device",
+                ));
+            }
+            self.taken.extend_from_slice(buf);
+            Ok(buf.len())
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn streaming_gives_the_same_bytes_at_every_block_boundary() {
+        // block ends, recycled blocks and the last partial block: the sink receives exactly
+        // what the one-buffer formatter writes, whatever the row count
+        let trace = random_trace(4 * ROWS_PER_BLOCK + 3);
+        for n in [
+            0,
+            1,
+            ROWS_PER_BLOCK - 1,
+            ROWS_PER_BLOCK,
+            ROWS_PER_BLOCK + 1,
+            4 * ROWS_PER_BLOCK + 3,
+        ] {
+            let part = Trace {
+                sample_period: trace.sample_period,
+                samples: trace.samples[..n].to_vec(),
+            };
+            // on the formatting thread, and on the caller's (as when no thread can start)
+            let on_thread = StreamingCsv::to_sink(true, Vec::new());
+            let inline = StreamingCsv {
+                diagnostics: true,
+                pending: Vec::new(),
+                stream: StreamingCsv::inline(true, Vec::new()),
+            };
+            for mut streamed in [on_thread, inline] {
+                for x in &part.samples {
+                    streamed.push(x);
+                }
+                let got = streamed.finish().unwrap();
+                assert_eq!(got, format_trace(&part, true, 1), "{n} rows");
+                assert_eq!(read_trace(got.as_slice()).unwrap().samples.len(), n);
+            }
+        }
+    }
+
+    #[test]
+    fn a_failing_sink_is_reported_by_finish_and_nothing_panics() {
+        let trace = random_trace(3 * ROWS_PER_BLOCK);
+        // fails in the header, in the first block, in a later block, at the last write
+        let full = format_trace(&trace, false, 1).len();
+        for room in [10, 1000, 2 * ROWS_PER_BLOCK * 100, full - 1] {
+            let mut streamed = StreamingCsv::to_sink(
+                false,
+                FullDisk {
+                    taken: Vec::new(),
+                    room,
+                },
+            );
+            for x in &trace.samples {
+                streamed.push(x);
+            }
+            let err = streamed.finish().err().expect("the sink filled up");
+            assert_eq!(err.kind(), std::io::ErrorKind::StorageFull, "room {room}");
+        }
+        // with room for all of it, the same sink succeeds
+        let mut streamed = StreamingCsv::to_sink(
+            false,
+            FullDisk {
+                taken: Vec::new(),
+                room: full,
+            },
+        );
+        for x in &trace.samples {
+            streamed.push(x);
+        }
+        assert_eq!(streamed.finish().unwrap().taken.len(), full);
     }
 
     fn bits(s: &Sample) -> Vec<u64> {

@@ -373,8 +373,7 @@ fn run_rows(
     let write_one = |id: u64, trace: &Trace| -> Result<(), SinkError> {
         let path = files.traces_dir.join(format!("run-{id}.{trace_ext}"));
         // The message with its causes, as the command prints errors.
-        write_trace_file(&path, trace, a.format, None)
-            .map_err(|e| SinkError::trace(format!("{e:#}")))
+        write_trace_file(&path, trace, a.format).map_err(|e| SinkError::trace(format!("{e:#}")))
     };
     let traces: Option<sweep::TraceSink<'_>> = if a.keep_traces {
         Some(&write_one)

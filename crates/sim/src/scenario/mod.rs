@@ -556,6 +556,22 @@ mod tests {
     }
 
     #[test]
+    fn each_quantizer_kinds_name_is_what_a_scenario_file_spells() {
+        use helictl_core::quantizer::QuantizerKind as K;
+        for kind in [
+            K::Hysteresis,
+            K::HysteresisLiteral,
+            K::Logarithmic,
+            K::Uniform,
+            K::None,
+        ] {
+            let set = format!("quantizer.kind=\"{}\"", kind.name());
+            let s = Scenario::load("paper-sim", std::slice::from_ref(&set)).unwrap();
+            assert_eq!(s.quantizer.kind, kind, "{set}");
+        }
+    }
+
+    #[test]
     fn unknown_key_names_the_nearest_valid_key() {
         let e = Scenario::from_toml(
             "[sim]\ndration = 3\n[[controller]]\nkind = \"pd\"\n",
