@@ -411,11 +411,12 @@ fn print_flight(s: &FlySummary, dir: &Path) {
     );
     let t = &s.timing;
     println!(
-        "  timing ({:?}-paced, {} s): {} deadline misses, {} missed periods; lateness p50/p99/max {}/{}/{} µs; compute p50/p99/max {}/{}/{} µs",
+        "  timing ({:?}-paced, {} s): {} deadline misses, {} missed periods ({} while arming); lateness p50/p99/max {}/{}/{} µs; compute p50/p99/max {}/{}/{} µs",
         t.pacing,
         t.period,
         t.deadline_misses,
         t.missed_periods,
+        t.arming_missed_periods,
         t.lateness_ns.p50 / 1000,
         t.lateness_ns.p99 / 1000,
         t.lateness_ns.max / 1000,

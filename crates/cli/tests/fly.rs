@@ -59,13 +59,9 @@ fn a_flight_against_the_virtual_rig_tracks_like_the_offline_run() {
     let gaps: i64 = k.windows(2).map(|w| w[1] - w[0] - 1).sum();
     let missed = s["timing"]["missed_periods"].as_i64().unwrap();
     // Periods lost while arming (a round trip and the supervisor's checks before the first
-    // row) are counted but leave no gap in the trace: on a loaded machine that is a few
-    // milliseconds (144 missed for 137 gaps was seen at load 10), so allow a fifth of a
-    // second of them.
-    assert!(
-        gaps <= missed && missed <= gaps + 200,
-        "{gaps} gaps, {missed} missed periods"
-    );
+    // row) are counted apart: they leave no gap in the trace. The rest are the gaps.
+    let arming = s["timing"]["arming_missed_periods"].as_i64().unwrap();
+    assert_eq!(missed, gaps + arming, "{gaps} gaps, {arming} while arming");
     // The controlled part is the scenario's 3 s: its last row before 3 s, the ramp from 3 s.
     assert!(
         k[controlled - 1] < 3000 && k[controlled] >= 3000,

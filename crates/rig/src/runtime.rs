@@ -129,6 +129,10 @@ pub struct TimingReport {
     pub deadline_misses: u64,
     /// Periods skipped: overrun deadlines (host-paced) or samples never received (rig-paced).
     pub missed_periods: u64,
+    /// Of [`missed_periods`](TimingReport::missed_periods), those skipped between the arming
+    /// sample and the first row (the arming round trip and the supervisor's checks): they
+    /// leave no gap in the trace, which starts at its first row.
+    pub arming_missed_periods: u64,
     /// Wake-up lateness (ns): after the deadline (host-paced), or after the earliest arrival
     /// the rig's sample clock allows, estimated from the best arrival seen (rig-paced).
     pub lateness_ns: Percentiles,
@@ -282,6 +286,7 @@ pub fn fly(
         steps: l.trace.samples.len() as u64,
         deadline_misses: l.deadline_misses + l.missed_periods,
         missed_periods: l.missed_periods,
+        arming_missed_periods: l.arming_missed_periods,
         lateness_ns: Percentiles::of(&l.lateness),
         compute_ns: Percentiles::of(&l.compute),
     };
@@ -306,6 +311,7 @@ struct Finished {
     compute: Histogram<u64>,
     deadline_misses: u64,
     missed_periods: u64,
+    arming_missed_periods: u64,
     wall_ns: u64,
 }
 
@@ -344,6 +350,7 @@ impl<'a> Loop<'a> {
                 compute: latency_histogram(),
                 deadline_misses: 0,
                 missed_periods: 0,
+                arming_missed_periods: 0,
                 wall_ns: 0,
             },
         }
@@ -462,6 +469,10 @@ impl<'a> Loop<'a> {
             last_sample = r.sample;
             if self.pacing == Pacing::Rig && periods > 1 {
                 self.out.missed_periods += periods - 1;
+            }
+            if sample0.is_none() {
+                // everything skipped so far lies before the first row
+                self.out.arming_missed_periods = self.out.missed_periods;
             }
             let k0 = *sample0.get_or_insert(r.sample);
             let t = (r.sample - k0) as Real * self.ts;
