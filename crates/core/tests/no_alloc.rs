@@ -1,7 +1,5 @@
 //! A controller step allocates nothing on the heap: a counting global allocator proves it.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 
 use helictl_core::constraint::Constraint;
 use helictl_core::controller::{
@@ -12,39 +10,9 @@ use helictl_core::plant::{PlantParams, State};
 use helictl_core::quantizer::{ActuatorChain, QuantizerKind, QuantizerParams};
 use helictl_core::reference::Reference;
 
-/// Counts the allocations of the current thread only: the test harness's own threads
-/// allocate at any time (output capture, timers) and must not be charged to the controller.
-struct Counting;
-
-thread_local! {
-    static ALLOCS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn count() {
-    // `try_with`: the slot may be gone while a thread shuts down.
-    let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
-}
-
-fn allocations() -> usize {
-    ALLOCS.with(|c| c.get())
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+#[path = "support/counting_alloc.rs"]
+mod counting_alloc;
+use counting_alloc::allocations;
 
 #[test]
 fn controller_and_actuator_steps_do_not_allocate() {

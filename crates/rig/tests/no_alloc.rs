@@ -2,8 +2,6 @@
 //! as many heap allocations as a short one (the trace, the histograms and the rest are
 //! allocated once, before the loop starts). A counting global allocator proves it.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::sync::atomic::AtomicBool;
 
 use helictl_rig::protocol::Encoding;
@@ -12,38 +10,9 @@ use helictl_rig::sim_rig::SimRig;
 use helictl_sim::control::ControlPath;
 use helictl_sim::scenario::Scenario;
 
-/// Counts the allocations of the current thread only (the harness's threads allocate at
-/// any time).
-struct Counting;
-
-thread_local! {
-    static ALLOCS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn count() {
-    let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
-}
-
-fn allocations() -> usize {
-    ALLOCS.with(|c| c.get())
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+#[path = "../../core/tests/support/counting_alloc.rs"]
+mod counting_alloc;
+use counting_alloc::allocations;
 
 /// Allocations of one flight of `duration` seconds (set-up and teardown included).
 fn flight_allocations(s: &Scenario, encoding: Encoding, duration: f64) -> usize {
