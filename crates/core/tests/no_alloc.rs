@@ -1,6 +1,5 @@
 //! A controller step allocates nothing on the heap: a counting global allocator proves it.
 
-
 use helictl_core::constraint::Constraint;
 use helictl_core::controller::{
     AnyController, Controller, ControllerContext, ControllerParams, FiniteTimeParams,
