@@ -13,7 +13,7 @@
 #
 # With SKIP the pass is quicker (the simulator's identify tests take ~26 s of the ~28 s
 # suite) but may miss kills those tests would make: re-run each survivor with the whole
-# suite (scripts/mutants-recheck.sh) before calling it missed.
+# suite (scripts/mutants-recheck.sh mutants.out/NAME) before calling it missed.
 #
 # Requires `cargo install cargo-mutants --locked`. cargo-mutants builds and tests in a copy
 # of the tree, so the checkout is never modified.

@@ -1021,6 +1021,18 @@ mod tests {
         assert!(e.to_string().contains("overflow"), "{e}");
     }
 
+    /// `E_700` is e^700 to the bit, so the levels computed with it factored out (x > 700)
+    /// join the direct ones: at x = 700 exactly both ways give the same number.
+    #[test]
+    fn e700_is_exp_700_so_the_factored_levels_join_the_direct_ones() {
+        assert_eq!(E_700.to_bits(), libm::exp(700.0).to_bits());
+        let mut lv = Levels::new(1e-300, 0.1);
+        lv.ln_inv_zeta = 0.5; // x = (i − 1)·0.5 is 700 at i = 1401 and 700.5 at 1402
+        assert_eq!(lv.u_exact(1401), 1e-300 * E_700);
+        assert_eq!(lv.u_exact(1401), 1e-300 * libm::exp(700.0));
+        assert_eq!(lv.u_exact(1402), 1e-300 * E_700 * libm::exp(0.5));
+    }
+
     /// Regression: a tiny u_min made `a/u_min` overflow to ∞ in the level estimates: the
     /// logarithmic quantizer then walked down from index 2^64 one level at a time (a hang),
     /// and the loop jumped to a level of infinite voltage.
