@@ -9,7 +9,7 @@ use rayon::prelude::*;
 
 use crate::errors::{CliResult, failed, input};
 use crate::output::{
-    PendingFile, TraceFormat, ensure_dir, write_json, write_json_unsynced, write_trace_file,
+    SignalGuardedFile, TraceFormat, ensure_dir, write_json, write_json_unsynced, write_trace_file,
     write_unsynced,
 };
 use crate::progress::Progress;
@@ -99,18 +99,19 @@ pub fn run_job(job: &Job, quiet: bool) -> CliResult<RunResult> {
 
 /// Runs one job with its trace's CSV text formatted and written to `path` under a
 /// temporary name while the run goes on (`helictl_sim::csvio::StreamingCsv`); the pending
-/// file is renamed into place by [`write_run`]. `path`'s directory is created first, and
+/// file is renamed into place by [`write_run`], or removed if the run fails or a SIGINT or
+/// SIGTERM interrupts it ([`SignalGuardedFile`]). `path`'s directory is created first, and
 /// removed again if the run fails before producing anything and the directory was new.
 pub fn run_job_streaming(
     job: &Job,
     quiet: bool,
     path: &Path,
-) -> CliResult<(RunResult, PendingFile, std::fs::File)> {
+) -> CliResult<(RunResult, SignalGuardedFile, std::fs::File)> {
     let dir = path.parent().unwrap_or(Path::new("."));
     let new_dir = !dir.exists();
     ensure_dir(dir).map_err(failed)?;
-    let run = || -> CliResult<(RunResult, PendingFile, std::fs::File)> {
-        let (pending, file) = PendingFile::create(path).map_err(failed)?;
+    let run = || -> CliResult<(RunResult, SignalGuardedFile, std::fs::File)> {
+        let (pending, file) = SignalGuardedFile::create(path).map_err(failed)?;
         let entry = &job.scenario.controllers[job.controller];
         let mut progress = Progress::new(&job.label(), job.scenario.sim.samples(), quiet);
         let mut text = helictl_sim::csvio::StreamingCsv::to_sink(true, file);
@@ -135,7 +136,7 @@ pub enum TraceOut {
     /// Written from the run's recorded trace, in this format.
     Format(TraceFormat),
     /// Written during the run ([`run_job_streaming`]): only renamed into place.
-    Streamed(PendingFile, std::fs::File),
+    Streamed(SignalGuardedFile, std::fs::File),
 }
 
 /// Writes `trace.csv` (or `trace.parquet`), `summary.json` and `scenario.toml` of one run

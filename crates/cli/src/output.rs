@@ -85,6 +85,116 @@ impl Drop for PendingFile {
     }
 }
 
+/// A [`PendingFile`] that a SIGINT or SIGTERM also removes: the trace `helictl run` writes
+/// while it simulates (up to hundreds of megabytes for the longest runs) is not left behind
+/// under its temporary name when the run is interrupted. The signal then ends the process
+/// as it would have without the handler. The handler knows one file: a second guard takes
+/// the place of the first. SIGKILL cannot be caught: after it the temporary file
+/// (`.NAME.PID-N.tmp`) remains and may be deleted.
+#[derive(Debug)]
+pub struct SignalGuardedFile {
+    pending: Option<PendingFile>,
+    /// This guard's path as the handler sees it (null once released).
+    #[cfg(unix)]
+    guarded: *mut libc::c_char,
+}
+
+/// The temporary path the signal handler removes (a `CString` given up by
+/// `CString::into_raw`, or null).
+#[cfg(unix)]
+static GUARDED: std::sync::atomic::AtomicPtr<libc::c_char> =
+    std::sync::atomic::AtomicPtr::new(std::ptr::null_mut());
+
+#[cfg(unix)]
+extern "C" fn remove_guarded_and_reraise(sig: libc::c_int) {
+    let p = GUARDED.swap(std::ptr::null_mut(), Ordering::SeqCst);
+    // SAFETY: unlink(2), signal(2) and raise(3) are async-signal-safe; `p` is null or a
+    // NUL-terminated string that stays allocated (its guard frees it only after taking it
+    // out of GUARDED, which this swap has just done instead).
+    unsafe {
+        if !p.is_null() {
+            libc::unlink(p);
+        }
+        libc::signal(sig, libc::SIG_DFL);
+        libc::raise(sig);
+    }
+}
+
+impl SignalGuardedFile {
+    /// Creates the temporary file for `path` (as [`PendingFile::create`]) and has SIGINT and
+    /// SIGTERM remove it until it is committed or dropped.
+    pub fn create(path: &Path) -> anyhow::Result<(SignalGuardedFile, std::fs::File)> {
+        let (pending, file) = PendingFile::create(path)?;
+        #[cfg(unix)]
+        {
+            use std::os::unix::ffi::OsStrExt;
+            static INSTALLED: std::sync::Once = std::sync::Once::new();
+            INSTALLED.call_once(|| {
+                let handler = remove_guarded_and_reraise as extern "C" fn(libc::c_int);
+                for sig in [libc::SIGTERM, libc::SIGINT] {
+                    // SAFETY: the handler only calls async-signal-safe functions.
+                    unsafe {
+                        libc::signal(sig, handler as libc::sighandler_t);
+                    }
+                }
+            });
+            // A path with a NUL byte cannot have been created: `create` above failed then.
+            let guarded = std::ffi::CString::new(pending.tmp.as_os_str().as_bytes())
+                .map_or(std::ptr::null_mut(), std::ffi::CString::into_raw);
+            // A guard still alive loses its place (its string is then never freed: a few
+            // bytes, and never reused, so no other guard can mistake it for its own).
+            GUARDED.swap(guarded, Ordering::SeqCst);
+            Ok((
+                SignalGuardedFile {
+                    pending: Some(pending),
+                    guarded,
+                },
+                file,
+            ))
+        }
+        #[cfg(not(unix))]
+        Ok((
+            SignalGuardedFile {
+                pending: Some(pending),
+            },
+            file,
+        ))
+    }
+
+    /// Takes this guard's path back from the handler, if it still has it, and frees it.
+    fn release(&mut self) {
+        #[cfg(unix)]
+        {
+            let p = std::mem::replace(&mut self.guarded, std::ptr::null_mut());
+            if !p.is_null()
+                && GUARDED
+                    .compare_exchange(p, std::ptr::null_mut(), Ordering::SeqCst, Ordering::SeqCst)
+                    .is_ok()
+            {
+                // SAFETY: `p` came from `CString::into_raw` in `create`, and the exchange
+                // took it out of GUARDED, so the handler cannot use it any more.
+                drop(unsafe { std::ffi::CString::from_raw(p) });
+            }
+        }
+    }
+
+    /// [`PendingFile::commit`], the signal guard lifted first.
+    pub fn commit(mut self, file: std::fs::File, sync: bool) -> anyhow::Result<()> {
+        self.release();
+        match self.pending.take() {
+            Some(p) => p.commit(file, sync),
+            None => Ok(()),
+        }
+    }
+}
+
+impl Drop for SignalGuardedFile {
+    fn drop(&mut self) {
+        // the guard first; the pending file then removes itself
+        self.release();
+    }
+}
+
 /// Writes to a temporary file through `f`, syncs it if `sync`, and renames it to `path`.
 fn write_renamed<F>(path: &Path, sync: bool, f: F) -> anyhow::Result<()>
 where

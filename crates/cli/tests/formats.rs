@@ -249,3 +249,67 @@ fn a_trace_that_cannot_be_put_in_place_fails_the_run_and_leaves_no_temporary_fil
     assert_eq!(names, ["trace.csv"], "only the directory that was there");
     assert!(out.join("trace.csv/keep").is_dir());
 }
+
+#[cfg(unix)]
+#[test]
+fn an_interrupted_run_leaves_neither_a_trace_nor_its_temporary_file() {
+    use std::os::unix::process::ExitStatusExt;
+    use std::time::{Duration, Instant};
+    // the longest run allowed (2·10⁶ samples, seconds of work): interrupted while its trace
+    // is being written, it must leave no file behind, named or temporary
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let mut child = std::process::Command::new(assert_cmd::cargo::cargo_bin("helictl"))
+        .args([
+            "run",
+            "paper-sim",
+            "--set",
+            "sim.duration=1999",
+            "-q",
+            "--out",
+        ])
+        .arg(&out)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let files = |d: &Path| -> Vec<String> {
+        std::fs::read_dir(d)
+            .map(|r| {
+                r.map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+                    .collect()
+            })
+            .unwrap_or_default()
+    };
+    let start = Instant::now();
+    // wait for the temporary trace to exist and to have grown
+    loop {
+        let growing = files(&out).iter().any(|n| {
+            n.ends_with(".tmp") && std::fs::metadata(out.join(n)).is_ok_and(|m| m.len() > 1_000_000)
+        });
+        if growing || start.elapsed() > Duration::from_secs(60) {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "the run ended before it could be interrupted"
+    );
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe {
+        libc::kill(child.id() as libc::pid_t, libc::SIGINT);
+    }
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if start.elapsed() > Duration::from_secs(120) {
+            child.kill().unwrap();
+            panic!("the interrupted run did not end");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    assert_eq!(status.signal(), Some(libc::SIGINT), "{status:?}");
+    assert_eq!(files(&out), Vec::<String>::new(), "files left in {out:?}");
+}
