@@ -1021,6 +1021,42 @@ mod tests {
         assert!(e.to_string().contains("overflow"), "{e}");
     }
 
+    /// A jump from 0 that lands exactly on a band's upper end stays in that band: Eq. 8's
+    /// bands are closed above (u_i < |u| ≤ u_i/(1−ε) gives u_i, u_i/(1−ε) < |u| ≤ u_(i+1)
+    /// gives u_i(1+ε) while |u| rises); one ulp more is the next band. Both readings, both
+    /// signs, the band ends exactly as the quantizer computes them.
+    #[test]
+    fn a_jump_onto_an_upper_band_end_stays_in_that_band() {
+        let (u_min, eps) = (0.02, 0.1);
+        let lv = Levels::new(u_min, eps);
+        for n in 1..40u64 {
+            let a = lv.upper(n);
+            let up = Real::from_bits(a.to_bits() + 1);
+            for sign in [1.0, -1.0] {
+                let mut q = Hysteresis::new(u_min, eps, 0.0).unwrap();
+                assert_eq!(q.quantize(sign * a), sign * lv.value(n), "loop, level {n}");
+                let mut q = Hysteresis::new(u_min, eps, 0.0).unwrap();
+                assert_eq!(
+                    q.quantize(sign * up),
+                    sign * lv.value(n + 1),
+                    "loop, {n} + ulp"
+                );
+                let mut l = HysteresisLiteral::new(u_min, eps, 0.0).unwrap();
+                assert_eq!(
+                    l.quantize(sign * a),
+                    sign * lv.value(n),
+                    "literal, level {n}"
+                );
+                let mut l = HysteresisLiteral::new(u_min, eps, 0.0).unwrap();
+                assert_eq!(
+                    l.quantize(sign * up),
+                    sign * lv.value(n + 1),
+                    "literal, {n} + ulp"
+                );
+            }
+        }
+    }
+
     /// `E_700` is e^700 to the bit, so the levels computed with it factored out (x > 700)
     /// join the direct ones: at x = 700 exactly both ways give the same number.
     #[test]
