@@ -494,6 +494,89 @@ mod tests {
         assert!((d[3] - 0.265_658_007_3).abs() < 1e-9, "{}", d[3]);
     }
 
+    /// The thrust matrix must be invertible with some margin: a determinant below 10⁻¹²
+    /// of the scale of its entries is refused (naming K_pp and K_yy), one above is kept.
+    #[test]
+    fn a_nearly_singular_thrust_matrix_is_refused_at_the_documented_margin() {
+        // K = [[a, b], [b, b²/a + d]]: det = a·d exactly (a, b of an exact binary scale)
+        let (a, b) = (0.001, 0.002);
+        let scale = (a + b) * (b + b * b / a);
+        for (rel, ok) in [(1e-10, true), (2e-12, true), (5e-13, false), (0.0, false)] {
+            let d = rel * scale / a;
+            let p = PlantParams {
+                k_pp: a,
+                k_py: b,
+                k_yp: b,
+                k_yy: b * b / a + d,
+                ..PlantParams::paper()
+            };
+            match p.validate() {
+                Ok(()) => assert!(ok, "det {rel:e} of the scale was accepted"),
+                Err(e) => {
+                    assert!(!ok, "det {rel:e} of the scale was refused: {e}");
+                    assert_eq!(e.field(), "K_pp");
+                    assert!(e.to_string().contains("K_yy"), "{e}");
+                }
+            }
+        }
+        // the presets and the thrust constants of either sign pass
+        PlantParams::paper().validate().unwrap();
+        PlantParams::quanser().validate().unwrap();
+    }
+
+    #[test]
+    fn the_inertias_are_eq1_and_eq2_by_hand() {
+        let p = PlantParams::quanser();
+        let ml2 = 1.3872 * 0.186 * 0.186;
+        assert!((p.pitch_inertia() - (0.0384 + ml2)).abs() < 1e-16);
+        for theta in [0.0, 0.3, -1.1, core::f64::consts::FRAC_PI_2] {
+            let c = libm::cos(theta);
+            let want = 0.0432 + ml2 * c * c;
+            assert!((p.yaw_inertia(theta) - want).abs() < 1e-16, "{theta}");
+        }
+        // the yaw inertia falls from J_d + m l² at θ = 0 to J_d at θ = ±π/2
+        assert!(p.yaw_inertia(0.0) > p.yaw_inertia(1.0));
+        assert!((p.yaw_inertia(core::f64::consts::FRAC_PI_2) - 0.0432).abs() < 1e-15);
+    }
+
+    #[test]
+    fn the_presets_limits_and_state_arrays() {
+        assert_eq!(PlantPreset::Paper.v_max(), [24.0, 24.0]);
+        assert_eq!(PlantPreset::Quanser.v_max(), [24.0, 15.0]);
+        assert_eq!(PlantPreset::Paper.params(), PlantParams::paper());
+        assert_eq!(PlantPreset::Quanser.params(), PlantParams::quanser());
+        let x = [0.1, -0.2, 0.3, -0.4];
+        let s = State::from_array(x);
+        assert_eq!((s.q1[0], s.q1[1], s.q2[0], s.q2[1]), (0.1, -0.2, 0.3, -0.4));
+        assert_eq!(s.to_array(), x);
+    }
+
+    #[test]
+    fn scale_factors_must_be_positive_and_try_between_recovers_them() {
+        assert!(PlantScale::default().validate().is_ok());
+        for bad in [0.0, -1.0, Real::NAN, Real::INFINITY] {
+            let s = PlantScale {
+                d_d: bad,
+                ..PlantScale::default()
+            };
+            assert_eq!(s.validate().unwrap_err().field(), "D_d", "{bad}");
+        }
+        let nominal = PlantParams::paper();
+        // powers of two: scaling and dividing back are exact
+        let scale = PlantScale {
+            j_f: 2.0,
+            k_yp: 0.25,
+            ..PlantScale::default()
+        };
+        let target = nominal.scaled(&scale);
+        let back: Result<PlantScale, ()> =
+            PlantScale::try_between(&target, &nominal, |_, t, n| Ok(t / n));
+        assert_eq!(back.unwrap(), scale);
+        let e: Result<PlantScale, &str> =
+            PlantScale::try_between(&target, &nominal, |name, _, _| Err(name));
+        assert_eq!(e.unwrap_err(), "J_f");
+    }
+
     /// The one list of [`plant_fields!`] is what every generated item spells out: the names,
     /// their order and the scaled subset agree, and each bound is the one `validate` checks.
     #[test]

@@ -572,6 +572,16 @@ mod tests {
     }
 
     #[test]
+    fn each_plant_presets_name_is_what_a_scenario_file_spells() {
+        use helictl_core::plant::PlantPreset;
+        for preset in [PlantPreset::Paper, PlantPreset::Quanser] {
+            let set = format!("plant.preset=\"{}\"", preset.name());
+            let s = Scenario::load("paper-sim", std::slice::from_ref(&set)).unwrap();
+            assert_eq!(s.plant.params(), preset.params(), "{set}");
+        }
+    }
+
+    #[test]
     fn unknown_key_names_the_nearest_valid_key() {
         let e = Scenario::from_toml(
             "[sim]\ndration = 3\n[[controller]]\nkind = \"pd\"\n",
