@@ -1057,6 +1057,148 @@ mod tests {
         }
     }
 
+    /// The loop climbing band by band: an input exactly on the current band's upper end
+    /// stays in that band, one ulp more moves up one band (the step path, not the jump
+    /// from 0).
+    #[test]
+    fn a_rise_onto_the_current_bands_upper_end_stays_in_that_band() {
+        let (u_min, eps) = (0.02, 0.1);
+        let lv = Levels::new(u_min, eps);
+        let mut q = Hysteresis::new(u_min, eps, 0.0).unwrap();
+        for n in 1..40u64 {
+            // inside band n first (between its lower and upper ends), then onto its end
+            let inside = 0.5 * (lv.upper(n - 1) + lv.upper(n));
+            assert_eq!(q.quantize(inside), lv.value(n), "inside band {n}");
+            assert_eq!(
+                q.quantize(lv.upper(n)),
+                lv.value(n),
+                "on the end of band {n}"
+            );
+        }
+        let top = lv.upper(39);
+        assert_eq!(q.quantize(Real::from_bits(top.to_bits() + 1)), lv.value(40));
+    }
+
+    /// Eq. 8 read literally holds its output when |u| does not change, also inside an
+    /// overlap of two bands, where a rise and a fall to the same |u| end on different levels.
+    #[test]
+    fn the_literal_reading_holds_on_an_unchanged_input_in_an_overlap() {
+        let (u_min, eps) = (0.02, 0.1);
+        let lv = Levels::new(u_min, eps);
+        for n in 2..30u64 {
+            // just above the lower end of band n + 1: also inside band n (the overlap)
+            let a = lv.lower(n + 1) * (1.0 + 1e-6);
+            assert!(a <= lv.upper(n), "the test point is in the overlap");
+            let mut q = HysteresisLiteral::new(u_min, eps, 0.0).unwrap();
+            let rise = q.quantize(a);
+            assert_eq!(rise, lv.value(n), "a rise ends on band {n}");
+            assert_eq!(q.quantize(a), rise, "held after the rise");
+            assert_eq!(q.switches(), 1);
+            let mut q = HysteresisLiteral::new(u_min, eps, 0.0).unwrap();
+            q.quantize(2.0 * lv.upper(n + 1));
+            let fall = q.quantize(a);
+            assert_eq!(fall, lv.value(n + 1), "a fall ends on band {}", n + 1);
+            assert_eq!(q.quantize(a), fall, "held after the fall");
+            assert_eq!(q.switches(), 2);
+        }
+        // a zero input is a positive zero (a trace would print −0.0 as -0.0)
+        let mut q = HysteresisLiteral::new(u_min, eps, 1.0).unwrap();
+        assert_eq!(q.quantize(0.0).to_bits(), 0.0f64.to_bits());
+    }
+
+    /// Falling exactly onto a band's lower (open) end, Eq. 8 gives no value: the literal
+    /// reading holds its output there; one ulp above, the band's own value.
+    #[test]
+    fn the_literal_reading_holds_on_a_falling_band_edge() {
+        let (u_min, eps) = (0.02, 0.1);
+        let lv = Levels::new(u_min, eps);
+        for n in 2..30u64 {
+            let edge = lv.lower(n);
+            let mut q = HysteresisLiteral::new(u_min, eps, 0.0).unwrap();
+            let high = q.quantize(2.0 * lv.upper(n + 2));
+            assert_eq!(q.quantize(edge), high, "held on the lower end of band {n}");
+            let mut q = HysteresisLiteral::new(u_min, eps, 0.0).unwrap();
+            q.quantize(2.0 * lv.upper(n + 2));
+            assert_eq!(
+                q.quantize(Real::from_bits(edge.to_bits() + 1)),
+                lv.value(n),
+                "one ulp above the lower end of band {n}"
+            );
+        }
+    }
+
+    /// The static quantizer against its definition with an independent oracle: 0 for
+    /// |u| ≤ u_min/(1+ε), u_i for u_i/(1+ε) < |u| ≤ u_i/(1−ε) with u_i = u_min ζ^(1−i)
+    /// by `powi`; and exactly on the ends as the quantizer computes them (closed above,
+    /// open below).
+    #[test]
+    fn the_logarithmic_quantizer_is_its_definition() {
+        let (u_min, eps): (Real, Real) = (0.02, 0.1);
+        let zeta = (1.0 - eps) / (1.0 + eps);
+        let oracle = |a: Real| -> Option<Real> {
+            if a <= u_min / (1.0 + eps) * (1.0 - 1e-9) {
+                return Some(0.0);
+            }
+            for i in 1..200i32 {
+                let ui = u_min * zeta.powi(1 - i);
+                let (lo, hi) = (ui / (1.0 + eps), ui / (1.0 - eps));
+                if a > lo * (1.0 + 1e-9) && a <= hi * (1.0 - 1e-9) {
+                    return Some(ui);
+                }
+            }
+            None // within 1e-9 of an end: judged below with the quantizer's own ends
+        };
+        let mut checked = 0;
+        for k in 0..20_000 {
+            let a = u_min * 0.5 * libm::exp(k as Real * 3e-4); // 0.01 … 4 V
+            if let Some(want) = oracle(a) {
+                for sign in [1.0, -1.0] {
+                    let got = Logarithmic::map(&Levels::new(u_min, eps), sign * a);
+                    assert!(
+                        (got - sign * want).abs() <= 1e-12 * want,
+                        "Q({}) = {got}, want {}",
+                        sign * a,
+                        sign * want
+                    );
+                }
+                checked += 1;
+            }
+        }
+        assert!(checked > 19_000, "{checked}");
+        // On and next to the band ends as the quantizer computes them, u_i/(1+ε) and
+        // u_i/(1−ε) from its levels u_i: the two ends at one point of the real line,
+        // u_(i+1)/(1+ε) = u_i/(1−ε), are computed two ways and may overlap by an ulp or
+        // leave an ulp between them. Wherever a lies in exactly one band (lo, hi], the
+        // output is that band's level.
+        let lv = Levels::new(u_min, eps);
+        let ulp = |x: Real, d: i64| Real::from_bits((x.to_bits() as i64 + d) as u64);
+        let band = |j: u64| (lv.u(j) / (1.0 + lv.eps), lv.u(j) / (1.0 - lv.eps));
+        let dead = lv.u_min / (1.0 + lv.eps);
+        assert_eq!(Logarithmic::map(&lv, dead), 0.0);
+        assert_eq!(Logarithmic::map(&lv, ulp(dead, 1)), lv.u(1));
+        let mut unique = 0;
+        for i in 2..300u64 {
+            let (lo, hi) = band(i);
+            for a in [lo, hi]
+                .into_iter()
+                .flat_map(|e| (-2..=2).map(move |d| ulp(e, d)))
+            {
+                let holders: Vec<u64> = (i - 1..=i + 1)
+                    .filter(|&j| {
+                        let (l, h) = band(j);
+                        l < a && a <= h
+                    })
+                    .collect();
+                if let [j] = holders[..] {
+                    assert_eq!(Logarithmic::map(&lv, a), lv.u(j), "{a:e} in band {j} only");
+                    assert_eq!(Logarithmic::map(&lv, -a), -lv.u(j));
+                    unique += 1;
+                }
+            }
+        }
+        assert!(unique > 1000, "{unique}");
+    }
+
     /// `E_700` is e^700 to the bit, so the levels computed with it factored out (x > 700)
     /// join the direct ones: at x = 700 exactly both ways give the same number.
     #[test]
