@@ -1199,6 +1199,33 @@ mod tests {
         assert!(unique > 1000, "{unique}");
     }
 
+    /// `reset` returns the whole actuator chain, both channels' quantizers with their
+    /// memory and switch counts, to the state it was built in.
+    #[test]
+    fn the_actuator_chain_resets_to_its_initial_state() {
+        for kind in [
+            QuantizerKind::Hysteresis,
+            QuantizerKind::HysteresisLiteral,
+            QuantizerKind::Logarithmic,
+            QuantizerKind::Uniform,
+            QuantizerKind::None,
+        ] {
+            let params = QuantizerParams {
+                kind,
+                ..Default::default()
+            };
+            let fresh = ActuatorChain::new([24.0, 15.0], &params).unwrap();
+            let mut a = fresh.clone();
+            for u in [3.0, -7.5, 30.0, 0.4] {
+                a.apply([u, -u]);
+            }
+            assert_ne!(a, fresh, "{kind:?}: the steps changed the chain");
+            a.reset();
+            assert_eq!(a, fresh, "{kind:?}");
+            assert_eq!(a.switches(), [0, 0]);
+        }
+    }
+
     /// `E_700` is e^700 to the bit, so the levels computed with it factored out (x > 700)
     /// join the direct ones: at x = 700 exactly both ways give the same number.
     #[test]
