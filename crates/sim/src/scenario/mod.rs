@@ -581,6 +581,22 @@ mod tests {
         }
     }
 
+    /// A parameter set written without `g` reads with standard gravity (its serde default).
+    #[test]
+    fn plant_parameters_without_g_read_with_standard_gravity() {
+        use helictl_core::plant::{GRAVITY, PlantParams};
+        let text = toml::to_string(&PlantParams::quanser()).unwrap();
+        let without_g: String = text
+            .lines()
+            .filter(|l| !l.starts_with("g ="))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        assert_ne!(without_g, text, "the g line was there to remove");
+        let p: PlantParams = toml::from_str(&without_g).unwrap();
+        assert_eq!(p.g, GRAVITY);
+        assert_eq!(p, PlantParams::quanser());
+    }
+
     #[test]
     fn unknown_key_names_the_nearest_valid_key() {
         let e = Scenario::from_toml(
