@@ -1077,6 +1077,24 @@ mod tests {
         }
         let top = lv.upper(39);
         assert_eq!(q.quantize(Real::from_bits(top.to_bits() + 1)), lv.value(40));
+        // and a jump from a band onto the upper end of a band far above it: the same
+        for m in 3..40u64 {
+            let mut q = Hysteresis::new(u_min, eps, 0.0).unwrap();
+            assert_eq!(q.quantize(0.5 * (lv.upper(0) + lv.upper(1))), lv.value(1));
+            assert_eq!(
+                q.quantize(lv.upper(m)),
+                lv.value(m),
+                "jump onto the end of {m}"
+            );
+            let up = Real::from_bits(lv.upper(m).to_bits() + 1);
+            let mut q = Hysteresis::new(u_min, eps, 0.0).unwrap();
+            q.quantize(0.5 * (lv.upper(0) + lv.upper(1)));
+            assert_eq!(
+                q.quantize(up),
+                lv.value(m + 1),
+                "one ulp above the end of {m}"
+            );
+        }
     }
 
     /// Eq. 8 read literally holds its output when |u| does not change, also inside an
