@@ -702,6 +702,30 @@ mod tests {
         assert_eq!(last_t.to_bits(), t1.to_bits());
     }
 
+    /// The work of several calls adds up field by field (what a caller totalling the
+    /// stats of a run relies on).
+    #[test]
+    fn step_stats_add_field_by_field() {
+        let mut a = StepStats {
+            rhs_evals: 7,
+            accepted: 2,
+            rejected: 1,
+        };
+        a += StepStats {
+            rhs_evals: 30,
+            accepted: 5,
+            rejected: 4,
+        };
+        assert_eq!(
+            a,
+            StepStats {
+                rhs_evals: 37,
+                accepted: 7,
+                rejected: 5
+            }
+        );
+    }
+
     /// Dormand–Prince over `intervals` consecutive sample periods of length `ts`, as the
     /// sampled loop drives it; checks every evaluation time lies in its interval, the last
     /// evaluation of each interval is exactly at its end, and the first exactly at its start.
