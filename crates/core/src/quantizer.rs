@@ -41,6 +41,15 @@ pub enum QuantizerKind {
 }
 
 impl QuantizerKind {
+    /// Every kind, in the order of the enum.
+    pub const ALL: [QuantizerKind; 5] = [
+        QuantizerKind::Hysteresis,
+        QuantizerKind::HysteresisLiteral,
+        QuantizerKind::Logarithmic,
+        QuantizerKind::Uniform,
+        QuantizerKind::None,
+    ];
+
     /// The name used in scenario files.
     pub fn name(self) -> &'static str {
         match self {
@@ -1221,13 +1230,7 @@ mod tests {
     /// memory and switch counts, to the state it was built in.
     #[test]
     fn the_actuator_chain_resets_to_its_initial_state() {
-        for kind in [
-            QuantizerKind::Hysteresis,
-            QuantizerKind::HysteresisLiteral,
-            QuantizerKind::Logarithmic,
-            QuantizerKind::Uniform,
-            QuantizerKind::None,
-        ] {
+        for kind in QuantizerKind::ALL {
             let params = QuantizerParams {
                 kind,
                 ..Default::default()

@@ -557,14 +557,7 @@ mod tests {
 
     #[test]
     fn each_quantizer_kinds_name_is_what_a_scenario_file_spells() {
-        use helictl_core::quantizer::QuantizerKind as K;
-        for kind in [
-            K::Hysteresis,
-            K::HysteresisLiteral,
-            K::Logarithmic,
-            K::Uniform,
-            K::None,
-        ] {
+        for kind in helictl_core::quantizer::QuantizerKind::ALL {
             let set = format!("quantizer.kind=\"{}\"", kind.name());
             let s = Scenario::load("paper-sim", std::slice::from_ref(&set)).unwrap();
             assert_eq!(s.quantizer.kind, kind, "{set}");
