@@ -702,6 +702,41 @@ mod tests {
         assert_eq!(last_t.to_bits(), t1.to_bits());
     }
 
+    /// A method of order p is exact (to rounding) on ẋ = g(t) for g a polynomial of degree
+    /// below p: its nodes c_i and weights b_i are then a quadrature rule of that degree,
+    /// Σ b_i c_i^k = 1/(k+1). Dormand–Prince (order 5) on degree 4 and RK4 (order 4) on
+    /// degree 3, with tolerances so loose that only that exactness can make the result
+    /// this good: a wrong node or weight of either tableau fails it.
+    #[test]
+    fn the_tableaus_integrate_polynomials_in_t_exactly() {
+        // ∫₀² (5t⁴ − 3t³ + 2t − 1) dt = 32 − 12 + 4 − 2 = 22
+        let quartic = |t: Real, _: &[Real; 1]| [5.0 * t.powi(4) - 3.0 * t.powi(3) + 2.0 * t - 1.0];
+        let mut x = [0.0];
+        let mut dp = Dopri5::new(1e-2, 1e-2);
+        dp.advance(&mut { quartic }, 0.0, 2.0, &mut x).unwrap();
+        assert!((x[0] - 22.0).abs() < 1e-12, "Dormand–Prince: {}", x[0]);
+        // ∫₀² (4t³ − 3t² + 2t − 1) dt = 16 − 8 + 4 − 2 = 10, in one RK4 step
+        let cubic = |t: Real, _: &[Real; 1]| [4.0 * t.powi(3) - 3.0 * t * t + 2.0 * t - 1.0];
+        let mut x = [0.0];
+        Rk4 { substeps: 1 }
+            .advance(&mut { cubic }, 0.0, 2.0, &mut x)
+            .unwrap();
+        assert!((x[0] - 10.0).abs() < 1e-13, "RK4: {}", x[0]);
+    }
+
+    /// A stage's sum starts from −0, the identity of addition: a component that is −0 with
+    /// a derivative of −0 stays −0 (the trace prints it as such), as x + h·0 does.
+    #[test]
+    fn a_negative_zero_state_with_a_zero_derivative_stays_negative_zero() {
+        let still = |_: Real, _: &[Real; 2]| [-0.0, -0.0];
+        let mut x = [-0.0, 1.0];
+        Rk4 { substeps: 2 }
+            .advance(&mut { still }, 0.0, 0.5, &mut x)
+            .unwrap();
+        assert_eq!(x[0].to_bits(), (-0.0f64).to_bits());
+        assert_eq!(x[1], 1.0);
+    }
+
     /// The work of several calls adds up field by field (what a caller totalling the
     /// stats of a run relies on).
     #[test]
