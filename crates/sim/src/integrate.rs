@@ -737,6 +737,44 @@ mod tests {
         assert_eq!(x[1], 1.0);
     }
 
+    /// The step-size control on a smooth problem: the next step grows from an accepted one
+    /// by the factor of the error estimate, so few trials are rejected (18 of 267 here).
+    #[test]
+    fn dopri5_step_control_on_a_smooth_problem() {
+        let f = |_t: Real, x: &[Real; 2]| [x[1], -x[0]];
+        let mut s = Dopri5::new(1e-8, 1e-10);
+        let mut x = [1.0, 0.0];
+        let st = s.advance(&mut { f }, 0.0, 20.0, &mut x).unwrap();
+        assert!(st.accepted > 20 && st.accepted < 2000, "{st:?}");
+        assert!(st.rejected * 5 <= st.accepted, "{st:?}");
+        assert!((x[0] - Real::cos(20.0)).abs() < 1e-6, "{x:?}");
+    }
+
+    /// A trial whose stages turn non-finite (here: the right-hand side refuses |x| > 10, as
+    /// a model outside its range would) is rejected and retried shorter, and counted: every
+    /// trial costs six evaluations, accepted or rejected.
+    #[test]
+    fn dopri5_retries_and_counts_a_non_finite_trial() {
+        let nan_seen = std::cell::Cell::new(0u32);
+        let mut f = |_t: Real, x: &[Real; 1]| {
+            if x[0].abs() > 10.0 {
+                nan_seen.set(nan_seen.get() + 1);
+                [Real::NAN]
+            } else {
+                [-100.0 * x[0]]
+            }
+        };
+        let mut s = Dopri5::new(1e-6, 1e-9);
+        // a first guess far too long for the decay rate: its stages overshoot
+        s.h_suggest = 1.0;
+        let mut x = [1.0];
+        let st = s.advance(&mut f, 0.0, 0.1, &mut x).unwrap();
+        assert!(nan_seen.get() > 0, "the non-finite path was taken");
+        assert!(st.rejected >= 1, "{st:?}");
+        assert_eq!(st.rhs_evals, 1 + 6 * (st.accepted + st.rejected), "{st:?}");
+        assert!((x[0] - Real::exp(-10.0)).abs() < 1e-7, "{x:?}");
+    }
+
     /// The work of several calls adds up field by field (what a caller totalling the
     /// stats of a run relies on).
     #[test]
