@@ -747,6 +747,19 @@ mod tests {
         let st = s.advance(&mut { f }, 0.0, 20.0, &mut x).unwrap();
         assert!(st.accepted > 20 && st.accepted < 2000, "{st:?}");
         assert!(st.rejected * 5 <= st.accepted, "{st:?}");
+        // each trial, rejected or not, is six evaluations; the start heuristic two more
+        assert_eq!(st.rhs_evals, 2 + 6 * (st.accepted + st.rejected), "{st:?}");
+        // the tolerance is relative: the same oscillator 2¹⁰ times larger (an exact scaling,
+        // with a negligible absolute tolerance) takes exactly the same steps
+        let run = |x0: Real| {
+            let mut s = Dopri5::new(1e-8, 1e-20);
+            let mut x = [x0, x0];
+            let st = s.advance(&mut { f }, 0.0, 20.0, &mut x).unwrap();
+            (st, x[0] / x0)
+        };
+        let (small, big) = (run(1.0), run(1024.0));
+        assert_eq!(small.0, big.0);
+        assert!((small.1 - big.1).abs() < 1e-12, "{small:?} {big:?}");
         assert!((x[0] - Real::cos(20.0)).abs() < 1e-6, "{x:?}");
     }
 
@@ -773,6 +786,30 @@ mod tests {
         assert!(st.rejected >= 1, "{st:?}");
         assert_eq!(st.rhs_evals, 1 + 6 * (st.accepted + st.rejected), "{st:?}");
         assert!((x[0] - Real::exp(-10.0)).abs() < 1e-7, "{x:?}");
+    }
+
+    /// A right-hand side that stays non-finite from some state on is reported as such, with
+    /// the component, where the integrator cannot get past it.
+    #[test]
+    fn dopri5_reports_a_right_hand_side_that_turns_non_finite() {
+        // ẋ = x from 1, refused above 2 (reached at t = ln 2): the last steps before it have
+        // every stage below 2 and only the new state's derivative non-finite
+        let f = |_t: Real, x: &[Real; 2]| {
+            if x[1] > 2.0 {
+                [0.0, Real::NAN]
+            } else {
+                [0.0, x[1]]
+            }
+        };
+        let mut s = Dopri5::new(1e-8, 1e-10);
+        let mut x = [0.0, 1.0];
+        match s.advance(&mut { f }, 0.0, 1.0, &mut x) {
+            Err(IntegrateError::NonFinite { t, index }) => {
+                assert_eq!(index, 1);
+                assert!((t - Real::ln(2.0)).abs() < 1e-3, "at t = {t}");
+            }
+            other => panic!("{other:?}"),
+        }
     }
 
     /// The work of several calls adds up field by field (what a caller totalling the
