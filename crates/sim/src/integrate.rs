@@ -812,6 +812,58 @@ mod tests {
         }
     }
 
+    /// The starting step is Hairer's HINIT (HNW I, §II.4), computed here by hand from its
+    /// definition, in both directions of time, with the span clipping it and with the two
+    /// fallbacks (a zero state, a zero derivative).
+    #[test]
+    fn dopri5_starting_step_is_hairers_hinit() {
+        let (rtol, atol) = (1e-6, 1e-9);
+        let s = Dopri5::new(rtol, atol);
+        let rms = |v: [Real; 2]| ((v[0] * v[0] + v[1] * v[1]) / 2.0).sqrt();
+        let hinit = |x0: [Real; 2], f: &dyn Fn([Real; 2]) -> [Real; 2], span: Real| {
+            let sc = [atol + rtol * x0[0].abs(), atol + rtol * x0[1].abs()];
+            let f0 = f(x0);
+            let d0 = rms([x0[0] / sc[0], x0[1] / sc[1]]);
+            let d1 = rms([f0[0] / sc[0], f0[1] / sc[1]]);
+            let h0 = if d0 < 1e-10 || d1 < 1e-10 {
+                1e-6
+            } else {
+                0.01 * d0 / d1
+            }
+            .min(span);
+            let f1 = f([x0[0] + h0 * f0[0], x0[1] + h0 * f0[1]]);
+            let d2 = rms([(f1[0] - f0[0]) / sc[0], (f1[1] - f0[1]) / sc[1]]) / h0;
+            let d12 = d1.max(d2);
+            let h1 = if d12 <= 1e-15 {
+                (h0 * 1e-3).max(1e-6)
+            } else {
+                (0.01 / d12).powf(0.2)
+            };
+            (100.0 * h0).min(h1).min(span)
+        };
+        let osc = |x: [Real; 2]| [x[1], -4.0 * x[0]];
+        let still = |_: [Real; 2]| [0.0, 0.0];
+        for (x0, f, span) in [
+            ([1.0, 0.5], &osc as &dyn Fn([Real; 2]) -> [Real; 2], 10.0),
+            ([3.0, -2.0], &osc, 1e-4),
+            ([0.0, 0.0], &osc, 10.0),
+            ([1.0, 0.5], &still, 10.0),
+        ] {
+            for (t0, t1) in [(0.0, span), (5.0, 5.0 - span)] {
+                let want = hinit(x0, f, Real::abs(t1 - t0));
+                let mut rhs = |_: Real, x: &[Real; 2]| f(*x);
+                let mut stats = StepStats::default();
+                let f0 = f(x0);
+                let got = s.initial_step(&mut rhs, t0, t1, &x0, &f0, &mut stats);
+                assert!(
+                    (got - want).abs() <= 1e-13 * want,
+                    "{x0:?} over {t0} → {t1}: {got:e}, want {want:e}"
+                );
+                assert_eq!(stats.rhs_evals, 1);
+            }
+        }
+    }
+
     /// The work of several calls adds up field by field (what a caller totalling the
     /// stats of a run relies on).
     #[test]
