@@ -864,6 +864,26 @@ mod tests {
         }
     }
 
+    /// A carried step longer than the interval is cut to the interval first: what the
+    /// interval then suggests for the next one comes from that one short step (at most
+    /// FAC_MAX times it), wherever the interval lies on the time axis.
+    #[test]
+    fn dopri5_cuts_a_carried_step_to_the_interval() {
+        let f = |_t: Real, x: &[Real; 2]| [x[1], -x[0]];
+        for t0 in [0.0, 100.0, -100.0] {
+            let mut s = Dopri5::new(1e-8, 1e-10);
+            s.h_suggest = 0.5;
+            let mut x = [1.0, 0.0];
+            let st = s.advance(&mut { f }, t0, t0 + 1e-3, &mut x).unwrap();
+            assert_eq!((st.accepted, st.rejected), (1, 0));
+            let next = s.step_suggestion();
+            assert!(
+                next > 0.0 && next <= FAC_MAX * 1e-3 * (1.0 + 1e-9),
+                "{t0}: {next}"
+            );
+        }
+    }
+
     /// The work of several calls adds up field by field (what a caller totalling the
     /// stats of a run relies on).
     #[test]
