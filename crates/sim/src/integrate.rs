@@ -884,6 +884,27 @@ mod tests {
         }
     }
 
+    /// `From` picks the method given, and the enum's `reset` reaches Dormand–Prince's
+    /// carried step.
+    #[test]
+    fn the_integrator_enum_wraps_the_method_given_and_resets_it() {
+        assert_eq!(
+            Integrator::from(Rk4 { substeps: 7 }),
+            Integrator::Rk4(Rk4 { substeps: 7 })
+        );
+        let dp = Dopri5::new(1e-6, 1e-9);
+        assert_eq!(Integrator::from(dp.clone()), Integrator::Dopri5(dp));
+        let mut i = Integrator::from(Dopri5::new(1e-8, 1e-10));
+        let f = |_t: Real, x: &[Real; 2]| [x[1], -x[0]];
+        let mut x = [1.0, 0.0];
+        i.advance(&mut { f }, 0.0, 0.5, &mut x).unwrap();
+        let Integrator::Dopri5(d) = &i else { panic!() };
+        assert!(d.step_suggestion() > 0.0);
+        i.reset();
+        let Integrator::Dopri5(d) = &i else { panic!() };
+        assert_eq!(d.step_suggestion(), 0.0);
+    }
+
     /// The work of several calls adds up field by field (what a caller totalling the
     /// stats of a run relies on).
     #[test]
