@@ -820,7 +820,8 @@ mod tests {
         let (rtol, atol) = (1e-6, 1e-9);
         let s = Dopri5::new(rtol, atol);
         let rms = |v: [Real; 2]| ((v[0] * v[0] + v[1] * v[1]) / 2.0).sqrt();
-        let hinit = |x0: [Real; 2], f: &dyn Fn([Real; 2]) -> [Real; 2], span: Real| {
+        let hinit = |x0: [Real; 2], f: &dyn Fn([Real; 2]) -> [Real; 2], t0: Real, t1: Real| {
+            let (dir, span) = ((t1 - t0).signum(), (t1 - t0).abs());
             let sc = [atol + rtol * x0[0].abs(), atol + rtol * x0[1].abs()];
             let f0 = f(x0);
             let d0 = rms([x0[0] / sc[0], x0[1] / sc[1]]);
@@ -831,7 +832,7 @@ mod tests {
                 0.01 * d0 / d1
             }
             .min(span);
-            let f1 = f([x0[0] + h0 * f0[0], x0[1] + h0 * f0[1]]);
+            let f1 = f([x0[0] + dir * h0 * f0[0], x0[1] + dir * h0 * f0[1]]);
             let d2 = rms([(f1[0] - f0[0]) / sc[0], (f1[1] - f0[1]) / sc[1]]) / h0;
             let d12 = d1.max(d2);
             let h1 = if d12 <= 1e-15 {
@@ -842,15 +843,19 @@ mod tests {
             (100.0 * h0).min(h1).min(span)
         };
         let osc = |x: [Real; 2]| [x[1], -4.0 * x[0]];
+        // stiff enough that the probe's estimate of ‖f'‖ decides, and nonlinear, so that the
+        // direction of the Euler probe step matters
+        let quad = |x: [Real; 2]| [x[1], -400.0 * x[0] * x[0]];
         let still = |_: [Real; 2]| [0.0, 0.0];
         for (x0, f, span) in [
             ([1.0, 0.5], &osc as &dyn Fn([Real; 2]) -> [Real; 2], 10.0),
+            ([0.5, 1.0], &quad, 10.0),
             ([3.0, -2.0], &osc, 1e-4),
             ([0.0, 0.0], &osc, 10.0),
             ([1.0, 0.5], &still, 10.0),
         ] {
             for (t0, t1) in [(0.0, span), (5.0, 5.0 - span)] {
-                let want = hinit(x0, f, Real::abs(t1 - t0));
+                let want = hinit(x0, f, t0, t1);
                 let mut rhs = |_: Real, x: &[Real; 2]| f(*x);
                 let mut stats = StepStats::default();
                 let f0 = f(x0);
