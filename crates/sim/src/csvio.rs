@@ -225,13 +225,6 @@ fn formatter<W: Write>(
     Ok(sink)
 }
 
-impl StreamingCsv<Vec<u8>> {
-    /// A streaming writer into memory of a trace with or without the diagnostic columns.
-    pub fn new(diagnostics: bool) -> StreamingCsv<Vec<u8>> {
-        StreamingCsv::to_sink(diagnostics, Vec::new())
-    }
-}
-
 impl<W: Write + Send + 'static> StreamingCsv<W> {
     /// A streaming writer of a trace with or without the diagnostic columns into `sink`:
     /// the header, then the rows, written in blocks of [`ROWS_PER_BLOCK`] rows (`sink` needs
@@ -531,7 +524,7 @@ mod tests {
                 for threads in [1, 2, 3, 7] {
                     assert_eq!(format_trace(&trace, diagnostics, threads), new, "{threads}");
                 }
-                let mut streamed = StreamingCsv::new(diagnostics);
+                let mut streamed = StreamingCsv::to_sink(diagnostics, Vec::new());
                 for x in &trace.samples {
                     streamed.push(x);
                 }
