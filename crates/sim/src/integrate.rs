@@ -889,6 +889,188 @@ mod tests {
         }
     }
 
+    /// One trial step against the Dormand–Prince tableau written out here (HNW I, Table
+    /// II.5.2, with the embedded fourth-order weights b̂ rather than the code's e = b − b̂), on
+    /// a right-hand side that depends on both t and x, so that every node c_i and every
+    /// coefficient enters: the fifth-order solution, the FSAL stage and the RMS error
+    /// `sqrt((1/N) Σ ((x⁵ − x⁴)_i / sc_i)²)`, `sc_i = atol + rtol·max(|x_i|, |x⁵_i|)`.
+    #[test]
+    fn a_trial_step_is_the_dormand_prince_tableau_by_hand() {
+        let f = |t: Real, x: &[Real; 2]| [x[1], -(1.0 + t) * x[0] + 0.5 * t];
+        let c = [0.0, 0.2, 0.3, 0.8, 8.0 / 9.0, 1.0, 1.0];
+        let a: [&[Real]; 7] = [
+            &[],
+            &[0.2],
+            &[3.0 / 40.0, 9.0 / 40.0],
+            &[44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0],
+            &[
+                19372.0 / 6561.0,
+                -25360.0 / 2187.0,
+                64448.0 / 6561.0,
+                -212.0 / 729.0,
+            ],
+            &[
+                9017.0 / 3168.0,
+                -355.0 / 33.0,
+                46732.0 / 5247.0,
+                49.0 / 176.0,
+                -5103.0 / 18656.0,
+            ],
+            &[
+                35.0 / 384.0,
+                0.0,
+                500.0 / 1113.0,
+                125.0 / 192.0,
+                -2187.0 / 6784.0,
+                11.0 / 84.0,
+            ],
+        ];
+        let b5 = a[6];
+        let b4 = [
+            5179.0 / 57600.0,
+            0.0,
+            7571.0 / 16695.0,
+            393.0 / 640.0,
+            -92097.0 / 339200.0,
+            187.0 / 2100.0,
+            1.0 / 40.0,
+        ];
+        let (rtol, atol) = (1e-4, 1e-6);
+        let s = Dopri5::new(rtol, atol);
+        for (t, h, x) in [(0.3, 0.4, [1.0, -0.5]), (2.0, -0.25, [-0.2, 3.0])] {
+            let mut k = [[0.0; 2]; 7];
+            for i in 0..7 {
+                let mut xi = x;
+                for (j, aij) in a[i].iter().enumerate() {
+                    xi[0] += h * aij * k[j][0];
+                    xi[1] += h * aij * k[j][1];
+                }
+                k[i] = f(t + c[i] * h, &xi);
+            }
+            let sum = |w: &[Real], n: usize| {
+                x[n] + h * (0..w.len()).map(|j| w[j] * k[j][n]).sum::<Real>()
+            };
+            let x5 = [sum(b5, 0), sum(b5, 1)];
+            let x4 = [sum(&b4, 0), sum(&b4, 1)];
+            let sc = |n: usize| atol + rtol * x[n].abs().max(x5[n].abs());
+            let err = (((x5[0] - x4[0]) / sc(0)).powi(2) + ((x5[1] - x4[1]) / sc(1)).powi(2)) / 2.0;
+            let err = err.sqrt();
+
+            let k1 = f(t, &x);
+            let trial = s.trial(&mut { f }, t, t + h, h, &x, &k1);
+            for n in 0..2 {
+                assert!(
+                    (trial.x_new[n] - x5[n]).abs() < 1e-14,
+                    "t = {t}: {:?} vs {x5:?}",
+                    trial.x_new
+                );
+            }
+            assert_eq!(trial.k7, f(t + h, &trial.x_new));
+            let got = trial.err.unwrap();
+            // x⁵ − x⁴ is a difference of nearly equal numbers here: 1e-8 relative is far
+            // above its rounding and far below any change of the norm or the weights
+            assert!(
+                err > 0.1 && (got - err).abs() < 1e-8 * err,
+                "t = {t}: err {got} vs {err}"
+            );
+        }
+    }
+
+    /// The step carried to the next interval after a last step shortened to land on t1 is
+    /// the step the interval was using, not the short step's own growth: here every error is
+    /// tiny, the step grows by FAC_MAX to 1.25 s, the last step is 0.0625 s and would suggest
+    /// only 0.625 s.
+    #[test]
+    fn a_shortened_last_step_carries_the_step_in_use() {
+        let f = |_t: Real, x: &[Real; 1]| [-x[0]];
+        let mut s = Dopri5::new(0.0, 1.0);
+        s.h_suggest = 0.125;
+        let mut x = [1.0];
+        let st = s.advance(&mut { f }, 0.0, 0.1875, &mut x).unwrap();
+        assert_eq!((st.accepted, st.rejected), (2, 0));
+        assert_eq!(s.step_suggestion(), 1.25);
+    }
+
+    /// A last step that lands on t1 at full length carries the factor its own error gives,
+    /// a shrink included: with the tolerance set so that the one step's error is 0.8, the
+    /// suggestion is 0.5 · 0.9 · 0.8^(−1/5), below the 0.5 s tried.
+    #[test]
+    fn a_full_length_last_step_carries_its_own_factor() {
+        let f = |_t: Real, x: &[Real; 2]| [x[1], -x[0]];
+        let x0 = [1.0, 0.0];
+        // the error of the 0.5 s step with atol = 1, rtol = 0, i.e. the unscaled RMS
+        let raw = Dopri5::new(0.0, 1.0)
+            .trial(&mut { f }, 0.0, 0.5, 0.5, &x0, &f(0.0, &x0))
+            .err
+            .unwrap();
+        let mut s = Dopri5::new(0.0, raw / 0.8);
+        s.h_suggest = 0.5;
+        let mut x = x0;
+        let st = s.advance(&mut { f }, 0.0, 0.5, &mut x).unwrap();
+        assert_eq!((st.accepted, st.rejected), (1, 0));
+        let want = 0.5 * 0.9 * Real::powf(0.8, -0.2);
+        assert!(
+            (s.step_suggestion() - want).abs() < 1e-9,
+            "{} vs {want}",
+            s.step_suggestion()
+        );
+    }
+
+    /// After a non-finite trial the step shrinks five times and is tried again as long as it
+    /// still moves t: a step of exactly the shortest such length (16 ε |t1| here) is tried,
+    /// and succeeds. The right-hand side fails on the first trial's evaluations only.
+    #[test]
+    fn a_retry_at_exactly_the_shortest_step_is_still_tried() {
+        let h_min = 16.0 * Real::EPSILON;
+        assert_eq!(FAC_MIN * (5.0 * h_min), h_min, "the test's premise");
+        let calls = std::cell::Cell::new(0u32);
+        let mut f = |_t: Real, x: &[Real; 1]| {
+            calls.set(calls.get() + 1);
+            // call 1 is the first stage at t0; calls 2..=7 the first trial
+            if (2..=7).contains(&calls.get()) {
+                [Real::NAN]
+            } else {
+                [-x[0]]
+            }
+        };
+        let mut s = Dopri5::new(1e-8, 1e-10);
+        s.h_suggest = 5.0 * h_min;
+        let mut x = [1.0];
+        let st = s.advance(&mut f, 0.0, 1.0, &mut x).unwrap();
+        assert_eq!(st.rejected, 1, "{st:?}");
+        assert!((x[0] - Real::exp(-1.0)).abs() < 1e-8, "{x:?}");
+    }
+
+    /// A right-hand side that is finite at every stage of a step but not at its end point
+    /// (the FSAL stage f(t_new, x_new)) makes the trial non-finite like any other stage: it
+    /// is retried shorter and reported as [`IntegrateError::NonFinite`] once the step cannot
+    /// shrink further, not as a step-size underflow.
+    #[test]
+    fn a_non_finite_end_point_derivative_is_reported_as_non_finite() {
+        let calls = std::cell::Cell::new(0u32);
+        let mut f = |_t: Real, x: &[Real; 1]| {
+            calls.set(calls.get() + 1);
+            // with a carried step (no HINIT probe), trial m's last evaluation is call 6m + 1
+            let n = calls.get();
+            if n > 1 && (n - 1) % 6 == 0 {
+                [Real::NAN]
+            } else {
+                [-x[0]]
+            }
+        };
+        let mut s = Dopri5::new(1e-8, 1e-10);
+        s.h_suggest = 0.1;
+        let mut x = [1.0];
+        match s.advance(&mut f, 0.0, 1.0, &mut x) {
+            Err(IntegrateError::NonFinite { t, index }) => {
+                assert_eq!(index, 0);
+                assert!(t > 0.0 && t < 1e-13, "at t = {t}");
+            }
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(x, [1.0], "the last accepted state is kept");
+    }
+
     /// `From` picks the method given, and the enum's `reset` reaches Dormand–Prince's
     /// carried step.
     #[test]
