@@ -124,6 +124,56 @@ pub fn dot_self(a: &DualVec2) -> Dual {
 mod tests {
     use super::*;
 
+    /// Each operation's value is the plain `f64` operation and its derivative the rule of
+    /// calculus, checked at points of both signs with derivative parts that are not 1, so
+    /// that every term (and which operand it takes) shows in the result.
+    #[test]
+    fn each_operation_is_its_value_and_its_derivative_rule() {
+        let (a, da, b, db) = (1.75, -0.625, -2.5, 3.25);
+        let (x, y) = (Dual::new(a, da), Dual::new(b, db));
+        let same = |d: Dual, re: Real, du: Real, what: &str| {
+            assert_eq!(d.re, re, "{what}: value");
+            assert!(
+                (d.du - du).abs() <= 1e-14 * du.abs().max(1.0),
+                "{what}: {} vs {du}",
+                d.du
+            );
+        };
+        same(x + y, a + b, da + db, "+");
+        let mut z = x;
+        z += y;
+        same(z, a + b, da + db, "+=");
+        same(x - y, a - b, da - db, "−");
+        same(y - x, b - a, db - da, "− swapped");
+        same(x * y, a * b, a * db + da * b, "·");
+        same(x / y, a / b, (da * b - a * db) / (b * b), "/");
+        same(y / x, b / a, (db * a - b * da) / (a * a), "/ swapped");
+        same(-x, -a, -da, "neg");
+        same(x.scale(-3.0), -3.0 * a, -3.0 * da, "scale");
+        same(x.sqrt(), a.sqrt(), da / (2.0 * a.sqrt()), "sqrt");
+        same(Dual::new(0.0, 2.0).sqrt(), 0.0, 0.0, "sqrt at 0");
+        same(x.ln(), a.ln(), da / a, "ln");
+        same(x.ln_1p(), a.ln_1p(), da / (1.0 + a), "ln_1p");
+        let small = Dual::new(-0.25, 1.5);
+        same(
+            small.ln_1p(),
+            (-0.25 as Real).ln_1p(),
+            1.5 / 0.75,
+            "ln_1p of a negative",
+        );
+        same(y.powi(3), b * b * b, 3.0 * b * b * db, "powi 3");
+        same(y.powi(2), b * b, 2.0 * b * db, "powi 2");
+        same(x.powf(0.7), a.powf(0.7), 0.7 * a.powf(-0.3) * da, "powf");
+        same(
+            dot_self(&[x, y]),
+            a * a + b * b,
+            2.0 * (a * da + b * db),
+            "dot_self",
+        );
+        assert_eq!(Dual::constant(a), Dual::new(a, 0.0));
+        assert_eq!(Dual::default(), Dual::new(0.0, 0.0));
+    }
+
     #[test]
     fn chain_rule_matches_analytic() {
         // f(t) = ln(1 + t²)·sqrt(t) at t = 0.7
