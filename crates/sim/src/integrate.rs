@@ -813,17 +813,17 @@ mod tests {
     }
 
     /// The starting step is Hairer's HINIT (HNW I, §II.4), computed here by hand from its
-    /// definition, in both directions of time, with the span clipping it and with the two
-    /// fallbacks (a zero state, a zero derivative).
+    /// definition, in both directions of time, with the span clipping it, with the two
+    /// fallbacks (a zero state, a zero derivative) and their thresholds met exactly, with
+    /// the 100·h0 cap binding, and on a right-hand side that depends on t.
     #[test]
     fn dopri5_starting_step_is_hairers_hinit() {
-        let (rtol, atol) = (1e-6, 1e-9);
-        let s = Dopri5::new(rtol, atol);
+        type F<'a> = &'a dyn Fn(Real, [Real; 2]) -> [Real; 2];
         let rms = |v: [Real; 2]| ((v[0] * v[0] + v[1] * v[1]) / 2.0).sqrt();
-        let hinit = |x0: [Real; 2], f: &dyn Fn([Real; 2]) -> [Real; 2], t0: Real, t1: Real| {
+        let hinit = |s: &Dopri5, x0: [Real; 2], f: F, t0: Real, t1: Real| {
             let (dir, span) = ((t1 - t0).signum(), (t1 - t0).abs());
-            let sc = [atol + rtol * x0[0].abs(), atol + rtol * x0[1].abs()];
-            let f0 = f(x0);
+            let sc = [s.atol + s.rtol * x0[0].abs(), s.atol + s.rtol * x0[1].abs()];
+            let f0 = f(t0, x0);
             let d0 = rms([x0[0] / sc[0], x0[1] / sc[1]]);
             let d1 = rms([f0[0] / sc[0], f0[1] / sc[1]]);
             let h0 = if d0 < 1e-10 || d1 < 1e-10 {
@@ -832,7 +832,10 @@ mod tests {
                 0.01 * d0 / d1
             }
             .min(span);
-            let f1 = f([x0[0] + dir * h0 * f0[0], x0[1] + dir * h0 * f0[1]]);
+            let f1 = f(
+                t0 + dir * h0,
+                [x0[0] + dir * h0 * f0[0], x0[1] + dir * h0 * f0[1]],
+            );
             let d2 = rms([(f1[0] - f0[0]) / sc[0], (f1[1] - f0[1]) / sc[1]]) / h0;
             let d12 = d1.max(d2);
             let h1 = if d12 <= 1e-15 {
@@ -842,23 +845,36 @@ mod tests {
             };
             (100.0 * h0).min(h1).min(span)
         };
-        let osc = |x: [Real; 2]| [x[1], -4.0 * x[0]];
+        let mixed = Dopri5::new(1e-6, 1e-9);
+        // with rtol = 0 and atol = 1 the norms are the plain RMS: d0 = |v| for x0 = [v, v]
+        let plain = Dopri5::new(0.0, 1.0);
+        let osc = |_: Real, x: [Real; 2]| [x[1], -4.0 * x[0]];
         // stiff enough that the probe's estimate of ‖f'‖ decides, and nonlinear, so that the
         // direction of the Euler probe step matters
-        let quad = |x: [Real; 2]| [x[1], -400.0 * x[0] * x[0]];
-        let still = |_: [Real; 2]| [0.0, 0.0];
-        for (x0, f, span) in [
-            ([1.0, 0.5], &osc as &dyn Fn([Real; 2]) -> [Real; 2], 10.0),
-            ([0.5, 1.0], &quad, 10.0),
-            ([3.0, -2.0], &osc, 1e-4),
-            ([0.0, 0.0], &osc, 10.0),
-            ([1.0, 0.5], &still, 10.0),
+        let quad = |_: Real, x: [Real; 2]| [x[1], -400.0 * x[0] * x[0]];
+        let forced = |t: Real, x: [Real; 2]| [x[1], -4.0 * x[0] + t];
+        let still = |_: Real, _: [Real; 2]| [0.0, 0.0];
+        let tiny = |_: Real, _: [Real; 2]| [1e-10, 1e-10];
+        let unit = |_: Real, _: [Real; 2]| [1.0, 1.0];
+        for (s, x0, f, span) in [
+            (&mixed, [1.0, 0.5], &osc as F, 10.0),
+            (&mixed, [0.5, 1.0], &quad, 10.0),
+            (&mixed, [0.5, 1.0], &quad, 2.0),
+            (&mixed, [0.5, 1.0], &forced, 2.0),
+            (&mixed, [3.0, -2.0], &osc, 1e-4),
+            (&mixed, [0.0, 0.0], &osc, 10.0),
+            (&mixed, [1.0, 0.5], &still, 10.0),
+            // d0 and d1 exactly at the fallback's threshold 1e-10: not below it
+            (&plain, [1e-10, 1e-10], &unit, 10.0),
+            (&plain, [1.0, 1.0], &tiny, 10.0),
+            // a small state with a large derivative: h0 = 1e-8, and 100·h0 is the minimum
+            (&plain, [1e-6, 1e-6], &unit, 10.0),
         ] {
             for (t0, t1) in [(0.0, span), (5.0, 5.0 - span)] {
-                let want = hinit(x0, f, t0, t1);
-                let mut rhs = |_: Real, x: &[Real; 2]| f(*x);
+                let want = hinit(s, x0, f, t0, t1);
+                let mut rhs = |t: Real, x: &[Real; 2]| f(t, *x);
                 let mut stats = StepStats::default();
-                let f0 = f(x0);
+                let f0 = f(t0, x0);
                 let got = s.initial_step(&mut rhs, t0, t1, &x0, &f0, &mut stats);
                 assert!(
                     (got - want).abs() <= 1e-13 * want,
@@ -867,6 +883,10 @@ mod tests {
                 assert_eq!(stats.rhs_evals, 1);
             }
         }
+        // the cases above are the ones meant: the threshold cases take the formula, and
+        // the cap binds
+        assert!((hinit(&plain, [1e-10, 1e-10], &unit, 0.0, 10.0) - 1e-10).abs() < 1e-22);
+        assert!((hinit(&plain, [1e-6, 1e-6], &unit, 0.0, 10.0) - 1e-6).abs() < 1e-18);
     }
 
     /// A carried step longer than the interval is cut to the interval first: what the

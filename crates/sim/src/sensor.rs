@@ -299,6 +299,212 @@ mod tests {
         assert!((mean[1] + 0.25).abs() < 0.01, "{mean:?}");
     }
 
+    /// Each bound of `[sensor]`: a bad value is refused naming its field, a value on the
+    /// valid side of the bound is kept.
+    #[test]
+    fn sensor_settings_are_checked_field_by_field() {
+        let ok = SensorConfig {
+            kind: SensorKind::Encoder,
+            ..Default::default()
+        };
+        assert_eq!(ok.validate(), Ok(()));
+        let with = |f: &dyn Fn(&mut SensorConfig)| {
+            let mut c = ok;
+            f(&mut c);
+            c.validate()
+        };
+        for (counts, good) in [([0, 8192], false), ([4096, 0], false), ([1, 1], true)] {
+            let r = with(&|c| c.counts_per_rev = counts);
+            assert_eq!(r.is_ok(), good, "counts {counts:?}: {r:?}");
+            if let Err(e) = r {
+                assert_eq!(e.field(), "counts_per_rev");
+            }
+        }
+        for (fc, good) in [
+            (0.0, false),
+            (-1.0, false),
+            (Real::NAN, false),
+            (Real::INFINITY, false),
+            (1e-300, true),
+            (5e3, true),
+        ] {
+            let r = with(&|c| c.rate_cutoff_hz = fc);
+            assert_eq!(r.is_ok(), good, "cut-off {fc}: {r:?}");
+            if let Err(e) = r {
+                assert_eq!(e.field(), "rate_cutoff_hz");
+            }
+        }
+        for (sd, good) in [
+            ([-1e-9, 0.0], false),
+            ([0.0, -1.0], false),
+            ([Real::NAN, 0.0], false),
+            ([0.0, Real::INFINITY], false),
+            ([0.0, 0.0], true),
+            ([0.01, 1.0], true),
+        ] {
+            let r = with(&|c| c.noise_std = sd);
+            assert_eq!(r.is_ok(), good, "noise {sd:?}: {r:?}");
+            if let Err(e) = r {
+                assert_eq!(e.field(), "noise_std");
+            }
+        }
+    }
+
+    /// An encoder fine enough that its rounding is negligible, so what it reports minus the
+    /// true angle is the noise.
+    fn noise_samples(std: [Real; 2], n: usize) -> Vec<[Real; 2]> {
+        let cfg = SensorConfig {
+            kind: SensorKind::Encoder,
+            counts_per_rev: [u32::MAX; 2],
+            noise_std: std,
+            seed: 7,
+            ..Default::default()
+        };
+        let mut e = Encoder::new(&cfg);
+        let res = resolution(cfg.counts_per_rev);
+        let q = [0.3, -1.2];
+        (0..n)
+            .map(|_| {
+                let c = e.counts(q);
+                [c[0] as Real * res[0] - q[0], c[1] as Real * res[1] - q[1]]
+            })
+            .collect()
+    }
+
+    /// The angle noise is zero-mean Gaussian with the standard deviation asked for, per
+    /// axis, the two axes uncorrelated (n = 40 000: the bounds are about 4 standard errors).
+    #[test]
+    fn encoder_noise_is_gaussian_with_the_requested_spread() {
+        let std = [0.01, 0.002];
+        let n = 40_000;
+        let s = noise_samples(std, n);
+        let nf = n as Real;
+        for i in 0..2 {
+            let mean = s.iter().map(|v| v[i]).sum::<Real>() / nf;
+            let sd = (s.iter().map(|v| (v[i] - mean).powi(2)).sum::<Real>() / nf).sqrt();
+            assert!(
+                mean.abs() < 4.0 * std[i] / nf.sqrt(),
+                "axis {i}: mean {mean}"
+            );
+            assert!((sd / std[i] - 1.0).abs() < 0.015, "axis {i}: sd {sd}");
+            // the shape: P(|n| < σ) = 0.6827, P(|n| < 2σ) = 0.9545, P(|n| < 3σ) = 0.9973
+            for (k, p) in [(1.0, 0.6827), (2.0, 0.9545), (3.0, 0.9973)] {
+                let f = s.iter().filter(|v| v[i].abs() < k * std[i]).count() as Real / nf;
+                let se = (p * (1.0 - p) / nf).sqrt();
+                assert!(
+                    (f - p).abs() < 4.0 * se,
+                    "axis {i}: P(|n| < {k}σ) = {f}, not {p}"
+                );
+            }
+        }
+        let corr = s.iter().map(|v| v[0] * v[1]).sum::<Real>() / nf / (std[0] * std[1]);
+        assert!(corr.abs() < 4.0 / nf.sqrt(), "correlation {corr}");
+    }
+
+    /// The noise is reproducible from the seed: the Box–Muller transform of the seed's
+    /// ChaCha8 stream, `n = sqrt(−2 ln u1) cos(2π u2)` with u1 in (0, 1] from the top 53 bits
+    /// of one draw plus one, u2 in [0, 1) from the next draw's, to the bit; and `reset`
+    /// restarts it.
+    #[test]
+    fn encoder_noise_is_box_muller_on_the_seeds_stream() {
+        let cfg = SensorConfig {
+            kind: SensorKind::Encoder,
+            noise_std: [1.0, 1.0],
+            seed: 42,
+            ..Default::default()
+        };
+        let mut e = Encoder::new(&cfg);
+        let mut rng = ChaCha8Rng::seed_from_u64(42);
+        let ulp = Real::powi(2.0, -53);
+        let draws: Vec<Real> = (0..1000).map(|_| e.gaussian()).collect();
+        for (k, &got) in draws.iter().enumerate() {
+            let u1 = (rng.next_u64() / 2048 + 1) as Real * ulp;
+            let u2 = (rng.next_u64() / 2048) as Real * ulp;
+            let want = (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos();
+            assert_eq!(got.to_bits(), want.to_bits(), "draw {k}: {got} vs {want}");
+        }
+        e.reset();
+        assert_eq!(e.gaussian(), draws[0]);
+    }
+
+    /// The counts are `round((angle + σ·n) / resolution)` with n the seed's Box–Muller
+    /// stream, to the count; an axis without noise takes no draws from it, so the other
+    /// axis's noise is the stream's first values whichever axis carries it.
+    #[test]
+    fn encoder_counts_add_the_seeds_noise_to_the_noisy_axis_only() {
+        let q = [0.3, -1.2];
+        for std in [[0.0, 0.05], [0.05, 0.0], [0.02, 0.03]] {
+            let cfg = SensorConfig {
+                kind: SensorKind::Encoder,
+                noise_std: std,
+                seed: 9,
+                ..Default::default()
+            };
+            let mut e = Encoder::new(&cfg);
+            let mut stream = Encoder::new(&cfg);
+            let res = resolution(cfg.counts_per_rev);
+            for k in 0..500 {
+                let c = e.counts(q);
+                for i in 0..2 {
+                    let noise = if std[i] > 0.0 {
+                        std[i] * stream.gaussian()
+                    } else {
+                        0.0
+                    };
+                    let want = ((q[i] + noise) / res[i]).round() as i64;
+                    assert_eq!(c[i], want, "σ = {std:?}, sample {k}, axis {i}");
+                }
+            }
+        }
+    }
+
+    /// After lost samples the rate filter advances over the whole gap: the difference is
+    /// divided by `periods · Ts` and the filter's factor is `a^periods`; `reset` forgets the
+    /// previous angle and rate, and the model reports its resolution.
+    #[test]
+    fn encoder_model_measures_across_a_gap_and_resets() {
+        let cfg = SensorConfig {
+            kind: SensorKind::Encoder,
+            rate_cutoff_hz: 30.0,
+            ..Default::default()
+        };
+        let ts = 1e-3;
+        let mut m = EncoderModel::new(&cfg, ts);
+        let res = resolution(cfg.counts_per_rev);
+        assert_eq!(m.resolution(), res);
+        let a = (-std::f64::consts::TAU * 30.0 * ts).exp();
+        let first = m.measure([100, -40], 1);
+        assert_eq!(first.q2, Vec2::zeros(), "no earlier sample: at rest");
+        let one = m.measure([103, -38], 1);
+        let r1 = [3.0 * res[0] / ts * (1.0 - a), 2.0 * res[1] / ts * (1.0 - a)];
+        for i in 0..2 {
+            assert!(
+                (one.q2[i] - r1[i]).abs() < 1e-12 * r1[i].abs(),
+                "{:?} vs {r1:?}",
+                one.q2
+            );
+        }
+        let gap = m.measure([115, -26], 3);
+        let a3 = a * a * a;
+        for (i, dc) in [12.0, 12.0].into_iter().enumerate() {
+            let want = r1[i] * a3 + dc * res[i] / (3.0 * ts) * (1.0 - a3);
+            assert!(
+                (gap.q2[i] - want).abs() < 1e-12 * want.abs(),
+                "{:?}: {want}",
+                gap.q2
+            );
+            assert_eq!(gap.q1[i], [115.0, -26.0][i] * res[i]);
+        }
+        m.reset();
+        let again = m.measure([500, 7], 1);
+        assert_eq!(
+            again.q2,
+            Vec2::zeros(),
+            "reset forgets the rate and the angle"
+        );
+        assert_eq!(again.q1, Vec2::new(500.0 * res[0], 7.0 * res[1]));
+    }
+
     #[test]
     fn ideal_sensor_is_exact() {
         let mut s = Sensor::new(&SensorConfig::default(), 1e-3);
