@@ -505,6 +505,24 @@ mod tests {
         assert_eq!(again.q1, Vec2::new(500.0 * res[0], 7.0 * res[1]));
     }
 
+    /// `Sensor::reset` restarts both halves of the encoder: the noise sequence and the rate
+    /// filter's history, so a second run measures what the first did.
+    #[test]
+    fn a_reset_sensor_measures_the_same_sequence_again() {
+        let cfg = SensorConfig {
+            kind: SensorKind::Encoder,
+            noise_std: [0.003, 0.001],
+            ..Default::default()
+        };
+        let mut s = Sensor::new(&cfg, 1e-3);
+        let path = |k: usize| [0.1 + 1e-3 * k as Real, -0.05 * k as Real * 1e-3, 1.0, -0.05];
+        let first: Vec<[Real; 4]> = (0..200).map(|k| s.measure(&path(k)).to_array()).collect();
+        s.reset();
+        let again: Vec<[Real; 4]> = (0..200).map(|k| s.measure(&path(k)).to_array()).collect();
+        assert_eq!(first, again);
+        assert!(first.iter().any(|y| y[2] != 0.0), "the rates moved");
+    }
+
     #[test]
     fn ideal_sensor_is_exact() {
         let mut s = Sensor::new(&SensorConfig::default(), 1e-3);
