@@ -462,6 +462,25 @@ mod tests {
             [-0.5, 0.0, 0.5, 1.0].iter().map(|&v| [v; 8]).collect();
         let n = RbfNetwork::new(4, &CenterSpec::Explicit(even), 16.0).unwrap();
         assert!(n.geometric.is_some());
+        // evenly spaced up to the rounding of their decimal spelling, far from the origin:
+        // the tolerance scales with the centres' magnitude (8 ε · max |v|)
+        let far: heapless::Vec<[Real; 8], MAX_NODES> = (0..16)
+            .map(|j| [(7777.0 + 7.0 * j as Real) / 10.0; 8])
+            .collect();
+        let uneven_by_rounding = far
+            .iter()
+            .enumerate()
+            .any(|(j, c)| c[0] != far[0][0] + j as Real * ((far[15][0] - far[0][0]) / 15.0));
+        assert!(uneven_by_rounding, "the test's premise");
+        let n = RbfNetwork::new(16, &CenterSpec::Explicit(far), 16.0).unwrap();
+        assert!(n.geometric.is_some());
+        // and near the origin a gap of 1e-10 relative is not rounding
+        let near: heapless::Vec<[Real; 8], MAX_NODES> = [0.0, 1e-3, 2e-3 * (1.0 + 1e-10), 3e-3]
+            .iter()
+            .map(|&v| [v; 8])
+            .collect();
+        let n = RbfNetwork::new(4, &CenterSpec::Explicit(near), 16.0).unwrap();
+        assert!(n.on_diagonal && n.geometric.is_none());
         // So narrow that the powers could overflow: the direct form.
         let narrow = RbfNetwork::new(256, &CenterSpec::default(), 1e-4).unwrap();
         assert!(narrow.geometric.is_none());
