@@ -481,6 +481,20 @@ mod tests {
             .collect();
         let n = RbfNetwork::new(4, &CenterSpec::Explicit(near), 16.0).unwrap();
         assert!(n.on_diagonal && n.geometric.is_none());
+        // The geometric form is kept up to |ln ρ|·(N − 1) = 8 d² (N − 1)/b² = 600 at the
+        // centres' range: just wider than that width it is used, just narrower it is not.
+        for nodes in [256usize, 5] {
+            let d = 2.0 / (nodes - 1) as Real;
+            let b2_edge = 8.0 * d * d * (nodes - 1) as Real / GEOMETRIC_MAX_LOG;
+            for (factor, used) in [(1.001, true), (0.999, false)] {
+                let n = RbfNetwork::new(nodes, &CenterSpec::default(), b2_edge * factor).unwrap();
+                assert_eq!(
+                    n.geometric.is_some(),
+                    used,
+                    "{nodes} nodes, b² = {factor} × the edge"
+                );
+            }
+        }
         // So narrow that the powers could overflow: the direct form.
         let narrow = RbfNetwork::new(256, &CenterSpec::default(), 1e-4).unwrap();
         assert!(narrow.geometric.is_none());
