@@ -411,6 +411,49 @@ mod tests {
         }
     }
 
+    /// Near a centre of a narrow network the basis keeps full precision: the spread about
+    /// the mean is summed as squares `(z_k − m)²` (no cancellation), so Φ is within a few
+    /// ulps of `e^(−‖Z − c‖²/b²)`, in the geometric form (evenly spaced centres) and the
+    /// direct one (uneven centres). Here z = c ± a with 0.5 ± a exact, so the distance is
+    /// 8a² to rounding; a difference of squares `(z_k + m)(z_k − m)` would be off by tens of
+    /// ulps (its terms are about a, its sum 8a²).
+    #[test]
+    fn the_basis_is_accurate_to_a_few_ulps_near_a_centre() {
+        let b2 = 1e-3;
+        let even: heapless::Vec<[Real; 8], MAX_NODES> =
+            [0.5, 0.6, 0.7].iter().map(|&v| [v; 8]).collect();
+        let uneven: heapless::Vec<[Real; 8], MAX_NODES> =
+            [0.5, 0.6, 0.75].iter().map(|&v| [v; 8]).collect();
+        let geometric = RbfNetwork::new(3, &CenterSpec::Explicit(even), b2).unwrap();
+        let direct = RbfNetwork::new(3, &CenterSpec::Explicit(uneven), b2).unwrap();
+        assert!(geometric.geometric.is_some() && direct.geometric.is_none());
+        let ulp = Real::powi(2.0, -53);
+        let mut buf = [0.0; MAX_NODES];
+        for i in 0..200 {
+            // a from 0.003 to 0.015, a multiple of 2^−53
+            let a = libm::round((0.003 + 0.012 * i as Real / 199.0) / ulp) * ulp;
+            let z = [
+                0.5 + a,
+                0.5 - a,
+                0.5 + a,
+                0.5 - a,
+                0.5 + a,
+                0.5 - a,
+                0.5 + a,
+                0.5 - a,
+            ];
+            let want = libm::exp(-(8.0 * a * a) / b2);
+            for net in [&geometric, &direct] {
+                let got = net.basis(&z, &mut buf)[0];
+                let ulps = got.to_bits().abs_diff(want.to_bits());
+                assert!(
+                    ulps <= 8,
+                    "a = {a}: Φ = {got:e}, e^(−8a²/b²) = {want:e}: {ulps} ulps"
+                );
+            }
+        }
+    }
+
     #[test]
     fn geometric_form_agrees_with_the_direct_form() {
         // Random inputs (a fixed LCG), node counts and widths; the geometric form must be the
@@ -494,6 +537,28 @@ mod tests {
                     "{nodes} nodes, b² = {factor} × the edge"
                 );
             }
+        }
+        // Per input, the geometric form is used while |ln ρ|·(N − 1) ≤ 600 at the input's
+        // own offset r from the nearest centre (one past the end here, on the diagonal):
+        // at r = 600 b²/(16 d (N − 1)) = 0.1875 for 64 nodes of b² = 0.01. Just inside, the
+        // result is the geometric form (it differs from the direct one by rounding in some
+        // node); just outside, the direct form to the bit.
+        let narrowish = RbfNetwork::new(64, &CenterSpec::default(), 0.01).unwrap();
+        assert!(narrowish.geometric.is_some());
+        let (mut a, mut b) = ([0.0; MAX_NODES], [0.0; MAX_NODES]);
+        for (r, geometric) in [(0.1875 * 0.999, true), (0.1875 * 1.001, false)] {
+            let z = [1.0 + r; 8];
+            let g = narrowish.basis(&z, &mut a);
+            let d = narrowish.basis_direct(&z, &mut b);
+            assert!(
+                d[63] > 1e-20 && d[40] > 0.0,
+                "r = {r}: the nearest nodes are not 0"
+            );
+            let same = g
+                .iter()
+                .zip(d.iter())
+                .all(|(x, y)| x.to_bits() == y.to_bits());
+            assert_eq!(!same, geometric, "r = {r}");
         }
         // So narrow that the powers could overflow: the direct form.
         let narrow = RbfNetwork::new(256, &CenterSpec::default(), 1e-4).unwrap();
