@@ -323,6 +323,72 @@ mod tests {
         assert_eq!(c.qd_dot, Vec2::zeros());
     }
 
+    /// A sine reference is `offset_i + a_i sin(ω_i t + φ_i)` with its analytic derivatives
+    /// on each axis, whether the axes share ω and φ (one sine and cosine serve both) or
+    /// not, with phases and offsets that are not 0.
+    #[test]
+    fn a_sine_reference_is_its_formula_on_each_axis() {
+        let by_hand = |a: Real, w: Real, p: Real, off: Real, t: Real| {
+            let (s, c) = (libm::sin(w * t + p), libm::cos(w * t + p));
+            [off + a * s, a * w * c, -a * w * w * s, -a * w * w * w * c]
+        };
+        for (omega, phase) in [
+            ([1.3, 1.3], [0.4, 0.4]),  // shared
+            ([1.3, 0.7], [0.4, 0.4]),  // ω differs
+            ([1.3, 1.3], [0.4, -1.1]), // φ differs
+            ([0.5, 2.0], [0.0, 0.9]),  // both
+        ] {
+            let (amplitude, offset) = ([0.2, -0.35], [0.05, -0.1]);
+            let r = Reference::Sine {
+                amplitude,
+                omega,
+                phase,
+                offset,
+            };
+            for t in [0.0, 0.37, 2.5, 11.0] {
+                let got = r.sample(t);
+                for i in 0..2 {
+                    let want = by_hand(amplitude[i], omega[i], phase[i], offset[i], t);
+                    let have = [got.qd[i], got.qd_dot[i], got.qd_ddot[i], got.qd_dddot[i]];
+                    for k in 0..4 {
+                        assert!(
+                            (have[k] - want[k]).abs() < 1e-15,
+                            "ω {omega:?}, φ {phase:?}, t {t}, axis {i}, derivative {k}: {} vs {}",
+                            have[k],
+                            want[k]
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    /// The smoothed step's derivatives scale with 1/rise, 1/rise², 1/rise³ (checked
+    /// against finite differences at rises other than 2, where rise² = 2·rise), and are
+    /// exactly 0 from `time + rise` on and up to `time`, including at `t = time + rise`
+    /// computed in floating point, where `(t − time)/rise` rounds to just below 1.
+    #[test]
+    fn the_step_is_flat_outside_its_rise() {
+        for (time, rise) in [(0.5, 0.8), (0.3, 0.6), (0.7, 0.1), (0.0, 3.0)] {
+            let r = Reference::Step {
+                initial: [0.1, 0.4],
+                final_value: [-0.2, 0.9],
+                time,
+                rise,
+            };
+            let inside: [Real; 3] = core::array::from_fn(|k| time + rise * (0.2 + 0.3 * k as Real));
+            check_derivatives(&r, &inside);
+            for t in [time - 1.0, time, time + rise, time + rise + 1.0] {
+                let s = r.sample(t);
+                for v in [s.qd_dot, s.qd_ddot, s.qd_dddot] {
+                    assert_eq!(v, Vec2::zeros(), "time {time}, rise {rise}, t = {t}");
+                }
+            }
+        }
+        // the rounding case above is real
+        assert!((0.3 + 0.6 - 0.3) / 0.6 < 1.0);
+    }
+
     #[test]
     fn paper_reference_values() {
         let s = Reference::default().sample(core::f64::consts::FRAC_PI_2);

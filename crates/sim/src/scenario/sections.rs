@@ -201,6 +201,36 @@ pub struct Case {
 mod tests {
     use super::*;
 
+    /// `[reference]` keys left out take the paper's values: a sine of amplitudes
+    /// (π/18, π/12) rad at 1 rad/s with no phase or offset, and a step of 1 s rise.
+    #[test]
+    fn reference_keys_left_out_are_the_papers() {
+        use helictl_core::reference::Reference;
+        let sine: Reference = toml::from_str("kind = \"sine\"").unwrap();
+        assert_eq!(sine, Reference::default());
+        let Reference::Sine {
+            amplitude, omega, ..
+        } = sine
+        else {
+            unreachable!()
+        };
+        assert_eq!(
+            amplitude,
+            [std::f64::consts::PI / 18.0, std::f64::consts::PI / 12.0]
+        );
+        assert_eq!(omega, [1.0, 1.0]);
+        let step: Reference = toml::from_str("kind = \"step\"\nfinal = [0.1, 0.2]").unwrap();
+        assert_eq!(
+            step,
+            Reference::Step {
+                initial: [0.0, 0.0],
+                final_value: [0.1, 0.2],
+                time: 0.0,
+                rise: 1.0
+            }
+        );
+    }
+
     /// `[plant]` has a key for every parameter of the one list, in its order, and no other.
     #[test]
     fn plant_config_has_every_parameter() {
