@@ -363,6 +363,57 @@ mod tests {
         }
     }
 
+    /// A multisine is its offset plus the sum of its terms, each with its derivatives.
+    #[test]
+    fn a_multisine_is_the_sum_of_its_terms() {
+        let terms: heapless::Vec<SineTerm, MAX_TERMS> = [
+            SineTerm {
+                amplitude: [0.1, 0.2],
+                omega: 1.5,
+                phase: [0.3, 0.0],
+            },
+            SineTerm {
+                amplitude: [0.05, -0.01],
+                omega: 4.0,
+                phase: [0.0, 1.0],
+            },
+            SineTerm {
+                amplitude: [0.02, 0.03],
+                omega: 0.25,
+                phase: [-2.0, 0.5],
+            },
+        ]
+        .into_iter()
+        .collect();
+        let offset = [0.1, -0.2];
+        let r = Reference::Multisine {
+            terms: terms.clone(),
+            offset,
+        };
+        for t in [0.0, 0.9, 7.3] {
+            let got = r.sample(t);
+            for i in 0..2 {
+                let mut want = [offset[i], 0.0, 0.0, 0.0];
+                for term in &terms {
+                    let (a, w) = (term.amplitude[i], term.omega);
+                    let x = w * t + term.phase[i];
+                    let (s, c) = (libm::sin(x), libm::cos(x));
+                    want[0] += a * s;
+                    want[1] += a * w * c;
+                    want[2] -= a * w * w * s;
+                    want[3] -= a * w * w * w * c;
+                }
+                let have = [got.qd[i], got.qd_dot[i], got.qd_ddot[i], got.qd_dddot[i]];
+                for k in 0..4 {
+                    assert!(
+                        (have[k] - want[k]).abs() < 1e-15,
+                        "t {t}, axis {i}, derivative {k}"
+                    );
+                }
+            }
+        }
+    }
+
     /// The smoothed step's derivatives scale with 1/rise, 1/rise², 1/rise³ (checked
     /// against finite differences at rises other than 2, where rise² = 2·rise), and are
     /// exactly 0 from `time + rise` on and up to `time`, including at `t = time + rise`
