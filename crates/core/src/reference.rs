@@ -327,6 +327,7 @@ mod tests {
     /// on each axis, whether the axes share ω and φ (one sine and cosine serve both) or
     /// not, with phases and offsets that are not 0.
     #[test]
+    #[allow(clippy::needless_range_loop)] // axes index several parallel arrays
     fn a_sine_reference_is_its_formula_on_each_axis() {
         let by_hand = |a: Real, w: Real, p: Real, off: Real, t: Real| {
             let (s, c) = (libm::sin(w * t + p), libm::cos(w * t + p));
@@ -365,6 +366,7 @@ mod tests {
 
     /// A multisine is its offset plus the sum of its terms, each with its derivatives.
     #[test]
+    #[allow(clippy::needless_range_loop)] // axes index several parallel arrays
     fn a_multisine_is_the_sum_of_its_terms() {
         let terms: heapless::Vec<SineTerm, MAX_TERMS> = [
             SineTerm {
@@ -437,7 +439,8 @@ mod tests {
             }
         }
         // the rounding case above is real
-        assert!((0.3 + 0.6 - 0.3) / 0.6 < 1.0);
+        let (time, rise) = core::hint::black_box((0.3, 0.6));
+        assert!((time + rise - time) / rise < 1.0);
     }
 
     #[test]

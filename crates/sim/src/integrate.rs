@@ -1072,7 +1072,7 @@ mod tests {
             calls.set(calls.get() + 1);
             // with a carried step (no HINIT probe), trial m's last evaluation is call 6m + 1
             let n = calls.get();
-            if n > 1 && (n - 1) % 6 == 0 {
+            if n > 1 && (n - 1).is_multiple_of(6) {
                 [Real::NAN]
             } else {
                 [-x[0]]
