@@ -225,7 +225,12 @@ for _ in $(seq 100); do
     [[ -z "${state}" || "${state}" != RUNNING ]] && break
     sleep 0.2
 done
-scontrol requeue "${job}_1"
+# Slurm may have ended the cancelled task through its own SIGTERM first, and the task's
+# trap then requeued it already; requeueing a pending task is refused ("pending execution").
+if ! scontrol requeue "${job}_1" 2>"${W}/requeue.err"; then
+    grep -qi "pending" "${W}/requeue.err" || { cat "${W}/requeue.err" >&2; exit 1; }
+    log "task 1 had requeued itself already"
+fi
 scontrol update JobId="${job}_1" StartTime=now >/dev/null 2>&1 || true
 log "task 1 requeued"
 scontrol release "${job}_2"
