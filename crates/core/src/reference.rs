@@ -323,16 +323,18 @@ mod tests {
         assert_eq!(c.qd_dot, Vec2::zeros());
     }
 
+    /// `a sin(ω t + φ)` and its first three derivatives from libm's sine and cosine.
+    fn sine_by_hand(a: Real, w: Real, p: Real, t: Real) -> [Real; 4] {
+        let (s, c) = (libm::sin(w * t + p), libm::cos(w * t + p));
+        [a * s, a * w * c, -a * w * w * s, -a * w * w * w * c]
+    }
+
     /// A sine reference is `offset_i + a_i sin(ω_i t + φ_i)` with its analytic derivatives
     /// on each axis, whether the axes share ω and φ (one sine and cosine serve both) or
     /// not, with phases and offsets that are not 0.
     #[test]
     #[allow(clippy::needless_range_loop)] // axes index several parallel arrays
     fn a_sine_reference_is_its_formula_on_each_axis() {
-        let by_hand = |a: Real, w: Real, p: Real, off: Real, t: Real| {
-            let (s, c) = (libm::sin(w * t + p), libm::cos(w * t + p));
-            [off + a * s, a * w * c, -a * w * w * s, -a * w * w * w * c]
-        };
         for (omega, phase) in [
             ([1.3, 1.3], [0.4, 0.4]),  // shared
             ([1.3, 0.7], [0.4, 0.4]),  // ω differs
@@ -349,7 +351,8 @@ mod tests {
             for t in [0.0, 0.37, 2.5, 11.0] {
                 let got = r.sample(t);
                 for i in 0..2 {
-                    let want = by_hand(amplitude[i], omega[i], phase[i], offset[i], t);
+                    let mut want = sine_by_hand(amplitude[i], omega[i], phase[i], t);
+                    want[0] += offset[i];
                     let have = [got.qd[i], got.qd_dot[i], got.qd_ddot[i], got.qd_dddot[i]];
                     for k in 0..4 {
                         assert!(
@@ -397,13 +400,10 @@ mod tests {
             for i in 0..2 {
                 let mut want = [offset[i], 0.0, 0.0, 0.0];
                 for term in &terms {
-                    let (a, w) = (term.amplitude[i], term.omega);
-                    let x = w * t + term.phase[i];
-                    let (s, c) = (libm::sin(x), libm::cos(x));
-                    want[0] += a * s;
-                    want[1] += a * w * c;
-                    want[2] -= a * w * w * s;
-                    want[3] -= a * w * w * w * c;
+                    let one = sine_by_hand(term.amplitude[i], term.omega, term.phase[i], t);
+                    for k in 0..4 {
+                        want[k] += one[k];
+                    }
                 }
                 let have = [got.qd[i], got.qd_dot[i], got.qd_ddot[i], got.qd_dddot[i]];
                 for k in 0..4 {

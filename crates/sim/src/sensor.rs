@@ -308,44 +308,35 @@ mod tests {
             ..Default::default()
         };
         assert_eq!(ok.validate(), Ok(()));
-        let with = |f: &dyn Fn(&mut SensorConfig)| {
+        type Set = fn(&mut SensorConfig);
+        let cases: [(&str, Set, bool); 15] = [
+            ("counts_per_rev", |c| c.counts_per_rev = [0, 8192], false),
+            ("counts_per_rev", |c| c.counts_per_rev = [4096, 0], false),
+            ("counts_per_rev", |c| c.counts_per_rev = [1, 1], true),
+            ("rate_cutoff_hz", |c| c.rate_cutoff_hz = 0.0, false),
+            ("rate_cutoff_hz", |c| c.rate_cutoff_hz = -1.0, false),
+            ("rate_cutoff_hz", |c| c.rate_cutoff_hz = Real::NAN, false),
+            (
+                "rate_cutoff_hz",
+                |c| c.rate_cutoff_hz = Real::INFINITY,
+                false,
+            ),
+            ("rate_cutoff_hz", |c| c.rate_cutoff_hz = 1e-300, true),
+            ("rate_cutoff_hz", |c| c.rate_cutoff_hz = 5e3, true),
+            ("noise_std", |c| c.noise_std = [-1e-9, 0.0], false),
+            ("noise_std", |c| c.noise_std = [0.0, -1.0], false),
+            ("noise_std", |c| c.noise_std = [Real::NAN, 0.0], false),
+            ("noise_std", |c| c.noise_std = [0.0, Real::INFINITY], false),
+            ("noise_std", |c| c.noise_std = [0.0, 0.0], true),
+            ("noise_std", |c| c.noise_std = [0.01, 1.0], true),
+        ];
+        for (i, (field, set, good)) in cases.into_iter().enumerate() {
             let mut c = ok;
-            f(&mut c);
-            c.validate()
-        };
-        for (counts, good) in [([0, 8192], false), ([4096, 0], false), ([1, 1], true)] {
-            let r = with(&|c| c.counts_per_rev = counts);
-            assert_eq!(r.is_ok(), good, "counts {counts:?}: {r:?}");
+            set(&mut c);
+            let r = c.validate();
+            assert_eq!(r.is_ok(), good, "case {i} ({field}): {c:?}: {r:?}");
             if let Err(e) = r {
-                assert_eq!(e.field(), "counts_per_rev");
-            }
-        }
-        for (fc, good) in [
-            (0.0, false),
-            (-1.0, false),
-            (Real::NAN, false),
-            (Real::INFINITY, false),
-            (1e-300, true),
-            (5e3, true),
-        ] {
-            let r = with(&|c| c.rate_cutoff_hz = fc);
-            assert_eq!(r.is_ok(), good, "cut-off {fc}: {r:?}");
-            if let Err(e) = r {
-                assert_eq!(e.field(), "rate_cutoff_hz");
-            }
-        }
-        for (sd, good) in [
-            ([-1e-9, 0.0], false),
-            ([0.0, -1.0], false),
-            ([Real::NAN, 0.0], false),
-            ([0.0, Real::INFINITY], false),
-            ([0.0, 0.0], true),
-            ([0.01, 1.0], true),
-        ] {
-            let r = with(&|c| c.noise_std = sd);
-            assert_eq!(r.is_ok(), good, "noise {sd:?}: {r:?}");
-            if let Err(e) = r {
-                assert_eq!(e.field(), "noise_std");
+                assert_eq!(e.field(), field, "case {i}");
             }
         }
     }
