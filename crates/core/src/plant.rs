@@ -394,16 +394,29 @@ impl PlantParams {
     /// latency of that chain is what the simulation waits for; hence also always inlined.
     #[inline(always)]
     pub fn accel(&self, x: &State, u: &Vec2) -> Vec2 {
-        let (s, c) = crate::math::sincos(x.q1[0]);
-        let (td, pd) = (x.q2[0], x.q2[1]);
+        self.with_input(u).accel(x)
+    }
+
+    /// The state-independent part of [`accel`](Self::accel) for an input `u` held fixed
+    /// (over a sample period, Eq. 8's zero-order hold): products of parameters and the
+    /// thrust torques `K u` of Eq. 1–2, computed once instead of at every evaluation of the
+    /// right-hand side. [`HeldAccel::accel`] is bitwise [`accel`](Self::accel).
+    #[inline(always)]
+    pub fn with_input(&self, u: &Vec2) -> HeldAccel {
         let ml2 = self.m * self.l * self.l;
-        let inv_jp = 1.0 / self.pitch_inertia();
-        let inv_jy = 1.0 / (self.j_d + ml2 * c * c);
-        let pitch = -self.m * self.g * self.l * c - self.d_f * td - ml2 * pd * pd * s * c
-            + (self.k_pp * u[0] + self.k_py * u[1]);
-        let yaw =
-            -self.d_d * pd + 2.0 * ml2 * pd * td * s * c + (self.k_yp * u[0] + self.k_yy * u[1]);
-        Vec2::new(pitch * inv_jp, yaw * inv_jy)
+        HeldAccel {
+            ml2,
+            two_ml2: 2.0 * ml2,
+            neg_mgl: -self.m * self.g * self.l,
+            d_f: self.d_f,
+            neg_d_d: -self.d_d,
+            j_d: self.j_d,
+            inv_jp: 1.0 / self.pitch_inertia(),
+            torque: [
+                self.k_pp * u[0] + self.k_py * u[1],
+                self.k_yp * u[0] + self.k_yy * u[1],
+            ],
+        }
     }
 
     /// The state derivative `ẋ = [q2, G + H u]` (Eq. 3–4).
@@ -425,6 +438,42 @@ impl PlantParams {
         let det = self.k_pp * self.k_yy - self.k_py * self.k_yp;
         let tau = self.m * self.g * self.l * libm::cos(theta);
         Vec2::new(self.k_yy * tau / det, -self.k_yp * tau / det)
+    }
+}
+
+/// The accelerations of Eq. 1–2 for one held input: [`PlantParams::with_input`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeldAccel {
+    /// `m l²`.
+    ml2: Real,
+    /// `2 m l²`.
+    two_ml2: Real,
+    /// `−m g l`.
+    neg_mgl: Real,
+    /// `D_f`.
+    d_f: Real,
+    /// `−D_d`.
+    neg_d_d: Real,
+    /// `J_d`.
+    j_d: Real,
+    /// `1 / (J_f + m l²)`.
+    inv_jp: Real,
+    /// The thrust torques `K u` (pitch, yaw).
+    torque: [Real; 2],
+}
+
+impl HeldAccel {
+    /// `q̇2 = G(q) + H(q) u` at state `x` (Eq. 4 with ΔG = ΔH = 0), as torques times inverse
+    /// inertias (see [`PlantParams::accel`]).
+    #[inline(always)]
+    pub fn accel(&self, x: &State) -> Vec2 {
+        let (s, c) = crate::math::sincos(x.q1[0]);
+        let (td, pd) = (x.q2[0], x.q2[1]);
+        let ml2 = self.ml2;
+        let inv_jy = 1.0 / (self.j_d + ml2 * c * c);
+        let pitch = self.neg_mgl * c - self.d_f * td - ml2 * pd * pd * s * c + self.torque[0];
+        let yaw = self.neg_d_d * pd + self.two_ml2 * pd * td * s * c + self.torque[1];
+        Vec2::new(pitch * self.inv_jp, yaw * inv_jy)
     }
 }
 

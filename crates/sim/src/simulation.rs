@@ -23,7 +23,7 @@ use helictl_core::Vec2;
 use crate::control::ControlPath;
 use crate::integrate::{IntegrateError, Integrator, Rhs};
 use crate::trace::{Sample, Trace};
-use crate::uncertainty::TruePlant;
+use crate::uncertainty::{HeldPlant, TruePlant};
 
 /// Names of the state components, for error messages.
 pub const STATE_NAMES: [&str; 4] = ["theta", "psi", "theta_dot", "psi_dot"];
@@ -180,11 +180,8 @@ pub struct RunReport {
     pub controller_violations: u64,
 }
 
-/// The true plant's right-hand side with the input `v` held over the sample period.
-struct HeldInput<'a> {
-    plant: &'a TruePlant,
-    v: Vec2,
-}
+/// The true plant's right-hand side with the input held over the sample period.
+struct HeldInput<'a>(HeldPlant<'a>);
 
 impl Rhs<4> for HeldInput<'_> {
     // Inlined into the integrators' stages (a closure would not be): a call would pass the
@@ -192,7 +189,7 @@ impl Rhs<4> for HeldInput<'_> {
     // bounds the integrator's speed.
     #[inline(always)]
     fn eval(&mut self, t: Real, x: &[Real; 4]) -> [Real; 4] {
-        self.plant.derivative(t, x, &self.v)
+        self.0.derivative(t, x)
     }
 }
 
@@ -248,7 +245,9 @@ impl Simulation {
                 x,
                 qd: [r.qd[0], r.qd[1]],
                 z1: [x[0] - r.qd[0], x[1] - r.qd[1]],
-                c: self.control.constraint.c(t),
+                // the controller's own c(t_k) when it evaluated one (the same bits): one
+                // e^(−ρt) per sample instead of two
+                c: diag.c.unwrap_or_else(|| self.control.constraint.c(t)),
                 u_cmd: [u[0], u[1]],
                 v_app: v,
                 theta_hat_norm: diag.theta_hat_norm,
@@ -259,10 +258,7 @@ impl Simulation {
                 first_switches = Some(self.control.actuator.switches());
             }
             done = k + 1;
-            let mut rhs = HeldInput {
-                plant: &self.plant,
-                v: Vec2::new(v[0], v[1]),
-            };
+            let mut rhs = HeldInput(self.plant.with_input(&Vec2::new(v[0], v[1])));
             let t1 = (k + 1) as Real * ts;
             match self.integrator.advance(&mut rhs, t, t1, &mut x) {
                 Ok(stats) => {
@@ -307,6 +303,69 @@ impl Simulation {
             rhs_evals,
             switches: [now[0] - first[0], now[1] - first[1]],
             controller_violations: self.control.diagnostics().violations,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use helictl_core::controller::{ControllerParams, OpenLoopParams, PdParams, ProposedParams};
+
+    use super::*;
+    use crate::scenario::{ControllerEntry, Scenario};
+
+    #[test]
+    fn the_recorded_funnel_is_the_constraint_at_each_sample_for_every_controller_kind() {
+        // A decaying funnel (c = 0.5 e^(−t) + 0.02), so c(t) takes an exponential per sample:
+        // the trace records the controller's own value where it has one, and that must be
+        // the constraint's c(t_k) to the bit, for every kind (open loop has none).
+        let mut s = Scenario::load(
+            "paper-sim",
+            &[
+                "sim.duration=0.5".into(),
+                "constraint.k=0.5".into(),
+                "constraint.rho=1.0".into(),
+                "initial.q1=[0.1, -0.1]".into(),
+            ],
+        )
+        .unwrap();
+        let hover = s.controller_context().plant.hover_voltages();
+        let extra = [
+            ControllerParams::ProposedUnconstrained(ProposedParams::default()),
+            ControllerParams::PdGravity(PdParams::default()),
+            ControllerParams::OpenLoop(OpenLoopParams {
+                voltage: [hover[0], hover[1]],
+                ..Default::default()
+            }),
+        ];
+        for params in extra {
+            s.controllers.push(ControllerEntry {
+                name: params.kind_name().to_string(),
+                params,
+            });
+        }
+        let kinds: Vec<&str> = s.controllers.iter().map(|e| e.params.kind_name()).collect();
+        for kind in ControllerParams::KINDS {
+            assert!(kinds.contains(&kind), "{kind} is not tested");
+        }
+        s.validate().unwrap();
+        for entry in &s.controllers {
+            let mut sim = crate::run::build(&s, entry).unwrap();
+            let mut rec = Recorder::with_capacity(s.sim.sample_period, sim.samples);
+            let report = sim.run(&mut rec);
+            assert!(report.termination.is_complete(), "{}", entry.name);
+            assert_eq!(rec.trace.samples.len(), 500);
+            for (k, sample) in rec.trace.samples.iter().enumerate() {
+                let want = s.constraint.c(k as Real * s.sim.sample_period);
+                assert_eq!(
+                    sample.c.to_bits(),
+                    want.to_bits(),
+                    "{} at k = {k}",
+                    entry.name
+                );
+            }
+            // the funnel narrows (0.52 → 0.5·e^(−0.499) + 0.02 ≈ 0.324)
+            assert!(rec.trace.samples[499].c < 0.33 && rec.trace.samples[0].c == 0.52);
         }
     }
 }

@@ -1,7 +1,7 @@
 //! The true plant: the nominal model with scaled parameters plus an additive disturbance
 //! acceleration `d(t)` on q̇2 (SPEC §1, the ΔG/ΔH of Eq. 4). The controller never sees it.
 
-use helictl_core::plant::{PlantParams, PlantScale, State};
+use helictl_core::plant::{HeldAccel, PlantParams, PlantScale, State};
 use helictl_core::{ParamError, Real, Vec2};
 use rand_chacha::ChaCha8Rng;
 use rand_core::{Rng, SeedableRng};
@@ -207,8 +207,33 @@ impl TruePlant {
     /// `simulation::HeldInput`).
     #[inline(always)]
     pub fn derivative(&self, t: Real, x: &[Real; 4], v: &Vec2) -> [Real; 4] {
-        let s = State::from_array(*x);
-        let a = self.params.accel(&s, v);
+        self.with_input(v).derivative(t, x)
+    }
+
+    /// The right-hand side with the input `v` held (over a sample period): the
+    /// state-independent terms formed once ([`PlantParams::with_input`]), then
+    /// [`HeldPlant::derivative`] per evaluation, bitwise [`derivative`](Self::derivative).
+    #[inline(always)]
+    pub fn with_input(&self, v: &Vec2) -> HeldPlant<'_> {
+        HeldPlant {
+            accel: self.params.with_input(v),
+            disturbance: &self.disturbance,
+        }
+    }
+}
+
+/// The true plant with its input held: [`TruePlant::with_input`].
+#[derive(Debug, Clone, Copy)]
+pub struct HeldPlant<'a> {
+    accel: HeldAccel,
+    disturbance: &'a DisturbanceSignal,
+}
+
+impl HeldPlant<'_> {
+    /// `ẋ = [q2, G + H v + d(t)]` at `(t, x)` for the held `v`.
+    #[inline(always)]
+    pub fn derivative(&self, t: Real, x: &[Real; 4]) -> [Real; 4] {
+        let a = self.accel.accel(&State::from_array(*x));
         let a = match self.disturbance.spec {
             Disturbance::None => a,
             _ => a + self.disturbance.at(t),

@@ -150,7 +150,9 @@ impl FiniteTime {
 
     /// α and α̇ from z1 (seeded with ż1) and q̇_d (seeded with q̈_d).
     pub(crate) fn virtual_control(&self, z1: [Dual; 2], qd_dot: [Dual; 2]) -> [Dual; 2] {
-        [0, 1].map(|i| qd_dot[i] - z1[i].scale(0.5) - self.sig.eval(z1[i]).scale(self.p.k1))
+        // two direct calls: `[0, 1].map(…)` compiled to an out-of-line call per element
+        let axis = |i: usize| qd_dot[i] - z1[i].scale(0.5) - self.sig.eval(z1[i]).scale(self.p.k1);
+        [axis(0), axis(1)]
     }
 }
 
@@ -194,7 +196,9 @@ impl Controller for FiniteTime {
 
         self.diag.theta_hat_norm = libm::sqrt(norm_sq);
         self.diag.v1 = 0.5 * z1.norm_squared();
-        self.diag.barrier_gap = gap(self.constraint.c(t), &z1);
+        let c = self.constraint.c(t);
+        self.diag.barrier_gap = gap(c, &z1);
+        self.diag.c = Some(c);
         self.diag.z2 = z2;
         self.diag.alpha_dot = alpha_dot;
         super::finite_command(u)

@@ -33,6 +33,11 @@ pub struct Diagnostics {
     pub v1: Real,
     /// `c(t) − ‖z1‖` at the last step (negative when the constraint is violated).
     pub barrier_gap: Real,
+    /// The bound `c(t)` of Eq. 28 at the last step's time, as the controller evaluated it
+    /// (bitwise [`Constraint::c`] of its context's constraint); `None` for a controller that
+    /// does not evaluate it (open loop) and before the first step. A driver records it
+    /// instead of evaluating `e^(−ρt)` a second time.
+    pub c: Option<Real>,
     /// Steps so far at which ‖z1‖ ≥ c(t), so that the barrier's log was undefined and g was
     /// clamped to its floor (constrained controller only).
     pub violations: u64,

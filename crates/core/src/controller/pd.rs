@@ -68,7 +68,9 @@ impl Controller for Pd {
             u += self.plant.gravity_voltages(y.q1[0]);
         }
         self.diag.v1 = 0.5 * z1.norm_squared();
-        self.diag.barrier_gap = gap(self.ctx.constraint.c(t), &z1);
+        let c = self.ctx.constraint.c(t);
+        self.diag.barrier_gap = gap(c, &z1);
+        self.diag.c = Some(c);
         super::finite_command(u)
     }
     fn reset(&mut self) {

@@ -295,6 +295,7 @@ impl Controller for Proposed {
         self.diag.delta_hat = self.delta_hat;
         self.diag.v1 = vc.v1;
         self.diag.barrier_gap = gap(c.re, &z1);
+        self.diag.c = Some(c.re);
         if vc.violated {
             self.diag.violations += 1;
         }
