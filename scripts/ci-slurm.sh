@@ -217,20 +217,35 @@ wait_mid_run() { # task, journal: until the task has journaled some runs but not
     done
     echo "${n}"
 }
+# The pid of the helictl process of array task $2 of job $1 (from its Slurm environment).
+task_helictl() {
+    local p
+    for p in $(pgrep -x helictl); do
+        if tr '\0' '\n' <"/proc/${p}/environ" 2>/dev/null | grep -qx "SLURM_ARRAY_JOB_ID=$1" \
+            && tr '\0' '\n' <"/proc/${p}/environ" 2>/dev/null | grep -qx "SLURM_ARRAY_TASK_ID=$2"
+        then
+            echo "${p}"
+            return 0
+        fi
+    done
+    return 1
+}
 n1=$(wait_mid_run 1)
-scancel --signal=KILL --full "${job}_1"
-log "task 1 killed with SIGKILL after ${n1} of 120 runs"
-for _ in $(seq 100); do
+# SIGKILL to the task's helictl itself, as a node failure or the OOM killer would end it:
+# nothing of it runs after the signal. (`scancel --signal=KILL` may let Slurm end the task
+# through SIGTERM first, which the task answers by finishing its runs and requeueing itself.)
+pid1=$(task_helictl "${job}" 1) || { log "no helictl process of task 1 found"; exit 1; }
+kill -KILL "${pid1}"
+log "task 1's helictl (pid ${pid1}) killed with SIGKILL after ${n1} of 120 runs"
+for _ in $(seq 150); do
     state="$(squeue -h -j "${job}_1" -o %T 2>/dev/null || true)"
     [[ -z "${state}" || "${state}" != RUNNING ]] && break
     sleep 0.2
 done
-# Slurm may have ended the cancelled task through its own SIGTERM first, and the task's
-# trap then requeued it already; requeueing a pending task is refused ("pending execution").
-if ! scontrol requeue "${job}_1" 2>"${W}/requeue.err"; then
-    grep -qi "pending" "${W}/requeue.err" || { cat "${W}/requeue.err" >&2; exit 1; }
-    log "task 1 had requeued itself already"
-fi
+# Its batch script exits with helictl's status (137), so the task ends FAILED, not requeued.
+grep -q "requeueing" "${W}/helictl-sweep-${job}_1.out" 2>/dev/null \
+    && { log "task 1 requeued itself: it was not killed outright"; exit 1; }
+scontrol requeue "${job}_1"
 scontrol update JobId="${job}_1" StartTime=now >/dev/null 2>&1 || true
 log "task 1 requeued"
 scontrol release "${job}_2"
