@@ -413,13 +413,19 @@ pub fn tv_per_s_start(trace: &Trace, axis: Axis) -> Real {
 
 /// Sign changes of the tracking error in the start window, `#{k ≥ 1 : t_k < W,
 /// z_k·z_{k−1} < 0}` with `W` = [`START_WINDOW`]: each is the error crossing zero, two per
-/// period of an oscillation. A sample exactly at zero starts no change.
+/// period of an oscillation. A sample exactly at zero (or NaN) starts no change.
 pub fn sign_changes_start(trace: &Trace, axis: Axis) -> u64 {
     trace
         .samples
         .windows(2)
-        .filter(|w| w[1].t < START_WINDOW && z(&w[1], axis) * z(&w[0], axis) < 0.0)
+        .filter(|w| w[1].t < START_WINDOW && opposite_signs(z(&w[1], axis), z(&w[0], axis)))
         .count() as u64
+}
+
+/// `a·b < 0` in exact arithmetic: the signs compared, since the floating-point product of
+/// two errors below 10⁻¹⁶² in size underflows to zero.
+fn opposite_signs(a: Real, b: Real) -> bool {
+    (a < 0.0 && b > 0.0) || (a > 0.0 && b < 0.0)
 }
 
 /// Total variation of the applied voltage per second, `Σ_{k ≥ 1} |v_k − v_{k−1}| / T` (V/s);
@@ -438,13 +444,18 @@ fn per_s(x: Real, t: Real) -> Real {
     if t > 0.0 { x / t } else { 0.0 }
 }
 
+/// The largest [`ripple_half_width`], 2⁴⁰ samples: a window longer than any trace (whose
+/// ripple is then 0), for periods below about 5·10⁻¹⁴ s.
+pub const MAX_RIPPLE_HALF_WIDTH: usize = 1 << 40;
+
 /// Half-width `h` (samples) of the [`RIPPLE_WINDOW`] moving mean at sample period `ts`:
 /// `h = round(W / (2 Ts))`, a window of `m = 2h + 1` samples; 0 for a period that is not
-/// positive and finite.
+/// positive and finite, or so small (below about 10⁻³⁰⁹ s) that `W / (2 Ts)` overflows. At
+/// most [`MAX_RIPPLE_HALF_WIDTH`], so that `2h + 1` cannot overflow.
 pub fn ripple_half_width(ts: Real) -> usize {
     let h = (RIPPLE_WINDOW / (2.0 * ts)).round();
     if ts > 0.0 && h.is_finite() && h >= 0.0 {
-        h as usize
+        (h as usize).min(MAX_RIPPLE_HALF_WIDTH)
     } else {
         0
     }
@@ -605,7 +616,7 @@ pub fn compute(trace: &Trace, cfg: &MetricsConfig) -> Metrics {
                 a.tv += step;
                 if start {
                     a.tv_start += step;
-                    if zi * p.z1[i] < 0.0 {
+                    if opposite_signs(zi, p.z1[i]) {
                         a.sign_changes_start += 1;
                     }
                 }
@@ -914,10 +925,58 @@ mod tests {
     }
 
     #[test]
+    fn a_sign_change_is_a_crossing_not_a_touch_of_zero() {
+        // z: 1, 0, −1, 0, 0, 1, −1e−200, 1e−200 (θ) in the start window. Through a sample at
+        // exactly 0 there is no change (1 → 0 → −1 counts none); from 1 to −1e−200 and back
+        // are two, though their products underflow to −0.
+        let theta = [1.0, 0.0, -1.0, 0.0, 0.0, 1.0, -1e-200, 1e-200];
+        let tr = trace_with(theta.len(), |k, s| s.z1 = [theta[k], 0.0]);
+        assert_eq!(sign_changes_start(&tr, Axis::Theta), 2);
+        // an error that is 0 throughout changes sign nowhere
+        assert_eq!(sign_changes_start(&tr, Axis::Psi), 0);
+        let m = compute(&tr, &MetricsConfig::default());
+        assert_eq!(
+            (m.theta.sign_changes_start, m.psi.sign_changes_start),
+            (2, 0)
+        );
+        // NaN starts no change either
+        let nan = trace_with(3, |k, s| s.z1 = [[1.0, Real::NAN, -1.0][k], 0.0]);
+        assert_eq!(sign_changes_start(&nan, Axis::Theta), 0);
+    }
+
+    #[test]
     fn ripple_of_a_sine_a_step_a_constant_and_a_ramp() {
         // Ts = 0.01 s: h = round(0.1 / 0.02) = 5, a window of m = 11 samples.
         let h = ripple_half_width(TS);
         assert_eq!(h, 5);
+        // periods with no window: not positive, not finite, or so small that W/(2Ts) is ∞
+        for ts in [
+            0.0,
+            -0.0,
+            -TS,
+            Real::NAN,
+            Real::INFINITY,
+            Real::from_bits(1),
+            1e-310,
+        ] {
+            assert_eq!(ripple_half_width(ts), 0, "Ts = {ts:e}");
+        }
+        // tiny periods: a window longer than any trace, and 2h + 1 does not overflow
+        assert_eq!(ripple_half_width(1e-308), MAX_RIPPLE_HALF_WIDTH);
+        assert_eq!(ripple_half_width(1e-15), MAX_RIPPLE_HALF_WIDTH);
+        assert_eq!(ripple_half_width(0.1 / (1u64 << 41) as Real), 1 << 40);
+        assert_eq!(
+            ripple_half_width(0.1 / ((1u64 << 41) - 2) as Real),
+            (1 << 40) - 1
+        );
+        let tiny = Trace {
+            sample_period: 1e-308,
+            samples: trace_with(50, |k, s| s.u_cmd = [k as Real, 1.0]).samples,
+        };
+        assert_eq!(
+            compute(&tiny, &MetricsConfig::default()).theta.u_ripple_rms,
+            0.0
+        );
         let m = 2 * h + 1;
         // A sine whose period is the window: its moving mean is zero, the ripple its RMS A/√2.
         let a = 3.0;
