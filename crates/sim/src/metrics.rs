@@ -977,6 +977,26 @@ mod tests {
             compute(&tiny, &MetricsConfig::default()).theta.u_ripple_rms,
             0.0
         );
+        // a run exactly one window long has one centred sample: a spike of 1 at the centre
+        // of 11 samples deviates from its window's mean 1/11 by 10/11
+        let one = trace_with(2 * h + 1, |k, s| {
+            s.u_cmd[0] = if k == h { 1.0 } else { 0.0 }
+        });
+        let want = 1.0 - 1.0 / 11.0;
+        assert!(close(u_ripple_rms(&one, Axis::Theta), want));
+        assert!(close(
+            compute(&one, &MetricsConfig::default()).theta.u_ripple_rms,
+            want
+        ));
+        // one sample shorter, no window fits
+        let short = trace_with(2 * h, |k, s| s.u_cmd[0] = if k == h { 1.0 } else { 0.0 });
+        assert_eq!(u_ripple_rms(&short, Axis::Theta), 0.0);
+        assert_eq!(
+            compute(&short, &MetricsConfig::default())
+                .theta
+                .u_ripple_rms,
+            0.0
+        );
         let m = 2 * h + 1;
         // A sine whose period is the window: its moving mean is zero, the ripple its RMS A/√2.
         let a = 3.0;
