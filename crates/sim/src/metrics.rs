@@ -925,6 +925,28 @@ mod tests {
     }
 
     #[test]
+    fn the_start_window_ends_before_its_end_time() {
+        // Ts = 0.01: t_200 = 2.0 exactly, the first sample outside [0, W). A step of the error
+        // from −0.1 to +0.1 there is a change of the run, not of its start.
+        assert_eq!(200.0 * TS, START_WINDOW);
+        let tr = trace_with(400, |k, s| s.z1 = [if k < 200 { -0.1 } else { 0.1 }, 0.0]);
+        let m = compute(&tr, &MetricsConfig::default());
+        assert_eq!(tv_per_s_start(&tr, Axis::Theta), 0.0);
+        assert_eq!(sign_changes_start(&tr, Axis::Theta), 0);
+        assert_eq!(
+            (m.theta.tv_per_s_start, m.theta.sign_changes_start),
+            (0.0, 0)
+        );
+        assert!(close(m.theta.tv_per_s, 0.2 / 4.0));
+        // one sample earlier it is inside: 0.2 over the 200 samples (2 s) of the window
+        let early = trace_with(400, |k, s| s.z1 = [if k < 199 { -0.1 } else { 0.1 }, 0.0]);
+        let m = compute(&early, &MetricsConfig::default());
+        assert!(close(tv_per_s_start(&early, Axis::Theta), 0.2 / 2.0));
+        assert!(close(m.theta.tv_per_s_start, 0.2 / 2.0));
+        assert_eq!(m.theta.sign_changes_start, 1);
+    }
+
+    #[test]
     fn a_sign_change_is_a_crossing_not_a_touch_of_zero() {
         // z: 1, 0, −1, 0, 0, 1, −1e−200, 1e−200 (θ) in the start window. Through a sample at
         // exactly 0 there is no change (1 → 0 → −1 counts none); from 1 to −1e−200 and back
