@@ -925,6 +925,51 @@ mod tests {
     }
 
     #[test]
+    fn one_pass_ripple_restarts_its_window_sums_as_the_definition_does() {
+        // 3000 samples of a rough signal, 272 windows of m = 11: the running window sum is
+        // summed afresh every m windows by both, so the one-pass value is the definition's to
+        // the bit (a running sum carried over the whole run would drift from it by rounding).
+        let mut state: u64 = 0x2545_f491_4f6c_dd1d;
+        let tr = trace_with(3000, |_, s| {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            s.u_cmd = [
+                ((state >> 11) as Real / (1u64 << 53) as Real - 0.5) * 60.0,
+                0.0,
+            ];
+        });
+        let m = compute(&tr, &MetricsConfig::default());
+        let want = u_ripple_rms(&tr, Axis::Theta);
+        assert!(want > 10.0, "{want}");
+        assert_eq!(m.theta.u_ripple_rms.to_bits(), want.to_bits());
+        // At Ts = 0.2 s the window is one sample (h = 0, every window summed afresh): the
+        // signal is its own moving mean, and the ripple is 0 exactly.
+        let wide = Trace {
+            sample_period: 0.2,
+            samples: tr.samples[..500].to_vec(),
+        };
+        assert_eq!(ripple_half_width(0.2), 0);
+        assert_eq!(u_ripple_rms(&wide, Axis::Theta), 0.0);
+        assert_eq!(
+            compute(&wide, &MetricsConfig::default()).theta.u_ripple_rms,
+            0.0
+        );
+    }
+
+    #[test]
+    fn an_error_on_the_band_edge_is_settled() {
+        // |z| ≤ band is inside: an error of exactly the band from k = 10 on settles at t_10
+        let band = MetricsConfig::default().settle_band;
+        let tr = trace_with(50, |k, s| s.z1 = [if k < 10 { 0.1 } else { band }, -band]);
+        let m = compute(&tr, &MetricsConfig::default());
+        assert_eq!(settling_time(&tr, Axis::Theta, band), Some(10.0 * TS));
+        assert_eq!(m.theta.settling_time, Some(10.0 * TS));
+        assert_eq!(m.psi.settling_time, Some(0.0));
+        assert_eq!(m.settling_time, Some(10.0 * TS));
+    }
+
+    #[test]
     fn the_start_window_ends_before_its_end_time() {
         // Ts = 0.01: t_200 = 2.0 exactly, the first sample outside [0, W). A step of the error
         // from −0.1 to +0.1 there is a change of the run, not of its start.
