@@ -208,6 +208,66 @@ fn a_killed_controller_leaves_the_rig_at_zero_volts_within_the_watchdog_time() {
     assert!(events.contains("\"watchdog\""), "{events}");
 }
 
+/// Under a decaying funnel the flight records c(t) as the offline run does, to the bit:
+/// the command's own value while the controller runs (`Command::c`), the constraint's in the
+/// ramp after it, where no command is computed.
+#[test]
+fn a_flights_funnel_column_is_the_offline_runs_at_every_row() {
+    let dir = tempfile::tempdir().unwrap();
+    let (out, off) = (dir.path().join("fly"), dir.path().join("off"));
+    let funnel = ["--set", "constraint.k=0.5", "--set", "constraint.rho=1.0"];
+    let mut args = vec!["paper-sim", "--rig", "sim", "--duration", "1", "--out"];
+    args.push(out.to_str().unwrap());
+    args.extend(funnel);
+    let (code, err) = fly(&args);
+    assert_eq!(code, 0, "{err}");
+    let st = Command::new(bin())
+        .args(["run", "paper-sim", "-q", "--set", "sim.duration=2"])
+        .args(funnel)
+        .arg("--out")
+        .arg(&off)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    // t and c as written (shortest round-trip): equal text is equal bits
+    let t_and_c = |p: &Path| -> Vec<(String, String)> {
+        let text = std::fs::read_to_string(p.join("trace.csv")).unwrap();
+        let mut lines = text.lines();
+        let h: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let (t, c) = (
+            h.iter().position(|n| *n == "t").unwrap(),
+            h.iter().position(|n| *n == "c").unwrap(),
+        );
+        lines
+            .map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                (f[t].to_string(), f[c].to_string())
+            })
+            .collect()
+    };
+    let offline: std::collections::HashMap<String, String> = t_and_c(&off).into_iter().collect();
+    let flown = t_and_c(&out);
+    let controlled = json(&out.join("summary.json"))["controlled_rows"]
+        .as_u64()
+        .unwrap() as usize;
+    assert!(
+        controlled >= 500 && flown.len() > controlled,
+        "{controlled}"
+    );
+    for (k, (t, c)) in flown.iter().enumerate() {
+        assert_eq!(
+            offline.get(t),
+            Some(c),
+            "row {k} (controlled: {})",
+            k < controlled
+        );
+    }
+    // the funnel did narrow over the flight
+    let c0: f64 = flown[0].1.parse().unwrap();
+    let c1: f64 = flown.last().unwrap().1.parse().unwrap();
+    assert!(c0 == 0.52 && c1 < 0.35, "{c0} {c1}");
+}
+
 #[test]
 fn sigint_ramps_the_voltages_to_zero_and_exits_3_with_every_row_complete() {
     let dir = tempfile::tempdir().unwrap();

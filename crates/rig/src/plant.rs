@@ -75,9 +75,7 @@ impl VirtualPlant {
         }
         let n = (span / self.max_step).ceil().clamp(1.0, 1e6) as u32;
         let h = span / Real::from(n);
-        let v = Vec2::new(self.v[0], self.v[1]);
-        let plant = &self.plant;
-        let mut f = |t: Real, x: &[Real; 4]| plant.derivative(t, x, &v);
+        let mut f = self.plant.with_input(&Vec2::new(self.v[0], self.v[1]));
         let rk4 = Rk4 { substeps: 1 };
         for i in 0..n {
             let ta = self.t + Real::from(i) * h;

@@ -493,13 +493,16 @@ impl<'a> Loop<'a> {
             {
                 self.stop_with(StopReason::Safety(trip.name()), t);
             }
-            let (qd, u_cmd) = if self.supervisor.state() == SupervisorState::Armed {
+            // c(t) as the trace records it: the command's (see `Command::c`), or, where no
+            // command was computed at t, the constraint's
+            let (qd, u_cmd, c) = if self.supervisor.state() == SupervisorState::Armed {
                 match self.control.command(t, &y) {
                     // The scenario's [excitation] dither is part of the command, as offline
                     // (`ControlPath::step_true`): identification records include it.
                     Ok(c) => (
                         [c.r.qd[0], c.r.qd[1]],
                         self.control.excite(t, [c.u_cmd[0], c.u_cmd[1]]),
+                        c.c,
                     ),
                     Err(e) => {
                         self.stop_with(
@@ -510,12 +513,12 @@ impl<'a> Loop<'a> {
                             t,
                         );
                         let qd = self.control.reference.sample(t).qd;
-                        ([qd[0], qd[1]], [0.0; 2])
+                        ([qd[0], qd[1]], [0.0; 2], self.control.constraint.c(t))
                     }
                 }
             } else {
                 let qd = self.control.reference.sample(t).qd;
-                ([qd[0], qd[1]], [0.0; 2])
+                ([qd[0], qd[1]], [0.0; 2], self.control.constraint.c(t))
             };
             let stopping = self.supervisor.state() != SupervisorState::Armed;
             let u = self.supervisor.filter(u_cmd);
@@ -538,7 +541,7 @@ impl<'a> Loop<'a> {
                 x: [y.q1[0], y.q1[1], y.q2[0], y.q2[1]],
                 qd,
                 z1,
-                c: self.control.constraint.c(t),
+                c,
                 u_cmd,
                 v_app: v,
                 theta_hat_norm: d.theta_hat_norm,

@@ -58,6 +58,10 @@ pub struct Command {
     pub r: RefSample,
     /// `u_cmd` (V), finite.
     pub u_cmd: Vec2,
+    /// The bound `c(t_k)` of Eq. 28, as a trace records it: the controller's own value
+    /// ([`Diagnostics::c`], bitwise [`Constraint::c`]) where its step evaluated one, so that
+    /// `e^(−ρt)` is taken once per sample; otherwise (open loop) `Constraint::c(t_k)`.
+    pub c: Real,
 }
 
 /// The controller side of one closed loop: sensor model, reference, controller and
@@ -163,7 +167,12 @@ impl ControlPath {
                 in_measurement: false,
             });
         }
-        Ok(Command { r: *r, u_cmd: u })
+        let c = self
+            .controller
+            .diagnostics()
+            .c
+            .unwrap_or_else(|| self.constraint.c(t));
+        Ok(Command { r: *r, u_cmd: u, c })
     }
 
     /// The stage between steps 2 and 3: `u_cmd + d(t)` with the dither `d` of the

@@ -21,9 +21,9 @@ use helictl_core::Real;
 use helictl_core::Vec2;
 
 use crate::control::ControlPath;
-use crate::integrate::{IntegrateError, Integrator, Rhs};
+use crate::integrate::{IntegrateError, Integrator};
 use crate::trace::{Sample, Trace};
-use crate::uncertainty::{HeldPlant, TruePlant};
+use crate::uncertainty::TruePlant;
 
 /// Names of the state components, for error messages.
 pub const STATE_NAMES: [&str; 4] = ["theta", "psi", "theta_dot", "psi_dot"];
@@ -180,19 +180,6 @@ pub struct RunReport {
     pub controller_violations: u64,
 }
 
-/// The true plant's right-hand side with the input held over the sample period.
-struct HeldInput<'a>(HeldPlant<'a>);
-
-impl Rhs<4> for HeldInput<'_> {
-    // Inlined into the integrators' stages (a closure would not be): a call would pass the
-    // state and its derivative through memory, on the chain of dependent evaluations that
-    // bounds the integrator's speed.
-    #[inline(always)]
-    fn eval(&mut self, t: Real, x: &[Real; 4]) -> [Real; 4] {
-        self.0.derivative(t, x)
-    }
-}
-
 /// One closed-loop simulation, ready to run.
 pub struct Simulation {
     /// The plant being integrated.
@@ -245,9 +232,7 @@ impl Simulation {
                 x,
                 qd: [r.qd[0], r.qd[1]],
                 z1: [x[0] - r.qd[0], x[1] - r.qd[1]],
-                // the controller's own c(t_k) when it evaluated one (the same bits): one
-                // e^(−ρt) per sample instead of two
-                c: diag.c.unwrap_or_else(|| self.control.constraint.c(t)),
+                c: cmd.c,
                 u_cmd: [u[0], u[1]],
                 v_app: v,
                 theta_hat_norm: diag.theta_hat_norm,
@@ -258,7 +243,7 @@ impl Simulation {
                 first_switches = Some(self.control.actuator.switches());
             }
             done = k + 1;
-            let mut rhs = HeldInput(self.plant.with_input(&Vec2::new(v[0], v[1])));
+            let mut rhs = self.plant.with_input(&Vec2::new(v[0], v[1]));
             let t1 = (k + 1) as Real * ts;
             match self.integrator.advance(&mut rhs, t, t1, &mut x) {
                 Ok(stats) => {

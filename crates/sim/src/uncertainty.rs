@@ -7,6 +7,8 @@ use rand_chacha::ChaCha8Rng;
 use rand_core::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
+use crate::integrate::Rhs;
+
 /// Number of sinusoids that make up band-limited noise.
 pub const NOISE_COMPONENTS: usize = 32;
 
@@ -203,8 +205,8 @@ impl TruePlant {
     }
 
     /// `ẋ = [q2, G + H v + d(t)]` of the true plant (Eq. 4 with the uncertainty made
-    /// explicit). Always inlined: the integrators evaluate it in a chain (see
-    /// `simulation::HeldInput`).
+    /// explicit). Always inlined: the integrators evaluate it in a chain (see the
+    /// [`Rhs`] impl of [`HeldPlant`], what an integrator over a held input should be given).
     #[inline(always)]
     pub fn derivative(&self, t: Real, x: &[Real; 4], v: &Vec2) -> [Real; 4] {
         self.with_input(v).derivative(t, x)
@@ -239,6 +241,16 @@ impl HeldPlant<'_> {
             _ => a + self.disturbance.at(t),
         };
         [x[2], x[3], a[0], a[1]]
+    }
+}
+
+impl Rhs<4> for HeldPlant<'_> {
+    // Inlined into the integrators' stages (a closure would not be): a call would pass the
+    // state and its derivative through memory, on the chain of dependent evaluations that
+    // bounds the integrator's speed.
+    #[inline(always)]
+    fn eval(&mut self, t: Real, x: &[Real; 4]) -> [Real; 4] {
+        self.derivative(t, x)
     }
 }
 

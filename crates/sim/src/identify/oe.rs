@@ -92,8 +92,7 @@ impl Problem<'_> {
             if k + 1 == b {
                 break;
             }
-            let v = Vec2::new(self.rec.v_f[k], self.rec.v_d[k]);
-            let mut rhs = |t: Real, x: &[Real; 4]| plant.derivative(t, x, &v);
+            let mut rhs = plant.with_input(&Vec2::new(self.rec.v_f[k], self.rec.v_d[k]));
             let t0 = (k - a) as Real * ts;
             rk.advance(&mut rhs, t0, t0 + ts, &mut x).ok()?;
         }
