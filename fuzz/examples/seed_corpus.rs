@@ -9,8 +9,8 @@ use helictl_rig::protocol::{
     self, Ack, AckStatus, Body, Command, Datagram, Encoding, Header, Hello, Key, MAX_LEN,
     Measurement,
 };
-use helictl_sim::csvio::write_trace;
-use helictl_sim::scenario::Scenario;
+use helictl_tracefile::csvio::write_trace;
+use helictl_scenario::Scenario;
 
 fn main() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("corpus");

@@ -3,7 +3,7 @@
 //! An opaque-handle API over the helictl crates, for C, MATLAB (`loadlibrary`/`calllib`),
 //! Simulink S-functions and anything else with a C FFI. Every number comes from
 //! `helictl-sim` / `helictl-core`: the controller is the one control path of
-//! `helictl_sim::control::ControlPath` (reference → controller → quantizer and saturation),
+//! `helictl_control::path::ControlPath` (reference → controller → quantizer and saturation),
 //! the plant is `helictl-sim`'s true plant, and [`helictl_simulate`] is `helictl run`.
 //!
 //! Conventions (the header `include/helictl.h` is generated from this file by cbindgen):
@@ -27,15 +27,15 @@ use std::cell::RefCell;
 use std::ffi::{CStr, CString, c_char};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
+use helictl_control::path::ControlPath;
+use helictl_control::trace::{DIAGNOSTIC_HEADER, TRACE_HEADER};
+use helictl_control::uncertainty::TruePlant;
 use helictl_core::Vec2;
 use helictl_core::controller::{FiniteTimeParams, PdParams, ProposedParams};
 use helictl_core::plant::{PlantParams, State};
 use helictl_core::reference::RefSample;
-use helictl_sim::control::ControlPath;
+use helictl_scenario::{PRESETS, Scenario, ScenarioError, set_path};
 use helictl_sim::run;
-use helictl_sim::scenario::{PRESETS, Scenario, ScenarioError, set_path};
-use helictl_sim::trace::{DIAGNOSTIC_HEADER, TRACE_HEADER};
-use helictl_sim::uncertainty::TruePlant;
 use toml::{Table, Value};
 
 /// Success.
@@ -477,7 +477,7 @@ fn resolve(
 }
 
 fn new_controller(s: &Scenario) -> Result<Box<HelictlController>, Error> {
-    let path = ControlPath::new(s, &s.controllers[0])?;
+    let path = s.control_path(&s.controllers[0])?;
     Ok(Box::new(HelictlController {
         path,
         sample_period: s.sim.sample_period,
@@ -1024,7 +1024,7 @@ pub unsafe extern "C" fn helictl_plant_new(
             put(
                 out,
                 Box::new(HelictlPlant {
-                    plant: run::true_plant(&s),
+                    plant: s.true_plant(),
                 }),
             )
         };
@@ -1063,7 +1063,7 @@ pub unsafe extern "C" fn helictl_plant_from_params(
             put(
                 out,
                 Box::new(HelictlPlant {
-                    plant: run::true_plant(&s),
+                    plant: s.true_plant(),
                 }),
             )
         };

@@ -5,8 +5,8 @@ use std::ffi::{CStr, CString};
 use std::ptr::{null, null_mut};
 
 use helictl::*;
+use helictl_scenario::Scenario;
 use helictl_sim::run;
-use helictl_sim::scenario::Scenario;
 
 fn last_error() -> String {
     unsafe { CStr::from_ptr(helictl_last_error()) }

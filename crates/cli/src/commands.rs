@@ -3,8 +3,8 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, anyhow};
+use helictl_scenario::{PRESETS, Scenario};
 use helictl_sim::run::{self, RunResult, Summary};
-use helictl_sim::scenario::{PRESETS, Scenario};
 use rayon::prelude::*;
 
 use crate::errors::{CliResult, failed, input};
@@ -98,7 +98,7 @@ pub fn run_job(job: &Job, quiet: bool) -> CliResult<RunResult> {
 }
 
 /// Runs one job with its trace's CSV text formatted and written to `path` under a
-/// temporary name while the run goes on (`helictl_sim::csvio::StreamingCsv`); the pending
+/// temporary name while the run goes on (`helictl_tracefile::csvio::StreamingCsv`); the pending
 /// file is renamed into place by [`write_run`], or removed if the run fails or a SIGINT or
 /// SIGTERM interrupts it ([`SignalGuardedFile`]). `path`'s directory is created first, and
 /// removed again if the run fails before producing anything and the directory was new.
@@ -114,7 +114,7 @@ pub fn run_job_streaming(
         let (pending, file) = SignalGuardedFile::create(path).map_err(failed)?;
         let entry = &job.scenario.controllers[job.controller];
         let mut progress = Progress::new(&job.label(), job.scenario.sim.samples(), quiet);
-        let mut text = helictl_sim::csvio::StreamingCsv::to_sink(true, file);
+        let mut text = helictl_tracefile::csvio::StreamingCsv::to_sink(true, file);
         let mut both = helictl_sim::simulation::Observers(vec![&mut progress, &mut text]);
         let r = run::run(&job.scenario, entry, Some(&mut both)).map_err(input)?;
         let file = text

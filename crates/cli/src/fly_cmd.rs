@@ -11,6 +11,8 @@ use std::time::Duration;
 
 use anyhow::anyhow;
 use clap::{Args, Subcommand, ValueEnum};
+use helictl_control::sensor::SensorKind;
+use helictl_control::trace::Trace;
 use helictl_core::controller::Controller;
 use helictl_rig::faults::FaultConfig;
 use helictl_rig::protocol::Encoding;
@@ -20,11 +22,9 @@ use helictl_rig::runtime::{self, FlyConfig, Live, NetworkReport, StopReason, Tim
 use helictl_rig::server::{ServeConfig, Server};
 use helictl_rig::sim_rig::SimRig;
 use helictl_rig::udp::{Terms, UdpRig};
+use helictl_scenario::Scenario;
 use helictl_sim::run::{self, Summary};
-use helictl_sim::scenario::Scenario;
-use helictl_sim::sensor::SensorKind;
 use helictl_sim::simulation::{RunReport, Termination};
-use helictl_sim::trace::Trace;
 use serde::Serialize;
 
 use crate::commands::{self, Job};
@@ -219,8 +219,7 @@ pub fn fly(a: &FlyArgs, quiet: bool) -> CliResult {
     let s = single(&a.scenario, &sets, a.controller.as_deref())?;
     let job = commands::jobs(&s, true)?.remove(0);
     let entry = job.scenario.controllers[job.controller].clone();
-    let mut control =
-        helictl_sim::control::ControlPath::new(&job.scenario, &entry).map_err(input)?;
+    let mut control = job.scenario.control_path(&entry).map_err(input)?;
     let encoding = match a.channel {
         Channel::Float => Encoding::Float,
         Channel::Levels => Encoding::Levels,

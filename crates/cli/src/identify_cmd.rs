@@ -1,5 +1,5 @@
 //! `helictl identify DATA.csv`: fit the plant of Eq. 1–7 to a record (the math is
-//! `helictl_sim::identify`), write `plant.toml`, `identify.json` and the figure, print the
+//! `helictl_study::identify`), write `plant.toml`, `identify.json` and the figure, print the
 //! estimates.
 
 use std::path::{Path, PathBuf};
@@ -7,10 +7,10 @@ use std::path::{Path, PathBuf};
 use anyhow::anyhow;
 use helictl_core::Real;
 use helictl_core::plant::PlantPreset;
-use helictl_sim::identify::{
+use helictl_scenario::Scenario;
+use helictl_study::identify::{
     self, Columns, Fit, Identification, IdentifyConfig, Record, Refinement,
 };
-use helictl_sim::scenario::Scenario;
 use serde::Serialize;
 
 use crate::errors::{CliResult, failed, input};

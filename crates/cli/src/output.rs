@@ -256,17 +256,19 @@ impl TraceFormat {
 /// Writes `trace` (with its diagnostic columns) to `path` in `format`, renamed into place
 /// but not synced (see the module docs). CSV text is formatted in memory in one buffer
 /// (on several threads for long traces); `helictl run` writes it during the run instead
-/// (`helictl_sim::csvio::StreamingCsv` into a [`PendingFile`]).
+/// (`helictl_tracefile::csvio::StreamingCsv` into a [`PendingFile`]).
 pub fn write_trace_file(
     path: &Path,
-    trace: &helictl_sim::trace::Trace,
+    trace: &helictl_control::trace::Trace,
     format: TraceFormat,
 ) -> anyhow::Result<()> {
     write_renamed(path, false, |w| match format {
-        TraceFormat::Csv => helictl_sim::csvio::write_trace(w, trace, true).map_err(Into::into),
+        TraceFormat::Csv => {
+            helictl_tracefile::csvio::write_trace(w, trace, true).map_err(Into::into)
+        }
         TraceFormat::Parquet => {
             let mut bytes = Vec::new();
-            helictl_sim::parquetio::write_trace(&mut bytes, trace, true)?;
+            helictl_tracefile::parquetio::write_trace(&mut bytes, trace, true)?;
             w.write_all(&bytes).map_err(Into::into)
         }
     })
@@ -275,11 +277,11 @@ pub fn write_trace_file(
 
 /// Reads a trace file: Parquet if it starts with Parquet's magic bytes `PAR1`, CSV
 /// otherwise.
-pub fn read_trace_file(path: &Path) -> anyhow::Result<helictl_sim::trace::Trace> {
+pub fn read_trace_file(path: &Path) -> anyhow::Result<helictl_control::trace::Trace> {
     let bytes = std::fs::read(path).with_context(|| format!("cannot open {}", path.display()))?;
     if bytes.starts_with(b"PAR1") {
-        Ok(helictl_sim::parquetio::read_trace_bytes(bytes)?)
+        Ok(helictl_tracefile::parquetio::read_trace_bytes(bytes)?)
     } else {
-        Ok(helictl_sim::csvio::read_trace(bytes.as_slice())?)
+        Ok(helictl_tracefile::csvio::read_trace(bytes.as_slice())?)
     }
 }

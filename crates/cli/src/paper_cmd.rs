@@ -19,15 +19,15 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, anyhow};
+use helictl_scenario::Scenario;
 use helictl_sim::run::{self, RunResult};
-use helictl_sim::scenario::Scenario;
 use rayon::prelude::*;
 
 use crate::commands::{Job, TraceOut, jobs, write_run};
 use crate::errors::{CliResult, failed, input};
 use crate::output::{ensure_dir, write_atomic, write_atomic_with, write_json};
 use crate::plot::{FigureSpec, Layout, Series, render_both};
-use helictl_sim::sweep::fmt_real;
+use helictl_study::sweep::fmt_real;
 use report::{Cell, FeasibilityMap, MetricsRow, ReportFigure, ReportSection, ScenarioFacts, Start};
 
 /// Arguments of `helictl paper`.

@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, anyhow};
-use helictl_sim::trace::Trace;
+use helictl_control::trace::Trace;
 
 use crate::errors::{CliResult, failed, input};
 use crate::output::ensure_dir;

@@ -2,8 +2,8 @@
 
 use std::time::{Duration, Instant};
 
+use helictl_control::trace::Sample;
 use helictl_sim::simulation::{Observer, Termination};
-use helictl_sim::trace::Sample;
 use indicatif::{ProgressBar, ProgressStyle};
 
 /// Shows `label` with a bar and ETA once the run has taken longer than [`DELAY`].

@@ -1,5 +1,5 @@
 //! `helictl tune SCENARIO --controller NAME --param KEY=LO..HI …`: CMA-ES over a
-//! controller's gains on full simulations (the math is `helictl_sim::tune`), written as
+//! controller's gains on full simulations (the math is `helictl_study::tune`), written as
 //! `best.toml`, `tune.csv`, `tune.json` and two figures (and, with `--from-identify`,
 //! `plants.csv`: the drawn plants), with a table of the starting vs the tuned gains on
 //! held-out draws.
@@ -8,8 +8,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::anyhow;
 use helictl_core::Real;
-use helictl_sim::sweep::{Sweep, fmt_real};
-use helictl_sim::tune::{
+use helictl_study::sweep::{Sweep, fmt_real};
+use helictl_study::tune::{
     self, Draws, IdentifiedDraws, Objective, ParamRange, Robust, TuneConfig, TuneResult,
 };
 use indicatif::ProgressBar;

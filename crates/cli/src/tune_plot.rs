@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use helictl_core::Real;
-use helictl_sim::tune::TuneResult;
+use helictl_study::tune::TuneResult;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -100,7 +100,7 @@ where
     DB::ErrorType: 'static,
 {
     root.fill(&WHITE)?;
-    let point = |e: &helictl_sim::tune::Evaluation| (e.energy, e.theta_rms + e.psi_rms);
+    let point = |e: &helictl_study::tune::Evaluation| (e.energy, e.theta_rms + e.psi_rms);
     let finite = |p: &(Real, Real)| p.0.is_finite() && p.1.is_finite();
     let all: Vec<(Real, Real)> = r.evaluations.iter().map(point).filter(finite).collect();
     let (x0, x1) = range_of(&[&all], 0);

@@ -6,7 +6,7 @@ mod common;
 use std::net::{SocketAddr, UdpSocket};
 use std::os::unix::fs::PermissionsExt;
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
@@ -22,7 +22,7 @@ fn flight(rig: &str, out: &Path, extra: &[&str]) -> (i32, String) {
 }
 
 fn keygen(path: &Path) {
-    let st = Command::new(bin())
+    let st = helictl_testkit::helictl_process()
         .args(["rig", "keygen", "-q"])
         .arg(path)
         .status()
@@ -254,7 +254,10 @@ fn a_key_readable_by_others_is_refused_and_so_is_an_open_address_without_one() {
             key.to_str().unwrap(),
         ],
     ] {
-        let o = Command::new(bin()).args(&args).output().unwrap();
+        let o = helictl_testkit::helictl_process()
+            .args(&args)
+            .output()
+            .unwrap();
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
         assert!(
@@ -262,7 +265,7 @@ fn a_key_readable_by_others_is_refused_and_so_is_an_open_address_without_one() {
             "{err}"
         );
     }
-    let o = Command::new(bin())
+    let o = helictl_testkit::helictl_process()
         .args(["rig", "serve", "paper-sim", "--listen", "0.0.0.0:0"])
         .output()
         .unwrap();
@@ -270,7 +273,7 @@ fn a_key_readable_by_others_is_refused_and_so_is_an_open_address_without_one() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("--key") && err.contains("--insecure"), "{err}");
     // keygen never overwrites.
-    let o = Command::new(bin())
+    let o = helictl_testkit::helictl_process()
         .args(["rig", "keygen"])
         .arg(&key)
         .output()
@@ -284,7 +287,7 @@ fn a_second_controller_is_told_the_rig_is_busy() {
     let rig_log = dir.path().join("rig");
     let serve = start(&rig_log, &[]);
     let rig = format!("udp://{}", serve.addr);
-    let mut first = Command::new(bin())
+    let mut first = helictl_testkit::helictl_process()
         .args([
             "fly",
             "paper-sim",

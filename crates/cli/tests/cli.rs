@@ -1,12 +1,8 @@
 //! The `helictl` command end to end: exit codes, outputs, overrides, and one test per class
 //! of bad input (each checks that the message names the field and that nothing is written).
 
-use assert_cmd::Command;
+use helictl_testkit::helictl;
 use std::path::Path;
-
-fn helictl() -> Command {
-    Command::cargo_bin("helictl").unwrap()
-}
 
 const HEADER: &str = "t,theta,psi,theta_dot,psi_dot,theta_d,psi_d,z11,z12,c,u1,u2,qu1,qu2";
 
@@ -340,7 +336,7 @@ fn the_readme_scenario_example_is_valid() {
 fn a_closed_pipe_ends_the_command_quietly() {
     use std::io::Read;
     use std::process::Stdio;
-    let mut child = std::process::Command::new(assert_cmd::cargo::cargo_bin("helictl"))
+    let mut child = helictl_testkit::helictl_process()
         .args(["compare", "paper-sim", "--set", "sim.duration=0.2", "--out"])
         .arg(tempfile::tempdir().unwrap().path().join("o"))
         .stdout(Stdio::piped())

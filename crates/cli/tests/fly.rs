@@ -6,7 +6,7 @@ mod common;
 
 use std::net::UdpSocket;
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 use common::*;
@@ -71,7 +71,7 @@ fn a_flight_against_the_virtual_rig_tracks_like_the_offline_run() {
     );
 
     // The offline run of the same controller through the same encoder model.
-    let st = Command::new(bin())
+    let st = helictl_testkit::helictl_process()
         .args([
             "run",
             "paper-sim",
@@ -155,7 +155,7 @@ fn a_killed_controller_leaves_the_rig_at_zero_volts_within_the_watchdog_time() {
     let dir = tempfile::tempdir().unwrap();
     let (rig_log, out) = (dir.path().join("rig"), dir.path().join("fly"));
     let serve = Serve::start("paper-sim", &rig_log, &["--watchdog-ms", "50"]);
-    let mut child = Command::new(bin())
+    let mut child = helictl_testkit::helictl_process()
         .args([
             "fly",
             "paper-sim",
@@ -221,7 +221,7 @@ fn a_flights_funnel_column_is_the_offline_runs_at_every_row() {
     args.extend(funnel);
     let (code, err) = fly(&args);
     assert_eq!(code, 0, "{err}");
-    let st = Command::new(bin())
+    let st = helictl_testkit::helictl_process()
         .args(["run", "paper-sim", "-q", "--set", "sim.duration=2"])
         .args(funnel)
         .arg("--out")
@@ -272,7 +272,7 @@ fn a_flights_funnel_column_is_the_offline_runs_at_every_row() {
 fn sigint_ramps_the_voltages_to_zero_and_exits_3_with_every_row_complete() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("fly");
-    let mut child = Command::new(bin())
+    let mut child = helictl_testkit::helictl_process()
         .args([
             "fly",
             "paper-sim",
@@ -466,7 +466,7 @@ fn bad_flags_exit_2_before_touching_a_rig() {
         assert_eq!(code, 2, "{args:?}: {err}");
         assert!(err.contains("error:"), "{err}");
     }
-    let st = Command::new(bin())
+    let st = helictl_testkit::helictl_process()
         .args(["rig", "serve", "paper-sim", "--listen", "0.0.0.0:0", "-q"])
         .output()
         .unwrap();

@@ -4,28 +4,15 @@
 
 use std::path::Path;
 
-use assert_cmd::Command;
-use helictl_sim::trace::Trace;
-
-fn helictl() -> Command {
-    let mut c = Command::cargo_bin("helictl").unwrap();
-    for v in [
-        "SLURM_ARRAY_TASK_ID",
-        "SLURM_ARRAY_TASK_COUNT",
-        "HELICTL_SHARD_INDEX",
-        "HELICTL_SHARD_COUNT",
-    ] {
-        c.env_remove(v);
-    }
-    c
-}
+use helictl_control::trace::Trace;
+use helictl_testkit::helictl;
 
 fn read_csv(p: &Path) -> Trace {
-    helictl_sim::csvio::read_trace(std::fs::File::open(p).unwrap()).unwrap()
+    helictl_tracefile::csvio::read_trace(std::fs::File::open(p).unwrap()).unwrap()
 }
 
 fn read_parquet(p: &Path) -> Trace {
-    helictl_sim::parquetio::read_trace_bytes(std::fs::read(p).unwrap()).unwrap()
+    helictl_tracefile::parquetio::read_trace_bytes(std::fs::read(p).unwrap()).unwrap()
 }
 
 fn bits(t: &Trace) -> Vec<u64> {
@@ -259,7 +246,7 @@ fn an_interrupted_run_leaves_neither_a_trace_nor_its_temporary_file() {
     // is being written, it must leave no file behind, named or temporary
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("run");
-    let mut child = std::process::Command::new(assert_cmd::cargo::cargo_bin("helictl"))
+    let mut child = helictl_testkit::helictl_process()
         .args([
             "run",
             "paper-sim",

@@ -1,10 +1,8 @@
 //! Replays the whole fuzz corpus (`fuzz/corpus/<target>/`: the seeds and every case the
 //! fuzzers found) through the fuzz targets' invariants on the stable toolchain, so that CI
-//! covers them without nightly. The invariants are `fuzz/src/lib.rs`, included as is.
+//! covers them without nightly. The invariants are `helictl_testkit::fuzz`, which the fuzz targets call.
 
-#[allow(dead_code)]
-#[path = "../../../fuzz/src/lib.rs"]
-mod invariants;
+use helictl_testkit::fuzz as invariants;
 
 use std::path::Path;
 
@@ -65,7 +63,7 @@ fn identify_record_corpus() {
 /// or overflowed before the fixes are accepted or rejected as stated.
 #[test]
 fn regression_cases_keep_their_outcome() {
-    use helictl_sim::scenario::Scenario;
+    use helictl_scenario::Scenario;
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/corpus/scenario");
     let load = |name: &str| {
         let text = std::fs::read_to_string(dir.join(name)).unwrap();

@@ -9,12 +9,8 @@
 
 use std::path::{Path, PathBuf};
 
-use assert_cmd::Command;
+use helictl_testkit::helictl;
 use serde_json::Value;
-
-fn helictl() -> Command {
-    Command::cargo_bin("helictl").unwrap()
-}
 
 /// True-plant scale factors: every estimated parameter 5–10 % off the Quanser values.
 const SCALE: [(&str, f64); 8] = [
@@ -53,7 +49,7 @@ fn record(dir: &Path, seed: u64, extra: &[&str]) -> PathBuf {
     c.arg("--quiet").assert().success();
     let path = dir.join("trace.csv");
     let file = std::fs::File::open(&path).unwrap();
-    let mut trace = helictl_sim::csvio::read_trace(file).unwrap();
+    let mut trace = helictl_tracefile::csvio::read_trace(file).unwrap();
     let res = [
         std::f64::consts::TAU / 4096.0,
         std::f64::consts::TAU / 8192.0,
@@ -64,7 +60,7 @@ fn record(dir: &Path, seed: u64, extra: &[&str]) -> PathBuf {
         }
     }
     let out = std::fs::File::create(&path).unwrap();
-    helictl_sim::csvio::write_trace(out, &trace, true).unwrap();
+    helictl_tracefile::csvio::write_trace(out, &trace, true).unwrap();
     path
 }
 
@@ -146,8 +142,9 @@ fn a_run_with_the_identified_plant_reproduces_the_record() {
         c.args(["--set", &format!("true_plant.scale.{name}={:?}", v / q)]);
     }
     c.assert().success();
-    let read =
-        |path: PathBuf| helictl_sim::csvio::read_trace(std::fs::File::open(path).unwrap()).unwrap();
+    let read = |path: PathBuf| {
+        helictl_tracefile::csvio::read_trace(std::fs::File::open(path).unwrap()).unwrap()
+    };
     let rec = read(data);
     let sim = read(tmp.path().join("again/trace.csv"));
     assert_eq!(rec.samples.len(), sim.samples.len());
@@ -366,7 +363,7 @@ fn tune_from_identify_draws_the_plants_from_the_identified_covariance() {
         .assert()
         .success();
     // the plants the runs used are the sampler's draws from identify.json
-    let sampler = helictl_sim::tune::IdentifiedDraws::load(&id).unwrap();
+    let sampler = helictl_study::tune::IdentifiedDraws::load(&id).unwrap();
     let free: Vec<String> = j["free"]
         .as_array()
         .unwrap()

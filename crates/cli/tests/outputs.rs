@@ -4,26 +4,9 @@
 //! traces written next to them, and `compare` and `sweep` write what `run` writes for the
 //! same controller and values.
 
-use assert_cmd::Command;
+use helictl_testkit::helictl;
 use std::collections::HashMap;
 use std::path::Path;
-
-fn helictl() -> Command {
-    let mut c = Command::cargo_bin("helictl").unwrap();
-    for v in [
-        "SLURM_ARRAY_TASK_ID",
-        "SLURM_ARRAY_TASK_COUNT",
-        "SLURM_ARRAY_TASK_MIN",
-        "JOB_COMPLETION_INDEX",
-        "AWS_BATCH_JOB_ARRAY_INDEX",
-        "AWS_BATCH_JOB_ARRAY_SIZE",
-        "HELICTL_SHARD_INDEX",
-        "HELICTL_SHARD_COUNT",
-    ] {
-        c.env_remove(v);
-    }
-    c
-}
 
 /// A trace.csv as columns by name.
 struct Trace {

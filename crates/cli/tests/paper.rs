@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use std::fs;
 use std::path::Path;
 
-use assert_cmd::Command;
+use helictl_testkit::helictl;
 use serde_json::Value;
 
 const FIGURES: [&str; 14] = [
@@ -101,8 +101,7 @@ fn external_url_check_accepts_only_namespaces() {
 fn paper_reproduces_figures_metrics_claims_and_report() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("paper");
-    let done = Command::cargo_bin("helictl")
-        .unwrap()
+    let done = helictl()
         .args(["paper", "--set", "sim.duration=4", "--out"])
         .arg(&out)
         .assert()
@@ -409,8 +408,7 @@ fn paper_reproduces_figures_metrics_claims_and_report() {
 fn feasibility_map_cells_equal_separate_runs() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("paper");
-    Command::cargo_bin("helictl")
-        .unwrap()
+    helictl()
         .args(["paper", "--set", "sim.duration=2", "--out"])
         .arg(&out)
         .assert()
@@ -436,7 +434,7 @@ fn feasibility_map_cells_equal_separate_runs() {
     // Every cell is what `helictl run` of the same settings measures.
     for (k, cell) in grid.iter().chain(ideal).enumerate() {
         let dir = tmp.path().join(format!("cell{k}"));
-        let mut cmd = Command::cargo_bin("helictl").unwrap();
+        let mut cmd = helictl();
         cmd.args(["run", "paper-exp", "--controller", "proposed"]);
         cmd.args(["--set", "sim.duration=2"]);
         for s in cell["sets"].as_array().unwrap() {

@@ -4,11 +4,7 @@
 use std::fs;
 use std::path::Path;
 
-use assert_cmd::Command;
-
-fn helictl() -> Command {
-    Command::cargo_bin("helictl").unwrap()
-}
+use helictl_testkit::helictl;
 
 fn png_size(path: &Path) -> (u32, u32) {
     let decoder = png::Decoder::new(fs::File::open(path).unwrap());

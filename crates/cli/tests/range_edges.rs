@@ -5,18 +5,16 @@
 //! (it round-trips through its resolved TOML and runs for a few samples with finite commands
 //! and voltages within ±V_max). No value may hang a run: each case has a deadline.
 //!
-//! This is the systematic counterpart of the `scenario` fuzz target (whose invariant,
-//! `fuzz/src/lib.rs`, is included as is): it tries every field at every edge, where random
+//! This is the systematic counterpart of the `scenario` fuzz target (whose invariant is
+//! `helictl_testkit::fuzz`): it tries every field at every edge, where random
 //! search reaches only some.
 
-#[allow(dead_code)]
-#[path = "../../../fuzz/src/lib.rs"]
-mod invariants;
+use helictl_testkit::fuzz as invariants;
 
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use helictl_sim::scenario::Scenario;
+use helictl_scenario::Scenario;
 use toml::{Table, Value};
 
 /// The floating-point edges tried on every float field.
@@ -105,7 +103,7 @@ fn at<'a>(v: &'a mut Value, path: &[String]) -> &'a mut Value {
 /// out (the resolved form leaves the preset's values implicit).
 fn bases() -> Vec<(String, Value)> {
     let mut out = Vec::new();
-    for (name, _) in helictl_sim::scenario::PRESETS {
+    for (name, _) in helictl_scenario::PRESETS {
         let s = Scenario::load(name, &[]).unwrap();
         for (case, s) in s.expand_cases().unwrap() {
             let mut t: Table = toml::from_str(&s.to_resolved_toml()).unwrap();

@@ -4,19 +4,9 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
 
-const SCHEDULER_VARS: [&str; 9] = [
-    "SLURM_ARRAY_TASK_ID",
-    "SLURM_ARRAY_TASK_COUNT",
-    "SLURM_ARRAY_TASK_MIN",
-    "JOB_COMPLETION_INDEX",
-    "AWS_BATCH_JOB_ARRAY_INDEX",
-    "AWS_BATCH_JOB_ARRAY_SIZE",
-    "HELICTL_SHARD_INDEX",
-    "HELICTL_SHARD_COUNT",
-    "SLURM_CPUS_PER_TASK",
-];
+use helictl_testkit::helictl_process as helictl;
+use std::time::{Duration, Instant};
 
 /// 1500 runs of 1 s: long enough as a whole to be stopped in the middle.
 fn sweep_file(seed: u64) -> String {
@@ -45,14 +35,6 @@ fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
     let p = dir.join(name);
     std::fs::write(&p, text).unwrap();
     p
-}
-
-fn helictl() -> Command {
-    let mut c = Command::new(assert_cmd::cargo::cargo_bin("helictl"));
-    for v in SCHEDULER_VARS {
-        c.env_remove(v);
-    }
-    c
 }
 
 fn sweep(file: &Path, out: &Path, extra: &[&str]) -> Command {

@@ -6,28 +6,7 @@
 
 use std::path::{Path, PathBuf};
 
-use assert_cmd::Command;
-
-/// Scheduler variables that must not leak into a test from the environment it runs in.
-const SCHEDULER_VARS: [&str; 9] = [
-    "SLURM_ARRAY_TASK_ID",
-    "SLURM_ARRAY_TASK_COUNT",
-    "SLURM_ARRAY_TASK_MIN",
-    "JOB_COMPLETION_INDEX",
-    "AWS_BATCH_JOB_ARRAY_INDEX",
-    "AWS_BATCH_JOB_ARRAY_SIZE",
-    "HELICTL_SHARD_INDEX",
-    "HELICTL_SHARD_COUNT",
-    "SLURM_CPUS_PER_TASK",
-];
-
-fn helictl() -> Command {
-    let mut c = Command::cargo_bin("helictl").unwrap();
-    for v in SCHEDULER_VARS {
-        c.env_remove(v);
-    }
-    c
-}
+use helictl_testkit::helictl;
 
 /// 7 runs of 0.5 s: one constrained controller in a funnel, 7 random starts and masses.
 const SMALL: &str = r#"
@@ -441,7 +420,10 @@ fn the_slurm_script_shards_by_the_array_variables_and_merges() {
     for task in 0..4 {
         let mut c = std::process::Command::new("bash");
         c.arg(&script);
-        for v in SCHEDULER_VARS {
+        for v in helictl_study::sweep::SCHEDULER_VARIABLES
+            .iter()
+            .chain(&["SLURM_CPUS_PER_TASK"])
+        {
             c.env_remove(v);
         }
         let o = c

@@ -9,12 +9,8 @@
 
 use std::path::Path;
 
-use assert_cmd::Command;
+use helictl_testkit::helictl;
 use serde_json::Value;
-
-fn helictl() -> Command {
-    Command::cargo_bin("helictl").unwrap()
-}
 
 /// Monte Carlo plants around paper-sim: mass ±20 %, pitch friction ±30 %.
 const SWEEP: &str = r#"

@@ -9,9 +9,10 @@ use helictl_core::plant::{PlantParams, State};
 use helictl_core::quantizer::{ActuatorChain, QuantizerKind, QuantizerParams};
 use helictl_core::reference::Reference;
 
-#[path = "support/counting_alloc.rs"]
-mod counting_alloc;
-use counting_alloc::allocations;
+use helictl_testkit::alloc::{Counting, allocations};
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
 
 #[test]
 fn controller_and_actuator_steps_do_not_allocate() {

@@ -4,18 +4,18 @@
 
 use std::path::Path;
 
+use helictl_control::path::ControlPath;
+use helictl_control::trace::{DIAGNOSTIC_HEADER, TRACE_HEADER, Trace};
+use helictl_control::uncertainty::{Disturbance, TruePlant};
 use helictl_core::Real;
 use helictl_core::Vec2;
 use helictl_core::plant::{PlantParams, PlantScale, State};
 use helictl_core::reference::RefSample;
-use helictl_sim::control::ControlPath;
-use helictl_sim::run;
-use helictl_sim::scenario::{
+use helictl_scenario::{
     PRESETS, PlantConfig, Scenario, ScenarioError, parse_value, read_source, set_path,
 };
-use helictl_sim::sweep::{self, METRIC_COLUMNS, RunRecord, Selection, Sweep, SweepError};
-use helictl_sim::trace::{DIAGNOSTIC_HEADER, TRACE_HEADER, Trace};
-use helictl_sim::uncertainty::{Disturbance, TruePlant};
+use helictl_sim::run;
+use helictl_study::sweep::{self, METRIC_COLUMNS, RunRecord, Selection, Sweep, SweepError};
 use toml::{Table, Value};
 
 /// The trace columns of [`SimOutput::columns`], in order: `trace.csv`'s header
@@ -294,7 +294,7 @@ impl Plant {
     /// The true plant of a scenario (what `simulate` integrates).
     pub fn of_scenario(scenario: &Scenario) -> Plant {
         Plant {
-            plant: run::true_plant(scenario),
+            plant: scenario.true_plant(),
         }
     }
 
@@ -338,7 +338,7 @@ impl Controller {
             .controllers
             .first()
             .ok_or_else(|| bad_input("controller", "the scenario has no [[controller]]".into()))?;
-        let path = ControlPath::new(&scenario, entry)?;
+        let path = scenario.control_path(entry)?;
         Ok(Controller { path, scenario })
     }
 

@@ -414,10 +414,10 @@ fn column_names() -> Vec<&'static str> {
 #[pyfunction]
 fn presets(py: Python<'_>) -> PyResult<Vec<(String, String)>> {
     engine::no_panic(|| {
-        helictl_sim::scenario::PRESETS
+        helictl_scenario::PRESETS
             .iter()
             .map(|(n, _)| {
-                let s = helictl_sim::scenario::Scenario::load(n, &[])?;
+                let s = helictl_scenario::Scenario::load(n, &[])?;
                 Ok((n.to_string(), s.description))
             })
             .collect()

@@ -5,7 +5,7 @@
 //!
 //! - [`rig`]: the [`rig::Rig`] trait a user implements for their hardware, and its pacing
 //!   modes;
-//! - [`runtime`]: the real-time loop, driving the same [`helictl_sim::control::ControlPath`]
+//! - [`runtime`]: the real-time loop, driving the same [`helictl_control::path::ControlPath`]
 //!   (sensor model, controller of Eq. 30 and 37–39 or a baseline, actuator chain of Eq. 8)
 //!   as the offline simulation;
 //! - [`supervisor`]: voltage clamp, slew limit, trips, the ramp to 0 V;

@@ -7,11 +7,11 @@
 //! +40.5°. An end stop is inelastic: the pitch angle is held at the stop and a rate into it
 //! is zeroed, after every integration substep.
 
+use helictl_control::integrate::{IntegrateError, Rk4};
+use helictl_control::sensor::Encoder;
+use helictl_control::uncertainty::TruePlant;
 use helictl_core::{Real, Vec2};
-use helictl_sim::integrate::{IntegrateError, Rk4};
-use helictl_sim::scenario::Scenario;
-use helictl_sim::sensor::Encoder;
-use helictl_sim::uncertainty::TruePlant;
+use helictl_scenario::Scenario;
 
 /// The Quanser rig's pitch end stops (rad): ±40.5°.
 pub const PITCH_STOPS: [Real; 2] = [
@@ -43,7 +43,7 @@ impl VirtualPlant {
         let i = scenario.initial;
         let x0 = [i.q1[0], i.q1[1], i.q2[0], i.q2[1]];
         VirtualPlant {
-            plant: helictl_sim::run::true_plant(scenario),
+            plant: scenario.true_plant(),
             encoder: Encoder::new(&scenario.sensor),
             x: x0,
             x0,

@@ -29,11 +29,11 @@ use std::panic::{AssertUnwindSafe, catch_unwind, resume_unwind};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use hdrhistogram::Histogram;
+use helictl_control::path::ControlPath;
+use helictl_control::trace::{Sample, Trace};
 use helictl_core::Real;
 use helictl_core::controller::Controller;
-use helictl_sim::control::ControlPath;
-use helictl_sim::scenario::SafetyConfig;
-use helictl_sim::trace::{Sample, Trace};
+use helictl_scenario::SafetyConfig;
 use serde::Serialize;
 
 use crate::clock::{Pacer, now_ns, sleep_until};

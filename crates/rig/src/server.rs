@@ -33,7 +33,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use helictl_core::Real;
 use helictl_core::quantizer::{LevelCodec, QuantizerParams};
-use helictl_sim::scenario::Scenario;
+use helictl_scenario::Scenario;
 use serde::Serialize;
 
 use crate::clock::now_ns;

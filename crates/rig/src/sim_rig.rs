@@ -2,7 +2,7 @@
 //! time between calls, so that a late step hurts as it would on hardware. Host-paced.
 
 use helictl_core::Real;
-use helictl_sim::scenario::Scenario;
+use helictl_scenario::Scenario;
 
 use crate::clock::now_ns;
 use crate::plant::VirtualPlant;

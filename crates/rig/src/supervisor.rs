@@ -7,7 +7,7 @@
 
 use helictl_core::Real;
 use helictl_core::plant::State;
-use helictl_sim::scenario::SafetyConfig;
+use helictl_scenario::SafetyConfig;
 
 /// The supervisor's state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

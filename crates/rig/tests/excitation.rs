@@ -7,8 +7,7 @@ use std::sync::atomic::AtomicBool;
 use helictl_rig::protocol::Encoding;
 use helictl_rig::runtime::{FlyConfig, fly};
 use helictl_rig::sim_rig::SimRig;
-use helictl_sim::control::ControlPath;
-use helictl_sim::scenario::Scenario;
+use helictl_scenario::Scenario;
 
 #[test]
 fn the_flight_applies_the_excitation_dither_as_offline() {
@@ -28,7 +27,7 @@ fn the_flight_applies_the_excitation_dither_as_offline() {
     let s = Scenario::load(path, &sets).unwrap();
     s.validate().unwrap();
     let entry = s.controllers[0].clone();
-    let mut control = ControlPath::new(&s, &entry).unwrap();
+    let mut control = s.control_path(&entry).unwrap();
     let cfg = FlyConfig {
         duration: 0.5,
         encoding: Encoding::Float,
@@ -49,7 +48,7 @@ fn the_flight_applies_the_excitation_dither_as_offline() {
     // Replay the recorded measurements through a fresh control path: the controller's
     // output plus the dither is the recorded command, and the actuator chain turns it into
     // the applied voltage, row by row, bit for bit.
-    let mut p = ControlPath::new(&s, &entry).unwrap();
+    let mut p = s.control_path(&entry).unwrap();
     // The arming command of 0 V went through the chain first.
     p.actuate([0.0; 2]);
     let mut dithered = 0;

@@ -7,17 +7,17 @@ use std::sync::atomic::AtomicBool;
 use helictl_rig::protocol::Encoding;
 use helictl_rig::runtime::{FlyConfig, StopReason, fly};
 use helictl_rig::sim_rig::SimRig;
-use helictl_sim::control::ControlPath;
-use helictl_sim::scenario::Scenario;
+use helictl_scenario::Scenario;
 
-#[path = "../../core/tests/support/counting_alloc.rs"]
-mod counting_alloc;
-use counting_alloc::allocations;
+use helictl_testkit::alloc::{Counting, allocations};
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
 
 /// Allocations of one flight of `duration` seconds (set-up and teardown included).
 fn flight_allocations(s: &Scenario, encoding: Encoding, duration: f64) -> usize {
     let entry = s.controllers[0].clone();
-    let mut control = ControlPath::new(s, &entry).unwrap();
+    let mut control = s.control_path(&entry).unwrap();
     let mut rig = SimRig::new(s);
     let cfg = FlyConfig {
         duration,

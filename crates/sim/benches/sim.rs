@@ -9,13 +9,13 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use helictl_control::integrate::Rk4;
+use helictl_control::uncertainty::{Disturbance, TruePlant};
 use helictl_core::controller::{ControllerParams, OpenLoopParams, PdParams, ProposedParams};
 use helictl_core::plant::PlantScale;
 use helictl_core::{Real, Vec2};
-use helictl_sim::integrate::Rk4;
+use helictl_scenario::{ControllerEntry, Scenario};
 use helictl_sim::run::run;
-use helictl_sim::scenario::{ControllerEntry, Scenario};
-use helictl_sim::uncertainty::{Disturbance, TruePlant};
 
 /// paper-sim with only controller `name`; the kinds paper-sim does not hold are added with
 /// their default gains (open loop at the hover voltages).

@@ -12,7 +12,7 @@
 use helictl_core::Real;
 use serde::{Deserialize, Serialize};
 
-use crate::trace::{Sample, Trace};
+use helictl_control::trace::{Sample, Trace};
 
 /// One of the two axes of the helicopter.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -1197,63 +1197,6 @@ mod tests {
                 assert_eq!(AxisMetrics::UNDERSCORED[i][k], format!("{axis}_{name}"));
             }
         }
-        let cols = crate::sweep::METRIC_COLUMNS;
-        assert_eq!(cols[..AxisMetrics::COUNT], AxisMetrics::DOTTED[0]);
-        assert_eq!(
-            cols[AxisMetrics::COUNT..2 * AxisMetrics::COUNT],
-            AxisMetrics::DOTTED[1]
-        );
-        let run: Vec<&str> = crate::sweep::RUN_METRICS.iter().map(|(n, _)| *n).collect();
-        assert_eq!(cols[2 * AxisMetrics::COUNT..], run[..]);
-    }
-
-    #[test]
-    fn sweep_columns_name_every_metric_in_order() {
-        // sweep.csv's metric columns start with every axis metric, θ then ψ, in the order of
-        // the summary, and metric_cells writes one cell per column, each the metric's value.
-        let tr = trace_with(300, |k, s| {
-            s.z1 = [cosine(0.01, 40, k), 0.002];
-            s.u_cmd = [k as Real, 1.0];
-            s.v_app = [Real::from(u8::try_from(k % 3).unwrap_or(0)), 2.0];
-        });
-        let m = compute(&tr, &MetricsConfig::default());
-        let v = serde_json::to_value(&m).unwrap();
-        let summary = crate::run::Summary {
-            scenario: "s".into(),
-            controller: "c".into(),
-            kind: "proposed".into(),
-            complete: true,
-            termination: crate::simulation::Termination::Completed,
-            metrics: m,
-            fixed_time_bound: None,
-            controller_violations: 0,
-            quantizer_switches: [0, 0],
-            wall_time: 0.0,
-            steps_per_second: 0.0,
-            real_time_factor: 0.0,
-            rhs_evals: 0,
-        };
-        let cells = crate::sweep::metric_cells(&summary);
-        let cols = crate::sweep::METRIC_COLUMNS;
-        assert_eq!(cells.len(), cols.len());
-        let mut axis_columns = 0;
-        for axis in ["theta", "psi"] {
-            for (name, value) in v[axis].as_object().unwrap() {
-                let col = format!("{axis}.{name}");
-                let k = cols.iter().position(|c| *c == col);
-                let k = k.unwrap_or_else(|| panic!("sweep.csv has no column {col}"));
-                match value.as_f64() {
-                    Some(x) => assert_eq!(cells[k].parse::<Real>().unwrap(), x, "{col}"),
-                    None => assert_eq!(cells[k], "", "{col}"),
-                }
-                axis_columns += 1;
-            }
-        }
-        let prefixed = cols
-            .iter()
-            .filter(|c| c.starts_with("theta.") || c.starts_with("psi."))
-            .count();
-        assert_eq!(prefixed, axis_columns, "a column without a metric");
     }
 
     fn arb_trace() -> impl Strategy<Value = Trace> {

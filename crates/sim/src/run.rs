@@ -5,14 +5,11 @@ use helictl_core::Real;
 use helictl_core::controller::ControllerParams;
 use serde::Serialize;
 
-use crate::control::ControlPath;
-
-use crate::integrate::{Dopri5, Integrator, Rk4};
 use crate::metrics::{self, Metrics, MetricsConfig};
-use crate::scenario::{ControllerEntry, IntegratorKind, Scenario, ScenarioError};
 use crate::simulation::{Observer, Observers, Recorder, RunReport, Simulation, Termination};
-use crate::trace::Trace;
-use crate::uncertainty::TruePlant;
+use helictl_control::integrate::{Dopri5, Integrator, Rk4};
+use helictl_control::trace::Trace;
+use helictl_scenario::{ControllerEntry, IntegratorKind, Scenario, ScenarioError};
 
 /// `ε'` of Eq. 57 used when reporting the fixed-time bound.
 pub const T_MAX_EPSILON: Real = 0.5;
@@ -63,7 +60,7 @@ pub struct RunResult {
 /// Builds the simulation of controller `entry` in `scenario` (which must be validated and
 /// have no cases left).
 pub fn build(scenario: &Scenario, entry: &ControllerEntry) -> Result<Simulation, ScenarioError> {
-    let control = ControlPath::new(scenario, entry)?;
+    let control = scenario.control_path(entry)?;
     let integrator = match scenario.sim.integrator {
         IntegratorKind::Rk4 => Integrator::Rk4(Rk4 {
             substeps: scenario.sim.substeps,
@@ -74,24 +71,14 @@ pub fn build(scenario: &Scenario, entry: &ControllerEntry) -> Result<Simulation,
     };
     let i = scenario.initial;
     Ok(Simulation {
-        plant: true_plant(scenario),
+        plant: scenario.true_plant(),
         control,
         integrator,
         sample_period: scenario.sim.sample_period,
         samples: scenario.sim.samples(),
         x0: [i.q1[0], i.q1[1], i.q2[0], i.q2[1]],
-        rhs_budget: crate::scenario::MAX_RHS_EVALS,
+        rhs_budget: helictl_scenario::MAX_RHS_EVALS,
     })
-}
-
-/// The simulated true plant of a scenario: its nominal model with `[true_plant]`'s scale
-/// factors and disturbance.
-pub fn true_plant(scenario: &Scenario) -> TruePlant {
-    TruePlant::new(
-        &scenario.plant.params(),
-        &scenario.true_plant.scale,
-        &scenario.true_plant.disturbance,
-    )
 }
 
 /// The metrics settings of a scenario.
@@ -202,7 +189,7 @@ mod tests {
         let entry = s.controllers.iter().find(|c| c.name == "proposed").unwrap();
         struct Discard;
         impl Observer for Discard {
-            fn on_sample(&mut self, _: usize, _: &crate::trace::Sample) {}
+            fn on_sample(&mut self, _: usize, _: &helictl_control::trace::Sample) {}
             fn on_finish(&mut self, _: &Termination) {}
         }
         let mut sim = build(&s, entry).unwrap();

@@ -20,10 +20,10 @@ use std::time::Instant;
 use helictl_core::Real;
 use helictl_core::Vec2;
 
-use crate::control::ControlPath;
-use crate::integrate::{IntegrateError, Integrator};
-use crate::trace::{Sample, Trace};
-use crate::uncertainty::TruePlant;
+use helictl_control::integrate::{IntegrateError, Integrator};
+use helictl_control::path::ControlPath;
+use helictl_control::trace::{Sample, Trace};
+use helictl_control::uncertainty::TruePlant;
 
 /// Names of the state components, for error messages.
 pub const STATE_NAMES: [&str; 4] = ["theta", "psi", "theta_dot", "psi_dot"];
@@ -196,7 +196,7 @@ pub struct Simulation {
     /// Initial true state x_0.
     pub x0: [Real; 4],
     /// Most right-hand-side evaluations the run may take (the work budget,
-    /// [`MAX_RHS_EVALS`](crate::scenario::MAX_RHS_EVALS) from a scenario): once the
+    /// [`MAX_RHS_EVALS`](helictl_scenario::MAX_RHS_EVALS) from a scenario): once the
     /// integrator has used more, the run ends with [`Termination::Integrator`] at the sample
     /// reached. It bounds an adaptive integrator whose tolerances make every sample costly.
     pub rhs_budget: u64,
@@ -297,7 +297,7 @@ mod tests {
     use helictl_core::controller::{ControllerParams, OpenLoopParams, PdParams, ProposedParams};
 
     use super::*;
-    use crate::scenario::{ControllerEntry, Scenario};
+    use helictl_scenario::{ControllerEntry, Scenario};
 
     #[test]
     fn the_recorded_funnel_is_the_constraint_at_each_sample_for_every_controller_kind() {

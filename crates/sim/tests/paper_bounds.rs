@@ -3,12 +3,12 @@
 //! three of headroom), and RK4 against Dormand–Prince to the accuracy that a fourth-order
 //! method has at these step sizes.
 
+use helictl_control::integrate::{Dopri5, Rk4};
+use helictl_control::uncertainty::{Disturbance, TruePlant};
 use helictl_core::Real;
 use helictl_core::plant::{PlantParams, PlantScale};
-use helictl_sim::integrate::{Dopri5, Rk4};
+use helictl_scenario::Scenario;
 use helictl_sim::run::{RunResult, run};
-use helictl_sim::scenario::Scenario;
-use helictl_sim::uncertainty::{Disturbance, TruePlant};
 
 fn load(sets: &[&str]) -> Scenario {
     let s = Scenario::load(

@@ -3,8 +3,8 @@
 //! is pinned to fourth order in `paper_bounds.rs`.)
 
 use helictl_core::controller::ControllerParams;
+use helictl_scenario::{ControllerEntry, Scenario};
 use helictl_sim::run::{RunResult, run};
-use helictl_sim::scenario::{ControllerEntry, Scenario};
 
 fn load(sets: &[&str]) -> Scenario {
     let s = Scenario::load(
@@ -129,7 +129,7 @@ fn encoder_sensor_quantizes_what_the_controller_sees() {
 }
 
 mod no_panic {
-    use helictl_sim::scenario::Scenario;
+    use helictl_scenario::Scenario;
     use proptest::prelude::*;
 
     const KEYS: [&str; 12] = [

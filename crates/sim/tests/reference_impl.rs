@@ -12,8 +12,8 @@
 mod reference;
 
 use helictl_core::controller::{ControllerContext, ControllerParams};
+use helictl_scenario::{ControllerEntry, IntegratorKind, Scenario};
 use helictl_sim::run::{build, run};
-use helictl_sim::scenario::{ControllerEntry, IntegratorKind, Scenario};
 use reference::{RefController, TruePlant, V2};
 
 /// Rounding allowance, in units of 2⁻⁵²: the two implementations evaluate the same formulas

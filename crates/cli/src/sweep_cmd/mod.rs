@@ -8,7 +8,7 @@
 //!   the JSON sidecar records the SHA-256 of the sweep file and of the base scenario, the
 //!   helictl version, the shard, the run counts and the wall time;
 //! - `sweep.journal` (or `sweep-shard-I-of-N.journal`): the append-only journal of finished
-//!   runs (`helictl_sim::sweep::journal`), written as the runs finish; `--resume` continues
+//!   runs (`helictl_study::sweep::journal`), written as the runs finish; `--resume` continues
 //!   from it;
 //! - `sweep.parquet` (or `sweep-shard-I-of-N.parquet`) with `--format parquet`: the table
 //!   of the CSV as Parquet;
@@ -39,9 +39,9 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::anyhow;
-use helictl_sim::sweep::journal::{Journal, JournalError, JournalHeader, JournalRows};
-use helictl_sim::sweep::{self, RunList, RunRecord, Selection, SinkError, Sweep};
-use helictl_sim::trace::Trace;
+use helictl_control::trace::Trace;
+use helictl_study::sweep::journal::{Journal, JournalError, JournalHeader, JournalRows};
+use helictl_study::sweep::{self, RunList, RunRecord, Selection, SinkError, Sweep};
 use indicatif::ProgressBar;
 use serde::{Deserialize, Serialize};
 

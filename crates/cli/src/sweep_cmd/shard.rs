@@ -145,3 +145,34 @@ fn check_slurm_array(num: &dyn Fn(&str) -> Result<Option<u64>, String>) -> Resul
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod variable_tests {
+    use std::cell::RefCell;
+
+    use helictl_study::sweep::SCHEDULER_VARIABLES;
+
+    use super::resolve_shard;
+
+    #[test]
+    fn every_variable_read_is_a_listed_scheduler_variable() {
+        // Whatever the environment holds (nothing, or every variable set), each variable
+        // resolve_shard looks up is one a test removes (helictl-testkit clears the list).
+        for value in [None, Some("1"), Some("0"), Some("x")] {
+            let read = RefCell::new(Vec::<String>::new());
+            let env = |v: &str| {
+                read.borrow_mut().push(v.to_string());
+                value.map(String::from)
+            };
+            let _ = resolve_shard(None, None, &env);
+            let read = read.into_inner();
+            assert!(!read.is_empty());
+            for v in read {
+                assert!(
+                    SCHEDULER_VARIABLES.contains(&v.as_str()),
+                    "{v} is not listed"
+                );
+            }
+        }
+    }
+}

@@ -2,7 +2,7 @@
 
 use std::fmt;
 
-use helictl_sim::sweep::RunStatus;
+use helictl_study::sweep::RunStatus;
 
 /// One metric of the end-of-sweep table.
 struct TableMetric {

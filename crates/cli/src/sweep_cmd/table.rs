@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use anyhow::Context;
-use helictl_sim::parquetio::{CellType, write_table};
+use helictl_tracefile::parquetio::{CellType, write_table};
 
 use crate::output::write_atomic;
 

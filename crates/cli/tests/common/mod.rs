@@ -3,16 +3,11 @@
 #![allow(dead_code)]
 
 use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::path::Path;
+use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
-
-/// The `helictl` binary under test.
-pub fn bin() -> PathBuf {
-    assert_cmd::cargo::cargo_bin("helictl")
-}
 
 /// A virtual rig on a free loopback port, killed when dropped.
 pub struct Serve {
@@ -24,7 +19,7 @@ impl Serve {
     /// `helictl rig serve SCENARIO --listen 127.0.0.1:0 --out OUT EXTRA…`; waits for the
     /// address it prints.
     pub fn start(scenario: &str, out: &Path, extra: &[&str]) -> Serve {
-        let mut child = Command::new(bin())
+        let mut child = helictl_testkit::helictl_process()
             .args([
                 "rig",
                 "serve",
@@ -91,7 +86,7 @@ pub fn wait_for(child: &mut Child, what: &str) -> Option<i32> {
 
 /// `helictl fly ARGS… -q`: exit code and stderr.
 pub fn fly(args: &[&str]) -> (i32, String) {
-    let out = Command::new(bin())
+    let out = helictl_testkit::helictl_process()
         .arg("fly")
         .args(args)
         .arg("-q")

@@ -36,7 +36,7 @@ pub struct Diagnostics {
     /// The bound `c(t)` of Eq. 28 at the last step's time, as the controller evaluated it
     /// (bitwise [`Constraint::c`] of its context's constraint); `None` for a controller that
     /// does not evaluate it (open loop) and before the first step. The simulator's control
-    /// path hands it on with the command (`helictl_sim::control::Command::c`), so that the
+    /// path hands it on with the command (`helictl_control::path::Command::c`), so that the
     /// offline loop and the rig runtime record it without evaluating `e^(−ρt)` a second time.
     pub c: Option<Real>,
     /// Steps so far at which ‖z1‖ ≥ c(t), so that the barrier's log was undefined and g was

@@ -14,6 +14,7 @@
 
 #![allow(dead_code)] // each test binary uses a different part
 
+use helictl_control::uncertainty::Disturbance;
 use helictl_core::constraint::Constraint;
 use helictl_core::controller::{
     ControllerContext, ControllerParams, FiniteTimeParams, PdParams, ProposedParams,
@@ -21,7 +22,6 @@ use helictl_core::controller::{
 use helictl_core::plant::{PlantParams, PlantScale};
 use helictl_core::rbf::{CenterLayout, CenterSpec};
 use helictl_core::reference::RefSample;
-use helictl_sim::uncertainty::Disturbance;
 use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
 
 /// A 2-vector.

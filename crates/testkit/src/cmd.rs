@@ -1,0 +1,45 @@
+//! The one way tests start the `helictl` binary: with every scheduler variable the sweep
+//! reads removed ([`helictl_study::sweep::SCHEDULER_VARIABLES`]), so that a test run inside a
+//! Slurm, Kubernetes or AWS Batch array job does not shard its sweeps.
+
+use std::path::PathBuf;
+
+use helictl_study::sweep::SCHEDULER_VARIABLES;
+
+/// The `helictl` binary of this build.
+pub fn bin() -> PathBuf {
+    assert_cmd::cargo::cargo_bin("helictl")
+}
+
+/// `helictl` as a [`std::process::Command`] (for tests that spawn, signal or kill it),
+/// scheduler variables removed.
+pub fn helictl_process() -> std::process::Command {
+    let mut c = std::process::Command::new(bin());
+    for v in SCHEDULER_VARIABLES {
+        c.env_remove(v);
+    }
+    c
+}
+
+/// `helictl` as an [`assert_cmd::Command`], scheduler variables removed.
+pub fn helictl() -> assert_cmd::Command {
+    assert_cmd::Command::from_std(helictl_process())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_scheduler_variable_is_removed() {
+        let c = helictl_process();
+        let removed: Vec<String> = c
+            .get_envs()
+            .filter(|(_, v)| v.is_none())
+            .map(|(k, _)| k.to_string_lossy().into_owned())
+            .collect();
+        for v in SCHEDULER_VARIABLES {
+            assert!(removed.iter().any(|r| r == v), "{v} is not removed");
+        }
+    }
+}

@@ -1,0 +1,67 @@
+//! Readers of the files a run writes, strict: a test that reads a malformed file fails
+//! there, naming the file.
+
+use std::path::Path;
+
+use helictl_control::trace::Trace;
+use serde_json::Value;
+
+/// A JSON file.
+pub fn json(path: &Path) -> Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// A `trace.csv`, read by helictl's own reader (header and numbers checked).
+pub fn trace_csv(path: &Path) -> Trace {
+    let f = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    helictl_tracefile::csvio::read_trace(f).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// A CSV of numbers as (header, rows); every row must have every field and every field
+/// must be a number.
+pub fn csv_numbers(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let (header, rows) = csv_strings(path);
+    let rows = rows
+        .into_iter()
+        .enumerate()
+        .map(|(i, r)| {
+            r.iter()
+                .map(|c| {
+                    c.parse::<f64>().unwrap_or_else(|e| {
+                        panic!("{}: line {}: {c:?}: {e}", path.display(), i + 2)
+                    })
+                })
+                .collect()
+        })
+        .collect();
+    (header, rows)
+}
+
+/// A CSV as (header, rows of cells); every row must have every field. Cells hold no
+/// quoted commas (helictl's CSV files never quote).
+pub fn csv_strings(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut lines = text.lines();
+    let header: Vec<String> = lines
+        .next()
+        .unwrap_or_else(|| panic!("{}: empty", path.display()))
+        .split(',')
+        .map(String::from)
+        .collect();
+    let rows = lines
+        .enumerate()
+        .map(|(i, l)| {
+            let r: Vec<String> = l.split(',').map(String::from).collect();
+            assert_eq!(
+                r.len(),
+                header.len(),
+                "{}: line {}: incomplete row {l:?}",
+                path.display(),
+                i + 2
+            );
+            r
+        })
+        .collect();
+    (header, rows)
+}

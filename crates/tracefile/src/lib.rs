@@ -1,0 +1,8 @@
+//! # helictl-tracefile
+//!
+//! Trace files of helictl runs (SPEC §8): CSV, streamed while a run records and read back
+//! with its header and number checks ([`csvio`]), and Parquet ([`parquetio`]).
+#![warn(missing_docs)]
+
+pub mod csvio;
+pub mod parquetio;
