@@ -27,7 +27,7 @@ use std::cell::RefCell;
 use std::ffi::{CStr, CString, c_char};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
-use helictl_control::path::ControlPath;
+use helictl_control::path::{ControlPath, Unchanged};
 use helictl_control::trace::{DIAGNOSTIC_HEADER, TRACE_HEADER};
 use helictl_control::uncertainty::TruePlant;
 use helictl_core::Vec2;
@@ -888,15 +888,13 @@ pub unsafe extern "C" fn helictl_controller_step(
             })
         };
         let state = State::from_array(y);
-        let cmd = match &r {
-            Some(r) => c.path.command_with_reference(t, &state, r),
-            None => c.path.command(t, &state),
-        }
-        .map_err(|e| Error::run(format!("non-finite value of {} at t = {t} s", e.variable())))?;
-        // The scenario's [excitation] dither is part of the command, as in
-        // `helictl_simulate` (the identity without one).
-        let u = c.path.excite(t, [cmd.u_cmd[0], cmd.u_cmd[1]]);
-        let v = c.path.actuate(u);
+        // The one control step, as `helictl_simulate` takes it (the scenario's [excitation]
+        // dither is part of the command; the identity without one).
+        let step = c
+            .path
+            .step(t, &state, r.as_ref(), &mut Unchanged)
+            .map_err(|e| Error::run(e.to_string()))?;
+        let (u, v) = (step.u_cmd(), step.v_app());
         if !u_cmd.is_null() {
             // SAFETY: non-NULL, room for 2 doubles.
             unsafe { write(u_cmd, &u) };

@@ -18,13 +18,13 @@ use helictl_rig::faults::FaultConfig;
 use helictl_rig::protocol::Encoding;
 use helictl_rig::realtime::{self, RealtimeReport};
 use helictl_rig::rig::Rig;
-use helictl_rig::runtime::{self, FlyConfig, Live, NetworkReport, StopReason, TimingReport};
+use helictl_rig::runtime::{self, FlyConfig, Live, NetworkReport, TimingReport};
 use helictl_rig::server::{ServeConfig, Server};
 use helictl_rig::sim_rig::SimRig;
 use helictl_rig::udp::{Terms, UdpRig};
 use helictl_scenario::Scenario;
 use helictl_sim::run::{self, Summary};
-use helictl_sim::simulation::{RunReport, Termination};
+use helictl_sim::simulation::RunReport;
 use serde::Serialize;
 
 use crate::commands::{self, Job};
@@ -326,19 +326,8 @@ pub fn fly(a: &FlyArgs, quiet: bool) -> CliResult {
         sample_period: ts,
         samples: outcome.trace.samples[..outcome.controlled_rows].to_vec(),
     };
-    let termination = match &outcome.reason {
-        StopReason::Completed => Termination::Completed,
-        StopReason::NonFinite { t, variable } => Termination::NonFinite {
-            t: *t,
-            variable: variable.clone(),
-        },
-        r => Termination::Stopped {
-            t: outcome.stopped_at,
-            cause: r.name(),
-        },
-    };
     let report = RunReport {
-        termination,
+        termination: outcome.reason.clone(),
         samples: outcome.controlled_rows,
         wall_time: outcome.wall_time,
         rhs_evals: 0,
@@ -348,7 +337,7 @@ pub fn fly(a: &FlyArgs, quiet: bool) -> CliResult {
     let summary = FlySummary {
         run: run::summarize(&job.scenario, &entry, &controlled, &report),
         stop_reason: outcome.reason.name(),
-        stop_message: outcome.reason.to_string(),
+        stop_message: outcome.reason.message(),
         stopped_at: outcome.stopped_at,
         rig: outcome.rig.name.clone(),
         channel: encoding.name(),
@@ -366,12 +355,12 @@ pub fn fly(a: &FlyArgs, quiet: bool) -> CliResult {
         0 => Ok(()),
         3 => Err(CliError::Stopped(anyhow!(
             "flight stopped: {} (outputs written to {})",
-            outcome.reason,
+            outcome.reason.message(),
             base.display()
         ))),
         _ => Err(failed(anyhow!(
             "flight failed: {} (outputs written to {})",
-            outcome.reason,
+            outcome.reason.message(),
             base.display()
         ))),
     }

@@ -1,67 +1,95 @@
-//! The one control path (SPEC §6 steps 1–3): measurement → reference → controller →
-//! actuator chain, shared by the offline loop ([`helictl_sim::simulation`]), the real-time rig
-//! runtime and the bindings, so that a number is computed in one place only.
+//! The one control step (SPEC §6 steps 2–3) every driver takes: the offline loop, the
+//! real-time rig runtime, the Python and C bindings. [`ControlPath::step`] samples the
+//! reference and the funnel c(t) once, runs the controller on a measurement, adds the
+//! scenario's dither, passes the command through a stage the caller provides (the rig's
+//! safety supervisor clamps and slew-limits there; offline it is [`Unchanged`]), then the
+//! actuator chain `v_app = clamp(Q(clamp(u)))` (Eq. 8, SPEC §2). It returns one [`Step`],
+//! from which a trace row is built ([`Sample::new`](crate::trace::Sample::new)).
 //!
-//! A step is three calls, so that a driver may put a stage of its own between the
-//! controller and the actuator chain (the rig runtime's safety supervisor clamps and
-//! slew-limits `u_cmd` there):
+//! A measurement comes from [`ControlPath::measure_true`] (offline: the scenario's sensor
+//! applied to the true state) or [`ControlPath::measure_counts`] (a rig's encoder counts
+//! through the same [`EncoderModel`] the offline encoder sensor uses). A non-finite
+//! measurement or command is reported ([`NonFinite`], with its variable and time) where it
+//! arises, never repaired, and the controller is not stepped on a broken measurement.
 //!
-//! 1. a measurement: [`ControlPath::measure_true`] (offline: the sensor of the scenario
-//!    applied to the true state) or [`ControlPath::measure_counts`] (a rig's encoder counts
-//!    through the same [`EncoderModel`] the offline encoder sensor uses);
-//! 2. [`ControlPath::command`]: the reference at `t_k` and `u_cmd` from the controller,
-//!    which advances its adaptive states by one sample period; a non-finite `u_cmd` is an
-//!    error naming the channel;
-//! 3. [`ControlPath::actuate`]: `v_app = clamp(Q(clamp(u)))` (Eq. 8, SPEC §2).
-//!
-//! Between 2 and 3 sits the optional dither of the scenario's `[excitation]`
-//! ([`ControlPath::excite`]: `u = u_cmd + d(t_k)`, for identification records); without
-//! one it returns `u_cmd` unchanged, bit for bit.
-//!
-//! [`ControlPath::step_true`] is the offline composition of the three (with the dither).
+//! Where no command is computed at a sample (a flight's stop ramp), [`ControlPath::hold`]
+//! sends the stage's voltage through the actuator chain and samples the reference and c(t)
+//! as a step does.
 
+use helictl_core::Real;
 use helictl_core::constraint::Constraint;
 use helictl_core::controller::{AnyController, Controller, Diagnostics};
 use helictl_core::plant::State;
 use helictl_core::quantizer::{ActuatorChain, LevelCodec};
 use helictl_core::reference::{RefSample, Reference};
-use helictl_core::{Real, Vec2};
 
+use crate::ending::NonFinite;
 use crate::excitation::Excitation;
 use crate::sensor::{EncoderModel, Sensor};
 
-/// A non-finite controller output: which channel of `u_cmd` (0: V_f, 1: V_d).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct NonFiniteCommand {
-    /// The channel index (of `u_cmd`, or of the measurement `[θ, ψ, θ̇, ψ̇]`).
-    pub channel: usize,
-    /// Whether the measurement, not the command, was non-finite.
-    pub in_measurement: bool,
+/// The stage between the controller's command and the actuator chain (SPEC §6 step 3):
+/// the rig's safety supervisor; offline, [`Unchanged`].
+pub trait CommandStage {
+    /// The command the actuator chain receives at `t` in place of `u` (the controller's
+    /// command plus the dither), V.
+    fn apply(&mut self, t: Real, u: [Real; 2]) -> [Real; 2];
 }
 
-impl NonFiniteCommand {
-    /// `u_cmd[i]` or `measurement[i]`, the variable's name in traces and errors.
-    pub fn variable(&self) -> String {
-        let what = if self.in_measurement {
-            "measurement"
-        } else {
-            "u_cmd"
-        };
-        format!("{what}[{}]", self.channel)
+/// The identity stage: the command reaches the actuator chain unchanged, bit for bit.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Unchanged;
+
+impl CommandStage for Unchanged {
+    #[inline]
+    fn apply(&mut self, _t: Real, u: [Real; 2]) -> [Real; 2] {
+        u
     }
 }
 
-/// The controller's output at one sample, before the actuator chain.
+/// One control step's outcome: everything a trace row holds but the plant's state.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Command {
-    /// The reference sample at `t_k`.
-    pub r: RefSample,
-    /// `u_cmd` (V), finite.
-    pub u_cmd: Vec2,
+pub struct Step {
+    r: RefSample,
+    c: Real,
+    u_cmd: [Real; 2],
+    v_app: [Real; 2],
+    diagnostics: Diagnostics,
+}
+
+impl Step {
+    /// The reference sample at `t_k` (q_d and its derivatives).
+    #[inline]
+    pub fn reference(&self) -> &RefSample {
+        &self.r
+    }
+
     /// The bound `c(t_k)` of Eq. 28, as a trace records it: the controller's own value
     /// ([`Diagnostics::c`], bitwise [`Constraint::c`]) where its step evaluated one, so that
-    /// `e^(−ρt)` is taken once per sample; otherwise (open loop) `Constraint::c(t_k)`.
-    pub c: Real,
+    /// `e^(−ρt)` is taken once per sample; otherwise `Constraint::c(t_k)`.
+    #[inline]
+    pub fn c(&self) -> Real {
+        self.c
+    }
+
+    /// `u_cmd` (V): the controller's output plus the dither, before the stage; for
+    /// [`ControlPath::hold`], the stage's voltage.
+    #[inline]
+    pub fn u_cmd(&self) -> [Real; 2] {
+        self.u_cmd
+    }
+
+    /// `v_app = clamp(Q(clamp(u)))` (V) of the stage's output: the voltages to apply over
+    /// `[t_k, t_{k+1})`.
+    #[inline]
+    pub fn v_app(&self) -> [Real; 2] {
+        self.v_app
+    }
+
+    /// The controller's diagnostics after the step.
+    #[inline]
+    pub fn diagnostics(&self) -> &Diagnostics {
+        &self.diagnostics
+    }
 }
 
 /// The controller side of one closed loop: sensor model, reference, controller and
@@ -89,67 +117,81 @@ pub struct ControlPath {
 }
 
 impl ControlPath {
-    /// Step 1 offline: the scenario's sensor applied to the true state `x`.
+    /// The measurement offline: the scenario's sensor applied to the true state `x`.
     #[inline]
     pub fn measure_true(&mut self, x: &[Real; 4]) -> State {
         self.sensor.measure(x)
     }
 
-    /// Step 1 on a rig: encoder `counts` taken `periods` sample periods after the previous
+    /// The measurement on a rig: encoder `counts` taken `periods` sample periods after the previous
     /// measurement (see [`EncoderModel::measure`]).
     #[inline]
     pub fn measure_counts(&mut self, counts: [i64; 2], periods: u32) -> State {
         self.encoder_model.measure(counts, periods)
     }
 
-    /// Step 2: the reference at `t` and the controller's `u_cmd` for measurement `y`
-    /// ([`command_with_reference`](Self::command_with_reference) with the scenario's
-    /// reference sampled at `t`).
+    /// The one control step at `t` for measurement `y`: the reference (the scenario's at
+    /// `t`, or `reference` from a driver that computes `q_d` itself), the controller's
+    /// `u_cmd` (its adaptive states advance by one sample period), the dither, `stage`, and
+    /// the actuator chain. A non-finite measurement is reported before the controller
+    /// runs, a non-finite `u_cmd` after it; neither reaches the actuator chain.
     #[inline]
-    pub fn command(&mut self, t: Real, y: &State) -> Result<Command, NonFiniteCommand> {
-        let r = self.reference.sample(t);
-        self.command_with_reference(t, y, &r)
-    }
-
-    /// Step 2 with a reference sample supplied by the driver (a rig or a binding that
-    /// computes `q_d` and its derivatives itself): the controller's `u_cmd` for measurement
-    /// `y` and reference `r` at `t`; a non-finite `u_cmd` is an error naming the channel.
-    /// [`command`](Self::command) is this call with the scenario's reference.
-    #[inline]
-    pub fn command_with_reference(
+    pub fn step<S: CommandStage + ?Sized>(
         &mut self,
         t: Real,
         y: &State,
-        r: &RefSample,
-    ) -> Result<Command, NonFiniteCommand> {
+        reference: Option<&RefSample>,
+        stage: &mut S,
+    ) -> Result<Step, NonFinite> {
         // A measurement is checked where it enters: the controllers map non-finite values to
         // finite commands, which must not hide a broken sensor.
         let m = [y.q1[0], y.q1[1], y.q2[0], y.q2[1]];
-        if let Some(channel) = (0..4).find(|&i| !m[i].is_finite()) {
-            return Err(NonFiniteCommand {
-                channel,
-                in_measurement: true,
+        if let Some(i) = (0..4).find(|&i| !m[i].is_finite()) {
+            return Err(NonFinite {
+                t,
+                variable: format!("measurement[{i}]"),
             });
         }
-        let u = self.controller.step(t, y, r);
-        if let Some(channel) = (0..2).find(|&i| !u[i].is_finite()) {
-            return Err(NonFiniteCommand {
-                channel,
-                in_measurement: false,
+        let r = match reference {
+            Some(r) => *r,
+            None => self.reference.sample(t),
+        };
+        let u = self.controller.step(t, y, &r);
+        if let Some(i) = (0..2).find(|&i| !u[i].is_finite()) {
+            return Err(NonFinite {
+                t,
+                variable: format!("u_cmd[{i}]"),
             });
         }
-        let c = self
-            .controller
-            .diagnostics()
-            .c
-            .unwrap_or_else(|| self.constraint.c(t));
-        Ok(Command { r: *r, u_cmd: u, c })
+        let diagnostics = self.controller.diagnostics();
+        let c = diagnostics.c.unwrap_or_else(|| self.constraint.c(t));
+        let u_cmd = self.excite(t, [u[0], u[1]]);
+        let v_app = self.actuate(stage.apply(t, u_cmd));
+        Ok(Step {
+            r,
+            c,
+            u_cmd,
+            v_app,
+            diagnostics,
+        })
     }
 
-    /// The stage between steps 2 and 3: `u_cmd + d(t)` with the dither `d` of the
-    /// scenario's `[excitation]`; `u` itself (the same bits) without one.
+    /// A sample without a command (a stop ramp): `u` (the stage's voltage) through the
+    /// actuator chain, with the reference and `c(t)` sampled as [`step`](Self::step) does.
+    pub fn hold(&mut self, t: Real, u: [Real; 2]) -> Step {
+        Step {
+            r: self.reference.sample(t),
+            c: self.constraint.c(t),
+            u_cmd: u,
+            v_app: self.actuate(u),
+            diagnostics: self.controller.diagnostics(),
+        }
+    }
+
+    /// The dither of the scenario's `[excitation]` added to `u`: `u + d(t)`; `u` itself
+    /// (the same bits) without one.
     #[inline]
-    pub fn excite(&self, t: Real, u: [Real; 2]) -> [Real; 2] {
+    fn excite(&self, t: Real, u: [Real; 2]) -> [Real; 2] {
         if self.excitation.is_none() {
             return u;
         }
@@ -157,9 +199,9 @@ impl ControlPath {
         [u[0] + d[0], u[1] + d[1]]
     }
 
-    /// Step 3: the actuator chain, `v_app = clamp(Q(clamp(u)))`.
+    /// The actuator chain, `v_app = clamp(Q(clamp(u)))`.
     #[inline]
-    pub fn actuate(&mut self, u: [Real; 2]) -> [Real; 2] {
+    fn actuate(&mut self, u: [Real; 2]) -> [Real; 2] {
         self.actuator.apply(u)
     }
 
@@ -175,23 +217,6 @@ impl ControlPath {
     #[inline]
     pub fn diagnostics(&self) -> Diagnostics {
         self.controller.diagnostics()
-    }
-
-    /// Steps 1–3 offline, from the true state `x` at `t`: measurement, command, dither,
-    /// `v_app`. The returned command's `u_cmd` is what entered the actuator chain (the
-    /// controller's output plus the dither, if any).
-    #[inline]
-    pub fn step_true(
-        &mut self,
-        t: Real,
-        x: &[Real; 4],
-    ) -> Result<(Command, [Real; 2]), NonFiniteCommand> {
-        let y = self.measure_true(x);
-        let mut c = self.command(t, &y)?;
-        let u = self.excite(t, [c.u_cmd[0], c.u_cmd[1]]);
-        c.u_cmd = Vec2::new(u[0], u[1]);
-        let v = self.actuate(u);
-        Ok((c, v))
     }
 
     /// Every internal state back to its start (controller, quantizers, sensor models).

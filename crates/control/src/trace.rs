@@ -2,6 +2,8 @@
 
 use helictl_core::Real;
 
+use crate::path::Step;
+
 /// The names of the mandatory `trace.csv` columns, in order (SPEC §8).
 pub const TRACE_HEADER: [&str; 14] = [
     "t",
@@ -29,11 +31,12 @@ pub const DIAGNOSTIC_HEADER: [&str; 2] = ["theta_hat_norm", "delta_hat"];
 pub struct Sample {
     /// Sample time `t_k = k·Ts` (s).
     pub t: Real,
-    /// True plant state `[θ, ψ, θ̇, ψ̇]` at `t_k` (rad, rad/s).
+    /// The state `[θ, ψ, θ̇, ψ̇]` at `t_k` (rad, rad/s): offline the true plant's, on a
+    /// flight the measurement (the rig's true state is not known to the controller).
     pub x: [Real; 4],
     /// Reference `q_d(t_k) = [θ_d, ψ_d]` (rad).
     pub qd: [Real; 2],
-    /// Tracking error `z1 = q1 − q_d` (Eq. 24) from the true state (rad).
+    /// Tracking error `z1 = q1 − q_d` (Eq. 24) from [`x`](Self::x) (rad).
     pub z1: [Real; 2],
     /// Constraint bound `c(t_k)` (Eq. 28) (rad).
     pub c: Real,
@@ -48,6 +51,25 @@ pub struct Sample {
 }
 
 impl Sample {
+    /// The row of sample time `t` with state `x` (offline the true state, on a flight the
+    /// measurement) and the control step taken there: `z1 = x[0..2] − q_d` (Eq. 24).
+    #[inline]
+    pub fn new(t: Real, x: [Real; 4], step: &Step) -> Sample {
+        let qd = step.reference().qd;
+        let d = step.diagnostics();
+        Sample {
+            t,
+            x,
+            qd: [qd[0], qd[1]],
+            z1: [x[0] - qd[0], x[1] - qd[1]],
+            c: step.c(),
+            u_cmd: step.u_cmd(),
+            v_app: step.v_app(),
+            theta_hat_norm: d.theta_hat_norm,
+            delta_hat: d.delta_hat,
+        }
+    }
+
     /// The row's values in the order of [`TRACE_HEADER`] then [`DIAGNOSTIC_HEADER`].
     pub fn columns(&self) -> [Real; TRACE_HEADER.len() + DIAGNOSTIC_HEADER.len()] {
         [

@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use helictl_control::path::ControlPath;
+use helictl_control::path::{ControlPath, Unchanged};
 use helictl_control::trace::{DIAGNOSTIC_HEADER, TRACE_HEADER, Trace};
 use helictl_control::uncertainty::{Disturbance, TruePlant};
 use helictl_core::Real;
@@ -361,21 +361,16 @@ impl Controller {
             return Err(bad_input("t", format!("t = {t} is not finite")));
         }
         let state = State::from_array(*y);
-        let cmd = match reference {
-            Some(r) => self.path.command_with_reference(t, &state, r),
-            None => self.path.command(t, &state),
-        }
-        .map_err(|e| BindError::Run {
-            message: format!("non-finite value of {} at t = {t} s", e.variable()),
-        })?;
-        // The scenario's [excitation] dither is part of the command, as in `simulate`
-        // (the identity without one).
-        let u = self.path.excite(t, [cmd.u_cmd[0], cmd.u_cmd[1]]);
-        let v = self.path.actuate(u);
+        let step = self
+            .path
+            .step(t, &state, reference, &mut Unchanged)
+            .map_err(|e| BindError::Run {
+                message: e.to_string(),
+            })?;
         Ok(StepOutput {
-            u_cmd: u,
-            u_applied: v,
-            reference: cmd.r,
+            u_cmd: step.u_cmd(),
+            u_applied: step.v_app(),
+            reference: *step.reference(),
         })
     }
 

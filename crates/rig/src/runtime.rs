@@ -29,10 +29,10 @@ use std::panic::{AssertUnwindSafe, catch_unwind, resume_unwind};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use hdrhistogram::Histogram;
+use helictl_control::ending::{StopCause, Termination};
 use helictl_control::path::ControlPath;
 use helictl_control::trace::{Sample, Trace};
 use helictl_core::Real;
-use helictl_core::controller::Controller;
 use helictl_scenario::SafetyConfig;
 use serde::Serialize;
 
@@ -53,67 +53,6 @@ pub struct FlyConfig {
     pub safety: SafetyConfig,
     /// Busy-wait this long before each host-paced deadline (ns; 0: sleep only).
     pub spin_ns: u64,
-}
-
-/// Why a flight ended.
-#[derive(Debug, Clone, PartialEq)]
-pub enum StopReason {
-    /// The scenario's duration was flown.
-    Completed,
-    /// SIGINT or SIGTERM.
-    Interrupted,
-    /// A supervisor limit tripped (`pitch`, `yaw`, `rate`), or the rig was outside a limit
-    /// before arming.
-    Safety(&'static str),
-    /// The rig's watchdog expired.
-    Watchdog,
-    /// Measurements stopped arriving.
-    RigLost,
-    /// The controller's output was not finite.
-    NonFinite {
-        /// Sample time (s).
-        t: Real,
-        /// The variable.
-        variable: String,
-    },
-    /// A rig call failed.
-    Failed(String),
-}
-
-impl StopReason {
-    /// The reason as `summary.json` names it.
-    pub fn name(&self) -> String {
-        match self {
-            StopReason::Completed => "completed".into(),
-            StopReason::Interrupted => "interrupted".into(),
-            StopReason::Safety(l) => format!("safety:{l}"),
-            StopReason::Watchdog => "watchdog".into(),
-            StopReason::RigLost => "rig-lost".into(),
-            StopReason::NonFinite { .. } => "non-finite".into(),
-            StopReason::Failed(_) => "failed".into(),
-        }
-    }
-    /// The process exit code: 0 completed, 3 stopped by the supervisor, the rig or a
-    /// signal, 1 a failure.
-    pub fn exit_code(&self) -> i32 {
-        match self {
-            StopReason::Completed => 0,
-            StopReason::Failed(_) => 1,
-            _ => 3,
-        }
-    }
-}
-
-impl std::fmt::Display for StopReason {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            StopReason::NonFinite { t, variable } => {
-                write!(f, "non-finite value of {variable} at t = {t} s")
-            }
-            StopReason::Failed(m) => write!(f, "failed: {m}"),
-            other => f.write_str(&other.name()),
-        }
-    }
 }
 
 /// The loop's timing (`summary.json` → `timing`).
@@ -195,7 +134,7 @@ pub struct FlyOutcome {
     /// Rows before the stop began (the controlled part, on which metrics are computed).
     pub controlled_rows: usize,
     /// Why it ended.
-    pub reason: StopReason,
+    pub reason: Termination,
     /// Sample time at which the stop began (s).
     pub stopped_at: Real,
     /// The rig.
@@ -276,9 +215,12 @@ pub fn fly(
         Ok(l) => l,
         Err(panic) => resume_unwind(panic),
     };
-    let mut reason = l.reason.clone().unwrap_or(StopReason::Completed);
-    if let (Err(e), StopReason::Completed) = (&stopped, &reason) {
-        reason = StopReason::Failed(format!("stopping the rig: {e}"));
+    let mut reason = l.reason.clone().unwrap_or(Termination::Completed);
+    if let (Err(e), Termination::Completed) = (&stopped, &reason) {
+        reason = Termination::Stopped {
+            t: l.stopped_at,
+            cause: StopCause::Failed(format!("stopping the rig: {e}")),
+        };
     }
     let timing = TimingReport {
         pacing: info.pacing,
@@ -304,7 +246,7 @@ pub fn fly(
 /// What the loop leaves behind, owned.
 struct Finished {
     trace: Trace,
-    reason: Option<StopReason>,
+    reason: Option<Termination>,
     stopped_at: Real,
     controlled_rows: Option<usize>,
     lateness: Histogram<u64>,
@@ -360,7 +302,13 @@ impl<'a> Loop<'a> {
         self.out
     }
 
-    fn stop_with(&mut self, reason: StopReason, t: Real) {
+    /// A stop for `cause` at `t` (see [`stop_with`](Self::stop_with)).
+    fn stop(&mut self, cause: StopCause, t: Real) {
+        self.stop_with(Termination::Stopped { t, cause }, t);
+    }
+
+    /// The first reason to stop wins; the supervisor begins its ramp.
+    fn stop_with(&mut self, reason: Termination, t: Real) {
         if self.out.reason.is_none() {
             self.out.reason = Some(reason);
             self.out.stopped_at = t;
@@ -420,22 +368,24 @@ impl<'a> Loop<'a> {
         let (first, _) = match self.read(rig, &mut pacer) {
             Ok(r) => r,
             Err(e) => {
-                self.out.reason = Some(lost_or_failed(e));
+                self.out.reason = Some(Termination::Stopped {
+                    t: 0.0,
+                    cause: lost_or_failed(e),
+                });
                 return;
             }
         };
         let y0 = self.control.measure_counts(first.counts, 1);
-        let zero = self.control.actuate([0.0; 2]);
+        let zero = self.control.hold(0.0, [0.0; 2]).v_app();
         let arm = self
             .encode(zero)
-            .map_err(StopReason::Failed)
-            .and_then(|c| {
-                rig.write(first.sample, &c, zero)
-                    .map_err(|e| StopReason::Failed(e.to_string()))
-            })
-            .and_then(|_| rig.arm().map_err(|e| StopReason::Failed(e.to_string())));
-        if let Err(r) = arm {
-            self.out.reason = Some(r);
+            .and_then(|c| rig.write(first.sample, &c, zero).map_err(|e| e.to_string()))
+            .and_then(|_| rig.arm().map_err(|e| e.to_string()));
+        if let Err(m) = arm {
+            self.out.reason = Some(Termination::Stopped {
+                t: 0.0,
+                cause: StopCause::Failed(m),
+            });
             return;
         }
         if let Err(e) = self.supervisor.arm(&y0) {
@@ -443,7 +393,10 @@ impl<'a> Loop<'a> {
                 crate::supervisor::ArmError::Outside { limit, .. } => *limit,
                 crate::supervisor::ArmError::NotZero(_) => "arm",
             };
-            self.out.reason = Some(StopReason::Safety(limit));
+            self.out.reason = Some(Termination::Stopped {
+                t: 0.0,
+                cause: StopCause::Safety(limit),
+            });
             return;
         }
         self.control.encoder_model.reset();
@@ -454,13 +407,13 @@ impl<'a> Loop<'a> {
         loop {
             if stop.load(Ordering::Relaxed) && self.supervisor.state() == SupervisorState::Armed {
                 let t = self.out.trace.samples.last().map_or(0.0, |s| s.t);
-                self.stop_with(StopReason::Interrupted, t);
+                self.stop(StopCause::Interrupted, t);
             }
             let (r, lateness) = match self.read(rig, &mut pacer) {
                 Ok(x) => x,
                 Err(e) => {
                     let t = self.out.trace.samples.last().map_or(0.0, |s| s.t);
-                    self.stop_with(lost_or_failed(e), t);
+                    self.stop(lost_or_failed(e), t);
                     self.blind_ramp(rig, last_sample);
                     break;
                 }
@@ -480,50 +433,37 @@ impl<'a> Loop<'a> {
                 .control
                 .measure_counts(r.counts, periods.min(u64::from(u32::MAX)) as u32);
             if periods - 1 > u64::from(self.cfg.safety.max_lost) {
-                self.stop_with(StopReason::RigLost, t);
+                self.stop(StopCause::RigLost, t);
             }
             if r.watchdog {
-                self.stop_with(StopReason::Watchdog, t);
+                self.stop(StopCause::Watchdog, t);
             }
             if r.sample - k0 >= n_samples {
-                self.stop_with(StopReason::Completed, t);
+                self.stop_with(Termination::Completed, t);
             }
             if self.supervisor.state() == SupervisorState::Armed
                 && let Some(trip) = self.supervisor.check(&y)
             {
-                self.stop_with(StopReason::Safety(trip.name()), t);
+                self.stop(StopCause::Safety(trip.name()), t);
             }
-            // c(t) as the trace records it: the command's (see `Command::c`), or, where no
-            // command was computed at t, the constraint's
-            let (qd, u_cmd, c) = if self.supervisor.state() == SupervisorState::Armed {
-                match self.control.command(t, &y) {
-                    // The scenario's [excitation] dither is part of the command, as offline
-                    // (`ControlPath::step_true`): identification records include it.
-                    Ok(c) => (
-                        [c.r.qd[0], c.r.qd[1]],
-                        self.control.excite(t, [c.u_cmd[0], c.u_cmd[1]]),
-                        c.c,
-                    ),
+            // One control step while armed, the supervisor as its stage; once stopping (or
+            // after a non-finite number), the supervisor's ramp without a command.
+            let step = if self.supervisor.state() == SupervisorState::Armed {
+                match self.control.step(t, &y, None, &mut self.supervisor) {
+                    Ok(step) => Some(step),
                     Err(e) => {
-                        self.stop_with(
-                            StopReason::NonFinite {
-                                t,
-                                variable: e.variable(),
-                            },
-                            t,
-                        );
-                        let qd = self.control.reference.sample(t).qd;
-                        ([qd[0], qd[1]], [0.0; 2], self.control.constraint.c(t))
+                        self.stop_with(e.into(), t);
+                        None
                     }
                 }
             } else {
-                let qd = self.control.reference.sample(t).qd;
-                ([qd[0], qd[1]], [0.0; 2], self.control.constraint.c(t))
+                None
             };
-            let stopping = self.supervisor.state() != SupervisorState::Armed;
-            let u = self.supervisor.filter(u_cmd);
-            let u_cmd = if stopping { u } else { u_cmd };
-            let v = self.control.actuate(u);
+            let step = step.unwrap_or_else(|| {
+                let u = self.supervisor.filter([0.0; 2]);
+                self.control.hold(t, u)
+            });
+            let v = step.v_app();
             let written = self
                 .encode(v)
                 .and_then(|c| rig.write(r.sample, &c, v).map_err(|e| e.to_string()));
@@ -534,19 +474,9 @@ impl<'a> Loop<'a> {
             if lateness + compute > self.ts_ns {
                 self.out.deadline_misses += 1;
             }
-            let d = self.control.controller.diagnostics();
-            let z1 = [y.q1[0] - qd[0], y.q1[1] - qd[1]];
-            self.out.trace.samples.push(Sample {
-                t,
-                x: [y.q1[0], y.q1[1], y.q2[0], y.q2[1]],
-                qd,
-                z1,
-                c,
-                u_cmd,
-                v_app: v,
-                theta_hat_norm: d.theta_hat_norm,
-                delta_hat: d.delta_hat,
-            });
+            let sample = Sample::new(t, [y.q1[0], y.q1[1], y.q2[0], y.q2[1]], &step);
+            let z1 = sample.z1;
+            self.out.trace.samples.push(sample);
             if let Some(live) = live {
                 live.store(t, (z1[0] * z1[0] + z1[1] * z1[1]).sqrt(), v);
                 live.steps.fetch_add(1, Ordering::Relaxed);
@@ -557,7 +487,7 @@ impl<'a> Loop<'a> {
                 live.lost.store(self.out.missed_periods, Ordering::Relaxed);
             }
             if let Err(e) = written {
-                self.stop_with(StopReason::Failed(e), t);
+                self.stop(StopCause::Failed(e), t);
                 break;
             }
             if self.supervisor.state() == SupervisorState::Stopped {
@@ -574,7 +504,7 @@ impl<'a> Loop<'a> {
         let mut k = last_sample;
         while self.supervisor.state() == SupervisorState::Stopping {
             let u = self.supervisor.filter([0.0; 2]);
-            let v = self.control.actuate(u);
+            let v = self.control.hold(0.0, u).v_app();
             k += 1;
             if let Ok(c) = self.encode(v) {
                 let _ = rig.write(k, &c, v);
@@ -585,9 +515,9 @@ impl<'a> Loop<'a> {
     }
 }
 
-fn lost_or_failed(e: RigError) -> StopReason {
+fn lost_or_failed(e: RigError) -> StopCause {
     match e {
-        RigError::Timeout(_) => StopReason::RigLost,
-        e => StopReason::Failed(e.to_string()),
+        RigError::Timeout(_) => StopCause::RigLost,
+        e => StopCause::Failed(e.to_string()),
     }
 }

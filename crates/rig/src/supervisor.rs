@@ -190,6 +190,15 @@ impl Supervisor {
     }
 }
 
+/// The supervisor as the control step's stage (SPEC §6 step 3): the command is clamped and
+/// slew-limited ([`Supervisor::filter`]) before the actuator chain.
+impl helictl_control::path::CommandStage for Supervisor {
+    #[inline]
+    fn apply(&mut self, _t: Real, u: [Real; 2]) -> [Real; 2] {
+        self.filter(u)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -2,6 +2,7 @@
 //! (between the controller and the actuator chain), so a record made on a rig is the record
 //! `helictl identify` expects.
 
+use helictl_control::path::Unchanged;
 use std::sync::atomic::AtomicBool;
 
 use helictl_rig::protocol::Encoding;
@@ -49,16 +50,21 @@ fn the_flight_applies_the_excitation_dither_as_offline() {
     // output plus the dither is the recorded command, and the actuator chain turns it into
     // the applied voltage, row by row, bit for bit.
     let mut p = s.control_path(&entry).unwrap();
+    // the same controller without the dither, for the controller's own output
+    let mut plain = s.clone();
+    plain.excitation = Default::default();
+    let mut q = plain.control_path(&entry).unwrap();
     // The arming command of 0 V went through the chain first.
-    p.actuate([0.0; 2]);
+    p.hold(0.0, [0.0; 2]);
+    q.hold(0.0, [0.0; 2]);
     let mut dithered = 0;
     for r in rows {
         let y = helictl_core::plant::State::from_array(r.x);
-        let c = p.command(r.t, &y).unwrap();
-        let u = p.excite(r.t, [c.u_cmd[0], c.u_cmd[1]]);
-        assert_eq!(u, r.u_cmd, "t = {}", r.t);
-        assert_eq!(p.actuate(u), r.v_app, "t = {}", r.t);
-        if u != [c.u_cmd[0], c.u_cmd[1]] {
+        let step = p.step(r.t, &y, None, &mut Unchanged).unwrap();
+        let own = q.step(r.t, &y, None, &mut Unchanged).unwrap();
+        assert_eq!(step.u_cmd(), r.u_cmd, "t = {}", r.t);
+        assert_eq!(step.v_app(), r.v_app, "t = {}", r.t);
+        if step.u_cmd() != own.u_cmd() {
             dithered += 1;
         }
     }

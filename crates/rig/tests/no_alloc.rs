@@ -4,8 +4,9 @@
 
 use std::sync::atomic::AtomicBool;
 
+use helictl_control::ending::Termination;
 use helictl_rig::protocol::Encoding;
-use helictl_rig::runtime::{FlyConfig, StopReason, fly};
+use helictl_rig::runtime::{FlyConfig, fly};
 use helictl_rig::sim_rig::SimRig;
 use helictl_scenario::Scenario;
 
@@ -29,7 +30,7 @@ fn flight_allocations(s: &Scenario, encoding: Encoding, duration: f64) -> usize 
     let before = allocations();
     let out = fly(&mut rig, &mut control, &cfg, &stop, None).unwrap();
     let n = allocations() - before;
-    assert_eq!(out.reason, StopReason::Completed);
+    assert_eq!(out.reason, Termination::Completed);
     assert!(out.trace.samples.len() as f64 >= 0.5 * duration / s.sim.sample_period);
     n
 }

@@ -56,6 +56,7 @@ impl Scenario {
 
 #[cfg(test)]
 mod tests {
+    use helictl_control::path::Unchanged;
     use helictl_core::Real;
     use helictl_core::plant::State;
 
@@ -72,23 +73,18 @@ mod tests {
         dithered.validate().unwrap();
         let mut a = plain.control_path(&plain.controllers[0]).unwrap();
         let mut b = dithered.control_path(&dithered.controllers[0]).unwrap();
-        let mut c = plain.control_path(&plain.controllers[0]).unwrap();
         let x = [0.01, 0.01, 0.01, 0.01];
+        let y = State::from_array(x);
+        let signal = helictl_control::excitation::Excitation::new(&dithered.excitation);
         for k in 0..50 {
             let t = k as Real * 0.001;
-            let (ca, _) = a.step_true(t, &x).unwrap();
-            let (cb, _) = b.step_true(t, &x).unwrap();
+            let sa = a.step(t, &y, None, &mut Unchanged).unwrap();
+            let sb = b.step(t, &y, None, &mut Unchanged).unwrap();
             // the same controller output, plus the dither
-            let d = b.excitation.at(t);
-            assert_eq!(cb.u_cmd[0], ca.u_cmd[0] + d[0]);
-            assert_eq!(cb.u_cmd[1], ca.u_cmd[1] + d[1]);
+            let d = signal.at(t);
+            assert_eq!(sb.u_cmd()[0], sa.u_cmd()[0] + d[0]);
+            assert_eq!(sb.u_cmd()[1], sa.u_cmd()[1] + d[1]);
             assert!(d[0].abs() == 1.5 && d[1].abs() == 0.5);
-            // without an excitation the three-call path and step_true agree bit for bit
-            let y = c.measure_true(&x);
-            let cc = c.command(t, &y).unwrap();
-            let u = c.excite(t, [cc.u_cmd[0], cc.u_cmd[1]]);
-            assert_eq!(u[0].to_bits(), ca.u_cmd[0].to_bits());
-            assert_eq!(u[1].to_bits(), ca.u_cmd[1].to_bits());
         }
     }
 
@@ -104,13 +100,23 @@ mod tests {
                 } else {
                     Real::INFINITY
                 };
-                let e = p.command(0.0, &State::from_array(m)).unwrap_err();
-                assert_eq!(e.variable(), format!("measurement[{i}]"), "{}", entry.name);
+                let e = p
+                    .step(0.25, &State::from_array(m), None, &mut Unchanged)
+                    .unwrap_err();
+                assert_eq!(e.variable, format!("measurement[{i}]"), "{}", entry.name);
+                assert_eq!(e.t, 0.25);
+                assert_eq!(
+                    e.to_string(),
+                    format!("non-finite value of measurement[{i}] at t = 0.25 s")
+                );
             }
             // The controller was not stepped: its first real step is the one of a fresh path.
             let y = State::from_array([0.01, 0.01, 0.0, 0.0]);
             let mut fresh = s.control_path(entry).unwrap();
-            assert_eq!(p.command(0.0, &y).unwrap(), fresh.command(0.0, &y).unwrap());
+            assert_eq!(
+                p.step(0.0, &y, None, &mut Unchanged).unwrap(),
+                fresh.step(0.0, &y, None, &mut Unchanged).unwrap()
+            );
         }
     }
 }

@@ -78,6 +78,7 @@ pub fn build(scenario: &Scenario, entry: &ControllerEntry) -> Result<Simulation,
         samples: scenario.sim.samples(),
         x0: [i.q1[0], i.q1[1], i.q2[0], i.q2[1]],
         rhs_budget: helictl_scenario::MAX_RHS_EVALS,
+        cursor: Default::default(),
     })
 }
 

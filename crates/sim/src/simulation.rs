@@ -21,64 +21,15 @@ use helictl_core::Real;
 use helictl_core::Vec2;
 
 use helictl_control::integrate::{IntegrateError, Integrator};
-use helictl_control::path::ControlPath;
+use helictl_control::path::{ControlPath, Unchanged};
 use helictl_control::trace::{Sample, Trace};
 use helictl_control::uncertainty::TruePlant;
 
 /// Names of the state components, for error messages.
 pub const STATE_NAMES: [&str; 4] = ["theta", "psi", "theta_dot", "psi_dot"];
 
-/// Why a run ended.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
-#[serde(tag = "reason", rename_all = "kebab-case")]
-pub enum Termination {
-    /// All samples were computed.
-    Completed,
-    /// A non-finite number appeared in `variable` at time `t`.
-    NonFinite {
-        /// Sample time at which it appeared (s).
-        t: Real,
-        /// The variable (`theta`, `psi_dot`, `u_cmd[0]`, …).
-        variable: String,
-    },
-    /// A real-time run was stopped before its end (a signal, the safety supervisor, the
-    /// rig); `cause` as in `summary.json` (`interrupted`, `safety:pitch`, …).
-    Stopped {
-        /// Sample time at which the stop began (s).
-        t: Real,
-        /// Why.
-        cause: String,
-    },
-    /// The integrator failed (step size underflow, too many steps).
-    Integrator {
-        /// Sample time at which it failed (s).
-        t: Real,
-        /// The integrator's message.
-        message: String,
-    },
-}
-
-impl Termination {
-    /// Whether the run computed every sample.
-    pub fn is_complete(&self) -> bool {
-        matches!(self, Termination::Completed)
-    }
-}
-
-impl std::fmt::Display for Termination {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Termination::Completed => write!(f, "completed"),
-            Termination::NonFinite { t, variable } => {
-                write!(f, "non-finite value of {variable} at t = {t} s")
-            }
-            Termination::Stopped { t, cause } => write!(f, "stopped at t = {t} s: {cause}"),
-            Termination::Integrator { t, message } => {
-                write!(f, "integrator failed at t = {t} s: {message}")
-            }
-        }
-    }
-}
+/// Why a run ended: the one end-of-run type of every driver (offline, flights, bindings).
+pub use helictl_control::ending::Termination;
 
 /// Receives every recorded sample (SPEC §6 step 5).
 pub trait Observer {
@@ -200,92 +151,118 @@ pub struct Simulation {
     /// integrator has used more, the run ends with [`Termination::Integrator`] at the sample
     /// reached. It bounds an adaptive integrator whose tolerances make every sample costly.
     pub rhs_budget: u64,
+    /// Where the run is: the next sample, the state, the work done, how it ended.
+    pub(crate) cursor: Cursor,
+}
+
+/// The progress of a [`Simulation`] between two [`step`](Simulation::step)s.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Cursor {
+    /// The next sample index k.
+    k: usize,
+    /// The true state at `t_k` (`x0` before the first step).
+    x: Option<[Real; 4]>,
+    /// Right-hand-side evaluations so far.
+    rhs_evals: u64,
+    /// The quantizers' switch counts at the first sample: switches count from there on.
+    first_switches: Option<[u64; 2]>,
+    /// Why the run ended, once it has.
+    end: Option<Termination>,
 }
 
 impl Simulation {
-    /// Runs the loop of the module docs, feeding `observer`.
+    /// One sample period (SPEC §6 steps 1–5): measures the true state at `t_k`, takes the
+    /// control step, records sample k and advances the plant to `t_{k+1}` under the held
+    /// voltages. `None` once the run has ended; [`termination`](Self::termination) then says
+    /// why. A sample is returned even when the integration after it fails: it was computed.
+    pub fn step(&mut self) -> Option<Sample> {
+        if self.cursor.end.is_some() {
+            return None;
+        }
+        let k = self.cursor.k;
+        if k >= self.samples {
+            self.cursor.end = Some(Termination::Completed);
+            return None;
+        }
+        let ts = self.sample_period;
+        let t = k as Real * ts;
+        let x = *self.cursor.x.get_or_insert(self.x0);
+        let y = self.control.measure_true(&x);
+        let step = match self.control.step(t, &y, None, &mut Unchanged) {
+            Ok(step) => step,
+            Err(e) => {
+                self.cursor.end = Some(e.into());
+                return None;
+            }
+        };
+        let sample = Sample::new(t, x, &step);
+        if k == 0 {
+            self.cursor.first_switches = Some(self.control.actuator.switches());
+        }
+        self.cursor.k = k + 1;
+        let v = step.v_app();
+        self.advance(t, (k + 1) as Real * ts, Vec2::new(v[0], v[1]));
+        Some(sample)
+    }
+
+    /// Integrates the plant over `[t, t1]` under the held voltages `v`, within the work
+    /// budget; a failure or an exhausted budget ends the run.
+    fn advance(&mut self, t: Real, t1: Real, v: Vec2) {
+        let mut x = self.cursor.x.unwrap_or(self.x0);
+        let mut rhs = self.plant.with_input(&v);
+        let end = match self.integrator.advance(&mut rhs, t, t1, &mut x) {
+            Ok(stats) => {
+                self.cursor.rhs_evals += stats.rhs_evals;
+                let used = self.cursor.rhs_evals;
+                (used > self.rhs_budget).then(|| Termination::Integrator {
+                    t: t1,
+                    message: format!(
+                        "the run used {used} right-hand-side evaluations by t = {t1} s, more \
+                         than its work budget of {} (MAX_RHS_EVALS); loosen sim.rtol/sim.atol \
+                         or shorten sim.duration",
+                        self.rhs_budget
+                    ),
+                })
+            }
+            Err(IntegrateError::NonFinite { t, index }) => Some(Termination::NonFinite {
+                t,
+                variable: STATE_NAMES[index.min(3)].to_string(),
+            }),
+            Err(e) => Some(Termination::Integrator {
+                t,
+                message: e.to_string(),
+            }),
+        };
+        self.cursor.x = Some(x);
+        self.cursor.end = end;
+    }
+
+    /// The true state at the next sample time (`x0` before the first step).
+    pub fn state(&self) -> [Real; 4] {
+        self.cursor.x.unwrap_or(self.x0)
+    }
+
+    /// Why the run ended, once [`step`](Self::step) has returned `None`.
+    pub fn termination(&self) -> Option<&Termination> {
+        self.cursor.end.as_ref()
+    }
+
+    /// Runs the loop of the module docs to its end, [`step`](Self::step) by step, feeding
+    /// `observer`.
     pub fn run(&mut self, observer: &mut dyn Observer) -> RunReport {
         let start = Instant::now();
-        let ts = self.sample_period;
-        let mut x = self.x0;
-        let mut rhs_evals = 0;
-        let mut termination = Termination::Completed;
-        let mut done = 0;
-        // the quantizers' counts at the first sample: switches are counted from there on
-        let mut first_switches = None;
-        for k in 0..self.samples {
-            let t = k as Real * ts;
-            let (cmd, v) = match self.control.step_true(t, &x) {
-                Ok(step) => step,
-                Err(e) => {
-                    termination = Termination::NonFinite {
-                        t,
-                        variable: e.variable(),
-                    };
-                    break;
-                }
-            };
-            let (r, u) = (cmd.r, cmd.u_cmd);
-            let diag = self.control.diagnostics();
-            let sample = Sample {
-                t,
-                x,
-                qd: [r.qd[0], r.qd[1]],
-                z1: [x[0] - r.qd[0], x[1] - r.qd[1]],
-                c: cmd.c,
-                u_cmd: [u[0], u[1]],
-                v_app: v,
-                theta_hat_norm: diag.theta_hat_norm,
-                delta_hat: diag.delta_hat,
-            };
-            observer.on_sample(k, &sample);
-            if k == 0 {
-                first_switches = Some(self.control.actuator.switches());
-            }
-            done = k + 1;
-            let mut rhs = self.plant.with_input(&Vec2::new(v[0], v[1]));
-            let t1 = (k + 1) as Real * ts;
-            match self.integrator.advance(&mut rhs, t, t1, &mut x) {
-                Ok(stats) => {
-                    rhs_evals += stats.rhs_evals;
-                    if rhs_evals > self.rhs_budget {
-                        termination = Termination::Integrator {
-                            t: t1,
-                            message: format!(
-                                "the run used {rhs_evals} right-hand-side evaluations by \
-                                 t = {t1} s, more than its work budget of {} \
-                                 (MAX_RHS_EVALS); loosen sim.rtol/sim.atol or shorten \
-                                 sim.duration",
-                                self.rhs_budget
-                            ),
-                        };
-                        break;
-                    }
-                }
-                Err(IntegrateError::NonFinite { t, index }) => {
-                    termination = Termination::NonFinite {
-                        t,
-                        variable: STATE_NAMES[index.min(3)].to_string(),
-                    };
-                    break;
-                }
-                Err(e) => {
-                    termination = Termination::Integrator {
-                        t,
-                        message: e.to_string(),
-                    };
-                    break;
-                }
-            }
+        while let Some(sample) = self.step() {
+            observer.on_sample(self.cursor.k - 1, &sample);
         }
+        let termination = self.cursor.end.clone().unwrap_or(Termination::Completed);
         observer.on_finish(&termination);
         let now = self.control.actuator.switches();
-        let first = first_switches.unwrap_or(now);
+        let first = self.cursor.first_switches.unwrap_or(now);
         RunReport {
             termination,
-            samples: done,
+            samples: self.cursor.k,
             wall_time: start.elapsed().as_secs_f64(),
-            rhs_evals,
+            rhs_evals: self.cursor.rhs_evals,
             switches: [now[0] - first[0], now[1] - first[1]],
             controller_violations: self.control.diagnostics().violations,
         }

@@ -99,6 +99,8 @@ fn compare_run(scenario: &Scenario, entry: &ControllerEntry) -> Worst {
     let mut sim = build(scenario, entry).unwrap();
     let ts = sim.sample_period;
     let substeps = scenario.sim.substeps;
+    // The sensor's own copy measures what the loop's controller sees, for the reference.
+    let mut sensor = sim.control.sensor.clone();
     let mut x = sim.x0;
     let mut w = Worst::default();
     let name = format!("{}/{}", scenario.name, entry.name);
@@ -109,12 +111,15 @@ fn compare_run(scenario: &Scenario, entry: &ControllerEntry) -> Worst {
             x, recorded.x,
             "{name}: replay left the library's run at t = {t}"
         );
-        let y = sim.control.measure_true(&x);
-        let cmd = sim.control.command(t, &y).expect("finite u_cmd");
-        let (r, u) = (cmd.r, cmd.u_cmd);
-        assert_eq!([u[0], u[1]], recorded.u_cmd);
+        let y = sensor.measure(&x);
+        let sample = sim.step().expect("a sample at every recorded t");
+        assert_eq!(
+            sample, *recorded,
+            "{name}: the stepped run is the library's run"
+        );
+        let r = sim.control.reference.sample(t);
         let d = sim.control.diagnostics();
-        let u = V2::new(u[0], u[1]);
+        let u = V2::new(sample.u_cmd[0], sample.u_cmd[1]);
         let want = reference.step(t, &y.to_array(), &r);
         let (alpha_dot_tol, u_tol) = tolerances(&want);
         if u_tol > LOOSE_U * (1.0 + want.u.abs().max()) {
@@ -178,8 +183,7 @@ fn compare_run(scenario: &Scenario, entry: &ControllerEntry) -> Worst {
         );
         w.delta = w.delta.max(e);
 
-        let v = sim.control.actuate([u[0], u[1]]);
-        assert_eq!(v, recorded.v_app);
+        let v = sample.v_app;
         let t1 = (k + 1) as f64 * ts;
         let want_x = reference::rk4(
             |t, x| plant.derivative(t, x, &V2::new(v[0], v[1])),
@@ -188,16 +192,7 @@ fn compare_run(scenario: &Scenario, entry: &ControllerEntry) -> Worst {
             substeps,
             x,
         );
-        let true_plant = &sim.plant;
-        let vv = helictl_core::Vec2::new(v[0], v[1]);
-        sim.integrator
-            .advance(
-                &mut |t, x: &[f64; 4]| true_plant.derivative(t, x, &vv),
-                t,
-                t1,
-                &mut x,
-            )
-            .unwrap();
+        x = sim.state();
         // one RK4 period of the same ODE from the same state: rounding of the stages only
         for i in 0..4 {
             let e = (x[i] - want_x[i]).abs();
