@@ -23,6 +23,9 @@ pub const TRACE_HEADER: [&str; 14] = [
 /// Optional diagnostic columns written after [`TRACE_HEADER`].
 pub const DIAGNOSTIC_HEADER: [&str; 2] = ["theta_hat_norm", "delta_hat"];
 
+/// The number of columns of a row: [`TRACE_HEADER`] then [`DIAGNOSTIC_HEADER`].
+pub const COLUMNS: usize = TRACE_HEADER.len() + DIAGNOSTIC_HEADER.len();
+
 /// One row of a trace: the state at `t_k`, the reference at `t_k`, and the inputs held over
 /// `[t_k, t_{k+1})`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -68,6 +71,17 @@ impl Sample {
             self.theta_hat_norm,
             self.delta_hat,
         ]
+    }
+
+    /// The names of [`Sample::columns`]' values: [`TRACE_HEADER`] then
+    /// [`DIAGNOSTIC_HEADER`].
+    pub fn column_names() -> [&'static str; COLUMNS] {
+        core::array::from_fn(|i| {
+            TRACE_HEADER
+                .get(i)
+                .copied()
+                .unwrap_or_else(|| DIAGNOSTIC_HEADER[i - TRACE_HEADER.len()])
+        })
     }
 }
 
