@@ -31,6 +31,7 @@ PY
 while IFS=$'\t' read -r name file diff; do
   case "$file" in
     crates/core/*) pkgs=(-p helictl-core -p helictl-sim) ;;
+    crates/control/*) pkgs=(-p helictl-control -p helictl-sim) ;;
     *) pkgs=(-p helictl-sim) ;;
   esac
   patch -s -d "$work" "$file" <"$out/$diff"

@@ -46,8 +46,8 @@ RUNS=(
   "core/constraint|helictl-core|crates/core/src/constraint.rs|helictl-core,helictl-sim"
   "core/reference|helictl-core|crates/core/src/reference.rs|helictl-core,helictl-sim"
   "core/error|helictl-core|crates/core/src/error.rs|helictl-core,helictl-sim"
-  "sim/integrate|helictl-sim|crates/sim/src/integrate.rs|helictl-sim"
-  "sim/sensor|helictl-sim|crates/sim/src/sensor.rs|helictl-sim"
+  "control/integrate|helictl-control|crates/control/src/integrate.rs|helictl-control,helictl-sim"
+  "control/sensor|helictl-control|crates/control/src/sensor.rs|helictl-control,helictl-sim"
   "sim/metrics|helictl-sim|crates/sim/src/metrics.rs|helictl-sim"
 )
 

@@ -1,8 +1,8 @@
 /*
  * closed_loop.c: the helictl controller in a loop written in C.
  *
- * The program integrates the library's plant with its own RK4 (4 steps per sample, the
- * scheme of helictl-sim), steps the library's controller once per sample period, prints
+ * The program integrates the library's plant with its own RK4 (one step per sample
+ * period, helictl-sim's default scheme, SPEC §6), steps the library's controller once per sample period, prints
  * the tracking error, and compares its trajectory with helictl_simulate (the `helictl run`
  * of the same scenario). It then checks that misuse returns error codes: a NULL handle, a
  * bad parameter. Exit status 0 when everything holds.
@@ -94,7 +94,7 @@ int main(int argc, char **argv) {
         worst_input = fmax(worst_input, fmax(fabs(v[0] - row[12]), fabs(v[1] - row[13])));
         sq[0] += (x[0] - r[0]) * (x[0] - r[0]);
         sq[1] += (x[1] - r[1]) * (x[1] - r[1]);
-        rk4(plant, x, v, t, (double)(k + 1) * ts, 4);
+        rk4(plant, x, v, t, (double)(k + 1) * ts, 1);
     }
     printf("tracking error: RMS z11 = %.4e rad, RMS z12 = %.4e rad\n", sqrt(sq[0] / n),
            sqrt(sq[1] / n));

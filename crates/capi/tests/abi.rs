@@ -256,7 +256,7 @@ fn the_loop_through_the_abi_is_the_rust_run() {
                     HELICTL_OK
                 );
                 assert_eq!((u, v), (sample.u_cmd, sample.v_app));
-                rk4(p, &mut x, &v, t, (k + 1) as f64 * 0.001, 4);
+                rk4(p, &mut x, &v, t, (k + 1) as f64 * 0.001, s.sim.substeps);
             }
             // The whole run into a caller's buffer: too small first, then exact.
             let n = direct.trace.samples.len();

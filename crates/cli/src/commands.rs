@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, anyhow};
 use helictl_scenario::{PRESETS, Scenario};
+use helictl_sim::accuracy;
 use helictl_sim::run::{self, RunResult, Summary};
 use rayon::prelude::*;
 
@@ -359,6 +360,7 @@ pub fn cmd_check(spec: &str, sets: &[String]) -> CliResult {
                 .join(", ")
         );
     }
+    integration_check(&s)?;
     for c in &s.controllers {
         if let helictl_core::controller::ControllerParams::Proposed(p)
         | helictl_core::controller::ControllerParams::ProposedUnconstrained(p) = &c.params
@@ -370,6 +372,45 @@ pub fn cmd_check(spec: &str, sets: &[String]) -> CliResult {
                 run::T_MAX_EPSILON
             );
         }
+    }
+    Ok(())
+}
+
+/// `helictl check`'s estimate of the integration error (SPEC §6 step 4): the largest
+/// step-doubling estimate over every case and controller, printed, and a warning naming
+/// `sim.substeps` and `sim.sample_period` when it is above [`accuracy::TOLERANCE`].
+fn integration_check(s: &Scenario) -> CliResult {
+    let mut worst: Option<(accuracy::IntegrationError, String)> = None;
+    for (case, scenario) in s.expand_cases().map_err(input)? {
+        for entry in &scenario.controllers {
+            let Some(e) = accuracy::integration_error(&scenario, entry).map_err(input)? else {
+                continue;
+            };
+            if worst.as_ref().is_none_or(|(w, _)| e.angle > w.angle) {
+                let label = match &case {
+                    Some(c) => format!("{c}/{}", entry.name),
+                    None => entry.name.clone(),
+                };
+                worst = Some((e, label));
+            }
+        }
+    }
+    let Some((e, label)) = worst else {
+        println!("  integration error: not estimated (dopri5 controls it with sim.rtol, sim.atol)");
+        return Ok(());
+    };
+    println!(
+        "  integration error (step doubling over the first {} s, RK4 step {} s): {:.1e} rad          ({label}, t = {} s)",
+        e.window, e.step, e.angle, e.t
+    );
+    if e.angle > accuracy::TOLERANCE {
+        eprintln!(
+            "warning: the integration error of the angles is estimated at {:.1e} rad, above              {:.0e} rad: raise sim.substeps (now {}) or lower sim.sample_period (now {} s)              before trusting the run",
+            e.angle,
+            accuracy::TOLERANCE,
+            s.sim.substeps,
+            s.sim.sample_period
+        );
     }
     Ok(())
 }

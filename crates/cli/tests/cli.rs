@@ -355,3 +355,31 @@ fn a_closed_pipe_ends_the_command_quietly() {
     assert!(!err.contains("panicked"), "{err}");
     assert_ne!(status.code(), Some(101), "{err}");
 }
+
+#[test]
+fn check_estimates_the_integration_error_and_warns_on_a_coarse_step() {
+    // Every shipped scenario's default step is far inside the 1e-9 rad tolerance.
+    for name in ["paper-sim", "paper-ic", "paper-exp"] {
+        let o = helictl().args(["check", name]).output().unwrap();
+        assert!(o.status.success(), "{name}");
+        let out = String::from_utf8_lossy(&o.stdout);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            out.contains("integration error (step doubling"),
+            "{name}: {out}"
+        );
+        assert!(!err.contains("warning"), "{name}: {err}");
+    }
+    // A 20 ms sample period with one RK4 step per period is not: the warning names both keys.
+    let o = helictl()
+        .args(["check", "paper-sim", "--set", "sim.sample_period=0.02"])
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("warning: the integration error"), "{err}");
+    assert!(
+        err.contains("sim.substeps (now 1)") && err.contains("sim.sample_period (now 0.02 s)"),
+        "{err}"
+    );
+}

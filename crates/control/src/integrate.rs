@@ -139,13 +139,14 @@ fn stage<const N: usize, const S: usize>(
 /// `4·substeps` evaluations of `f` per interval.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Rk4 {
-    /// Number of equal steps per interval; 0 is treated as 1. Default 4 (SPEC §6).
+    /// Number of equal steps per interval; 0 is treated as 1. Default 1 (SPEC §6: one
+    /// step per sample period is at round-off with a 1 ms hold).
     pub substeps: u32,
 }
 
 impl Default for Rk4 {
     fn default() -> Self {
-        Self { substeps: 4 }
+        Self { substeps: 1 }
     }
 }
 
@@ -1358,7 +1359,7 @@ mod tests {
     fn integrates_backwards_and_handles_empty_interval() {
         let f = |_t: Real, x: &[Real; 1]| [x[0]];
         for mut integ in [
-            Integrator::default(),
+            Integrator::Rk4(Rk4 { substeps: 4 }),
             Integrator::from(Dopri5::new(1e-10, 1e-12)),
         ] {
             let mut x = [1.0];

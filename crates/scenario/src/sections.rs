@@ -46,7 +46,7 @@ impl Default for SimConfig {
             duration: 20.0,
             sample_period: 0.001,
             integrator: IntegratorKind::Rk4,
-            substeps: 4,
+            substeps: 1,
             rtol: 1e-8,
             atol: 1e-10,
         }

@@ -2,7 +2,8 @@
 //!
 //! The offline sampled-data simulation of the 2-DOF helicopter (SPEC §6–8): the loop
 //! ([`simulation::Simulation`]), one run of one controller and its `summary.json`
-//! ([`run`]), and the metrics of a recorded trace ([`metrics`]).
+//! ([`run`]), the metrics of a recorded trace ([`metrics`]), and the step-doubling estimate
+//! of the integration error ([`accuracy`]).
 //!
 //! The plant, the controller and the loop are separate: [`simulation::Simulation`] owns the
 //! order of operations (written in its docs) and drives the shared control path of
@@ -11,6 +12,7 @@
 //! `helictl-study`.
 #![warn(missing_docs)]
 
+pub mod accuracy;
 pub mod metrics;
 pub mod run;
 pub mod simulation;
