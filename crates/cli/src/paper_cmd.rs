@@ -350,35 +350,47 @@ fn pick(loaded: &[Loaded], study: &str, controllers: &[&str]) -> Vec<(String, St
     out
 }
 
-fn figure_plans(loaded: &[Loaded]) -> Vec<FigurePlan> {
-    let constraint = |study: &str| {
-        loaded
-            .iter()
-            .find(|l| l.study.name == study)
-            .map(|l| report::constraint_text(&l.scenario.constraint))
-            .unwrap_or_default()
-    };
-    let plan = |stem: &str,
-                study: &'static str,
-                layout: Layout,
-                title: String,
-                caption: String,
-                runs: Vec<(String, String)>| FigurePlan {
-        stem: stem.to_string(),
-        study,
-        title,
-        caption,
-        layout,
-        runs,
-    };
-    let runs = |study: &str, controllers: &[&str]| pick(loaded, study, controllers);
-    let relabel = |v: Vec<(String, String)>, label: &str| {
-        v.into_iter()
-            .map(|(k, _)| (k, label.to_string()))
-            .collect::<Vec<_>>()
-    };
-    let mut plans = vec![
-        plan(
+impl FigurePlan {
+    /// A plan of `runs` (run key, legend label) drawn as `stem` in the section of `study`.
+    fn new(
+        stem: &str,
+        study: &'static str,
+        layout: Layout,
+        title: String,
+        caption: String,
+        runs: Vec<(String, String)>,
+    ) -> FigurePlan {
+        FigurePlan {
+            stem: stem.to_string(),
+            study,
+            title,
+            caption,
+            layout,
+            runs,
+        }
+    }
+}
+
+/// The constraint of `study` as text (empty when the study is not loaded).
+fn constraint(loaded: &[Loaded], study: &str) -> String {
+    loaded
+        .iter()
+        .find(|l| l.study.name == study)
+        .map(|l| report::constraint_text(&l.scenario.constraint))
+        .unwrap_or_default()
+}
+
+/// `runs` with every legend label replaced by `label`.
+fn relabel(v: Vec<(String, String)>, label: &str) -> Vec<(String, String)> {
+    v.into_iter()
+        .map(|(k, _)| (k, label.to_string()))
+        .collect::<Vec<_>>()
+}
+
+/// The simulation figures of Sec. IV: Figs. 3–5 and the quantizer comparison (claim 4).
+fn simulation_plans(loaded: &[Loaded]) -> Vec<FigurePlan> {
+    vec![
+        FigurePlan::new(
             "fig3",
             "paper-sim",
             Layout::Sim6,
@@ -387,9 +399,9 @@ fn figure_plans(loaded: &[Loaded]) -> Vec<FigurePlan> {
              (c) z11, (d) z12 with ±c, (e) control inputs u1, u2, (f) quantized inputs \
              Q(u1), Q(u2)."
                 .into(),
-            runs("paper-sim", &["proposed", "pd"]),
+            pick(loaded, "paper-sim", &["proposed", "pd"]),
         ),
-        plan(
+        FigurePlan::new(
             "fig4",
             "paper-sim",
             Layout::Sim6,
@@ -397,9 +409,9 @@ fn figure_plans(loaded: &[Loaded]) -> Vec<FigurePlan> {
             "Fig. 4. Simulation results of the proposed and finite-time controls, panels as \
              in Fig. 3."
                 .into(),
-            runs("paper-sim", &["proposed", "finite-time"]),
+            pick(loaded, "paper-sim", &["proposed", "finite-time"]),
         ),
-        plan(
+        FigurePlan::new(
             "quantizer",
             "paper-sim-logarithmic",
             Layout::Sim6,
@@ -408,72 +420,88 @@ fn figure_plans(loaded: &[Loaded]) -> Vec<FigurePlan> {
              a logarithmic quantizer of the same levels (claim 4)."
                 .into(),
             [
-                relabel(runs("paper-sim", &["proposed"]), "hysteresis"),
-                relabel(runs("paper-sim-logarithmic", &["proposed"]), "logarithmic"),
+                relabel(pick(loaded, "paper-sim", &["proposed"]), "hysteresis"),
+                relabel(
+                    pick(loaded, "paper-sim-logarithmic", &["proposed"]),
+                    "logarithmic",
+                ),
             ]
             .concat(),
         ),
-        plan(
+        FigurePlan::new(
             "fig5",
             "paper-ic",
             Layout::Sim6,
             format!(
                 "Fig. 5 — initial conditions (paper-ic, funnel {})",
-                constraint("paper-ic")
+                constraint(loaded, "paper-ic")
             ),
             format!(
                 "Fig. 5. Simulation results of different initial conditions, panels as in \
                  Fig. 3; the dashed ±c(t) is the funnel {}.",
-                constraint("paper-ic")
+                constraint(loaded, "paper-ic")
             ),
-            runs("paper-ic", &["proposed"]),
+            pick(loaded, "paper-ic", &["proposed"]),
         ),
-    ];
+    ]
+}
+
+/// The experiment figures of Sec. V, Figs. 7–10, of `study` (file stems ending in `suffix`).
+fn experiment_plans(loaded: &[Loaded], study: &'static str, suffix: &str) -> Vec<FigurePlan> {
+    let mut plans = Vec::new();
+    let c = constraint(loaded, study);
+    plans.push(FigurePlan::new(
+        &format!("fig7{suffix}"),
+        study,
+        Layout::Exp4,
+        format!("Fig. 7 — proposed control ({study}, {c})"),
+        format!(
+            "Fig. 7 ({study}). Results of the proposed control: (a) θ, (b) ψ, (c) z11 and \
+             z12 with ±c ({c}), (d) input voltages V_f and V_d."
+        ),
+        pick(loaded, study, &["proposed"]),
+    ));
+    plans.push(FigurePlan::new(
+        &format!("fig8{suffix}"),
+        study,
+        Layout::Exp4,
+        format!("Fig. 8 — proposed control without output constraint ({study}, bound {c})"),
+        format!(
+            "Fig. 8 ({study}). Results of the proposed control without output constraint; \
+             the bound ±c ({c}) is drawn but not enforced, so any violation shows."
+        ),
+        pick(loaded, study, &["proposed-unconstrained"]),
+    ));
+    plans.push(FigurePlan::new(
+        &format!("fig9{suffix}"),
+        study,
+        Layout::Exp4,
+        format!("Fig. 9 — finite-time control ({study}, {c})"),
+        format!("Fig. 9 ({study}). Results of the finite-time control, panels as in Fig. 7."),
+        pick(loaded, study, &["finite-time"]),
+    ));
+    plans.push(FigurePlan::new(
+        &format!("fig10{suffix}"),
+        study,
+        Layout::Compare2,
+        format!("Fig. 10 — proposed vs finite-time control ({study}, {c})"),
+        format!(
+            "Fig. 10 ({study}). Comparison of the proposed and finite-time controls: (a) \
+             errors z11 and z12 with ±c, (b) input voltages V_f and V_d."
+        ),
+        pick(loaded, study, &["proposed", "finite-time"]),
+    ));
+    plans
+}
+
+/// The figures of the report, in its order; a figure none of whose runs were made is left
+/// out.
+fn figure_plans(loaded: &[Loaded]) -> Vec<FigurePlan> {
+    let mut plans = simulation_plans(loaded);
     for (study, suffix) in [("paper-exp", ""), ("paper-exp-relaxed", "-relaxed")] {
-        let c = constraint(study);
-        plans.push(plan(
-            &format!("fig7{suffix}"),
-            study,
-            Layout::Exp4,
-            format!("Fig. 7 — proposed control ({study}, {c})"),
-            format!(
-                "Fig. 7 ({study}). Results of the proposed control: (a) θ, (b) ψ, (c) z11 and \
-                 z12 with ±c ({c}), (d) input voltages V_f and V_d."
-            ),
-            runs(study, &["proposed"]),
-        ));
-        plans.push(plan(
-            &format!("fig8{suffix}"),
-            study,
-            Layout::Exp4,
-            format!("Fig. 8 — proposed control without output constraint ({study}, bound {c})"),
-            format!(
-                "Fig. 8 ({study}). Results of the proposed control without output constraint; \
-                 the bound ±c ({c}) is drawn but not enforced, so any violation shows."
-            ),
-            runs(study, &["proposed-unconstrained"]),
-        ));
-        plans.push(plan(
-            &format!("fig9{suffix}"),
-            study,
-            Layout::Exp4,
-            format!("Fig. 9 — finite-time control ({study}, {c})"),
-            format!("Fig. 9 ({study}). Results of the finite-time control, panels as in Fig. 7."),
-            runs(study, &["finite-time"]),
-        ));
-        plans.push(plan(
-            &format!("fig10{suffix}"),
-            study,
-            Layout::Compare2,
-            format!("Fig. 10 — proposed vs finite-time control ({study}, {c})"),
-            format!(
-                "Fig. 10 ({study}). Comparison of the proposed and finite-time controls: (a) \
-                 errors z11 and z12 with ±c, (b) input voltages V_f and V_d."
-            ),
-            runs(study, &["proposed", "finite-time"]),
-        ));
+        plans.extend(experiment_plans(loaded, study, suffix));
     }
-    plans.push(plan(
+    plans.push(FigurePlan::new(
         "quanser",
         "quanser",
         Layout::Sim6,
@@ -481,11 +509,14 @@ fn figure_plans(loaded: &[Loaded]) -> Vec<FigurePlan> {
         "The paper-sim comparison on the Quanser 2-DOF Helicopter parameters: every \
          controller of the quanser scenario, panels as in Fig. 3."
             .into(),
-        runs("quanser", &[]),
+        pick(loaded, "quanser", &[]),
     ));
     plans.retain(|p| !p.runs.is_empty());
     plans
 }
+
+/// One run of `helictl paper`: its study, its job and its run key.
+type Task<'a> = (&'a Loaded, &'a Job, String);
 
 /// Runs `helictl paper`.
 pub fn paper(a: &PaperArgs, quiet: bool) -> CliResult {
@@ -494,30 +525,12 @@ pub fn paper(a: &PaperArgs, quiet: bool) -> CliResult {
         .iter()
         .map(|s| load(s, &a.sets))
         .collect::<CliResult<_>>()?;
-    let tasks: Vec<(&Loaded, &Job, String)> = loaded
+    let tasks: Vec<Task> = loaded
         .iter()
         .flat_map(|l| l.jobs.iter().map(move |j| (l, j, run_key(l.study.name, j))))
         .collect();
 
-    let (results, map) = rayon::join(
-        || {
-            tasks
-                .par_iter()
-                .map(|(_, job, key)| {
-                    run::run(
-                        &job.scenario,
-                        &job.scenario.controllers[job.controller],
-                        None,
-                    )
-                    .with_context(|| format!("run {key}"))
-                    .map_err(input)
-                })
-                .collect::<CliResult<Vec<RunResult>>>()
-        },
-        || run_map(&a.sets),
-    );
-    let results = results?;
-    let map = map?;
+    let (results, map) = run_all(&tasks, &a.sets)?;
     let by_key: BTreeMap<&str, &RunResult> = tasks
         .iter()
         .map(|(_, _, k)| k.as_str())
@@ -535,107 +548,14 @@ pub fn paper(a: &PaperArgs, quiet: bool) -> CliResult {
         })
         .collect();
 
-    // Writing the runs (mostly trace.csv) and drawing the figures are independent.
     let plans = figure_plans(&loaded);
-    let (written, (pngs, map_png)) = rayon::join(
-        || {
-            tasks
-                .par_iter()
-                .zip(results.par_iter())
-                .map(|((_, job, key), r)| {
-                    write_run(
-                        &runs_dir.join(key),
-                        job,
-                        r,
-                        TraceOut::Format(crate::output::TraceFormat::Csv),
-                    )
-                })
-                .collect::<CliResult<Vec<()>>>()
-        },
-        || {
-            rayon::join(
-                || {
-                    plans
-                        .par_iter()
-                        .map(|p| draw(p, &by_key, out).map_err(failed))
-                        .collect::<CliResult<Vec<Vec<u8>>>>()
-                },
-                || feasibility_plot::render(&map, &out.join(MAP_STEM)).map_err(failed),
-            )
-        },
-    );
-    written?;
-    let pngs = pngs?;
-    let map_figure = ReportFigure {
-        stem: MAP_STEM.to_string(),
-        caption: format!(
-            "Feasibility map (claim 6a): samples of the {MAP_CONTROLLER} control on \
-             {MAP_SCENARIO} with ‖z1‖ ≥ c ({}) for encoder resolutions {} and rate-filter \
-             cut-offs {} Hz, from rest and started on the reference; the paper's setting is \
-             outlined, the ideal sensor below each panel.",
-            map.constraint,
-            map.counts
-                .iter()
-                .map(|c| format!("{}/{}", c[0], c[1]))
-                .collect::<Vec<_>>()
-                .join(", "),
-            map.cutoffs
-                .iter()
-                .map(|f| f.to_string())
-                .collect::<Vec<_>>()
-                .join(", ")
-        ),
-        png: map_png?,
-    };
+    let (pngs, map_png) = write_and_draw(&tasks, &results, &plans, &by_key, &map, out)?;
+    let map_figure = map_figure(&map, map_png);
 
-    let facts: BTreeMap<String, ScenarioFacts> = loaded
-        .iter()
-        .map(|l| {
-            (
-                l.study.name.to_string(),
-                ScenarioFacts {
-                    constraint: report::constraint_text(&l.scenario.constraint),
-                    settle_band: l.scenario.metrics.settle_band,
-                },
-            )
-        })
-        .collect();
-    let claims = report::claims(&rows, &facts, Some(&map));
+    let claims = report::claims(&rows, &scenario_facts(&loaded), Some(&map));
+    write_tables(out, &rows, &claims, &map)?;
 
-    write_json(&out.join("metrics.json"), &rows).map_err(failed)?;
-    write_atomic_with(&out.join("metrics.csv"), |w| {
-        let mut csv = csv::Writer::from_writer(w);
-        for r in &rows {
-            csv.serialize(r)?;
-        }
-        csv.flush()?;
-        Ok(())
-    })
-    .map_err(failed)?;
-    write_json(&out.join("claims.json"), &claims).map_err(failed)?;
-    write_json(&out.join("feasibility.json"), &map).map_err(failed)?;
-    let markdown = report::claims_markdown(&claims);
-    write_atomic(&out.join("claims.md"), markdown.as_bytes()).map_err(failed)?;
-
-    let mut sections: Vec<ReportSection> = loaded
-        .iter()
-        .map(|l| ReportSection {
-            name: l.study.name.to_string(),
-            description: l.scenario.description.clone(),
-            constraint: report::constraint_text(&l.scenario.constraint),
-            toml: l.scenario.to_resolved_toml(),
-            figures: Vec::new(),
-        })
-        .collect();
-    for (p, png) in plans.iter().zip(pngs) {
-        if let Some(s) = sections.iter_mut().find(|s| s.name == p.study) {
-            s.figures.push(ReportFigure {
-                stem: p.stem.clone(),
-                caption: p.caption.clone(),
-                png,
-            });
-        }
-    }
+    let sections = sections(&loaded, &plans, pngs);
     let mut command = format!("helictl paper --out {}", out.display());
     for s in &a.sets {
         command.push_str(&format!(" --set {s}"));
@@ -666,6 +586,169 @@ pub fn paper(a: &PaperArgs, quiet: bool) -> CliResult {
             out.join("report.html").display()
         );
     }
+    all_complete(&rows)
+}
+
+/// Runs every task and, alongside, the feasibility map (claim 6a); the results in the
+/// tasks' order.
+fn run_all(tasks: &[Task], user_sets: &[String]) -> CliResult<(Vec<RunResult>, FeasibilityMap)> {
+    let (results, map) = rayon::join(
+        || {
+            tasks
+                .par_iter()
+                .map(|(_, job, key)| {
+                    run::run(
+                        &job.scenario,
+                        &job.scenario.controllers[job.controller],
+                        None,
+                    )
+                    .with_context(|| format!("run {key}"))
+                    .map_err(input)
+                })
+                .collect::<CliResult<Vec<RunResult>>>()
+        },
+        || run_map(user_sets),
+    );
+    Ok((results?, map?))
+}
+
+/// Writes every run under `out/runs/` (mostly trace.csv) and draws the figures of `plans`
+/// and the feasibility map, which are independent; returns the figures' PNG bytes and the
+/// map's.
+fn write_and_draw(
+    tasks: &[Task],
+    results: &[RunResult],
+    plans: &[FigurePlan],
+    by_key: &BTreeMap<&str, &RunResult>,
+    map: &FeasibilityMap,
+    out: &Path,
+) -> CliResult<(Vec<Vec<u8>>, Vec<u8>)> {
+    let runs_dir = out.join("runs");
+    let (written, (pngs, map_png)) = rayon::join(
+        || {
+            tasks
+                .par_iter()
+                .zip(results.par_iter())
+                .map(|((_, job, key), r)| {
+                    write_run(
+                        &runs_dir.join(key),
+                        job,
+                        r,
+                        TraceOut::Format(crate::output::TraceFormat::Csv),
+                    )
+                })
+                .collect::<CliResult<Vec<()>>>()
+        },
+        || {
+            rayon::join(
+                || {
+                    plans
+                        .par_iter()
+                        .map(|p| draw(p, by_key, out).map_err(failed))
+                        .collect::<CliResult<Vec<Vec<u8>>>>()
+                },
+                || feasibility_plot::render(map, &out.join(MAP_STEM)).map_err(failed),
+            )
+        },
+    );
+    written?;
+    let pngs = pngs?;
+    Ok((pngs, map_png?))
+}
+
+/// The feasibility map's figure in the report, with its caption.
+fn map_figure(map: &FeasibilityMap, png: Vec<u8>) -> ReportFigure {
+    ReportFigure {
+        stem: MAP_STEM.to_string(),
+        caption: format!(
+            "Feasibility map (claim 6a): samples of the {MAP_CONTROLLER} control on \
+             {MAP_SCENARIO} with ‖z1‖ ≥ c ({}) for encoder resolutions {} and rate-filter \
+             cut-offs {} Hz, from rest and started on the reference; the paper's setting is \
+             outlined, the ideal sensor below each panel.",
+            map.constraint,
+            map.counts
+                .iter()
+                .map(|c| format!("{}/{}", c[0], c[1]))
+                .collect::<Vec<_>>()
+                .join(", "),
+            map.cutoffs
+                .iter()
+                .map(|f| f.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+        png,
+    }
+}
+
+/// What the claims need of each scenario: its constraint as text and its settling band.
+fn scenario_facts(loaded: &[Loaded]) -> BTreeMap<String, ScenarioFacts> {
+    loaded
+        .iter()
+        .map(|l| {
+            (
+                l.study.name.to_string(),
+                ScenarioFacts {
+                    constraint: report::constraint_text(&l.scenario.constraint),
+                    settle_band: l.scenario.metrics.settle_band,
+                },
+            )
+        })
+        .collect()
+}
+
+/// Writes `metrics.json`, `metrics.csv`, `claims.json`, `feasibility.json` and `claims.md`.
+fn write_tables(
+    out: &Path,
+    rows: &[MetricsRow],
+    claims: &[report::Claim],
+    map: &FeasibilityMap,
+) -> CliResult {
+    write_json(&out.join("metrics.json"), &rows).map_err(failed)?;
+    write_atomic_with(&out.join("metrics.csv"), |w| {
+        let mut csv = csv::Writer::from_writer(w);
+        for r in rows {
+            csv.serialize(r)?;
+        }
+        csv.flush()?;
+        Ok(())
+    })
+    .map_err(failed)?;
+    write_json(&out.join("claims.json"), &claims).map_err(failed)?;
+    write_json(&out.join("feasibility.json"), map).map_err(failed)?;
+    let markdown = report::claims_markdown(claims);
+    write_atomic(&out.join("claims.md"), markdown.as_bytes()).map_err(failed)?;
+    Ok(())
+}
+
+/// The report's section of each study, with the figures of `plans` (drawn as `pngs`) in
+/// the section of their study.
+fn sections(loaded: &[Loaded], plans: &[FigurePlan], pngs: Vec<Vec<u8>>) -> Vec<ReportSection> {
+    let mut sections: Vec<ReportSection> = loaded
+        .iter()
+        .map(|l| ReportSection {
+            name: l.study.name.to_string(),
+            description: l.scenario.description.clone(),
+            constraint: report::constraint_text(&l.scenario.constraint),
+            toml: l.scenario.to_resolved_toml(),
+            figures: Vec::new(),
+        })
+        .collect();
+    for (p, png) in plans.iter().zip(pngs) {
+        if let Some(s) = sections.iter_mut().find(|s| s.name == p.study) {
+            s.figures.push(ReportFigure {
+                stem: p.stem.clone(),
+                caption: p.caption.clone(),
+                png,
+            });
+        }
+    }
+    sections
+}
+
+/// Ok when every run completed, else the error naming the incomplete runs (their outputs
+/// are written, the claims on them marked as not holding).
+fn all_complete(rows: &[MetricsRow]) -> CliResult {
     let bad: Vec<String> = rows
         .iter()
         .filter(|r| !r.complete)

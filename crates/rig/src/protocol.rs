@@ -567,8 +567,9 @@ impl Reader<'_> {
     }
 }
 
-/// Parses one datagram (see the module docs for what is refused).
-pub fn decode(bytes: &[u8]) -> Result<Datagram, DecodeError> {
+/// Checks a datagram's framing (see the module docs): length, magic, version, flags, the
+/// length its kind and signature call for, and the CRC. Returns its kind.
+fn check_frame(bytes: &[u8]) -> Result<u8, DecodeError> {
     if bytes.len() < HEADER_LEN + CRC_LEN {
         return Err(DecodeError::TooShort(bytes.len()));
     }
@@ -603,6 +604,86 @@ pub fn decode(bytes: &[u8]) -> Result<Datagram, DecodeError> {
     if crc32fast::hash(&bytes[..body_end]) != crc {
         return Err(DecodeError::BadCrc);
     }
+    Ok(kind)
+}
+
+impl Reader<'_> {
+    /// The payload of a `Hello`.
+    fn hello(&mut self) -> Result<Hello, DecodeError> {
+        let r = self;
+        let sample_period_ns = r.u32();
+        let encoding = r.encoding()?;
+        let qk = r.u8();
+        r.zero(2, "reserved")?;
+        let quantizer = r.quantizer(qk)?;
+        let v_max = [r.f64("v_max")?, r.f64("v_max")?];
+        let counts_per_rev = [r.u32(), r.u32()];
+        Ok(Hello {
+            sample_period_ns,
+            encoding,
+            quantizer,
+            v_max,
+            counts_per_rev,
+            nonce: r.u64(),
+        })
+    }
+
+    /// The payload of an `Ack`.
+    fn ack(&mut self) -> Result<Ack, DecodeError> {
+        let r = self;
+        let status = match r.u8() {
+            0 => AckStatus::Accepted,
+            1 => AckStatus::Busy,
+            2 => AckStatus::Rejected,
+            3 => AckStatus::KeyRequired,
+            4 => AckStatus::NoKey,
+            5 => AckStatus::BadKey,
+            _ => return Err(DecodeError::BadField("status")),
+        };
+        let encoding = r.encoding()?;
+        let qk = r.u8();
+        r.zero(1, "reserved")?;
+        let sample_period_ns = r.u32();
+        let counts_per_rev = [r.u32(), r.u32()];
+        let quantizer = r.quantizer(qk)?;
+        let v_max = [r.f64("v_max")?, r.f64("v_max")?];
+        Ok(Ack {
+            status,
+            sample_period_ns,
+            encoding,
+            quantizer,
+            v_max,
+            counts_per_rev,
+            nonce: r.u64(),
+        })
+    }
+
+    /// The payload of a `Measurement`.
+    fn measurement(&mut self) -> Result<Measurement, DecodeError> {
+        let r = self;
+        let sample = r.u64();
+        let counts = [r.i32(), r.i32()];
+        let applied = [r.f64("applied")?, r.f64("applied")?];
+        let st = r.u8();
+        if st & !status::ALL != 0 {
+            return Err(DecodeError::BadField("status"));
+        }
+        r.zero(3, "reserved")?;
+        Ok(Measurement {
+            sample,
+            counts,
+            applied,
+            status: st,
+            last_rtt_ns: r.u32(),
+            late: r.u32(),
+            rejected: r.u32(),
+        })
+    }
+}
+
+/// Parses one datagram (see the module docs for what is refused).
+pub fn decode(bytes: &[u8]) -> Result<Datagram, DecodeError> {
+    let kind = check_frame(bytes)?;
     let mut r = Reader { buf: bytes, at: 8 };
     let header = Header {
         session: r.u32(),
@@ -611,69 +692,9 @@ pub fn decode(bytes: &[u8]) -> Result<Datagram, DecodeError> {
         send_time_ns: r.u64(),
     };
     let body = match kind {
-        KIND_HELLO => {
-            let sample_period_ns = r.u32();
-            let encoding = r.encoding()?;
-            let qk = r.u8();
-            r.zero(2, "reserved")?;
-            let quantizer = r.quantizer(qk)?;
-            let v_max = [r.f64("v_max")?, r.f64("v_max")?];
-            let counts_per_rev = [r.u32(), r.u32()];
-            Body::Hello(Hello {
-                sample_period_ns,
-                encoding,
-                quantizer,
-                v_max,
-                counts_per_rev,
-                nonce: r.u64(),
-            })
-        }
-        KIND_ACK => {
-            let status = match r.u8() {
-                0 => AckStatus::Accepted,
-                1 => AckStatus::Busy,
-                2 => AckStatus::Rejected,
-                3 => AckStatus::KeyRequired,
-                4 => AckStatus::NoKey,
-                5 => AckStatus::BadKey,
-                _ => return Err(DecodeError::BadField("status")),
-            };
-            let encoding = r.encoding()?;
-            let qk = r.u8();
-            r.zero(1, "reserved")?;
-            let sample_period_ns = r.u32();
-            let counts_per_rev = [r.u32(), r.u32()];
-            let quantizer = r.quantizer(qk)?;
-            let v_max = [r.f64("v_max")?, r.f64("v_max")?];
-            Body::Ack(Ack {
-                status,
-                sample_period_ns,
-                encoding,
-                quantizer,
-                v_max,
-                counts_per_rev,
-                nonce: r.u64(),
-            })
-        }
-        KIND_MEASUREMENT => {
-            let sample = r.u64();
-            let counts = [r.i32(), r.i32()];
-            let applied = [r.f64("applied")?, r.f64("applied")?];
-            let st = r.u8();
-            if st & !status::ALL != 0 {
-                return Err(DecodeError::BadField("status"));
-            }
-            r.zero(3, "reserved")?;
-            Body::Measurement(Measurement {
-                sample,
-                counts,
-                applied,
-                status: st,
-                last_rtt_ns: r.u32(),
-                late: r.u32(),
-                rejected: r.u32(),
-            })
-        }
+        KIND_HELLO => Body::Hello(r.hello()?),
+        KIND_ACK => Body::Ack(r.ack()?),
+        KIND_MEASUREMENT => Body::Measurement(r.measurement()?),
         KIND_COMMAND_FLOAT => Body::Command(Command::Float([r.f64("voltage")?, r.f64("voltage")?])),
         KIND_COMMAND_LEVELS => Body::Command(Command::Levels([r.i16(), r.i16()])),
         _ => Body::Bye,

@@ -119,6 +119,35 @@ struct Session {
     rejected: u32,
 }
 
+impl Session {
+    /// The voltages a command asks for, clamped to the session's `v_max`: a float command's
+    /// as they are, a level command's decoded by the agreed level set; `None` for a level
+    /// command on a float channel or with an index outside the level set.
+    fn voltage(&self, c: &Command) -> Option<[Real; 2]> {
+        match c {
+            Command::Float(v) => Some([
+                v[0].clamp(-self.v_max[0], self.v_max[0]),
+                v[1].clamp(-self.v_max[1], self.v_max[1]),
+            ]),
+            Command::Levels(n) => {
+                if self.encoding != Encoding::Levels
+                    || n.iter()
+                        .any(|&n| u64::from(n.unsigned_abs()) > self.max_index)
+                {
+                    return None;
+                }
+                let level = |i: usize| {
+                    self.codec
+                        .value(i64::from(n[i]))
+                        .unwrap_or(0.0)
+                        .clamp(-self.v_max[i], self.v_max[i])
+                };
+                Some([level(0), level(1)])
+            }
+        }
+    }
+}
+
 struct Pending {
     due_ns: u64,
     len: usize,
@@ -658,29 +687,16 @@ impl Server {
             );
             return;
         }
-        let v = match c {
-            Command::Float(v) => [
-                v[0].clamp(-s.v_max[0], s.v_max[0]),
-                v[1].clamp(-s.v_max[1], s.v_max[1]),
-            ],
-            Command::Levels(n) => {
-                if s.encoding != Encoding::Levels
-                    || n.iter().any(|&n| u64::from(n.unsigned_abs()) > s.max_index)
-                {
-                    s.rejected += 1;
-                    self.summary.malformed += 1;
-                    let id = s.id;
-                    self.event(id, "malformed", "level index outside the agreed level set, or a level command on a float channel");
-                    return;
-                }
-                let level = |i: usize| {
-                    s.codec
-                        .value(i64::from(n[i]))
-                        .unwrap_or(0.0)
-                        .clamp(-s.v_max[i], s.v_max[i])
-                };
-                [level(0), level(1)]
-            }
+        let Some(v) = s.voltage(c) else {
+            s.rejected += 1;
+            self.summary.malformed += 1;
+            let id = s.id;
+            self.event(
+                id,
+                "malformed",
+                "level index outside the agreed level set, or a level command on a float channel",
+            );
+            return;
         };
         if matches!(c, Command::Float(_)) && s.encoding != Encoding::Float {
             s.rejected += 1;
@@ -822,6 +838,20 @@ impl Server {
                 &format!("no valid command for {ms} ms: outputs at 0 V until a new handshake"),
             );
         }
+        self.send_measurement(header, m, peer, key.as_ref(), now);
+        Ok(())
+    }
+
+    /// Sends measurement `m` to `peer` (signed with `key` when the session has one) through
+    /// the outgoing fault injection: dropped, sent now, or queued for its delay.
+    fn send_measurement(
+        &mut self,
+        header: Header,
+        m: protocol::Measurement,
+        peer: SocketAddr,
+        key: Option<&Key>,
+        now: u64,
+    ) {
         match self.faults_out.admit() {
             None => self.summary.injected_loss[1] += 1,
             Some(d) => {
@@ -836,7 +866,7 @@ impl Server {
                     peer,
                 };
                 let mut out = [0u8; MAX_LEN];
-                let n = match &key {
+                let n = match key {
                     Some(k) => protocol::encode_signed(&dg, k, &[], &mut out),
                     None => protocol::encode(&dg, &mut out),
                 };
@@ -850,7 +880,6 @@ impl Server {
                 self.summary.measurements_sent += 1;
             }
         }
-        Ok(())
     }
 
     fn check_idle(&mut self, now: u64) {

@@ -569,6 +569,143 @@ struct AxisAcc {
     v_ripple_sq: Real,
 }
 
+/// The ripple windows of [`compute`]'s single pass: half-width `h` ([`ripple_half_width`]),
+/// `m = 2h + 1` samples, and the next window summed afresh (see [`window_sum`]).
+struct RippleWindows {
+    h: usize,
+    m: usize,
+    fresh_at: usize,
+}
+
+/// Sample `k` of [`compute`]'s pass, with the previous one and the parts of the run it is in.
+struct PassSample<'a> {
+    samples: &'a [Sample],
+    k: usize,
+    s: &'a Sample,
+    /// `t ≥ duration / 2` ([`rms_last_half`]).
+    second_half: bool,
+    /// `t <` [`START_WINDOW`] ([`tv_per_s_start`], [`sign_changes_start`]).
+    start: bool,
+}
+
+/// What [`compute`]'s [`AxisAcc::finish`] divides by: the run's length in samples and
+/// seconds and the numbers of samples of each part of it.
+struct PassTotals<'a> {
+    samples: &'a [Sample],
+    n: usize,
+    ts: Real,
+    /// [`duration`].
+    t: Real,
+    in_half: usize,
+    in_start: usize,
+    /// Samples whose whole ripple window lies in the run.
+    centred: usize,
+}
+
+impl AxisAcc {
+    /// Adds sample `p.k` of axis `i` to the sums: the error's ([`rms`], [`iae`], [`itae`],
+    /// [`max_abs`], [`rms_last_half`]), the inputs' ([`control_energy`],
+    /// [`command_energy`], [`saturated_fraction`]), the settling band's ([`settling_time`])
+    /// and, from the second sample on, the differences' ([`add_differences`](Self::add_differences))
+    /// and, once a window is complete, the ripple's ([`add_ripple`](Self::add_ripple)).
+    #[inline]
+    fn add(&mut self, p: &PassSample, i: usize, w: &RippleWindows, cfg: &MetricsConfig) {
+        let (s, k) = (p.s, p.k);
+        let zi = s.z1[i];
+        let abs = zi.abs();
+        self.sq += zi.powi(2);
+        self.abs += abs;
+        self.t_abs += s.t * abs;
+        self.max_abs = self.max_abs.max(abs);
+        if p.second_half {
+            self.sq_half += zi.powi(2);
+        }
+        self.energy += s.v_app[i].powi(2);
+        self.command_energy += s.u_cmd[i].powi(2);
+        if k > 0 {
+            self.add_differences(p, i);
+        }
+        if k + 1 >= w.m {
+            self.add_ripple(p.samples, k, i, w);
+        }
+        if s.u_cmd[i].abs() >= cfg.v_max[i] {
+            self.saturated += 1;
+        }
+        if abs > cfg.settle_band || abs.is_nan() {
+            self.last_outside = Some(k);
+        }
+    }
+
+    /// The differences of sample `p.k > 0` of axis `i` from the previous one: the applied
+    /// voltage's switches ([`switches`]) and total variation ([`v_tv_per_s`]), the error's
+    /// total variation ([`tv_per_s`]) and, in the start window, its total variation and sign
+    /// changes ([`tv_per_s_start`], [`sign_changes_start`]).
+    #[inline]
+    fn add_differences(&mut self, p: &PassSample, i: usize) {
+        let s = p.s;
+        let zi = s.z1[i];
+        let prev = &p.samples[p.k - 1];
+        if s.v_app[i] != prev.v_app[i] {
+            self.switches += 1;
+        }
+        let step = (zi - prev.z1[i]).abs();
+        self.tv += step;
+        if p.start {
+            self.tv_start += step;
+            if opposite_signs(zi, prev.z1[i]) {
+                self.sign_changes_start += 1;
+            }
+        }
+        self.v_tv += (s.v_app[i] - prev.v_app[i]).abs();
+    }
+
+    /// The ripple ([`u_ripple_rms`], [`v_ripple_rms`]) of the window `[k − 2h, k]`, complete
+    /// at sample `k`: the squared deviation of its centre `k − h` from its mean.
+    #[inline]
+    fn add_ripple(&mut self, samples: &[Sample], k: usize, i: usize, w: &RippleWindows) {
+        let (h, m) = (w.h, w.m);
+        // the window [k − 2h, k] is complete: its centre is k − h
+        let lo = k + 1 - m;
+        let fresh = lo == w.fresh_at;
+        self.u_win = window_sum(self.u_win, lo, m, fresh, |j| samples[j].u_cmd[i]);
+        self.v_win = window_sum(self.v_win, lo, m, fresh, |j| samples[j].v_app[i]);
+        let c = &samples[lo + h];
+        let du = c.u_cmd[i] - self.u_win / m as Real;
+        let dv = c.v_app[i] - self.v_win / m as Real;
+        self.u_ripple_sq += du * du;
+        self.v_ripple_sq += dv * dv;
+    }
+
+    /// The axis's metrics from its sums over the whole run.
+    fn finish(&self, r: &PassTotals) -> AxisMetrics {
+        let (n, ts, t) = (r.n, r.ts, r.t);
+        let switches = self.switches;
+        AxisMetrics {
+            rms: mean(self.sq, n).sqrt(),
+            iae: self.abs * ts,
+            ise: self.sq * ts,
+            itae: self.t_abs * ts,
+            max_abs: self.max_abs,
+            rms_last_half: mean(self.sq_half, r.in_half).sqrt(),
+            settling_time: match self.last_outside {
+                None => r.samples.first().map(|s| s.t),
+                Some(j) => r.samples.get(j + 1).map(|s| s.t),
+            },
+            control_energy: self.energy * ts,
+            command_energy: self.command_energy * ts,
+            switches,
+            switches_per_s: if t > 0.0 { switches as Real / t } else { 0.0 },
+            saturated_fraction: mean(self.saturated as Real, n),
+            tv_per_s: per_s(self.tv, t),
+            tv_per_s_start: per_s(self.tv_start, r.in_start as Real * ts),
+            sign_changes_start: self.sign_changes_start,
+            u_ripple_rms: mean(self.u_ripple_sq, r.centred).sqrt(),
+            v_ripple_rms: mean(self.v_ripple_sq, r.centred).sqrt(),
+            v_tv_per_s: per_s(self.v_tv, t),
+        }
+    }
+}
+
 /// All metrics of a run, in one pass over the trace.
 ///
 /// Each value equals the function that defines it above ([`axis_metrics`], [`min_margin`],
@@ -585,8 +722,7 @@ pub fn compute(trace: &Trace, cfg: &MetricsConfig) -> Metrics {
     let mut in_start = 0usize;
     let h = ripple_half_width(ts);
     let m = 2 * h + 1;
-    // the next window summed afresh (see `window_sum`)
-    let mut fresh_at = 0usize;
+    let mut windows = RippleWindows { h, m, fresh_at: 0 };
     let mut min_margin: Option<Real> = None;
     let mut violations = 0u64;
     let mut first_violation = None;
@@ -595,54 +731,18 @@ pub fn compute(trace: &Trace, cfg: &MetricsConfig) -> Metrics {
         in_half += usize::from(second_half);
         let start = s.t < START_WINDOW;
         in_start += usize::from(start);
+        let p = PassSample {
+            samples,
+            k,
+            s,
+            second_half,
+            start,
+        };
         for (i, a) in acc.iter_mut().enumerate() {
-            let zi = s.z1[i];
-            let abs = zi.abs();
-            a.sq += zi.powi(2);
-            a.abs += abs;
-            a.t_abs += s.t * abs;
-            a.max_abs = a.max_abs.max(abs);
-            if second_half {
-                a.sq_half += zi.powi(2);
-            }
-            a.energy += s.v_app[i].powi(2);
-            a.command_energy += s.u_cmd[i].powi(2);
-            if k > 0 {
-                let p = &samples[k - 1];
-                if s.v_app[i] != p.v_app[i] {
-                    a.switches += 1;
-                }
-                let step = (zi - p.z1[i]).abs();
-                a.tv += step;
-                if start {
-                    a.tv_start += step;
-                    if opposite_signs(zi, p.z1[i]) {
-                        a.sign_changes_start += 1;
-                    }
-                }
-                a.v_tv += (s.v_app[i] - p.v_app[i]).abs();
-            }
-            if k + 1 >= m {
-                // the window [k − 2h, k] is complete: its centre is k − h
-                let lo = k + 1 - m;
-                let fresh = lo == fresh_at;
-                a.u_win = window_sum(a.u_win, lo, m, fresh, |j| samples[j].u_cmd[i]);
-                a.v_win = window_sum(a.v_win, lo, m, fresh, |j| samples[j].v_app[i]);
-                let c = &samples[lo + h];
-                let du = c.u_cmd[i] - a.u_win / m as Real;
-                let dv = c.v_app[i] - a.v_win / m as Real;
-                a.u_ripple_sq += du * du;
-                a.v_ripple_sq += dv * dv;
-            }
-            if s.u_cmd[i].abs() >= cfg.v_max[i] {
-                a.saturated += 1;
-            }
-            if abs > cfg.settle_band || abs.is_nan() {
-                a.last_outside = Some(k);
-            }
+            a.add(&p, i, &windows, cfg);
         }
-        if k + 1 >= m && k + 1 - m == fresh_at {
-            fresh_at += m;
+        if k + 1 >= m && k + 1 - m == windows.fresh_at {
+            windows.fresh_at += m;
         }
         let norm = z_norm(s);
         let margin = s.c - norm;
@@ -653,36 +753,18 @@ pub fn compute(trace: &Trace, cfg: &MetricsConfig) -> Metrics {
         }
     }
     let t = duration(trace);
-    // samples whose whole ripple window lies in the run
-    let centred = if n >= m { n - 2 * h } else { 0 };
-    let finish = |a: &AxisAcc| {
-        let switches = a.switches;
-        AxisMetrics {
-            rms: mean(a.sq, n).sqrt(),
-            iae: a.abs * ts,
-            ise: a.sq * ts,
-            itae: a.t_abs * ts,
-            max_abs: a.max_abs,
-            rms_last_half: mean(a.sq_half, in_half).sqrt(),
-            settling_time: match a.last_outside {
-                None => samples.first().map(|s| s.t),
-                Some(j) => samples.get(j + 1).map(|s| s.t),
-            },
-            control_energy: a.energy * ts,
-            command_energy: a.command_energy * ts,
-            switches,
-            switches_per_s: if t > 0.0 { switches as Real / t } else { 0.0 },
-            saturated_fraction: mean(a.saturated as Real, n),
-            tv_per_s: per_s(a.tv, t),
-            tv_per_s_start: per_s(a.tv_start, in_start as Real * ts),
-            sign_changes_start: a.sign_changes_start,
-            u_ripple_rms: mean(a.u_ripple_sq, centred).sqrt(),
-            v_ripple_rms: mean(a.v_ripple_sq, centred).sqrt(),
-            v_tv_per_s: per_s(a.v_tv, t),
-        }
+    let totals = PassTotals {
+        samples,
+        n,
+        ts,
+        t,
+        in_half,
+        in_start,
+        // samples whose whole ripple window lies in the run
+        centred: if n >= m { n - 2 * h } else { 0 },
     };
-    let theta = finish(&acc[0]);
-    let psi = finish(&acc[1]);
+    let theta = acc[0].finish(&totals);
+    let psi = acc[1].finish(&totals);
     let settling_time = match (theta.settling_time, psi.settling_time) {
         (Some(a), Some(b)) => Some(a.max(b)),
         _ => None,

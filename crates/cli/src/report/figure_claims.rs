@@ -267,14 +267,17 @@ fn constrained_and_sensor(r: &mut Reader, c: &Compare) -> Result<String, String>
     Ok(if b.is_empty() { a } else { format!("{a}; {b}") })
 }
 
-/// The rows of claims 8–15.
-pub(super) fn claims<'a>(c_of: &dyn Fn(&str) -> String) -> Vec<ClaimDef<'a>> {
-    const PROPOSED: &str = "the proposed control";
-    const FINITE: &str = "the finite-time control";
-    const UNCONSTRAINED: &str = "the unconstrained control";
-    const CONSTRAINED: &str = "the constrained control";
+const PROPOSED: &str = "the proposed control";
+const FINITE: &str = "the finite-time control";
+const UNCONSTRAINED: &str = "the unconstrained control";
+const CONSTRAINED: &str = "the constrained control";
+/// The experiment scenarios, each claim's `a` and `b` rows.
+const EXP: [(&str, &str); 2] = [("a", "paper-exp"), ("b", "paper-exp-relaxed")];
+
+/// Claims 8–10: the proposed against the finite-time control in simulation (Fig. 4).
+fn simulation_comparisons() -> Vec<Compare> {
     let sim = |c: &str| format!("paper-sim/{c}");
-    let mut rows = vec![
+    vec![
         Compare {
             id: "8",
             claim: "Compared with the finite-time control, the proposed control exhibits fewer \
@@ -328,8 +331,13 @@ pub(super) fn claims<'a>(c_of: &dyn Fn(&str) -> String) -> Vec<ClaimDef<'a>> {
             above: false,
             context: nothing,
         },
-    ];
-    const EXP: [(&str, &str); 2] = [("a", "paper-exp"), ("b", "paper-exp-relaxed")];
+    ]
+}
+
+/// Claims 11–12: the proposed control without against with the output constraint in the
+/// experiments (Fig. 8); `c_of` gives a scenario's constraint as text.
+fn constraint_comparisons(c_of: &dyn Fn(&str) -> String) -> Vec<Compare> {
+    let mut rows = Vec::new();
     for (x, s) in EXP {
         rows.push(Compare {
             id: if x == "a" { "11a" } else { "11b" },
@@ -369,7 +377,13 @@ pub(super) fn claims<'a>(c_of: &dyn Fn(&str) -> String) -> Vec<ClaimDef<'a>> {
             context: sensor,
         });
     }
-    let mut defs: Vec<ClaimDef<'a>> = rows.into_iter().map(def).collect();
+    rows
+}
+
+/// Claims 13: the finite-time control's errors inside the constraint in the experiments
+/// (Fig. 9).
+fn finite_time_inside<'a>(c_of: &dyn Fn(&str) -> String) -> Vec<ClaimDef<'a>> {
+    let mut defs = Vec::new();
     for (x, s) in EXP {
         let run = format!("{s}/finite-time");
         defs.push(ClaimDef {
@@ -383,6 +397,12 @@ pub(super) fn claims<'a>(c_of: &dyn Fn(&str) -> String) -> Vec<ClaimDef<'a>> {
             measure: Box::new(move |r| inside(r, &run)),
         });
     }
+    defs
+}
+
+/// Claims 14–15: the proposed against the finite-time control in the experiments
+/// (Fig. 10).
+fn experiment_comparisons(c_of: &dyn Fn(&str) -> String) -> Vec<Compare> {
     let mut later = Vec::new();
     for (x, s) in EXP {
         let run = |c: &str| format!("{s}/{c}");
@@ -428,7 +448,16 @@ pub(super) fn claims<'a>(c_of: &dyn Fn(&str) -> String) -> Vec<ClaimDef<'a>> {
             context: constrained_and_sensor,
         });
     }
-    defs.extend(later.into_iter().map(def));
+    later
+}
+
+/// The rows of claims 8–15.
+pub(super) fn claims<'a>(c_of: &dyn Fn(&str) -> String) -> Vec<ClaimDef<'a>> {
+    let mut rows = simulation_comparisons();
+    rows.extend(constraint_comparisons(c_of));
+    let mut defs: Vec<ClaimDef<'a>> = rows.into_iter().map(def).collect();
+    defs.extend(finite_time_inside(c_of));
+    defs.extend(experiment_comparisons(c_of).into_iter().map(def));
     defs
 }
 

@@ -96,105 +96,112 @@ fn opt(v: Option<f64>, digits: usize) -> String {
         .unwrap_or_else(|| "never".into())
 }
 
+/// The column headings of [`metrics_table`], one per entry of [`metrics_cells`].
+const METRICS_HEAD: [&str; 39] = [
+    "run",
+    "kind",
+    "complete",
+    "RMS z11",
+    "RMS z12",
+    "RMS z11 2nd half",
+    "RMS z12 2nd half",
+    "max|z11|",
+    "max|z12|",
+    "IAE z11",
+    "IAE z12",
+    "ITAE z11",
+    "ITAE z12",
+    "settle θ (s)",
+    "settle ψ (s)",
+    "settle (s)",
+    "T_max (s)",
+    "min margin",
+    "violations",
+    "first violation (s)",
+    "applied energy θ (V²s)",
+    "applied energy ψ (V²s)",
+    "saturated u1",
+    "saturated u2",
+    "quantizer switches",
+    "TV z11 (rad/s)",
+    "TV z12 (rad/s)",
+    "TV z11 0–2 s",
+    "TV z12 0–2 s",
+    "sign changes z11 0–2 s",
+    "sign changes z12 0–2 s",
+    "ripple u1 (V)",
+    "ripple u2 (V)",
+    "ripple V_f (V)",
+    "ripple V_d (V)",
+    "TV V_f (V/s)",
+    "TV V_d (V/s)",
+    "barrier clamps",
+    "wall (s)",
+];
+
+/// One run's row of [`metrics_table`], as text, in the order of [`METRICS_HEAD`].
+fn metrics_cells(r: &MetricsRow) -> [String; 39] {
+    [
+        r.run.clone(),
+        r.kind.clone(),
+        if r.complete {
+            "yes".into()
+        } else {
+            format!("NO: {}", r.termination)
+        },
+        e3(r.theta.rms),
+        e3(r.psi.rms),
+        e3(r.theta.rms_last_half),
+        e3(r.psi.rms_last_half),
+        e3(r.theta.max_abs),
+        e3(r.psi.max_abs),
+        e3(r.theta.iae),
+        e3(r.psi.iae),
+        e3(r.theta.itae),
+        e3(r.psi.itae),
+        opt(r.theta.settling_time, 3),
+        opt(r.psi.settling_time, 3),
+        opt(r.settling_time, 3),
+        r.fixed_time_bound
+            .map(|x| format!("{x:.3}"))
+            .unwrap_or_else(|| "—".into()),
+        e3(r.min_margin),
+        r.violations.to_string(),
+        r.first_violation
+            .map(|x| format!("{x:.3}"))
+            .unwrap_or_else(|| "—".into()),
+        e3(r.theta.control_energy),
+        e3(r.psi.control_energy),
+        format!("{:.3}", r.theta.saturated_fraction),
+        format!("{:.3}", r.psi.saturated_fraction),
+        r.quantizer_switches_total.to_string(),
+        e3(r.theta.tv_per_s),
+        e3(r.psi.tv_per_s),
+        e3(r.theta.tv_per_s_start),
+        e3(r.psi.tv_per_s_start),
+        r.theta.sign_changes_start.to_string(),
+        r.psi.sign_changes_start.to_string(),
+        e3(r.theta.u_ripple_rms),
+        e3(r.psi.u_ripple_rms),
+        e3(r.theta.v_ripple_rms),
+        e3(r.psi.v_ripple_rms),
+        e3(r.theta.v_tv_per_s),
+        e3(r.psi.v_tv_per_s),
+        r.controller_violations.to_string(),
+        format!("{:.3}", r.wall_time),
+    ]
+}
+
 /// The metrics table of some runs.
 fn metrics_table(html: &mut String, rows: &[&MetricsRow]) {
-    let head = [
-        "run",
-        "kind",
-        "complete",
-        "RMS z11",
-        "RMS z12",
-        "RMS z11 2nd half",
-        "RMS z12 2nd half",
-        "max|z11|",
-        "max|z12|",
-        "IAE z11",
-        "IAE z12",
-        "ITAE z11",
-        "ITAE z12",
-        "settle θ (s)",
-        "settle ψ (s)",
-        "settle (s)",
-        "T_max (s)",
-        "min margin",
-        "violations",
-        "first violation (s)",
-        "applied energy θ (V²s)",
-        "applied energy ψ (V²s)",
-        "saturated u1",
-        "saturated u2",
-        "quantizer switches",
-        "TV z11 (rad/s)",
-        "TV z12 (rad/s)",
-        "TV z11 0–2 s",
-        "TV z12 0–2 s",
-        "sign changes z11 0–2 s",
-        "sign changes z12 0–2 s",
-        "ripple u1 (V)",
-        "ripple u2 (V)",
-        "ripple V_f (V)",
-        "ripple V_d (V)",
-        "TV V_f (V/s)",
-        "TV V_d (V/s)",
-        "barrier clamps",
-        "wall (s)",
-    ];
     html.push_str("<div class=\"wide\"><table>\n<tr>");
-    for (i, h) in head.iter().enumerate() {
+    for (i, h) in METRICS_HEAD.iter().enumerate() {
         let class = if i < 2 { " class=\"l\"" } else { "" };
         let _ = write!(html, "<th{class}>{}</th>", esc(h));
     }
     html.push_str("</tr>\n");
     for r in rows {
-        let cells = [
-            r.run.clone(),
-            r.kind.clone(),
-            if r.complete {
-                "yes".into()
-            } else {
-                format!("NO: {}", r.termination)
-            },
-            e3(r.theta.rms),
-            e3(r.psi.rms),
-            e3(r.theta.rms_last_half),
-            e3(r.psi.rms_last_half),
-            e3(r.theta.max_abs),
-            e3(r.psi.max_abs),
-            e3(r.theta.iae),
-            e3(r.psi.iae),
-            e3(r.theta.itae),
-            e3(r.psi.itae),
-            opt(r.theta.settling_time, 3),
-            opt(r.psi.settling_time, 3),
-            opt(r.settling_time, 3),
-            r.fixed_time_bound
-                .map(|x| format!("{x:.3}"))
-                .unwrap_or_else(|| "—".into()),
-            e3(r.min_margin),
-            r.violations.to_string(),
-            r.first_violation
-                .map(|x| format!("{x:.3}"))
-                .unwrap_or_else(|| "—".into()),
-            e3(r.theta.control_energy),
-            e3(r.psi.control_energy),
-            format!("{:.3}", r.theta.saturated_fraction),
-            format!("{:.3}", r.psi.saturated_fraction),
-            r.quantizer_switches_total.to_string(),
-            e3(r.theta.tv_per_s),
-            e3(r.psi.tv_per_s),
-            e3(r.theta.tv_per_s_start),
-            e3(r.psi.tv_per_s_start),
-            r.theta.sign_changes_start.to_string(),
-            r.psi.sign_changes_start.to_string(),
-            e3(r.theta.u_ripple_rms),
-            e3(r.psi.u_ripple_rms),
-            e3(r.theta.v_ripple_rms),
-            e3(r.psi.v_ripple_rms),
-            e3(r.theta.v_tv_per_s),
-            e3(r.psi.v_tv_per_s),
-            r.controller_violations.to_string(),
-            format!("{:.3}", r.wall_time),
-        ];
+        let cells = metrics_cells(r);
         html.push_str("<tr>");
         for (i, c) in cells.iter().enumerate() {
             let class = if i < 2 { " class=\"l\"" } else { "" };
@@ -209,6 +216,23 @@ fn metrics_table(html: &mut String, rows: &[&MetricsRow]) {
 /// resources).
 pub fn html(rep: &Report) -> String {
     let mut h = String::new();
+    intro(&mut h, rep);
+    claims_table(&mut h, rep.claims);
+    failing_claims(&mut h, rep.claims);
+    if let Some(f) = rep.feasibility {
+        feasibility_figure(&mut h, f);
+    }
+    fixed_time_table(&mut h, rep);
+    initial_conditions_table(&mut h, rep.rows);
+    for s in rep.sections {
+        section(&mut h, s, rep.rows);
+    }
+    h.push_str("</body>\n</html>\n");
+    h
+}
+
+/// The page head and the introduction: what the report reruns and the command that made it.
+fn intro(h: &mut String, rep: &Report) {
     h.push_str("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n");
     h.push_str("<title>helictl paper: reproduction report</title>\n");
     let _ = writeln!(h, "<style>{STYLE}</style>\n</head>\n<body>");
@@ -252,13 +276,16 @@ pub fn html(rep: &Report) -> String {
          <code>claims.json</code>.</p>",
         esc(&rep.command)
     );
+}
 
+/// The table "paper's claim — measured", one row per claim with its verdict.
+fn claims_table(h: &mut String, claims: &[Claim]) {
     h.push_str(
         "<h2>The paper's claims — measured</h2>\n<table>\n<tr><th>#</th>\
         <th class=\"l\">paper's claim</th><th class=\"l\">rule</th>\
         <th class=\"l\">measured</th><th class=\"l\">verdict</th></tr>\n",
     );
-    for c in rep.claims {
+    for c in claims {
         let _ = writeln!(
             h,
             "<tr><td>{}</td><td class=\"l\">{}</td><td class=\"l\">{}</td>\
@@ -272,7 +299,11 @@ pub fn html(rep: &Report) -> String {
         );
     }
     h.push_str("</table>\n");
-    let failing: Vec<&Claim> = rep.claims.iter().filter(|c| c.why.is_some()).collect();
+}
+
+/// Why each claim that does not hold fails (nothing when every claim holds).
+fn failing_claims(h: &mut String, claims: &[Claim]) {
+    let failing: Vec<&Claim> = claims.iter().filter(|c| c.why.is_some()).collect();
     if !failing.is_empty() {
         h.push_str(
             "<h3 id=\"why\">Why the claims that do not hold fail</h3>\n<p>Generated from the \
@@ -288,21 +319,27 @@ pub fn html(rep: &Report) -> String {
         }
         h.push_str("</ul>\n");
     }
-    if let Some(f) = rep.feasibility {
-        let _ = writeln!(
-            h,
-            "<figure id=\"{}\"><img alt=\"{}\" src=\"data:image/png;base64,{}\">\
-             <figcaption>{} ({}.png, {}.svg; every cell in feasibility.json with the \
-             <code>helictl run</code> command that repeats it)</figcaption></figure>",
-            esc(&f.stem),
-            esc(&f.caption),
-            base64(&f.png),
-            esc(&f.caption),
-            esc(&f.stem),
-            esc(&f.stem)
-        );
-    }
+}
 
+/// The feasibility map of claim 6a, inlined.
+fn feasibility_figure(h: &mut String, f: &ReportFigure) {
+    let _ = writeln!(
+        h,
+        "<figure id=\"{}\"><img alt=\"{}\" src=\"data:image/png;base64,{}\">\
+         <figcaption>{} ({}.png, {}.svg; every cell in feasibility.json with the \
+         <code>helictl run</code> command that repeats it)</figcaption></figure>",
+        esc(&f.stem),
+        esc(&f.caption),
+        base64(&f.png),
+        esc(&f.caption),
+        esc(&f.stem),
+        esc(&f.stem)
+    );
+}
+
+/// The fixed-time bound T_max of Eq. 57 against the measured settling times, per proposed
+/// run.
+fn fixed_time_table(h: &mut String, rep: &Report) {
     let _ = writeln!(
         h,
         "<h2>Fixed-time bound and measured settling times</h2>\n<p>T_max is the bound of \
@@ -333,14 +370,17 @@ pub fn html(rep: &Report) -> String {
         );
     }
     h.push_str("</table>\n");
+}
 
+/// The settling time per initial condition of paper-ic.
+fn initial_conditions_table(h: &mut String, rows: &[MetricsRow]) {
     h.push_str(
         "<h2>Settling time per initial condition (paper-ic)</h2>\n<table>\n\
          <tr><th class=\"l\">start</th><th>max|z11| (rad)</th><th>max|z12| (rad)</th>\
          <th>settle θ (s)</th><th>settle ψ (s)</th><th>settle both (s)</th><th>T_max (s)</th>\
          <th class=\"l\">below T_max</th></tr>\n",
     );
-    for r in rep.rows.iter().filter(|r| r.scenario == "paper-ic") {
+    for r in rows.iter().filter(|r| r.scenario == "paper-ic") {
         let below = match (r.settling_time, r.fixed_time_bound) {
             (Some(t), Some(b)) if t < b => "yes",
             _ => "no",
@@ -359,38 +399,37 @@ pub fn html(rep: &Report) -> String {
         );
     }
     h.push_str("</table>\n");
+}
 
-    for s in rep.sections {
+/// One scenario's section: its description, figures, metrics table and resolved TOML.
+fn section(h: &mut String, s: &ReportSection, rows: &[MetricsRow]) {
+    let _ = writeln!(
+        h,
+        "<h2 id=\"{0}\">{0}</h2>\n<p>{1}</p>\n<p>Constraint: {2}.</p>",
+        esc(&s.name),
+        esc(&s.description),
+        esc(&s.constraint)
+    );
+    for f in &s.figures {
         let _ = writeln!(
             h,
-            "<h2 id=\"{0}\">{0}</h2>\n<p>{1}</p>\n<p>Constraint: {2}.</p>",
-            esc(&s.name),
-            esc(&s.description),
-            esc(&s.constraint)
-        );
-        for f in &s.figures {
-            let _ = writeln!(
-                h,
-                "<figure id=\"{}\"><img alt=\"{}\" src=\"data:image/png;base64,{}\">\
-                 <figcaption>{} ({}.png, {}.svg)</figcaption></figure>",
-                esc(&f.stem),
-                esc(&f.caption),
-                base64(&f.png),
-                esc(&f.caption),
-                esc(&f.stem),
-                esc(&f.stem)
-            );
-        }
-        let runs: Vec<&MetricsRow> = rep.rows.iter().filter(|r| r.scenario == s.name).collect();
-        metrics_table(&mut h, &runs);
-        let _ = writeln!(
-            h,
-            "<details><summary>Parameters: the resolved scenario</summary><pre>{}</pre></details>",
-            esc(&s.toml)
+            "<figure id=\"{}\"><img alt=\"{}\" src=\"data:image/png;base64,{}\">\
+             <figcaption>{} ({}.png, {}.svg)</figcaption></figure>",
+            esc(&f.stem),
+            esc(&f.caption),
+            base64(&f.png),
+            esc(&f.caption),
+            esc(&f.stem),
+            esc(&f.stem)
         );
     }
-    h.push_str("</body>\n</html>\n");
-    h
+    let runs: Vec<&MetricsRow> = rows.iter().filter(|r| r.scenario == s.name).collect();
+    metrics_table(h, &runs);
+    let _ = writeln!(
+        h,
+        "<details><summary>Parameters: the resolved scenario</summary><pre>{}</pre></details>",
+        esc(&s.toml)
+    );
 }
 
 #[cfg(test)]

@@ -18,7 +18,7 @@ mod html;
 mod rows;
 mod text;
 
-pub use claims::claims;
+pub use claims::{Claim, claims};
 pub use feasibility::{Cell, FeasibilityMap, Start};
 pub use html::{Report, ReportFigure, ReportSection, html};
 pub use rows::{MetricsRow, ScenarioFacts, constraint_text};

@@ -181,13 +181,10 @@ fn check_shards(shards: &mut [ShardFile]) -> CliResult<u64> {
     Ok(n)
 }
 
-/// Runs `helictl merge`.
-pub fn merge(a: &MergeArgs, quiet: bool) -> CliResult {
-    let mut shards = find_shards(&a.dirs)?;
-    let n = check_shards(&mut shards)?;
-    let info0 = shards[0].info.clone();
-    let total = info0.runs_total;
-    let out = match &a.out {
+/// Where the merged table goes: `--out`, else `sweep.csv` in the first input directory
+/// (or beside the first shard).
+fn merged_path(a: &MergeArgs, shards: &[ShardFile]) -> PathBuf {
+    match &a.out {
         Some(o) => o.clone(),
         None if a.dirs[0].is_dir() => a.dirs[0].join("sweep.csv"),
         None => shards[0]
@@ -195,9 +192,16 @@ pub fn merge(a: &MergeArgs, quiet: bool) -> CliResult {
             .parent()
             .unwrap_or(Path::new("."))
             .join("sweep.csv"),
-    };
+    }
+}
+
+/// A reader of every shard's table and their common header; refuses shards whose columns
+/// differ from the first's.
+fn open_shards(
+    shards: &[ShardFile],
+) -> CliResult<(Vec<csv::Reader<std::fs::File>>, csv::StringRecord)> {
     let mut readers = Vec::new();
-    for s in &shards {
+    for s in shards {
         let r = csv::ReaderBuilder::new()
             .from_path(&s.csv)
             .map_err(|e| refuse(format!("{}: {e}", s.csv.display())))?;
@@ -207,7 +211,7 @@ pub fn merge(a: &MergeArgs, quiet: bool) -> CliResult {
         .headers()
         .map_err(|e| refuse(format!("{}: {e}", shards[0].csv.display())))?
         .clone();
-    for (r, s) in readers.iter_mut().zip(&shards).skip(1) {
+    for (r, s) in readers.iter_mut().zip(shards).skip(1) {
         let h = r
             .headers()
             .map_err(|e| refuse(format!("{}: {e}", s.csv.display())))?;
@@ -219,6 +223,79 @@ pub fn merge(a: &MergeArgs, quiet: bool) -> CliResult {
             )));
         }
     }
+    Ok((readers, header))
+}
+
+/// Copies runs `0..total` in order, run `r` from shard `r mod n`, refusing a shard that
+/// ends early or holds a run out of place; returns the counts of `(ok, incomplete, error)`
+/// runs by the `status` column.
+fn copy_runs<W: std::io::Write>(
+    wtr: &mut csv::Writer<W>,
+    recs: &mut [csv::StringRecordsIntoIter<std::fs::File>],
+    shards: &[ShardFile],
+    n: u64,
+    total: u64,
+    status_col: Option<usize>,
+) -> anyhow::Result<(u64, u64, u64)> {
+    let mut counts = (0u64, 0u64, 0u64);
+    for r in 0..total {
+        let k = (r % n) as usize;
+        let path = shards[k].csv.display();
+        let rec = match recs[k].next() {
+            None => {
+                return Err(Refused(format!(
+                    "{path} ends before run {r}: the shard is missing rows"
+                ))
+                .into());
+            }
+            Some(rec) => rec.map_err(|e| Refused(format!("{path}: {e}")))?,
+        };
+        let id = rec.get(0).and_then(|s| s.parse::<u64>().ok());
+        if id != Some(r) {
+            return Err(Refused(format!(
+                "{path}: expected run {r}, found run {} (a duplicate or missing run id)",
+                rec.get(0).unwrap_or("")
+            ))
+            .into());
+        }
+        match status_col.and_then(|c| rec.get(c)) {
+            Some("ok") => counts.0 += 1,
+            Some("incomplete") => counts.1 += 1,
+            _ => counts.2 += 1,
+        }
+        wtr.write_record(&rec)?;
+    }
+    Ok(counts)
+}
+
+/// Refuses a shard with rows after the sweep's `total` runs.
+fn check_no_extra_runs(
+    recs: &mut [csv::StringRecordsIntoIter<std::fs::File>],
+    shards: &[ShardFile],
+    total: u64,
+) -> anyhow::Result<()> {
+    for (k, it) in recs.iter_mut().enumerate() {
+        if let Some(rec) = it.next() {
+            let id = rec.ok().and_then(|r| r.get(0).map(str::to_string));
+            return Err(Refused(format!(
+                "{} has rows beyond the sweep's {total} runs (run {})",
+                shards[k].csv.display(),
+                id.unwrap_or_default()
+            ))
+            .into());
+        }
+    }
+    Ok(())
+}
+
+/// Runs `helictl merge`.
+pub fn merge(a: &MergeArgs, quiet: bool) -> CliResult {
+    let mut shards = find_shards(&a.dirs)?;
+    let n = check_shards(&mut shards)?;
+    let info0 = shards[0].info.clone();
+    let total = info0.runs_total;
+    let out = merged_path(a, &shards);
+    let (readers, header) = open_shards(&shards)?;
     let status_col = header.iter().position(|c| c == "status");
     let mut counts = (0u64, 0u64, 0u64);
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -229,44 +306,8 @@ pub fn merge(a: &MergeArgs, quiet: bool) -> CliResult {
         wtr.write_record(&header)?;
         let mut recs: Vec<csv::StringRecordsIntoIter<std::fs::File>> =
             readers.into_iter().map(|r| r.into_records()).collect();
-        for r in 0..total {
-            let k = (r % n) as usize;
-            let path = shards[k].csv.display();
-            let rec = match recs[k].next() {
-                None => {
-                    return Err(Refused(format!(
-                        "{path} ends before run {r}: the shard is missing rows"
-                    ))
-                    .into());
-                }
-                Some(rec) => rec.map_err(|e| Refused(format!("{path}: {e}")))?,
-            };
-            let id = rec.get(0).and_then(|s| s.parse::<u64>().ok());
-            if id != Some(r) {
-                return Err(Refused(format!(
-                    "{path}: expected run {r}, found run {} (a duplicate or missing run id)",
-                    rec.get(0).unwrap_or("")
-                ))
-                .into());
-            }
-            match status_col.and_then(|c| rec.get(c)) {
-                Some("ok") => counts.0 += 1,
-                Some("incomplete") => counts.1 += 1,
-                _ => counts.2 += 1,
-            }
-            wtr.write_record(&rec)?;
-        }
-        for (k, it) in recs.iter_mut().enumerate() {
-            if let Some(rec) = it.next() {
-                let id = rec.ok().and_then(|r| r.get(0).map(str::to_string));
-                return Err(Refused(format!(
-                    "{} has rows beyond the sweep's {total} runs (run {})",
-                    shards[k].csv.display(),
-                    id.unwrap_or_default()
-                ))
-                .into());
-            }
-        }
+        counts = copy_runs(&mut wtr, &mut recs, &shards, n, total, status_col)?;
+        check_no_extra_runs(&mut recs, &shards, total)?;
         wtr.flush()?;
         Ok(())
     });

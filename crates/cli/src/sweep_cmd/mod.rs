@@ -345,6 +345,25 @@ fn remaining_runs(selection: &Selection, done: &JournalRows) -> RunList {
     }
 }
 
+/// Writes run `id`'s trace into the traces directory (`--keep-traces`).
+fn keep_trace(files: &Files, format: TraceFormat, id: u64, trace: &Trace) -> Result<(), SinkError> {
+    let trace_ext = format.extension();
+    let path = files.traces_dir.join(format!("run-{id}.{trace_ext}"));
+    // The message with its causes, as the command prints errors.
+    write_trace_file(&path, trace, format).map_err(|e| SinkError::trace(format!("{e:#}")))
+}
+
+/// Tells (on stderr) how far the resumed sweep's journal got.
+fn resume_note(plan: &Plan, files: &Files, done_rows: &JournalRows, remaining: &RunList) {
+    eprintln!(
+        "resuming {}: {} of {} runs done, {} to run",
+        files.journal.display(),
+        done_rows.len(),
+        plan.selection.len,
+        remaining.len()
+    );
+}
+
 /// Runs the remaining runs: each row journaled and, for a fresh sweep, streamed into the CSV
 /// as it comes (a resumed one writes the CSV from the journal afterwards, see
 /// [`csv_from_journal`]). Returns the row of `--only`.
@@ -359,22 +378,11 @@ fn run_rows(
 ) -> Result<Option<Vec<String>>, CliError> {
     let remaining = remaining_runs(&plan.selection, done_rows);
     if !quiet && a.resume {
-        eprintln!(
-            "resuming {}: {} of {} runs done, {} to run",
-            files.journal.display(),
-            done_rows.len(),
-            plan.selection.len,
-            remaining.len()
-        );
+        resume_note(plan, files, done_rows, &remaining);
     }
     let bar = progress_bar(quiet, plan.selection.len, done_rows.len() as u64);
     let done = |_: &RunRecord| bar.inc(1);
-    let trace_ext = a.format.extension();
-    let write_one = |id: u64, trace: &Trace| -> Result<(), SinkError> {
-        let path = files.traces_dir.join(format!("run-{id}.{trace_ext}"));
-        // The message with its causes, as the command prints errors.
-        write_trace_file(&path, trace, a.format).map_err(|e| SinkError::trace(format!("{e:#}")))
-    };
+    let write_one = |id: u64, trace: &Trace| keep_trace(files, a.format, id, trace);
     let traces: Option<sweep::TraceSink<'_>> = if a.keep_traces {
         Some(&write_one)
     } else {

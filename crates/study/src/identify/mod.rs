@@ -78,7 +78,7 @@ use helictl_core::plant::{PlantParams, PlantPreset, PlantScale};
 use nalgebra::{DMatrix, DVector, SymmetricEigen};
 use serde::Serialize;
 
-use helictl_scenario::{Scenario, ScenarioError};
+use helictl_scenario::{ControllerEntry, Scenario, ScenarioError};
 use helictl_sim::run::{self, RunResult};
 
 pub use record::{Columns, MIN_DURATION, Record};
@@ -646,6 +646,285 @@ pub fn identify(rec: &Record, cfg: &IdentifyConfig) -> Result<Identification, Id
     identify_with(rec, cfg, None)
 }
 
+/// The yaw axis's anchor `m l² (max cos²θ − min cos²θ) / J_d` (prior `J_d`): how much the
+/// known `m l² cos²θ` terms of Eq. 2 vary over the record (see the module docs,
+/// identifiability).
+fn yaw_anchor(rec: &Record, cfg: &IdentifyConfig) -> Real {
+    let ml2 = cfg.m * cfg.l * cfg.l;
+    let (c2_lo, c2_hi) = rec
+        .theta
+        .iter()
+        .fold((Real::INFINITY, 0.0 as Real), |(lo, hi), t| {
+            let c2 = t.cos() * t.cos();
+            (lo.min(c2), hi.max(c2))
+        });
+    ml2 * (c2_hi - c2_lo) / cfg.prior.j_d
+}
+
+/// The relative standard error of `J_d` in a fit that estimated it.
+fn rel_j_d(o: &oe::OeOutput) -> Real {
+    let k = o.free.iter().position(|&i| i == 4).unwrap_or(0);
+    o.std_errors[k] / o.values[4].abs()
+}
+
+/// The yaw decision (see the module docs, identifiability): whether `J_d` is held at the
+/// prior, and its relative standard error in the last fit that estimated it.
+struct Yaw {
+    fix_j_d: bool,
+    j_d_rel: Option<Real>,
+}
+
+/// What the refinement (step 2b or 2c) made of the segments' estimate.
+struct Refined {
+    refinement: Refinement,
+    note: String,
+    /// The closed-loop fit (step 2b).
+    closed: Option<oe::OeOutput>,
+    /// The closed-loop bias of each parameter (step 2c; 0 without it).
+    bias: [Real; 8],
+    bias_replicates: usize,
+}
+
+impl Refined {
+    /// The plain segments' estimate, for the reason `note`.
+    fn segments(note: String) -> Refined {
+        Refined {
+            refinement: Refinement::OpenLoopSegments,
+            note,
+            closed: None,
+            bias: [0.0; 8],
+            bias_replicates: 0,
+        }
+    }
+}
+
+/// What every step of [`identify_with`] starts from: the record, the request, the record's
+/// slopes and the equation-error start (step 1).
+struct Steps<'a> {
+    rec: &'a Record,
+    cfg: &'a IdentifyConfig,
+    rates: &'a [Vec<Real>; 2],
+    ee: &'a EquationError,
+}
+
+impl Steps<'_> {
+    /// Step 2a, the open-loop segments from the equation-error start, `J_d` free unless the
+    /// yaw axis is unanchored; refitted with `J_d` at the prior when its relative standard
+    /// error exceeds [`IdentifyConfig::max_rel_std_error`].
+    fn segments(&self, yaw: &mut Yaw) -> Result<oe::OeOutput, IdentifyError> {
+        let (rec, cfg, rates) = (self.rec, self.cfg, self.rates);
+        let mut seg = oe::fit(rec, cfg, rates, &self.ee.values, yaw.fix_j_d)?;
+        if !yaw.fix_j_d {
+            let rel = rel_j_d(&seg);
+            yaw.j_d_rel = Some(rel);
+            if rel > cfg.max_rel_std_error {
+                yaw.fix_j_d = true;
+                seg = oe::fit(rec, cfg, rates, &self.ee.values, true)?;
+            }
+        }
+        Ok(seg)
+    }
+
+    /// The refinement of the segments' estimate `seg` with the record's `scenario`: the
+    /// bias correction (step 2c) by default, the closed-loop fit (step 2b) with
+    /// [`IdentifyConfig::closed_loop`], none (with the reason) when the scenario is not
+    /// known, cannot be aligned with the record or does not call for it.
+    fn refine(
+        &self,
+        scenario: Option<&Scenario>,
+        seg: &mut oe::OeOutput,
+        yaw: &mut Yaw,
+    ) -> Result<Refined, IdentifyError> {
+        let cfg = self.cfg;
+        let prepared = match scenario {
+            Some(sc) => cl::prepare(self.rec, sc),
+            None => Err("no scenario is known for the record (a plain CSV; a helictl trace has its scenario.toml beside it)".to_string()),
+        };
+        match prepared {
+            Ok((sc, entry)) if !cfg.closed_loop => match bias::not_applicable(&sc) {
+                _ if cfg.bias_replicates == 0 => Ok(Refined::segments(
+                    "open-loop segments: the closed-loop bias correction is off (--bias-replicates 0)"
+                        .to_string(),
+                )),
+                Some(why) => Ok(Refined::segments(format!("open-loop segments: {why}"))),
+                None => {
+                    let noise = scenario.map_or([0.0; 2], |s| s.sensor.noise_std);
+                    self.bias_corrected(&sc, &entry, noise, seg, yaw.fix_j_d)
+                }
+            },
+            Ok((sc, entry)) => self.closed_loop(&sc, &entry, seg, yaw),
+            Err(why) => Ok(Refined::segments(format!("open-loop segments: {why}"))),
+        }
+    }
+
+    /// Step 2c: the closed-loop bias of the segments' estimate `seg`, measured on
+    /// [`IdentifyConfig::bias_replicates`] re-simulations of the prepared scenario `sc`
+    /// (module `bias`); `seg`'s covariance grows by `1 + 1/R`.
+    fn bias_corrected(
+        &self,
+        sc: &Scenario,
+        entry: &ControllerEntry,
+        noise: [Real; 2],
+        seg: &mut oe::OeOutput,
+        fix_j_d: bool,
+    ) -> Result<Refined, IdentifyError> {
+        let (rec, cfg) = (self.rec, self.cfg);
+        let estimate = |r: &Record| segments_estimate(r, cfg, fix_j_d);
+        let reps = bias::replicate_estimates(
+            rec,
+            cfg,
+            sc,
+            entry,
+            noise,
+            &seg.values,
+            cfg.bias_replicates,
+            estimate,
+        )?;
+        let mut bias = [0.0; 8];
+        let r = reps.len() as Real;
+        for &i in &seg.free {
+            let mean = reps.iter().map(|v| v[i]).sum::<Real>() / r;
+            bias[i] = mean - seg.values[i];
+        }
+        let inflate = 1.0 + 1.0 / r;
+        seg.covariance *= inflate;
+        for se in &mut seg.std_errors {
+            *se *= inflate.sqrt();
+        }
+        Ok(Refined {
+            refinement: Refinement::OpenLoopSegmentsBiasCorrected,
+            note: format!(
+                "open-loop segments, bias-corrected: the record's closed loop (controller `{}`) re-simulated {} times with the segments' estimate and re-identified; the mean difference (estimates' `bias_correction`) is subtracted and the covariance multiplied by 1 + 1/{}",
+                entry.name,
+                reps.len(),
+                reps.len()
+            ),
+            closed: None,
+            bias,
+            bias_replicates: reps.len(),
+        })
+    }
+
+    /// Step 2b: the closed-loop fit of the prepared scenario `sc` from the segments'
+    /// estimate; with `J_d` free and its relative standard error too large, the segments and
+    /// the closed loop are refitted with `J_d` at the prior.
+    fn closed_loop(
+        &self,
+        sc: &Scenario,
+        entry: &ControllerEntry,
+        seg: &mut oe::OeOutput,
+        yaw: &mut Yaw,
+    ) -> Result<Refined, IdentifyError> {
+        let (rec, cfg) = (self.rec, self.cfg);
+        let mut c = cl::fit(rec, cfg, sc, entry, &seg.values, yaw.fix_j_d)?;
+        if !yaw.fix_j_d {
+            let rel = rel_j_d(&c);
+            yaw.j_d_rel = Some(rel);
+            if rel > cfg.max_rel_std_error {
+                yaw.fix_j_d = true;
+                *seg = oe::fit(rec, cfg, self.rates, &self.ee.values, true)?;
+                c = cl::fit(rec, cfg, sc, entry, &seg.values, true)?;
+            }
+        }
+        Ok(Refined {
+            refinement: Refinement::ClosedLoop,
+            note: format!(
+                "closed loop: the record re-simulated with its scenario's controller `{}`, reference, excitation and sensor model (sensor noise off), from the open-loop segments' estimate",
+                entry.name
+            ),
+            closed: Some(c),
+            bias: [0.0; 8],
+            bias_replicates: 0,
+        })
+    }
+}
+
+/// The standard error of parameter `i` in `out` (0 when it was held fixed).
+fn std_error_of(out: &oe::OeOutput, i: usize) -> Real {
+    out.free
+        .iter()
+        .position(|&f| f == i)
+        .map_or(0.0, |k| out.std_errors[k])
+}
+
+/// One estimate per parameter of [`PARAM_NAMES`]: the refinement's value `out` with its
+/// standard error, beside the equation-error start, the segments' estimate `seg_values`
+/// before the bias correction `bias`, and the prior.
+fn param_estimates(
+    cfg: &IdentifyConfig,
+    out: &oe::OeOutput,
+    ee: &EquationError,
+    seg_values: &[Real; 8],
+    bias: &[Real; 8],
+) -> Vec<ParamEstimate> {
+    (0..8)
+        .map(|i| {
+            let se = std_error_of(out, i);
+            ParamEstimate {
+                name: PARAM_NAMES[i].to_string(),
+                value: out.values[i],
+                std_error: se,
+                rel_std_error: se / out.values[i].abs().max(Real::MIN_POSITIVE),
+                equation_error: ee.values[i],
+                open_loop_segments: seg_values[i],
+                bias_correction: bias[i],
+                prior: get(&cfg.prior, i),
+                fixed: !out.free.contains(&i),
+            }
+        })
+        .collect()
+}
+
+/// The yaw ratios over `J_d + m l²` (`ml2 = m l²`), always identifiable.
+fn ratio_estimates(out: &oe::OeOutput, ml2: Real) -> Vec<RatioEstimate> {
+    let jy = out.values[4] + ml2;
+    [
+        (5, "D_d/(J_d + m l²)"),
+        (6, "K_yp/(J_d + m l²)"),
+        (7, "K_yy/(J_d + m l²)"),
+    ]
+    .iter()
+    .map(|&(i, name)| RatioEstimate {
+        name: name.to_string(),
+        value: out.values[i] / jy,
+        // with J_d fixed the ratio's error is the parameter's over the fixed inertia;
+        // with J_d free this neglects the (small) J_d term: a lower bound
+        std_error: std_error_of(out, i) / jy,
+    })
+    .collect()
+}
+
+/// The sentence of [`Identifiability::message`]: why the yaw axis is or is not identifiable.
+fn identifiability_message(cfg: &IdentifyConfig, anchor: Real, yaw: &Yaw) -> String {
+    if yaw.fix_j_d {
+        if anchor < cfg.min_anchor {
+            format!(
+                "the yaw axis is not identifiable: it is anchored only through the m l² cos²θ terms of Eq. 2, and their variation over the record, m l² (max cos²θ − min cos²θ)/J_d = {anchor:.3e}, is below {:.0e}; J_d is held at the prior ({}) and only the ratios D_d, K_yp, K_yy over J_d + m l² are determined",
+                cfg.min_anchor, cfg.prior.j_d
+            )
+        } else {
+            format!(
+                "the yaw axis is not identifiable from this record: the relative standard error of J_d ({:.3}) exceeds {}; J_d is held at the prior ({}) and only the ratios D_d, K_yp, K_yy over J_d + m l² are determined",
+                yaw.j_d_rel.unwrap_or(Real::INFINITY),
+                cfg.max_rel_std_error,
+                cfg.prior.j_d
+            )
+        }
+    } else {
+        format!(
+            "every parameter is identifiable: the yaw axis is anchored through the m l² cos²θ terms (m l² (max cos²θ − min cos²θ)/J_d = {anchor:.3}), J_d has a relative standard error of {:.2e}",
+            yaw.j_d_rel.unwrap_or(0.0)
+        )
+    }
+}
+
+/// The rows of a matrix, for the JSON.
+fn matrix_rows(m: &DMatrix<Real>) -> Vec<Vec<Real>> {
+    (0..m.nrows())
+        .map(|i| m.row(i).iter().copied().collect())
+        .collect()
+}
+
 /// Identifies the plant from `rec` (see the module docs). With the record's `scenario`
 /// (the `scenario.toml` beside a helictl trace) whose controller closes the loop, the
 /// open-loop segments' estimate is bias-corrected by re-simulating that closed loop (step
@@ -663,115 +942,24 @@ pub fn identify_with(
     let h = ((0.01 / ts).round() as usize).max(1);
     let rates = [slope(&rec.theta, ts, h), slope(&rec.psi, ts, h)];
     let ml2 = cfg.m * cfg.l * cfg.l;
-    let (c2_lo, c2_hi) = rec
-        .theta
-        .iter()
-        .fold((Real::INFINITY, 0.0 as Real), |(lo, hi), t| {
-            let c2 = t.cos() * t.cos();
-            (lo.min(c2), hi.max(c2))
-        });
-    let anchor = ml2 * (c2_hi - c2_lo) / cfg.prior.j_d;
-
-    let mut fix_j_d = anchor < cfg.min_anchor;
+    let anchor = yaw_anchor(rec, cfg);
+    let mut yaw = Yaw {
+        fix_j_d: anchor < cfg.min_anchor,
+        j_d_rel: None,
+    };
     // The equation-error start holds J_d at the prior: its yaw regression determines the
     // ratios over J_d + m l² well, the absolute scale only through the small θ-dependent
     // part, which the filtered products bias; the output error frees J_d.
     let ee = equation_error(rec, cfg, &rates, true)?;
-    let mut j_d_rel = None;
-    let rel_j_d = |o: &oe::OeOutput| {
-        let k = o.free.iter().position(|&i| i == 4).unwrap_or(0);
-        o.std_errors[k] / o.values[4].abs()
+    let steps = Steps {
+        rec,
+        cfg,
+        rates: &rates,
+        ee: &ee,
     };
-    let mut seg = oe::fit(rec, cfg, &rates, &ee.values, fix_j_d)?;
-    if !fix_j_d {
-        let rel = rel_j_d(&seg);
-        j_d_rel = Some(rel);
-        if rel > cfg.max_rel_std_error {
-            fix_j_d = true;
-            seg = oe::fit(rec, cfg, &rates, &ee.values, true)?;
-        }
-    }
-    let prepared = match scenario {
-        Some(sc) => cl::prepare(rec, sc),
-        None => Err("no scenario is known for the record (a plain CSV; a helictl trace has its scenario.toml beside it)".to_string()),
-    };
-    let mut bias = [0.0; 8];
-    let mut bias_replicates = 0;
-    let (refinement, refinement_note, closed) = match prepared {
-        Ok((sc, entry)) if !cfg.closed_loop => match bias::not_applicable(&sc) {
-            _ if cfg.bias_replicates == 0 => (
-                Refinement::OpenLoopSegments,
-                "open-loop segments: the closed-loop bias correction is off (--bias-replicates 0)"
-                    .to_string(),
-                None,
-            ),
-            Some(why) => (
-                Refinement::OpenLoopSegments,
-                format!("open-loop segments: {why}"),
-                None,
-            ),
-            None => {
-                let noise = scenario.map_or([0.0; 2], |s| s.sensor.noise_std);
-                let estimate = |r: &Record| segments_estimate(r, cfg, fix_j_d);
-                let reps = bias::replicate_estimates(
-                    rec,
-                    cfg,
-                    &sc,
-                    &entry,
-                    noise,
-                    &seg.values,
-                    cfg.bias_replicates,
-                    estimate,
-                )?;
-                let r = reps.len() as Real;
-                for &i in &seg.free {
-                    let mean = reps.iter().map(|v| v[i]).sum::<Real>() / r;
-                    bias[i] = mean - seg.values[i];
-                }
-                let inflate = 1.0 + 1.0 / r;
-                seg.covariance *= inflate;
-                for se in &mut seg.std_errors {
-                    *se *= inflate.sqrt();
-                }
-                bias_replicates = reps.len();
-                (
-                    Refinement::OpenLoopSegmentsBiasCorrected,
-                    format!(
-                        "open-loop segments, bias-corrected: the record's closed loop (controller `{}`) re-simulated {} times with the segments' estimate and re-identified; the mean difference (estimates' `bias_correction`) is subtracted and the covariance multiplied by 1 + 1/{}",
-                        entry.name,
-                        reps.len(),
-                        reps.len()
-                    ),
-                    None,
-                )
-            }
-        },
-        Ok((sc, entry)) => {
-            let mut c = cl::fit(rec, cfg, &sc, &entry, &seg.values, fix_j_d)?;
-            if !fix_j_d {
-                let rel = rel_j_d(&c);
-                j_d_rel = Some(rel);
-                if rel > cfg.max_rel_std_error {
-                    fix_j_d = true;
-                    seg = oe::fit(rec, cfg, &rates, &ee.values, true)?;
-                    c = cl::fit(rec, cfg, &sc, &entry, &seg.values, true)?;
-                }
-            }
-            (
-                Refinement::ClosedLoop,
-                format!(
-                    "closed loop: the record re-simulated with its scenario's controller `{}`, reference, excitation and sensor model (sensor noise off), from the open-loop segments' estimate",
-                    entry.name
-                ),
-                Some(c),
-            )
-        }
-        Err(why) => (
-            Refinement::OpenLoopSegments,
-            format!("open-loop segments: {why}"),
-            None,
-        ),
-    };
+    let mut seg = steps.segments(&mut yaw)?;
+    let refined = steps.refine(scenario, &mut seg, &mut yaw)?;
+    let bias = refined.bias;
     let segments_fit = Fit::of(
         [&rec.theta, &rec.psi],
         [&seg.simulated[0], &seg.simulated[1]],
@@ -781,7 +969,7 @@ pub fn identify_with(
         *v -= b;
     }
     let segments = seg.segments;
-    let (out, simulated, simulated_closed_loop) = match closed {
+    let (out, simulated, simulated_closed_loop) = match refined.closed {
         Some(mut c) => {
             let sim = std::mem::take(&mut c.simulated);
             (c, seg.simulated, Some(sim))
@@ -798,98 +986,35 @@ pub fn identify_with(
     for i in 0..8 {
         set(&mut params, i, out.values[i]);
     }
-    let se_of = |i: usize| {
-        out.free
-            .iter()
-            .position(|&f| f == i)
-            .map_or(0.0, |k| out.std_errors[k])
-    };
-    let estimates = (0..8)
-        .map(|i| {
-            let se = se_of(i);
-            ParamEstimate {
-                name: PARAM_NAMES[i].to_string(),
-                value: out.values[i],
-                std_error: se,
-                rel_std_error: se / out.values[i].abs().max(Real::MIN_POSITIVE),
-                equation_error: ee.values[i],
-                open_loop_segments: seg_values[i],
-                bias_correction: bias[i],
-                prior: get(&cfg.prior, i),
-                fixed: !out.free.contains(&i),
-            }
-        })
-        .collect();
-    let jy = out.values[4] + ml2;
-    let ratios = [
-        (5, "D_d/(J_d + m l²)"),
-        (6, "K_yp/(J_d + m l²)"),
-        (7, "K_yy/(J_d + m l²)"),
-    ]
-    .iter()
-    .map(|&(i, name)| RatioEstimate {
-        name: name.to_string(),
-        value: out.values[i] / jy,
-        // with J_d fixed the ratio's error is the parameter's over the fixed inertia;
-        // with J_d free this neglects the (small) J_d term: a lower bound
-        std_error: se_of(i) / jy,
-    })
-    .collect();
-    let message = if fix_j_d {
-        if anchor < cfg.min_anchor {
-            format!(
-                "the yaw axis is not identifiable: it is anchored only through the m l² cos²θ terms of Eq. 2, and their variation over the record, m l² (max cos²θ − min cos²θ)/J_d = {anchor:.3e}, is below {:.0e}; J_d is held at the prior ({}) and only the ratios D_d, K_yp, K_yy over J_d + m l² are determined",
-                cfg.min_anchor, cfg.prior.j_d
-            )
-        } else {
-            format!(
-                "the yaw axis is not identifiable from this record: the relative standard error of J_d ({:.3}) exceeds {}; J_d is held at the prior ({}) and only the ratios D_d, K_yp, K_yy over J_d + m l² are determined",
-                j_d_rel.unwrap_or(Real::INFINITY),
-                cfg.max_rel_std_error,
-                cfg.prior.j_d
-            )
-        }
-    } else {
-        format!(
-            "every parameter is identifiable: the yaw axis is anchored through the m l² cos²θ terms (m l² (max cos²θ − min cos²θ)/J_d = {anchor:.3}), J_d has a relative standard error of {:.2e}",
-            j_d_rel.unwrap_or(0.0)
-        )
-    };
     let fit = match &simulated_closed_loop {
         Some(c) => Fit::of([&rec.theta, &rec.psi], [&c[0], &c[1]]),
         None => segments_fit.clone(),
-    };
-
-    let rows = |m: &DMatrix<Real>| {
-        (0..m.nrows())
-            .map(|i| m.row(i).iter().copied().collect())
-            .collect()
     };
     Ok(Identification {
         params,
         prior_preset: cfg.preset.name().to_string(),
         known: [cfg.m, cfg.l],
-        estimates,
+        estimates: param_estimates(cfg, &out, &ee, &seg_values, &bias),
         free: out
             .free
             .iter()
             .map(|&i| PARAM_NAMES[i].to_string())
             .collect(),
-        correlations: rows(&out.correlations),
-        covariance: rows(&out.covariance),
+        correlations: matrix_rows(&out.correlations),
+        covariance: matrix_rows(&out.covariance),
         condition_number: out.condition,
         s2: out.s2,
         correlation_factor: out.correlation_factor,
         identifiability: Identifiability {
-            yaw_identifiable: !fix_j_d,
+            yaw_identifiable: !yaw.fix_j_d,
             yaw_anchor: anchor,
-            j_d_rel_std_error: j_d_rel,
-            message,
+            j_d_rel_std_error: yaw.j_d_rel,
+            message: identifiability_message(cfg, anchor, &yaw),
         },
-        ratios,
-        refinement,
-        refinement_note,
-        bias_replicates,
+        ratios: ratio_estimates(&out, ml2),
+        refinement: refined.refinement,
+        refinement_note: refined.note,
+        bias_replicates: refined.bias_replicates,
         fit,
         segments_fit,
         equation_error_nrmse: ee.nrmse,

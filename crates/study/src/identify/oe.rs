@@ -245,17 +245,10 @@ pub(super) fn correlation_factor_of(seqs: &[Vec<Real>], max_lag: usize) -> Real 
     f
 }
 
-/// The output-error fit from the equation-error `start` (see the module docs).
-pub(super) fn fit(
-    rec: &Record,
-    cfg: &IdentifyConfig,
-    rates: &[Vec<Real>; 2],
-    start: &[Real; 8],
-    fix_j_d: bool,
-) -> Result<OeOutput, IdentifyError> {
-    let n = rec.len();
-    let ts = rec.sample_period;
-    let free: Vec<usize> = (0..8).filter(|&i| !(fix_j_d && i == 4)).collect();
+/// The record cut into segments of `cfg.segment` seconds (`len` samples, at least 10), a
+/// last segment shorter than half of `len` merged into the one before it: `[start, end)`
+/// sample ranges.
+fn segment_ranges(n: usize, ts: Real, cfg: &IdentifyConfig) -> Vec<(usize, usize)> {
     let len = ((cfg.segment / ts).round() as usize).clamp(10, n);
     let mut segments: Vec<(usize, usize)> =
         (0..n).step_by(len).map(|a| (a, (a + len).min(n))).collect();
@@ -267,28 +260,49 @@ pub(super) fn fit(
             prev.1 = last;
         }
     }
-    let dec = (2 * n).div_ceil(cfg.max_rows.max(1)).max(1);
-    let mut pb = Problem {
-        rec,
-        prior: cfg.prior,
-        free,
-        segments,
-        dec,
-        offsets: Vec::new(),
-        rows: 0,
-        substeps: cfg.substeps,
-        weights: [1.0, 1.0],
-    };
-    let mut off = 0;
-    for s in 0..pb.segments.len() {
-        pb.offsets.push(off);
-        off += pb.seg_len(s);
+    segments
+}
+
+impl<'a> Problem<'a> {
+    /// The segments' problem of `rec` with the parameters `free` estimated: at most
+    /// `cfg.max_rows` compared rows, both axes weighted 1 (the first pass).
+    fn new(rec: &'a Record, cfg: &IdentifyConfig, free: Vec<usize>) -> Problem<'a> {
+        let n = rec.len();
+        let segments = segment_ranges(n, rec.sample_period, cfg);
+        let dec = (2 * n).div_ceil(cfg.max_rows.max(1)).max(1);
+        let mut pb = Problem {
+            rec,
+            prior: cfg.prior,
+            free,
+            segments,
+            dec,
+            offsets: Vec::new(),
+            rows: 0,
+            substeps: cfg.substeps,
+            weights: [1.0, 1.0],
+        };
+        let mut off = 0;
+        for s in 0..pb.segments.len() {
+            pb.offsets.push(off);
+            off += pb.seg_len(s);
+        }
+        pb.rows = off;
+        pb
     }
-    pb.rows = off;
+}
+
+/// The LM start and bounds: the free parameters scaled by the prior (the `start` values,
+/// clamped to [`bounds`]), then each segment's initial state `(θ, ψ, θ̇, ψ̇)` from the record
+/// and its slopes `rates` (unbounded).
+fn initial_point(
+    pb: &Problem,
+    cfg: &IdentifyConfig,
+    rates: &[Vec<Real>; 2],
+    start: &[Real; 8],
+) -> (DVector<Real>, DVector<Real>, DVector<Real>) {
+    let rec = pb.rec;
     let ng = pb.ng();
     let nseg = pb.segments.len();
-    let mut base = *start;
-    base[4] = if fix_j_d { cfg.prior.j_d } else { base[4] };
     let mut p = DVector::zeros(ng + 4 * nseg);
     let mut lower = DVector::from_element(p.len(), -Real::INFINITY);
     let mut upper = DVector::from_element(p.len(), Real::INFINITY);
@@ -306,6 +320,20 @@ pub(super) fn fit(
         p[o + 2] = rates[0][a];
         p[o + 3] = rates[1][a];
     }
+    (p, lower, upper)
+}
+
+/// Levenberg–Marquardt from `p` in two passes: pass 1 unweighted, pass 2 with each axis
+/// weighted by 1/RMS of its pass-1 residuals (left in `pb.weights`). Returns the last
+/// pass's output and the iterations of both.
+fn two_pass_lm(
+    pb: &mut Problem,
+    cfg: &IdentifyConfig,
+    base: &[Real; 8],
+    mut p: DVector<Real>,
+    lower: &DVector<Real>,
+    upper: &DVector<Real>,
+) -> Result<(lm::LmResult, usize), IdentifyError> {
     let opts = LmOptions {
         max_iterations: cfg.max_iterations,
         ..LmOptions::default()
@@ -319,13 +347,13 @@ pub(super) fn fit(
     let mut result = None;
     // pass 1 unweighted, pass 2 with each axis weighted by 1/RMS of its pass-1 residuals
     for pass in 0..2 {
-        let pbr = &pb;
+        let pbr = &*pb;
         let out = lm::levenberg_marquardt(
             &p,
-            &lower,
-            &upper,
-            |q| pbr.residuals(q, &base),
-            |q, r| pbr.jacobian(q, r, &base),
+            lower,
+            upper,
+            |q| pbr.residuals(q, base),
+            |q, r| pbr.jacobian(q, r, base),
             &opts,
         )
         .map_err(fail)?;
@@ -339,17 +367,17 @@ pub(super) fn fit(
     let out = result.ok_or_else(|| IdentifyError::Fit {
         message: "no LM pass ran".into(),
     })?;
-    let cov = lm::covariance(&out.jacobian, &out.residuals);
-    let cf = 0.5
-        * (correlation_factor(&pb, &out.residuals, 0) + correlation_factor(&pb, &out.residuals, 1));
-    let cf = cf.max(1.0);
-    let cov_g = cov.cov.view((0, 0), (ng, ng)).into_owned() * cf;
-    let (covariance, std_errors, correlations, condition) = uncertainty(&cov_g, &pb.free, cfg);
-    let values = unscaled(base, &pb.free, out.p.as_slice(), cfg);
-    let plant = pb.plant(&out.p, &base);
+    Ok((out, iterations))
+}
+
+/// The simulated angles of every segment from its estimated initial state, with the
+/// estimated plant; NaN where a segment's simulation fails.
+fn simulated_segments(pb: &Problem, p: &DVector<Real>, base: &[Real; 8]) -> [Vec<Real>; 2] {
+    let n = pb.rec.len();
+    let plant = pb.plant(p, base);
     let mut simulated = [vec![Real::NAN; n], vec![Real::NAN; n]];
-    for s in 0..nseg {
-        if let Some(sim) = pb.simulate(&plant, pb.x0(&out.p, s), s) {
+    for s in 0..pb.segments.len() {
+        if let Some(sim) = pb.simulate(&plant, pb.x0(p, s), s) {
             let a = pb.segments[s].0;
             for (k, y) in sim.iter().enumerate() {
                 simulated[0][a + k] = y[0];
@@ -357,6 +385,33 @@ pub(super) fn fit(
             }
         }
     }
+    simulated
+}
+
+/// The output-error fit from the equation-error `start` (see the module docs).
+pub(super) fn fit(
+    rec: &Record,
+    cfg: &IdentifyConfig,
+    rates: &[Vec<Real>; 2],
+    start: &[Real; 8],
+    fix_j_d: bool,
+) -> Result<OeOutput, IdentifyError> {
+    let free: Vec<usize> = (0..8).filter(|&i| !(fix_j_d && i == 4)).collect();
+    let mut pb = Problem::new(rec, cfg, free);
+    let ng = pb.ng();
+    let nseg = pb.segments.len();
+    let mut base = *start;
+    base[4] = if fix_j_d { cfg.prior.j_d } else { base[4] };
+    let (p, lower, upper) = initial_point(&pb, cfg, rates, start);
+    let (out, iterations) = two_pass_lm(&mut pb, cfg, &base, p, &lower, &upper)?;
+    let cov = lm::covariance(&out.jacobian, &out.residuals);
+    let cf = 0.5
+        * (correlation_factor(&pb, &out.residuals, 0) + correlation_factor(&pb, &out.residuals, 1));
+    let cf = cf.max(1.0);
+    let cov_g = cov.cov.view((0, 0), (ng, ng)).into_owned() * cf;
+    let (covariance, std_errors, correlations, condition) = uncertainty(&cov_g, &pb.free, cfg);
+    let values = unscaled(base, &pb.free, out.p.as_slice(), cfg);
+    let simulated = simulated_segments(&pb, &out.p, &base);
     Ok(OeOutput {
         values,
         free: pb.free.clone(),

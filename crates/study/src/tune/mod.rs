@@ -35,7 +35,7 @@ use toml::Value;
 use crate::sweep::{
     METRIC_COLUMNS, RunSpec, Sweep, SweepError, draw_rng, metric_cells, toml_inline,
 };
-use helictl_scenario::{Scenario, ScenarioError};
+use helictl_scenario::{ControllerEntry, Scenario, ScenarioError};
 use helictl_sim::run;
 
 /// Everything that can be wrong with a tuning request.
@@ -277,33 +277,38 @@ pub struct IdentifiedDraws {
     pub chol: DMatrix<Real>,
 }
 
-impl IdentifiedDraws {
-    /// Reads `DIR/identify.json`; an error names the file, the field and what is wrong.
-    pub fn load(dir: &Path) -> Result<IdentifiedDraws, TuneError> {
-        let path = dir.join("identify.json");
-        let file = path.display().to_string();
-        let err = |message: String| TuneError::Identify {
-            path: dir.display().to_string(),
+/// An `identify.json` being read: its directory and file name, for the errors.
+struct IdentifyFile<'a> {
+    dir: &'a Path,
+    file: String,
+}
+
+impl IdentifyFile<'_> {
+    /// An error about the file.
+    fn err(&self, message: String) -> TuneError {
+        TuneError::Identify {
+            path: self.dir.display().to_string(),
             message,
-        };
-        let text = std::fs::read_to_string(&path).map_err(|e| {
-            err(format!(
-                "cannot read {file}: {e} (the --out directory of `helictl identify`)"
-            ))
-        })?;
-        let v: serde_json::Value = serde_json::from_str(&text)
-            .map_err(|e| err(format!("{file} is not valid JSON: {e}")))?;
-        let field = |name: &str, what: &str| err(format!("{file}: field `{name}` {what}"));
+        }
+    }
+
+    /// An error about field `name` of the file: it `what`.
+    fn field(&self, name: &str, what: &str) -> TuneError {
+        self.err(format!("{}: field `{name}` {what}", self.file))
+    }
+
+    /// The `free` parameters' names: a non-empty list of [`crate::identify::PARAM_NAMES`].
+    fn free_names(&self, v: &serde_json::Value) -> Result<Vec<String>, TuneError> {
         let free = v["free"]
             .as_array()
-            .ok_or_else(|| field("free", "is missing or not a list of parameter names"))?;
+            .ok_or_else(|| self.field("free", "is missing or not a list of parameter names"))?;
         let mut names = Vec::with_capacity(free.len());
         for (k, n) in free.iter().enumerate() {
             let n = n
                 .as_str()
                 .filter(|n| crate::identify::PARAM_NAMES.contains(n))
                 .ok_or_else(|| {
-                    field(
+                    self.field(
                         &format!("free[{k}]"),
                         &format!(
                             "= {n} is not an identified parameter (valid: {})",
@@ -314,12 +319,17 @@ impl IdentifiedDraws {
             names.push(n.to_string());
         }
         if names.is_empty() {
-            return Err(field("free", "is empty: no parameter was estimated"));
+            return Err(self.field("free", "is empty: no parameter was estimated"));
         }
+        Ok(names)
+    }
+
+    /// The finite `value` of each of `names` in `estimates`.
+    fn estimates(&self, v: &serde_json::Value, names: &[String]) -> Result<Vec<Real>, TuneError> {
         let est = v["estimates"]
             .as_array()
-            .ok_or_else(|| field("estimates", "is missing or not a list"))?;
-        let mean: Vec<Real> = names
+            .ok_or_else(|| self.field("estimates", "is missing or not a list"))?;
+        names
             .iter()
             .map(|n| {
                 est.iter()
@@ -327,14 +337,19 @@ impl IdentifiedDraws {
                     .and_then(|e| e["value"].as_f64())
                     .filter(|x| x.is_finite())
                     .ok_or_else(|| {
-                        field(
+                        self.field(
                             "estimates",
                             &format!("has no finite `value` for {n}, which `free` lists"),
                         )
                     })
             })
-            .collect::<Result<_, _>>()?;
-        let k = names.len();
+            .collect()
+    }
+
+    /// The `covariance`: a `k × k` matrix of finite numbers, symmetric to `1e-9` of the
+    /// geometric mean of the two variances.
+    fn covariance(&self, v: &serde_json::Value, k: usize) -> Result<DMatrix<Real>, TuneError> {
+        let field = |name: &str, what: &str| self.field(name, what);
         let rows = v["covariance"]
             .as_array()
             .ok_or_else(|| field("covariance", "is missing or not a matrix"))?;
@@ -377,11 +392,18 @@ impl IdentifiedDraws {
                 }
             }
         }
+        Ok(cov)
+    }
+
+    /// The lower Cholesky factor of `cov` (of the parameters `names`), which must be
+    /// positive definite.
+    fn cholesky(&self, cov: DMatrix<Real>, names: &[String]) -> Result<DMatrix<Real>, TuneError> {
+        let k = names.len();
         // positive definite, judged on the correlation matrix (scale-free: the parameters'
         // variances span decades) with a margin for rounding, so that a singular covariance
         // that Cholesky passes on a rounding-error pivot is refused too
         let not_pd = |why: String| {
-            field(
+            self.field(
                 "covariance",
                 &format!("is not positive definite ({why}): no Gaussian can be drawn from it"),
             )
@@ -409,11 +431,31 @@ impl IdentifiedDraws {
         let chol = cov
             .cholesky()
             .ok_or_else(|| not_pd("Cholesky factorization failed".into()))?;
-        Ok(IdentifiedDraws {
-            names,
-            mean,
-            chol: chol.l(),
-        })
+        Ok(chol.l())
+    }
+}
+
+impl IdentifiedDraws {
+    /// Reads `DIR/identify.json`; an error names the file, the field and what is wrong.
+    pub fn load(dir: &Path) -> Result<IdentifiedDraws, TuneError> {
+        let path = dir.join("identify.json");
+        let f = IdentifyFile {
+            dir,
+            file: path.display().to_string(),
+        };
+        let file = &f.file;
+        let text = std::fs::read_to_string(&path).map_err(|e| {
+            f.err(format!(
+                "cannot read {file}: {e} (the --out directory of `helictl identify`)"
+            ))
+        })?;
+        let v: serde_json::Value = serde_json::from_str(&text)
+            .map_err(|e| f.err(format!("{file} is not valid JSON: {e}")))?;
+        let names = f.free_names(&v)?;
+        let mean = f.estimates(&v, &names)?;
+        let cov = f.covariance(&v, names.len())?;
+        let chol = f.cholesky(cov, &names)?;
+        Ok(IdentifiedDraws { names, mean, chol })
     }
 
     /// The physical values of the free parameters in draw `draw`: `θ̂ + L z` with `z`
@@ -790,11 +832,8 @@ impl TuneConfig {
     }
 }
 
-/// Runs the tuning of the module docs; `progress` is called after every simulation.
-pub fn tune(
-    cfg: &TuneConfig,
-    progress: Option<&(dyn Fn() + Sync)>,
-) -> Result<TuneResult, TuneError> {
+/// Refuses a request without coordinates or without (held-out) draws.
+fn check_request(cfg: &TuneConfig) -> Result<(), TuneError> {
     if cfg.params.is_empty() {
         return Err(bad(
             "param",
@@ -807,19 +846,16 @@ pub fn tune(
             "the numbers of draws and held-out draws must be >= 1".into(),
         ));
     }
-    cfg.sweep.check()?;
-    let spec0 = RunSpec {
-        run_id: 0,
-        point: 0,
-        draw: 0,
-        controller: cfg.controller.clone(),
-        values: Vec::new(),
-    };
-    let nominal = cfg.sweep.scenario_for(&spec0)?;
-    let entry = nominal
-        .controllers
-        .first()
-        .ok_or_else(|| bad("controller", format!("no controller `{}`", cfg.controller)))?;
+    Ok(())
+}
+
+/// The controller's current value of the field of each coordinate, and the coordinate's
+/// start: the field's value (its component `index`, or its first for a whole vector)
+/// clamped to the range.
+fn gains_start(
+    cfg: &TuneConfig,
+    entry: &ControllerEntry,
+) -> Result<(Vec<Value>, Vec<Real>), TuneError> {
     let table = Value::try_from(&entry.params).map_err(|e| bad("controller", e.to_string()))?;
     let mut base_fields = Vec::new();
     let mut start = Vec::new();
@@ -840,45 +876,57 @@ pub fn tune(
                 ),
             )
         })?;
-        let num = |v: &Value| v.as_float().or_else(|| v.as_integer().map(|i| i as Real));
-        let x = match (&v, p.index) {
-            (Value::Array(a), Some(i)) => a.get(i).and_then(num).ok_or_else(|| {
-                bad(
-                    "param",
-                    format!("`{}`: {} has {} components", p.label, p.field, a.len()),
-                )
-            })?,
-            (Value::Array(a), None) => a.first().and_then(num).unwrap_or(p.lo),
-            (other, None) => num(other).ok_or_else(|| {
-                bad(
-                    "param",
-                    format!("`{}` is not a number ({})", p.field, toml_inline(other)),
-                )
-            })?,
-            (_, Some(_)) => {
-                return Err(bad(
-                    "param",
-                    format!("`{}` is a scalar: drop the index", p.field),
-                ));
-            }
-        };
+        let x = start_value(p, &v)?;
         base_fields.push(v);
         start.push(x.clamp(p.lo, p.hi));
     }
-    let tuner = Tuner {
-        cfg,
-        base_fields,
-        constrained: entry.params.is_constrained(),
-        nominal: nominal.clone(),
+    Ok((base_fields, start))
+}
+
+/// The number coordinate `p` starts from in the controller's field value `v`.
+fn start_value(p: &ParamRange, v: &Value) -> Result<Real, TuneError> {
+    let num = |v: &Value| v.as_float().or_else(|| v.as_integer().map(|i| i as Real));
+    let x = match (v, p.index) {
+        (Value::Array(a), Some(i)) => a.get(i).and_then(num).ok_or_else(|| {
+            bad(
+                "param",
+                format!("`{}`: {} has {} components", p.label, p.field, a.len()),
+            )
+        })?,
+        (Value::Array(a), None) => a.first().and_then(num).unwrap_or(p.lo),
+        (other, None) => num(other).ok_or_else(|| {
+            bad(
+                "param",
+                format!("`{}` is not a number ({})", p.field, toml_inline(other)),
+            )
+        })?,
+        (_, Some(_)) => {
+            return Err(bad(
+                "param",
+                format!("`{}` is a scalar: drop the index", p.field),
+            ));
+        }
     };
-    let eval_all = |generation: usize, cands: &[Vec<Real>]| -> Vec<Evaluation> {
+    Ok(x)
+}
+
+impl Tuner<'_> {
+    /// Evaluates the candidates `cands` of generation `generation` on the training draws
+    /// (every candidate on every draw, in parallel).
+    fn eval_all(
+        &self,
+        generation: usize,
+        cands: &[Vec<Real>],
+        progress: Option<&(dyn Fn() + Sync)>,
+    ) -> Vec<Evaluation> {
+        let draws = self.cfg.draws;
         let jobs: Vec<(usize, u64)> = (0..cands.len())
-            .flat_map(|c| (0..cfg.draws).map(move |d| (c, d)))
+            .flat_map(|c| (0..draws).map(move |d| (c, d)))
             .collect();
         let results: Vec<DrawResult> = jobs
             .par_iter()
             .map(|&(c, d)| {
-                let r = tuner.run_one(&cands[c], d);
+                let r = self.run_one(&cands[c], d);
                 if let Some(p) = progress {
                     p();
                 }
@@ -887,12 +935,80 @@ pub fn tune(
             .collect();
         (0..cands.len())
             .map(|c| {
-                let rs = &results[c * cfg.draws as usize..(c + 1) * cfg.draws as usize];
-                tuner.summarize(generation, c, &cands[c], rs)
+                let rs = &results[c * draws as usize..(c + 1) * draws as usize];
+                self.summarize(generation, c, &cands[c], rs)
             })
             .collect()
+    }
+}
+
+/// The gains of the CMA-ES samples `xs` (coordinates in `[0, 1]` mapped onto the ranges).
+fn candidates(cfg: &TuneConfig, xs: &[DVector<Real>]) -> Vec<Vec<Real>> {
+    xs.iter()
+        .map(|x| {
+            cfg.params
+                .iter()
+                .enumerate()
+                .map(|(i, p)| p.value(x[i]))
+                .collect()
+        })
+        .collect()
+}
+
+/// The samples `xs` best first by [`rank_key`], each score multiplied by the penalty
+/// `1 + Σ (x − clamp(x, 0, 1))²` of a sample outside the unit box.
+fn ranking(xs: &[DVector<Real>], evals: &[Evaluation]) -> Vec<usize> {
+    let penalty: Vec<Real> = xs
+        .iter()
+        .map(|x| {
+            1.0 + x
+                .iter()
+                .map(|v| (v - v.clamp(0.0, 1.0)).powi(2))
+                .sum::<Real>()
+        })
+        .collect();
+    let mut order: Vec<usize> = (0..xs.len()).collect();
+    order.sort_by(|&a, &b| {
+        let (ka, kb) = (
+            rank_key(&evals[a], penalty[a]),
+            rank_key(&evals[b], penalty[b]),
+        );
+        ka.0.cmp(&kb.0)
+            .then(ka.1.total_cmp(&kb.1))
+            .then(ka.2.total_cmp(&kb.2))
+    });
+    order
+}
+
+/// Runs the tuning of the module docs; `progress` is called after every simulation.
+pub fn tune(
+    cfg: &TuneConfig,
+    progress: Option<&(dyn Fn() + Sync)>,
+) -> Result<TuneResult, TuneError> {
+    check_request(cfg)?;
+    cfg.sweep.check()?;
+    let spec0 = RunSpec {
+        run_id: 0,
+        point: 0,
+        draw: 0,
+        controller: cfg.controller.clone(),
+        values: Vec::new(),
     };
-    let start_eval = eval_all(0, std::slice::from_ref(&start)).remove(0);
+    let nominal = cfg.sweep.scenario_for(&spec0)?;
+    let entry = nominal
+        .controllers
+        .first()
+        .ok_or_else(|| bad("controller", format!("no controller `{}`", cfg.controller)))?;
+    let (base_fields, start) = gains_start(cfg, entry)?;
+    let tuner = Tuner {
+        cfg,
+        base_fields,
+        constrained: entry.params.is_constrained(),
+        nominal: nominal.clone(),
+    };
+    let start_eval = tuner
+        .eval_all(0, std::slice::from_ref(&start), progress)
+        .remove(0);
     let mut evaluations = vec![start_eval.clone()];
     let mut best = start_eval.clone();
     let mut convergence = vec![best.score];
@@ -905,37 +1021,8 @@ pub fn tune(
     let mut es = cmaes::CmaEs::new(&x0, 0.3, cfg.seed, cfg.population);
     for generation in 1..=cfg.generations {
         let xs = es.ask();
-        let cands: Vec<Vec<Real>> = xs
-            .iter()
-            .map(|x| {
-                cfg.params
-                    .iter()
-                    .enumerate()
-                    .map(|(i, p)| p.value(x[i]))
-                    .collect()
-            })
-            .collect();
-        let evals = eval_all(generation, &cands);
-        let penalty: Vec<Real> = xs
-            .iter()
-            .map(|x| {
-                1.0 + x
-                    .iter()
-                    .map(|v| (v - v.clamp(0.0, 1.0)).powi(2))
-                    .sum::<Real>()
-            })
-            .collect();
-        let mut order: Vec<usize> = (0..xs.len()).collect();
-        order.sort_by(|&a, &b| {
-            let (ka, kb) = (
-                rank_key(&evals[a], penalty[a]),
-                rank_key(&evals[b], penalty[b]),
-            );
-            ka.0.cmp(&kb.0)
-                .then(ka.1.total_cmp(&kb.1))
-                .then(ka.2.total_cmp(&kb.2))
-        });
-        es.tell(&xs, &order);
+        let evals = tuner.eval_all(generation, &candidates(cfg, &xs), progress);
+        es.tell(&xs, &ranking(&xs, &evals));
         for e in &evals {
             if better(e, &best) {
                 best = e.clone();
