@@ -4,7 +4,9 @@
 //! methods with a default body, functions nested in other functions' bodies) and measures it
 //! from the line of its `fn` keyword to the line of its closing brace (attributes and doc
 //! comments are not counted). Items inside `#[cfg(test)]` modules (inline, or the files a
-//! `#[cfg(test)] mod name;` loads) and `#[test]` functions are skipped. Fails listing every function over the limit with `file:line` and length.
+//! `#[cfg(test)] mod name;` loads) and `#[test]` functions are skipped, and so are the
+//! bodies of `macro_rules!`, which are not parsed as items. Fails listing every function
+//! over the limit with `file:line` and length.
 //!
 //! [`PENDING`] names the long functions that are still to be split in files under other
 //! work; the guard skips exactly those, and fails once one of them is short (take it off the
