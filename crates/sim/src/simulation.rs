@@ -175,6 +175,7 @@ impl Simulation {
     /// control step, records sample k and advances the plant to `t_{k+1}` under the held
     /// voltages. `None` once the run has ended; [`termination`](Self::termination) then says
     /// why. A sample is returned even when the integration after it fails: it was computed.
+    #[inline]
     pub fn step(&mut self) -> Option<Sample> {
         if self.cursor.end.is_some() {
             return None;
@@ -207,6 +208,7 @@ impl Simulation {
 
     /// Integrates the plant over `[t, t1]` under the held voltages `v`, within the work
     /// budget; a failure or an exhausted budget ends the run.
+    #[inline]
     fn advance(&mut self, t: Real, t1: Real, v: Vec2) {
         let mut x = self.cursor.x.unwrap_or(self.x0);
         let mut rhs = self.plant.with_input(&v);
