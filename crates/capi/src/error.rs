@@ -128,20 +128,7 @@ impl Error {
 
 impl From<ScenarioError> for Error {
     fn from(e: ScenarioError) -> Error {
-        let field = match &e {
-            ScenarioError::Io { .. } | ScenarioError::NotFound { .. } => Some("scenario".into()),
-            ScenarioError::Syntax { .. } => None,
-            ScenarioError::UnknownKey { path, key, .. } if path == "(top level)" => {
-                Some(key.clone())
-            }
-            ScenarioError::UnknownKey { path, key, .. } => Some(format!("{path}.{key}")),
-            ScenarioError::Invalid { path, .. } => Some(path.clone()),
-            ScenarioError::Range { field, .. } => Some(field.clone()),
-            ScenarioError::InfeasibleStart { .. } => Some("initial.q1".into()),
-            ScenarioError::TooManySteps { .. } => Some("sim.duration".into()),
-            ScenarioError::BadOverride { arg, .. } => Some(arg.clone()),
-            ScenarioError::UnknownController { .. } => Some("controller".into()),
-        };
+        let field = e.field();
         Error {
             code: HelictlStatus::ErrInput,
             message: e.to_string(),

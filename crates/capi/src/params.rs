@@ -6,7 +6,7 @@ use std::ffi::c_char;
 
 use helictl_core::controller::{FiniteTimeParams, PdParams, ProposedParams};
 use helictl_core::plant::PlantParams;
-use helictl_scenario::{PRESETS, Scenario, set_path};
+use helictl_scenario::{Scenario, set_path};
 use serde::{Deserialize, Serialize, de::DeserializeOwned};
 use toml::{Table, Value};
 
@@ -191,33 +191,12 @@ pub(crate) fn resolve(
     sets: &[String],
     text_only: bool,
 ) -> Result<Scenario, Error> {
-    let named = !text_only
-        && (std::path::Path::new(spec).is_file() || PRESETS.iter().any(|(n, _)| *n == spec));
-    let mut s = if named || (!text_only && !spec.contains('\n') && !spec.contains('=')) {
-        Scenario::load(spec, sets)?
-    } else {
+    let s = if text_only {
         Scenario::from_toml(spec, "<text>", sets)?
+    } else {
+        Scenario::load_spec(spec, sets)?
     };
-    if let Some(c) = controller {
-        s.select_controller(c)?;
-    }
-    s.validate()?;
-    if !s.cases.is_empty() {
-        return Err(Error::input(
-            "case",
-            format!(
-                "scenario `{}` has cases; add one case's overrides instead (cases: {})",
-                s.name,
-                s.cases
-                    .iter()
-                    .map(|c| c.name.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            ),
-        ));
-    }
-    s.controllers.truncate(1);
-    Ok(s)
+    Ok(s.resolve_single(None, controller)?)
 }
 
 // The conversions spell out no field: they are expanded from the one list of the plant's

@@ -355,3 +355,36 @@ fn last_error_is_per_thread() {
     assert_eq!(other, "");
     assert!(last_error().contains("no-such-preset"));
 }
+
+/// One resolve path: a scenario with cases, an unknown scenario and a bad gain give, through
+/// C, the error (message and field) `Scenario::load_spec` + `resolve_single` give in Rust,
+/// which the command line and Python report too.
+#[test]
+fn the_c_abi_reports_the_one_resolve_error() {
+    for (spec, set, field) in [
+        ("paper-ic", "", "case"),
+        ("no-such-scenario", "", "scenario"),
+        (
+            "paper-sim",
+            "controller.proposed.k11=-1",
+            "controller.proposed.k11",
+        ),
+    ] {
+        let sets: Vec<String> = (!set.is_empty())
+            .then(|| set.to_string())
+            .into_iter()
+            .collect();
+        let want = Scenario::load_spec(spec, &sets)
+            .and_then(|s| s.resolve_single(None, None))
+            .unwrap_err();
+        assert_eq!(want.field().as_deref(), Some(field));
+        let (scn, ovr) = (cs(spec), cs(set));
+        let mut c = null_mut();
+        let status = unsafe {
+            helictl_controller_from_file(scn.as_ptr(), std::ptr::null(), ovr.as_ptr(), &mut c)
+        };
+        assert_eq!(status, HELICTL_ERR_INPUT, "{spec}");
+        assert_eq!(last_field(), field, "{spec}");
+        assert_eq!(last_error(), want.to_string(), "{spec}");
+    }
+}

@@ -193,16 +193,9 @@ fn single(
     controller: Option<&str>,
 ) -> CliResult<Scenario> {
     let sets: Vec<String> = a.sets.iter().chain(extra_sets).cloned().collect();
-    let s = commands::load(&a.scenario, &sets, a.case.as_deref(), controller)?;
-    if !s.cases.is_empty() {
-        let names: Vec<&str> = s.cases.iter().map(|c| c.name.as_str()).collect();
-        return Err(input(anyhow!(
-            "scenario `{}` has cases ({}); choose one with --case",
-            s.name,
-            names.join(", ")
-        )));
-    }
-    Ok(s)
+    Scenario::load(&a.scenario, &sets)
+        .and_then(|s| s.resolve_single(a.case.as_deref(), controller))
+        .map_err(input)
 }
 
 /// `helictl fly`.

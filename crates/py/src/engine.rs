@@ -101,23 +101,7 @@ pub fn bad_input(field: &str, message: String) -> BindError {
 /// The field a scenario error is about: the dotted path of the value at fault, `scenario`
 /// when the scenario itself could not be found or read, `None` for a syntax error.
 pub fn field_of(e: &ScenarioError) -> Option<String> {
-    Some(match e {
-        ScenarioError::Io { .. } | ScenarioError::NotFound { .. } => "scenario".into(),
-        ScenarioError::Syntax { .. } => return None,
-        ScenarioError::UnknownKey { path, key, .. } => {
-            if path == "(top level)" {
-                key.clone()
-            } else {
-                format!("{path}.{key}")
-            }
-        }
-        ScenarioError::Invalid { path, .. } => path.clone(),
-        ScenarioError::Range { field, .. } => field.clone(),
-        ScenarioError::InfeasibleStart { .. } => "initial.q1".into(),
-        ScenarioError::TooManySteps { .. } => "sim.duration".into(),
-        ScenarioError::BadOverride { arg, .. } => arg.clone(),
-        ScenarioError::UnknownController { .. } => "controller".into(),
-    })
+    e.field()
 }
 
 /// Where a scenario comes from.
@@ -142,12 +126,14 @@ impl Source {
         let (mut table, name) = match self {
             Source::Table(t) => (t.clone(), "<dict>".to_string()),
             Source::Text(s) => {
-                let is_named = Path::new(s).is_file() || PRESETS.iter().any(|(n, _)| n == s);
                 let looks_like_toml = s.contains('\n') || s.contains('=') || s.contains('[');
-                let (text, name) = if is_named || !looks_like_toml {
+                let named = Path::new(s).is_file() || PRESETS.iter().any(|(n, _)| n == s);
+                // The one rule of `Scenario::load_spec`: a file or preset is read, other
+                // TOML-looking text is the scenario itself.
+                let (text, name) = if named || !looks_like_toml {
                     read_source(s)?
                 } else {
-                    (s.clone(), "<string>".to_string())
+                    (s.clone(), "<text>".to_string())
                 };
                 let table = text.parse::<Table>().map_err(|e| ScenarioError::Syntax {
                     source_name: name.clone(),
@@ -182,27 +168,7 @@ pub fn resolve(
     case: Option<&str>,
     set: &[(String, Value)],
 ) -> Result<Scenario, ScenarioError> {
-    let mut s = source.load(set)?;
-    if let Some(c) = case {
-        s = s.case(c)?;
-    }
-    if let Some(c) = controller {
-        s.select_controller(c)?;
-    }
-    s.validate()?;
-    if !s.cases.is_empty() {
-        let names: Vec<&str> = s.cases.iter().map(|c| c.name.as_str()).collect();
-        return Err(ScenarioError::BadOverride {
-            arg: "case".into(),
-            reason: format!(
-                "scenario `{}` has cases; choose one with case= ({})",
-                s.name,
-                names.join(", ")
-            ),
-        });
-    }
-    s.controllers.truncate(1);
-    Ok(s)
+    source.load(set)?.resolve_single(case, controller)
 }
 
 /// One run, laid out for NumPy.

@@ -178,6 +178,30 @@ pub(super) fn classify(path: String, message: String) -> ScenarioError {
 }
 
 impl ScenarioError {
+    /// The field this error is about, as every front end reports it: the dotted path of
+    /// the value at fault (`quantizer.epsilon`, `controller.proposed.k11`), `scenario` when
+    /// the scenario itself could not be found or read, the override or argument at fault,
+    /// and `None` for a syntax error (its message gives line and column).
+    pub fn field(&self) -> Option<String> {
+        Some(match self {
+            ScenarioError::Io { .. } | ScenarioError::NotFound { .. } => "scenario".into(),
+            ScenarioError::Syntax { .. } => return None,
+            ScenarioError::UnknownKey { path, key, .. } => {
+                if path == "(top level)" {
+                    key.clone()
+                } else {
+                    format!("{path}.{key}")
+                }
+            }
+            ScenarioError::Invalid { path, .. } => path.clone(),
+            ScenarioError::Range { field, .. } => field.clone(),
+            ScenarioError::InfeasibleStart { .. } => "initial.q1".into(),
+            ScenarioError::TooManySteps { .. } => "sim.duration".into(),
+            ScenarioError::BadOverride { arg, .. } => arg.clone(),
+            ScenarioError::UnknownController { .. } => "controller".into(),
+        })
+    }
+
     /// A core parameter error of scenario section `section` (e.g. `quantizer`), with the
     /// field named by its full path (`quantizer.epsilon`).
     pub fn from_param(section: &str, e: ParamError) -> ScenarioError {

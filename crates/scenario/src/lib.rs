@@ -29,6 +29,8 @@ pub use sections::{
     SimConfig, TruePlantConfig,
 };
 
+use std::path::Path;
+
 use helictl_core::Real;
 use helictl_core::Vec2;
 use helictl_core::constraint::Constraint;
@@ -160,6 +162,52 @@ impl Scenario {
     pub fn load(spec: &str, overrides: &[String]) -> Result<Scenario, ScenarioError> {
         let (text, source) = read_source(spec)?;
         Scenario::from_toml(&text, &source, overrides)
+    }
+
+    /// A scenario named the way every front end names one (the command line, Python and
+    /// C): an existing file or a preset name is read; any other text that looks like TOML
+    /// (holds a newline, `=` or `[`) is parsed as the scenario itself (source `<text>`);
+    /// anything else is a name that is neither (the "no scenario file or preset" error).
+    pub fn load_spec(spec: &str, overrides: &[String]) -> Result<Scenario, ScenarioError> {
+        let named = Path::new(spec).is_file() || PRESETS.iter().any(|(n, _)| *n == spec);
+        let looks_like_toml = spec.contains('\n') || spec.contains('=') || spec.contains('[');
+        if named || !looks_like_toml {
+            Scenario::load(spec, overrides)
+        } else {
+            Scenario::from_toml(spec, "<text>", overrides)
+        }
+    }
+
+    /// The one run a front end asks for: `case` applied (if given), `controller` selected
+    /// (if given), validated, then reduced to its first controller. A scenario that still
+    /// has cases is an error naming the field `case` and listing them, the same for the
+    /// command line, Python and C.
+    pub fn resolve_single(
+        mut self,
+        case: Option<&str>,
+        controller: Option<&str>,
+    ) -> Result<Scenario, ScenarioError> {
+        if let Some(c) = case {
+            self = self.case(c)?;
+        }
+        if let Some(c) = controller {
+            self.select_controller(c)?;
+        }
+        self.validate()?;
+        if !self.cases.is_empty() {
+            let names: Vec<&str> = self.cases.iter().map(|c| c.name.as_str()).collect();
+            return Err(ScenarioError::BadOverride {
+                arg: "case".into(),
+                reason: format!(
+                    "scenario `{}` has cases ({}); choose one (`--case` on the command line, \
+                     `case=` in Python) or apply one case's overrides",
+                    self.name,
+                    names.join(", ")
+                ),
+            });
+        }
+        self.controllers.truncate(1);
+        Ok(self)
     }
 
     /// Parses TOML text (`source_name` is used in messages) and applies `overrides`.
@@ -510,6 +558,34 @@ impl Scenario {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_spec_is_a_file_a_preset_or_toml_text_by_one_rule() {
+        let preset = Scenario::load_spec("paper-sim", &[]).unwrap();
+        assert_eq!(preset.name, "paper-sim");
+        let text = "name = \"t\"\n[[controller]]\nkind = \"pd\"\n";
+        let inline = Scenario::load_spec(text, &[]).unwrap();
+        assert_eq!(inline.name, "t");
+        // neither a file, a preset nor TOML: the "no scenario file or preset" error
+        let e = Scenario::load_spec("paper-sin", &[]).unwrap_err();
+        assert_eq!(e.field().as_deref(), Some("scenario"), "{e}");
+    }
+
+    #[test]
+    fn resolve_single_picks_one_case_and_one_controller_or_names_the_case() {
+        let ic = Scenario::load("paper-ic", &[]).unwrap();
+        let e = ic.clone().resolve_single(None, None).unwrap_err();
+        assert_eq!(e.field().as_deref(), Some("case"));
+        assert!(e.to_string().contains("q0=0.06"), "{e}");
+        let one = ic.resolve_single(Some("q0=0.14"), None).unwrap();
+        assert!(one.cases.is_empty());
+        assert_eq!(one.controllers.len(), 1);
+        let sim = Scenario::load("paper-sim", &[]).unwrap();
+        let pd = sim.clone().resolve_single(None, Some("pd")).unwrap();
+        assert_eq!(pd.controller_names(), ["pd"]);
+        let e = sim.resolve_single(None, Some("nope")).unwrap_err();
+        assert_eq!(e.field().as_deref(), Some("controller"));
+    }
 
     #[test]
     fn every_preset_parses_and_validates_or_reports() {
