@@ -1,0 +1,367 @@
+//! MCAP traces (`trace.mcap`): the log format of ROS 2 bags, Foxglove, Lichtblick and
+//! PlotJuggler, written with the maintained `mcap` crate.
+//!
+//! One channel per group of signals ([`CHANNELS`]: state, reference, error and funnel,
+//! command, applied voltage, diagnostics), each with a self-describing JSON schema and JSON
+//! messages, so the viewers plot every field without a plugin. A sample gives one message
+//! on every channel, time-stamped (log and publish time) with the sample time in ns; each
+//! message also holds `t` itself in seconds, so the time reads back to the bit. The file
+//! has zstd chunks, message and chunk indexes, and a summary section with statistics.
+//!
+//! A number is JSON's shortest round-trip form, so it reads back bit for bit; a non-finite
+//! number (a diagnostic a custom controller does not fill, NaN) is `null`, and reads back
+//! as NaN.
+
+use std::collections::BTreeMap;
+use std::io::{Cursor, Write};
+
+use helictl_control::trace::{DIAGNOSTIC_HEADER, Sample, TRACE_HEADER, Trace};
+use helictl_core::Real;
+use mcap::records::MessageHeader;
+use mcap::{Compression, WriteOptions};
+use serde_json::{Map, Value};
+
+/// The JSON schema encoding of the MCAP registry.
+pub const SCHEMA_ENCODING: &str = "jsonschema";
+/// The JSON message encoding of the MCAP registry.
+pub const MESSAGE_ENCODING: &str = "json";
+
+/// One channel: its topic, its schema's name, and the trace columns its messages hold
+/// (besides `t`), each with a description for the schema.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Channel {
+    /// The topic, e.g. `/helictl/state`.
+    pub topic: &'static str,
+    /// The schema's name, e.g. `helictl.State`.
+    pub schema: &'static str,
+    /// `(column of trace.csv, description with unit)`.
+    pub fields: &'static [(&'static str, &'static str)],
+}
+
+/// The channels of a trace, in the order of the trace's columns.
+pub const CHANNELS: [Channel; 6] = [
+    Channel {
+        topic: "/helictl/state",
+        schema: "helictl.State",
+        fields: &[
+            ("theta", "pitch angle θ (rad)"),
+            ("psi", "yaw angle ψ (rad)"),
+            ("theta_dot", "pitch rate (rad/s)"),
+            ("psi_dot", "yaw rate (rad/s)"),
+        ],
+    },
+    Channel {
+        topic: "/helictl/reference",
+        schema: "helictl.Reference",
+        fields: &[
+            ("theta_d", "pitch reference θ_d (rad)"),
+            ("psi_d", "yaw reference ψ_d (rad)"),
+        ],
+    },
+    Channel {
+        topic: "/helictl/error",
+        schema: "helictl.Error",
+        fields: &[
+            ("z11", "pitch tracking error z11 = θ − θ_d (rad, Eq. 24)"),
+            ("z12", "yaw tracking error z12 = ψ − ψ_d (rad, Eq. 24)"),
+            ("c", "constraint bound c(t) (rad, Eq. 28)"),
+        ],
+    },
+    Channel {
+        topic: "/helictl/command",
+        schema: "helictl.Command",
+        fields: &[
+            ("u1", "controller command u_cmd for V_f (V)"),
+            ("u2", "controller command u_cmd for V_d (V)"),
+        ],
+    },
+    Channel {
+        topic: "/helictl/applied",
+        schema: "helictl.Applied",
+        fields: &[
+            (
+                "qu1",
+                "applied voltage V_f after quantizer and saturation (V, Eq. 8)",
+            ),
+            (
+                "qu2",
+                "applied voltage V_d after quantizer and saturation (V, Eq. 8)",
+            ),
+        ],
+    },
+    Channel {
+        topic: "/helictl/diagnostics",
+        schema: "helictl.Diagnostics",
+        fields: &[
+            ("theta_hat_norm", "‖Θ̂‖ of the NN weights (Eq. 38)"),
+            ("delta_hat", "δ̂ (Eq. 39)"),
+        ],
+    },
+];
+
+/// An MCAP file could not be written or read.
+#[derive(Debug, thiserror::Error)]
+pub enum McapError {
+    /// The MCAP library failed (an I/O error, a malformed file).
+    #[error("mcap: {0}")]
+    Mcap(#[from] mcap::McapError),
+    /// Writing the bytes failed.
+    #[error("{0}")]
+    Io(#[from] std::io::Error),
+    /// A sample time that no MCAP timestamp can hold.
+    #[error("row {row}: t = {t} s is not a time an MCAP log can hold (finite and >= 0)")]
+    Time {
+        /// The row (0-based sample index).
+        row: usize,
+        /// Its time.
+        t: Real,
+    },
+    /// A message that is not the object its schema describes.
+    #[error("{topic}, message {index}: {message}")]
+    Message {
+        /// The channel's topic.
+        topic: String,
+        /// The message's index on the channel.
+        index: usize,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// The column index of `name` in `Sample::columns()`.
+fn column(name: &str) -> usize {
+    TRACE_HEADER
+        .iter()
+        .chain(DIAGNOSTIC_HEADER.iter())
+        .position(|c| *c == name)
+        .expect("every channel field is a trace column")
+}
+
+/// The JSON schema of `ch`: an object of numbers (`t` and the fields), each described.
+pub fn schema(ch: &Channel) -> Value {
+    let mut props = Map::new();
+    let number = |d: &str| serde_json::json!({"type": ["number", "null"], "description": d});
+    props.insert("t".into(), number("sample time t_k = k·Ts (s)"));
+    for (name, d) in ch.fields {
+        props.insert((*name).into(), number(d));
+    }
+    serde_json::json!({
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": ch.schema,
+        "type": "object",
+        "properties": props,
+    })
+}
+
+/// The JSON message of `ch` for the row `cols` (`Sample::columns()`): `{"t": …, field: …}`.
+pub fn message(ch: &Channel, cols: &[Real]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(24 * (ch.fields.len() + 1));
+    out.push(b'{');
+    let put = |out: &mut Vec<u8>, name: &str, v: Real| {
+        out.push(b'"');
+        out.extend_from_slice(name.as_bytes());
+        out.extend_from_slice(b"\":");
+        // serde_json writes a non-finite number as null
+        serde_json::to_writer(&mut *out, &v).expect("writing to a Vec");
+    };
+    put(&mut out, "t", cols[0]);
+    for (name, _) in ch.fields {
+        out.push(b',');
+        put(&mut out, name, cols[column(name)]);
+    }
+    out.push(b'}');
+    out
+}
+
+/// `t` (s) as MCAP's nanosecond timestamp.
+pub fn timestamp_ns(row: usize, t: Real) -> Result<u64, McapError> {
+    let ns = (t * 1e9).round();
+    if t.is_finite() && t >= 0.0 && ns < u64::MAX as Real {
+        Ok(ns as u64)
+    } else {
+        Err(McapError::Time { row, t })
+    }
+}
+
+/// Writes `trace` as MCAP into `w`: the channels of [`CHANNELS`] (without the diagnostics
+/// unless `diagnostics`), zstd chunks, indexes and a summary; `metadata` (e.g. the scenario
+/// and controller) goes into a `helictl` metadata record.
+pub fn write_trace<W: Write>(
+    w: &mut W,
+    trace: &Trace,
+    diagnostics: bool,
+    metadata: &BTreeMap<String, String>,
+) -> Result<(), McapError> {
+    let mut bytes = Cursor::new(Vec::new());
+    {
+        let mut out = WriteOptions::new()
+            .compression(Some(Compression::Zstd))
+            .profile("")
+            .library(concat!("helictl ", env!("CARGO_PKG_VERSION")))
+            .create(&mut bytes)?;
+        let n = if diagnostics { 6 } else { 5 };
+        let mut ids = Vec::with_capacity(n);
+        for ch in &CHANNELS[..n] {
+            let schema = serde_json::to_vec(&schema(ch)).expect("a schema is JSON");
+            let sid = out.add_schema(ch.schema, SCHEMA_ENCODING, &schema)?;
+            ids.push(out.add_channel(sid, ch.topic, MESSAGE_ENCODING, &BTreeMap::new())?);
+        }
+        out.write_metadata(&mcap::records::Metadata {
+            name: "helictl".into(),
+            metadata: metadata.clone(),
+        })?;
+        for (k, s) in trace.samples.iter().enumerate() {
+            write_row(&mut out, &ids, k, s)?;
+        }
+        out.finish()?;
+    }
+    w.write_all(bytes.get_ref())?;
+    Ok(())
+}
+
+/// One sample's messages, one on each channel of `ids`.
+fn write_row<W: Write + std::io::Seek>(
+    out: &mut mcap::Writer<W>,
+    ids: &[u16],
+    k: usize,
+    s: &Sample,
+) -> Result<(), McapError> {
+    let cols = s.columns();
+    let time = timestamp_ns(k, s.t)?;
+    for (ch, &channel_id) in CHANNELS.iter().zip(ids) {
+        let header = MessageHeader {
+            channel_id,
+            sequence: u32::try_from(k).unwrap_or(u32::MAX),
+            log_time: time,
+            publish_time: time,
+        };
+        out.write_to_known_channel(&header, &message(ch, &cols))?;
+    }
+    Ok(())
+}
+
+/// Reads a trace written by [`write_trace`] back: the rows in time order, every value as
+/// written (`null` as NaN); a channel missing from the file leaves its columns 0 (the
+/// diagnostics of a trace written without them). `sample_period` is the trace's Ts.
+pub fn read_trace(bytes: &[u8], sample_period: Real) -> Result<Trace, McapError> {
+    let mut rows: Vec<[Real; 16]> = Vec::new();
+    let mut counts = [0usize; 6];
+    for m in mcap::MessageStream::new(bytes)? {
+        let m = m?;
+        let Some(c) = CHANNELS.iter().position(|c| c.topic == m.channel.topic) else {
+            continue;
+        };
+        let index = counts[c];
+        counts[c] += 1;
+        let bad = |message: String| McapError::Message {
+            topic: m.channel.topic.clone(),
+            index,
+            message,
+        };
+        let obj: Map<String, Value> =
+            serde_json::from_slice(&m.data).map_err(|e| bad(e.to_string()))?;
+        if rows.len() <= index {
+            rows.resize(index + 1, [0.0; 16]);
+        }
+        let num = |name: &str| match obj.get(name) {
+            Some(Value::Number(x)) => x.as_f64().ok_or_else(|| bad(format!("{name}: {x}"))),
+            Some(Value::Null) => Ok(Real::NAN),
+            other => Err(bad(format!("{name}: {other:?} is not a number"))),
+        };
+        rows[index][0] = num("t")?;
+        for (name, _) in CHANNELS[c].fields {
+            rows[index][column(name)] = num(name)?;
+        }
+    }
+    let samples = rows.iter().map(sample_of).collect();
+    Ok(Trace {
+        sample_period,
+        samples,
+    })
+}
+
+/// The sample of a row of `Sample::columns()`.
+fn sample_of(r: &[Real; 16]) -> Sample {
+    Sample {
+        t: r[0],
+        x: [r[1], r[2], r[3], r[4]],
+        qd: [r[5], r[6]],
+        z1: [r[7], r[8]],
+        c: r[9],
+        u_cmd: [r[10], r[11]],
+        v_app: [r[12], r[13]],
+        theta_hat_norm: r[14],
+        delta_hat: r[15],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn trace() -> Trace {
+        let samples = (0..2500)
+            .map(|k| {
+                let t = k as Real * 1e-3;
+                Sample {
+                    t,
+                    x: [0.1 * t.sin(), 1e-300 * t, -t, 3.0 / (k as Real + 1.0)],
+                    qd: [0.2, -0.1],
+                    z1: [1e-17 * k as Real, -0.0],
+                    c: 0.02,
+                    u_cmd: [4.6e3, -1.0 / 3.0],
+                    v_app: [24.0, -0.8],
+                    theta_hat_norm: if k == 7 { Real::NAN } else { 0.5 },
+                    delta_hat: f64::from_bits(0x3ff0_0000_0000_0001),
+                }
+            })
+            .collect();
+        Trace {
+            sample_period: 1e-3,
+            samples,
+        }
+    }
+
+    #[test]
+    fn a_trace_reads_back_bit_for_bit_with_non_finite_diagnostics_as_nan() {
+        let tr = trace();
+        let mut bytes = Vec::new();
+        write_trace(&mut bytes, &tr, true, &BTreeMap::new()).unwrap();
+        let back = read_trace(&bytes, tr.sample_period).unwrap();
+        assert_eq!(back.samples.len(), tr.samples.len());
+        for (a, b) in tr.samples.iter().zip(&back.samples) {
+            for (x, y) in a.columns().iter().zip(b.columns()) {
+                assert!(
+                    x.to_bits() == y.to_bits() || (x.is_nan() && y.is_nan()),
+                    "{x} {y}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_file_has_six_channels_and_a_message_per_sample_on_each() {
+        let tr = trace();
+        let mut bytes = Vec::new();
+        write_trace(&mut bytes, &tr, true, &BTreeMap::new()).unwrap();
+        let summary = mcap::Summary::read(&bytes)
+            .unwrap()
+            .expect("a summary section");
+        assert_eq!(summary.channels.len(), 6);
+        let stats = summary.stats.expect("statistics");
+        assert_eq!(stats.message_count, 6 * tr.samples.len() as u64);
+        assert!(!summary.chunk_indexes.is_empty());
+        let mut without = Vec::new();
+        write_trace(&mut without, &tr, false, &BTreeMap::new()).unwrap();
+        let s = mcap::Summary::read(&without).unwrap().unwrap();
+        assert_eq!(s.channels.len(), 5);
+    }
+
+    #[test]
+    fn a_negative_or_non_finite_time_is_refused_naming_the_row() {
+        let mut tr = trace();
+        tr.samples[3].t = -1.0;
+        let e = write_trace(&mut Vec::new(), &tr, true, &BTreeMap::new()).unwrap_err();
+        assert!(e.to_string().contains("row 3"), "{e}");
+    }
+}
