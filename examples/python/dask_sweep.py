@@ -45,7 +45,7 @@ def monte_carlo(draws: int, duration: float, seed: int = 7) -> Dict[str, Any]:
 
 def run_shard(sweep: Dict[str, Any], index: int, count: int) -> Any:
     """One task: shard ``index`` of ``count`` on one thread."""
-    return helictl.sweep(sweep, jobs=1, shard=(index, count))
+    return helictl.sweep(sweep, jobs=1, shard=(index, count), progress=False)
 
 
 def run(client: Any, sweep: Dict[str, Any], shards: Optional[int] = None) -> Any:

@@ -6,6 +6,7 @@ mod errors;
 mod fly_cmd;
 mod identify_cmd;
 mod identify_plot;
+mod metrics_cmd;
 mod output;
 mod paper_cmd;
 mod plot;
@@ -99,6 +100,9 @@ enum Command {
     /// Fit the plant parameters of Eq. 1-7 to a record (trace.csv of run or fly, or any CSV):
     /// plant.toml, identify.json and a figure.
     Identify(identify_cmd::IdentifyArgs),
+    /// The metrics of summary.json (SPEC §8) for any trace with the columns they need
+    /// (trace.csv/.parquet, a rig's log), as JSON.
+    Metrics(metrics_cmd::MetricsArgs),
     /// Tune a controller's gains by CMA-ES on full simulations (optionally on Monte Carlo
     /// plants): best.toml, tune.csv and figures.
     Tune(tune_cmd::TuneArgs),
@@ -141,6 +145,7 @@ fn main() {
         Command::Rig(a) => fly_cmd::rig(a, q),
         Command::Identify(a) => identify_cmd::identify(a, q),
         Command::Tune(a) => tune_cmd::tune(a, q),
+        Command::Metrics(a) => metrics_cmd::metrics(a, q),
     };
     if let Err(e) = result {
         eprintln!("error: {e}");

@@ -3,6 +3,7 @@
 //! the numbers are the command line's.
 
 use std::path::Path;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use helictl_control::path::{ControlPath, Unchanged};
 use helictl_control::trace::{DIAGNOSTIC_HEADER, TRACE_HEADER, Trace};
@@ -15,7 +16,9 @@ use helictl_scenario::{
     PRESETS, PlantConfig, Scenario, ScenarioError, parse_value, read_source, set_path,
 };
 use helictl_sim::run;
-use helictl_study::sweep::{self, METRIC_COLUMNS, RunRecord, Selection, Sweep, SweepError};
+use helictl_study::sweep::{
+    self, METRIC_COLUMNS, RunList, RunRecord, Selection, Sweep, SweepError,
+};
 use toml::{Table, Value};
 
 /// The trace columns of [`SimOutput::columns`], in order: `trace.csv`'s header
@@ -47,6 +50,8 @@ pub enum BindError {
         /// What happened.
         message: String,
     },
+    /// The caller asked the run to stop (a Ctrl-C in Python) before it ended.
+    Interrupted,
 }
 
 impl std::fmt::Display for BindError {
@@ -55,6 +60,7 @@ impl std::fmt::Display for BindError {
             BindError::Scenario { message, .. } | BindError::Run { message } => {
                 f.write_str(message)
             }
+            BindError::Interrupted => f.write_str("interrupted"),
         }
     }
 }
@@ -221,6 +227,8 @@ pub struct SimOutput {
     pub complete: bool,
     /// Why the run ended (`completed`, or the non-finite variable and time).
     pub message: String,
+    /// The scenario's time base, integrator and initial state.
+    pub setup: crate::runs::RunSetup,
 }
 
 /// The columns of a trace, `COLUMNS × n` row-major, in [`column_names`] order.
@@ -253,6 +261,7 @@ pub fn simulate(scenario: &Scenario) -> Result<SimOutput, BindError> {
         scenario_toml: scenario.to_resolved_toml(),
         complete: result.summary.complete,
         message: result.summary.termination.to_string(),
+        setup: crate::runs::RunSetup::of(scenario),
     })
 }
 
@@ -414,6 +423,9 @@ pub struct SweepTable {
     pub names: Vec<String>,
     /// The columns, one per name.
     pub columns: Vec<Column>,
+    /// The metric columns that are counts (switches, sign changes, violations): every
+    /// non-empty cell an integer. Their empty cells (a failed run) are NaN in `columns`.
+    pub counts: Vec<String>,
 }
 
 /// A sweep given as a file path or a table (a Python dict; a relative scenario path is
@@ -434,10 +446,15 @@ pub fn load_sweep(path: Option<&str>, table: Option<Table>) -> Result<Sweep, Bin
 
 /// Runs a sweep (all of it, or shard `index` of `count`) on `jobs` threads (all cores when
 /// `None` or 0), as `helictl sweep` does, and returns its rows in run-id order.
+///
+/// No run starts once `stop` is set (the runs in flight finish), and the result is then
+/// [`BindError::Interrupted`]; `done` counts the runs finished, for a progress bar.
 pub fn run_sweep(
     sw: &Sweep,
     jobs: Option<usize>,
     shard: Option<(u64, u64)>,
+    stop: &AtomicBool,
+    done: &AtomicU64,
 ) -> Result<SweepTable, BindError> {
     let total = sw.total_runs();
     let (selection, shard_index) = match shard {
@@ -459,10 +476,17 @@ pub fn run_sweep(
             message: format!("cannot start the worker threads: {e}"),
         })?;
     let mut records: Vec<RunRecord> = Vec::with_capacity(selection.len as usize);
-    sweep::execute(sw, &selection, &pool, None, None, |rec| {
+    let count = |_: &RunRecord| {
+        done.fetch_add(1, Ordering::Relaxed);
+    };
+    let list = RunList::Selection(selection);
+    let finished = sweep::execute_list(sw, &list, &pool, None, Some(&count), stop, |rec| {
         records.push(rec);
         Ok(())
     })?;
+    if finished < list.len() {
+        return Err(BindError::Interrupted);
+    }
     let names = sw.columns();
     let cells: Vec<Vec<String>> = records.iter().map(|r| sw.cells(r, shard_index)).collect();
     let metric_set: std::collections::HashSet<&str> = METRIC_COLUMNS.into_iter().collect();
@@ -498,7 +522,23 @@ pub fn run_sweep(
             }
         })
         .collect();
-    Ok(SweepTable { names, columns })
+    let counts = names
+        .iter()
+        .enumerate()
+        .filter(|(j, name)| {
+            metric_set.contains(name.as_str())
+                && cells.iter().any(|row| !row[*j].is_empty())
+                && cells
+                    .iter()
+                    .all(|row| row[*j].is_empty() || row[*j].parse::<i64>().is_ok())
+        })
+        .map(|(_, name)| name.clone())
+        .collect();
+    Ok(SweepTable {
+        names,
+        columns,
+        counts,
+    })
 }
 
 /// Runs `f`, turning a panic into a [`BindError::Run`] so that none crosses into Python.
@@ -639,13 +679,20 @@ mod tests {
                     controllers = [\"pd\", \"proposed\"]\n[monte_carlo]\ndraws = 3\n\
                     [[random]]\nkey = \"initial.q1\"\ndist = \"uniform\"\nlow = -0.005\nhigh = 0.005\n";
         let sw = load_sweep(None, Some(text.parse().unwrap())).unwrap();
-        let t = run_sweep(&sw, Some(2), None).unwrap();
+        let (go, done) = (AtomicBool::new(false), AtomicU64::new(0));
+        let t = run_sweep(&sw, Some(2), None, &go, &done).unwrap();
+        assert_eq!(done.load(Ordering::Relaxed), 6);
         assert_eq!(t.names[0], "run_id");
         assert_eq!(t.columns[0], Column::Int((0..6).collect()));
-        let half = run_sweep(&sw, Some(1), Some((1, 2))).unwrap();
+        assert!(t.counts.iter().any(|c| c == "theta.switches"), "{:?}", t.counts);
+        assert!(!t.counts.iter().any(|c| c == "theta.rms"));
+        let half = run_sweep(&sw, Some(1), Some((1, 2)), &go, &done).unwrap();
         assert_eq!(half.columns[0], Column::Int(vec![1, 3, 5]));
-        let e = run_sweep(&sw, None, Some((2, 2))).unwrap_err();
+        let e = run_sweep(&sw, None, Some((2, 2)), &go, &done).unwrap_err();
         assert!(matches!(e, BindError::Scenario { .. }));
+        let stopped = AtomicBool::new(true);
+        let e = run_sweep(&sw, Some(1), None, &stopped, &done).unwrap_err();
+        assert_eq!(e, BindError::Interrupted);
     }
 
     #[test]

@@ -3,14 +3,18 @@
 //! (defined in `helictl/_errors.py` so that they pickle), and results handed to NumPy
 //! without copying. The public Python API is `helictl/__init__.py`.
 
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+
 use numpy::ndarray::Array2;
-use numpy::{PyArray1, PyArray2};
-use pyo3::exceptions::PyTypeError;
+use numpy::{PyArray1, PyArray2, PyReadonlyArray1};
+use pyo3::exceptions::{PyKeyboardInterrupt, PyTypeError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 use toml::{Table, Value};
 
-use crate::engine::{self, BindError, Column, Source};
+use crate::engine::{self, BindError, Column, SimOutput, Source};
+use crate::interrupt::{interruptible, numpy_ready};
+use crate::runs::{self, TraceInput};
 
 /// A `BindError` as the Python exception of the same meaning.
 fn to_py(py: Python<'_>, e: BindError) -> PyErr {
@@ -21,6 +25,7 @@ fn to_py(py: Python<'_>, e: BindError) -> PyErr {
                 .getattr("ScenarioError")?
                 .call1((message.as_str(), field.as_deref()))?,
             BindError::Run { message } => errors.getattr("RunError")?.call1((message.as_str(),))?,
+            BindError::Interrupted => return Ok(PyKeyboardInterrupt::new_err(())),
         };
         Ok(PyErr::from_value(value))
     };
@@ -125,33 +130,17 @@ fn vec_n<const N: usize>(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<[f64; N
 /// `(u_cmd, u_applied)` of a controller step.
 type Pair<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
 
+/// A float64 array of `v` (NumPy's C API is fetched at import, see `interrupt`).
 fn array<'py>(py: Python<'py>, v: &[f64]) -> Bound<'py, PyArray1<f64>> {
     PyArray1::from_vec(py, v.to_vec())
 }
 
-/// Runs one controller of a scenario as `helictl run` does and returns a dict with
-/// `data` (16 × n float64, the trace columns, owned by NumPy without a copy), `columns`,
-/// `summary` (summary.json text), `scenario` (resolved TOML), `success` and `message`.
-/// Releases the GIL while it runs.
-#[pyfunction]
-#[pyo3(signature = (scenario, controller=None, case=None, set=None))]
-fn simulate<'py>(
-    py: Python<'py>,
-    scenario: &Bound<'py, PyAny>,
-    controller: Option<String>,
-    case: Option<String>,
-    set: Option<&Bound<'py, PyAny>>,
-) -> PyResult<Bound<'py, PyDict>> {
-    let src = source(scenario)?;
-    let set = overrides(set)?;
-    let out = py
-        .detach(|| {
-            engine::no_panic(|| {
-                let s = engine::resolve(&src, controller.as_deref(), case.as_deref(), &set)?;
-                engine::simulate(&s)
-            })
-        })
-        .map_err(|e| to_py(py, e))?;
+/// A run laid out for `helictl.SimResult`: `data` (16 × n float64, the trace columns, owned
+/// by NumPy without a copy), `columns`, `summary` (summary.json text), `scenario` (resolved
+/// TOML), `success`, `message`, and the scenario's `sample_period`, `duration`,
+/// `integrator`, `substeps` and `initial_state`.
+fn sim_dict(py: Python<'_>, out: SimOutput) -> PyResult<Bound<'_, PyDict>> {
+    numpy_ready(py)?;
     let n = out.n;
     let data = Array2::from_shape_vec((engine::COLUMNS, n), out.columns).map_err(|e| {
         to_py(
@@ -168,7 +157,139 @@ fn simulate<'py>(
     d.set_item("scenario", out.scenario_toml)?;
     d.set_item("success", out.complete)?;
     d.set_item("message", out.message)?;
+    let setup = &out.setup;
+    d.set_item("sample_period", setup.sample_period)?;
+    d.set_item("duration", setup.duration)?;
+    d.set_item("integrator", setup.integrator)?;
+    d.set_item("substeps", setup.substeps)?;
+    d.set_item("initial_state", array(py, &setup.initial_state))?;
     Ok(d)
+}
+
+/// Runs one controller of a scenario as `helictl run` does and returns [`sim_dict`]'s dict.
+/// Releases the GIL while it runs; a Ctrl-C stops it within a few milliseconds.
+#[pyfunction]
+#[pyo3(signature = (scenario, controller=None, case=None, set=None))]
+fn simulate<'py>(
+    py: Python<'py>,
+    scenario: &Bound<'py, PyAny>,
+    controller: Option<String>,
+    case: Option<String>,
+    set: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let src = source(scenario)?;
+    let set = overrides(set)?;
+    let stop = AtomicBool::new(false);
+    let work = || {
+        engine::no_panic(|| {
+            let s = engine::resolve(&src, controller.as_deref(), case.as_deref(), &set)?;
+            runs::simulate_until(&s, &stop)
+        })
+    };
+    let out = interruptible(py, &stop, work, |_| Ok(()))?.map_err(|e| to_py(py, e))?;
+    sim_dict(py, out)
+}
+
+/// Runs every controller of a scenario (or those named, in order), one case, as
+/// `helictl compare` does; a list of [`sim_dict`]'s dicts. Releases the GIL; a Ctrl-C stops
+/// it.
+#[pyfunction]
+#[pyo3(signature = (scenario, controllers=None, case=None, set=None))]
+fn compare<'py>(
+    py: Python<'py>,
+    scenario: &Bound<'py, PyAny>,
+    controllers: Option<Vec<String>>,
+    case: Option<String>,
+    set: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Vec<Bound<'py, PyDict>>> {
+    let src = source(scenario)?;
+    let set = overrides(set)?;
+    let stop = AtomicBool::new(false);
+    let work = || {
+        engine::no_panic(|| {
+            let s = runs::resolve_compare(&src, controllers.as_deref(), case.as_deref(), &set)?;
+            runs::compare(&s, &stop)
+        })
+    };
+    let outs = interruptible(py, &stop, work, |_| Ok(()))?.map_err(|e| to_py(py, e))?;
+    outs.into_iter().map(|o| sim_dict(py, o)).collect()
+}
+
+/// A path argument (str or os.PathLike) as a string.
+fn path_arg(obj: &Bound<'_, PyAny>) -> PyResult<String> {
+    let fspath = obj.py().import("os")?.getattr("fspath")?;
+    fspath.call1((obj,))?.extract()
+}
+
+/// A run's output folder read back ([`runs::load_run`]) as [`sim_dict`]'s dict.
+#[pyfunction]
+fn load<'py>(py: Python<'py>, dir: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
+    let dir = path_arg(dir)?;
+    let out = engine::no_panic(|| runs::load_run(std::path::Path::new(&dir)))
+        .map_err(|e| to_py(py, e))?;
+    sim_dict(py, out)
+}
+
+/// The columns `metrics` reads (see `helictl_tracefile::anytrace`).
+#[pyfunction]
+fn metric_input_columns() -> Vec<&'static str> {
+    helictl_tracefile::anytrace::METRIC_INPUT_COLUMNS.to_vec()
+}
+
+/// The SPEC §8 metrics (summary.json's `metrics`, JSON text) of `columns` (a dict of
+/// float64 arrays named as the trace's columns) or of the trace file / run folder `path`;
+/// `scenario` (with `set`) gives the sample period, c(t), the settling band and v_max
+/// (default for a file: its scenario.toml); `sample_period` overrides the period.
+#[pyfunction]
+#[pyo3(signature = (columns=None, path=None, scenario=None, set=None, sample_period=None))]
+fn metrics<'py>(
+    py: Python<'py>,
+    columns: Option<&Bound<'py, PyDict>>,
+    path: Option<&Bound<'py, PyAny>>,
+    scenario: Option<&Bound<'py, PyAny>>,
+    set: Option<&Bound<'py, PyAny>>,
+    sample_period: Option<f64>,
+) -> PyResult<String> {
+    let scenario = match scenario {
+        Some(sc) if !sc.is_none() => {
+            let src = source(sc)?;
+            let set = overrides(set)?;
+            let s = engine::no_panic(|| {
+                let s = src.load(&set)?;
+                s.validate()?;
+                Ok(s)
+            })
+            .map_err(|e| to_py(py, e))?;
+            Some(s)
+        }
+        _ => None,
+    };
+    let mut cols: Vec<(String, Vec<f64>)> = Vec::new();
+    let file = match (columns, path) {
+        (Some(d), None) => {
+            numpy_ready(py)?;
+            for (k, v) in d.iter() {
+                let name: String = k.extract()?;
+                let values: PyReadonlyArray1<'_, f64> = v.extract().map_err(|_| {
+                    PyTypeError::new_err(format!("column {name:?}: expected a 1-D float64 array"))
+                })?;
+                cols.push((name, values.as_array().to_vec()));
+            }
+            None
+        }
+        (None, Some(p)) => Some(path_arg(p)?),
+        _ => {
+            return Err(PyTypeError::new_err(
+                "metrics: give either columns or path",
+            ));
+        }
+    };
+    let input = match &file {
+        Some(p) => TraceInput::File(std::path::Path::new(p)),
+        None => TraceInput::Columns(&cols),
+    };
+    py.detach(|| engine::no_panic(|| runs::metrics_json(input, scenario.as_ref(), sample_period)))
+        .map_err(|e| to_py(py, e))
 }
 
 /// The 2-DOF helicopter plant of helictl (SPEC §1): `Plant("paper")`, `Plant("quanser")`,
@@ -367,32 +488,55 @@ impl PyController {
     }
 }
 
+/// `sweep`'s result: the column names, the columns, and the names of the count columns.
+type SweepColumns<'py> = (Vec<String>, Vec<Bound<'py, PyAny>>, Vec<String>);
+
+/// The number of runs of `sw` (or of its shard), for a progress bar.
+fn selected_runs(sw: &helictl_study::sweep::Sweep, shard: Option<(u64, u64)>) -> u64 {
+    let total = sw.total_runs();
+    match shard {
+        Some((i, n)) if n > 0 && i < n => helictl_study::sweep::Selection::shard(total, i, n).len,
+        _ => total,
+    }
+}
+
 /// Runs a sweep (a sweep file path or a dict of the sweep format) on `jobs` threads (all
-/// cores when None), optionally only shard `(index, count)`, and returns `(names, columns)`:
-/// the columns of `sweep.csv` as float64 / int64 arrays or lists of str. Releases the GIL.
+/// cores when None), optionally only shard `(index, count)`, and returns `(names, columns,
+/// counts)`: the columns of `sweep.csv` as float64 / int64 arrays or lists of str, and the
+/// metric columns that are counts. `progress(done, total)` is called from the calling thread
+/// as runs finish. Releases the GIL; a Ctrl-C stops it (no run starts after it).
 #[pyfunction]
-#[pyo3(signature = (sweep, jobs=None, shard=None))]
+#[pyo3(signature = (sweep, jobs=None, shard=None, progress=None))]
 fn sweep<'py>(
     py: Python<'py>,
     sweep: &Bound<'py, PyAny>,
     jobs: Option<usize>,
     shard: Option<(u64, u64)>,
-) -> PyResult<(Vec<String>, Vec<Bound<'py, PyAny>>)> {
+    progress: Option<Py<PyAny>>,
+) -> PyResult<SweepColumns<'py>> {
     let (path, table) = if let Ok(d) = sweep.cast::<PyDict>() {
         (None, Some(to_table(d, "sweep")?))
     } else {
-        let fspath = py.import("os")?.getattr("fspath")?;
-        let p: String = fspath.call1((sweep,))?.extract()?;
-        (Some(p), None)
+        (Some(path_arg(sweep)?), None)
     };
-    let t = py
-        .detach(|| {
-            engine::no_panic(|| {
-                let sw = engine::load_sweep(path.as_deref(), table)?;
-                engine::run_sweep(&sw, jobs, shard)
-            })
-        })
+    let sw = engine::no_panic(|| engine::load_sweep(path.as_deref(), table))
         .map_err(|e| to_py(py, e))?;
+    let total = selected_runs(&sw, shard);
+    let (stop, done) = (AtomicBool::new(false), AtomicU64::new(0));
+    let work = || engine::no_panic(|| engine::run_sweep(&sw, jobs, shard, &stop, &done));
+    let mut shown = None;
+    let tick = |py: Python<'_>| -> PyResult<()> {
+        let now = done.load(Ordering::Relaxed);
+        match &progress {
+            Some(cb) if shown != Some(now) => {
+                shown = Some(now);
+                cb.call1(py, (now, total)).map(drop)
+            }
+            _ => Ok(()),
+        }
+    };
+    let t = interruptible(py, &stop, work, tick)?.map_err(|e| to_py(py, e))?;
+    numpy_ready(py)?;
     let mut cols = Vec::with_capacity(t.columns.len());
     for c in t.columns {
         cols.push(match c {
@@ -401,7 +545,7 @@ fn sweep<'py>(
             Column::Text(v) => PyList::new(py, v)?.into_any(),
         });
     }
-    Ok((t.names, cols))
+    Ok((t.names, cols, t.counts))
 }
 
 /// The trace column names, in the order of `simulate`'s `data` rows.
@@ -428,7 +572,13 @@ fn presets(py: Python<'_>) -> PyResult<Vec<(String, String)>> {
 /// The native part of the `helictl` package.
 #[pymodule]
 fn _helictl(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    // The C API of NumPy now, while nothing else runs (see `interrupt`).
+    numpy_ready(m.py())?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(compare, m)?)?;
+    m.add_function(wrap_pyfunction!(load, m)?)?;
+    m.add_function(wrap_pyfunction!(metrics, m)?)?;
+    m.add_function(wrap_pyfunction!(metric_input_columns, m)?)?;
     m.add_function(wrap_pyfunction!(sweep, m)?)?;
     m.add_function(wrap_pyfunction!(column_names, m)?)?;
     m.add_function(wrap_pyfunction!(presets, m)?)?;

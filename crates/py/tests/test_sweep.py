@@ -56,7 +56,7 @@ def test_sweep_matches_cli(helictl_bin, tmp_path):
     assert (b["shard"] == 1).all()
 
 
-def test_sweep_without_pandas_is_a_dict(monkeypatch):
+def test_sweep_without_pandas_raises_import_error(monkeypatch):
     import builtins
 
     real = builtins.__import__
@@ -67,9 +67,8 @@ def test_sweep_without_pandas_is_a_dict(monkeypatch):
         return real(name, *a, **k)
 
     monkeypatch.setattr(builtins, "__import__", no_pandas)
-    t = helictl.sweep(SWEEP, jobs=1, shard=(0, 4))
-    assert isinstance(t, dict) and t["run_id"].tolist() == [0, 4, 8]
-    assert t["theta.rms"].dtype == np.float64 and t["status"].tolist() == ["ok"] * 3
+    with pytest.raises(ImportError, match=r"helictl\[pandas\]"):
+        helictl.sweep(SWEEP, jobs=1, shard=(0, 4))
 
 
 def test_dask_example_returns_every_row(repo_root):

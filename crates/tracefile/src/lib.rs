@@ -1,8 +1,10 @@
 //! # helictl-tracefile
 //!
 //! Trace files of helictl runs (SPEC §8): CSV, streamed while a run records and read back
-//! with its header and number checks ([`csvio`]), and Parquet ([`parquetio`]).
+//! with its header and number checks ([`csvio`]), and Parquet ([`parquetio`]); the SPEC §8
+//! metrics of any trace with the columns they need ([`anytrace`]).
 #![warn(missing_docs)]
 
+pub mod anytrace;
 pub mod csvio;
 pub mod parquetio;

@@ -253,6 +253,30 @@ pub fn read_trace<R: ChunkReader + 'static>(r: R) -> Result<Trace, ParquetError>
     })
 }
 
+/// The values of the `DOUBLE` columns `names` of a Parquet file, each `None` when the file
+/// has no column of that name (other columns are ignored): the reader of traces from other
+/// tools, which need not have every trace column.
+pub fn read_named_doubles<R: ChunkReader + 'static>(
+    r: R,
+    names: &[&str],
+) -> Result<Vec<Option<Vec<Real>>>, ParquetError> {
+    let reader = SerializedFileReader::new(r)?;
+    let schema = reader.metadata().file_metadata().schema_descr_ptr();
+    let find = |name: &str| (0..schema.num_columns()).find(|&i| schema.column(i).name() == name);
+    let idx: Vec<Option<usize>> = names.iter().map(|n| find(n)).collect();
+    let mut out: Vec<Option<Vec<Real>>> = idx.iter().map(|i| i.map(|_| Vec::new())).collect();
+    for g in 0..reader.num_row_groups() {
+        let rg = reader.get_row_group(g)?;
+        let rows = usize::try_from(rg.metadata().num_rows()).unwrap_or(0);
+        for ((col, name), values) in idx.iter().zip(names).zip(out.iter_mut()) {
+            if let (Some(col), Some(values)) = (col, values) {
+                read_doubles(rg.as_ref(), *col, name, rows, values)?;
+            }
+        }
+    }
+    Ok(out)
+}
+
 /// Reads a Parquet trace from its bytes (see [`read_trace`]).
 pub fn read_trace_bytes(bytes: Vec<u8>) -> Result<Trace, ParquetError> {
     read_trace(bytes::Bytes::from(bytes))

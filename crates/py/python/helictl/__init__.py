@@ -4,13 +4,17 @@ Every number comes from the helictl Rust crates (the same code as the ``helictl`
 line); this package only passes arguments in and hands the results to NumPy.
 
 - :func:`simulate` runs one controller of a scenario (shaped like python-control's
-  ``input_output_response``) and returns a :class:`SimResult`.
-- :class:`Plant` and :class:`Controller` let a loop written in Python (a rig's HIL API, a
-  python-control ``nlsys``) use the plant model and the controller directly.
+  ``input_output_response``) and returns a :class:`SimResult`; :func:`compare` runs several
+  and returns a DataFrame of their metrics; :func:`load` reads a saved run back.
+- :class:`Plant` and :class:`Controller` let a loop written in Python (a rig's HIL API)
+  use the plant model and the controller, one sample period at a time.
+- :func:`metrics` computes the summary metrics (SPEC §8) of any trace: a file, a
+  DataFrame, arrays of a Python loop.
 - :func:`sweep` runs a grid / Monte Carlo sweep in parallel and returns a DataFrame.
 - :func:`paper` runs ``helictl paper`` (figures and report).
 
-Long calls release the GIL, so threads (and Dask's threaded workers) run in parallel.
+Long calls release the GIL, so threads (and Dask's threaded workers) run in parallel, and
+a Ctrl-C stops them within a few milliseconds with a plain ``KeyboardInterrupt``.
 Errors: :class:`ScenarioError` (bad input, a ``ValueError`` with ``.field``) and
 :class:`RunError` (a run that could not be completed); both pickle.
 """
@@ -22,24 +26,31 @@ import os
 import shutil
 import subprocess
 from pathlib import Path
-from typing import Any, Dict, Iterator, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, Iterator, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
 from . import _helictl
 from ._errors import HelictlError, RunError, ScenarioError
+from ._types import AxisMetrics, Metrics, Summary
 from ._helictl import Controller, Plant
 
 __version__: str = _helictl.__version__
 
 __all__ = [
+    "AxisMetrics",
     "Controller",
     "HelictlError",
+    "Metrics",
     "Plant",
     "RunError",
     "ScenarioError",
     "SimResult",
+    "Summary",
     "column_names",
+    "compare",
+    "load",
+    "metrics",
     "paper",
     "presets",
     "simulate",
@@ -85,7 +96,7 @@ class SimResult:
         #: Summary of the run (``summary.json``, SPEC §8): per-axis RMS, IAE, ISE, ITAE,
         #: max |z|, settling times, constraint margin and violations, control energy,
         #: quantizer switches, saturated fraction, wall time.
-        self.metrics: Dict[str, Any] = json.loads(raw["summary"])
+        self.metrics: Summary = json.loads(raw["summary"])
         #: The fully resolved scenario (``scenario.toml``): running it again gives the
         #: same trace bit for bit.
         self.scenario: str = raw["scenario"]
@@ -96,6 +107,16 @@ class SimResult:
         self.state_labels: List[str] = list(STATE_LABELS)
         self.output_labels: List[str] = list(OUTPUT_LABELS)
         self.input_labels: List[str] = list(INPUT_LABELS)
+        #: The scenario's sample period Ts (s), ``sim.sample_period``.
+        self.sample_period: float = float(raw["sample_period"])
+        #: The scenario's duration (s), ``sim.duration``.
+        self.duration: float = float(raw["duration"])
+        #: The integrator of the true plant, ``sim.integrator`` (``rk4`` or ``dopri5``).
+        self.integrator: str = str(raw["integrator"])
+        #: RK4 steps per sample period, ``sim.substeps``.
+        self.substeps: int = int(raw["substeps"])
+        #: The initial state [θ, ψ, θ̇, ψ̇] (rad, rad/s) of ``[initial]``, float64 (4,).
+        self.initial_state: np.ndarray = raw["initial_state"]
 
     def _rows(self, start: int, stop: int) -> np.ndarray:
         block = self._data[start:stop]
@@ -146,13 +167,17 @@ class SimResult:
         """``t, y = result``, as with python-control's responses."""
         return iter((self.time, self.outputs))
 
-    def to_pandas(self) -> Any:
-        """The trace as a pandas DataFrame, one column per trace column (needs pandas)."""
-        try:
-            import pandas as pd
-        except ImportError as e:  # pragma: no cover - depends on the environment
-            raise ImportError("SimResult.to_pandas() needs pandas: pip install pandas") from e
-        return pd.DataFrame({n: self._data[i] for n, i in self._index.items()})
+    def to_pandas(self, index: Optional[str] = None) -> Any:
+        """The trace as a pandas DataFrame, one column per trace column; ``index="t"`` makes
+        the sample time the index (any column name can be the index). Needs pandas
+        (``pip install "helictl[pandas]"``)."""
+        pd = _pandas("SimResult.to_pandas()")
+        df = pd.DataFrame({n: self._data[i] for n, i in self._index.items()})
+        if index is not None:
+            if index not in self._index:
+                raise KeyError(f"index={index!r}: no such trace column; columns: {', '.join(self._index)}")
+            df = df.set_index(index)
+        return df
 
     def __repr__(self) -> str:
         return (
@@ -163,6 +188,18 @@ class SimResult:
 
 
 ScenarioLike = Union[str, "os.PathLike[str]", Mapping[str, Any]]
+
+
+def _pandas(what: str) -> Any:
+    """pandas, or an ImportError saying how to install it."""
+    try:
+        import pandas as pd
+    except ImportError as e:
+        raise ImportError(
+            f"{what} returns a pandas DataFrame and pandas is not installed: "
+            'pip install "helictl[pandas]" (or: pip install pandas)'
+        ) from e
+    return pd
 
 
 def simulate(
@@ -202,12 +239,149 @@ def simulate(
     return result
 
 
+def compare(
+    scenario: ScenarioLike,
+    controllers: Optional[Sequence[str]] = None,
+    case: Optional[str] = None,
+    set: Optional[Mapping[str, Any]] = None,
+) -> Any:
+    """Runs every controller of a scenario (or those named, in that order) on one case, as
+    ``helictl compare`` does, and returns a pandas DataFrame of their metrics: one row per
+    controller (the index), the columns ``kind``, ``success`` and the metric columns of
+    ``sweep.csv`` (``theta.rms``, …, ``violations``). ``df.attrs["results"]`` maps each
+    controller to its :class:`SimResult`. The GIL is released; a Ctrl-C stops it.
+    """
+    pd = _pandas("helictl.compare")
+    raws = _helictl.compare(
+        scenario, list(controllers) if controllers is not None else None, case, dict(set) if set else None
+    )
+    results = {}
+    rows = []
+    for raw in raws:
+        r = SimResult(raw)
+        name = str(r.metrics["controller"])
+        results[name] = r
+        rows.append(_metric_row(r.metrics, name))
+    df = pd.DataFrame(rows).set_index("controller")
+    df.attrs["results"] = results
+    return df
+
+
+def _metric_row(summary: Mapping[str, Any], name: str) -> Dict[str, Any]:
+    """A comparison row: the summary's metrics under ``sweep.csv``'s column names."""
+    m = summary["metrics"]
+    row: Dict[str, Any] = {"controller": name, "kind": summary["kind"], "success": summary["complete"]}
+    for axis in ("theta", "psi"):
+        for k, v in m[axis].items():
+            row[f"{axis}.{k}"] = v
+    for k in ("settling_time", "min_margin", "violations", "first_violation"):
+        row[k] = m[k]
+    row["controller_violations"] = summary["controller_violations"]
+    row["fixed_time_bound"] = summary["fixed_time_bound"]
+    return row
+
+
+def load(dir: Union[str, "os.PathLike[str]"], *, transpose: bool = False) -> SimResult:
+    """Reads a run's output folder (``helictl run --out DIR``, a ``compare`` controller's
+    folder) back into a :class:`SimResult`: ``trace.csv`` or ``trace.parquet``,
+    ``summary.json`` and ``scenario.toml``. The arrays are the file's numbers bit for bit.
+
+    Raises:
+        ScenarioError: a file is missing or unreadable (``.field`` is ``"dir"``), or the
+            scenario does not load.
+    """
+    return SimResult(_helictl.load(dir), transpose=transpose)
+
+
+TraceLike = Union[str, "os.PathLike[str]", SimResult, Mapping[str, Any], Any]
+
+
+def metrics(
+    trace: TraceLike,
+    scenario: Optional[ScenarioLike] = None,
+    *,
+    set: Optional[Mapping[str, Any]] = None,
+    sample_period: Optional[float] = None,
+) -> Metrics:
+    """The summary metrics of SPEC §8 (``summary.json``'s ``metrics``, the same function) of
+    any trace, as a dict; counts (``switches``, ``violations``, ``samples``) are ints and an
+    absent value (never settled) is None.
+
+    Args:
+        trace: a trace file (CSV or Parquet) or a run's folder; a pandas DataFrame or a dict
+            of arrays named as the trace's columns; or a :class:`SimResult`. The columns
+            used: ``t``; ``z11``, ``z12`` (or ``theta``, ``theta_d``, ``psi``, ``psi_d``);
+            ``c`` (or a scenario for c(t)); ``u1``, ``u2``, ``qu1``, ``qu2``. Others are
+            ignored.
+        scenario: the scenario (preset, path, TOML text or dict, with ``set`` overrides) for
+            the sample period, c(t), the settling band and v_max. Default: a trace file's
+            ``scenario.toml`` beside it, a SimResult's own scenario, else none (the period
+            from ``t``, the default band and limits).
+        sample_period: overrides the period (s).
+
+    Raises:
+        ScenarioError: a column is missing or bad (``.field`` names it, the message names
+            the column, or the line of a file).
+    """
+    sset = dict(set) if set else None
+    if isinstance(trace, (str, os.PathLike)):
+        text = _helictl.metrics(None, trace, scenario, sset, sample_period)
+        result: Metrics = json.loads(text)
+        return result
+    if isinstance(trace, SimResult):
+        if scenario is None:
+            scenario = trace.scenario
+        source: Any = {n: trace[n] for n in trace.columns}
+    else:
+        source = trace
+    wanted = _helictl.metric_input_columns()
+    columns: Dict[str, np.ndarray] = {}
+    for name in wanted:
+        if name in source:
+            try:
+                columns[name] = np.ascontiguousarray(np.asarray(source[name], dtype=np.float64)).reshape(-1)
+            except (TypeError, ValueError) as e:
+                raise ScenarioError(f"column `{name}`: not numbers ({e})", name) from None
+    text = _helictl.metrics(columns, None, scenario, sset, sample_period)
+    out: Metrics = json.loads(text)
+    return out
+
+
+ProgressLike = Union[None, bool, Callable[[int, int], Any]]
+
+
+def _progress_callback(progress: ProgressLike) -> Tuple[Optional[Callable[[int, int], Any]], Any]:
+    """The callback of ``sweep(progress=...)`` and the tqdm bar to close, if one was made."""
+    if progress is False:
+        return None, None
+    if callable(progress):
+        return progress, None
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:
+        if progress is True:
+            raise ImportError('sweep(progress=True) needs tqdm: pip install "helictl[progress]"') from None
+        return None, None
+    bar = tqdm(total=0, unit="run", desc="sweep")
+
+    def update(done: int, total: int) -> None:
+        if bar.total != total:
+            bar.total = total
+            bar.refresh()
+        bar.update(done - bar.n)
+
+    return update, bar
+
+
 def sweep(
     sweep_file_or_dict: Union[str, "os.PathLike[str]", Mapping[str, Any]],
     jobs: Optional[int] = None,
     shard: Optional[Tuple[int, int]] = None,
+    *,
+    progress: ProgressLike = None,
 ) -> Any:
-    """Runs a sweep (``helictl sweep``) and returns its rows, in run-id order.
+    """Runs a sweep (``helictl sweep``) and returns its rows, in run-id order, as a pandas
+    DataFrame.
 
     Args:
         sweep_file_or_dict: a sweep file (see ``sweeps/README.md``) or a dict of the same
@@ -216,23 +390,40 @@ def sweep(
             multiprocessing worker that already runs one task per core, so that nested
             parallelism does not oversubscribe the machine.
         shard: ``(index, count)``: only the runs ``r`` with ``r % count == index``.
+        progress: ``None`` (default) shows a tqdm bar when tqdm is installed; ``True``
+            requires it; ``False`` shows nothing; a callable is called as
+            ``progress(done, total)`` from the calling thread as runs finish.
 
     Returns:
         A pandas DataFrame with the columns of ``sweep.csv`` (run_id, shard, controller,
-        the swept keys, every metric, status, message), or a dict of arrays when pandas is
-        not installed. Empty metric cells (no settling time, a failed run) are NaN.
+        the swept keys, every metric, status, message). Empty metric cells (no settling
+        time, a failed run) are NaN; count metrics are int64 (nullable ``Int64`` where a
+        run failed).
 
-    The GIL is released while the runs execute.
+    Raises:
+        ImportError: pandas is not installed (``pip install "helictl[pandas]"``).
+
+    The GIL is released while the runs execute; a Ctrl-C stops the sweep (no run starts
+    after it) and raises ``KeyboardInterrupt``.
     """
+    pd = _pandas("helictl.sweep")
     src = sweep_file_or_dict
     if isinstance(src, Mapping):
         src = dict(src)
-    names, cols = _helictl.sweep(src, jobs, shard)
-    table = {n: (c if isinstance(c, np.ndarray) else np.array(c, dtype=object)) for n, c in zip(names, cols)}
+    callback, bar = _progress_callback(progress)
     try:
-        import pandas as pd
-    except ImportError:
-        return table
+        names, cols, counts = _helictl.sweep(src, jobs, shard, callback)
+    finally:
+        if bar is not None:
+            bar.close()
+    table: Dict[str, Any] = {}
+    for n, c in zip(names, cols):
+        if not isinstance(c, np.ndarray):
+            table[n] = np.array(c, dtype=object)
+        elif n in counts:
+            table[n] = c.astype(np.int64) if not np.isnan(c).any() else pd.array(c, dtype="Int64")
+        else:
+            table[n] = c
     return pd.DataFrame(table, columns=names)
 
 

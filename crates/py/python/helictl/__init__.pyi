@@ -2,16 +2,21 @@
 
 import os
 from pathlib import Path
-from typing import Any, Dict, Iterator, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, Iterator, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
+import pandas as pd
 
 from ._errors import HelictlError as HelictlError
 from ._errors import RunError as RunError
 from ._errors import ScenarioError as ScenarioError
+from ._types import AxisMetrics as AxisMetrics
+from ._types import Metrics as Metrics
+from ._types import Summary as Summary
 
 __version__: str
+__all__: List[str]
 
 STATE_LABELS: List[str]
 OUTPUT_LABELS: List[str]
@@ -19,6 +24,8 @@ INPUT_LABELS: List[str]
 
 ScenarioLike = Union[str, os.PathLike[str], Mapping[str, Any]]
 FloatArray = npt.NDArray[np.float64]
+TraceLike = Union[str, os.PathLike[str], "SimResult", Mapping[str, Any], Any]
+ProgressLike = Union[None, bool, Callable[[int, int], Any]]
 
 def column_names() -> List[str]:
     """The trace columns, in trace.csv order, then the diagnostics."""
@@ -30,14 +37,19 @@ class SimResult:
     """One run's trace (NumPy views, no copy), summary and resolved scenario."""
 
     transpose: bool
-    metrics: Dict[str, Any]
+    metrics: Summary
     scenario: str
     success: bool
     message: str
     state_labels: List[str]
     output_labels: List[str]
     input_labels: List[str]
-    def __init__(self, raw: Mapping[str, Any], transpose: bool = ...) -> None: ...
+    sample_period: float
+    duration: float
+    integrator: str
+    substeps: int
+    initial_state: FloatArray
+    def __init__(self, raw: Mapping[str, Any], transpose: bool = False) -> None: ...
     @property
     def time(self) -> FloatArray:
         """Sample times (s), shape (n,)."""
@@ -59,18 +71,18 @@ class SimResult:
     def __len__(self) -> int: ...
     def __iter__(self) -> Iterator[FloatArray]:
         """t, y = result."""
-    def to_pandas(self) -> Any:
-        """The trace as a pandas DataFrame."""
+    def to_pandas(self, index: Optional[str] = None) -> pd.DataFrame:
+        """The trace as a pandas DataFrame; index="t" for a time index."""
 
 class Plant:
     """The 2-DOF helicopter plant: a preset name, a dict of [plant] keys, or a scenario's
     true plant (Plant.from_scenario)."""
 
-    def __init__(self, params: Union[str, Mapping[str, Any]]) -> None: ...
+    def __new__(cls, params: Union[str, Mapping[str, Any]]) -> "Plant": ...
     @staticmethod
-    def from_scenario(scenario: ScenarioLike, set: Optional[Mapping[str, Any]] = ...) -> "Plant":
+    def from_scenario(scenario: ScenarioLike, set: Optional[Mapping[str, Any]] = None) -> "Plant":
         """The true plant of a scenario (scale factors and disturbance included)."""
-    def derivative(self, x: Sequence[float], v: Sequence[float], t: float = ...) -> FloatArray:
+    def derivative(self, x: npt.ArrayLike, v: npt.ArrayLike, t: float = 0.0) -> FloatArray:
         """ẋ for state [θ, ψ, θ̇, ψ̇] and applied voltages [V_f, V_d] at time t."""
     @property
     def parameters(self) -> Dict[str, float]:
@@ -79,21 +91,21 @@ class Plant:
 class Controller:
     """One controller of a scenario behind the control path simulate uses."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         scenario: ScenarioLike,
-        controller: Optional[str] = ...,
-        case: Optional[str] = ...,
-        set: Optional[Mapping[str, Any]] = ...,
-    ) -> None: ...
+        controller: Optional[str] = None,
+        case: Optional[str] = None,
+        set: Optional[Mapping[str, Any]] = None,
+    ) -> "Controller": ...
     def step(
         self,
         t: float,
-        measurement: Sequence[float],
-        reference: Optional[Sequence[Sequence[float]]] = ...,
+        measurement: npt.ArrayLike,
+        reference: Optional[Sequence[npt.ArrayLike]] = None,
     ) -> Tuple[FloatArray, FloatArray]:
         """(u_cmd, u_applied) for the measurement [θ, ψ, θ̇, ψ̇] at time t."""
-    def measure(self, x: Sequence[float]) -> FloatArray:
+    def measure(self, x: npt.ArrayLike) -> FloatArray:
         """The scenario's sensor model applied to the true state."""
     def reset(self) -> None:
         """Every internal state back to its start."""
@@ -112,25 +124,47 @@ class Controller:
 
 def simulate(
     scenario: ScenarioLike,
-    controller: Optional[str] = ...,
-    case: Optional[str] = ...,
-    set: Optional[Mapping[str, Any]] = ...,
+    controller: Optional[str] = None,
+    case: Optional[str] = None,
+    set: Optional[Mapping[str, Any]] = None,
     *,
-    transpose: bool = ...,
-    allow_incomplete: bool = ...,
+    transpose: bool = False,
+    allow_incomplete: bool = False,
 ) -> SimResult:
     """Runs one controller of a scenario, as helictl run does."""
 
+def compare(
+    scenario: ScenarioLike,
+    controllers: Optional[Sequence[str]] = None,
+    case: Optional[str] = None,
+    set: Optional[Mapping[str, Any]] = None,
+) -> pd.DataFrame:
+    """Runs several controllers; a DataFrame of their metrics, one row each."""
+
+def load(dir: Union[str, os.PathLike[str]], *, transpose: bool = False) -> SimResult:
+    """A run's output folder read back."""
+
+def metrics(
+    trace: TraceLike,
+    scenario: Optional[ScenarioLike] = None,
+    *,
+    set: Optional[Mapping[str, Any]] = None,
+    sample_period: Optional[float] = None,
+) -> Metrics:
+    """The SPEC §8 metrics of any trace (summary.json's metrics)."""
+
 def sweep(
     sweep_file_or_dict: Union[str, os.PathLike[str], Mapping[str, Any]],
-    jobs: Optional[int] = ...,
-    shard: Optional[Tuple[int, int]] = ...,
-) -> Any:
-    """Runs a sweep; a pandas DataFrame (or a dict of arrays without pandas)."""
+    jobs: Optional[int] = None,
+    shard: Optional[Tuple[int, int]] = None,
+    *,
+    progress: ProgressLike = None,
+) -> pd.DataFrame:
+    """Runs a sweep; a pandas DataFrame of sweep.csv's rows."""
 
 def paper(
-    out: Union[str, os.PathLike[str]] = ...,
-    set: Optional[Sequence[str]] = ...,
-    quiet: bool = ...,
+    out: Union[str, os.PathLike[str]] = "out/paper",
+    set: Optional[Sequence[str]] = None,
+    quiet: bool = True,
 ) -> Path:
     """Runs helictl paper --out OUT."""

@@ -1,6 +1,6 @@
 """The native module (see helictl/__init__.py for the public API)."""
 
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, Callable, Dict, List, Optional, Tuple
 
 from . import Controller as Controller
 from . import Plant as Plant
@@ -8,8 +8,31 @@ from . import Plant as Plant
 __version__: str
 
 def simulate(
-    scenario: Any, controller: Optional[str], case: Optional[str], set: Optional[Dict[str, Any]]
+    scenario: Any,
+    controller: Optional[str] = None,
+    case: Optional[str] = None,
+    set: Optional[Dict[str, Any]] = None,
 ) -> Dict[str, Any]: ...
-def sweep(sweep: Any, jobs: Optional[int], shard: Optional[Tuple[int, int]]) -> Tuple[List[str], List[Any]]: ...
+def compare(
+    scenario: Any,
+    controllers: Optional[List[str]] = None,
+    case: Optional[str] = None,
+    set: Optional[Dict[str, Any]] = None,
+) -> List[Dict[str, Any]]: ...
+def load(dir: Any) -> Dict[str, Any]: ...
+def metrics(
+    columns: Optional[Dict[str, Any]] = None,
+    path: Any = None,
+    scenario: Any = None,
+    set: Optional[Dict[str, Any]] = None,
+    sample_period: Optional[float] = None,
+) -> str: ...
+def metric_input_columns() -> List[str]: ...
+def sweep(
+    sweep: Any,
+    jobs: Optional[int] = None,
+    shard: Optional[Tuple[int, int]] = None,
+    progress: Optional[Callable[[int, int], Any]] = None,
+) -> Tuple[List[str], List[Any], List[str]]: ...
 def column_names() -> List[str]: ...
 def presets() -> List[Tuple[str, str]]: ...

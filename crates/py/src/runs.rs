@@ -1,0 +1,327 @@
+//! Runs a caller can stop (a Ctrl-C in Python), comparisons, a saved run read back, and the
+//! SPEC §8 metrics of any trace. Plain Rust like [`engine`](crate::engine): the numbers
+//! are the command line's.
+
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use helictl_core::Real;
+use helictl_scenario::{IntegratorKind, Scenario, ScenarioError};
+use helictl_sim::run;
+use helictl_sim::simulation::{Observer, Recorder};
+use helictl_tracefile::anytrace::{self, AnyTraceError, MetricsContext, Origin};
+use helictl_tracefile::{csvio, parquetio};
+use serde_json::Value;
+
+use crate::engine::{BindError, SimOutput, Source, bad_input, trace_columns};
+
+/// Samples between two looks at the stop flag: at 1 kHz and a few µs a sample, well under a
+/// millisecond of work.
+pub const STOP_CHECK_SAMPLES: usize = 256;
+
+/// The time base, integrator and initial state of a run's scenario.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunSetup {
+    /// `sim.sample_period` Ts (s).
+    pub sample_period: Real,
+    /// `sim.duration` (s).
+    pub duration: Real,
+    /// `sim.integrator`: `rk4` or `dopri5`.
+    pub integrator: &'static str,
+    /// `sim.substeps`: RK4 steps per sample period.
+    pub substeps: u32,
+    /// The initial state `[θ, ψ, θ̇, ψ̇]` (rad, rad/s) of `[initial]`.
+    pub initial_state: [Real; 4],
+}
+
+impl RunSetup {
+    /// The setup of a scenario.
+    pub fn of(s: &Scenario) -> RunSetup {
+        let i = s.initial;
+        RunSetup {
+            sample_period: s.sim.sample_period,
+            duration: s.sim.duration,
+            integrator: match s.sim.integrator {
+                IntegratorKind::Rk4 => "rk4",
+                IntegratorKind::Dopri5 => "dopri5",
+            },
+            substeps: s.sim.substeps,
+            initial_state: [i.q1[0], i.q1[1], i.q2[0], i.q2[1]],
+        }
+    }
+}
+
+/// Runs the (resolved, one-controller) scenario as `helictl run` does, looking at `stop`
+/// every [`STOP_CHECK_SAMPLES`] samples: once it is set the run is abandoned with
+/// [`BindError::Interrupted`]. The samples are the loop's `Simulation::step`s, as in
+/// `run::run`, so the output is `engine::simulate`'s bit for bit (the wall time aside).
+pub fn simulate_until(scenario: &Scenario, stop: &AtomicBool) -> Result<SimOutput, BindError> {
+    let entry = scenario
+        .controllers
+        .first()
+        .ok_or_else(|| bad_input("controller", "the scenario has no [[controller]]".into()))?;
+    let mut sim = run::build(scenario, entry)?;
+    let mut rec = Recorder::with_capacity(scenario.sim.sample_period, sim.samples);
+    let start = Instant::now();
+    let mut k = 0;
+    while let Some(sample) = sim.step() {
+        rec.on_sample(k, &sample);
+        k += 1;
+        if k % STOP_CHECK_SAMPLES == 0 && stop.load(Ordering::Relaxed) {
+            return Err(BindError::Interrupted);
+        }
+    }
+    // The loop has ended: `run` only reports (no sample is left to take).
+    let mut report = sim.run(&mut rec);
+    report.wall_time = start.elapsed().as_secs_f64();
+    let summary = run::summarize(scenario, entry, &rec.trace, &report);
+    let summary_json = serde_json::to_string(&summary).map_err(|e| BindError::Run {
+        message: format!("summary does not serialize: {e}"),
+    })?;
+    Ok(SimOutput {
+        columns: trace_columns(&rec.trace),
+        n: rec.trace.samples.len(),
+        summary_json,
+        scenario_toml: scenario.to_resolved_toml(),
+        complete: summary.complete,
+        message: summary.termination.to_string(),
+        setup: RunSetup::of(scenario),
+    })
+}
+
+/// The scenario `helictl compare` runs, one case: every controller, or those named in
+/// `controllers` (in that order), validated.
+pub fn resolve_compare(
+    source: &Source,
+    controllers: Option<&[String]>,
+    case: Option<&str>,
+    set: &[(String, toml::Value)],
+) -> Result<Scenario, ScenarioError> {
+    let mut s = source.load(set)?;
+    if let Some(c) = case {
+        s = s.case(c)?;
+    }
+    if let Some(names) = controllers {
+        let mut keep = Vec::with_capacity(names.len());
+        for n in names {
+            let mut one = s.clone();
+            one.select_controller(n)?;
+            keep.extend(one.controllers);
+        }
+        s.controllers = keep;
+    }
+    s.validate()?;
+    if !s.cases.is_empty() {
+        let names: Vec<&str> = s.cases.iter().map(|c| c.name.as_str()).collect();
+        return Err(ScenarioError::BadOverride {
+            arg: "case".into(),
+            reason: format!(
+                "scenario `{}` has cases; choose one with case= ({})",
+                s.name,
+                names.join(", ")
+            ),
+        });
+    }
+    Ok(s)
+}
+
+/// Every controller of `scenario` run in turn ([`simulate_until`]), each with the scenario
+/// `helictl run --controller NAME` would write.
+pub fn compare(scenario: &Scenario, stop: &AtomicBool) -> Result<Vec<SimOutput>, BindError> {
+    scenario
+        .controllers
+        .iter()
+        .map(|entry| {
+            let mut one = scenario.clone();
+            one.controllers = vec![entry.clone()];
+            simulate_until(&one, stop)
+        })
+        .collect()
+}
+
+fn read_error(path: &Path, e: impl std::fmt::Display) -> BindError {
+    bad_input("dir", format!("{}: {e}", path.display()))
+}
+
+/// A run's output folder (`helictl run --out DIR`, `compare`'s per-controller folders, a
+/// sweep's kept trace beside its scenario) read back: `trace.csv` or `trace.parquet`,
+/// `summary.json` and `scenario.toml`.
+pub fn load_run(dir: &Path) -> Result<SimOutput, BindError> {
+    let trace_path = anytrace::trace_file(dir).map_err(|e| bad_input("dir", e.to_string()))?;
+    let base = trace_path.parent().unwrap_or(Path::new("."));
+    let bytes = std::fs::read(&trace_path).map_err(|e| read_error(&trace_path, e))?;
+    let trace = if bytes.starts_with(b"PAR1") {
+        parquetio::read_trace_bytes(bytes).map_err(|e| read_error(&trace_path, e))?
+    } else {
+        csvio::read_trace(bytes.as_slice()).map_err(|e| read_error(&trace_path, e))?
+    };
+    let summary_path = base.join("summary.json");
+    let summary_json =
+        std::fs::read_to_string(&summary_path).map_err(|e| read_error(&summary_path, e))?;
+    let summary: Value =
+        serde_json::from_str(&summary_json).map_err(|e| read_error(&summary_path, e))?;
+    let scenario_path = base.join("scenario.toml");
+    let scenario = Scenario::load(&scenario_path.display().to_string(), &[])?;
+    let complete = summary["complete"].as_bool().unwrap_or(false);
+    let message = match &summary["termination"] {
+        Value::Object(o) if o.get("reason").and_then(Value::as_str) == Some("completed") => {
+            "completed".to_string()
+        }
+        other => other.to_string(),
+    };
+    Ok(SimOutput {
+        columns: trace_columns(&trace),
+        n: trace.samples.len(),
+        summary_json,
+        scenario_toml: scenario.to_resolved_toml(),
+        complete,
+        message,
+        setup: RunSetup::of(&scenario),
+    })
+}
+
+impl From<AnyTraceError> for BindError {
+    fn from(e: AnyTraceError) -> Self {
+        let field = match &e {
+            AnyTraceError::MissingColumn { column, .. }
+            | AnyTraceError::BadNumber { column, .. }
+            | AnyTraceError::Length { column, .. } => Some(column.clone()),
+            AnyTraceError::Time { .. } => Some("t".into()),
+            AnyTraceError::TooShort { .. } => Some("sample_period".into()),
+            AnyTraceError::Read { .. } | AnyTraceError::Parquet { .. } => Some("trace".into()),
+        };
+        BindError::Scenario {
+            field,
+            message: e.to_string(),
+        }
+    }
+}
+
+/// Where the metrics' columns come from.
+#[derive(Debug, Clone, Copy)]
+pub enum TraceInput<'a> {
+    /// Named columns in memory (a DataFrame's, a Python loop's arrays).
+    Columns(&'a [(String, Vec<Real>)]),
+    /// A trace file (CSV or Parquet) or a run's folder; its `scenario.toml` is used when
+    /// no scenario is given.
+    File(&'a Path),
+}
+
+/// The SPEC §8 metrics (`summary.json`'s `metrics`) of a trace, as JSON text. The scenario
+/// gives the sample period, c(t), the settling band and `v_max`; `sample_period` overrides
+/// its period (see [`anytrace`] for the columns and the fallbacks).
+pub fn metrics_json(
+    input: TraceInput<'_>,
+    scenario: Option<&Scenario>,
+    sample_period: Option<Real>,
+) -> Result<String, BindError> {
+    let beside;
+    let scenario = match (scenario, input) {
+        (Some(s), _) => Some(s),
+        (None, TraceInput::File(p)) => {
+            let trace = anytrace::trace_file(p)?;
+            let toml = trace.with_file_name("scenario.toml");
+            beside = toml
+                .is_file()
+                .then(|| Scenario::load(&toml.display().to_string(), &[]))
+                .transpose()?;
+            beside.as_ref()
+        }
+        (None, TraceInput::Columns(_)) => None,
+    };
+    let mut ctx = scenario.map_or_else(MetricsContext::default, MetricsContext::of_scenario);
+    if let Some(ts) = sample_period {
+        if !(ts.is_finite() && ts > 0.0) {
+            return Err(bad_input(
+                "sample_period",
+                format!("sample_period = {ts}: must be a positive number of seconds"),
+            ));
+        }
+        ctx.sample_period = Some(ts);
+    }
+    let m = match input {
+        TraceInput::Columns(cols) => {
+            let get = |n: &str| cols.iter().find(|(k, _)| k == n).map(|(_, v)| v.as_slice());
+            let origin = Origin {
+                name: "<columns>".into(),
+                lines: Vec::new(),
+            };
+            anytrace::metrics(get, &ctx, &origin)?
+        }
+        TraceInput::File(p) => anytrace::metrics_of_file(p, &ctx)?,
+    };
+    serde_json::to_string(&m).map_err(|e| BindError::Run {
+        message: format!("metrics do not serialize: {e}"),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::{COLUMNS, column_names, override_value, resolve, simulate};
+
+    fn quick() -> Vec<(String, toml::Value)> {
+        vec![(
+            "sim.duration".into(),
+            override_value(toml::Value::String("0.7".into())),
+        )]
+    }
+
+    #[test]
+    fn a_stoppable_run_is_the_run_and_stops() {
+        let s = resolve(&Source::from_text("paper-sim"), None, None, &quick()).unwrap();
+        let a = simulate(&s).unwrap();
+        let b = simulate_until(&s, &AtomicBool::new(false)).unwrap();
+        assert_eq!(a.columns, b.columns);
+        let strip = |j: &str| {
+            let mut v: Value = serde_json::from_str(j).unwrap();
+            for k in ["wall_time", "steps_per_second", "real_time_factor"] {
+                v[k] = Value::Null;
+            }
+            v
+        };
+        assert_eq!(strip(&a.summary_json), strip(&b.summary_json));
+        assert_eq!(b.setup.substeps, s.sim.substeps);
+        assert_eq!(b.setup.sample_period, 0.001);
+        let e = simulate_until(&s, &AtomicBool::new(true)).unwrap_err();
+        assert_eq!(e, BindError::Interrupted);
+    }
+
+    #[test]
+    fn a_comparison_runs_the_named_controllers_in_order() {
+        let names = vec!["pd".to_string(), "proposed".to_string()];
+        let src = Source::from_text("paper-sim");
+        let s = resolve_compare(&src, Some(&names), None, &quick()).unwrap();
+        let out = compare(&s, &AtomicBool::new(false)).unwrap();
+        assert_eq!(out.len(), 2);
+        let one = resolve(&src, Some("pd"), None, &quick()).unwrap();
+        assert_eq!(out[0].columns, simulate(&one).unwrap().columns);
+        assert_eq!(out[0].scenario_toml, one.to_resolved_toml());
+        let bad = vec!["nope".to_string()];
+        assert!(resolve_compare(&src, Some(&bad), None, &[]).is_err());
+    }
+
+    #[test]
+    fn metrics_of_columns_are_the_summarys() {
+        let s = resolve(&Source::from_text("paper-exp"), None, None, &quick()).unwrap();
+        let out = simulate(&s).unwrap();
+        let n = out.n;
+        let cols: Vec<(String, Vec<Real>)> = column_names()
+            .iter()
+            .enumerate()
+            .map(|(j, name)| (name.to_string(), out.columns[j * n..(j + 1) * n].to_vec()))
+            .collect();
+        assert_eq!(cols.len(), COLUMNS);
+        let got: Value =
+            serde_json::from_str(&metrics_json(TraceInput::Columns(&cols), Some(&s), None).unwrap())
+                .unwrap();
+        let summary: Value = serde_json::from_str(&out.summary_json).unwrap();
+        assert_eq!(got, summary["metrics"]);
+        let no_u1: Vec<(String, Vec<Real>)> = cols.iter().filter(|(k, _)| k != "u1").cloned().collect();
+        let e = metrics_json(TraceInput::Columns(&no_u1), Some(&s), None).unwrap_err();
+        assert!(matches!(&e, BindError::Scenario { field: Some(f), .. } if f == "u1"), "{e:?}");
+        let e = metrics_json(TraceInput::Columns(&cols), None, Some(-1.0)).unwrap_err();
+        assert!(e.to_string().contains("sample_period = -1"), "{e}");
+    }
+}

@@ -1,0 +1,68 @@
+"""A Ctrl-C (SIGINT) stops simulate, compare and sweep quickly with a plain
+KeyboardInterrupt, in a fresh process, never a PanicException."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+# Runs that take many seconds undisturbed: 10 000 RK4 substeps per sample.
+CHILD = textwrap.dedent(
+    """
+    import sys, time
+    import helictl
+    slow = {"sim.substeps": 10000, "sim.duration": 20}
+    what = sys.argv[1]
+    print("go", flush=True)
+    t0 = time.perf_counter()
+    try:
+        if what == "simulate":
+            helictl.simulate("paper-sim", controller="proposed", set=slow)
+        elif what == "compare":
+            helictl.compare("paper-sim", set=slow)
+        elif what == "sweep":
+            helictl.sweep({"scenario": "paper-sim",
+                           "set": ["sim.substeps=5000", "sim.duration=5"],
+                           "controllers": ["proposed", "pd"],
+                           "grid": [{"key": "controller.proposed.k21", "values": [6, 7, 8, 9]}]},
+                          jobs=2, progress=False)
+        print("finished", time.perf_counter() - t0, flush=True)
+    except KeyboardInterrupt as e:
+        print("interrupted", type(e).__module__, type(e).__name__, flush=True)
+    """
+)
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="SIGINT to a child needs POSIX")
+@pytest.mark.parametrize("what", ["simulate", "compare", "sweep"])
+def test_sigint_raises_keyboard_interrupt_quickly(what):
+    p = subprocess.Popen(
+        [sys.executable, "-c", CHILD, what],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert p.stdout is not None
+        assert p.stdout.readline().strip() == "go"
+        time.sleep(0.4)  # inside the run
+        sent = time.perf_counter()
+        os.kill(p.pid, signal.SIGINT)
+        line = p.stdout.readline().strip()
+        elapsed = time.perf_counter() - sent
+        p.wait(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.stderr is not None
+    err = p.stderr.read()
+    assert line == "interrupted builtins KeyboardInterrupt", (line, err)
+    assert "panic" not in err.lower(), err
+    assert elapsed < 0.5, f"{what}: KeyboardInterrupt {elapsed:.3f} s after SIGINT"
+    assert p.returncode == 0, err
