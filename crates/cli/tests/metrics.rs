@@ -128,7 +128,10 @@ fn a_log_with_fewer_columns_and_a_given_scenario() {
     // Without a scenario there is no c(t): the message says what would do.
     let e = helictl().arg("metrics").arg(&path).assert().code(2);
     let err = String::from_utf8_lossy(&e.get_output().stderr).into_owned();
-    assert!(err.contains("no column `c`") && err.contains("--scenario"), "{err}");
+    assert!(
+        err.contains("no column `c`") && err.contains("--scenario"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -136,10 +139,7 @@ fn bad_input_names_the_column_or_the_line() {
     let tmp = tempfile::tempdir().unwrap();
     let p = tmp.path().join("t.csv");
     let cases = [
-        (
-            "t,z11,z12,c,u1,u2,qu1\n0,0,0,1,0,0,0\n",
-            "no column `qu2`",
-        ),
+        ("t,z11,z12,c,u1,u2,qu1\n0,0,0,1,0,0,0\n", "no column `qu2`"),
         (
             "t,z11,z12,c,u1,u2,qu1,qu2\n0,0,0,1,0,0,0,0\n0.1,0,zz,1,0,0,0,0\n",
             "line 3, column `z12`: `zz` is not a number",

@@ -684,7 +684,11 @@ mod tests {
         assert_eq!(done.load(Ordering::Relaxed), 6);
         assert_eq!(t.names[0], "run_id");
         assert_eq!(t.columns[0], Column::Int((0..6).collect()));
-        assert!(t.counts.iter().any(|c| c == "theta.switches"), "{:?}", t.counts);
+        assert!(
+            t.counts.iter().any(|c| c == "theta.switches"),
+            "{:?}",
+            t.counts
+        );
         assert!(!t.counts.iter().any(|c| c == "theta.rms"));
         let half = run_sweep(&sw, Some(1), Some((1, 2)), &go, &done).unwrap();
         assert_eq!(half.columns[0], Column::Int(vec![1, 3, 5]));

@@ -33,7 +33,12 @@ pub const POLL: Duration = Duration::from_millis(5);
 /// the GIL: a progress callback). When either raises, `stop` is set, the work is waited for
 /// (it must end soon once `stop` is set) and the exception is returned. `tick` is called once
 /// more when the work has ended.
-pub fn interruptible<T, W, K>(py: Python<'_>, stop: &AtomicBool, work: W, mut tick: K) -> PyResult<T>
+pub fn interruptible<T, W, K>(
+    py: Python<'_>,
+    stop: &AtomicBool,
+    work: W,
+    mut tick: K,
+) -> PyResult<T>
 where
     T: Send,
     W: FnOnce() -> T + Send,

@@ -279,9 +279,7 @@ fn metrics<'py>(
         }
         (None, Some(p)) => Some(path_arg(p)?),
         _ => {
-            return Err(PyTypeError::new_err(
-                "metrics: give either columns or path",
-            ));
+            return Err(PyTypeError::new_err("metrics: give either columns or path"));
         }
     };
     let input = match &file {

@@ -16,10 +16,6 @@ use serde_json::Value;
 
 use crate::engine::{BindError, SimOutput, Source, bad_input, trace_columns};
 
-/// Samples between two looks at the stop flag: at 1 kHz and a few µs a sample, well under a
-/// millisecond of work.
-pub const STOP_CHECK_SAMPLES: usize = 256;
-
 /// The time base, integrator and initial state of a run's scenario.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunSetup {
@@ -53,7 +49,8 @@ impl RunSetup {
 }
 
 /// Runs the (resolved, one-controller) scenario as `helictl run` does, looking at `stop`
-/// every [`STOP_CHECK_SAMPLES`] samples: once it is set the run is abandoned with
+/// after every sample (a relaxed load: nothing next to a sample's work, which with many
+/// substeps or a tight `dopri5` can reach milliseconds): once it is set the run is abandoned with
 /// [`BindError::Interrupted`]. The samples are the loop's `Simulation::step`s, as in
 /// `run::run`, so the output is `engine::simulate`'s bit for bit (the wall time aside).
 pub fn simulate_until(scenario: &Scenario, stop: &AtomicBool) -> Result<SimOutput, BindError> {
@@ -68,7 +65,7 @@ pub fn simulate_until(scenario: &Scenario, stop: &AtomicBool) -> Result<SimOutpu
     while let Some(sample) = sim.step() {
         rec.on_sample(k, &sample);
         k += 1;
-        if k % STOP_CHECK_SAMPLES == 0 && stop.load(Ordering::Relaxed) {
+        if stop.load(Ordering::Relaxed) {
             return Err(BindError::Interrupted);
         }
     }
@@ -313,14 +310,19 @@ mod tests {
             .map(|(j, name)| (name.to_string(), out.columns[j * n..(j + 1) * n].to_vec()))
             .collect();
         assert_eq!(cols.len(), COLUMNS);
-        let got: Value =
-            serde_json::from_str(&metrics_json(TraceInput::Columns(&cols), Some(&s), None).unwrap())
-                .unwrap();
+        let got: Value = serde_json::from_str(
+            &metrics_json(TraceInput::Columns(&cols), Some(&s), None).unwrap(),
+        )
+        .unwrap();
         let summary: Value = serde_json::from_str(&out.summary_json).unwrap();
         assert_eq!(got, summary["metrics"]);
-        let no_u1: Vec<(String, Vec<Real>)> = cols.iter().filter(|(k, _)| k != "u1").cloned().collect();
+        let no_u1: Vec<(String, Vec<Real>)> =
+            cols.iter().filter(|(k, _)| k != "u1").cloned().collect();
         let e = metrics_json(TraceInput::Columns(&no_u1), Some(&s), None).unwrap_err();
-        assert!(matches!(&e, BindError::Scenario { field: Some(f), .. } if f == "u1"), "{e:?}");
+        assert!(
+            matches!(&e, BindError::Scenario { field: Some(f), .. } if f == "u1"),
+            "{e:?}"
+        );
         let e = metrics_json(TraceInput::Columns(&cols), None, Some(-1.0)).unwrap_err();
         assert!(e.to_string().contains("sample_period = -1"), "{e}");
     }

@@ -307,11 +307,12 @@ pub fn read_file(path: &Path) -> Result<FileColumns, AnyTraceError> {
         lines,
     };
     if bytes.starts_with(b"PAR1") {
-        let values = parquetio::read_named_doubles(bytes::Bytes::from(bytes), &METRIC_INPUT_COLUMNS)
-            .map_err(|error| AnyTraceError::Parquet {
-                path: shown.clone(),
-                error,
-            })?;
+        let values =
+            parquetio::read_named_doubles(bytes::Bytes::from(bytes), &METRIC_INPUT_COLUMNS)
+                .map_err(|error| AnyTraceError::Parquet {
+                    path: shown.clone(),
+                    error,
+                })?;
         return Ok(FileColumns {
             values,
             origin: origin(Vec::new()),
@@ -461,7 +462,10 @@ mod tests {
         assert!(e.to_string().contains("`u2` has 9 values"), "{e}");
         let one = cols(1);
         let e = metrics(get(&one), &ctx, &mem()).unwrap_err();
-        assert!(matches!(e, AnyTraceError::TooShort { samples: 1, .. }), "{e}");
+        assert!(
+            matches!(e, AnyTraceError::TooShort { samples: 1, .. }),
+            "{e}"
+        );
     }
 
     #[test]

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any, Callable, Dict, Iterator, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
+import numpy.typing as npt
 
 from . import _helictl
 from ._errors import HelictlError, RunError, ScenarioError
@@ -188,6 +189,8 @@ class SimResult:
 
 
 ScenarioLike = Union[str, "os.PathLike[str]", Mapping[str, Any]]
+#: A float64 NumPy array (the type of every array helictl returns).
+FloatArray = npt.NDArray[np.float64]
 
 
 def _pandas(what: str) -> Any:

@@ -7,6 +7,7 @@ from typing import Any, Callable, Dict, Iterator, List, Mapping, Optional, Seque
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
+from typing_extensions import final
 
 from ._errors import HelictlError as HelictlError
 from ._errors import RunError as RunError
@@ -16,7 +17,25 @@ from ._types import Metrics as Metrics
 from ._types import Summary as Summary
 
 __version__: str
-__all__: List[str]
+__all__ = [
+    "AxisMetrics",
+    "Controller",
+    "HelictlError",
+    "Metrics",
+    "Plant",
+    "RunError",
+    "ScenarioError",
+    "SimResult",
+    "Summary",
+    "column_names",
+    "compare",
+    "load",
+    "metrics",
+    "paper",
+    "presets",
+    "simulate",
+    "sweep",
+]
 
 STATE_LABELS: List[str]
 OUTPUT_LABELS: List[str]
@@ -74,6 +93,7 @@ class SimResult:
     def to_pandas(self, index: Optional[str] = None) -> pd.DataFrame:
         """The trace as a pandas DataFrame; index="t" for a time index."""
 
+@final
 class Plant:
     """The 2-DOF helicopter plant: a preset name, a dict of [plant] keys, or a scenario's
     true plant (Plant.from_scenario)."""
@@ -88,6 +108,7 @@ class Plant:
     def parameters(self) -> Dict[str, float]:
         """The parameters in use."""
 
+@final
 class Controller:
     """One controller of a scenario behind the control path simulate uses."""
 

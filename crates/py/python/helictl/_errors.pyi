@@ -1,5 +1,7 @@
 from typing import Any, Optional
 
+__all__ = ["HelictlError", "ScenarioError", "RunError"]
+
 class HelictlError(Exception):
     """Base class of the errors raised by helictl."""
 

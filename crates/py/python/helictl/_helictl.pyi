@@ -6,6 +6,19 @@ from . import Controller as Controller
 from . import Plant as Plant
 
 __version__: str
+__all__ = [
+    "simulate",
+    "compare",
+    "load",
+    "metrics",
+    "metric_input_columns",
+    "sweep",
+    "column_names",
+    "presets",
+    "Plant",
+    "Controller",
+    "__version__",
+]
 
 def simulate(
     scenario: Any,
