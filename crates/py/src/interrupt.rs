@@ -71,7 +71,7 @@ where
                 return Err(e);
             }
             // A last tick, so that a progress bar shows the end.
-            Python::attach(|py| tick(py))?;
+            Python::attach(tick)?;
             // The work catches its own panics (`engine::no_panic`); this is a last resort.
             out.map_err(|_| PyRuntimeError::new_err("helictl: internal error (worker panicked)"))
         })

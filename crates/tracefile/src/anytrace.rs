@@ -14,7 +14,7 @@
 //! (relative), else the mean step `(t_{n−1} − t₀)/(n − 1)` of a jittery log. The settling
 //! band and `v_max` are the scenario's (`[metrics]`, `[actuator]`) or the defaults of
 //! [`MetricsConfig`]. For helictl's own traces, with the `scenario.toml` written beside them,
-//! [`metrics`] equals the `metrics` of `summary.json` bit for bit: the CSV numbers round-trip
+//! [`metrics()`] equals the `metrics` of `summary.json` bit for bit: the CSV numbers round-trip
 //! and [`helictl_sim::metrics::compute`] is the function `summary.json` is made with.
 
 use std::path::Path;
@@ -276,7 +276,7 @@ pub fn metrics<'a>(
     Ok(metrics::compute(&trace, &ctx.config))
 }
 
-/// The columns of a trace file, read for [`metrics`]: one entry per name of
+/// The columns of a trace file, read for [`metrics()`]: one entry per name of
 /// [`METRIC_INPUT_COLUMNS`] (`None` where the file has no such column).
 #[derive(Debug, Clone)]
 pub struct FileColumns {
@@ -294,7 +294,7 @@ impl FileColumns {
     }
 }
 
-/// Reads the columns [`metrics`] uses from a CSV or Parquet file (told apart by the
+/// Reads the columns [`metrics()`] uses from a CSV or Parquet file (told apart by the
 /// Parquet magic bytes `PAR1`, whatever the extension).
 pub fn read_file(path: &Path) -> Result<FileColumns, AnyTraceError> {
     let shown = path.display().to_string();
