@@ -2,9 +2,11 @@
 //!
 //! Trace files of helictl runs (SPEC §8): CSV, streamed while a run records and read back
 //! with its header and number checks ([`csvio`]), Parquet ([`parquetio`]) and MCAP for
-//! Foxglove, Lichtblick and PlotJuggler ([`mcapio`]).
+//! Foxglove, Lichtblick and PlotJuggler ([`mcapio`]); the SPEC §8 metrics of any trace with
+//! the columns they need ([`anytrace`]).
 #![warn(missing_docs)]
 
+pub mod anytrace;
 pub mod csvio;
 pub mod mcapio;
 pub mod parquetio;
