@@ -184,7 +184,9 @@ pub fn cmd_run(
                 let (r, pending, file) = run_job_streaming(job, quiet, &dir.join("trace.csv"))?;
                 (r, TraceOut::Streamed(pending, file))
             }
-            TraceFormat::Parquet => (run_job(job, quiet)?, TraceOut::Format(format)),
+            TraceFormat::Parquet | TraceFormat::Mcap => {
+                (run_job(job, quiet)?, TraceOut::Format(format))
+            }
         };
         write_run(&dir, job, &result, trace)?;
         if !quiet {

@@ -56,7 +56,7 @@ enum Command {
         /// controller.proposed.k21=10).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         sets: Vec<String>,
-        /// Trace file format: trace.csv or trace.parquet.
+        /// Trace file format: trace.csv, trace.parquet or trace.mcap (Foxglove, PlotJuggler).
         #[arg(long, value_enum, default_value_t)]
         format: output::TraceFormat,
     },
@@ -70,7 +70,7 @@ enum Command {
         /// Override a value: --set key.path=value.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         sets: Vec<String>,
-        /// Trace file format: trace.csv or trace.parquet.
+        /// Trace file format: trace.csv, trace.parquet or trace.mcap (Foxglove, PlotJuggler).
         #[arg(long, value_enum, default_value_t)]
         format: output::TraceFormat,
     },

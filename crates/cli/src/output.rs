@@ -241,14 +241,18 @@ pub enum TraceFormat {
     Csv,
     /// `trace.parquet`: the same columns as `f64`, zstd-compressed.
     Parquet,
+    /// `trace.mcap`: the trace as an MCAP log for Foxglove, Lichtblick and PlotJuggler, one
+    /// channel per signal group (`helictl_tracefile::mcapio`).
+    Mcap,
 }
 
 impl TraceFormat {
-    /// The file extension: `csv` or `parquet`.
+    /// The file extension: `csv`, `parquet` or `mcap`.
     pub fn extension(self) -> &'static str {
         match self {
             TraceFormat::Csv => "csv",
             TraceFormat::Parquet => "parquet",
+            TraceFormat::Mcap => "mcap",
         }
     }
 }
@@ -271,16 +275,26 @@ pub fn write_trace_file(
             helictl_tracefile::parquetio::write_trace(&mut bytes, trace, true)?;
             w.write_all(&bytes).map_err(Into::into)
         }
+        TraceFormat::Mcap => {
+            let meta = std::collections::BTreeMap::new();
+            helictl_tracefile::mcapio::write_trace(w, trace, true, &meta).map_err(Into::into)
+        }
     })
     .with_context(|| format!("writing {}", path.display()))
 }
 
-/// Reads a trace file: Parquet if it starts with Parquet's magic bytes `PAR1`, CSV
-/// otherwise.
+/// Reads a trace file: Parquet if it starts with Parquet's magic bytes `PAR1`, MCAP if with
+/// MCAP's (`\x89MCAP0\r\n`), CSV otherwise.
 pub fn read_trace_file(path: &Path) -> anyhow::Result<helictl_control::trace::Trace> {
     let bytes = std::fs::read(path).with_context(|| format!("cannot open {}", path.display()))?;
     if bytes.starts_with(b"PAR1") {
         Ok(helictl_tracefile::parquetio::read_trace_bytes(bytes)?)
+    } else if bytes.starts_with(b"\x89MCAP0\r\n") {
+        let mut tr = helictl_tracefile::mcapio::read_trace(&bytes, 0.0)?;
+        if let [a, b, ..] = tr.samples[..] {
+            tr.sample_period = b.t - a.t;
+        }
+        Ok(tr)
     } else {
         Ok(helictl_tracefile::csvio::read_trace(bytes.as_slice())?)
     }

@@ -186,7 +186,7 @@ pub fn timestamp_ns(row: usize, t: Real) -> Result<u64, McapError> {
 /// Writes `trace` as MCAP into `w`: the channels of [`CHANNELS`] (without the diagnostics
 /// unless `diagnostics`), zstd chunks, indexes and a summary; `metadata` (e.g. the scenario
 /// and controller) goes into a `helictl` metadata record.
-pub fn write_trace<W: Write>(
+pub fn write_trace<W: Write + ?Sized>(
     w: &mut W,
     trace: &Trace,
     diagnostics: bool,

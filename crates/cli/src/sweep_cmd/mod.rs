@@ -13,7 +13,8 @@
 //! - `sweep.parquet` (or `sweep-shard-I-of-N.parquet`) with `--format parquet`: the table
 //!   of the CSV as Parquet;
 //! - `sweep-run-ID.csv` for `--only ID`;
-//! - `traces/run-ID.csv` (`.parquet` with `--format parquet`) with `--keep-traces`.
+//! - `traces/run-ID.csv` (`.parquet` with `--format parquet`, `.mcap` with `--format mcap`)
+//!   with `--keep-traces`.
 //!
 //! Runs that fail are rows (status `error` or `incomplete`, with the message); the command
 //! exits 0 once every row is written. Bad input (the sweep file, the shard settings, a run 0

@@ -1,0 +1,126 @@
+//! MCAP traces from `run`, `compare` and `sweep --keep-traces`: the same values as the CSV
+//! trace of the same run, bit for bit, on the six channels of `helictl_tracefile::mcapio`.
+
+use std::path::Path;
+
+use helictl_control::trace::Trace;
+use helictl_testkit::helictl;
+use helictl_testkit::read::trace_csv;
+
+fn mcap(path: &Path) -> Trace {
+    let bytes = std::fs::read(path).unwrap();
+    helictl_tracefile::mcapio::read_trace(&bytes, 1e-3).unwrap()
+}
+
+fn assert_same(a: &Trace, b: &Trace, what: &str) {
+    assert_eq!(a.samples.len(), b.samples.len(), "{what}");
+    for (k, (x, y)) in a.samples.iter().zip(&b.samples).enumerate() {
+        for (i, (p, q)) in x.columns().iter().zip(y.columns()).enumerate() {
+            assert_eq!(
+                p.to_bits(),
+                q.to_bits(),
+                "{what}: row {k}, column {i}: {p} vs {q}"
+            );
+        }
+    }
+}
+
+#[test]
+fn run_and_compare_write_the_csv_values_as_mcap() {
+    let tmp = tempfile::tempdir().unwrap();
+    for format in ["csv", "mcap"] {
+        helictl()
+            .args([
+                "run",
+                "paper-exp",
+                "--controller",
+                "proposed",
+                "--set",
+                "sim.duration=2",
+            ])
+            .args(["-q", "--format", format, "--out"])
+            .arg(tmp.path().join(format))
+            .assert()
+            .success();
+    }
+    let csv = trace_csv(&tmp.path().join("csv/trace.csv"));
+    assert_same(&csv, &mcap(&tmp.path().join("mcap/trace.mcap")), "run");
+    assert!(!tmp.path().join("mcap/trace.csv").exists());
+    // every controller of a comparison
+    helictl()
+        .args([
+            "compare",
+            "paper-sim",
+            "--set",
+            "sim.duration=1",
+            "-q",
+            "--format",
+            "mcap",
+        ])
+        .arg("--out")
+        .arg(tmp.path().join("cmp"))
+        .assert()
+        .success();
+    for c in ["proposed", "pd", "finite-time"] {
+        let dir = tmp.path().join(format!("one-{c}"));
+        helictl()
+            .args([
+                "run",
+                "paper-sim",
+                "--controller",
+                c,
+                "--set",
+                "sim.duration=1",
+                "-q",
+            ])
+            .arg("--out")
+            .arg(&dir)
+            .assert()
+            .success();
+        let want = trace_csv(&dir.join("trace.csv"));
+        assert_same(
+            &want,
+            &mcap(&tmp.path().join(format!("cmp/{c}/trace.mcap"))),
+            c,
+        );
+    }
+}
+
+#[test]
+fn a_sweep_keeps_mcap_traces_and_plot_reads_them() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("s.toml");
+    std::fs::write(
+        &file,
+        "scenario = \"paper-sim\"\nset = [\"sim.duration=0.3\"]\ncontrollers = [\"pd\"]\n\
+         seed = 1\n\n[monte_carlo]\ndraws = 2\n\n[[random]]\nkey = \"true_plant.scale.m\"\n\
+         dist = \"scale\"\nrel = 0.1\n",
+    )
+    .unwrap();
+    let out = tmp.path().join("sw");
+    helictl()
+        .arg("sweep")
+        .arg(&file)
+        .args([
+            "--keep-traces",
+            "--format",
+            "mcap",
+            "-q",
+            "-j",
+            "1",
+            "--out",
+        ])
+        .arg(&out)
+        .assert()
+        .success();
+    let t = mcap(&out.join("traces/run-0.mcap"));
+    assert_eq!(t.samples.len(), 300);
+    assert!(out.join("sweep.csv").exists(), "the table stays CSV");
+    helictl()
+        .arg("plot")
+        .arg(out.join("traces/run-0.mcap"))
+        .arg("--out")
+        .arg(tmp.path().join("p.png"))
+        .assert()
+        .success();
+}
