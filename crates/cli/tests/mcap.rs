@@ -46,6 +46,16 @@ fn run_and_compare_write_the_csv_values_as_mcap() {
     let csv = trace_csv(&tmp.path().join("csv/trace.csv"));
     assert_same(&csv, &mcap(&tmp.path().join("mcap/trace.mcap")), "run");
     assert!(!tmp.path().join("mcap/trace.csv").exists());
+    // helictl metrics of the MCAP trace is summary.json's
+    let o = helictl()
+        .args(["metrics"])
+        .arg(tmp.path().join("mcap/trace.mcap"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let got: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let summary = helictl_testkit::read::json(&tmp.path().join("mcap/summary.json"));
+    assert_eq!(got, summary["metrics"]);
     // every controller of a comparison
     helictl()
         .args([

@@ -19,7 +19,7 @@
 
 use std::path::Path;
 
-use helictl_control::trace::{Sample, Trace};
+use helictl_control::trace::{DIAGNOSTIC_HEADER, Sample, TRACE_HEADER, Trace};
 use helictl_core::Real;
 use helictl_core::constraint::Constraint;
 use helictl_scenario::Scenario;
@@ -294,8 +294,8 @@ impl FileColumns {
     }
 }
 
-/// Reads the columns [`metrics()`] uses from a CSV or Parquet file (told apart by the
-/// Parquet magic bytes `PAR1`, whatever the extension).
+/// Reads the columns [`metrics()`] uses from a CSV, Parquet or MCAP file (told apart by the
+/// Parquet magic bytes `PAR1` and MCAP's `\x89MCAP0\r\n`, whatever the extension).
 pub fn read_file(path: &Path) -> Result<FileColumns, AnyTraceError> {
     let shown = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|e| AnyTraceError::Read {
@@ -313,6 +313,28 @@ pub fn read_file(path: &Path) -> Result<FileColumns, AnyTraceError> {
                     path: shown.clone(),
                     error,
                 })?;
+        return Ok(FileColumns {
+            values,
+            origin: origin(Vec::new()),
+        });
+    }
+    if bytes.starts_with(b"\x89MCAP0\r\n") {
+        let trace = crate::mcapio::read_trace(&bytes, 0.0).map_err(|e| AnyTraceError::Read {
+            path: shown.clone(),
+            message: e.to_string(),
+        })?;
+        let names: Vec<&str> = TRACE_HEADER
+            .iter()
+            .chain(&DIAGNOSTIC_HEADER)
+            .copied()
+            .collect();
+        let values = METRIC_INPUT_COLUMNS
+            .iter()
+            .map(|c| {
+                let i = names.iter().position(|n| n == c)?;
+                Some(trace.samples.iter().map(|s| s.columns()[i]).collect())
+            })
+            .collect();
         return Ok(FileColumns {
             values,
             origin: origin(Vec::new()),
@@ -372,13 +394,13 @@ pub fn trace_file(path: &Path) -> Result<std::path::PathBuf, AnyTraceError> {
     if !path.is_dir() {
         return Ok(path.to_path_buf());
     }
-    ["trace.csv", "trace.parquet"]
+    ["trace.csv", "trace.parquet", "trace.mcap"]
         .iter()
         .map(|f| path.join(f))
         .find(|p| p.is_file())
         .ok_or_else(|| AnyTraceError::Read {
             path: path.display().to_string(),
-            message: "a folder without trace.csv or trace.parquet".into(),
+            message: "a folder without trace.csv, trace.parquet or trace.mcap".into(),
         })
 }
 
