@@ -11,6 +11,8 @@
 
 #[path = "feasibility_plot.rs"]
 mod feasibility_plot;
+#[path = "readings/mod.rs"]
+mod readings;
 #[path = "report/mod.rs"]
 mod report;
 
@@ -40,6 +42,27 @@ pub struct PaperArgs {
     /// override must be valid for all of them.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
+    /// Also rerun the claims table under N readings of what the paper leaves unstated (drawn
+    /// from the readings file): claims-readings.json, its figure and a report section.
+    #[arg(long, value_name = "N")]
+    pub readings: Option<u64>,
+    /// The readings file (default: the shipped sweeps/paper-readings.toml).
+    #[arg(long, value_name = "FILE", requires = "readings")]
+    pub readings_file: Option<PathBuf>,
+    /// Worker threads of the readings and the runs (default: every core).
+    #[arg(long, requires = "readings")]
+    pub jobs: Option<usize>,
+    /// Run only the readings r with r mod N = I, into claims-readings-shard-I-of-N.json
+    /// (default: from the scheduler's environment, as `helictl sweep`).
+    #[arg(long, value_name = "I", requires = "readings")]
+    pub shard_index: Option<u64>,
+    /// The number of shards N.
+    #[arg(long, value_name = "N", requires = "readings")]
+    pub shard_count: Option<u64>,
+    /// Take the readings from these shards' partial files (or folders holding them) instead
+    /// of running them.
+    #[arg(long, value_name = "FILE_OR_DIR", num_args = 1.., requires = "readings")]
+    pub merge: Vec<PathBuf>,
 }
 
 /// File stem of the feasibility map's figure.
@@ -518,8 +541,17 @@ fn figure_plans(loaded: &[Loaded]) -> Vec<FigurePlan> {
 /// One run of `helictl paper`: its study, its job and its run key.
 type Task<'a> = (&'a Loaded, &'a Job, String);
 
-/// Runs `helictl paper`.
+/// Runs `helictl paper` (with `--readings`, also the claims over the readings).
 pub fn paper(a: &PaperArgs, quiet: bool) -> CliResult {
+    match a.readings {
+        None => main_paper(a, quiet, None),
+        Some(n) => readings::command(a, n, quiet),
+    }
+}
+
+/// The runs, figures, tables and report of `helictl paper`, with the readings section when
+/// it is given.
+fn main_paper(a: &PaperArgs, quiet: bool, readings: Option<&report::ReadingsSection>) -> CliResult {
     let start = Instant::now();
     let loaded: Vec<Loaded> = STUDIES
         .iter()
@@ -560,6 +592,9 @@ pub fn paper(a: &PaperArgs, quiet: bool) -> CliResult {
     for s in &a.sets {
         command.push_str(&format!(" --set {s}"));
     }
+    if let Some(n) = a.readings {
+        command.push_str(&format!(" --readings {n}"));
+    }
     let settle_band = loaded
         .first()
         .map(|l| l.scenario.metrics.settle_band)
@@ -571,6 +606,7 @@ pub fn paper(a: &PaperArgs, quiet: bool) -> CliResult {
         sections: &sections,
         settle_band,
         feasibility: Some(&map_figure),
+        readings,
     });
     write_atomic(&out.join("report.html"), html.as_bytes()).map_err(failed)?;
 

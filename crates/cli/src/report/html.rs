@@ -81,6 +81,25 @@ pub struct Report<'a> {
     pub settle_band: f64,
     /// The feasibility map of claim 6a, when it was drawn.
     pub feasibility: Option<&'a ReportFigure>,
+    /// The claims over the readings of the paper (`helictl paper --readings`).
+    pub readings: Option<&'a ReadingsSection>,
+}
+
+/// The section "How much each verdict depends on the reading" (`helictl paper --readings`):
+/// generated text, a table, one line per claim, the axes and the figure.
+pub struct ReadingsSection {
+    /// The summary paragraph.
+    pub summary: String,
+    /// The table's column headings.
+    pub head: Vec<String>,
+    /// The table's rows, one per claim.
+    pub rows: Vec<Vec<String>>,
+    /// One generated line per claim.
+    pub lines: Vec<String>,
+    /// One line per axis of the readings file: label, today's value, SPEC section, reason.
+    pub axes: Vec<String>,
+    /// The figure.
+    pub figure: ReportFigure,
 }
 
 const STYLE: &str = "body{font-family:sans-serif;max-width:1400px;margin:2em auto;padding:0 1em;\
@@ -222,6 +241,9 @@ pub fn html(rep: &Report) -> String {
     if let Some(f) = rep.feasibility {
         feasibility_figure(&mut h, f);
     }
+    if let Some(r) = rep.readings {
+        readings_section(&mut h, r);
+    }
     fixed_time_table(&mut h, rep);
     initial_conditions_table(&mut h, rep.rows);
     for s in rep.sections {
@@ -316,6 +338,56 @@ fn failing_claims(h: &mut String, claims: &[Claim]) {
                 esc(&c.id),
                 esc(c.why.as_deref().unwrap_or_default())
             );
+        }
+        h.push_str("</ul>\n");
+    }
+}
+
+/// The readings section: summary, table, figure, one line per claim and the axes.
+fn readings_section(h: &mut String, r: &ReadingsSection) {
+    h.push_str(
+        "<h2 id=\"readings\">How much each verdict depends on the reading of the paper</h2>\n",
+    );
+    let _ = writeln!(h, "<p>{}</p>", esc(&r.summary));
+    h.push_str("<table>\n<tr>");
+    for (i, c) in r.head.iter().enumerate() {
+        let class = if i == 0 || i >= 5 { " class=\"l\"" } else { "" };
+        let _ = write!(h, "<th{class}>{}</th>", esc(c));
+    }
+    h.push_str("</tr>\n");
+    for row in &r.rows {
+        h.push_str("<tr>");
+        for (i, c) in row.iter().enumerate() {
+            let class = match (i, c.as_str()) {
+                (4, "holds") => " class=\"ok\"",
+                (4, _) => " class=\"no\"",
+                (0, _) | (5.., _) => " class=\"l\"",
+                _ => "",
+            };
+            let _ = write!(h, "<td{class}>{}</td>", esc(c));
+        }
+        h.push_str("</tr>\n");
+    }
+    h.push_str("</table>\n");
+    let _ = writeln!(
+        h,
+        "<figure id=\"{}\"><img alt=\"{}\" src=\"data:image/png;base64,{}\">\
+         <figcaption>{} ({}.png, {}.svg; every reading in {}.json)</figcaption></figure>",
+        esc(&r.figure.stem),
+        esc(&r.figure.caption),
+        base64(&r.figure.png),
+        esc(&r.figure.caption),
+        esc(&r.figure.stem),
+        esc(&r.figure.stem),
+        esc(&r.figure.stem)
+    );
+    for (title, items) in [
+        ("Per claim", &r.lines),
+        ("The choices (axes of the readings file)", &r.axes),
+    ] {
+        let _ = writeln!(h, "<h3>{}</h3>\n<ul>", esc(title));
+        for l in items {
+            let _ = writeln!(h, "<li>{}</li>", esc(l));
         }
         h.push_str("</ul>\n");
     }

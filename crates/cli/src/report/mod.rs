@@ -20,7 +20,7 @@ mod text;
 
 pub use claims::{Claim, claims};
 pub use feasibility::{Cell, FeasibilityMap, Start};
-pub use html::{Report, ReportFigure, ReportSection, html};
+pub use html::{ReadingsSection, Report, ReportFigure, ReportSection, html};
 pub use rows::{MetricsRow, ScenarioFacts, constraint_text};
 pub use text::{claims_markdown, claims_text};
 

@@ -16,6 +16,30 @@ pub struct GridAxis {
     pub values: Vec<Value>,
     /// Length of the vector values, `None` for scalars.
     pub width: Option<usize>,
+    /// Where it applies and why it is swept.
+    pub scope: AxisScope,
+}
+
+/// What an axis may say besides its values: the scenarios it applies to and why it is
+/// swept. `helictl sweep` runs one scenario, so there an axis' `scenarios` must list it;
+/// `helictl paper --readings` runs several and applies each axis to the listed ones.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct AxisScope {
+    /// The scenarios the axis applies to, by name (`None`: every scenario).
+    pub scenarios: Option<Vec<String>>,
+    /// One line saying why the value is swept (`reason = "..."`).
+    pub reason: Option<String>,
+    /// Where today's value is chosen, e.g. `SPEC §5` (`spec = "..."`).
+    pub spec: Option<String>,
+}
+
+impl AxisScope {
+    /// Whether the axis applies to scenario `name`.
+    pub fn applies_to(&self, name: &str) -> bool {
+        self.scenarios
+            .as_ref()
+            .is_none_or(|list| list.iter().any(|s| s == name))
+    }
 }
 
 /// The distribution of one `[[random]]` axis, per component.
@@ -42,6 +66,11 @@ pub enum Distribution {
         /// Relative half-widths (≥ 0).
         rel: Vec<Real>,
     },
+    /// One of `values`, each with probability 1/n (`dist = "choice"`): a set of readings.
+    Choice {
+        /// The values, of one shape.
+        values: Vec<Value>,
+    },
 }
 
 /// One `[[random]]` axis.
@@ -53,11 +82,18 @@ pub struct RandomAxis {
     pub dist: Distribution,
     /// Length of the vector value, `None` for a scalar.
     pub width: Option<usize>,
+    /// Where it applies and why it is swept.
+    pub scope: AxisScope,
 }
 
 impl RandomAxis {
     fn draw(&self, rng: &mut ChaCha8Rng) -> Value {
         let unit = |rng: &mut ChaCha8Rng| (rng.next_u64() >> 11) as Real / (1u64 << 53) as Real;
+        if let Distribution::Choice { values } = &self.dist {
+            // One number per draw, whatever the values' shape.
+            let k = ((unit(rng) * values.len() as Real) as usize).min(values.len() - 1);
+            return values[k].clone();
+        }
         let n = self.width.unwrap_or(1);
         let xs: Vec<Real> = (0..n)
             .map(|i| match &self.dist {
@@ -72,6 +108,7 @@ impl RandomAxis {
                 Distribution::Scale { base, rel } => {
                     base[i] * (1.0 + rel[i] * (2.0 * unit(rng) - 1.0))
                 }
+                Distribution::Choice { .. } => unreachable!("a choice is drawn whole above"),
             })
             .collect();
         match self.width {
@@ -92,8 +129,8 @@ pub fn draw_rng(seed: u64, draw: u64) -> ChaCha8Rng {
 }
 
 /// Looks up a `--set` key path in a resolved scenario table (`controller.NAME.key` by name,
-/// kind or index, as [`set_path`] does).
-pub(super) fn get_path<'a>(table: &'a Table, path: &str) -> Option<&'a Value> {
+/// kind or index, as `helictl_scenario::set_path` does).
+pub fn get_path<'a>(table: &'a Table, path: &str) -> Option<&'a Value> {
     let parts: Vec<&str> = path.split('.').collect();
     let mut cur = table;
     let mut i = 0;

@@ -7,7 +7,7 @@ use serde::Deserialize;
 use sha2::{Digest, Sha256};
 use toml::{Table, Value};
 
-use super::axes::{Distribution, GridAxis, RandomAxis, get_path, numbers};
+use super::axes::{AxisScope, Distribution, GridAxis, RandomAxis, get_path, numbers};
 use super::row::{fmt_real, toml_inline};
 use super::{Sweep, SweepError};
 use helictl_scenario::{Scenario, ScenarioError, parse_value, read_source, set_path};
@@ -41,6 +41,12 @@ struct RawSweep {
 struct RawGrid {
     key: String,
     values: Vec<Value>,
+    #[serde(default)]
+    scenarios: Option<Vec<String>>,
+    #[serde(default)]
+    reason: Option<String>,
+    #[serde(default)]
+    spec: Option<String>,
 }
 
 #[derive(Deserialize)]
@@ -55,6 +61,7 @@ enum DistKind {
     Uniform,
     Normal,
     Scale,
+    Choice,
 }
 
 #[derive(Deserialize, Clone, Debug)]
@@ -89,6 +96,14 @@ struct RawRandom {
     mean: Option<OneOrMany>,
     std: Option<OneOrMany>,
     rel: Option<OneOrMany>,
+    #[serde(default)]
+    values: Option<Vec<Value>>,
+    #[serde(default)]
+    scenarios: Option<Vec<String>>,
+    #[serde(default)]
+    reason: Option<String>,
+    #[serde(default)]
+    spec: Option<String>,
 }
 
 fn sha256_hex(bytes: &[u8]) -> String {
@@ -298,21 +313,38 @@ fn check_controllers(
     Ok(list)
 }
 
-/// The keys swept so far: a key may be swept once, and not be one the case sets.
+/// The keys swept so far, with the scenarios each axis applies to: a key may be swept once
+/// per scenario (twice only by axes whose `scenarios` lists are disjoint), and not be one the
+/// case sets.
 struct SweptKeys<'a> {
-    keys: Vec<String>,
+    keys: Vec<(String, Option<Vec<String>>)>,
     case_keys: Vec<String>,
     case: &'a str,
 }
 
 impl SweptKeys<'_> {
-    /// Claims `key` for the axis whose key field is `field`.
-    fn claim(&mut self, field: String, key: &str) -> Result<(), SweepError> {
+    /// Claims `key` for the axis whose key field is `field`, applying to `scenarios`
+    /// (`None`: every scenario).
+    fn claim(
+        &mut self,
+        field: String,
+        key: &str,
+        scenarios: Option<&[String]>,
+    ) -> Result<(), SweepError> {
         if key.trim().is_empty() {
             return Err(invalid(field, "empty key".into()));
         }
-        if self.keys.iter().any(|k| k == key) {
-            return Err(invalid(field, format!("key `{key}` is swept twice")));
+        let overlap = |other: &Option<Vec<String>>| match (scenarios, other) {
+            (Some(a), Some(b)) => a.iter().any(|s| b.contains(s)),
+            _ => true,
+        };
+        if self.keys.iter().any(|(k, s)| k == key && overlap(s)) {
+            return Err(invalid(
+                field,
+                format!(
+                    "key `{key}` is swept twice (two axes of one key need disjoint `scenarios` lists)"
+                ),
+            ));
         }
         if self.case_keys.iter().any(|k| k == key) {
             return Err(invalid(
@@ -323,36 +355,82 @@ impl SweptKeys<'_> {
                 ),
             ));
         }
-        self.keys.push(key.to_string());
+        self.keys
+            .push((key.to_string(), scenarios.map(<[String]>::to_vec)));
         Ok(())
     }
 }
 
-/// `[[grid]]` number `i`: a claimed key and a non-empty list of values of one shape.
-fn grid_axis(i: usize, g: RawGrid, keys: &mut SweptKeys) -> Result<GridAxis, SweepError> {
-    keys.claim(format!("grid[{i}].key"), &g.key)?;
-    if g.values.is_empty() {
+/// An axis' `scenarios`, `reason` and `spec`, the list checked: not empty, no empty or
+/// repeated name; `field` names the axis, e.g. `random[2]`.
+fn scope(
+    field: &str,
+    scenarios: Option<Vec<String>>,
+    reason: Option<String>,
+    spec: Option<String>,
+) -> Result<AxisScope, SweepError> {
+    if let Some(list) = &scenarios {
+        if list.is_empty() {
+            return Err(invalid(
+                format!("{field}.scenarios"),
+                "empty list; omit the key for an axis of every scenario".into(),
+            ));
+        }
+        for (j, name) in list.iter().enumerate() {
+            if name.trim().is_empty() {
+                return Err(invalid(
+                    format!("{field}.scenarios[{j}]"),
+                    "empty name; give a scenario name".into(),
+                ));
+            }
+            if list[..j].contains(name) {
+                return Err(invalid(
+                    format!("{field}.scenarios[{j}]"),
+                    format!("`{name}` is listed twice"),
+                ));
+            }
+        }
+    }
+    Ok(AxisScope {
+        scenarios,
+        reason,
+        spec,
+    })
+}
+
+/// The width of a list of TOML values of one shape (`None`: scalars), or the error naming
+/// the first value of another shape; `field` names the list, `key` the axis' key.
+fn values_width(field: &str, key: &str, values: &[Value]) -> Result<Option<usize>, SweepError> {
+    if values.is_empty() {
         return Err(invalid(
-            format!("grid[{i}].values"),
+            field.to_string(),
             "empty list; give at least one value".into(),
         ));
     }
     let shape = |v: &Value| v.as_array().map(Vec::len);
-    let width = shape(&g.values[0]);
-    if let Some(j) = g.values.iter().position(|v| shape(v) != width) {
+    let width = shape(&values[0]);
+    if let Some(j) = values.iter().position(|v| shape(v) != width) {
         return Err(invalid(
-            format!("grid[{i}].values[{j}]"),
+            format!("{field}[{j}]"),
             format!(
-                "values of `{}` must all be scalars or all arrays of the same length (value 0 is {})",
-                g.key,
+                "values of `{key}` must all be scalars or all arrays of the same length (value 0 is {})",
                 width.map_or("a scalar".into(), |n| format!("an array of {n}"))
             ),
         ));
     }
+    Ok(width)
+}
+
+/// `[[grid]]` number `i`: a claimed key and a non-empty list of values of one shape.
+fn grid_axis(i: usize, g: RawGrid, keys: &mut SweptKeys) -> Result<GridAxis, SweepError> {
+    let scope = scope(&format!("grid[{i}]"), g.scenarios, g.reason, g.spec)?;
+    keys.claim(format!("grid[{i}].key"), &g.key, scope.scenarios.as_deref())?;
+    let width = values_width(&format!("grid[{i}].values"), &g.key, &g.values)?;
     Ok(GridAxis {
         key: g.key,
         values: g.values,
         width,
+        scope,
     })
 }
 
@@ -382,8 +460,25 @@ fn random_axis(
     keys: &mut SweptKeys,
 ) -> Result<RandomAxis, SweepError> {
     let field = |name: &str| format!("random[{i}].{name}");
-    keys.claim(field("key"), &r.key)?;
+    let scope = scope(
+        &format!("random[{i}]"),
+        r.scenarios.clone(),
+        r.reason.clone(),
+        r.spec.clone(),
+    )?;
+    keys.claim(field("key"), &r.key, scope.scenarios.as_deref())?;
     let params = r.check_params(&field)?;
+    if let Some(values) = &r.values {
+        let width = values_width(&field("values"), &r.key, values)?;
+        return Ok(RandomAxis {
+            key: r.key,
+            dist: Distribution::Choice {
+                values: values.clone(),
+            },
+            width,
+            scope,
+        });
+    }
     let base_value = match r.dist {
         DistKind::Scale => Some(scale_base(&r.key, resolved, &field)?),
         _ => None,
@@ -394,6 +489,7 @@ fn random_axis(
         key: r.key,
         dist,
         width,
+        scope,
     })
 }
 
@@ -445,8 +541,28 @@ impl RawRandom {
             DistKind::Uniform => &["low", "high"],
             DistKind::Normal => &["mean", "std"],
             DistKind::Scale => &["rel"],
+            DistKind::Choice => &[],
         };
         let dist_name = self.dist_name();
+        match (self.dist, &self.values) {
+            (DistKind::Choice, None) => {
+                return Err(invalid(
+                    field("values"),
+                    "missing: dist = \"choice\" needs values = [...]".into(),
+                ));
+            }
+            (DistKind::Choice, Some(_)) => {}
+            (_, Some(_)) => {
+                return Err(invalid(
+                    field("values"),
+                    format!(
+                        "not a parameter of dist = \"{dist_name}\" (it takes {}); values = [...] is for dist = \"choice\"",
+                        wanted.join(", ")
+                    ),
+                ));
+            }
+            (_, None) => {}
+        }
         for (name, v) in &present {
             if v.is_some() && !wanted.contains(name) {
                 return Err(invalid(
@@ -559,6 +675,9 @@ impl RawRandom {
                     std,
                 }
             }
+            DistKind::Choice => Distribution::Choice {
+                values: self.values.clone().unwrap_or_default(),
+            },
             DistKind::Scale => {
                 let rel = get(&self.rel);
                 non_negative("rel", &rel)?;

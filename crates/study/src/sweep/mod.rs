@@ -106,7 +106,7 @@ use toml::{Table, Value};
 
 use helictl_scenario::{Scenario, ScenarioError, set_path};
 
-pub use axes::{Distribution, GridAxis, RandomAxis, draw_rng};
+pub use axes::{AxisScope, Distribution, GridAxis, RandomAxis, draw_rng, get_path};
 pub use execute::{DoneHook, REORDER_WINDOW, RunList, Selection, TraceSink, execute, execute_list};
 use helictl_sim::run::Summary;
 pub use row::{METRIC_COLUMNS, RUN_METRICS, fmt_real, metric_cells, toml_inline, value_cell};
@@ -350,6 +350,30 @@ impl Sweep {
         Ok(s)
     }
 
+    /// Every axis applies to the one scenario a sweep runs (`name`): an axis whose
+    /// `scenarios` leaves it out is an error (such lists are for `helictl paper --readings`).
+    fn check_scopes(&self, name: &str) -> Result<(), SweepError> {
+        let scopes = self
+            .grid
+            .iter()
+            .map(|a| ("grid", &a.scope))
+            .enumerate()
+            .chain(self.random.iter().map(|a| ("random", &a.scope)).enumerate());
+        for (i, (kind, scope)) in scopes {
+            if let Some(list) = scope.scenarios.as_ref().filter(|_| !scope.applies_to(name)) {
+                return Err(SweepError::Invalid {
+                    field: format!("{kind}[{i}].scenarios"),
+                    message: format!(
+                        "[{}] leaves out `{name}`, the one scenario this sweep runs; list it or \
+                         drop the axis (several scenarios are for `helictl paper --readings`)",
+                        list.join(", ")
+                    ),
+                });
+            }
+        }
+        Ok(())
+    }
+
     /// The pre-flight check: the base scenario validates (an infeasible start is let through,
     /// since the swept values may move it), run 0 and every single grid value parse.
     pub fn check(&self) -> Result<(), SweepError> {
@@ -365,6 +389,7 @@ impl Sweep {
             Ok(()) | Err(ScenarioError::InfeasibleStart { .. }) => {}
             Err(e) => return Err(ctx("base scenario".into())(e)),
         }
+        self.check_scopes(&base.name)?;
         if self.total == 0 {
             return Ok(());
         }
