@@ -26,7 +26,18 @@ pub fn wilson(k: u64, n: u64) -> [f64; 2] {
     let z2 = Z95 * Z95;
     let centre = (p + z2 / (2.0 * n)) / (1.0 + z2 / n);
     let half = Z95 / (1.0 + z2 / n) * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt();
-    [(centre - half).max(0.0), (centre + half).min(1.0)]
+    // At k = 0 and k = n the bound is exactly 0 or 1; rounding would leave 1e-18 off it.
+    let lo = if k == 0.0 {
+        0.0
+    } else {
+        (centre - half).max(0.0)
+    };
+    let hi = if k == n {
+        1.0
+    } else {
+        (centre + half).min(1.0)
+    };
+    [lo, hi]
 }
 
 /// One side of a split: which readings, how many, how many hold.
@@ -193,14 +204,14 @@ mod tests {
     fn wilson_matches_known_intervals() {
         let [lo, hi] = wilson(32, 64);
         assert!(
-            (lo - 0.3803).abs() < 1e-4 && (hi - 0.6197).abs() < 1e-4,
+            (lo - 0.3810).abs() < 1e-4 && (hi - 0.6190).abs() < 1e-4,
             "{lo} {hi}"
         );
         let [lo, hi] = wilson(0, 64);
         assert_eq!(lo, 0.0);
-        assert!((hi - 0.05646).abs() < 1e-4, "{hi}");
+        assert!((hi - 0.05662).abs() < 1e-4, "{hi}");
         let [lo, hi] = wilson(64, 64);
-        assert!((lo - 0.94354).abs() < 1e-4 && hi == 1.0, "{lo}");
+        assert!((lo - 0.94338).abs() < 1e-4 && hi == 1.0, "{lo}");
         assert_eq!(wilson(0, 0), [0.0, 1.0]);
     }
 
