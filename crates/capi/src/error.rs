@@ -141,6 +141,9 @@ impl From<ScenarioError> for Error {
             ScenarioError::TooManySteps { .. } => Some("sim.duration".into()),
             ScenarioError::BadOverride { arg, .. } => Some(arg.clone()),
             ScenarioError::UnknownController { .. } => Some("controller".into()),
+            ScenarioError::Plugin { controller, .. } | ScenarioError::Custom { controller, .. } => {
+                Some(format!("controller.{controller}"))
+            }
         };
         Error {
             code: HelictlStatus::ErrInput,

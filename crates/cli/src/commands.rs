@@ -360,8 +360,10 @@ pub fn cmd_check(spec: &str, sets: &[String]) -> CliResult {
         );
     }
     for c in &s.controllers {
-        if let helictl_core::controller::ControllerParams::Proposed(p)
-        | helictl_core::controller::ControllerParams::ProposedUnconstrained(p) = &c.params
+        if let Some(
+            helictl_core::controller::ControllerParams::Proposed(p)
+            | helictl_core::controller::ControllerParams::ProposedUnconstrained(p),
+        ) = c.params()
         {
             println!(
                 "  {}: fixed-time bound T_max = {:.3} s (Eq. 57, ε' = {})",

@@ -13,7 +13,6 @@ use anyhow::anyhow;
 use clap::{Args, Subcommand, ValueEnum};
 use helictl_control::sensor::SensorKind;
 use helictl_control::trace::Trace;
-use helictl_core::controller::Controller;
 use helictl_rig::faults::FaultConfig;
 use helictl_rig::protocol::Encoding;
 use helictl_rig::realtime::{self, RealtimeReport};

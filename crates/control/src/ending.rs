@@ -20,6 +20,33 @@ pub struct NonFinite {
     pub variable: String,
 }
 
+/// A controller that is not built in failed at a step: its `step` reported a fault
+/// ([`Controller::fault`](helictl_core::controller::Controller::fault): a plugin's non-zero
+/// return, a callback's exception) or returned a non-finite command. The step's command is
+/// discarded.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("controller {controller} failed at t = {t} s: {message}")]
+pub struct ControllerFault {
+    /// Sample time of the failed step (s).
+    pub t: Real,
+    /// Who failed, as the control path labels it (`` `my-pd` (plugin mypd, …) ``).
+    pub controller: String,
+    /// What failed.
+    pub message: String,
+}
+
+/// Why a control step was not taken: a non-finite measurement or built-in command, or a
+/// fault of a user's controller.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum StepError {
+    /// A non-finite measurement, or a built-in's non-finite command.
+    #[error(transparent)]
+    NonFinite(#[from] NonFinite),
+    /// A user's controller failed.
+    #[error(transparent)]
+    Controller(#[from] ControllerFault),
+}
+
 /// Why a real-time run was stopped before its end.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum StopCause {
@@ -83,6 +110,15 @@ pub enum Termination {
         /// Why (`interrupted`, `safety:pitch`, … in `summary.json`).
         cause: StopCause,
     },
+    /// A user's controller failed (see [`ControllerFault`]).
+    Controller {
+        /// Sample time of the failed step (s).
+        t: Real,
+        /// Who failed.
+        controller: String,
+        /// What failed.
+        message: String,
+    },
     /// The integrator failed (step size underflow, too many steps).
     Integrator {
         /// Sample time at which it failed (s).
@@ -101,6 +137,25 @@ impl From<NonFinite> for Termination {
     }
 }
 
+impl From<ControllerFault> for Termination {
+    fn from(e: ControllerFault) -> Self {
+        Termination::Controller {
+            t: e.t,
+            controller: e.controller,
+            message: e.message,
+        }
+    }
+}
+
+impl From<StepError> for Termination {
+    fn from(e: StepError) -> Self {
+        match e {
+            StepError::NonFinite(e) => e.into(),
+            StepError::Controller(e) => e.into(),
+        }
+    }
+}
+
 impl Termination {
     /// Whether the run computed every sample.
     pub fn is_complete(&self) -> bool {
@@ -113,6 +168,7 @@ impl Termination {
         match self {
             Termination::Completed => "completed".into(),
             Termination::NonFinite { .. } => "non-finite".into(),
+            Termination::Controller { .. } => "controller".into(),
             Termination::Stopped { cause, .. } => cause.name(),
             Termination::Integrator { .. } => "integrator".into(),
         }
@@ -134,12 +190,13 @@ impl Termination {
             Termination::Integrator { t, message } => {
                 format!("integrator failed at t = {t} s: {message}")
             }
+            Termination::Controller { .. } => self.to_string(),
             other => other.name(),
         }
     }
 
     /// The exit code of the process that ran it: 0 completed, 1 a failure (a failed rig
-    /// call, the integrator), 3 stopped by the supervisor, the rig, a signal or a
+    /// call, the integrator, a user's controller), 3 stopped by the supervisor, the rig, a signal or a
     /// non-finite number.
     pub fn exit_code(&self) -> i32 {
         match self {
@@ -148,7 +205,8 @@ impl Termination {
                 cause: StopCause::Failed(_),
                 ..
             }
-            | Termination::Integrator { .. } => 1,
+            | Termination::Integrator { .. }
+            | Termination::Controller { .. } => 1,
             _ => 3,
         }
     }
@@ -165,6 +223,11 @@ impl fmt::Display for Termination {
             Termination::Integrator { t, message } => {
                 write!(f, "integrator failed at t = {t} s: {message}")
             }
+            Termination::Controller {
+                t,
+                controller,
+                message,
+            } => write!(f, "controller {controller} failed at t = {t} s: {message}"),
         }
     }
 }

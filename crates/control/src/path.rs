@@ -12,18 +12,25 @@
 //! measurement or command is reported ([`NonFinite`], with its variable and time) where it
 //! arises, never repaired, and the controller is not stepped on a broken measurement.
 //!
+//! The controller is a [`LoopController`]: a built-in (static dispatch, the hot path
+//! unchanged) or a user's own `Box<dyn Controller + Send>` (a Rust type, a C plugin, a
+//! binding's object), which takes the same step: the same measurement, reference, dither,
+//! stage and actuator chain. A user's controller that reports a fault or returns a
+//! non-finite command ends the run with a [`ControllerFault`] naming it and `t`.
+//!
 //! Where no command is computed at a sample (a flight's stop ramp), [`ControlPath::hold`]
 //! sends the stage's voltage through the actuator chain and samples the reference and c(t)
 //! as a step does.
 
 use helictl_core::Real;
+use helictl_core::Vec2;
 use helictl_core::constraint::Constraint;
 use helictl_core::controller::{AnyController, Controller, Diagnostics};
 use helictl_core::plant::State;
 use helictl_core::quantizer::{ActuatorChain, LevelCodec};
 use helictl_core::reference::{RefSample, Reference};
 
-use crate::ending::NonFinite;
+use crate::ending::{ControllerFault, NonFinite, StepError};
 use crate::excitation::Excitation;
 use crate::sensor::{EncoderModel, Sensor};
 
@@ -92,9 +99,103 @@ impl Step {
     }
 }
 
+/// The controller of a control path: one of the built-ins, or a user's.
+pub enum LoopController {
+    /// A built-in, statically dispatched (boxed: the NN controllers hold fixed-size
+    /// buffers).
+    BuiltIn(Box<AnyController>),
+    /// A user's controller: any [`Controller`] that may move between threads.
+    Custom {
+        /// How errors name it, e.g. `` `my-pd` (plugin mypd, /path/libmypd.so) ``.
+        label: String,
+        /// The controller.
+        controller: Box<dyn Controller + Send>,
+    },
+}
+
+impl LoopController {
+    /// A user's controller, named `label` in errors.
+    pub fn custom(label: impl Into<String>, controller: Box<dyn Controller + Send>) -> Self {
+        LoopController::Custom {
+            label: label.into(),
+            controller,
+        }
+    }
+
+    /// The built-in controller, if it is one.
+    pub fn built_in(&self) -> Option<&AnyController> {
+        match self {
+            LoopController::BuiltIn(c) => Some(c),
+            LoopController::Custom { .. } => None,
+        }
+    }
+
+    /// The controller's diagnostics after its last step ([`Diagnostics::unavailable`] for a
+    /// user's controller that has none).
+    #[inline]
+    pub fn diagnostics(&self) -> Diagnostics {
+        match self {
+            LoopController::BuiltIn(c) => c.diagnostics(),
+            LoopController::Custom { controller, .. } => controller.diagnostics(),
+        }
+    }
+
+    /// Back to the initial state.
+    pub fn reset(&mut self) {
+        match self {
+            LoopController::BuiltIn(c) => c.reset(),
+            LoopController::Custom { controller, .. } => controller.reset(),
+        }
+    }
+}
+
+impl core::fmt::Debug for LoopController {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            LoopController::BuiltIn(c) => f.debug_tuple("BuiltIn").field(c).finish(),
+            LoopController::Custom { label, .. } => {
+                f.debug_struct("Custom").field("label", label).finish()
+            }
+        }
+    }
+}
+
+impl From<AnyController> for LoopController {
+    fn from(c: AnyController) -> Self {
+        LoopController::BuiltIn(Box::new(c))
+    }
+}
+
+/// A user's controller's step, its fault and a non-finite command reported with its label.
+#[inline]
+fn custom_step(
+    label: &str,
+    controller: &mut (dyn Controller + Send),
+    t: Real,
+    y: &State,
+    r: &RefSample,
+) -> Result<Vec2, ControllerFault> {
+    let u = controller.step(t, y, r);
+    let fault = |message: String| ControllerFault {
+        t,
+        controller: label.to_string(),
+        message,
+    };
+    if let Some(m) = controller.fault() {
+        return Err(fault(m.to_string()));
+    }
+    if let Some(i) = (0..2).find(|&i| !u[i].is_finite()) {
+        return Err(fault(format!(
+            "it returned a non-finite command u[{i}] = {}",
+            u[i]
+        )));
+    }
+    Ok(u)
+}
+
 /// The controller side of one closed loop: sensor model, reference, controller and
 /// actuator chain of one scenario's controller.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct ControlPath {
     /// The offline sensor (ideal, or the simulated encoder with its model).
     pub sensor: Sensor,
@@ -102,8 +203,8 @@ pub struct ControlPath {
     pub encoder_model: EncoderModel,
     /// q_d(t).
     pub reference: Reference,
-    /// The controller (boxed: the NN controllers hold fixed-size buffers).
-    pub controller: Box<AnyController>,
+    /// The controller: a built-in or a user's.
+    pub controller: LoopController,
     /// Saturation and quantizers.
     pub actuator: ActuatorChain,
     /// c(t) of Eq. 28, recorded in traces.
@@ -134,7 +235,8 @@ impl ControlPath {
     /// `t`, or `reference` from a driver that computes `q_d` itself), the controller's
     /// `u_cmd` (its adaptive states advance by one sample period), the dither, `stage`, and
     /// the actuator chain. A non-finite measurement is reported before the controller
-    /// runs, a non-finite `u_cmd` after it; neither reaches the actuator chain.
+    /// runs, a non-finite `u_cmd` after it; neither reaches the actuator chain. A user's
+    /// controller's fault or non-finite command is a [`StepError::Controller`].
     #[inline]
     pub fn step<S: CommandStage + ?Sized>(
         &mut self,
@@ -142,7 +244,7 @@ impl ControlPath {
         y: &State,
         reference: Option<&RefSample>,
         stage: &mut S,
-    ) -> Result<Step, NonFinite> {
+    ) -> Result<Step, StepError> {
         // A measurement is checked where it enters: the controllers map non-finite values to
         // finite commands, which must not hide a broken sensor.
         let m = [y.q1[0], y.q1[1], y.q2[0], y.q2[1]];
@@ -150,20 +252,30 @@ impl ControlPath {
             return Err(NonFinite {
                 t,
                 variable: format!("measurement[{i}]"),
-            });
+            }
+            .into());
         }
         let r = match reference {
             Some(r) => *r,
             None => self.reference.sample(t),
         };
-        let u = self.controller.step(t, y, &r);
-        if let Some(i) = (0..2).find(|&i| !u[i].is_finite()) {
-            return Err(NonFinite {
-                t,
-                variable: format!("u_cmd[{i}]"),
-            });
-        }
-        let diagnostics = self.controller.diagnostics();
+        let (u, diagnostics) = match &mut self.controller {
+            LoopController::BuiltIn(c) => {
+                let u = c.step(t, y, &r);
+                if let Some(i) = (0..2).find(|&i| !u[i].is_finite()) {
+                    return Err(NonFinite {
+                        t,
+                        variable: format!("u_cmd[{i}]"),
+                    }
+                    .into());
+                }
+                (u, c.diagnostics())
+            }
+            LoopController::Custom { label, controller } => {
+                let u = custom_step(label, controller.as_mut(), t, y, &r)?;
+                (u, controller.diagnostics())
+            }
+        };
         let c = diagnostics.c.unwrap_or_else(|| self.constraint.c(t));
         let u_cmd = self.excite(t, [u[0], u[1]]);
         let v_app = self.actuate(stage.apply(t, u_cmd));

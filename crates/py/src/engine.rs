@@ -117,6 +117,9 @@ pub fn field_of(e: &ScenarioError) -> Option<String> {
         ScenarioError::TooManySteps { .. } => "sim.duration".into(),
         ScenarioError::BadOverride { arg, .. } => arg.clone(),
         ScenarioError::UnknownController { .. } => "controller".into(),
+        ScenarioError::Plugin { controller, .. } | ScenarioError::Custom { controller, .. } => {
+            format!("controller.{controller}")
+        }
     })
 }
 
@@ -312,7 +315,7 @@ impl Plant {
 
 /// One scenario's controller behind the control path every driver uses
 /// ([`ControlPath`]): reference, controller and actuator chain.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct Controller {
     /// The control path.
     pub path: ControlPath,

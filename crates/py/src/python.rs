@@ -348,7 +348,7 @@ impl PyController {
     /// The controller's kind (`proposed`, `pd`, `finite-time`, …).
     #[getter]
     fn kind(&self) -> &'static str {
-        self.inner.scenario.controllers[0].params.kind_name()
+        self.inner.scenario.controllers[0].kind_name()
     }
 
     /// The resolved scenario (TOML) the controller was made from.

@@ -2,13 +2,13 @@
 //! place where scenario sections become a [`ControlPath`] and a [`TruePlant`].
 
 use helictl_control::excitation::Excitation;
-use helictl_control::path::ControlPath;
+use helictl_control::path::{ControlPath, LoopController};
 use helictl_control::sensor::{EncoderModel, Sensor};
 use helictl_control::uncertainty::TruePlant;
 use helictl_core::controller::AnyController;
 use helictl_core::quantizer::{ActuatorChain, LevelCodec};
 
-use crate::{ControllerEntry, Scenario, ScenarioError};
+use crate::{ControllerEntry, ControllerSpec, Scenario, ScenarioError};
 
 impl Scenario {
     /// The control path (SPEC §6 steps 1–3) of controller `entry` of this validated
@@ -17,10 +17,21 @@ impl Scenario {
     pub fn control_path(&self, entry: &ControllerEntry) -> Result<ControlPath, ScenarioError> {
         let scenario = self;
         let ctx = scenario.controller_context();
-        let controller =
-            Box::new(AnyController::new(&entry.params, &ctx).map_err(|e| {
-                ScenarioError::from_param(&format!("controller.{}", entry.name), e)
-            })?);
+        let controller = match &entry.spec {
+            ControllerSpec::BuiltIn(params) => {
+                LoopController::BuiltIn(Box::new(AnyController::new(params, &ctx).map_err(
+                    |e| ScenarioError::from_param(&format!("controller.{}", entry.name), e),
+                )?))
+            }
+            ControllerSpec::Plugin(spec) => {
+                let (c, label) = scenario.plugin_controller(&entry.name, spec)?;
+                LoopController::custom(label, Box::new(c))
+            }
+            ControllerSpec::Custom(factory) => {
+                let (controller, label) = scenario.custom_controller(&entry.name, factory)?;
+                LoopController::Custom { label, controller }
+            }
+        };
         let actuator = ActuatorChain::new(scenario.v_max(), &scenario.quantizer).map_err(|e| {
             let section = if e.field() == "v_max" {
                 "actuator"
@@ -100,9 +111,12 @@ mod tests {
                 } else {
                     Real::INFINITY
                 };
-                let e = p
+                let helictl_control::ending::StepError::NonFinite(e) = p
                     .step(0.25, &State::from_array(m), None, &mut Unchanged)
-                    .unwrap_err();
+                    .unwrap_err()
+                else {
+                    panic!("a measurement is non-finite")
+                };
                 assert_eq!(e.variable, format!("measurement[{i}]"), "{}", entry.name);
                 assert_eq!(e.t, 0.25);
                 assert_eq!(

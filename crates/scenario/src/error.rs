@@ -91,6 +91,22 @@ pub enum ScenarioError {
         /// Why.
         reason: String,
     },
+    /// A plugin controller's library could not be loaded, or its `create` failed.
+    #[error("controller.{controller}: {message}")]
+    Plugin {
+        /// The controller's name.
+        controller: String,
+        /// What the loader or the plugin said (the library, and `create`'s `err` text).
+        message: String,
+    },
+    /// A user's controller factory failed.
+    #[error("controller.{controller}: the custom controller's factory failed: {message}")]
+    Custom {
+        /// The controller's name.
+        controller: String,
+        /// The factory's message.
+        message: String,
+    },
     /// No such controller in the scenario.
     #[error("no controller named `{name}` in scenario `{scenario}` (it has: {available})")]
     UnknownController {

@@ -15,18 +15,23 @@
 #![warn(missing_docs)]
 
 mod control_path;
+mod controllers;
 mod error;
 mod overrides;
 mod safety;
 mod sections;
 
+pub use controllers::{
+    ControllerEntry, ControllerSpec, CustomFactory, FactoryResult, PluginSpec,
+    resolve_plugin_libraries,
+};
 pub use error::ScenarioError;
 pub use helictl_control::excitation::{Excitation, ExcitationConfig, MAX_DITHER_TERMS};
 pub use overrides::{MAX_SCENARIO_BYTES, parse_value, read_capped, read_source, set_path};
 pub use safety::SafetyConfig;
 pub use sections::{
-    ActuatorConfig, Case, ControllerEntry, Initial, IntegratorKind, MetricsSettings, PlantConfig,
-    SimConfig, TruePlantConfig,
+    ActuatorConfig, Case, Initial, IntegratorKind, MetricsSettings, PlantConfig, SimConfig,
+    TruePlantConfig,
 };
 
 use helictl_core::Real;
@@ -157,9 +162,15 @@ pub struct Scenario {
 
 impl Scenario {
     /// Loads `spec` (file path or preset name) and applies `overrides` (`key.path=value`).
+    /// A plugin's relative `library` in a file is relative to the file's folder; in an
+    /// override, to the working directory.
     pub fn load(spec: &str, overrides: &[String]) -> Result<Scenario, ScenarioError> {
         let (text, source) = read_source(spec)?;
-        Scenario::from_toml(&text, &source, overrides)
+        let path = std::path::Path::new(spec);
+        let dir = path
+            .is_file()
+            .then(|| path.parent().unwrap_or(std::path::Path::new("")));
+        Scenario::from_toml_in(&text, &source, dir, overrides)
     }
 
     /// Parses TOML text (`source_name` is used in messages) and applies `overrides`.
@@ -168,12 +179,27 @@ impl Scenario {
         source_name: &str,
         overrides: &[String],
     ) -> Result<Scenario, ScenarioError> {
+        Scenario::from_toml_in(text, source_name, None, overrides)
+    }
+
+    /// [`from_toml`](Self::from_toml) of a file in folder `dir`: a plugin's relative
+    /// `library` is taken relative to it ([`resolve_plugin_libraries`]) before `overrides`
+    /// apply.
+    pub fn from_toml_in(
+        text: &str,
+        source_name: &str,
+        dir: Option<&std::path::Path>,
+        overrides: &[String],
+    ) -> Result<Scenario, ScenarioError> {
         let mut table: Table =
             text.parse()
                 .map_err(|e: toml::de::Error| ScenarioError::Syntax {
                     source_name: source_name.to_string(),
                     message: e.to_string().trim_end().to_string(),
                 })?;
+        if let Some(dir) = dir {
+            resolve_plugin_libraries(&mut table, dir);
+        }
         for o in overrides {
             let (k, v) = o
                 .split_once('=')
@@ -199,10 +225,20 @@ impl Scenario {
             r.entry("kind")
                 .or_insert_with(|| Value::String("sine".into()));
         }
-        // Take each controller's `name` out before the tagged deserialization.
+        // Take each controller's `name` out before the tagged deserialization, and the
+        // plugins (read apart, a built-in placeholder left in their place so that the
+        // built-ins keep their indices in messages).
         let mut names = Vec::new();
+        let mut others = Vec::new();
         if let Some(Value::Array(list)) = t.get_mut("controller") {
             for (k, entry) in list.iter_mut().enumerate() {
+                let other = controllers::parse_non_built_in(k, entry).transpose()?;
+                if other.is_some() {
+                    let mut placeholder = Table::new();
+                    placeholder.insert("kind".into(), Value::String("pd".into()));
+                    *entry = Value::Table(placeholder);
+                }
+                others.push(other);
                 let n = match entry.as_table_mut().and_then(|e| e.remove("name")) {
                     Some(Value::String(s)) => Some(s),
                     Some(other) => {
@@ -224,9 +260,15 @@ impl Scenario {
             .controller
             .into_iter()
             .zip(names.into_iter().chain(std::iter::repeat(None)))
-            .map(|(params, name)| ControllerEntry {
-                name: name.unwrap_or_else(|| params.kind_name().to_string()),
-                params,
+            .zip(others.into_iter().chain(std::iter::repeat_with(|| None)))
+            .map(|((params, name), other)| {
+                let spec = other.unwrap_or(ControllerSpec::BuiltIn(params));
+                let mut entry = ControllerEntry {
+                    name: String::new(),
+                    spec,
+                };
+                entry.name = name.unwrap_or_else(|| entry.kind_name().to_string());
+                entry
             })
             .collect();
         Ok(Scenario {
@@ -440,9 +482,17 @@ impl Scenario {
         let r0 = self.reference.sample(0.0);
         let z1 = Vec2::new(self.initial.q1[0], self.initial.q1[1]) - r0.qd;
         for c in &self.controllers {
-            helictl_core::controller::AnyController::new(&c.params, &ctx)
-                .map_err(|e| range(&format!("controller.{}", c.name), e))?;
-            if c.params.is_constrained() {
+            match &c.spec {
+                ControllerSpec::BuiltIn(params) => {
+                    helictl_core::controller::AnyController::new(params, &ctx)
+                        .map_err(|e| range(&format!("controller.{}", c.name), e))?;
+                }
+                // one instance made and dropped: a library that does not load or a create
+                // that fails is bad input before anything runs
+                ControllerSpec::Plugin(spec) => drop(self.plugin_controller(&c.name, spec)?),
+                ControllerSpec::Custom(f) => drop(self.custom_controller(&c.name, f)?),
+            }
+            if c.is_constrained() {
                 let c0 = self.constraint.c(0.0);
                 if z1.norm() >= c0 {
                     return Err(ScenarioError::InfeasibleStart {
@@ -491,13 +541,7 @@ impl Scenario {
         let ctrl: Vec<Value> = self
             .controllers
             .iter()
-            .map(|c| {
-                let mut v = val(Value::try_from(&c.params));
-                if let Value::Table(tt) = &mut v {
-                    tt.insert("name".into(), Value::String(c.name.clone()));
-                }
-                v
-            })
+            .map(ControllerEntry::to_toml)
             .collect();
         t.insert("controller".into(), Value::Array(ctrl));
         if !self.cases.is_empty() {
@@ -550,8 +594,8 @@ mod tests {
             helictl_core::quantizer::QuantizerKind::None
         );
         assert_eq!(s.true_plant.scale.m, 1.2);
-        match &s.controllers[0].params {
-            ControllerParams::Proposed(p) => assert_eq!(p.k21, 10.0),
+        match &s.controllers[0].spec {
+            ControllerSpec::BuiltIn(ControllerParams::Proposed(p)) => assert_eq!(p.k21, 10.0),
             other => panic!("{other:?}"),
         }
     }

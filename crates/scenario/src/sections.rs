@@ -3,7 +3,6 @@
 //! them.
 
 use helictl_core::Real;
-use helictl_core::controller::ControllerParams;
 use helictl_core::plant::PlantScale;
 use helictl_core::plant::{PlantParams, PlantPreset};
 use serde::{Deserialize, Serialize};
@@ -175,15 +174,6 @@ impl Default for MetricsSettings {
     fn default() -> Self {
         MetricsSettings { settle_band: 0.005 }
     }
-}
-
-/// One `[[controller]]` entry.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ControllerEntry {
-    /// Display and directory name (default: the kind).
-    pub name: String,
-    /// Kind and gains.
-    pub params: ControllerParams,
 }
 
 /// One `[[case]]`: a named set of overrides.

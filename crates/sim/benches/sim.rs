@@ -21,10 +21,7 @@ use helictl_sim::run::run;
 /// their default gains (open loop at the hover voltages).
 fn paper_sim_with(kind: &str) -> Scenario {
     let mut s = Scenario::load("paper-sim", &[]).unwrap();
-    let extra = |params: ControllerParams| ControllerEntry {
-        name: kind.to_string(),
-        params,
-    };
+    let extra = |params: ControllerParams| ControllerEntry::built_in(kind, params);
     let hover = s.controller_context().plant.hover_voltages();
     match kind {
         "proposed-unconstrained" => {

@@ -119,8 +119,8 @@ pub fn summarize(
     report: &RunReport,
 ) -> Summary {
     let m = metrics::compute(trace, &metrics_config(scenario));
-    let fixed_time_bound = match &entry.params {
-        ControllerParams::Proposed(p) | ControllerParams::ProposedUnconstrained(p) => {
+    let fixed_time_bound = match entry.params() {
+        Some(ControllerParams::Proposed(p) | ControllerParams::ProposedUnconstrained(p)) => {
             Some(p.fixed_time_bound(T_MAX_EPSILON))
         }
         _ => None,
@@ -129,7 +129,7 @@ pub fn summarize(
     Summary {
         scenario: scenario.name.clone(),
         controller: entry.name.clone(),
-        kind: entry.params.kind_name().to_string(),
+        kind: entry.kind_name().to_string(),
         complete: report.termination.is_complete(),
         termination: report.termination.clone(),
         metrics: m,

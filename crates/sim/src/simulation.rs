@@ -301,12 +301,10 @@ mod tests {
             }),
         ];
         for params in extra {
-            s.controllers.push(ControllerEntry {
-                name: params.kind_name().to_string(),
-                params,
-            });
+            s.controllers
+                .push(ControllerEntry::built_in(params.kind_name(), params));
         }
-        let kinds: Vec<&str> = s.controllers.iter().map(|e| e.params.kind_name()).collect();
+        let kinds: Vec<&str> = s.controllers.iter().map(|e| e.kind_name()).collect();
         for kind in ControllerParams::KINDS {
             assert!(kinds.contains(&kind), "{kind} is not tested");
         }

@@ -42,10 +42,10 @@ fn proposed_stays_inside_c_with_zero_violations() {
 #[test]
 fn pd_as_printed_shows_a_steady_offset_that_gravity_compensation_removes() {
     let mut s = load(&[]);
-    s.controllers.push(ControllerEntry {
-        name: "pd-gravity".into(),
-        params: ControllerParams::PdGravity(Default::default()),
-    });
+    s.controllers.push(ControllerEntry::built_in(
+        "pd-gravity",
+        ControllerParams::PdGravity(Default::default()),
+    ));
     let pd = run_named(&s, "pd");
     let pdg = run_named(&s, "pd-gravity");
     // without gravity compensation the pitch error settles around an offset of tenths of a
@@ -78,10 +78,7 @@ fn every_controller_runs_on_both_plant_presets() {
             ),
             ("open-loop", ControllerParams::OpenLoop(Default::default())),
         ] {
-            s.controllers.push(ControllerEntry {
-                name: name.into(),
-                params,
-            });
+            s.controllers.push(ControllerEntry::built_in(name, params));
         }
         s.validate().unwrap();
         for c in &s.controllers {

@@ -90,7 +90,7 @@ fn compare_run(scenario: &Scenario, entry: &ControllerEntry) -> Worst {
     let library = run(scenario, entry, None).unwrap();
     assert!(library.summary.complete, "{}", library.summary.termination);
     let ctx: ControllerContext = scenario.controller_context();
-    let mut reference = RefController::new(&entry.params, &ctx);
+    let mut reference = RefController::new(entry.params().expect("a built-in"), &ctx);
     let plant = TruePlant::new(
         &ctx.plant,
         &scenario.true_plant.scale,

@@ -48,15 +48,51 @@ pub struct Diagnostics {
     pub alpha_dot: Vec2,
 }
 
-/// The interface of every controller.
+impl Diagnostics {
+    /// The diagnostics of a controller that reports none (a user's controller, a C
+    /// plugin): NaN for every value, no `c(t)` (a driver then records the constraint's
+    /// own), no violations. A trace's diagnostic columns are NaN for such a controller.
+    pub const fn unavailable() -> Diagnostics {
+        Diagnostics {
+            theta_hat_norm: Real::NAN,
+            delta_hat: Real::NAN,
+            v1: Real::NAN,
+            barrier_gap: Real::NAN,
+            c: None,
+            violations: 0,
+            z2: Vec2::new(Real::NAN, Real::NAN),
+            alpha_dot: Vec2::new(Real::NAN, Real::NAN),
+        }
+    }
+}
+
+/// The interface of every controller: the built-ins, and a user's own law (a Rust type, a C
+/// plugin, a Python object behind a binding), which every driver runs through the same
+/// control path as a built-in.
+///
+/// `y` is the measurement after the scenario's sensor model, `[θ, ψ]` in `y.q1` and
+/// `[θ̇, ψ̇]` in `y.q2`; `r` the reference sample (`q_d`, `q̇_d`, `q̈_d`, `q⃛_d`). The command
+/// returned goes through the scenario's actuator chain (saturation, quantizer) as a
+/// built-in's does.
 pub trait Controller {
     /// One control step at time `t` with measurement `y` and reference `r`: returns `u_cmd`
     /// (V) and advances the adaptive states by the sample period. Allocates nothing.
     fn step(&mut self, t: Real, y: &State, r: &RefSample) -> Vec2;
     /// Returns every internal state to its initial value.
     fn reset(&mut self);
-    /// Diagnostics of the last step.
-    fn diagnostics(&self) -> Diagnostics;
+    /// Diagnostics of the last step; by default [`Diagnostics::unavailable`] (NaN), for a
+    /// controller that has none of the built-ins' quantities.
+    fn diagnostics(&self) -> Diagnostics {
+        Diagnostics::unavailable()
+    }
+    /// Why the last [`step`](Self::step) failed, if it did (a plugin's non-zero return, an
+    /// exception of a foreign callback); `None` by default. The control path asks a
+    /// controller that is not built in after every step: a fault ends the run with this
+    /// message, the controller's name and the sample time, and the step's command is
+    /// discarded.
+    fn fault(&self) -> Option<&str> {
+        None
+    }
 }
 
 /// What a controller needs besides its own gains: the nominal plant model (G, H of Eq. 6–7),

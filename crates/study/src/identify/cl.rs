@@ -65,7 +65,7 @@ pub(super) fn prepare(
         .first()
         .cloned()
         .ok_or_else(|| "the record's scenario has no controller".to_string())?;
-    if matches!(entry.params, ControllerParams::OpenLoop(_)) {
+    if matches!(entry.params(), Some(ControllerParams::OpenLoop(_))) {
         return Err(format!(
             "the record's controller `{}` is open loop: the recorded voltages are the input, so the open-loop segments are the output-error fit",
             entry.name

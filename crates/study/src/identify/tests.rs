@@ -211,8 +211,10 @@ fn the_refinement_falls_back_to_the_segments_and_says_why() {
     assert!(why.contains("sample period"), "{why}");
     // an open-loop controller: the recorded voltages are the input
     let mut open = s.clone();
-    open.controllers[0].params = helictl_core::controller::ControllerParams::OpenLoop(
-        helictl_core::controller::OpenLoopParams::default(),
+    open.controllers[0].spec = helictl_scenario::ControllerSpec::BuiltIn(
+        helictl_core::controller::ControllerParams::OpenLoop(
+            helictl_core::controller::OpenLoopParams::default(),
+        ),
     );
     let id = identify_with(&rec, &cfg, Some(&open)).unwrap();
     assert_eq!(id.refinement, Refinement::OpenLoopSegments);

@@ -163,6 +163,7 @@ impl Sweep {
             file_sha256: sha256_hex(text.as_bytes()),
             scenario_sha256: sha256_hex(base.text.as_bytes()),
             base: base.table,
+            custom: Vec::new(),
             total,
             points,
         })
@@ -201,6 +202,10 @@ impl BaseScenario {
             raw.scenario.clone()
         };
         let (text, source) = read_source(&path).map_err(base_err)?;
+        let file = Path::new(&path);
+        let scenario_dir = file
+            .is_file()
+            .then(|| file.parent().unwrap_or(Path::new("")));
         let mut set = raw.set.clone();
         if let Some(b) = raw.settle_band {
             set.push(format!("metrics.settle_band={}", fmt_real(b)));
@@ -212,6 +217,10 @@ impl BaseScenario {
                 message: e.to_string().trim_end().to_string(),
             })
             .map_err(base_err)?;
+        if let Some(d) = scenario_dir {
+            // a plugin's library, relative to the scenario file (as `helictl run` reads it)
+            helictl_scenario::resolve_plugin_libraries(&mut table, d);
+        }
         for o in &set {
             let (k, v) = o.split_once('=').ok_or_else(|| {
                 base_err(ScenarioError::BadOverride {
@@ -572,7 +581,11 @@ impl RawRandom {
 }
 
 /// Grid points and runs (points × draws × controllers), or an error when they overflow.
-fn run_counts(grid: &[GridAxis], draws: u64, controllers: usize) -> Result<(u64, u64), SweepError> {
+pub(super) fn run_counts(
+    grid: &[GridAxis],
+    draws: u64,
+    controllers: usize,
+) -> Result<(u64, u64), SweepError> {
     let too_many = || {
         invalid(
             "grid".into(),

@@ -285,6 +285,9 @@ pub struct Sweep {
     pub scenario_sha256: String,
     /// Base scenario table with `set` applied.
     base: Table,
+    /// Controllers added by a program ([`with_controller`](Self::with_controller)), added
+    /// to every run's scenario.
+    custom: Vec<helictl_scenario::ControllerEntry>,
     total: u64,
     points: u64,
 }
@@ -298,6 +301,31 @@ impl Sweep {
     /// Number of grid points `P`.
     pub fn grid_points(&self) -> u64 {
         self.points
+    }
+
+    /// Adds a controller the scenario file cannot hold (a user's Rust controller made by a
+    /// factory, a binding's object) to every run, after the file's `controllers`: each of
+    /// its runs gets a fresh controller from the factory. Its name must not be one the
+    /// sweep runs already.
+    pub fn with_controller(
+        mut self,
+        entry: helictl_scenario::ControllerEntry,
+    ) -> Result<Sweep, SweepError> {
+        if self.controllers.contains(&entry.name) {
+            return Err(SweepError::Invalid {
+                field: "controllers".into(),
+                message: format!(
+                    "the sweep runs a controller named `{}` already (controllers: {}); give the added one another name",
+                    entry.name,
+                    self.controllers.join(", ")
+                ),
+            });
+        }
+        self.controllers.push(entry.name.clone());
+        self.custom.push(entry);
+        let (points, total) = file::run_counts(&self.grid, self.draws, self.controllers.len())?;
+        (self.points, self.total) = (points, total);
+        Ok(self)
     }
 
     /// What run `run_id` is.
@@ -346,6 +374,7 @@ impl Sweep {
         if let Some(c) = &self.case {
             s = s.case(c)?;
         }
+        s.controllers.extend(self.custom.iter().cloned());
         s.select_controller(&spec.controller)?;
         Ok(s)
     }
@@ -359,6 +388,7 @@ impl Sweep {
         if let Some(c) = &self.case {
             base = base.case(c).map_err(ctx("base scenario".into()))?;
         }
+        base.controllers.extend(self.custom.iter().cloned());
         base.controllers
             .retain(|c| self.controllers.contains(&c.name));
         match base.validate() {

@@ -130,7 +130,9 @@ impl ParamRange {
             }
             None => (key.clone(), None),
         };
-        if field.is_empty() || field.contains('.') {
+        // a plugin's parameters are one level down: `params.kp`
+        let nested = field.strip_prefix("params.").unwrap_or(&field);
+        if nested.is_empty() || nested.contains('.') {
             return Err(err(format!("`{field}` is not a field of the controller")));
         }
         Ok(ParamRange {
@@ -820,21 +822,32 @@ pub fn tune(
         .controllers
         .first()
         .ok_or_else(|| bad("controller", format!("no controller `{}`", cfg.controller)))?;
-    let table = Value::try_from(&entry.params).map_err(|e| bad("controller", e.to_string()))?;
+    let table = entry.to_toml();
     let mut base_fields = Vec::new();
     let mut start = Vec::new();
     for p in &cfg.params {
-        let v = table.get(&p.field).cloned().ok_or_else(|| {
+        let field = p.field.split('.').try_fold(&table, |t, k| t.get(k));
+        let v = field.cloned().ok_or_else(|| {
             let valid: Vec<String> = table
                 .as_table()
-                .map(|t| t.keys().filter(|k| *k != "kind").cloned().collect())
+                .map(|t| {
+                    t.iter()
+                        .filter(|(k, _)| *k != "kind" && *k != "name")
+                        .flat_map(|(k, v)| match (k.as_str(), v) {
+                            ("params", Value::Table(p)) => {
+                                p.keys().map(|q| format!("params.{q}")).collect()
+                            }
+                            _ => vec![k.clone()],
+                        })
+                        .collect()
+                })
                 .unwrap_or_default();
             bad(
                 "param",
                 format!(
                     "controller `{}` ({}) has no field `{}`; its fields: {}",
                     cfg.controller,
-                    entry.params.kind_name(),
+                    entry.kind_name(),
                     p.field,
                     valid.join(", ")
                 ),
@@ -868,7 +881,7 @@ pub fn tune(
     let tuner = Tuner {
         cfg,
         base_fields,
-        constrained: entry.params.is_constrained(),
+        constrained: entry.is_constrained(),
         nominal: nominal.clone(),
     };
     let eval_all = |generation: usize, cands: &[Vec<Real>]| -> Vec<Evaluation> {
