@@ -232,13 +232,6 @@ impl Scenario {
         let mut others = Vec::new();
         if let Some(Value::Array(list)) = t.get_mut("controller") {
             for (k, entry) in list.iter_mut().enumerate() {
-                let other = controllers::parse_non_built_in(k, entry).transpose()?;
-                if other.is_some() {
-                    let mut placeholder = Table::new();
-                    placeholder.insert("kind".into(), Value::String("pd".into()));
-                    *entry = Value::Table(placeholder);
-                }
-                others.push(other);
                 let n = match entry.as_table_mut().and_then(|e| e.remove("name")) {
                     Some(Value::String(s)) => Some(s),
                     Some(other) => {
@@ -250,6 +243,13 @@ impl Scenario {
                     None => None,
                 };
                 names.push(n);
+                let other = controllers::parse_non_built_in(k, entry).transpose()?;
+                if other.is_some() {
+                    let mut placeholder = Table::new();
+                    placeholder.insert("kind".into(), Value::String("pd".into()));
+                    *entry = Value::Table(placeholder);
+                }
+                others.push(other);
             }
         }
         let raw: RawScenario = serde_path_to_error::deserialize(Value::Table(t)).map_err(|e| {
