@@ -94,7 +94,10 @@ impl Controller for SuperTwisting {
 /// The scenario entry: a fresh controller for every run.
 fn super_twisting() -> ControllerEntry {
     ControllerEntry::custom("super-twisting", |ctx| {
-        Ok(Box::new(SuperTwisting::new(SuperTwistingParams::default(), ctx)))
+        Ok(Box::new(SuperTwisting::new(
+            SuperTwistingParams::default(),
+            ctx,
+        )))
     })
 }
 
@@ -107,7 +110,11 @@ fn report(label: &str, r: &RunResult) {
         m.theta.max_abs,
         m.psi.max_abs,
         m.theta.control_energy + m.psi.control_energy,
-        if r.summary.complete { "complete" } else { "INCOMPLETE" }
+        if r.summary.complete {
+            "complete"
+        } else {
+            "INCOMPLETE"
+        }
     );
 }
 
@@ -123,12 +130,18 @@ fn main() -> ExitCode {
 
 fn run_all() -> Result<(), String> {
     // 1. One simulation: paper-sim (10 s) with the custom controller added.
-    let mut s = Scenario::load("paper-sim", &["sim.duration=10".into()]).map_err(|e| e.to_string())?;
+    let mut s =
+        Scenario::load("paper-sim", &["sim.duration=10".into()]).map_err(|e| e.to_string())?;
     s.controllers.push(super_twisting());
     s.validate().map_err(|e| e.to_string())?;
     let entry = s.controllers.last().expect("just added").clone();
     let ours = run::run(&s, &entry, None).map_err(|e| e.to_string())?;
-    println!("== one run: {} on {} ({} samples)", entry.name, s.name, ours.trace.samples.len());
+    println!(
+        "== one run: {} on {} ({} samples)",
+        entry.name,
+        s.name,
+        ours.trace.samples.len()
+    );
     report(&entry.name, &ours);
 
     // 2. A comparison: every controller of the scenario, built-ins and ours alike.
@@ -159,11 +172,16 @@ fn run_all() -> Result<(), String> {
             "run {id}: {:<15} m × {}  RMS θ = {}  status {}",
             rec.spec.controller,
             rec.spec.values[0].1,
-            m.map(|m| format!("{:.3e}", m.theta.rms)).unwrap_or_default(),
+            m.map(|m| format!("{:.3e}", m.theta.rms))
+                .unwrap_or_default(),
             rec.status.as_str()
         );
         if rec.status != RunStatus::Ok {
-            return Err(format!("sweep run {id} ended `{}`: {}", rec.status.as_str(), rec.message));
+            return Err(format!(
+                "sweep run {id} ended `{}`: {}",
+                rec.status.as_str(),
+                rec.message
+            ));
         }
     }
 
@@ -179,9 +197,17 @@ fn run_all() -> Result<(), String> {
         let plugin = ControllerEntry::plugin("super-twisting-c", lib, params);
         let theirs = run::run(&s, &plugin, None).map_err(|e| e.to_string())?;
         let same = ours.trace.samples.len() == theirs.trace.samples.len()
-            && ours.trace.samples.iter().zip(&theirs.trace.samples).all(|(a, b)| {
-                a.columns().iter().zip(b.columns()).all(|(x, y)| x.to_bits() == y.to_bits())
-            });
+            && ours
+                .trace
+                .samples
+                .iter()
+                .zip(&theirs.trace.samples)
+                .all(|(a, b)| {
+                    a.columns()
+                        .iter()
+                        .zip(b.columns())
+                        .all(|(x, y)| x.to_bits() == y.to_bits())
+                });
         if !same {
             return Err("the C plugin's trace differs from the Rust controller's".into());
         }
