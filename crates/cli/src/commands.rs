@@ -364,8 +364,10 @@ pub fn cmd_check(spec: &str, sets: &[String]) -> CliResult {
     }
     integration_check(&s)?;
     for c in &s.controllers {
-        if let helictl_core::controller::ControllerParams::Proposed(p)
-        | helictl_core::controller::ControllerParams::ProposedUnconstrained(p) = &c.params
+        if let Some(
+            helictl_core::controller::ControllerParams::Proposed(p)
+            | helictl_core::controller::ControllerParams::ProposedUnconstrained(p),
+        ) = c.params()
         {
             println!(
                 "  {}: fixed-time bound T_max = {:.3} s (Eq. 57, ε' = {})",

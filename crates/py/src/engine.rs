@@ -287,7 +287,7 @@ impl Plant {
 
 /// One scenario's controller behind the control path every driver uses
 /// ([`ControlPath`]): reference, controller and actuator chain.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct Controller {
     /// The control path.
     pub path: ControlPath,
