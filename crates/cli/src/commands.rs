@@ -176,9 +176,14 @@ pub fn cmd_run(
     let base = out
         .map(Path::to_path_buf)
         .unwrap_or_else(|| default_out(&s));
+    crate::outdir::holding(&base, || run_jobs(&list, &base, format, quiet))
+}
+
+/// The runs of `helictl run` into `base`.
+fn run_jobs(list: &[Job], base: &Path, format: TraceFormat, quiet: bool) -> CliResult {
     let mut incomplete = Vec::new();
-    for job in &list {
-        let dir = job.dir(&base, false);
+    for job in list {
+        let dir = job.dir(base, false);
         let (result, trace) = match format {
             TraceFormat::Csv => {
                 let (r, pending, file) = run_job_streaming(job, quiet, &dir.join("trace.csv"))?;
@@ -228,6 +233,7 @@ pub fn cmd_compare(
     let base = out
         .map(Path::to_path_buf)
         .unwrap_or_else(|| default_out(&s));
+    let _lock = crate::outdir::OutDir::claim(&base)?;
     let results: Vec<CliResult<RunResult>> = list.par_iter().map(|j| run_job(j, quiet)).collect();
     let mut summaries = Vec::new();
     for (job, r) in list.iter().zip(results) {

@@ -18,7 +18,7 @@ use helictl_rig::faults::FaultConfig;
 use helictl_rig::protocol::Encoding;
 use helictl_rig::realtime::{self, RealtimeReport};
 use helictl_rig::rig::Rig;
-use helictl_rig::runtime::{self, FlyConfig, Live, NetworkReport, TimingReport};
+use helictl_rig::runtime::{self, FlightRow, FlyConfig, Live, NetworkReport, TimingReport};
 use helictl_rig::server::{ServeConfig, Server};
 use helictl_rig::sim_rig::SimRig;
 use helictl_rig::udp::{Terms, UdpRig};
@@ -29,7 +29,8 @@ use serde::Serialize;
 
 use crate::commands::{self, Job};
 use crate::errors::{CliError, CliResult, failed, input};
-use crate::output::{ensure_dir, write_atomic, write_json};
+use crate::outdir::{OutDir, RUN_FILES};
+use crate::output::{write_atomic, write_json};
 
 /// The command channel's encoding (`--channel`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -79,7 +80,7 @@ pub struct FlyArgs {
     #[arg(long, value_enum, default_value = "float")]
     pub channel: Channel,
     /// Controlled time (s); default the scenario's sim.duration.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub duration: Option<f64>,
     /// Ask for SCHED_FIFO and locked memory (says plainly when not granted).
     #[arg(long)]
@@ -91,9 +92,12 @@ pub struct FlyArgs {
     /// started with the same key; see docs/protocol.md, "Security").
     #[arg(long)]
     pub key: Option<PathBuf>,
-    /// Trace file format: trace.csv or trace.parquet.
+    /// Trace file format: trace.csv or trace.parquet (recorded as trace.csv while flying).
     #[arg(long, value_enum, default_value_t)]
     pub format: crate::output::TraceFormat,
+    /// Replace the files of an earlier run or flight in the output directory.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `helictl rig …`.
@@ -128,19 +132,19 @@ pub struct ServeArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Watchdog: with no valid command for this long the outputs go to 0 V (ms).
-    #[arg(long, default_value_t = 50.0)]
+    #[arg(long, default_value_t = 50.0, allow_negative_numbers = true)]
     pub watchdog_ms: f64,
     /// Injected loss rate on both directions, in [0, 1).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub loss: f64,
     /// Mean length of loss bursts (Gilbert–Elliott, datagrams); default independent losses.
     #[arg(long)]
     pub burst: Option<f64>,
     /// Injected delay on both directions (ms).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub delay_ms: f64,
     /// Injected jitter: delays uniform in delay ± jitter (ms).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub jitter_ms: f64,
     /// Seed of the injected faults.
     #[arg(long, default_value_t = 1)]
@@ -156,6 +160,10 @@ pub struct ServeArgs {
     /// could then drive the rig).
     #[arg(long)]
     pub insecure: bool,
+    /// Ask for SCHED_FIFO and locked memory for the rig's loop (says plainly when not
+    /// granted).
+    #[arg(long)]
+    pub realtime: bool,
 }
 
 /// `summary.json` of a flight: the run's summary (metrics of the controlled part, SPEC §8)
@@ -167,10 +175,15 @@ struct FlySummary {
     stop_reason: String,
     stop_message: String,
     stopped_at: f64,
+    stop_ramp: runtime::StopRamp,
+    stop_ramp_message: &'static str,
     rig: String,
     channel: &'static str,
     rows: usize,
     controlled_rows: usize,
+    refused_rows: usize,
+    rows_not_recorded: usize,
+    supervisor: helictl_rig::supervisor::Changes,
     timing: TimingReport,
     network: Option<NetworkReport>,
     realtime: RealtimeReport,
@@ -205,8 +218,62 @@ fn single(
     Ok(s)
 }
 
-/// `helictl fly`.
+/// What a flight needs before it opens the rig.
+struct Plan {
+    scenario: Scenario,
+    job: Job,
+    entry: helictl_scenario::ControllerEntry,
+    control: helictl_control::path::ControlPath,
+    encoding: Encoding,
+    base: PathBuf,
+}
+
+/// `helictl fly`: plan, open the output folder, fly while recording, summarize.
 pub fn fly(a: &FlyArgs, quiet: bool) -> CliResult {
+    let mut plan = plan_flight(a, quiet)?;
+    let mut rig = make_rig(a, &plan)?;
+    let out = OutDir::claim(&plan.base)?;
+    if let Err(e) = out.refuse_others(&RUN_FILES, a.force) {
+        out.abandon();
+        return Err(e);
+    }
+    let rt = if a.realtime {
+        realtime::request()
+    } else {
+        realtime::not_requested()
+    };
+    if a.realtime && !quiet {
+        eprintln!("realtime: {}", rt.message);
+    }
+    let recorder = match Recorder::start(&plan, a.format) {
+        Ok(r) => r,
+        Err(e) => {
+            out.abandon();
+            return Err(e);
+        }
+    };
+    let flown = fly_recording(a, &mut plan, rig.as_mut(), recorder.sink(), quiet);
+    let outcome = match flown {
+        Ok(o) => o,
+        Err(e) => {
+            // nothing was flown: no trace, no folder left behind
+            recorder.abandon();
+            out.abandon();
+            return Err(e);
+        }
+    };
+    let rows = recorder.finish(&outcome)?;
+    let summary = summarize(&plan, rig.as_ref(), &outcome, &rows, rt);
+    write_json(&plan.base.join("summary.json"), &summary).map_err(failed)?;
+    drop(out);
+    if !quiet {
+        print_flight(&summary, &plan.base);
+    }
+    exit_of(&outcome, &plan.base)
+}
+
+/// Parses and checks everything about the flight that needs no rig.
+fn plan_flight(a: &FlyArgs, quiet: bool) -> CliResult<Plan> {
     let mut sets = Vec::new();
     if let Some(d) = a.duration {
         if !(d.is_finite() && d > 0.0) {
@@ -219,28 +286,13 @@ pub fn fly(a: &FlyArgs, quiet: bool) -> CliResult {
     let s = single(&a.scenario, &sets, a.controller.as_deref())?;
     let job = commands::jobs(&s, true)?.remove(0);
     let entry = job.scenario.controllers[job.controller].clone();
-    let mut control = job.scenario.control_path(&entry).map_err(input)?;
+    let control = job.scenario.control_path(&entry).map_err(input)?;
     let encoding = match a.channel {
         Channel::Float => Encoding::Float,
         Channel::Levels => Encoding::Levels,
     };
     if encoding == Encoding::Levels {
-        let vmax = s.v_max();
-        match control.codec.max_index(vmax[0].max(vmax[1])) {
-            None => {
-                return Err(input(anyhow!(
-                    "--channel levels needs a quantizer with a level set (quantizer.kind = hysteresis, hysteresis-literal, logarithmic or uniform), not `{}`",
-                    s.quantizer.kind.name()
-                )));
-            }
-            Some(m) if m > i16::MAX as u64 => {
-                return Err(input(anyhow!(
-                    "--channel levels: the quantizer has {m} levels below the voltage limit, more than the 16-bit index carries ({}); raise quantizer.u_min or quantizer.epsilon",
-                    i16::MAX
-                )));
-            }
-            Some(_) => {}
-        }
+        check_level_channel(&s, &control)?;
     }
     if s.sensor.kind == SensorKind::Ideal && !quiet {
         eprintln!(
@@ -248,54 +300,108 @@ pub fn fly(a: &FlyArgs, quiet: bool) -> CliResult {
             s.sensor.counts_per_rev, s.sensor.rate_cutoff_hz
         );
     }
-    let ts = s.sim.sample_period;
-    let mut rig: Box<dyn Rig> = if a.rig == "sim" {
-        Box::new(SimRig::new(&job.scenario))
-    } else if let Some(hostport) = a.rig.strip_prefix("udp://") {
-        let addr = hostport
-            .to_socket_addrs()
-            .ok()
-            .and_then(|mut it| it.next())
-            .ok_or_else(|| {
-                input(anyhow!(
-                    "--rig {}: `{hostport}` is not a HOST:PORT address",
-                    a.rig
-                ))
-            })?;
-        let terms = Terms {
-            sample_period: ts,
-            encoding,
-            quantizer: s.quantizer,
-            v_max: s.v_max(),
-            counts_per_rev: s.sensor.counts_per_rev,
-        };
-        let timeout = f64::from(s.safety.max_lost) * ts;
-        let key = a.key.as_deref().map(read_key).transpose()?;
-        Box::new(UdpRig::new(addr, terms, timeout, key).map_err(failed)?)
-    } else {
+    let base = a
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out").join(format!("fly-{}", s.name.replace('/', "_"))));
+    Ok(Plan {
+        scenario: s,
+        job,
+        entry,
+        control,
+        encoding,
+        base,
+    })
+}
+
+/// A level channel needs a quantizer with a level set whose indices fit an i16.
+fn check_level_channel(s: &Scenario, control: &helictl_control::path::ControlPath) -> CliResult {
+    let vmax = s.v_max();
+    match control.codec.max_index(vmax[0].max(vmax[1])) {
+        None => Err(input(anyhow!(
+            "--channel levels needs a quantizer with a level set (quantizer.kind = hysteresis, hysteresis-literal, logarithmic or uniform), not `{}`",
+            s.quantizer.kind.name()
+        ))),
+        Some(m) if m > i16::MAX as u64 => Err(input(anyhow!(
+            "--channel levels: the quantizer has {m} levels below the voltage limit, more than the 16-bit index carries ({}); raise quantizer.u_min or quantizer.epsilon",
+            i16::MAX
+        ))),
+        Some(_) => Ok(()),
+    }
+}
+
+/// The rig of `--rig` (not opened yet).
+fn make_rig(a: &FlyArgs, plan: &Plan) -> CliResult<Box<dyn Rig>> {
+    let s = &plan.scenario;
+    if a.rig == "sim" {
+        return Ok(Box::new(SimRig::new(&plan.job.scenario)));
+    }
+    let Some(hostport) = a.rig.strip_prefix("udp://") else {
         return Err(input(anyhow!(
             "--rig {}: expected `sim` or `udp://HOST:PORT`",
             a.rig
         )));
     };
-    let base = a
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("out").join(format!("fly-{}", s.name.replace('/', "_"))));
-    ensure_dir(&base).map_err(failed)?;
-    let rt = if a.realtime {
-        realtime::request()
-    } else {
-        realtime::not_requested()
+    let addr = rig_address(&a.rig, hostport)?;
+    let terms = Terms {
+        sample_period: s.sim.sample_period,
+        encoding: plan.encoding,
+        quantizer: s.quantizer,
+        v_max: s.v_max(),
+        counts_per_rev: s.sensor.counts_per_rev,
     };
-    if a.realtime && !quiet {
-        eprintln!("realtime: {}", rt.message);
+    let timeout = f64::from(s.safety.max_lost) * s.sim.sample_period;
+    let key = a.key.as_deref().map(read_key).transpose()?;
+    Ok(Box::new(
+        UdpRig::new(addr, terms, timeout, key).map_err(failed)?,
+    ))
+}
+
+/// The address of `--rig udp://HOST:PORT`: a name that does not resolve and port 0 are
+/// bad input, each said as what it is.
+fn rig_address(flag: &str, hostport: &str) -> CliResult<SocketAddr> {
+    let Some((host, port)) = hostport.rsplit_once(':') else {
+        return Err(input(anyhow!(
+            "--rig {flag}: `{hostport}` is not a HOST:PORT address (the port is missing)"
+        )));
+    };
+    let port: u16 = port.parse().map_err(|_| {
+        input(anyhow!(
+            "--rig {flag}: the port `{port}` is not a number in 1..=65535"
+        ))
+    })?;
+    if port == 0 {
+        return Err(input(anyhow!(
+            "--rig {flag}: port 0 is not a rig's port; give the port the rig listens on (1..=65535)"
+        )));
     }
+    let host = host.trim_start_matches('[').trim_end_matches(']');
+    match (host, port).to_socket_addrs() {
+        Ok(mut it) => it.next().ok_or_else(|| {
+            input(anyhow!(
+                "--rig {flag}: the host name `{host}` has no address"
+            ))
+        }),
+        Err(_) => Err(input(anyhow!(
+            "--rig {flag}: the host name `{host}` does not resolve"
+        ))),
+    }
+}
+
+/// Flies with the live status line, every row handed to `sink`.
+fn fly_recording(
+    a: &FlyArgs,
+    plan: &mut Plan,
+    rig: &mut dyn Rig,
+    mut sink: RecorderSink,
+    quiet: bool,
+) -> CliResult<runtime::FlyOutcome> {
+    let ts = plan.scenario.sim.sample_period;
     helictl_rig::signals::install();
     let cfg = FlyConfig {
-        duration: s.sim.duration,
-        encoding,
-        safety: s.safety,
+        duration: plan.scenario.sim.duration,
+        encoding: plan.encoding,
+        safety: plan.scenario.safety,
         spin_ns: a.spin_us.saturating_mul(1000),
     };
     let live = Arc::new(Live::default());
@@ -305,52 +411,72 @@ pub fn fly(a: &FlyArgs, quiet: bool) -> CliResult {
         std::thread::spawn(move || status_line(&live, &done, ts))
     });
     let result = runtime::fly(
-        rig.as_mut(),
-        &mut control,
+        rig,
+        &mut plan.control,
         &cfg,
         helictl_rig::signals::stop_flag(),
         Some(&live),
+        &mut sink,
     );
     done.store(true, Ordering::Relaxed);
     if let Some(h) = status {
         let _ = h.join();
     }
-    let outcome = result.map_err(|e| match e {
+    result.map_err(|e| match e {
         runtime::FlyError::Mismatch(m) => input(anyhow!(m)),
+        runtime::FlyError::Rig(helictl_rig::rig::RigError::Refused(m)) => failed(anyhow!(m)),
         e => failed(anyhow!(e)),
-    })?;
-    let net = rig
-        .network()
-        .map(|n| NetworkReport::new(&n, outcome.wall_time));
+    })
+}
+
+/// The flight's `summary.json`.
+fn summarize(
+    plan: &Plan,
+    rig: &dyn Rig,
+    outcome: &runtime::FlyOutcome,
+    rows: &[FlightRow],
+    rt: RealtimeReport,
+) -> FlySummary {
+    let ts = plan.scenario.sim.sample_period;
     let controlled = Trace {
         sample_period: ts,
-        samples: outcome.trace.samples[..outcome.controlled_rows].to_vec(),
+        samples: rows[..outcome.controlled_rows.min(rows.len())]
+            .iter()
+            .map(|r| r.sample)
+            .collect(),
     };
     let report = RunReport {
         termination: outcome.reason.clone(),
         samples: outcome.controlled_rows,
         wall_time: outcome.wall_time,
         rhs_evals: 0,
-        switches: control.actuator.switches(),
-        controller_violations: control.controller.diagnostics().violations,
+        switches: plan.control.actuator.switches(),
+        controller_violations: plan.control.controller.diagnostics().violations,
     };
-    let summary = FlySummary {
-        run: run::summarize(&job.scenario, &entry, &controlled, &report),
+    FlySummary {
+        run: run::summarize(&plan.job.scenario, &plan.entry, &controlled, &report),
         stop_reason: outcome.reason.name(),
         stop_message: outcome.reason.message(),
         stopped_at: outcome.stopped_at,
+        stop_ramp: outcome.ramp,
+        stop_ramp_message: outcome.ramp.message(),
         rig: outcome.rig.name.clone(),
-        channel: encoding.name(),
-        rows: outcome.trace.samples.len(),
+        channel: plan.encoding.name(),
+        rows: outcome.rows,
         controlled_rows: outcome.controlled_rows,
+        refused_rows: outcome.refused_rows,
+        rows_not_recorded: outcome.rows.saturating_sub(rows.len()),
+        supervisor: outcome.supervisor,
         timing: outcome.timing.clone(),
-        network: net,
+        network: rig
+            .network()
+            .map(|n| NetworkReport::new(&n, outcome.wall_time)),
         realtime: rt,
-    };
-    write_outputs(&base, &job, &outcome.trace, &summary, a.format)?;
-    if !quiet {
-        print_flight(&summary, &base);
     }
+}
+
+/// The exit of a flight that flew: 0 completed, 3 stopped, 1 failed.
+fn exit_of(outcome: &runtime::FlyOutcome, base: &Path) -> CliResult {
     match outcome.reason.exit_code() {
         0 => Ok(()),
         3 => Err(CliError::Stopped(anyhow!(
@@ -366,22 +492,168 @@ pub fn fly(a: &FlyArgs, quiet: bool) -> CliResult {
     }
 }
 
-fn write_outputs(
-    dir: &Path,
-    job: &Job,
-    trace: &Trace,
-    summary: &FlySummary,
+/// How often the recorder writes what it has to the trace file, at the latest.
+const FLUSH_EVERY: Duration = Duration::from_millis(100);
+
+/// How often the recorder wakes to take the rows waiting (well within [`FLUSH_EVERY`], a
+/// sleep overshooting on a loaded machine included).
+const WAKE_EVERY: Duration = Duration::from_millis(40);
+const _: () = assert!(2 * WAKE_EVERY.as_millis() < FLUSH_EVERY.as_millis());
+
+/// The flight's recorder: a thread that writes the rows to `trace.csv` as they come,
+/// handing the text to the file at least every [`FLUSH_EVERY`], so a flight killed by
+/// SIGKILL or a power cut leaves its trace up to the last 0.1 s. Before the first row it
+/// writes `scenario.toml` and a `summary.json` marked incomplete with the reason `unknown`,
+/// which the flight's own summary replaces at the end: a folder whose flight never
+/// finished says so.
+struct Recorder {
+    tx: std::sync::mpsc::SyncSender<FlightRow>,
+    worker: std::thread::JoinHandle<std::io::Result<Vec<FlightRow>>>,
+    csv: PathBuf,
     format: crate::output::TraceFormat,
-) -> CliResult {
-    let path = dir.join(format!("trace.{}", format.extension()));
-    crate::output::write_trace_file(&path, trace, format).map_err(failed)?;
-    write_json(&dir.join("summary.json"), summary).map_err(failed)?;
-    write_atomic(
-        &dir.join("scenario.toml"),
-        job.resolved().to_resolved_toml().as_bytes(),
-    )
-    .map_err(failed)?;
-    Ok(())
+    dir: PathBuf,
+}
+
+/// The real-time loop's end of the [`Recorder`]: a bounded channel (allocated once), never
+/// blocking; a row that finds it full is counted and lost (`rows_not_recorded`).
+struct RecorderSink {
+    tx: std::sync::mpsc::SyncSender<FlightRow>,
+}
+
+impl runtime::RowSink for RecorderSink {
+    fn row(&mut self, row: &FlightRow) {
+        let _ = self.tx.try_send(*row);
+    }
+}
+
+/// `summary.json` of a flight that has not finished (or never did).
+#[derive(Serialize)]
+struct Unfinished {
+    complete: bool,
+    stop_reason: &'static str,
+    stop_message: String,
+    pid: u32,
+}
+
+impl Recorder {
+    fn start(plan: &Plan, format: crate::output::TraceFormat) -> CliResult<Recorder> {
+        let dir = plan.base.clone();
+        write_atomic(
+            &dir.join("scenario.toml"),
+            plan.job.resolved().to_resolved_toml().as_bytes(),
+        )
+        .map_err(failed)?;
+        let unfinished = Unfinished {
+            complete: false,
+            stop_reason: "unknown",
+            stop_message: format!(
+                "the flight did not finish: helictl fly (pid {}) was killed or is still flying; trace.csv holds the rows recorded until then",
+                std::process::id()
+            ),
+            pid: std::process::id(),
+        };
+        write_json(&dir.join("summary.json"), &unfinished).map_err(failed)?;
+        let csv = dir.join("trace.csv");
+        let file = std::fs::File::create(&csv)
+            .map_err(|e| failed(anyhow!("cannot create {}: {e}", csv.display())))?;
+        let ts = plan.scenario.sim.sample_period;
+        // a second of rows: the writer is never that far behind
+        let capacity = ((1.0 / ts) as usize).clamp(1024, 1 << 20);
+        let (tx, rx) = std::sync::mpsc::sync_channel::<FlightRow>(capacity);
+        let rows = (plan.scenario.sim.duration / ts) as usize + 1024;
+        let worker = std::thread::Builder::new()
+            .name("flight-recorder".into())
+            .spawn(move || record(file, rx, rows.min(1 << 24)))
+            .map_err(|e| failed(anyhow!("cannot start the flight recorder: {e}")))?;
+        Ok(Recorder {
+            tx,
+            worker,
+            csv,
+            format,
+            dir,
+        })
+    }
+
+    fn sink(&self) -> RecorderSink {
+        RecorderSink {
+            tx: self.tx.clone(),
+        }
+    }
+
+    /// Nothing was flown: the files written for the flight go again.
+    fn abandon(self) {
+        drop(self.tx);
+        let _ = self.worker.join();
+        for n in ["trace.csv", "summary.json", "scenario.toml"] {
+            let _ = std::fs::remove_file(self.dir.join(n));
+        }
+    }
+
+    /// Waits for the last rows to be written and returns them; with `--format parquet`,
+    /// the trace becomes `trace.parquet`.
+    fn finish(self, outcome: &runtime::FlyOutcome) -> CliResult<Vec<FlightRow>> {
+        drop(self.tx);
+        let rows = self
+            .worker
+            .join()
+            .map_err(|_| failed(anyhow!("the flight recorder failed")))?
+            .map_err(|e| failed(anyhow!("writing {}: {e}", self.csv.display())))?;
+        if self.format == crate::output::TraceFormat::Parquet {
+            let trace = Trace {
+                sample_period: outcome.timing.period,
+                samples: rows.iter().map(|r| r.sample).collect(),
+            };
+            let path = self.dir.join("trace.parquet");
+            crate::output::write_trace_file(&path, &trace, self.format).map_err(failed)?;
+            std::fs::remove_file(&self.csv)
+                .map_err(|e| failed(anyhow!("cannot remove {}: {e}", self.csv.display())))?;
+        }
+        Ok(rows)
+    }
+}
+
+/// The recorder's thread: every [`WAKE_EVERY`] it takes the rows waiting, formats each (the
+/// trace columns, then `refused`) and writes them in one call, so the file is never more
+/// than [`FLUSH_EVERY`] behind; returns the rows. Waking a few times per
+/// [`FLUSH_EVERY`] rather than per row keeps it off the real-time loop's core.
+fn record(
+    mut file: std::fs::File,
+    rx: std::sync::mpsc::Receiver<FlightRow>,
+    reserve: usize,
+) -> std::io::Result<Vec<FlightRow>> {
+    use std::sync::mpsc::TryRecvError;
+    let mut header = helictl_tracefile::csvio::header_line(true);
+    header.pop();
+    header.push_str(",refused\n");
+    file.write_all(header.as_bytes())?;
+    let mut rows = Vec::with_capacity(reserve);
+    let mut text = Vec::with_capacity(1 << 16);
+    loop {
+        std::thread::sleep(WAKE_EVERY);
+        let open = loop {
+            match rx.try_recv() {
+                Ok(row) => {
+                    helictl_tracefile::csvio::format_rows(
+                        std::slice::from_ref(&row.sample),
+                        true,
+                        &mut text,
+                    );
+                    text.pop();
+                    text.extend_from_slice(if row.refused { b",1\n" } else { b",0\n" });
+                    rows.push(row);
+                }
+                Err(TryRecvError::Empty) => break true,
+                Err(TryRecvError::Disconnected) => break false,
+            }
+        };
+        // whole rows only, in one write: a kill leaves complete lines
+        file.write_all(&text)?;
+        text.clear();
+        if !open {
+            file.flush()?;
+            return Ok(rows);
+        }
+    }
 }
 
 fn print_flight(s: &FlySummary, dir: &Path) {
@@ -436,6 +708,27 @@ fn print_flight(s: &FlySummary, dir: &Path) {
     println!("  wrote {}", dir.display());
 }
 
+/// The width the live status line never exceeds (an 80-column terminal updates it in place).
+const STATUS_WIDTH: usize = 79;
+
+/// The live status text: time, ‖z1‖, voltages, periods the loop missed and measurements
+/// the network lost (with their share), cut and padded to [`STATUS_WIDTH`] columns.
+fn status_text(t: f64, e: f64, v: [f64; 2], missed: u64, lost: u64, steps: u64) -> String {
+    let share = 100.0 * lost as f64 / ((steps + lost) as f64).max(1.0);
+    let mut line = format!(
+        "t {t:7.3} s |z1| {e:.2e} V [{:+6.2} {:+6.2}] missed {missed} lost {lost} ({share:.1}%)",
+        v[0], v[1]
+    );
+    line.truncate(
+        line.char_indices()
+            .nth(STATUS_WIDTH)
+            .map_or(line.len(), |(i, _)| i),
+    );
+    let width = line.chars().count();
+    line.extend(std::iter::repeat_n(' ', STATUS_WIDTH - width));
+    line
+}
+
 /// The one-line live status on stderr, four times a second.
 fn status_line(live: &Live, done: &AtomicBool, ts: f64) {
     let mut err = std::io::stderr();
@@ -446,15 +739,15 @@ fn status_line(live: &Live, done: &AtomicBool, ts: f64) {
         if steps == 0 {
             continue;
         }
-        let lost = live.lost.load(Ordering::Relaxed);
-        let _ = write!(
-            err,
-            "\rt = {t:7.3} s  |z1| = {e:.2e} rad  V = [{:+6.2}, {:+6.2}]  misses {}  loss {:.1} %   ",
-            v[0],
-            v[1],
-            live.misses.load(Ordering::Relaxed),
-            100.0 * lost as f64 / ((steps + lost) as f64).max(1.0)
+        let line = status_text(
+            t,
+            e,
+            v,
+            live.missed_periods.load(Ordering::Relaxed),
+            live.lost.load(Ordering::Relaxed),
+            steps,
         );
+        let _ = write!(err, "\r{line}");
         let _ = err.flush();
     }
     let _ = ts;
@@ -531,6 +824,12 @@ fn serve(a: &ServeArgs, quiet: bool) -> CliResult {
             None => {}
         }
     }
+    if a.realtime {
+        let rt = realtime::request();
+        if !quiet {
+            eprintln!("realtime: {}", rt.message);
+        }
+    }
     println!("listening on {addr}");
     let _ = std::io::stdout().flush();
     helictl_rig::signals::install();
@@ -539,7 +838,7 @@ fn serve(a: &ServeArgs, quiet: bool) -> CliResult {
         .map_err(failed)?;
     if !quiet {
         println!(
-            "rig stopped: {} sessions, {} measurements sent, {} commands applied, {} late, {} malformed, {} bad tags, {} stale, {} foreign, {} refused unarmed, {} watchdog expiries",
+            "rig stopped: {} sessions, {} measurements sent, {} commands applied, {} late, {} malformed, {} bad tags, {} stale, {} foreign, {} refused unarmed, {} hellos refused (busy or rejected), {} repeated byes, {} watchdog expiries",
             summary.sessions,
             summary.measurements_sent,
             summary.commands_applied,
@@ -549,8 +848,24 @@ fn serve(a: &ServeArgs, quiet: bool) -> CliResult {
             summary.stale,
             summary.foreign,
             summary.unarmed,
+            summary.refused,
+            summary.bye_repeats,
             summary.watchdog_expiries
         );
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_status_line_fits_79_columns_at_its_widest() {
+        let widest = status_text(-12345.678, -1.5e-300, [-24.0, -24.0], u64::MAX, u64::MAX, 1);
+        assert_eq!(widest.chars().count(), STATUS_WIDTH, "{widest}");
+        let usual = status_text(3.25, 1.2e-3, [5.0, -2.5], 12, 3, 3250);
+        assert_eq!(usual.chars().count(), STATUS_WIDTH, "{usual}");
+        assert!(usual.contains("missed 12 lost 3 (0.1%)"), "{usual}");
+    }
 }

@@ -6,6 +6,7 @@ mod errors;
 mod fly_cmd;
 mod identify_cmd;
 mod identify_plot;
+mod outdir;
 mod output;
 mod paper_cmd;
 mod plot;

@@ -530,6 +530,7 @@ pub fn paper(a: &PaperArgs, quiet: bool) -> CliResult {
         .flat_map(|l| l.jobs.iter().map(move |j| (l, j, run_key(l.study.name, j))))
         .collect();
 
+    let _lock = crate::outdir::OutDir::claim(&a.out)?;
     let (results, map) = run_all(&tasks, &a.sets)?;
     let by_key: BTreeMap<&str, &RunResult> = tasks
         .iter()

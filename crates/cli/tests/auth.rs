@@ -296,7 +296,7 @@ fn a_second_controller_is_told_the_rig_is_busy() {
             "--rig",
             &rig,
             "--duration",
-            "2",
+            "4",
             "-q",
             "--out",
         ])
@@ -308,7 +308,8 @@ fn a_second_controller_is_told_the_rig_is_busy() {
     std::thread::sleep(Duration::from_millis(700));
     let (code, err) = flight(&rig, &dir.path().join("second"), &[]);
     assert_eq!(code, 1, "{err}");
-    assert!(err.contains("busy"), "{err}");
+    // it kept asking for 2 s, and says when to retry
+    assert!(err.contains("busy") && err.contains("retry"), "{err}");
     assert_eq!(
         first.wait().unwrap().code(),
         Some(0),

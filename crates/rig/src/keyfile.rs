@@ -12,12 +12,12 @@ use crate::protocol::Key;
 #[derive(Debug, thiserror::Error)]
 pub enum KeyFileError {
     /// It could not be read or written.
-    #[error("key file {path}: {source}")]
+    #[error("key file {path}: {error}")]
     Io {
         /// The path.
         path: String,
         /// The OS error.
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// The group or others may read it.
     #[error(
@@ -42,9 +42,9 @@ pub enum KeyFileError {
 /// Reads the key in `path` (see the module docs).
 pub fn read_key(path: &Path) -> Result<Key, KeyFileError> {
     let p = path.display().to_string();
-    let io = |source| KeyFileError::Io {
+    let io = |error| KeyFileError::Io {
         path: p.clone(),
-        source,
+        error,
     };
     let meta = std::fs::metadata(path).map_err(io)?;
     let mode = meta.permissions().mode() & 0o777;
@@ -79,9 +79,9 @@ pub fn random_u64() -> std::io::Result<u64> {
 /// overwritten.
 pub fn write_new_key(path: &Path) -> Result<(), KeyFileError> {
     let p = path.display().to_string();
-    let io = |source| KeyFileError::Io {
+    let io = |error| KeyFileError::Io {
         path: p.clone(),
-        source,
+        error,
     };
     let mut bytes = [0u8; 32];
     std::io::Read::read_exact(

@@ -14,8 +14,11 @@ pub struct NetCounts {
     pub sent: u64,
     /// Valid measurements received and used.
     pub received: u64,
-    /// Measurements that never arrived (gaps in the rig's sample index).
+    /// Measurements that never arrived (gaps in the rig's sample index not filled later).
     pub lost: u64,
+    /// Measurements that arrived after a newer one had been taken (reordered or late): not
+    /// lost, and not used.
+    pub reordered: u64,
     /// Commands the rig received after it had sent the next sample (from the rig's count).
     pub late: u64,
     /// Measurements that arrived after a newer one and were skipped.

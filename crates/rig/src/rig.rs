@@ -69,11 +69,18 @@ pub enum RigError {
     #[error("{0}")]
     Refused(String),
     /// An I/O error talking to the rig.
+    /// (The OS error is in the message, not a source: printed once.)
     #[error("rig I/O: {0}")]
-    Io(#[from] std::io::Error),
+    Io(std::io::Error),
     /// The rig failed (a simulated plant diverged, hardware fault).
     #[error("{0}")]
     Failed(String),
+}
+
+impl From<std::io::Error> for RigError {
+    fn from(e: std::io::Error) -> Self {
+        RigError::Io(e)
+    }
 }
 
 /// A helicopter (see the module docs). Calls come from the real-time loop: `read` and
@@ -93,6 +100,11 @@ pub trait Rig {
     fn write(&mut self, answers: u64, command: &Command, volts: [Real; 2]) -> Result<(), RigError>;
     /// Drives the outputs to 0 V and releases the rig. Called however the run ends.
     fn stop(&mut self) -> Result<(), RigError>;
+    /// Measurements that never arrived so far (not those that came late or out of order);
+    /// 0 for a local rig. Called every sample: must not allocate.
+    fn measurements_lost(&self) -> u64 {
+        0
+    }
     /// Network counters, for rigs behind a network (`None` for a local rig).
     fn network(&self) -> Option<crate::net::NetStats> {
         None

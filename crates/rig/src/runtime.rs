@@ -20,19 +20,26 @@
 //! (`interrupted`), on a supervisor trip (`safety:<limit>`), when the rig reports its
 //! watchdog expired (`watchdog`), when too many consecutive measurements are lost or the rig
 //! goes silent (`rig-lost`), or when the controller's output is not finite (`non-finite`).
-//! Whatever the reason, the voltages then ramp to 0 over `safety.ramp_ms` (blind, on the
-//! monotonic clock, when the rig is silent) and [`Rig::stop`] is called, even if the loop
-//! panics. Nothing in the loop allocates: the trace has room for every row beforehand and
-//! the histograms never grow.
+//! The voltages then ramp to 0 over `safety.ramp_ms` (blind, on the monotonic clock, when
+//! the rig is silent; not at all when the rig's watchdog has already set 0 V) and
+//! [`Rig::stop`] is called, even if the loop panics. Nothing in the loop allocates: each row goes to the caller's [`RowSink`] (one
+//! sample late, once the next reading has said what the rig applied and whether its
+//! watchdog refused the command), and the histograms never grow.
+//!
+//! The rig's own report of its watchdog is the truest cause and is checked first: a stalled
+//! controller comes back to measurements that both show a gap and carry the watchdog bit.
+//! After the watchdog the rig is at 0 V and refuses commands, so there is no ramp
+//! ([`StopRamp::None`]); a silent rig gets a blind ramp ([`StopRamp::Blind`]).
 
 use std::panic::{AssertUnwindSafe, catch_unwind, resume_unwind};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use hdrhistogram::Histogram;
 use helictl_control::ending::{StopCause, Termination};
-use helictl_control::path::ControlPath;
-use helictl_control::trace::{Sample, Trace};
+use helictl_control::path::{ControlPath, Step};
+use helictl_control::trace::Sample;
 use helictl_core::Real;
+use helictl_core::plant::State;
 use helictl_scenario::SafetyConfig;
 use serde::Serialize;
 
@@ -94,7 +101,7 @@ pub struct NetworkReport {
     /// Datagram counts.
     #[serde(flatten)]
     pub counts: NetCounts,
-    /// `lost / (received + lost)`.
+    /// `lost / (received + reordered + lost)`: the share of measurements that never arrived.
     pub loss_rate: Real,
     /// Payload bytes per second.
     pub payload_bytes_per_s: Rates,
@@ -112,7 +119,7 @@ impl NetworkReport {
         let c = s.counts;
         NetworkReport {
             counts: c,
-            loss_rate: c.lost as Real / ((c.received + c.lost) as Real).max(1.0),
+            loss_rate: c.lost as Real / ((c.received + c.reordered + c.lost) as Real).max(1.0),
             payload_bytes_per_s: Rates {
                 tx: per_s(s.payload_bytes[0]),
                 rx: per_s(s.payload_bytes[1]),
@@ -126,17 +133,82 @@ impl NetworkReport {
     }
 }
 
-/// What a flight produced.
+/// One row of a flight, as the runtime hands it to its [`RowSink`].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FlightRow {
+    /// The row: the measurement, the control step and, when the rig reports what it
+    /// applied over the period that followed, that voltage as `v_app` (otherwise the
+    /// voltage sent).
+    pub sample: Sample,
+    /// The rig refused this row's command: it reported its watchdog expired (its outputs
+    /// at 0 V, `v_app` then 0), so the voltage sent never reached the motors.
+    pub refused: bool,
+}
+
+/// Where a flight's rows go, one call per row in time order, from the real-time loop: an
+/// implementation must not block for long (hand the row to another thread to write it).
+/// A row is handed over once the next measurement has told what the rig applied, so the
+/// sink is one row behind the loop.
+pub trait RowSink {
+    /// Takes the next row.
+    fn row(&mut self, row: &FlightRow);
+}
+
+/// Keeps the rows in memory (reserve room beforehand for a loop that allocates nothing).
+impl RowSink for Vec<FlightRow> {
+    fn row(&mut self, row: &FlightRow) {
+        self.push(*row);
+    }
+}
+
+/// How the voltages went to 0 V when the flight stopped (`summary.json` → `stop_ramp`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StopRamp {
+    /// The ramp over `safety.ramp_ms` ran against measurements: its rows are in the trace.
+    Recorded,
+    /// The rig went silent: the ramp was sent blind, one command per period on the
+    /// monotonic clock, and has no rows (no measurement came back).
+    Blind,
+    /// No ramp: the rig's watchdog had already driven its outputs to 0 V (it refuses
+    /// commands until a new handshake), the rig was never armed, or writing to it failed.
+    None,
+}
+
+impl StopRamp {
+    /// What the ramp was, in words (`summary.json` → `stop_ramp_message`).
+    pub fn message(self) -> &'static str {
+        match self {
+            StopRamp::Recorded => {
+                "the voltages ramped to 0 V over safety.ramp_ms; the ramp's rows are in the trace"
+            }
+            StopRamp::Blind => {
+                "the rig went silent: the ramp to 0 V was sent without measurements and is not in the trace"
+            }
+            StopRamp::None => {
+                "no ramp: the rig was already at 0 V (its watchdog expired, or it was never armed) or could not be written to"
+            }
+        }
+    }
+}
+
+/// What a flight produced (its rows went to the [`RowSink`]).
 #[derive(Debug, Clone)]
 pub struct FlyOutcome {
-    /// One row per sample flown (angles and rates as measured), the stop ramp included.
-    pub trace: Trace,
+    /// Rows handed to the sink, the stop ramp included.
+    pub rows: usize,
     /// Rows before the stop began (the controlled part, on which metrics are computed).
     pub controlled_rows: usize,
+    /// Rows whose command the rig refused ([`FlightRow::refused`]).
+    pub refused_rows: usize,
     /// Why it ended.
     pub reason: Termination,
     /// Sample time at which the stop began (s).
     pub stopped_at: Real,
+    /// How the voltages went to 0 V.
+    pub ramp: StopRamp,
+    /// How much the supervisor's clamp and slew limit changed the controller's commands.
+    pub supervisor: crate::supervisor::Changes,
     /// The rig.
     pub rig: RigInfo,
     /// Timing.
@@ -154,8 +226,10 @@ pub struct Live {
     v: [AtomicU64; 2],
     /// Deadline misses so far.
     pub misses: AtomicU64,
-    /// Measurements lost so far.
+    /// Measurements lost on the network so far (never arrived; see [`Rig::measurements_lost`]).
     pub lost: AtomicU64,
+    /// Periods the loop never saw so far (lost, superseded or skipped).
+    pub missed_periods: AtomicU64,
     /// Rows so far.
     pub steps: AtomicU64,
 }
@@ -185,14 +259,16 @@ pub enum FlyError {
     Mismatch(String),
 }
 
-/// Flies `control` against `rig` (see the module docs). `stop` is polled every sample (the
-/// signal handler's flag); `live`, if given, is updated every sample.
+/// Flies `control` against `rig` (see the module docs), handing every row to `sink` as the
+/// flight goes. `stop` is polled every sample (the signal handler's flag); `live`, if
+/// given, is updated every sample.
 pub fn fly(
     rig: &mut dyn Rig,
     control: &mut ControlPath,
     cfg: &FlyConfig,
     stop: &AtomicBool,
     live: Option<&Live>,
+    sink: &mut dyn RowSink,
 ) -> Result<FlyOutcome, FlyError> {
     crate::clock::precise_timers();
     let info = rig.open()?;
@@ -205,7 +281,7 @@ pub fn fly(
         )));
     }
     let result = catch_unwind(AssertUnwindSafe(|| {
-        let mut l = Loop::new(&info, control, cfg, ts);
+        let mut l = Loop::new(&info, control, cfg, ts, sink);
         l.run(rig, stop, live);
         l.finish()
     }));
@@ -215,6 +291,11 @@ pub fn fly(
         Ok(l) => l,
         Err(panic) => resume_unwind(panic),
     };
+    Ok(outcome(l, info, ts, stopped))
+}
+
+/// The outcome of a finished loop, a failure to stop the rig reported if nothing else was.
+fn outcome(l: Finished, info: RigInfo, ts: Real, stopped: Result<(), RigError>) -> FlyOutcome {
     let mut reason = l.reason.clone().unwrap_or(Termination::Completed);
     if let (Err(e), Termination::Completed) = (&stopped, &reason) {
         reason = Termination::Stopped {
@@ -225,36 +306,53 @@ pub fn fly(
     let timing = TimingReport {
         pacing: info.pacing,
         period: ts,
-        steps: l.trace.samples.len() as u64,
+        steps: l.rows as u64,
         deadline_misses: l.deadline_misses + l.missed_periods,
         missed_periods: l.missed_periods,
         arming_missed_periods: l.arming_missed_periods,
         lateness_ns: Percentiles::of(&l.lateness),
         compute_ns: Percentiles::of(&l.compute),
     };
-    Ok(FlyOutcome {
-        controlled_rows: l.controlled_rows.unwrap_or(l.trace.samples.len()),
-        trace: l.trace,
+    FlyOutcome {
+        rows: l.rows,
+        controlled_rows: l.controlled_rows.unwrap_or(l.rows),
+        refused_rows: l.refused_rows,
         reason,
         stopped_at: l.stopped_at,
+        ramp: l.ramp,
+        supervisor: l.changes,
         rig: info,
         timing,
         wall_time: l.wall_ns as Real * 1e-9,
-    })
+    }
 }
 
 /// What the loop leaves behind, owned.
 struct Finished {
-    trace: Trace,
+    rows: usize,
+    refused_rows: usize,
+    last_t: Real,
     reason: Option<Termination>,
     stopped_at: Real,
     controlled_rows: Option<usize>,
+    ramp: StopRamp,
+    changes: crate::supervisor::Changes,
     lateness: Histogram<u64>,
     compute: Histogram<u64>,
     deadline_misses: u64,
     missed_periods: u64,
     arming_missed_periods: u64,
     wall_ns: u64,
+}
+
+/// A sample in hand: the rig's reading and where it falls in the flight.
+struct InHand {
+    r: Reading,
+    lateness: u64,
+    /// Periods since the last reading (more than one when samples were missed).
+    periods: u64,
+    t: Real,
+    y: State,
 }
 
 struct Loop<'a> {
@@ -265,13 +363,26 @@ struct Loop<'a> {
     pacing: Pacing,
     supervisor: Supervisor,
     best_offset: Option<i128>,
+    sink: &'a mut dyn RowSink,
+    /// The last row and its rig sample index, held until the next reading tells what the
+    /// rig applied over its period.
+    held: Option<(u64, FlightRow)>,
+    /// The rig sample index of the first row, and of the last reading.
+    sample0: Option<u64>,
+    last_sample: u64,
+    n_samples: u64,
     out: Finished,
 }
 
 impl<'a> Loop<'a> {
-    fn new(info: &RigInfo, control: &'a mut ControlPath, cfg: &'a FlyConfig, ts: Real) -> Self {
+    fn new(
+        info: &RigInfo,
+        control: &'a mut ControlPath,
+        cfg: &'a FlyConfig,
+        ts: Real,
+        sink: &'a mut dyn RowSink,
+    ) -> Self {
         let supervisor = Supervisor::new(&cfg.safety, control.actuator.v_max(), ts);
-        let rows = (cfg.duration / ts).ceil() as usize + supervisor.ramp_steps() as usize + 8;
         Loop {
             control,
             cfg,
@@ -280,14 +391,20 @@ impl<'a> Loop<'a> {
             pacing: info.pacing,
             supervisor,
             best_offset: None,
+            sink,
+            held: None,
+            sample0: None,
+            last_sample: 0,
+            n_samples: (cfg.duration / ts).round() as u64,
             out: Finished {
-                trace: Trace {
-                    sample_period: ts,
-                    samples: Vec::with_capacity(rows),
-                },
+                rows: 0,
+                refused_rows: 0,
+                last_t: 0.0,
                 reason: None,
                 stopped_at: 0.0,
                 controlled_rows: None,
+                ramp: StopRamp::Recorded,
+                changes: Default::default(),
                 lateness: latency_histogram(),
                 compute: latency_histogram(),
                 deadline_misses: 0,
@@ -298,7 +415,9 @@ impl<'a> Loop<'a> {
         }
     }
 
-    fn finish(self) -> Finished {
+    fn finish(mut self) -> Finished {
+        self.release_held(None);
+        self.out.changes = self.supervisor.changes();
         self.out
     }
 
@@ -312,9 +431,15 @@ impl<'a> Loop<'a> {
         if self.out.reason.is_none() {
             self.out.reason = Some(reason);
             self.out.stopped_at = t;
-            self.out.controlled_rows = Some(self.out.trace.samples.len());
+            self.out.controlled_rows = Some(self.out.rows + usize::from(self.held.is_some()));
         }
         self.supervisor.begin_stop();
+    }
+
+    /// A stop before the first row: nothing was armed, so there is no ramp.
+    fn refuse_start(&mut self, cause: StopCause) {
+        self.out.reason = Some(Termination::Stopped { t: 0.0, cause });
+        self.out.ramp = StopRamp::None;
     }
 
     fn encode(&self, v: [Real; 2]) -> Result<Command, String> {
@@ -364,15 +489,40 @@ impl<'a> Loop<'a> {
     fn run(&mut self, rig: &mut dyn Rig, stop: &AtomicBool, live: Option<&Live>) {
         let mut pacer = (self.pacing == Pacing::Host)
             .then(|| Pacer::new(now_ns() + self.ts_ns, self.ts_ns, self.cfg.spin_ns));
-        // Arm: one sample, 0 V commanded, the supervisor's checks.
-        let (first, _) = match self.read(rig, &mut pacer) {
-            Ok(r) => r,
+        if !self.arm(rig, &mut pacer) {
+            return;
+        }
+        let start = now_ns();
+        loop {
+            if stop.load(Ordering::Relaxed) && self.supervisor.state() == SupervisorState::Armed {
+                self.stop(StopCause::Interrupted, self.out.last_t);
+            }
+            let Some(s) = self.next_sample(rig, &mut pacer) else {
+                break;
+            };
+            self.check_stops(&s);
+            let step = self.control_step(&s);
+            let written = self.write_and_record(rig, &s, &step, live);
+            if let Err(e) = written {
+                self.out.ramp = StopRamp::None;
+                self.stop(StopCause::Failed(e), s.t);
+                break;
+            }
+            if self.supervisor.state() == SupervisorState::Stopped {
+                break;
+            }
+        }
+        self.out.wall_ns = now_ns() - start;
+    }
+
+    /// Arms: one sample, 0 V commanded, the supervisor's checks. False (the reason set)
+    /// when the rig cannot be armed.
+    fn arm(&mut self, rig: &mut dyn Rig, pacer: &mut Option<Pacer>) -> bool {
+        let first = match self.read(rig, pacer) {
+            Ok((r, _)) => r,
             Err(e) => {
-                self.out.reason = Some(Termination::Stopped {
-                    t: 0.0,
-                    cause: lost_or_failed(e),
-                });
-                return;
+                self.refuse_start(lost_or_failed(e));
+                return false;
             }
         };
         let y0 = self.control.measure_counts(first.counts, 1);
@@ -382,119 +532,170 @@ impl<'a> Loop<'a> {
             .and_then(|c| rig.write(first.sample, &c, zero).map_err(|e| e.to_string()))
             .and_then(|_| rig.arm().map_err(|e| e.to_string()));
         if let Err(m) = arm {
-            self.out.reason = Some(Termination::Stopped {
-                t: 0.0,
-                cause: StopCause::Failed(m),
-            });
-            return;
+            self.refuse_start(StopCause::Failed(m));
+            return false;
         }
         if let Err(e) = self.supervisor.arm(&y0) {
             let limit = match &e {
                 crate::supervisor::ArmError::Outside { limit, .. } => *limit,
                 crate::supervisor::ArmError::NotZero(_) => "arm",
             };
-            self.out.reason = Some(Termination::Stopped {
-                t: 0.0,
-                cause: StopCause::Safety(limit),
-            });
-            return;
+            self.refuse_start(StopCause::Safety(limit));
+            return false;
         }
         self.control.encoder_model.reset();
-        let n_samples = (self.cfg.duration / self.ts).round() as u64;
-        let mut sample0: Option<u64> = None;
-        let mut last_sample = first.sample;
-        let start = now_ns();
-        loop {
-            if stop.load(Ordering::Relaxed) && self.supervisor.state() == SupervisorState::Armed {
-                let t = self.out.trace.samples.last().map_or(0.0, |s| s.t);
-                self.stop(StopCause::Interrupted, t);
-            }
-            let (r, lateness) = match self.read(rig, &mut pacer) {
-                Ok(x) => x,
-                Err(e) => {
-                    let t = self.out.trace.samples.last().map_or(0.0, |s| s.t);
-                    self.stop(lost_or_failed(e), t);
-                    self.blind_ramp(rig, last_sample);
-                    break;
+        self.last_sample = first.sample;
+        true
+    }
+
+    /// The next sample: read, the periods it skipped counted, the row held back until now
+    /// settled with what the rig reports it applied, the counts turned into a measurement.
+    /// `None` when the rig went silent or failed (after the blind ramp).
+    fn next_sample(&mut self, rig: &mut dyn Rig, pacer: &mut Option<Pacer>) -> Option<InHand> {
+        let (r, lateness) = match self.read(rig, pacer) {
+            Ok(x) => x,
+            Err(e) => {
+                let cause = lost_or_failed(e);
+                let silent = cause == StopCause::RigLost;
+                self.stop(cause, self.out.last_t);
+                if silent && self.supervisor.state() == SupervisorState::Stopping {
+                    self.out.ramp = StopRamp::Blind;
+                    self.blind_ramp(rig, self.last_sample);
+                } else {
+                    self.out.ramp = StopRamp::None;
                 }
-            };
-            let periods = r.sample.saturating_sub(last_sample).max(1);
-            last_sample = r.sample;
-            if self.pacing == Pacing::Rig && periods > 1 {
-                self.out.missed_periods += periods - 1;
+                return None;
             }
-            if sample0.is_none() {
-                // everything skipped so far lies before the first row
-                self.out.arming_missed_periods = self.out.missed_periods;
-            }
-            let k0 = *sample0.get_or_insert(r.sample);
-            let t = (r.sample - k0) as Real * self.ts;
-            let y = self
-                .control
-                .measure_counts(r.counts, periods.min(u64::from(u32::MAX)) as u32);
-            if periods - 1 > u64::from(self.cfg.safety.max_lost) {
-                self.stop(StopCause::RigLost, t);
-            }
-            if r.watchdog {
-                self.stop(StopCause::Watchdog, t);
-            }
-            if r.sample - k0 >= n_samples {
-                self.stop_with(Termination::Completed, t);
-            }
-            if self.supervisor.state() == SupervisorState::Armed
-                && let Some(trip) = self.supervisor.check(&y)
-            {
-                self.stop(StopCause::Safety(trip.name()), t);
-            }
-            // One control step while armed, the supervisor as its stage; once stopping (or
-            // after a non-finite number), the supervisor's ramp without a command.
-            let step = if self.supervisor.state() == SupervisorState::Armed {
-                match self.control.step(t, &y, None, &mut self.supervisor) {
-                    Ok(step) => Some(step),
-                    Err(e) => {
-                        self.stop_with(e.into(), t);
-                        None
-                    }
-                }
-            } else {
-                None
-            };
-            let step = step.unwrap_or_else(|| {
-                let u = self.supervisor.filter([0.0; 2]);
-                self.control.hold(t, u)
-            });
-            let v = step.v_app();
-            let written = self
-                .encode(v)
-                .and_then(|c| rig.write(r.sample, &c, v).map_err(|e| e.to_string()));
-            let done = now_ns();
-            let compute = done.saturating_sub(r.received_ns);
-            self.out.lateness.saturating_record(lateness.max(1));
-            self.out.compute.saturating_record(compute.max(1));
-            if lateness + compute > self.ts_ns {
-                self.out.deadline_misses += 1;
-            }
-            let sample = Sample::new(t, [y.q1[0], y.q1[1], y.q2[0], y.q2[1]], &step);
-            let z1 = sample.z1;
-            self.out.trace.samples.push(sample);
-            if let Some(live) = live {
-                live.store(t, (z1[0] * z1[0] + z1[1] * z1[1]).sqrt(), v);
-                live.steps.fetch_add(1, Ordering::Relaxed);
-                live.misses.store(
-                    self.out.deadline_misses + self.out.missed_periods,
-                    Ordering::Relaxed,
-                );
-                live.lost.store(self.out.missed_periods, Ordering::Relaxed);
-            }
-            if let Err(e) = written {
-                self.stop(StopCause::Failed(e), t);
-                break;
-            }
-            if self.supervisor.state() == SupervisorState::Stopped {
-                break;
+        };
+        self.release_held(Some(&r));
+        let periods = r.sample.saturating_sub(self.last_sample).max(1);
+        self.last_sample = r.sample;
+        if self.pacing == Pacing::Rig && periods > 1 {
+            self.out.missed_periods += periods - 1;
+        }
+        if self.sample0.is_none() {
+            // everything skipped so far lies before the first row
+            self.out.arming_missed_periods = self.out.missed_periods;
+        }
+        let k0 = *self.sample0.get_or_insert(r.sample);
+        let t = (r.sample - k0) as Real * self.ts;
+        let y = self
+            .control
+            .measure_counts(r.counts, periods.min(u64::from(u32::MAX)) as u32);
+        Some(InHand {
+            r,
+            lateness,
+            periods,
+            t,
+            y,
+        })
+    }
+
+    /// Every reason to stop at this sample, the truest first: the rig's own report of its
+    /// watchdog, then the gap in its samples, the end, the supervisor's limits.
+    fn check_stops(&mut self, s: &InHand) {
+        if s.r.watchdog {
+            self.stop(StopCause::Watchdog, s.t);
+            // the rig's outputs are at 0 V and it refuses commands: nothing to ramp
+            if self.supervisor.state() == SupervisorState::Stopping {
+                self.supervisor.halt();
+                self.out.ramp = StopRamp::None;
             }
         }
-        self.out.wall_ns = now_ns() - start;
+        if s.periods - 1 > u64::from(self.cfg.safety.max_lost) {
+            self.stop(StopCause::RigLost, s.t);
+        }
+        if s.r.sample - self.sample0.unwrap_or(s.r.sample) >= self.n_samples {
+            self.stop_with(Termination::Completed, s.t);
+        }
+        if self.supervisor.state() == SupervisorState::Armed
+            && let Some(trip) = self.supervisor.check(&s.y)
+        {
+            self.stop(StopCause::Safety(trip.name()), s.t);
+        }
+    }
+
+    /// One control step while armed, the supervisor as its stage; once stopping (or after
+    /// a non-finite number), the supervisor's ramp without a command.
+    fn control_step(&mut self, s: &InHand) -> Step {
+        if self.supervisor.state() == SupervisorState::Armed {
+            match self.control.step(s.t, &s.y, None, &mut self.supervisor) {
+                Ok(step) => return step,
+                Err(e) => self.stop_with(e.into(), s.t),
+            }
+        }
+        let u = self.supervisor.filter([0.0; 2]);
+        self.control.hold(s.t, u)
+    }
+
+    /// Writes the step's command answering the sample, times it, and holds its row back
+    /// until the next reading.
+    fn write_and_record(
+        &mut self,
+        rig: &mut dyn Rig,
+        s: &InHand,
+        step: &Step,
+        live: Option<&Live>,
+    ) -> Result<(), String> {
+        let v = step.v_app();
+        let written = self
+            .encode(v)
+            .and_then(|c| rig.write(s.r.sample, &c, v).map_err(|e| e.to_string()));
+        let done = now_ns();
+        let compute = done.saturating_sub(s.r.received_ns);
+        self.out.lateness.saturating_record(s.lateness.max(1));
+        self.out.compute.saturating_record(compute.max(1));
+        if s.lateness + compute > self.ts_ns {
+            self.out.deadline_misses += 1;
+        }
+        let y = &s.y;
+        let mut row = FlightRow {
+            sample: Sample::new(s.t, [y.q1[0], y.q1[1], y.q2[0], y.q2[1]], step),
+            refused: false,
+        };
+        if s.r.watchdog {
+            // the rig refuses every command after its watchdog: its outputs stay at 0 V
+            row.refused = true;
+            row.sample.v_app = [0.0; 2];
+        }
+        let z1 = row.sample.z1;
+        self.held = Some((s.r.sample, row));
+        self.out.last_t = s.t;
+        if let Some(live) = live {
+            live.store(s.t, (z1[0] * z1[0] + z1[1] * z1[1]).sqrt(), v);
+            live.steps.fetch_add(1, Ordering::Relaxed);
+            live.misses.store(
+                self.out.deadline_misses + self.out.missed_periods,
+                Ordering::Relaxed,
+            );
+            live.missed_periods
+                .store(self.out.missed_periods, Ordering::Relaxed);
+            live.lost.store(rig.measurements_lost(), Ordering::Relaxed);
+        }
+        written
+    }
+
+    /// Hands the held row to the sink, settled with `next`, the reading that followed it:
+    /// the voltage the rig reports it held over the row's period (when `next` is the very
+    /// next sample), and refused if the rig's watchdog had expired.
+    fn release_held(&mut self, next: Option<&Reading>) {
+        let Some((k, mut row)) = self.held.take() else {
+            return;
+        };
+        if let Some(r) = next {
+            if r.sample == k + 1
+                && let Some(a) = r.applied
+            {
+                row.sample.v_app = a;
+            }
+            if r.watchdog {
+                row.refused = true;
+                row.sample.v_app = [0.0; 2];
+            }
+        }
+        self.out.refused_rows += usize::from(row.refused);
+        self.out.rows += 1;
+        self.sink.row(&row);
     }
 
     /// The ramp to 0 V without measurements, one command per period on the monotonic

@@ -88,6 +88,9 @@ pub struct ServeSummary {
     pub unarmed: u64,
     /// Hellos answered busy or rejected.
     pub refused: u64,
+    /// Repeated byes of a session that had just ended on its bye (the controller's retries;
+    /// not foreign).
+    pub bye_repeats: u64,
     /// Watchdog expiries.
     pub watchdog_expiries: u64,
     /// Datagrams dropped by injected loss, from / to the controller.
@@ -181,7 +184,11 @@ pub struct Server {
     logs: Option<Logs>,
     summary: ServeSummary,
     born_ns: u64,
-    events_logged: u32,
+    /// Per event kind: events logged and left out of `events.jsonl` (the session's).
+    event_counts: Vec<(String, u32, u64)>,
+    /// The last session that ended on a bye (its peer and id), whose repeated byes are the
+    /// controller's retries.
+    closed: Option<(SocketAddr, u32)>,
 }
 
 /// Why a server could not start or went down.
@@ -191,18 +198,18 @@ pub enum ServeError {
     #[error("{0}")]
     Config(String),
     /// Socket or log I/O.
-    #[error("{context}: {source}")]
+    #[error("{context}: {error}")]
     Io {
         /// What was being done.
         context: String,
         /// The error.
-        source: std::io::Error,
+        error: std::io::Error,
     },
 }
 
 fn io(context: impl Into<String>) -> impl FnOnce(std::io::Error) -> ServeError {
     let context = context.into();
-    move |source| ServeError::Io { context, source }
+    move |error| ServeError::Io { context, error }
 }
 
 /// At most this many events of one session are logged one by one (the rest are counted).
@@ -260,7 +267,8 @@ impl Server {
             logs,
             summary: ServeSummary::default(),
             born_ns: now_ns(),
-            events_logged: 0,
+            event_counts: Vec::new(),
+            closed: None,
             cfg,
         })
     }
@@ -366,12 +374,19 @@ impl Server {
         } else {
             0.0
         };
-        if self.events_logged >= EVENT_LOG_LIMIT
-            && matches!(kind, "malformed" | "stale" | "foreign" | "unarmed")
-        {
+        let i = match self.event_counts.iter().position(|(k, _, _)| k == kind) {
+            Some(i) => i,
+            None => {
+                self.event_counts.push((kind.to_string(), 0, 0));
+                self.event_counts.len() - 1
+            }
+        };
+        let c = &mut self.event_counts[i];
+        if c.1 >= EVENT_LOG_LIMIT {
+            c.2 += 1;
             return;
         }
-        self.events_logged += 1;
+        c.1 += 1;
         if let Some(l) = &mut self.logs {
             let line = serde_json::json!({"wall": wall, "session": session, "t": t, "event": kind, "detail": detail});
             let _ = writeln!(l.events, "{line}");
@@ -492,6 +507,33 @@ impl Server {
         }
     }
 
+    /// Ends the open session if a hello from `from` at `at` may take it over: the old
+    /// controller is gone (its watchdog expired), and the new one holds the key or is on
+    /// the same host.
+    fn take_over_abandoned(&mut self, from: SocketAddr, at: u64) {
+        let take_over = self
+            .session
+            .as_ref()
+            .is_some_and(|s| s.peer != from && self.abandoned(s, from, at));
+        if take_over {
+            self.end_session(
+                "taken-over",
+                &format!("the session's watchdog had expired; {from} takes over"),
+            );
+        }
+    }
+
+    /// Whether session `s` may be taken over by a hello from `from` at `at`: its watchdog
+    /// has expired (or it never armed and has been silent for a watchdog time), and the
+    /// hello is signed with the rig's key (checked before) or comes from the same host.
+    fn abandoned(&self, s: &Session, from: SocketAddr, at: u64) -> bool {
+        let wd = self.cfg.watchdog_ns;
+        let expired = s.tripped
+            || (s.armed && at.saturating_sub(s.last_cmd_ns) > wd)
+            || (!s.armed && at.saturating_sub(s.last_rx_ns) > wd);
+        expired && (self.cfg.key.is_some() || s.peer.ip() == from.ip())
+    }
+
     /// Whether the rig accepts `h`'s terms, and why not.
     fn refuse_reason(&self, h: &Hello) -> Option<String> {
         if u64::from(h.sample_period_ns) != self.ts_ns {
@@ -550,6 +592,10 @@ impl Server {
                     .is_some_and(|s| s.peer == from && s.id == d.header.session);
                 if ours {
                     self.end_session("bye", "the controller ended the session; outputs at 0 V");
+                    self.closed = Some((from, d.header.session));
+                } else if self.closed == Some((from, d.header.session)) {
+                    // a retry of the bye of the session just ended: the controller's own
+                    self.summary.bye_repeats += 1;
                 } else {
                     self.foreign();
                 }
@@ -573,6 +619,7 @@ impl Server {
     }
 
     fn on_hello(&mut self, hdr: &Header, h: &Hello, from: SocketAddr, at: u64) {
+        self.take_over_abandoned(from, at);
         if let Some(s) = &self.session {
             if s.peer == from && s.nonce == h.nonce {
                 // A repeated hello (the ack was lost): answer again.
@@ -652,7 +699,8 @@ impl Server {
             rejected: 0,
         });
         self.summary.sessions += 1;
-        self.events_logged = 0;
+        // what was left out before this session (busy hellos, foreign datagrams)
+        self.log_omitted(0);
         let ack = self.ack_body(AckStatus::Accepted, h.encoding, h.quantizer, rig_nonce);
         self.ack(from, id, hdr.seq, ack, h.nonce);
         self.event(
@@ -894,10 +942,26 @@ impl Server {
         }
     }
 
+    /// Writes, per event kind, how many events were left out of the log since the last
+    /// call (one `omitted` line each), and starts counting afresh.
+    fn log_omitted(&mut self, session: u32) {
+        let wall = now_ns().saturating_sub(self.born_ns) as Real * 1e-9;
+        for (kind, _, omitted) in std::mem::take(&mut self.event_counts) {
+            if omitted == 0 {
+                continue;
+            }
+            if let Some(l) = &mut self.logs {
+                let line = serde_json::json!({"wall": wall, "session": session, "event": "omitted", "kind": kind, "count": omitted, "detail": format!("{omitted} more `{kind}` events after the first {EVENT_LOG_LIMIT} are not logged")});
+                let _ = writeln!(l.events, "{line}");
+            }
+        }
+    }
+
     fn end_session(&mut self, kind: &str, detail: &str) {
         self.plant.v = [0.0; 2];
         if let Some(id) = self.session.as_ref().map(|s| s.id) {
             self.event(id, kind, detail);
+            self.log_omitted(id);
             self.session = None;
             self.ended += 1;
             self.inbox.clear();
@@ -911,6 +975,7 @@ impl Server {
     }
 
     fn finish(&mut self) -> Result<(), ServeError> {
+        self.log_omitted(0);
         if let Some(l) = &mut self.logs {
             l.samples.flush().map_err(io("rig.csv"))?;
             l.commands.flush().map_err(io("commands.csv"))?;

@@ -62,9 +62,20 @@ pub enum ArmError {
     },
 }
 
+/// How much the supervisor changed the controller's commands while armed
+/// (`summary.json` → `supervisor`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct Changes {
+    /// Samples where the clamp or the slew limit changed the command.
+    pub samples: u64,
+    /// The largest change of one channel's command (V).
+    pub largest: Real,
+}
+
 /// The supervisor (see the module docs).
 #[derive(Debug, Clone)]
 pub struct Supervisor {
+    changes: Changes,
     cfg: SafetyConfig,
     v_max: [Real; 2],
     max_step: Real,
@@ -81,6 +92,7 @@ impl Supervisor {
     pub fn new(cfg: &SafetyConfig, v_max: [Real; 2], sample_period: Real) -> Self {
         let v = cfg.v_max.unwrap_or(v_max);
         Supervisor {
+            changes: Changes::default(),
             cfg: *cfg,
             v_max: [v[0].min(v_max[0]), v[1].min(v_max[1])],
             max_step: cfg.slew_rate * sample_period,
@@ -95,6 +107,11 @@ impl Supervisor {
     /// The state.
     pub fn state(&self) -> SupervisorState {
         self.state
+    }
+
+    /// How much the clamp and the slew limit changed the commands so far.
+    pub fn changes(&self) -> Changes {
+        self.changes
     }
 
     /// Samples the stop ramp takes.
@@ -147,10 +164,18 @@ impl Supervisor {
     /// state the controller has no say: disarmed gives 0 V, stopping the ramp.
     pub fn filter(&mut self, u_cmd: [Real; 2]) -> [Real; 2] {
         let u = match self.state {
-            SupervisorState::Armed => core::array::from_fn(|i| {
-                let v = u_cmd[i].clamp(-self.v_max[i], self.v_max[i]);
-                v.clamp(self.last[i] - self.max_step, self.last[i] + self.max_step)
-            }),
+            SupervisorState::Armed => {
+                let u: [Real; 2] = core::array::from_fn(|i| {
+                    let v = u_cmd[i].clamp(-self.v_max[i], self.v_max[i]);
+                    v.clamp(self.last[i] - self.max_step, self.last[i] + self.max_step)
+                });
+                let change = (u[0] - u_cmd[0]).abs().max((u[1] - u_cmd[1]).abs());
+                if change > 0.0 {
+                    self.changes.samples += 1;
+                    self.changes.largest = self.changes.largest.max(change);
+                }
+                u
+            }
             SupervisorState::Stopping => return self.ramp(),
             SupervisorState::Disarmed | SupervisorState::Stopped => [0.0; 2],
         };
@@ -169,6 +194,13 @@ impl Supervisor {
             SupervisorState::Disarmed => self.state = SupervisorState::Stopped,
             SupervisorState::Stopping | SupervisorState::Stopped => {}
         }
+    }
+
+    /// Stops at once, without a ramp: for a rig whose outputs are at 0 V already (its
+    /// watchdog expired) and that refuses commands.
+    pub fn halt(&mut self) {
+        self.state = SupervisorState::Stopped;
+        self.last = [0.0; 2];
     }
 
     /// The next ramp command: linear from the last command to exactly 0 V over

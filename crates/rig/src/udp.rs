@@ -38,6 +38,8 @@ pub struct UdpRig {
     seq: u32,
     /// The last accepted measurement's sequence number and sample index.
     last_rx: Option<(u32, u64)>,
+    /// Bit i set: sample `newest − 1 − i` has not arrived (counted lost until it does).
+    missing: u64,
     /// The sequence number of the measurement of each recent sample (to answer it).
     answer_seq: u32,
     stats: NetStats,
@@ -76,6 +78,7 @@ impl UdpRig {
             session: 0,
             seq: 0,
             last_rx: None,
+            missing: 0,
             answer_seq: 0,
             stats: NetStats::default(),
             rtt: latency_histogram(),
@@ -188,16 +191,33 @@ impl UdpRig {
             self.stats.counts.foreign += 1;
             return None;
         }
-        if let Some((seq, sample)) = self.last_rx
-            && (d.header.seq <= seq || m.sample <= sample)
-        {
-            self.stats.counts.stale += 1;
-            return None;
+        if let Some((seq, sample)) = self.last_rx {
+            if m.sample < sample && self.arrived_late(sample, m.sample) {
+                // counted lost when the newer sample came; it was only late
+                self.stats.counts.lost -= 1;
+                self.stats.counts.reordered += 1;
+                return None;
+            }
+            if d.header.seq <= seq || m.sample <= sample {
+                self.stats.counts.stale += 1;
+                return None;
+            }
         }
         self.stats
             .on_received(protocol::datagram_len(&d.body), d.body.payload_len());
         if let Some((_, sample)) = self.last_rx {
-            self.stats.counts.lost += m.sample - sample - 1;
+            let gap = m.sample - sample;
+            self.stats.counts.lost += gap - 1;
+            let fresh = if gap > 64 {
+                u64::MAX
+            } else {
+                (1u64 << (gap - 1)) - 1
+            };
+            self.missing = if gap >= 64 {
+                fresh
+            } else {
+                (self.missing << gap) | fresh
+            };
         }
         self.last_rx = Some((d.header.seq, m.sample));
         self.answer_seq = d.header.seq;
@@ -208,6 +228,43 @@ impl UdpRig {
             self.last_rtt = m.last_rtt_ns;
         }
         Some(m)
+    }
+
+    /// Whether sample `k`, older than the newest sample `newest`, was still missing (and
+    /// now is not): a measurement out of order, not a lost one and not a replay.
+    fn arrived_late(&mut self, newest: u64, k: u64) -> bool {
+        let i = newest - 1 - k;
+        if i >= 64 || self.missing & (1 << i) == 0 {
+            return false;
+        }
+        self.missing &= !(1 << i);
+        true
+    }
+
+    /// The error of a refusing ack (rejected terms or a key mismatch).
+    fn refusal(&self, ack: &Ack) -> RigError {
+        match ack.status {
+            AckStatus::Rejected => RigError::Refused(format!(
+                "the rig at {} refused the proposed terms; its own are: {}",
+                self.peer,
+                Self::describe(ack)
+            )),
+            AckStatus::KeyRequired => RigError::Refused(format!(
+                "the rig at {} accepts signed datagrams only: pass --key FILE with the rig's key",
+                self.peer
+            )),
+            AckStatus::NoKey => RigError::Refused(format!(
+                "the rig at {} has no key: start it with --key FILE, or fly without --key",
+                self.peer
+            )),
+            AckStatus::BadKey => RigError::Refused(format!(
+                "the rig at {} does not accept this key: the controller's and the rig's keys differ",
+                self.peer
+            )),
+            AckStatus::Busy | AckStatus::Accepted => {
+                RigError::Refused(format!("the rig at {} refused the session", self.peer))
+            }
+        }
     }
 
     fn describe(ack: &Ack) -> String {
@@ -237,7 +294,10 @@ impl Rig for UdpRig {
             counts_per_rev: t.counts_per_rev,
             nonce,
         });
-        // Up to 20 hellos, 100 ms apart: a rig started a moment later still answers.
+        // Up to 20 hellos, 100 ms apart: a rig started a moment later still answers, and a
+        // rig held by a controller that has just died is taken over once its watchdog
+        // expires.
+        let mut busy = false;
         for _ in 0..20 {
             self.send(0, hello)?;
             let hello_seq = self.seq;
@@ -256,37 +316,13 @@ impl Rig for UdpRig {
                     }
                     match ack.status {
                         AckStatus::Busy => {
-                            return Err(RigError::Refused(format!(
-                                "the rig at {} is busy: another controller holds it",
-                                self.peer
-                            )));
-                        }
-                        AckStatus::Rejected => {
-                            return Err(RigError::Refused(format!(
-                                "the rig at {} refused the proposed terms; its own are: {}",
-                                self.peer,
-                                Self::describe(&ack)
-                            )));
-                        }
-                        AckStatus::KeyRequired => {
-                            return Err(RigError::Refused(format!(
-                                "the rig at {} accepts signed datagrams only: pass --key FILE with the rig's key",
-                                self.peer
-                            )));
-                        }
-                        AckStatus::NoKey => {
-                            return Err(RigError::Refused(format!(
-                                "the rig at {} has no key: start it with --key FILE, or fly without --key",
-                                self.peer
-                            )));
-                        }
-                        AckStatus::BadKey => {
-                            return Err(RigError::Refused(format!(
-                                "the rig at {} does not accept this key: the controller's and the rig's keys differ",
-                                self.peer
-                            )));
+                            // A controller that died still holds the rig until its watchdog
+                            // expires; the next hello, 100 ms on, may then take over.
+                            busy = true;
+                            continue;
                         }
                         AckStatus::Accepted => {}
+                        _ => return Err(self.refusal(&ack)),
                     }
                     if ack.counts_per_rev != t.counts_per_rev {
                         return Err(RigError::Refused(format!(
@@ -310,6 +346,12 @@ impl Rig for UdpRig {
                     });
                 }
             }
+        }
+        if busy {
+            return Err(RigError::Refused(format!(
+                "the rig at {} is busy: another controller holds it and has been commanding it for the last 2 s; retry once it has stopped (the rig frees a session whose watchdog expired to a controller on the same host or holding the key at once, and any session 1 s, or ten watchdog periods, after its last datagram)",
+                self.peer
+            )));
         }
         if self.stats.counts.bad_tag > 0 {
             return Err(RigError::Refused(format!(
@@ -373,6 +415,10 @@ impl Rig for UdpRig {
             self.send(self.answer_seq, Body::Bye)?;
         }
         Ok(())
+    }
+
+    fn measurements_lost(&self) -> u64 {
+        self.stats.counts.lost
     }
 
     fn network(&self) -> Option<NetStats> {

@@ -35,15 +35,20 @@ fn the_flight_applies_the_excitation_dither_as_offline() {
         safety: s.safety,
         spin_ns: 0,
     };
+    let mut rows = Vec::new();
     let out = fly(
         &mut SimRig::new(&s),
         &mut control,
         &cfg,
         &AtomicBool::new(false),
         None,
+        &mut rows,
     )
     .unwrap();
-    let rows = &out.trace.samples[..out.controlled_rows];
+    let rows: Vec<_> = rows[..out.controlled_rows]
+        .iter()
+        .map(|r| r.sample)
+        .collect();
     assert!(rows.len() > 250);
 
     // Replay the recorded measurements through a fresh control path: the controller's
@@ -58,7 +63,7 @@ fn the_flight_applies_the_excitation_dither_as_offline() {
     p.hold(0.0, [0.0; 2]);
     q.hold(0.0, [0.0; 2]);
     let mut dithered = 0;
-    for r in rows {
+    for r in &rows {
         let y = helictl_core::plant::State::from_array(r.x);
         let step = p.step(r.t, &y, None, &mut Unchanged).unwrap();
         let own = q.step(r.t, &y, None, &mut Unchanged).unwrap();

@@ -27,11 +27,12 @@ fn flight_allocations(s: &Scenario, encoding: Encoding, duration: f64) -> usize 
         spin_ns: 0,
     };
     let stop = AtomicBool::new(false);
+    let mut rows = Vec::with_capacity((duration / s.sim.sample_period) as usize + 1000);
     let before = allocations();
-    let out = fly(&mut rig, &mut control, &cfg, &stop, None).unwrap();
+    let out = fly(&mut rig, &mut control, &cfg, &stop, None, &mut rows).unwrap();
     let n = allocations() - before;
     assert_eq!(out.reason, Termination::Completed);
-    assert!(out.trace.samples.len() as f64 >= 0.5 * duration / s.sim.sample_period);
+    assert!(out.rows as f64 >= 0.5 * duration / s.sim.sample_period);
     n
 }
 

@@ -266,6 +266,8 @@ struct Files {
     json: PathBuf,
     journal: PathBuf,
     columns: Vec<String>,
+    /// The output folder's lock, held for the whole sweep.
+    _lock: crate::outdir::OutDir,
 }
 
 impl Files {
@@ -280,7 +282,7 @@ impl Files {
             .out
             .clone()
             .unwrap_or_else(|| PathBuf::from("out").join(format!("sweep-{stem}")));
-        ensure_dir(&out).map_err(failed)?;
+        let lock = crate::outdir::OutDir::claim(&out)?;
         let traces_dir = out.join("traces");
         if a.keep_traces {
             ensure_dir(&traces_dir).map_err(failed)?;
@@ -292,6 +294,7 @@ impl Files {
             json: out.join(format!("{base_name}.json")),
             journal: out.join(format!("{base_name}.journal")),
             columns: plan.sw.columns(),
+            _lock: lock,
         })
     }
 

@@ -143,11 +143,14 @@ pub fn col(h: &[String], name: &str) -> usize {
 
 /// The rig applied exactly the controller's quantized voltages, command by command, in
 /// sequence order (the first command is the arming 0 V). Bitwise but for the sign of zero.
+/// A row records what the rig held over its period, so the row of a command that arrived
+/// late (after the next sample) holds the voltage before it, and is not compared.
 pub fn assert_applied_equals_controller(rig_log: &Path, out: &Path) {
     let (h, rows) = csv(&out.join("trace.csv"));
     let (q1, q2) = (col(&h, "qu1"), col(&h, "qu2"));
     let (ch, cmds) = csv(&rig_log.join("commands.csv"));
     let (v1, v2, seq) = (col(&ch, "v1"), col(&ch, "v2"), col(&ch, "seq"));
+    let late = col(&ch, "late");
     assert!(
         cmds.windows(2).all(|w| w[1][seq] > w[0][seq]),
         "applied in sequence order"
@@ -159,6 +162,9 @@ pub fn assert_applied_equals_controller(rig_log: &Path, out: &Path) {
         "one applied command per row, plus arming"
     );
     for (r, c) in rows.iter().zip(&cmds[1..]) {
+        if c[late] != 0.0 {
+            continue;
+        }
         assert!(
             r[q1] == c[v1] && r[q2] == c[v2],
             "{} {} vs {} {}",

@@ -1,0 +1,214 @@
+//! One writer per output folder: a lock file holding the writer's PID, taken over when its
+//! holder has died; the hidden temporary files a dead process left are removed; and, for a
+//! flight, a folder holding another run's or flight's files is refused unless `--force`.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::anyhow;
+
+use crate::errors::{CliResult, failed, input};
+
+/// The lock file's name inside an output folder.
+pub const LOCK_FILE: &str = ".helictl.lock";
+
+/// The files a run or a flight writes into its folder (any of them marks the folder as
+/// holding a run's outputs).
+pub const RUN_FILES: [&str; 4] = [
+    "trace.csv",
+    "trace.parquet",
+    "summary.json",
+    "scenario.toml",
+];
+
+/// An output folder held by this process: its lock file is removed on drop.
+#[derive(Debug)]
+pub struct OutDir {
+    dir: PathBuf,
+    lock: PathBuf,
+    /// The folder did not exist before: a start that fails removes it again.
+    created: bool,
+}
+
+/// Runs `f` holding `dir`'s lock ([`OutDir::claim`]); if `f` fails, the folder is removed
+/// again when this process created it and it is still empty.
+pub fn holding<T>(dir: &Path, f: impl FnOnce() -> CliResult<T>) -> CliResult<T> {
+    let out = OutDir::claim(dir)?;
+    let r = f();
+    if r.is_err() {
+        out.abandon();
+    }
+    r
+}
+
+/// Whether process `pid` is alive (or exists under another user).
+fn alive(pid: u32) -> bool {
+    let Ok(pid) = libc::pid_t::try_from(pid) else {
+        return false;
+    };
+    if pid <= 0 {
+        return false;
+    }
+    // SAFETY: kill(2) with signal 0 sends nothing; it only checks that the process exists.
+    let r = unsafe { libc::kill(pid, 0) };
+    r == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
+}
+
+impl OutDir {
+    /// Creates `dir` if needed and takes its lock: exits 2 naming the holder when another
+    /// live process holds it; a lock whose process has died is taken over. Stale temporary
+    /// files of dead processes are removed.
+    pub fn claim(dir: &Path) -> CliResult<OutDir> {
+        let created = !dir.exists();
+        std::fs::create_dir_all(dir)
+            .map_err(|e| failed(anyhow!("cannot create directory {}: {e}", dir.display())))?;
+        let lock = dir.join(LOCK_FILE);
+        let me = std::process::id();
+        for _ in 0..3 {
+            match std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(&lock)
+            {
+                Ok(mut f) => {
+                    writeln!(f, "{me}")
+                        .map_err(|e| failed(anyhow!("cannot write {}: {e}", lock.display())))?;
+                    let out = OutDir {
+                        dir: dir.to_path_buf(),
+                        lock,
+                        created,
+                    };
+                    out.remove_stale_temporaries();
+                    return Ok(out);
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let text = std::fs::read_to_string(&lock).unwrap_or_default();
+                    match text.trim().parse::<u32>() {
+                        Ok(pid) if pid != me && alive(pid) => {
+                            return Err(input(anyhow!(
+                                "{} is being written by another helictl process (pid {pid}, lock file {}); wait for it to finish or choose another --out",
+                                dir.display(),
+                                lock.display()
+                            )));
+                        }
+                        // the holder died (or the file is half-written): take it over
+                        _ => {
+                            let _ = std::fs::remove_file(&lock);
+                        }
+                    }
+                }
+                Err(e) => {
+                    return Err(failed(anyhow!("cannot create {}: {e}", lock.display())));
+                }
+            }
+        }
+        Err(input(anyhow!(
+            "{}: cannot take the lock file {} (other processes keep creating it)",
+            dir.display(),
+            lock.display()
+        )))
+    }
+
+    /// Refuses a folder that holds any of `names` (another run's or flight's files) unless
+    /// `force`; with `force`, removes them, so that nothing stale stays beside new files.
+    pub fn refuse_others(&self, names: &[&str], force: bool) -> CliResult {
+        let present: Vec<&str> = names
+            .iter()
+            .copied()
+            .filter(|n| self.dir.join(n).exists())
+            .collect();
+        if present.is_empty() {
+            return Ok(());
+        }
+        if !force {
+            return Err(input(anyhow!(
+                "{} holds another run's files ({}); choose another --out, or pass --force to replace them",
+                self.dir.display(),
+                present.join(", ")
+            )));
+        }
+        for n in present {
+            let p = self.dir.join(n);
+            std::fs::remove_file(&p)
+                .map_err(|e| failed(anyhow!("cannot remove {}: {e}", p.display())))?;
+        }
+        Ok(())
+    }
+
+    /// Releases the folder after a start that failed: the lock goes, and so does the folder
+    /// if this process created it and left it empty.
+    pub fn abandon(self) {
+        let _ = std::fs::remove_file(&self.lock);
+        if self.created {
+            // fails, harmlessly, unless empty
+            let _ = std::fs::remove_dir(&self.dir);
+        }
+    }
+
+    /// Removes hidden temporary files (`.NAME.PID-N.tmp`) whose process is dead.
+    fn remove_stale_temporaries(&self) {
+        let Ok(entries) = std::fs::read_dir(&self.dir) else {
+            return;
+        };
+        for e in entries.flatten() {
+            let name = e.file_name();
+            let Some(name) = name.to_str() else {
+                continue;
+            };
+            if let Some(pid) = temp_file_pid(name)
+                && pid != std::process::id()
+                && !alive(pid)
+            {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+}
+
+/// The PID in a temporary file's name `.NAME.PID-N.tmp`, if it is one.
+fn temp_file_pid(name: &str) -> Option<u32> {
+    let stem = name.strip_prefix('.')?.strip_suffix(".tmp")?;
+    let (_, tail) = stem.rsplit_once('.')?;
+    let (pid, n) = tail.split_once('-')?;
+    n.parse::<u64>().ok()?;
+    pid.parse().ok()
+}
+
+impl Drop for OutDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.lock);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn temporary_names_give_their_pid() {
+        assert_eq!(temp_file_pid(".trace.csv.1234-0.tmp"), Some(1234));
+        assert_eq!(temp_file_pid(".summary.json.77-12.tmp"), Some(77));
+        assert_eq!(temp_file_pid("trace.csv"), None);
+        assert_eq!(temp_file_pid(".x.tmp"), None);
+    }
+
+    #[test]
+    fn a_live_holder_is_refused_and_a_dead_ones_lock_taken_over() {
+        let dir = std::env::temp_dir().join(format!("helictl-outdir-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        // pid 1 is alive on every Unix
+        std::fs::write(dir.join(LOCK_FILE), "1\n").unwrap();
+        let e = OutDir::claim(&dir).unwrap_err();
+        assert_eq!(e.exit_code(), 2);
+        assert!(e.to_string().contains("pid 1"), "{e}");
+        // a PID that cannot be alive
+        std::fs::write(dir.join(LOCK_FILE), "4000000000\n").unwrap();
+        std::fs::write(dir.join(".trace.csv.4000000000-3.tmp"), "x").unwrap();
+        let held = OutDir::claim(&dir).unwrap();
+        assert!(!dir.join(".trace.csv.4000000000-3.tmp").exists());
+        drop(held);
+        assert!(!dir.join(LOCK_FILE).exists());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -1,0 +1,271 @@
+//! A flight's record tells the truth however the flight ends: written as it flies, the true
+//! stop reason, what the rig applied, loss counted as loss, one writer per folder, and a rig
+//! that a restarted controller can arm at once. On loopback only; bounds loose enough for a
+//! loaded two-core machine.
+
+mod common;
+
+use std::path::Path;
+use std::process::{Child, Stdio};
+use std::time::{Duration, Instant};
+
+use common::*;
+
+/// `helictl fly paper-sim --controller finite-time` against `rig` into `out`, spawned.
+fn spawn_fly(rig: &str, duration: &str, out: &Path) -> Child {
+    helictl_testkit::helictl_process()
+        .args([
+            "fly",
+            "paper-sim",
+            "--controller",
+            "finite-time",
+            "--rig",
+            rig,
+            "--duration",
+            duration,
+            "-q",
+            "--out",
+        ])
+        .arg(out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// Waits until `out/trace.csv` has more than `rows` rows (at most 10 s).
+fn wait_rows(out: &Path, rows: usize) {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        let n = std::fs::read_to_string(out.join("trace.csv"))
+            .map(|t| t.lines().count())
+            .unwrap_or(0);
+        if n > rows + 1 {
+            return;
+        }
+        assert!(Instant::now() < deadline, "the flight did not start");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn a_stalled_controller_stops_on_the_rigs_watchdog_and_claims_no_refused_voltage() {
+    let dir = tempfile::tempdir().unwrap();
+    let (rig_log, out) = (dir.path().join("rig"), dir.path().join("fly"));
+    let serve = Serve::start("paper-sim", &rig_log, &["--watchdog-ms", "50"]);
+    let mut child = spawn_fly(&serve.rig(), "6", &out);
+    wait_rows(&out, 1000);
+    signal(&child, libc::SIGSTOP);
+    std::thread::sleep(Duration::from_millis(200));
+    signal(&child, libc::SIGCONT);
+    let code = wait_for(&mut child, "fly did not end after the stall");
+    serve.stop();
+    assert_eq!(code, Some(3));
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["stop_reason"], "watchdog", "{s}");
+    assert_eq!(s["stop_ramp"], "none", "{s}");
+    // every row after the watchdog is marked refused, and claims the 0 V the rig held
+    let (h, rows) = csv(&out.join("trace.csv"));
+    let (refused, v1, v2) = (col(&h, "refused"), col(&h, "qu1"), col(&h, "qu2"));
+    let marked: Vec<&Vec<f64>> = rows.iter().filter(|r| r[refused] == 1.0).collect();
+    assert!(!marked.is_empty());
+    assert!(marked.iter().all(|r| r[v1] == 0.0 && r[v2] == 0.0));
+    assert_eq!(s["refused_rows"].as_u64().unwrap() as usize, marked.len());
+    // no ramp of refused commands: a handful of rows after the stop at most
+    let rig = json(&rig_log.join("rig-summary.json"));
+    assert!(rig["unarmed"].as_u64().unwrap() < 20, "{rig}");
+}
+
+#[test]
+fn a_flight_killed_mid_air_leaves_a_trace_to_within_0_2_s_and_says_it_did_not_finish() {
+    let dir = tempfile::tempdir().unwrap();
+    let (rig_log, out) = (dir.path().join("rig"), dir.path().join("fly"));
+    let serve = Serve::start("paper-sim", &rig_log, &[]);
+    let mut child = spawn_fly(&serve.rig(), "10", &out);
+    wait_rows(&out, 1500);
+    child.kill().unwrap();
+    child.wait().unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    serve.stop();
+    // the rig's last applied command was the controller's last act
+    let (h, cmds) = csv(&rig_log.join("commands.csv"));
+    let (hr, rig_rows) = csv(&rig_log.join("rig.csv"));
+    let last_cmd = cmds.last().unwrap()[col(&h, "t")];
+    let (h, rows) = csv(&out.join("trace.csv"));
+    // the trace's time starts at its first row, a few samples into the session
+    let first_rig_t = rig_rows
+        .iter()
+        .find(|r| r[col(&hr, "armed")] == 1.0)
+        .map_or(0.0, |r| r[col(&hr, "t")]);
+    let last = rows.last().unwrap()[col(&h, "t")] + first_rig_t;
+    assert!(
+        last >= last_cmd - 0.2,
+        "trace ends at {last} s, the last command at {last_cmd} s"
+    );
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["complete"], false);
+    assert_eq!(s["stop_reason"], "unknown");
+    // readable by plot and metrics-like readers
+    let png = dir.path().join("p.png");
+    let st = helictl_testkit::helictl()
+        .arg("plot")
+        .arg(out.join("trace.csv"))
+        .arg("--out")
+        .arg(&png)
+        .arg("-q")
+        .output()
+        .unwrap();
+    assert_eq!(st.status.code(), Some(0), "{st:?}");
+}
+
+#[test]
+fn delay_and_jitter_without_loss_lose_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let (rig_log, out) = (dir.path().join("rig"), dir.path().join("fly"));
+    let serve = Serve::start(
+        "paper-sim",
+        &rig_log,
+        &["--delay-ms", "2", "--jitter-ms", "1", "--seed", "4"],
+    );
+    let (code, err) = fly_finite_time(&serve.rig(), "2", &out, &[]);
+    serve.stop();
+    assert!(code == 0 || code == 3, "{err}");
+    let s = json(&out.join("summary.json"));
+    let n = &s["network"];
+    assert_eq!(n["lost"], 0, "{n}");
+    assert_eq!(n["loss_rate"], 0.0, "{n}");
+    assert!(n["reordered"].as_u64().unwrap() > 0, "{n}");
+}
+
+#[test]
+fn a_controller_restarted_right_after_a_crash_takes_the_rig_over() {
+    let dir = tempfile::tempdir().unwrap();
+    let rig_log = dir.path().join("rig");
+    let serve = Serve::start("paper-sim", &rig_log, &["--watchdog-ms", "50"]);
+    let first = dir.path().join("first");
+    let mut child = spawn_fly(&serve.rig(), "10", &first);
+    wait_rows(&first, 500);
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let (code, err) = fly_finite_time(&serve.rig(), "0.5", &dir.path().join("second"), &[]);
+    serve.stop();
+    assert_eq!(code, 0, "{err}");
+    // taken over once the watchdog expired, not after the second a silent session lasts
+    let events = std::fs::read_to_string(rig_log.join("events.jsonl")).unwrap();
+    assert!(events.contains("\"taken-over\""), "{events}");
+}
+
+#[test]
+fn a_clean_flight_shows_nothing_foreign_on_the_rig() {
+    let dir = tempfile::tempdir().unwrap();
+    let (rig_log, out) = (dir.path().join("rig"), dir.path().join("fly"));
+    let serve = Serve::start("paper-sim", &rig_log, &[]);
+    let (code, err) = fly_finite_time(&serve.rig(), "0.5", &out, &[]);
+    serve.stop();
+    assert_eq!(code, 0, "{err}");
+    let rig = json(&rig_log.join("rig-summary.json"));
+    assert_eq!(rig["foreign"], 0, "{rig}");
+    assert_eq!(rig["bye_repeats"], 2, "{rig}");
+}
+
+#[test]
+fn two_writers_into_one_folder_the_second_exits_2_naming_the_first() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("fly");
+    let mut first = helictl_testkit::helictl_process()
+        .args([
+            "fly",
+            "paper-sim",
+            "--rig",
+            "sim",
+            "--duration",
+            "3",
+            "-q",
+            "--out",
+        ])
+        .arg(&out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_rows(&out, 10);
+    let second = helictl_testkit::helictl()
+        .args([
+            "run",
+            "paper-sim",
+            "--set",
+            "sim.duration=0.1",
+            "-q",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert_eq!(second.status.code(), Some(2), "{err}");
+    assert!(err.contains(&format!("pid {}", first.id())), "{err}");
+    assert_eq!(
+        wait_for(&mut first, "the first flight did not end"),
+        Some(0)
+    );
+    // the folder holds a flight now: another is refused unless --force
+    let (code, err) = fly(&[
+        "paper-sim",
+        "--rig",
+        "sim",
+        "--duration",
+        "0.1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--force"), "{err}");
+    let (code, err) = fly(&[
+        "paper-sim",
+        "--rig",
+        "sim",
+        "--duration",
+        "0.1",
+        "--force",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    // a lock left by a dead process is taken over
+    std::fs::write(out.join(".helictl.lock"), "4000000000\n").unwrap();
+    let (code, err) = fly(&[
+        "paper-sim",
+        "--rig",
+        "sim",
+        "--duration",
+        "0.1",
+        "--force",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(!out.join(".helictl.lock").exists());
+}
+
+#[test]
+fn bad_rig_addresses_and_durations_exit_2_and_a_failed_start_leaves_no_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("never");
+    let o = out.to_str().unwrap();
+    let (code, err) = fly(&["paper-sim", "--rig", "udp://nohost.invalid:1", "--out", o]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("does not resolve"), "{err}");
+    let (code, err) = fly(&["paper-sim", "--rig", "udp://127.0.0.1:0", "--out", o]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("port 0"), "{err}");
+    let (code, err) = fly(&["paper-sim", "--rig", "sim", "--duration", "-1", "--out", o]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("out of range"), "{err}");
+    // nobody listens there: no answer, exit 1, and no folder
+    let sock = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let addr = format!("udp://{}", sock.local_addr().unwrap());
+    drop(sock);
+    let (code, err) = fly(&["paper-sim", "--rig", &addr, "--out", o]);
+    assert_eq!(code, 1, "{err}");
+    assert!(!out.exists(), "{err}");
+}
