@@ -52,6 +52,31 @@ pub const MAX_SAMPLES: usize = 2_000_000;
 /// budget ([`Simulation::rhs_budget`](helictl_sim::simulation::Simulation::rhs_budget)).
 pub const MAX_RHS_EVALS: u64 = 1_000_000_000;
 
+/// Most right-hand-side evaluations a `dopri5` run may take per sample on average: 1000
+/// (a few hundred accepted steps per sample period; a run at the default tolerances takes
+/// tens). The run's budget is the smaller of this times its samples and
+/// [`MAX_RHS_EVALS`]: tolerances or a disturbance that make every sample costly stop the
+/// run within seconds ([`rhs_budget`]) instead of hours.
+pub const MAX_DOPRI5_EVALS_PER_SAMPLE: u64 = 1000;
+
+/// The work budget of a run of `sim` in right-hand-side evaluations: [`MAX_RHS_EVALS`] for
+/// `rk4` (whose count validation checks exactly), and for `dopri5`
+/// [`MAX_DOPRI5_EVALS_PER_SAMPLE`] per sample, at most [`MAX_RHS_EVALS`].
+pub fn rhs_budget(sim: &SimConfig) -> u64 {
+    match sim.integrator {
+        IntegratorKind::Rk4 => MAX_RHS_EVALS,
+        IntegratorKind::Dopri5 => (sim.samples() as u64)
+            .max(1)
+            .saturating_mul(MAX_DOPRI5_EVALS_PER_SAMPLE)
+            .min(MAX_RHS_EVALS),
+    }
+}
+
+/// The largest magnitude of an initial angle (rad) or rate (rad/s) a scenario may state:
+/// 10⁶, far beyond any rig, and small enough that ‖z1(0)‖ and every error derived from it
+/// stay finite.
+pub const MAX_INITIAL: Real = 1e6;
+
 /// The shipped presets: name and TOML text.
 pub const PRESETS: [(&str, &str); 6] = [
     (
@@ -360,6 +385,17 @@ impl Scenario {
             });
         }
         let samples = sim.duration / sim.sample_period;
+        if sim.samples() == 0 {
+            return Err(ScenarioError::Range {
+                field: "sim.duration".into(),
+                message: format!(
+                    "{} s is out of range: shorter than half a sample period (sim.sample_period = {} s), so the run would have no sample; must be ≥ {} s",
+                    sim.duration,
+                    sim.sample_period,
+                    sim.sample_period / 2.0
+                ),
+            });
+        }
         if samples > MAX_SAMPLES as Real {
             return Err(ScenarioError::TooManySteps {
                 samples,
@@ -403,6 +439,15 @@ impl Scenario {
                 return Err(ScenarioError::Range {
                     field: name.into(),
                     message: format!("{v:?} is not finite"),
+                });
+            }
+            // beyond this, errors and norms of the state overflow or lose every digit
+            if let Some(x) = v.iter().find(|x| x.abs() > MAX_INITIAL) {
+                return Err(ScenarioError::Range {
+                    field: name.into(),
+                    message: format!(
+                        "{x} is out of range: each component must be within ±{MAX_INITIAL:e} (rad or rad/s)"
+                    ),
                 });
             }
         }

@@ -77,7 +77,7 @@ pub fn build(scenario: &Scenario, entry: &ControllerEntry) -> Result<Simulation,
         sample_period: scenario.sim.sample_period,
         samples: scenario.sim.samples(),
         x0: [i.q1[0], i.q1[1], i.q2[0], i.q2[1]],
-        rhs_budget: helictl_scenario::MAX_RHS_EVALS,
+        rhs_budget: helictl_scenario::rhs_budget(&scenario.sim),
         cursor: Default::default(),
     })
 }

@@ -218,8 +218,9 @@ impl Simulation {
                     t: t1,
                     message: format!(
                         "the run used {used} right-hand-side evaluations by t = {t1} s, more \
-                         than its work budget of {} (MAX_RHS_EVALS); loosen sim.rtol/sim.atol \
-                         or shorten sim.duration",
+                         than its work budget of {} (MAX_RHS_EVALS, and for dopri5 \
+                         MAX_DOPRI5_EVALS_PER_SAMPLE per sample); loosen sim.rtol/sim.atol, \
+                         smooth the true_plant.disturbance or use sim.integrator = \"rk4\"",
                         self.rhs_budget
                     ),
                 })

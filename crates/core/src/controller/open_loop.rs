@@ -17,8 +17,44 @@ pub const MAX_STEPS: usize = 64;
 pub struct OpenLoopParams {
     /// Constant voltages `[V_f, V_d]` (V), applied before the first step (0 if omitted).
     pub voltage: [Real; 2],
-    /// Schedule `[t, V_f, V_d]` (s, V, V), times strictly increasing.
+    /// Schedule `[t, V_f, V_d]` (s, V, V), times strictly increasing, at most
+    /// [`MAX_STEPS`].
+    #[cfg_attr(feature = "serde", serde(deserialize_with = "steps_at_most_max"))]
     pub steps: heapless::Vec<[Real; 3], MAX_STEPS>,
+}
+
+/// Reads a schedule, refusing one longer than [`MAX_STEPS`] with the limit in the message.
+#[cfg(feature = "serde")]
+fn steps_at_most_max<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> Result<heapless::Vec<[Real; 3], MAX_STEPS>, D::Error> {
+    struct Steps;
+    impl<'de> serde::de::Visitor<'de> for Steps {
+        type Value = heapless::Vec<[Real; 3], MAX_STEPS>;
+        fn expecting(&self, f: &mut core::fmt::Formatter) -> core::fmt::Result {
+            write!(f, "a sequence of at most {MAX_STEPS} steps [t, V_f, V_d]")
+        }
+        fn visit_seq<A: serde::de::SeqAccess<'de>>(
+            self,
+            mut seq: A,
+        ) -> Result<Self::Value, A::Error> {
+            let mut out = heapless::Vec::new();
+            let mut n = 0usize;
+            while let Some(step) = seq.next_element::<[Real; 3]>()? {
+                n += 1;
+                if out.push(step).is_err() {
+                    while seq.next_element::<serde::de::IgnoredAny>()?.is_some() {
+                        n += 1;
+                    }
+                    return Err(serde::de::Error::custom(format_args!(
+                        "{n} steps is more than the {MAX_STEPS} a schedule may hold"
+                    )));
+                }
+            }
+            Ok(out)
+        }
+    }
+    d.deserialize_seq(Steps)
 }
 
 /// The open-loop "controller".

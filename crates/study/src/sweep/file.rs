@@ -549,6 +549,17 @@ impl RawRandom {
                         format!("component {k}: high = {} < low = {}", high[k], low[k]),
                     ));
                 }
+                if let Some(k) = (0..n).find(|&k| !(high[k] - low[k]).is_finite()) {
+                    return Err(invalid(
+                        field("high"),
+                        format!(
+                            "component {k}: the width high − low = {} − ({}) overflows to infinity; low and high must be finite and less than {:e} apart",
+                            high[k],
+                            low[k],
+                            Real::MAX
+                        ),
+                    ));
+                }
                 Distribution::Uniform { low, high }
             }
             DistKind::Normal => {

@@ -1,0 +1,143 @@
+//! Degenerate offline inputs are refused with the field named (exit 2), an adaptive
+//! integrator cannot run for hours, and a dead process's temporary files do not outlive the
+//! next run in their folder.
+
+use std::time::{Duration, Instant};
+
+use helictl_testkit::{helictl, helictl_process};
+
+/// `helictl ARGS…`: exit code and stderr.
+fn run(args: &[&str]) -> (i32, String) {
+    let o = helictl().args(args).output().unwrap();
+    (
+        o.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn a_duration_shorter_than_a_sample_is_refused_naming_sim_duration() {
+    let (code, err) = run(&["check", "paper-sim", "--set", "sim.duration=1e-300"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("sim.duration"), "{err}");
+}
+
+#[test]
+fn a_huge_initial_angle_is_refused_naming_initial_q1() {
+    let (code, err) = run(&["check", "paper-sim", "--set", "initial.q1=[1e308, 0.0]"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("initial.q1") && err.contains("out of range"), "{err}");
+    assert!(!err.contains("inf"), "no infinite norm: {err}");
+}
+
+#[test]
+fn an_open_loop_schedule_over_64_steps_says_the_limit() {
+    let dir = tempfile::tempdir().unwrap();
+    let steps: Vec<String> = (0..65).map(|i| format!("[{}.0, 0.0, 0.0]", i)).collect();
+    let p = dir.path().join("ol.toml");
+    std::fs::write(
+        &p,
+        format!(
+            "name = \"ol\"\n[[controller]]\nname = \"ol\"\nkind = \"open-loop\"\nsteps = [{}]\n",
+            steps.join(", ")
+        ),
+    )
+    .unwrap();
+    let (code, err) = run(&["check", p.to_str().unwrap()]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("65 steps") && err.contains("64"), "{err}");
+}
+
+#[test]
+fn a_uniform_draw_whose_width_overflows_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("wide.toml");
+    std::fs::write(
+        &p,
+        "scenario = \"paper-sim\"\nset = [\"sim.duration=0.1\"]\ncontrollers = [\"pd\"]\nseed = 1\n\
+         [monte_carlo]\ndraws = 2\n\
+         [[random]]\nkey = \"initial.q1\"\ndist = \"uniform\"\nlow = [-1e308, 0.0]\nhigh = [1e308, 0.0]\n",
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    let (code, err) = run(&[
+        "sweep",
+        p.to_str().unwrap(),
+        "-q",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("high") && err.contains("overflows"), "{err}");
+}
+
+#[test]
+fn dopri5_at_extreme_tolerances_stops_on_its_work_budget() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = helictl_process()
+        .args([
+            "run",
+            "paper-sim",
+            "--controller",
+            "pd",
+            "-q",
+            "--set",
+            "sim.duration=2",
+            "--set",
+            "sim.integrator=dopri5",
+            "--set",
+            "sim.rtol=1e-12",
+            "--set",
+            "sim.atol=1e-14",
+            "--set",
+            "true_plant.disturbance={kind=\"sine\",amplitude=[0.05,0.05],omega=1e7,phase=[0,0]}",
+            "--out",
+        ])
+        .arg(dir.path().join("run"))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // without a budget this run takes minutes even in release; with one, seconds (a debug
+    // build on a loaded machine included)
+    let deadline = Instant::now() + Duration::from_secs(300);
+    let code = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s.code();
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("the dopri5 run did not stop on its work budget");
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+    assert_eq!(code, Some(1), "{err}");
+    assert!(err.contains("MAX_DOPRI5_EVALS_PER_SAMPLE"), "{err}");
+    assert!(err.contains("sim.rtol"), "{err}");
+}
+
+#[test]
+fn a_dead_runs_temporary_trace_is_removed_by_the_next_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    std::fs::create_dir_all(&out).unwrap();
+    let stale = out.join(".trace.csv.4000000000-0.tmp");
+    std::fs::write(&stale, "t,theta\n0,0\n").unwrap();
+    let (code, err) = run(&[
+        "run",
+        "paper-sim",
+        "--controller",
+        "pd",
+        "-q",
+        "--set",
+        "sim.duration=0.1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(!stale.exists());
+    assert!(out.join("trace.csv").exists());
+}
