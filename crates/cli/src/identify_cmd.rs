@@ -103,10 +103,12 @@ pub fn identify(a: &IdentifyArgs, quiet: bool) -> CliResult {
         Some(c) => Columns::default().with_overrides(c).map_err(input)?,
         None => Columns::default(),
     };
+    crate::output::check_input_size(&a.data).map_err(input)?;
     let file = std::fs::File::open(&a.data)
         .map_err(|e| input(anyhow!("cannot read {}: {e}", a.data.display())))?;
     let rec = Record::read_csv(std::io::BufReader::new(file), &columns)
         .map_err(|e| input(anyhow!("{}: {e}", a.data.display())))?;
+    crate::output::check_time_order(&a.data, &rec.t).map_err(input)?;
     rec.check()
         .map_err(|e| input(anyhow!("{}: {e}", a.data.display())))?;
     let beside = a

@@ -275,9 +275,51 @@ pub fn write_trace_file(
     .with_context(|| format!("writing {}", path.display()))
 }
 
+/// The largest trace or record file `plot` and `identify` read: 900 MB, more than a trace
+/// of [`MAX_SAMPLES`](helictl_scenario::MAX_SAMPLES) rows at its longest text takes, so that
+/// a wrong or corrupt file is refused before it is read into memory.
+pub const MAX_INPUT_BYTES: u64 = 900_000_000;
+
+/// Refuses an input file larger than [`MAX_INPUT_BYTES`], naming it and its size.
+pub fn check_input_size(path: &Path) -> anyhow::Result<()> {
+    let len = std::fs::metadata(path)
+        .with_context(|| format!("cannot open {}", path.display()))?
+        .len();
+    if len > MAX_INPUT_BYTES {
+        anyhow::bail!(
+            "{} is {len} bytes, more than the {MAX_INPUT_BYTES} a trace or record may have (a trace of {} samples at most); is it the right file?",
+            path.display(),
+            helictl_scenario::MAX_SAMPLES
+        );
+    }
+    Ok(())
+}
+
+/// Refuses times that do not strictly increase, naming the file, the line and both times.
+pub fn check_time_order(path: &Path, t: &[f64]) -> anyhow::Result<()> {
+    if let Some(k) = (1..t.len()).find(|&k| !(t[k] > t[k - 1])) {
+        anyhow::bail!(
+            "{}, line {} (column t): t = {} after t = {}; the time must increase from row to row",
+            path.display(),
+            k + 2,
+            t[k],
+            t[k - 1]
+        );
+    }
+    Ok(())
+}
+
 /// Reads a trace file: Parquet if it starts with Parquet's magic bytes `PAR1`, CSV
-/// otherwise.
+/// otherwise. Files over [`MAX_INPUT_BYTES`] and times that do not increase are refused.
 pub fn read_trace_file(path: &Path) -> anyhow::Result<helictl_control::trace::Trace> {
+    check_input_size(path)?;
+    let trace = read_trace_unchecked(path)?;
+    let t: Vec<f64> = trace.samples.iter().map(|s| s.t).collect();
+    check_time_order(path, &t)?;
+    Ok(trace)
+}
+
+fn read_trace_unchecked(path: &Path) -> anyhow::Result<helictl_control::trace::Trace> {
     let bytes = std::fs::read(path).with_context(|| format!("cannot open {}", path.display()))?;
     if bytes.starts_with(b"PAR1") {
         Ok(helictl_tracefile::parquetio::read_trace_bytes(bytes)?)

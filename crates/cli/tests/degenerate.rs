@@ -26,7 +26,10 @@ fn a_duration_shorter_than_a_sample_is_refused_naming_sim_duration() {
 fn a_huge_initial_angle_is_refused_naming_initial_q1() {
     let (code, err) = run(&["check", "paper-sim", "--set", "initial.q1=[1e308, 0.0]"]);
     assert_eq!(code, 2, "{err}");
-    assert!(err.contains("initial.q1") && err.contains("out of range"), "{err}");
+    assert!(
+        err.contains("initial.q1") && err.contains("out of range"),
+        "{err}"
+    );
     assert!(!err.contains("inf"), "no infinite norm: {err}");
 }
 
@@ -140,4 +143,71 @@ fn a_dead_runs_temporary_trace_is_removed_by_the_next_run() {
     assert_eq!(code, 0, "{err}");
     assert!(!stale.exists());
     assert!(out.join("trace.csv").exists());
+}
+
+#[test]
+fn plot_and_identify_refuse_a_1_gb_sparse_file_at_once_and_a_reversed_trace() {
+    let dir = tempfile::tempdir().unwrap();
+    let big = dir.path().join("big.csv");
+    let f = std::fs::File::create(&big).unwrap();
+    f.set_len(1_000_000_000).unwrap();
+    drop(f);
+    for cmd in [
+        vec!["plot", big.to_str().unwrap(), "--out", "x.png"],
+        vec!["identify", big.to_str().unwrap()],
+    ] {
+        // under a 768 MB address-space limit the file cannot be read whole: it must not be
+        let mut c = helictl_process();
+        c.current_dir(dir.path()).args(&cmd).arg("-q");
+        // SAFETY: setrlimit(2) is async-signal-safe; it only lowers this child's limit.
+        unsafe {
+            std::os::unix::process::CommandExt::pre_exec(&mut c, || {
+                let lim = libc::rlimit {
+                    rlim_cur: 768 << 20,
+                    rlim_max: 768 << 20,
+                };
+                libc::setrlimit(libc::RLIMIT_AS, &lim);
+                Ok(())
+            });
+        }
+        let out = c.output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{cmd:?}: {err}");
+        assert!(err.contains("1000000000 bytes"), "{err}");
+    }
+    // a trace whose time runs backwards
+    let (code, err) = run(&[
+        "run",
+        "paper-sim",
+        "--controller",
+        "pd",
+        "-q",
+        "--set",
+        "sim.duration=0.05",
+        "--out",
+        dir.path().join("r").to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let text = std::fs::read_to_string(dir.path().join("r/trace.csv")).unwrap();
+    let mut lines: Vec<&str> = text.lines().collect();
+    lines[1..].reverse();
+    let rev = dir.path().join("rev.csv");
+    std::fs::write(&rev, lines.join("\n") + "\n").unwrap();
+    for cmd in [
+        vec!["plot", rev.to_str().unwrap(), "--out", "y.png"],
+        vec!["identify", rev.to_str().unwrap()],
+    ] {
+        let out = helictl_process()
+            .current_dir(dir.path())
+            .args(&cmd)
+            .arg("-q")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{cmd:?}: {err}");
+        assert!(
+            err.contains("line 3") && err.contains("must increase"),
+            "{cmd:?}: {err}"
+        );
+    }
 }
