@@ -297,7 +297,9 @@ pub fn check_input_size(path: &Path) -> anyhow::Result<()> {
 
 /// Refuses times that do not strictly increase, naming the file, the line and both times.
 pub fn check_time_order(path: &Path, t: &[f64]) -> anyhow::Result<()> {
-    if let Some(k) = (1..t.len()).find(|&k| !(t[k] > t[k - 1])) {
+    if let Some(k) =
+        (1..t.len()).find(|&k| t[k].partial_cmp(&t[k - 1]) != Some(std::cmp::Ordering::Greater))
+    {
         anyhow::bail!(
             "{}, line {} (column t): t = {} after t = {}; the time must increase from row to row",
             path.display(),
