@@ -59,10 +59,16 @@ impl OutDir {
     /// live process holds it; a lock whose process has died is taken over. Stale temporary
     /// files of dead processes are removed.
     pub fn claim(dir: &Path) -> CliResult<OutDir> {
+        Self::claim_named(dir, LOCK_FILE)
+    }
+
+    /// [`claim`](Self::claim) with a lock file of its own name, for writers that share a
+    /// folder but not their files (the shards of one sweep, each `.sweep-shard-I-of-N.lock`).
+    pub fn claim_named(dir: &Path, lock_name: &str) -> CliResult<OutDir> {
         let created = !dir.exists();
         std::fs::create_dir_all(dir)
             .map_err(|e| failed(anyhow!("cannot create directory {}: {e}", dir.display())))?;
-        let lock = dir.join(LOCK_FILE);
+        let lock = dir.join(lock_name);
         let me = std::process::id();
         for _ in 0..3 {
             match std::fs::OpenOptions::new()
@@ -78,7 +84,11 @@ impl OutDir {
                         lock,
                         created,
                     };
-                    out.remove_stale_temporaries();
+                    // a shared folder (sweep shards, perhaps from other hosts, whose PIDs
+                    // mean nothing here) keeps its temporary files
+                    if lock_name == LOCK_FILE {
+                        out.remove_stale_temporaries();
+                    }
                     return Ok(out);
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {

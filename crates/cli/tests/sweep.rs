@@ -454,3 +454,62 @@ fn the_slurm_script_shards_by_the_array_variables_and_merges() {
         without_shard(rows(&all.join("sweep.csv")))
     );
 }
+
+/// Every corrupted cell of a shard is refused with file, line and column, and so is a
+/// sidecar whose counts disagree with its table.
+#[test]
+fn merge_refuses_each_corrupted_cell_naming_file_line_and_column() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = write(tmp.path(), "small.toml", SMALL);
+    let clean = tmp.path().join("clean");
+    for i in ["0", "1"] {
+        sweep_ok(
+            &["--shard-index", i, "--shard-count", "2", "-q"],
+            &file,
+            &clean,
+        );
+    }
+    let shard0 = "sweep-shard-0-of-2.csv";
+    let text = std::fs::read_to_string(clean.join(shard0)).unwrap();
+    let header: Vec<String> = text
+        .lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .map(String::from)
+        .collect();
+    let corrupt = |name: &str, column: &str, value: &str| -> String {
+        let dir = tmp.path().join(name);
+        std::fs::create_dir_all(&dir).unwrap();
+        for f in std::fs::read_dir(&clean).unwrap() {
+            let f = f.unwrap().path();
+            std::fs::copy(&f, dir.join(f.file_name().unwrap())).unwrap();
+        }
+        let c = col(&header, column);
+        let mut lines: Vec<String> = text.lines().map(String::from).collect();
+        let mut cells: Vec<String> = lines[2].split(',').map(String::from).collect();
+        cells[c] = value.to_string();
+        lines[2] = cells.join(",");
+        std::fs::write(dir.join(shard0), lines.join("\n") + "\n").unwrap();
+        let o = merge(&[&dir]);
+        let err = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert_eq!(o.status.code(), Some(2), "{name}: {err}");
+        assert!(!dir.join("sweep.csv").exists(), "{name}");
+        err
+    };
+    for (name, column, value) in [
+        ("abc", "theta.rms", "abc"),
+        ("nan", "psi.iae", "NaN"),
+        ("status", "status", "okay"),
+        ("shard", "shard", "1"),
+    ] {
+        let err = corrupt(name, column, value);
+        assert!(
+            err.contains("line 3") && err.contains(column),
+            "{name}: {err}"
+        );
+    }
+    // a flipped status: the sidecar's counts no longer agree
+    let err = corrupt("flipped", "status", "error");
+    assert!(err.contains("sidecar counts"), "{err}");
+}

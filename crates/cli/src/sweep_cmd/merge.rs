@@ -235,9 +235,11 @@ fn copy_runs<W: std::io::Write>(
     shards: &[ShardFile],
     n: u64,
     total: u64,
+    header: &csv::StringRecord,
     status_col: Option<usize>,
 ) -> anyhow::Result<(u64, u64, u64)> {
     let mut counts = (0u64, 0u64, 0u64);
+    let mut per_shard = vec![(0u64, 0u64, 0u64); shards.len()];
     for r in 0..total {
         let k = (r % n) as usize;
         let path = shards[k].csv.display();
@@ -258,14 +260,102 @@ fn copy_runs<W: std::io::Write>(
             ))
             .into());
         }
+        let line = r / n + 2;
+        check_cells(&shards[k], line, header, &rec)?;
+        let tally = &mut per_shard[k];
         match status_col.and_then(|c| rec.get(c)) {
-            Some("ok") => counts.0 += 1,
-            Some("incomplete") => counts.1 += 1,
-            _ => counts.2 += 1,
+            Some("ok") => {
+                counts.0 += 1;
+                tally.0 += 1;
+            }
+            Some("incomplete") => {
+                counts.1 += 1;
+                tally.1 += 1;
+            }
+            _ => {
+                counts.2 += 1;
+                tally.2 += 1;
+            }
         }
         wtr.write_record(&rec)?;
     }
+    for (s, t) in shards.iter().zip(&per_shard) {
+        let i = &s.info;
+        if (i.ok, i.incomplete, i.error) != *t {
+            return Err(Refused(format!(
+                "{}: its sidecar counts {} ok, {} incomplete, {} error, but the table holds {} ok, {} incomplete, {} error",
+                s.csv.display(),
+                i.ok,
+                i.incomplete,
+                i.error,
+                t.0,
+                t.1,
+                t.2
+            ))
+            .into());
+        }
+    }
     Ok(counts)
+}
+
+/// The statuses a run may have.
+const STATUSES: [&str; 3] = ["ok", "incomplete", "error"];
+
+/// Refuses a row whose cells cannot be what a sweep writes: the run id and shard not
+/// integers (the shard not this file's), a status outside [`STATUSES`], or a metric (the
+/// columns from `theta.rms` up to `status`) that is not a number, or not finite in an `ok`
+/// run. Names the file, the line and the column.
+fn check_cells(
+    shard: &ShardFile,
+    line: u64,
+    header: &csv::StringRecord,
+    rec: &csv::StringRecord,
+) -> Result<(), Refused> {
+    let bad = |col: &str, cell: &str, what: &str| {
+        Refused(format!(
+            "{}, line {line}, column {col}: `{cell}` {what}",
+            shard.csv.display()
+        ))
+    };
+    let status = header
+        .iter()
+        .position(|c| c == "status")
+        .and_then(|c| rec.get(c));
+    if let Some(st) = status
+        && !STATUSES.contains(&st)
+    {
+        return Err(bad(
+            "status",
+            st,
+            "is not a status (ok, incomplete or error)",
+        ));
+    }
+    let metrics_from = header.iter().position(|c| c == "theta.rms");
+    for (j, (col, cell)) in header.iter().zip(rec.iter()).enumerate() {
+        match col {
+            "run_id" => {
+                cell.parse::<u64>()
+                    .map_err(|_| bad(col, cell, "is not a run id"))?;
+            }
+            "shard" => {
+                let want = shard.info.shard_index;
+                if cell.parse::<u64>().ok() != Some(want) {
+                    return Err(bad(col, cell, &format!("is not this shard's index {want}")));
+                }
+            }
+            "status" | "message" | "controller" | "case" => {}
+            _ if metrics_from.is_some_and(|m| j >= m) && !cell.is_empty() => {
+                let v: f64 = cell
+                    .parse()
+                    .map_err(|_| bad(col, cell, "is not a number"))?;
+                if status == Some("ok") && !v.is_finite() {
+                    return Err(bad(col, cell, "is not finite in a run whose status is ok"));
+                }
+            }
+            _ => {}
+        }
+    }
+    Ok(())
 }
 
 /// Refuses a shard with rows after the sweep's `total` runs.
@@ -306,7 +396,7 @@ pub fn merge(a: &MergeArgs, quiet: bool) -> CliResult {
         wtr.write_record(&header)?;
         let mut recs: Vec<csv::StringRecordsIntoIter<std::fs::File>> =
             readers.into_iter().map(|r| r.into_records()).collect();
-        counts = copy_runs(&mut wtr, &mut recs, &shards, n, total, status_col)?;
+        counts = copy_runs(&mut wtr, &mut recs, &shards, n, total, &header, status_col)?;
         check_no_extra_runs(&mut recs, &shards, total)?;
         wtr.flush()?;
         Ok(())

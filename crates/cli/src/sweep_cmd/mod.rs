@@ -282,12 +282,13 @@ impl Files {
             .out
             .clone()
             .unwrap_or_else(|| PathBuf::from("out").join(format!("sweep-{stem}")));
-        let lock = crate::outdir::OutDir::claim(&out)?;
+        let base_name = &plan.base_name;
+        // one writer per table: the shards of one sweep share the folder
+        let lock = crate::outdir::OutDir::claim_named(&out, &format!(".{base_name}.lock"))?;
         let traces_dir = out.join("traces");
         if a.keep_traces {
             ensure_dir(&traces_dir).map_err(failed)?;
         }
-        let base_name = &plan.base_name;
         Ok(Files {
             traces_dir,
             csv: out.join(format!("{base_name}.csv")),
