@@ -205,7 +205,7 @@ impl ControlPath {
         self.actuator.apply(u)
     }
 
-    /// The quantizers' level indices after the last [`actuate`](Self::actuate): what the
+    /// The quantizers' level indices after the last `actuate`: what the
     /// level channel sends; `None` for a channel whose output is not a level (quantizer
     /// `none`).
     pub fn level_indices(&self) -> [Option<i64>; 2] {

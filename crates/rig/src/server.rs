@@ -1100,4 +1100,39 @@ mod tests {
         assert_eq!(srv.summary.bad_tag, 2);
         assert_eq!(srv.plant.v, [0.5, 0.5]);
     }
+
+    #[test]
+    fn every_event_kind_is_capped_and_what_was_left_out_is_counted() {
+        let s = Scenario::load("paper-sim", &[]).unwrap();
+        let dir = std::env::temp_dir().join(format!("helictl-events-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let cfg = ServeConfig {
+            listen: "127.0.0.1:0".parse().unwrap(),
+            watchdog_ns: 50_000_000,
+            faults_in: FaultConfig::default(),
+            faults_out: FaultConfig::default(),
+            seed: 1,
+            out: Some(dir.clone()),
+            sessions: None,
+            key: None,
+        };
+        let mut srv = Server::bind(&s, cfg).unwrap();
+        for _ in 0..1050 {
+            srv.event(1, "busy", "hello refused");
+        }
+        for _ in 0..250 {
+            srv.event(1, "malformed", "bad CRC");
+        }
+        srv.finish().unwrap();
+        let text = std::fs::read_to_string(dir.join("events.jsonl")).unwrap();
+        let count = |kind: &str| text.matches(&format!("\"event\":\"{kind}\"")).count();
+        assert_eq!(count("busy"), EVENT_LOG_LIMIT as usize);
+        assert_eq!(count("malformed"), EVENT_LOG_LIMIT as usize);
+        assert!(
+            text.contains("\"kind\":\"busy\"") && text.contains("\"count\":850"),
+            "{text}"
+        );
+        assert!(text.contains("\"count\":50"), "{text}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

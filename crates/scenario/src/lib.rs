@@ -49,7 +49,7 @@ pub const MAX_SAMPLES: usize = 2_000_000;
 /// budget (10–20 s of computing on one core). With `integrator = "rk4"` a run needs exactly
 /// 4 · samples · substeps, checked by validation (`sim.substeps`); with `"dopri5"` the count
 /// depends on the trajectory and the run stops with an integrator error once it passes the
-/// budget ([`Simulation::rhs_budget`](helictl_sim::simulation::Simulation::rhs_budget)).
+/// budget (`helictl_sim::simulation::Simulation::rhs_budget`, from [`rhs_budget`]).
 pub const MAX_RHS_EVALS: u64 = 1_000_000_000;
 
 /// Most right-hand-side evaluations a `dopri5` run may take per sample on average: 1000

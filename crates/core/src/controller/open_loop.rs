@@ -18,12 +18,12 @@ pub struct OpenLoopParams {
     /// Constant voltages `[V_f, V_d]` (V), applied before the first step (0 if omitted).
     pub voltage: [Real; 2],
     /// Schedule `[t, V_f, V_d]` (s, V, V), times strictly increasing, at most
-    /// [`MAX_STEPS`].
+    /// `MAX_STEPS` (64).
     #[cfg_attr(feature = "serde", serde(deserialize_with = "steps_at_most_max"))]
     pub steps: heapless::Vec<[Real; 3], MAX_STEPS>,
 }
 
-/// Reads a schedule, refusing one longer than [`MAX_STEPS`] with the limit in the message.
+/// Reads a schedule, refusing one longer than `MAX_STEPS` with the limit in the message.
 #[cfg(feature = "serde")]
 fn steps_at_most_max<'de, D: serde::Deserializer<'de>>(
     d: D,
