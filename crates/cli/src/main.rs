@@ -7,6 +7,7 @@ mod fly_cmd;
 mod identify_cmd;
 mod identify_plot;
 mod metrics_cmd;
+mod outdir;
 mod output;
 mod paper_cmd;
 mod plot;

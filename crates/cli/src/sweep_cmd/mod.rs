@@ -267,6 +267,8 @@ struct Files {
     json: PathBuf,
     journal: PathBuf,
     columns: Vec<String>,
+    /// The output folder's lock, held for the whole sweep.
+    _lock: crate::outdir::OutDir,
 }
 
 impl Files {
@@ -281,18 +283,20 @@ impl Files {
             .out
             .clone()
             .unwrap_or_else(|| PathBuf::from("out").join(format!("sweep-{stem}")));
-        ensure_dir(&out).map_err(failed)?;
+        let base_name = &plan.base_name;
+        // one writer per table: the shards of one sweep share the folder
+        let lock = crate::outdir::OutDir::claim_named(&out, &format!(".{base_name}.lock"))?;
         let traces_dir = out.join("traces");
         if a.keep_traces {
             ensure_dir(&traces_dir).map_err(failed)?;
         }
-        let base_name = &plan.base_name;
         Ok(Files {
             traces_dir,
             csv: out.join(format!("{base_name}.csv")),
             json: out.join(format!("{base_name}.json")),
             journal: out.join(format!("{base_name}.journal")),
             columns: plan.sw.columns(),
+            _lock: lock,
         })
     }
 
