@@ -452,7 +452,14 @@ impl Scenario {
     }
 
     fn validate_single(&self) -> Result<(), ScenarioError> {
-        let range = ScenarioError::from_param;
+        self.validate_sim()?;
+        self.validate_sections()?;
+        self.validate_controllers()
+    }
+
+    /// `[sim]`: positive times and tolerances, substeps in range, at least one sample and
+    /// at most [`MAX_SAMPLES`], the RK4 work within [`MAX_RHS_EVALS`] (SPEC §6).
+    fn validate_sim(&self) -> Result<(), ScenarioError> {
         let sim = &self.sim;
         let pos = |field: &str, v: Real| -> Result<(), ScenarioError> {
             if v.is_finite() && v > 0.0 {
@@ -509,6 +516,23 @@ impl Scenario {
                 });
             }
         }
+        Ok(())
+    }
+
+    /// Every section but `[sim]` and `[[controller]]`: plant, true plant, start, reference,
+    /// constraint (Eq. 28), actuator, quantizer (Eq. 8), sensor, metrics, safety, excitation.
+    fn validate_sections(&self) -> Result<(), ScenarioError> {
+        let range = ScenarioError::from_param;
+        let pos = |field: &str, v: Real| -> Result<(), ScenarioError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(ScenarioError::Range {
+                    field: field.to_string(),
+                    message: format!("{v} is out of range: must be finite and > 0"),
+                })
+            }
+        };
         self.plant
             .params()
             .validate()
@@ -562,6 +586,13 @@ impl Scenario {
                 field: e.field,
                 message: e.message,
             })?;
+        Ok(())
+    }
+
+    /// The controllers: at least one, each valid in the scenario's context, a constrained
+    /// one started inside its funnel.
+    fn validate_controllers(&self) -> Result<(), ScenarioError> {
+        let range = ScenarioError::from_param;
         if self.controllers.is_empty() {
             return Err(ScenarioError::Range {
                 field: "controller".into(),

@@ -21,7 +21,7 @@ const MAX_LINES: usize = 100;
 
 /// Functions known to be over the limit, `(file, function)`, to be split where their files
 /// are being changed; nothing else may be.
-const PENDING: [(&str, &str); 1] = [("crates/scenario/src/lib.rs", "Scenario::validate_single")];
+const PENDING: [(&str, &str); 0] = [];
 
 /// One function found too long.
 struct Long {

@@ -7,7 +7,7 @@
 //! reruns every run the claims table reads (paper-sim, its logarithmic-quantizer variant,
 //! the paper-ic cases, paper-exp and paper-exp-relaxed, with their controllers) with the
 //! reading's values applied to the scenarios each axis names, and evaluates every claim
-//! with the table's own rule ([`report::claims`](super::report::claims); the feasibility map
+//! with the table's own rule ([`report::claims`]; the feasibility map
 //! of claim 6a is not run: no verdict reads it, only the "why" texts).
 //!
 //! Outputs: `claims-readings.json` ([`output`]), `claims-readings.png`/`.svg` ([`figure`])
