@@ -9,10 +9,7 @@ use helictl_sim::run::{self, RunResult, Summary};
 use rayon::prelude::*;
 
 use crate::errors::{CliResult, failed, input};
-use crate::output::{
-    SignalGuardedFile, TraceFormat, ensure_dir, write_json, write_json_unsynced, write_trace_file,
-    write_unsynced,
-};
+use crate::output::{SignalGuardedFile, TraceFormat, ensure_dir, write_json};
 use crate::progress::Progress;
 
 /// Loads, applies `--set`, and optionally picks one case and one controller.
@@ -144,16 +141,35 @@ pub enum TraceOut {
 /// into `dir`.
 pub fn write_run(dir: &Path, job: &Job, result: &RunResult, trace: TraceOut) -> CliResult {
     ensure_dir(dir).map_err(failed)?;
-    match trace {
+    // every file is written before any replaces an earlier run's: one set, or none
+    let mut set = crate::output::FileSet::default();
+    let format = match &trace {
         TraceOut::Format(format) => {
             let path = dir.join(format!("trace.{}", format.extension()));
-            write_trace_file(&path, &result.trace, format).map_err(failed)?;
+            set.add_trace(&path, &result.trace, *format)
+                .map_err(failed)?;
+            *format
         }
-        TraceOut::Streamed(pending, file) => pending.commit(file, false).map_err(failed)?,
-    }
-    write_json_unsynced(&dir.join("summary.json"), &result.summary).map_err(failed)?;
+        TraceOut::Streamed(..) => TraceFormat::Csv,
+    };
+    let mut summary = serde_json::to_string_pretty(&result.summary)
+        .map_err(|e| failed(anyhow!("summary.json: {e}")))?;
+    summary.push('\n');
+    set.add(&dir.join("summary.json"), summary.as_bytes())
+        .map_err(failed)?;
     let toml = job.resolved().to_resolved_toml();
-    write_unsynced(&dir.join("scenario.toml"), toml.as_bytes()).map_err(failed)?;
+    set.add(&dir.join("scenario.toml"), toml.as_bytes())
+        .map_err(failed)?;
+    if let TraceOut::Streamed(pending, file) = trace {
+        pending.commit(file, false).map_err(failed)?;
+    }
+    set.commit().map_err(failed)?;
+    // an earlier run's trace in the other format is not this run's
+    let other = match format {
+        TraceFormat::Csv => "trace.parquet",
+        TraceFormat::Parquet => "trace.csv",
+    };
+    let _ = std::fs::remove_file(dir.join(other));
     Ok(())
 }
 
