@@ -10,7 +10,7 @@ use helictl_scenario::Scenario;
 use helictl_tracefile::anytrace::{self, MetricsContext};
 
 use crate::errors::{CliResult, failed, input};
-use crate::output::write_unsynced;
+use crate::output::write_atomic;
 
 /// `helictl metrics TRACE [--scenario FILE] [--out FILE]`.
 // clap's `--help` text, written for a terminal.
@@ -62,7 +62,7 @@ pub fn metrics(args: &MetricsArgs, quiet: bool) -> CliResult {
     text.push('\n');
     match &args.out {
         Some(out) => {
-            write_unsynced(out, text.as_bytes()).map_err(failed)?;
+            write_atomic(out, text.as_bytes()).map_err(failed)?;
             if !quiet {
                 eprintln!("wrote {}", out.display());
             }

@@ -14,9 +14,10 @@ pub const LOCK_FILE: &str = ".helictl.lock";
 
 /// The files a run or a flight writes into its folder (any of them marks the folder as
 /// holding a run's outputs).
-pub const RUN_FILES: [&str; 4] = [
+pub const RUN_FILES: [&str; 5] = [
     "trace.csv",
     "trace.parquet",
+    "trace.mcap",
     "summary.json",
     "scenario.toml",
 ];
