@@ -595,6 +595,12 @@ impl<'a> Loop<'a> {
     /// watchdog, then the gap in its samples, the end, the supervisor's limits.
     fn check_stops(&mut self, s: &InHand) {
         if s.r.watchdog {
+            // a gap seen a sample earlier was the same stall: the rig's report is the cause
+            if let Some(Termination::Stopped { cause, .. }) = &mut self.out.reason
+                && *cause == StopCause::RigLost
+            {
+                *cause = StopCause::Watchdog;
+            }
             self.stop(StopCause::Watchdog, s.t);
             // the rig's outputs are at 0 V and it refuses commands: nothing to ramp
             if self.supervisor.state() == SupervisorState::Stopping {
