@@ -79,6 +79,7 @@ impl OutDir {
                 Ok(mut f) => {
                     writeln!(f, "{me}")
                         .map_err(|e| failed(anyhow!("cannot write {}: {e}", lock.display())))?;
+                    crate::output::guard_lock(Some(&lock));
                     let out = OutDir {
                         dir: dir.to_path_buf(),
                         lock,
@@ -148,6 +149,7 @@ impl OutDir {
     /// Releases the folder after a start that failed: the lock goes, and so does the folder
     /// if this process created it and left it empty.
     pub fn abandon(self) {
+        crate::output::guard_lock(None);
         let _ = std::fs::remove_file(&self.lock);
         if self.created {
             // fails, harmlessly, unless empty
@@ -186,6 +188,7 @@ fn temp_file_pid(name: &str) -> Option<u32> {
 
 impl Drop for OutDir {
     fn drop(&mut self) {
+        crate::output::guard_lock(None);
         let _ = std::fs::remove_file(&self.lock);
     }
 }

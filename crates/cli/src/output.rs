@@ -105,8 +105,42 @@ pub struct SignalGuardedFile {
 static GUARDED: std::sync::atomic::AtomicPtr<libc::c_char> =
     std::sync::atomic::AtomicPtr::new(std::ptr::null_mut());
 
+/// The output folder's lock file the signal handler also removes (a `CString` given up by
+/// `CString::into_raw`, or null): see [`guard_lock`].
+#[cfg(unix)]
+static GUARDED_LOCK: std::sync::atomic::AtomicPtr<libc::c_char> =
+    std::sync::atomic::AtomicPtr::new(std::ptr::null_mut());
+
+/// Has the SIGINT/SIGTERM handler of [`SignalGuardedFile`] also remove the lock file at
+/// `path` (`None`: no longer), so that an interrupted run leaves no lock behind.
+pub fn guard_lock(path: Option<&Path>) {
+    #[cfg(unix)]
+    {
+        use std::os::unix::ffi::OsStrExt;
+        let new = path
+            .and_then(|p| std::ffi::CString::new(p.as_os_str().as_bytes()).ok())
+            .map_or(std::ptr::null_mut(), std::ffi::CString::into_raw);
+        let old = GUARDED_LOCK.swap(new, Ordering::SeqCst);
+        if !old.is_null() {
+            // SAFETY: `old` came from `CString::into_raw` here, and the swap took it out of
+            // GUARDED_LOCK (a handler running now would have swapped it out first).
+            drop(unsafe { std::ffi::CString::from_raw(old) });
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = path;
+}
+
 #[cfg(unix)]
 extern "C" fn remove_guarded_and_reraise(sig: libc::c_int) {
+    let lock = GUARDED_LOCK.swap(std::ptr::null_mut(), Ordering::SeqCst);
+    // SAFETY: unlink(2) is async-signal-safe; `lock` is null or a NUL-terminated string
+    // that stays allocated (never freed once taken out here).
+    unsafe {
+        if !lock.is_null() {
+            libc::unlink(lock);
+        }
+    }
     let p = GUARDED.swap(std::ptr::null_mut(), Ordering::SeqCst);
     // SAFETY: unlink(2), signal(2) and raise(3) are async-signal-safe; `p` is null or a
     // NUL-terminated string that stays allocated (its guard frees it only after taking it
