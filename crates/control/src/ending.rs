@@ -258,5 +258,18 @@ mod tests {
         // summary.json: the cause is its name, as a string
         let json = serde_json::to_string(&stopped(StopCause::RigLost)).unwrap();
         assert_eq!(json, r#"{"reason":"stopped","t":1.0,"cause":"rig-lost"}"#);
+        let fault = Termination::from(StepError::from(ControllerFault {
+            t: 0.25,
+            controller: "`my-pd` (plugin mypd, /p/libmypd.so)".into(),
+            message: "its step returned 7".into(),
+        }));
+        assert_eq!(
+            fault.message(),
+            "controller `my-pd` (plugin mypd, /p/libmypd.so) failed at t = 0.25 s: its step returned 7"
+        );
+        assert_eq!(
+            (fault.name().as_str(), fault.exit_code()),
+            ("controller", 1)
+        );
     }
 }

@@ -339,3 +339,76 @@ impl Scenario {
             })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const PLUGIN: &str = "[[controller]]\nkind = \"plugin\"\nname = \"my-pd\"\n\
+                          library = \"plugins/libmypd.so\"\n\
+                          params = { kp = [36.0, 36.0], kd = [40.0, 40.0] }\n\
+                          [[controller]]\nkind = \"pd\"\n";
+
+    #[test]
+    fn a_plugin_entry_parses_resolves_and_round_trips() {
+        let dir = Path::new("/srv/scenarios");
+        let s = Scenario::from_toml_in(PLUGIN, "t", Some(dir), &[]).unwrap();
+        let ControllerSpec::Plugin(p) = &s.controllers[0].spec else {
+            panic!("{:?}", s.controllers[0])
+        };
+        assert_eq!(s.controllers[0].name, "my-pd");
+        assert_eq!(p.library, Path::new("/srv/scenarios/plugins/libmypd.so"));
+        assert_eq!(s.controllers[1].kind_name(), "pd");
+        let text = s.to_resolved_toml();
+        let back = Scenario::from_toml(&text, "resolved", &[]).unwrap();
+        assert_eq!(back.controllers, s.controllers);
+        assert_eq!(back.to_resolved_toml(), text);
+        // every params key is a --set path
+        let set = ["controller.my-pd.params.kp=[1.0, 2.0]".to_string()];
+        let s = Scenario::from_toml_in(PLUGIN, "t", Some(dir), &set).unwrap();
+        let ControllerSpec::Plugin(p) = &s.controllers[0].spec else {
+            panic!()
+        };
+        assert_eq!(p.params["kp"], toml::Value::try_from([1.0, 2.0]).unwrap());
+    }
+
+    #[test]
+    fn config_json_holds_params_sample_period_plant_and_constraint() {
+        let s = Scenario::from_toml(PLUGIN, "t", &[]).unwrap();
+        let ControllerSpec::Plugin(p) = &s.controllers[0].spec else {
+            panic!()
+        };
+        let json: serde_json::Value =
+            serde_json::from_str(&s.plugin_config_json("my-pd", p).unwrap()).unwrap();
+        assert_eq!(json["params"]["kp"], serde_json::json!([36.0, 36.0]));
+        assert_eq!(json["sample_period"], serde_json::json!(0.001));
+        assert_eq!(json["plant"]["J_f"], serde_json::json!(0.0215));
+        assert_eq!(
+            json["constraint"],
+            serde_json::json!({"k": 0.0, "rho": 0.0, "h": 0.02})
+        );
+    }
+
+    #[test]
+    fn plugin_and_custom_entries_that_cannot_be_read_are_named() {
+        let e = Scenario::from_toml(&PLUGIN.replace("library =", "librar ="), "t", &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("librar") && e.contains("controller[0]") && e.contains("library"),
+            "{e}"
+        );
+        let e = Scenario::from_toml("[[controller]]\nkind = \"custom\"\n", "t", &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("controller[0].kind") && e.contains("cannot be read"),
+            "{e}"
+        );
+        // a built-in after a plugin keeps its index in messages
+        let e = Scenario::from_toml(&format!("{PLUGIN}k13 = 1\n"), "t", &[])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("controller[1]") && e.contains("k13"), "{e}");
+    }
+}
