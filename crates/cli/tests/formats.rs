@@ -298,13 +298,9 @@ fn an_interrupted_run_leaves_neither_a_trace_nor_its_temporary_file() {
         std::thread::sleep(Duration::from_millis(10));
     };
     assert_eq!(status.signal(), Some(libc::SIGINT), "{status:?}");
-    // No trace, no temporary file; the folder's lock (the dead process's PID) may stay, and
-    // the next run there takes it over.
-    let left: Vec<String> = files(&out)
-        .into_iter()
-        .filter(|n| n != ".helictl.lock")
-        .collect();
-    assert_eq!(left, Vec::<String>::new(), "files left in {out:?}");
+    // No trace, no temporary file, no lock (the signal handler removes the folder's lock
+    // with the temporary trace); the next run in the folder starts.
+    assert_eq!(files(&out), Vec::<String>::new(), "files left in {out:?}");
     helictl_testkit::helictl()
         .args([
             "run",
