@@ -376,7 +376,17 @@ impl PyPlant {
 /// `t = k·Ts`, with the measured `[θ, ψ, θ̇, ψ̇]`.
 #[pyclass(module = "helictl", name = "Controller")]
 struct PyController {
-    inner: engine::Controller,
+    // A user's controller in the control path is `Send` but not `Sync`: the lock makes the
+    // Python object shareable between threads, as a pyclass must be.
+    inner: std::sync::Mutex<engine::Controller>,
+}
+
+impl PyController {
+    /// The controller, for the call at hand (a poisoned lock still holds a usable value:
+    /// a panic inside a step is caught and turned into an error before it unwinds here).
+    fn c(&self) -> std::sync::MutexGuard<'_, engine::Controller> {
+        self.inner.lock().unwrap_or_else(|e| e.into_inner())
+    }
 }
 
 #[pymethods]
@@ -396,7 +406,9 @@ impl PyController {
             let s = engine::resolve(&src, controller.as_deref(), case.as_deref(), &set)?;
             engine::Controller::new(s)
         })
-        .map(|inner| PyController { inner })
+        .map(|inner| PyController {
+            inner: std::sync::Mutex::new(inner),
+        })
         .map_err(|e| to_py(py, e))
     }
 
@@ -430,7 +442,8 @@ impl PyController {
             }
             _ => None,
         };
-        let inner = &mut self.inner;
+        let mut guard = self.c();
+        let inner = &mut *guard;
         let out = engine::no_panic(|| inner.step(t, &y, r.as_ref())).map_err(|e| to_py(py, e))?;
         Ok((array(py, &out.u_cmd), array(py, &out.u_applied)))
     }
@@ -443,37 +456,37 @@ impl PyController {
         x: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let x = vec_n::<4>(x, "x")?;
-        Ok(array(py, &self.inner.measure(&x)))
+        Ok(array(py, &self.c().measure(&x)))
     }
 
     /// Every internal state (adaptive laws, quantizer memory, sensor model) back to its
     /// start.
     fn reset(&mut self) {
-        self.inner.reset();
+        self.c().reset();
     }
 
     /// The sample period Ts (s).
     #[getter]
     fn sample_period(&self) -> f64 {
-        self.inner.sample_period()
+        self.c().sample_period()
     }
 
     /// The controller's name in the scenario.
     #[getter]
     fn name(&self) -> String {
-        self.inner.scenario.controllers[0].name.clone()
+        self.c().scenario.controllers[0].name.clone()
     }
 
     /// The controller's kind (`proposed`, `pd`, `finite-time`, …).
     #[getter]
     fn kind(&self) -> &'static str {
-        self.inner.scenario.controllers[0].kind_name()
+        self.c().scenario.controllers[0].kind_name()
     }
 
     /// The resolved scenario (TOML) the controller was made from.
     #[getter]
     fn scenario(&self) -> String {
-        self.inner.scenario.to_resolved_toml()
+        self.c().scenario.to_resolved_toml()
     }
 
     fn __repr__(&self) -> String {
@@ -481,7 +494,7 @@ impl PyController {
             "Controller(name={:?}, kind={:?}, scenario={:?})",
             self.name(),
             self.kind(),
-            self.inner.scenario.name
+            self.c().scenario.name
         )
     }
 }
