@@ -43,7 +43,7 @@ def test_python_loop_reproduces_simulate(controller):
         states[:, k] = x
         u, v = ctrl.step(t, ctrl.measure(x))
         u_cmd[:, k], v_app[:, k] = u, v
-        x = rk4(plant, x, v, t, (k + 1) * ts, 4)
+        x = rk4(plant, x, v, t, (k + 1) * ts, ref.substeps)
     np.testing.assert_allclose(states, ref.states, rtol=0, atol=1e-12)
     np.testing.assert_allclose(v_app, ref.inputs, rtol=0, atol=1e-12)
     np.testing.assert_allclose(u_cmd, np.stack([ref["u1"], ref["u2"]]), rtol=1e-12, atol=1e-12)

@@ -34,7 +34,7 @@ def test_load_reads_a_run_folder_back(fmt, helictl_bin, tmp_path):
         assert r[name].view(np.uint64).tolist() == live[name].view(np.uint64).tolist(), name
     assert r.scenario == live.scenario
     assert _strip_timing(r.metrics) == _strip_timing(live.metrics)
-    assert (r.sample_period, r.substeps, r.integrator, r.duration) == (0.001, 4, "rk4", 2.0)
+    assert (r.sample_period, r.substeps, r.integrator, r.duration) == (0.001, 1, "rk4", 2.0)
     assert r.initial_state.tolist() == live.initial_state.tolist()
     assert isinstance(r.metrics["metrics"]["theta"]["switches"], int)
     assert isinstance(r.metrics["metrics"]["samples"], int)
