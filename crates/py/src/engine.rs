@@ -217,6 +217,11 @@ pub fn simulate(scenario: &Scenario) -> Result<SimOutput, BindError> {
         .first()
         .ok_or_else(|| bad_input("controller", "the scenario has no [[controller]]".into()))?;
     let result = run::run(scenario, entry, None)?;
+    sim_output(scenario, result)
+}
+
+/// What [`simulate`] returns of a finished run of `scenario`.
+pub fn sim_output(scenario: &Scenario, result: run::RunResult) -> Result<SimOutput, BindError> {
     let summary_json = serde_json::to_string(&result.summary).map_err(|e| BindError::Run {
         message: format!("summary does not serialize: {e}"),
     })?;
@@ -413,8 +418,8 @@ pub fn load_sweep(path: Option<&str>, table: Option<Table>) -> Result<Sweep, Bin
 /// Runs a sweep (all of it, or shard `index` of `count`) on `jobs` threads (all cores when
 /// `None` or 0), as `helictl sweep` does, and returns its rows in run-id order.
 ///
-/// No run starts once `stop` is set (the runs in flight finish), and the result is then
-/// [`BindError::Interrupted`]; `done` counts the runs finished, for a progress bar.
+/// No run starts once `stop` is set and the runs in flight are abandoned within a sample;
+/// the result is then [`BindError::Interrupted`]; `done` counts the runs finished, for a progress bar.
 pub fn run_sweep(
     sw: &Sweep,
     jobs: Option<usize>,
@@ -446,6 +451,7 @@ pub fn run_sweep(
         done.fetch_add(1, Ordering::Relaxed);
     };
     let list = RunList::Selection(selection);
+    let stop = sweep::Stop::abandoning(stop);
     let finished = sweep::execute_list(sw, &list, &pool, None, Some(&count), stop, |rec| {
         records.push(rec);
         Ok(())

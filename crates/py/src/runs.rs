@@ -3,13 +3,11 @@
 //! are the command line's.
 
 use std::path::Path;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Instant;
+use std::sync::atomic::AtomicBool;
 
 use helictl_core::Real;
 use helictl_scenario::{IntegratorKind, Scenario, ScenarioError};
 use helictl_sim::run;
-use helictl_sim::simulation::{Observer, Recorder};
 use helictl_tracefile::anytrace::{self, AnyTraceError, MetricsContext, Origin};
 use helictl_tracefile::{csvio, parquetio};
 use serde_json::Value;
@@ -49,42 +47,18 @@ impl RunSetup {
 }
 
 /// Runs the (resolved, one-controller) scenario as `helictl run` does, looking at `stop`
-/// after every sample (a relaxed load: nothing next to a sample's work, which with many
-/// substeps or a tight `dopri5` can reach milliseconds): once it is set the run is abandoned with
-/// [`BindError::Interrupted`]. The samples are the loop's `Simulation::step`s, as in
-/// `run::run`, so the output is `engine::simulate`'s bit for bit (the wall time aside).
+/// after every sample (`run::run_until`): once it is set the run is abandoned with
+/// [`BindError::Interrupted`]. The output is `engine::simulate`'s bit for bit (the wall
+/// time aside).
 pub fn simulate_until(scenario: &Scenario, stop: &AtomicBool) -> Result<SimOutput, BindError> {
     let entry = scenario
         .controllers
         .first()
         .ok_or_else(|| bad_input("controller", "the scenario has no [[controller]]".into()))?;
-    let mut sim = run::build(scenario, entry)?;
-    let mut rec = Recorder::with_capacity(scenario.sim.sample_period, sim.samples);
-    let start = Instant::now();
-    let mut k = 0;
-    while let Some(sample) = sim.step() {
-        rec.on_sample(k, &sample);
-        k += 1;
-        if stop.load(Ordering::Relaxed) {
-            return Err(BindError::Interrupted);
-        }
+    match run::run_until(scenario, entry, None, stop)? {
+        Some(result) => crate::engine::sim_output(scenario, result),
+        None => Err(BindError::Interrupted),
     }
-    // The loop has ended: `run` only reports (no sample is left to take).
-    let mut report = sim.run(&mut rec);
-    report.wall_time = start.elapsed().as_secs_f64();
-    let summary = run::summarize(scenario, entry, &rec.trace, &report);
-    let summary_json = serde_json::to_string(&summary).map_err(|e| BindError::Run {
-        message: format!("summary does not serialize: {e}"),
-    })?;
-    Ok(SimOutput {
-        columns: trace_columns(&rec.trace),
-        n: rec.trace.samples.len(),
-        summary_json,
-        scenario_toml: scenario.to_resolved_toml(),
-        complete: summary.complete,
-        message: summary.termination.to_string(),
-        setup: RunSetup::of(scenario),
-    })
 }
 
 /// The scenario `helictl compare` runs, one case: every controller, or those named in

@@ -1,6 +1,8 @@
 //! One run of one controller of a (single-case) scenario: build the simulation, run it,
 //! compute the metrics and the `summary.json` record.
 
+use std::sync::atomic::AtomicBool;
+
 use helictl_core::Real;
 use helictl_core::controller::ControllerParams;
 use serde::Serialize;
@@ -97,18 +99,33 @@ pub fn run(
     entry: &ControllerEntry,
     extra: Option<&mut dyn Observer>,
 ) -> Result<RunResult, ScenarioError> {
+    let never = AtomicBool::new(false);
+    let result = run_until(scenario, entry, extra, &never)?;
+    Ok(result.expect("`never` is never set"))
+}
+
+/// [`run`], abandoned when `stop` is set (it is looked at after every sample, see
+/// [`Simulation::run_until`]): `Ok(None)` then.
+pub fn run_until(
+    scenario: &Scenario,
+    entry: &ControllerEntry,
+    extra: Option<&mut dyn Observer>,
+    stop: &AtomicBool,
+) -> Result<Option<RunResult>, ScenarioError> {
     let mut sim = build(scenario, entry)?;
     let mut rec = Recorder::with_capacity(scenario.sim.sample_period, sim.samples);
     let mut obs: Vec<&mut dyn Observer> = vec![&mut rec];
     if let Some(e) = extra {
         obs.push(e);
     }
-    let report = sim.run(&mut Observers(obs));
+    let Some(report) = sim.run_until(&mut Observers(obs), stop) else {
+        return Ok(None);
+    };
     let summary = summarize(scenario, entry, &rec.trace, &report);
-    Ok(RunResult {
+    Ok(Some(RunResult {
         trace: rec.trace,
         summary,
-    })
+    }))
 }
 
 /// The summary of a recorded run.

@@ -15,6 +15,7 @@
 //! The loop owns no recording: [`Observer`]s do (a [`Recorder`], a progress bar, live
 //! metrics), so one loop serves single runs, comparisons and sweeps.
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use helictl_core::Real;
@@ -253,22 +254,39 @@ impl Simulation {
     /// Runs the loop of the module docs to its end, [`step`](Self::step) by step, feeding
     /// `observer`.
     pub fn run(&mut self, observer: &mut dyn Observer) -> RunReport {
+        let never = AtomicBool::new(false);
+        self.run_until(observer, &never)
+            .expect("`never` is never set")
+    }
+
+    /// [`run`](Self::run), looking at `stop` after every sample (a relaxed load, nothing
+    /// next to a sample's work, which with many substeps or a tight `dopri5` can reach
+    /// milliseconds): once it is set the run is abandoned and `None` returned, without
+    /// `on_finish`, since the run neither ended nor failed.
+    pub fn run_until(
+        &mut self,
+        observer: &mut dyn Observer,
+        stop: &AtomicBool,
+    ) -> Option<RunReport> {
         let start = Instant::now();
         while let Some(sample) = self.step() {
             observer.on_sample(self.cursor.k - 1, &sample);
+            if stop.load(Ordering::Relaxed) {
+                return None;
+            }
         }
         let termination = self.cursor.end.clone().unwrap_or(Termination::Completed);
         observer.on_finish(&termination);
         let now = self.control.actuator.switches();
         let first = self.cursor.first_switches.unwrap_or(now);
-        RunReport {
+        Some(RunReport {
             termination,
             samples: self.cursor.k,
             wall_time: start.elapsed().as_secs_f64(),
             rhs_evals: self.cursor.rhs_evals,
             switches: [now[0] - first[0], now[1] - first[1]],
             controller_violations: self.control.diagnostics().violations,
-        }
+        })
     }
 }
 
@@ -278,6 +296,58 @@ mod tests {
 
     use super::*;
     use helictl_scenario::{ControllerEntry, Scenario};
+
+    /// Sets `stop` at sample `at`; counts what it is handed.
+    struct StopAt<'a> {
+        at: usize,
+        stop: &'a AtomicBool,
+        seen: usize,
+        finished: bool,
+    }
+
+    impl Observer for StopAt<'_> {
+        fn on_sample(&mut self, k: usize, _: &Sample) {
+            assert_eq!(k, self.seen);
+            self.seen += 1;
+            if k == self.at {
+                self.stop.store(true, Ordering::Relaxed);
+            }
+        }
+        fn on_finish(&mut self, _: &Termination) {
+            self.finished = true;
+        }
+    }
+
+    #[test]
+    fn a_run_told_to_stop_is_abandoned_at_the_next_sample_and_never_reports_an_end() {
+        let mut s = Scenario::load("paper-sim", &["sim.duration=0.5".into()]).unwrap();
+        s.select_controller("proposed").unwrap();
+        s.validate().unwrap();
+        let stop = AtomicBool::new(false);
+        let mut sim = crate::run::build(&s, &s.controllers[0]).unwrap();
+        let mut obs = StopAt {
+            at: 7,
+            stop: &stop,
+            seen: 0,
+            finished: false,
+        };
+        assert!(sim.run_until(&mut obs, &stop).is_none());
+        assert_eq!(obs.seen, 8);
+        assert!(!obs.finished, "an abandoned run has no end to report");
+        // Not stopped, it is `run`: every sample, and the end.
+        let never = AtomicBool::new(false);
+        let mut sim = crate::run::build(&s, &s.controllers[0]).unwrap();
+        let mut obs = StopAt {
+            at: usize::MAX,
+            stop: &never,
+            seen: 0,
+            finished: false,
+        };
+        let report = sim.run_until(&mut obs, &never).unwrap();
+        assert_eq!((obs.seen, report.samples), (sim.samples, sim.samples));
+        assert!(obs.finished);
+        assert_eq!(report.termination, Termination::Completed);
+    }
 
     #[test]
     fn the_recorded_funnel_is_the_constraint_at_each_sample_for_every_controller_kind() {

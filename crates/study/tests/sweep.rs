@@ -3,6 +3,7 @@
 //! bad file before anything runs, failing runs recorded as rows, and runs that repeat alone.
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use helictl_scenario::Scenario;
 use helictl_sim::run;
@@ -259,6 +260,38 @@ fn results_do_not_depend_on_threads_or_shards() {
     assert_eq!(row(&sw, &alone[0]), rows[4]);
     // More shards than runs: the extra shards are empty.
     assert_eq!(Selection::shard(7, 8, 9).len, 0);
+}
+
+#[test]
+fn a_run_told_to_stop_is_abandoned_and_a_stopping_sweep_hands_on_nothing_it_did_not_finish() {
+    let sw = parse(SMALL);
+    let stopped = AtomicBool::new(true);
+    assert!(sw.run_until(0, false, &stopped).unwrap().is_none());
+    let go = AtomicBool::new(false);
+    let (rec, _) = sw.run_until(3, false, &go).unwrap().unwrap();
+    assert_eq!(row(&sw, &rec), row(&sw, &sw.run(3, false).unwrap().0));
+    // The flag set as the first run finishes: with the runs in flight abandoned, what the
+    // sink gets is a prefix of the sweep, each row the run's own.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    let flag = AtomicBool::new(false);
+    let hook = |_: &RunRecord| flag.store(true, Ordering::Relaxed);
+    let list = sweep::RunList::Selection(Selection::all(sw.total_runs()));
+    let mut got = Vec::new();
+    let stop = sweep::Stop::abandoning(&flag);
+    let n = sweep::execute_list(&sw, &list, &pool, None, Some(&hook), stop, |r| {
+        got.push(r);
+        Ok(())
+    })
+    .unwrap();
+    assert!(n >= 1 && n < sw.total_runs(), "{n} of {}", sw.total_runs());
+    assert_eq!(got.len() as u64, n);
+    for (k, r) in got.iter().enumerate() {
+        assert_eq!(r.spec.run_id, k as u64);
+        assert_eq!(row(&sw, r), row(&sw, &sw.run(k as u64, false).unwrap().0));
+    }
 }
 
 #[test]

@@ -412,7 +412,7 @@ fn run_rows(
             &plan.pool,
             traces,
             Some(&done),
-            stop,
+            sweep::Stop::finishing(stop),
             |rec| {
                 let cells = sw.cells(&rec, plan.shard_col);
                 if let Some(j) = journal.as_mut() {

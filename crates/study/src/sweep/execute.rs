@@ -21,6 +21,19 @@ impl Sweep {
         run_id: u64,
         keep_trace: bool,
     ) -> Result<(RunRecord, Option<Trace>), SweepError> {
+        let never = AtomicBool::new(false);
+        let out = self.run_until(run_id, keep_trace, &never)?;
+        Ok(out.expect("`never` is never set"))
+    }
+
+    /// [`run`](Self::run), abandoned (`Ok(None)`) once `abandon` is set: it is looked at
+    /// after every sample of the run ([`run::run_until`]).
+    pub fn run_until(
+        &self,
+        run_id: u64,
+        keep_trace: bool,
+        abandon: &AtomicBool,
+    ) -> Result<Option<(RunRecord, Option<Trace>)>, SweepError> {
         let spec = self.spec(run_id)?;
         let error = |spec: RunSpec, e: String| RunRecord {
             spec,
@@ -33,14 +46,15 @@ impl Sweep {
             .and_then(|s| s.validate().map(|()| s))
         {
             Ok(s) => s,
-            Err(e) => return Ok((error(spec, e.to_string()), None)),
+            Err(e) => return Ok(Some((error(spec, e.to_string()), None))),
         };
         let entry = &scenario.controllers[0];
         let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            run::run(&scenario, entry, None)
+            run::run_until(&scenario, entry, None, abandon)
         }));
-        Ok(match outcome {
-            Ok(Ok(r)) => {
+        Ok(Some(match outcome {
+            Ok(Ok(None)) => return Ok(None),
+            Ok(Ok(Some(r))) => {
                 let complete = r.summary.complete;
                 let record = RunRecord {
                     spec,
@@ -67,7 +81,7 @@ impl Sweep {
                     .unwrap_or_else(|| "unknown panic".into());
                 (error(spec, format!("the run panicked: {what}")), None)
             }
-        })
+        }))
     }
 }
 
@@ -152,7 +166,44 @@ where
 {
     let ids = RunList::Selection(*selection);
     let never = AtomicBool::new(false);
-    execute_list(sweep, &ids, pool, traces, done, &never, sink).map(|_| ())
+    execute_list(
+        sweep,
+        &ids,
+        pool,
+        traces,
+        done,
+        Stop::finishing(&never),
+        sink,
+    )
+    .map(|_| ())
+}
+
+/// How [`execute_list`] stops early: when `flag` becomes true no run starts; the runs in
+/// flight either finish and are handed on, or are abandoned where they are.
+#[derive(Debug, Clone, Copy)]
+pub struct Stop<'a> {
+    /// Set (from any thread) to stop.
+    pub flag: &'a AtomicBool,
+    /// Whether the runs in flight are abandoned (their records lost) rather than finished.
+    pub abandon: bool,
+}
+
+impl<'a> Stop<'a> {
+    /// Runs in flight finish and reach the sink (a requeued job keeps them).
+    pub fn finishing(flag: &'a AtomicBool) -> Self {
+        Stop {
+            flag,
+            abandon: false,
+        }
+    }
+
+    /// Runs in flight are abandoned within a sample (a caller that drops a stopped sweep).
+    pub fn abandoning(flag: &'a AtomicBool) -> Self {
+        Stop {
+            flag,
+            abandon: true,
+        }
+    }
 }
 
 /// The runs [`execute_list`] executes, in order.
@@ -187,16 +238,17 @@ impl RunList {
     }
 }
 
-/// [`execute`] over any list of runs, stopping early when `stop` becomes true: no run starts
-/// after that, the runs in flight finish and every run started reaches `sink`, in order.
-/// Returns the number of runs handed to `sink` (the whole list unless stopped).
+/// [`execute`] over any list of runs, stopping early when `stop.flag` becomes true: no run
+/// starts after that, and the runs in flight finish and reach `sink`, in order, unless
+/// `stop.abandon`. Returns the number of runs handed to `sink` (the whole list unless
+/// stopped).
 pub fn execute_list<F>(
     sweep: &Sweep,
     selection: &RunList,
     pool: &rayon::ThreadPool,
     traces: Option<TraceSink<'_>>,
     done: Option<DoneHook<'_>>,
-    stop: &AtomicBool,
+    stop: Stop<'_>,
     mut sink: F,
 ) -> Result<u64, SweepError>
 where
@@ -207,6 +259,8 @@ where
     let written = AtomicU64::new(0);
     let abort = AtomicBool::new(false);
     let (tx, rx) = mpsc::channel::<Result<(u64, RunRecord), SweepError>>();
+    let never = AtomicBool::new(false);
+    let abandon = if stop.abandon { stop.flag } else { &never };
     std::thread::scope(|scope| {
         let (next, written, abort) = (&next, &written, &abort);
         scope.spawn(move || {
@@ -216,7 +270,7 @@ where
                     if abort.load(Ordering::Relaxed) {
                         break;
                     }
-                    if stop.load(Ordering::Relaxed) {
+                    if stop.flag.load(Ordering::Relaxed) {
                         break;
                     }
                     let k = next.fetch_add(1, Ordering::Relaxed);
@@ -227,14 +281,18 @@ where
                         if abort.load(Ordering::Relaxed) {
                             return;
                         }
-                        if stop.load(Ordering::Relaxed) {
+                        if stop.flag.load(Ordering::Relaxed) {
                             // not started; runs after it that finish are not handed on
                             return;
                         }
                         std::thread::sleep(Duration::from_millis(2));
                     }
                     let id = selection.get(k);
-                    let msg = sweep.run(id, traces.is_some()).and_then(|(rec, trace)| {
+                    let ran = sweep.run_until(id, traces.is_some(), abandon);
+                    let Some(ran) = ran.transpose() else {
+                        break; // abandoned: the runs after it are not handed on
+                    };
+                    let msg = ran.and_then(|(rec, trace)| {
                         if let (Some(write), Some(trace)) = (traces, &trace) {
                             write(id, trace)
                                 .map_err(|error| SweepError::Output { run_id: id, error })?;

@@ -107,7 +107,9 @@ use toml::{Table, Value};
 use helictl_scenario::{Scenario, ScenarioError, set_path};
 
 pub use axes::{AxisScope, Distribution, GridAxis, RandomAxis, draw_rng, get_path};
-pub use execute::{DoneHook, REORDER_WINDOW, RunList, Selection, TraceSink, execute, execute_list};
+pub use execute::{
+    DoneHook, REORDER_WINDOW, RunList, Selection, Stop, TraceSink, execute, execute_list,
+};
 use helictl_sim::run::Summary;
 pub use row::{METRIC_COLUMNS, RUN_METRICS, fmt_real, metric_cells, toml_inline, value_cell};
 
