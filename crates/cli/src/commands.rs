@@ -185,6 +185,7 @@ pub fn cmd_run(
     out: Option<&Path>,
     sets: &[String],
     format: TraceFormat,
+    force: bool,
     quiet: bool,
 ) -> CliResult {
     let s = load(spec, sets, case, controller)?;
@@ -192,7 +193,43 @@ pub fn cmd_run(
     let base = out
         .map(Path::to_path_buf)
         .unwrap_or_else(|| default_out(&s));
-    crate::outdir::holding(&base, || run_jobs(&list, &base, format, quiet))
+    crate::outdir::holding(&base, || {
+        refuse_other_runs(&list, &base, false, force)?;
+        run_jobs(&list, &base, format, quiet)
+    })
+}
+
+/// Refuses (before anything runs) run folders under `base` that hold another run's,
+/// flight's or command's files, unless `force` ([`crate::outdir::foreign_in_run_dir`]); a
+/// comparison's folder (`with_controller`) must not hold a single run's files either.
+fn refuse_other_runs(list: &[Job], base: &Path, with_controller: bool, force: bool) -> CliResult {
+    let mut foreign = Vec::new();
+    for job in list {
+        let toml = job.resolved().to_resolved_toml();
+        foreign.extend(crate::outdir::foreign_in_run_dir(
+            &job.dir(base, with_controller),
+            &toml,
+        ));
+    }
+    if with_controller {
+        let whose = "a single run's (this folder is a comparison's)";
+        foreign.extend(
+            crate::outdir::RUN_FILES
+                .iter()
+                .map(|n| base.join(n))
+                .filter(|p| p.exists())
+                .map(|p| crate::outdir::Foreign::new(p, whose)),
+        );
+        foreign.extend(
+            crate::outdir::OTHER_COMMAND_FILES
+                .iter()
+                .filter(|n| **n != "compare.json")
+                .map(|n| base.join(n))
+                .filter(|p| p.exists())
+                .map(|p| crate::outdir::Foreign::new(p, "another command's output")),
+        );
+    }
+    crate::outdir::refuse_foreign(base, &foreign, force)
 }
 
 /// The runs of `helictl run` into `base`.
@@ -244,6 +281,7 @@ pub fn cmd_compare(
     out: Option<&Path>,
     sets: &[String],
     format: TraceFormat,
+    force: bool,
     quiet: bool,
 ) -> CliResult {
     let s = load(spec, sets, None, None)?;
@@ -252,6 +290,7 @@ pub fn cmd_compare(
         .map(Path::to_path_buf)
         .unwrap_or_else(|| default_out(&s));
     let _lock = crate::outdir::OutDir::claim(&base)?;
+    refuse_other_runs(&list, &base, true, force)?;
     let results: Vec<CliResult<RunResult>> = list.par_iter().map(|j| run_job(j, quiet)).collect();
     let mut summaries = Vec::new();
     for (job, r) in list.iter().zip(results) {

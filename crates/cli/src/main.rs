@@ -60,6 +60,10 @@ enum Command {
         /// Trace file format: trace.csv, trace.parquet or trace.mcap (Foxglove, PlotJuggler).
         #[arg(long, value_enum, default_value_t)]
         format: output::TraceFormat,
+        /// Replace the files of another run, flight or command found in the output folder
+        /// (without it such a folder is refused; a rerun of the same run replaces its own).
+        #[arg(long)]
+        force: bool,
     },
     /// Run every controller (and case) of a scenario; print and save a comparison table.
     Compare {
@@ -74,6 +78,10 @@ enum Command {
         /// Trace file format: trace.csv, trace.parquet or trace.mcap (Foxglove, PlotJuggler).
         #[arg(long, value_enum, default_value_t)]
         format: output::TraceFormat,
+        /// Replace the files of another run, flight or command found in the output folder
+        /// (without it such a folder is refused; a rerun of the same run replaces its own).
+        #[arg(long)]
+        force: bool,
     },
     /// List the shipped scenario presets.
     Scenarios,
@@ -121,6 +129,7 @@ fn main() {
             out,
             sets,
             format,
+            force,
         } => commands::cmd_run(
             scenario,
             controller.as_deref(),
@@ -128,6 +137,7 @@ fn main() {
             out.as_deref(),
             sets,
             *format,
+            *force,
             q,
         ),
         Command::Compare {
@@ -135,7 +145,8 @@ fn main() {
             out,
             sets,
             format,
-        } => commands::cmd_compare(scenario, out.as_deref(), sets, *format, q),
+            force,
+        } => commands::cmd_compare(scenario, out.as_deref(), sets, *format, *force, q),
         Command::Scenarios => commands::cmd_scenarios(),
         Command::Check { scenario, sets } => commands::cmd_check(scenario, sets),
         Command::Paper(a) => paper_cmd::paper(a, q),

@@ -22,6 +22,127 @@ pub const RUN_FILES: [&str; 5] = [
     "scenario.toml",
 ];
 
+/// The files a `compare`, a `sweep` or `helictl paper` writes at the top of its folder:
+/// beside a run's files they belong to another command's output.
+pub const OTHER_COMMAND_FILES: [&str; 6] = [
+    "compare.json",
+    "sweep.csv",
+    "sweep.journal",
+    "sweep.json",
+    "claims.json",
+    "report.html",
+];
+
+/// A file in an output folder that belongs to another run, flight or sweep.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Foreign {
+    /// The file.
+    pub path: PathBuf,
+    /// Whose it is, in words ("a flight's", "another sweep's (sweep file SHA-256 …)").
+    pub whose: String,
+}
+
+impl Foreign {
+    /// `path`, belonging to `whose`.
+    pub fn new(path: PathBuf, whose: impl Into<String>) -> Self {
+        Foreign {
+            path,
+            whose: whose.into(),
+        }
+    }
+}
+
+/// Refuses the folder `dir` when it holds `foreign` files (exit 2, each named with whose it
+/// is), unless `force`; with `force` they are removed first, so that nothing of another
+/// output stays beside this one's files.
+pub fn refuse_foreign(dir: &Path, foreign: &[Foreign], force: bool) -> CliResult {
+    if foreign.is_empty() {
+        return Ok(());
+    }
+    if !force {
+        let list: Vec<String> = foreign
+            .iter()
+            .map(|f| {
+                let name = f.path.strip_prefix(dir).unwrap_or(&f.path);
+                format!("{}: {}", name.display(), f.whose)
+            })
+            .collect();
+        return Err(input(anyhow!(
+            "{} holds another run's files ({}); choose another --out, or pass --force to replace them",
+            dir.display(),
+            list.join("; ")
+        )));
+    }
+    for f in foreign {
+        let removed = if f.path.is_dir() {
+            std::fs::remove_dir_all(&f.path)
+        } else {
+            std::fs::remove_file(&f.path)
+        };
+        match removed {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                return Err(failed(anyhow!("cannot remove {}: {e}", f.path.display())));
+            }
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
+/// The files in the run folder `dir` that are not an earlier run of the same resolved
+/// scenario (`resolved_toml`, what `scenario.toml` holds): a flight's files (a flight never
+/// repeats), a run of another scenario or controller, run files without their
+/// `scenario.toml`, and another command's files ([`OTHER_COMMAND_FILES`]). A rerun of the
+/// same run replaces its files and is not refused.
+pub fn foreign_in_run_dir(dir: &Path, resolved_toml: &str) -> Vec<Foreign> {
+    let present: Vec<PathBuf> = RUN_FILES
+        .iter()
+        .map(|n| dir.join(n))
+        .filter(|p| p.exists())
+        .collect();
+    let mut out: Vec<Foreign> = OTHER_COMMAND_FILES
+        .iter()
+        .map(|n| dir.join(n))
+        .filter(|p| p.exists())
+        .map(|p| Foreign::new(p, "another command's output"))
+        .collect();
+    if present.is_empty() {
+        return out;
+    }
+    let whose = if is_flight_summary(&dir.join("summary.json")) {
+        Some("a flight's")
+    } else {
+        match read_small(&dir.join("scenario.toml")) {
+            Some(text) if text == resolved_toml => None,
+            Some(_) => Some("a run of another scenario or controller"),
+            None => Some("a run whose scenario.toml is missing"),
+        }
+    };
+    if let Some(whose) = whose {
+        out.extend(present.into_iter().map(|p| Foreign::new(p, whose)));
+    }
+    out
+}
+
+/// At most this many bytes of a file are read to tell whose it is.
+const SMALL_FILE: u64 = 16 << 20;
+
+/// The text of a file of at most [`SMALL_FILE`] bytes (`None`: missing, too big, not UTF-8).
+fn read_small(path: &Path) -> Option<String> {
+    let meta = std::fs::metadata(path).ok()?;
+    if meta.len() > SMALL_FILE {
+        return None;
+    }
+    std::fs::read_to_string(path).ok()
+}
+
+/// Whether `summary.json` is a flight's (it names the rig).
+fn is_flight_summary(path: &Path) -> bool {
+    read_small(path)
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .is_some_and(|v| v.get("rig").is_some())
+}
+
 /// An output folder held by this process: its lock file is removed on drop.
 #[derive(Debug)]
 pub struct OutDir {
@@ -124,27 +245,13 @@ impl OutDir {
     /// Refuses a folder that holds any of `names` (another run's or flight's files) unless
     /// `force`; with `force`, removes them, so that nothing stale stays beside new files.
     pub fn refuse_others(&self, names: &[&str], force: bool) -> CliResult {
-        let present: Vec<&str> = names
+        let present: Vec<Foreign> = names
             .iter()
-            .copied()
-            .filter(|n| self.dir.join(n).exists())
+            .map(|n| self.dir.join(n))
+            .filter(|p| p.exists())
+            .map(|path| Foreign::new(path, "another run's or flight's"))
             .collect();
-        if present.is_empty() {
-            return Ok(());
-        }
-        if !force {
-            return Err(input(anyhow!(
-                "{} holds another run's files ({}); choose another --out, or pass --force to replace them",
-                self.dir.display(),
-                present.join(", ")
-            )));
-        }
-        for n in present {
-            let p = self.dir.join(n);
-            std::fs::remove_file(&p)
-                .map_err(|e| failed(anyhow!("cannot remove {}: {e}", p.display())))?;
-        }
-        Ok(())
+        refuse_foreign(&self.dir, &present, force)
     }
 
     /// Releases the folder after a start that failed: the lock goes, and so does the folder

@@ -38,6 +38,10 @@ pub struct PaperArgs {
     /// Output directory.
     #[arg(long, default_value = "out/paper")]
     pub out: PathBuf,
+    /// Replace the files of a run, flight or sweep found in the output folder (without it
+    /// such a folder is refused; an earlier report there is replaced).
+    #[arg(long)]
+    pub force: bool,
     /// Override a value in every scenario, e.g. --set sim.duration=4 for a quick run; each
     /// override must be valid for all of them.
     #[arg(long = "set", value_name = "KEY=VALUE")]
@@ -563,6 +567,7 @@ fn main_paper(a: &PaperArgs, quiet: bool, readings: Option<&report::ReadingsSect
         .collect();
 
     let _lock = crate::outdir::OutDir::claim(&a.out)?;
+    refuse_other_outputs(&a.out, a.force)?;
     let (results, map) = run_all(&tasks, &a.sets)?;
     let by_key: BTreeMap<&str, &RunResult> = tasks
         .iter()
@@ -827,4 +832,19 @@ fn draw(
         series: &series,
     };
     Ok(render_both(&spec, &out.join(&plan.stem))?.png_bytes)
+}
+
+/// Refuses (before anything runs) a report folder holding a run's, flight's, comparison's or
+/// sweep's files at its top, unless `force`: the report's own files are replaced.
+fn refuse_other_outputs(out: &Path, force: bool) -> CliResult {
+    use crate::outdir::{Foreign, OTHER_COMMAND_FILES, RUN_FILES};
+    let own = ["claims.json", "report.html"];
+    let foreign: Vec<Foreign> = RUN_FILES
+        .iter()
+        .chain(OTHER_COMMAND_FILES.iter().filter(|n| !own.contains(n)))
+        .map(|n| out.join(n))
+        .filter(|p| p.exists())
+        .map(|p| Foreign::new(p, "a run's, flight's or another command's output"))
+        .collect();
+    crate::outdir::refuse_foreign(out, &foreign, force)
 }

@@ -191,3 +191,44 @@ fn a_resumed_shard_refuses_the_journal_of_a_different_sweep_file() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(out.join("sweep-shard-1-of-3.csv").is_file());
 }
+
+/// A journaled row goes into sweep.csv as it is: a flipped digit in a drawn value or a
+/// metric, or another controller, is refused by --resume naming the journal, run and column.
+#[test]
+fn resume_refuses_a_journal_row_whose_cells_the_sweep_did_not_write() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = write(tmp.path(), "a.toml", &sweep_file(7));
+    let out = tmp.path().join("o");
+    let mut child = start_and_wait(&file, &out, "sweep.journal", &[], 4);
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let journal = out.join("sweep.journal");
+    let text = std::fs::read_to_string(&journal).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let header: serde_json::Value = serde_json::from_str(lines[0]).unwrap();
+    let columns: Vec<String> = serde_json::from_value(header["columns"].clone()).unwrap();
+    let row: Vec<String> = serde_json::from_str(lines[1]).unwrap();
+    let id = row[0].clone();
+    for column in ["controller", columns[3].as_str(), "theta.rms"] {
+        let j = columns.iter().position(|c| c == column).unwrap();
+        let mut bad = row.clone();
+        bad[j] = match column {
+            "controller" => "someone-else".into(),
+            "theta.rms" => "abc".into(),
+            _ => format!("{}1", bad[j].trim_end_matches('0')),
+        };
+        let mut edited: Vec<String> = lines.iter().map(|l| l.to_string()).collect();
+        edited[1] = serde_json::to_string(&bad).unwrap();
+        std::fs::write(&journal, edited.join("\n") + "\n").unwrap();
+        let o = sweep(&file, &out, &["--resume"]).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{column}: {err}");
+        assert!(
+            err.contains("sweep.journal")
+                && err.contains(&format!("run {id}"))
+                && err.contains(&format!("column {column}")),
+            "{column}: {err}"
+        );
+        assert!(!out.join("sweep.csv").exists(), "{column}");
+    }
+}

@@ -509,7 +509,68 @@ fn merge_refuses_each_corrupted_cell_naming_file_line_and_column() {
             "{name}: {err}"
         );
     }
+    // the controller and a drawn value are recomputed from the sweep file and the run id
+    for (name, column, value) in [
+        ("controller", "controller", "pd"),
+        ("drawn", "true_plant.scale.m", "1.25"),
+    ] {
+        let err = corrupt(name, column, value);
+        assert!(
+            err.contains("line 3")
+                && err.contains(column)
+                && err.contains("not the value the sweep file gives run 2"),
+            "{name}: {err}"
+        );
+    }
     // a flipped status: the sidecar's counts no longer agree
     let err = corrupt("flipped", "status", "error");
     assert!(err.contains("sidecar counts"), "{err}");
+}
+
+/// The sweep file is needed to check the rows: a moved one is found with --sweep, a
+/// missing or edited one is refused.
+#[test]
+fn merge_needs_the_sweep_file_the_shards_ran() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = write(tmp.path(), "small.toml", SMALL);
+    let shards = tmp.path().join("shards");
+    for i in ["0", "1"] {
+        sweep_ok(
+            &["--shard-index", i, "--shard-count", "2", "-q"],
+            &file,
+            &shards,
+        );
+    }
+    let moved = tmp.path().join("moved.toml");
+    std::fs::rename(&file, &moved).unwrap();
+    let o = merge(&[&shards]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("small.toml") && err.contains("--sweep"),
+        "{err}"
+    );
+    std::fs::write(&file, SMALL.replace("seed = 9", "seed = 10")).unwrap();
+    let edited = helictl()
+        .arg("merge")
+        .arg(&shards)
+        .arg("--sweep")
+        .arg(&file)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&edited.stderr);
+    assert_eq!(edited.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("is not the sweep file the shards ran"),
+        "{err}"
+    );
+    let o = helictl()
+        .arg("merge")
+        .arg(&shards)
+        .arg("--sweep")
+        .arg(&moved)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(shards.join("sweep.csv").is_file());
 }

@@ -5,6 +5,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, anyhow};
 
+use helictl_study::sweep::Sweep;
+
 use super::{MergeArgs, ShardInfo};
 use crate::errors::{CliResult, failed, input};
 use crate::output::{ensure_dir, write_atomic_with, write_json};
@@ -227,7 +229,8 @@ fn open_shards(
 }
 
 /// Copies runs `0..total` in order, run `r` from shard `r mod n`, refusing a shard that
-/// ends early or holds a run out of place; returns the counts of `(ok, incomplete, error)`
+/// ends early, holds a run out of place or a row the sweep cannot have written
+/// ([`Sweep::check_row`]); returns the counts of `(ok, incomplete, error)`
 /// runs by the `status` column.
 fn copy_runs<W: std::io::Write>(
     wtr: &mut csv::Writer<W>,
@@ -235,7 +238,7 @@ fn copy_runs<W: std::io::Write>(
     shards: &[ShardFile],
     n: u64,
     total: u64,
-    header: &csv::StringRecord,
+    sw: &Sweep,
     status_col: Option<usize>,
 ) -> anyhow::Result<(u64, u64, u64)> {
     let mut counts = (0u64, 0u64, 0u64);
@@ -261,7 +264,9 @@ fn copy_runs<W: std::io::Write>(
             .into());
         }
         let line = r / n + 2;
-        check_cells(&shards[k], line, header, &rec)?;
+        let cells: Vec<&str> = rec.iter().collect();
+        sw.check_row(&cells, Some(shards[k].info.shard_index))
+            .map_err(|e| Refused(format!("{path}, line {line}, {e}")))?;
         let tally = &mut per_shard[k];
         match status_col.and_then(|c| rec.get(c)) {
             Some("ok") => {
@@ -298,66 +303,6 @@ fn copy_runs<W: std::io::Write>(
     Ok(counts)
 }
 
-/// The statuses a run may have.
-const STATUSES: [&str; 3] = ["ok", "incomplete", "error"];
-
-/// Refuses a row whose cells cannot be what a sweep writes: the run id and shard not
-/// integers (the shard not this file's), a status outside [`STATUSES`], or a metric (the
-/// columns from `theta.rms` up to `status`) that is not a number, or not finite in an `ok`
-/// run. Names the file, the line and the column.
-fn check_cells(
-    shard: &ShardFile,
-    line: u64,
-    header: &csv::StringRecord,
-    rec: &csv::StringRecord,
-) -> Result<(), Refused> {
-    let bad = |col: &str, cell: &str, what: &str| {
-        Refused(format!(
-            "{}, line {line}, column {col}: `{cell}` {what}",
-            shard.csv.display()
-        ))
-    };
-    let status = header
-        .iter()
-        .position(|c| c == "status")
-        .and_then(|c| rec.get(c));
-    if let Some(st) = status
-        && !STATUSES.contains(&st)
-    {
-        return Err(bad(
-            "status",
-            st,
-            "is not a status (ok, incomplete or error)",
-        ));
-    }
-    let metrics_from = header.iter().position(|c| c == "theta.rms");
-    for (j, (col, cell)) in header.iter().zip(rec.iter()).enumerate() {
-        match col {
-            "run_id" => {
-                cell.parse::<u64>()
-                    .map_err(|_| bad(col, cell, "is not a run id"))?;
-            }
-            "shard" => {
-                let want = shard.info.shard_index;
-                if cell.parse::<u64>().ok() != Some(want) {
-                    return Err(bad(col, cell, &format!("is not this shard's index {want}")));
-                }
-            }
-            "status" | "message" | "controller" | "case" => {}
-            _ if metrics_from.is_some_and(|m| j >= m) && !cell.is_empty() => {
-                let v: f64 = cell
-                    .parse()
-                    .map_err(|_| bad(col, cell, "is not a number"))?;
-                if status == Some("ok") && !v.is_finite() {
-                    return Err(bad(col, cell, "is not finite in a run whose status is ok"));
-                }
-            }
-            _ => {}
-        }
-    }
-    Ok(())
-}
-
 /// Refuses a shard with rows after the sweep's `total` runs.
 fn check_no_extra_runs(
     recs: &mut [csv::StringRecordsIntoIter<std::fs::File>],
@@ -385,7 +330,15 @@ pub fn merge(a: &MergeArgs, quiet: bool) -> CliResult {
     let info0 = shards[0].info.clone();
     let total = info0.runs_total;
     let out = merged_path(a, &shards);
+    let sw = sweep_of(a, &shards[0])?;
     let (readers, header) = open_shards(&shards)?;
+    if header.iter().ne(sw.columns().iter().map(String::as_str)) {
+        return Err(refuse(format!(
+            "{}: its columns are not those of the sweep file {}",
+            shards[0].csv.display(),
+            info0.sweep_file
+        )));
+    }
     let status_col = header.iter().position(|c| c == "status");
     let mut counts = (0u64, 0u64, 0u64);
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -396,7 +349,7 @@ pub fn merge(a: &MergeArgs, quiet: bool) -> CliResult {
         wtr.write_record(&header)?;
         let mut recs: Vec<csv::StringRecordsIntoIter<std::fs::File>> =
             readers.into_iter().map(|r| r.into_records()).collect();
-        counts = copy_runs(&mut wtr, &mut recs, &shards, n, total, &header, status_col)?;
+        counts = copy_runs(&mut wtr, &mut recs, &shards, n, total, &sw, status_col)?;
         check_no_extra_runs(&mut recs, &shards, total)?;
         wtr.flush()?;
         Ok(())
@@ -434,4 +387,47 @@ pub fn merge(a: &MergeArgs, quiet: bool) -> CliResult {
         );
     }
     Ok(())
+}
+
+/// The sweep file the shards ran (`--sweep`, else the path their sidecar records, as given
+/// or beside the shard), which must be the one they ran: its SHA-256 and its base scenario's
+/// as recorded. The controller and swept values of every row are recomputed from it.
+fn sweep_of(a: &MergeArgs, first: &ShardFile) -> CliResult<Sweep> {
+    let info = &first.info;
+    let recorded = PathBuf::from(&info.sweep_file);
+    let candidates: Vec<PathBuf> = match &a.sweep {
+        Some(p) => vec![p.clone()],
+        None => {
+            let beside = first
+                .csv
+                .parent()
+                .and_then(|d| recorded.file_name().map(|n| d.join(n)));
+            std::iter::once(recorded.clone()).chain(beside).collect()
+        }
+    };
+    let Some(path) = candidates.iter().find(|p| p.is_file()) else {
+        return Err(refuse(format!(
+            "the sweep file of {} ({}) is not found: pass --sweep FILE, the sweep file the shards ran, so that every row's controller and swept values can be checked",
+            first.csv.display(),
+            info.sweep_file
+        )));
+    };
+    let sw = Sweep::load(path).map_err(|e| refuse(e.to_string()))?;
+    if sw.file_sha256 != info.sweep_sha256 {
+        return Err(refuse(format!(
+            "{} is not the sweep file the shards ran: its SHA-256 is {}, the shards' {} (pass --sweep with the file they ran)",
+            path.display(),
+            sw.file_sha256,
+            info.sweep_sha256
+        )));
+    }
+    if sw.scenario_sha256 != info.scenario_sha256 {
+        return Err(refuse(format!(
+            "the base scenario of {} has changed since the shards ran: its SHA-256 is {}, the shards' {}",
+            path.display(),
+            sw.scenario_sha256,
+            info.scenario_sha256
+        )));
+    }
+    Ok(sw)
 }

@@ -36,7 +36,7 @@ mod signal;
 mod stats;
 mod table;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::anyhow;
@@ -50,6 +50,7 @@ use crate::errors::{CliError, CliResult, failed, input};
 use crate::output::{TraceFormat, ensure_dir, write_atomic_with, write_json, write_trace_file};
 
 pub use merge::merge;
+
 #[cfg(test)]
 use merge::shard_of_name;
 pub use shard::resolve_shard;
@@ -84,6 +85,10 @@ pub struct SweepArgs {
     /// the same sweep file, shard and helictl. Without a journal the sweep starts afresh.
     #[arg(long, conflicts_with = "only")]
     pub resume: bool,
+    /// Replace the files of another sweep, run or flight found in the output folder (without
+    /// it such a folder is refused; a rerun of the same sweep file replaces its own).
+    #[arg(long, conflicts_with = "resume")]
+    pub force: bool,
     /// This shard's index I in 0..N (default: from the scheduler's environment).
     #[arg(long, value_name = "I")]
     pub shard_index: Option<u64>,
@@ -104,6 +109,11 @@ pub struct MergeArgs {
     /// `parquet` also writes the merged table as Parquet beside it (sweep.parquet).
     #[arg(long, value_enum, default_value_t)]
     pub format: TraceFormat,
+    /// The sweep file the shards ran (default: the path their sidecars record, or that
+    /// file's name beside the first shard); every row's controller and swept values are
+    /// recomputed from it and checked.
+    #[arg(long, value_name = "FILE")]
+    pub sweep: Option<PathBuf>,
 }
 
 /// The sidecar JSON of a shard (or of a whole or merged sweep).
@@ -287,17 +297,68 @@ impl Files {
         // one writer per table: the shards of one sweep share the folder
         let lock = crate::outdir::OutDir::claim_named(&out, &format!(".{base_name}.lock"))?;
         let traces_dir = out.join("traces");
-        if a.keep_traces {
-            ensure_dir(&traces_dir).map_err(failed)?;
-        }
-        Ok(Files {
+        let files = Files {
             traces_dir,
             csv: out.join(format!("{base_name}.csv")),
             json: out.join(format!("{base_name}.json")),
             journal: out.join(format!("{base_name}.journal")),
             columns: plan.sw.columns(),
             _lock: lock,
-        })
+        };
+        if !a.resume && a.only.is_none() {
+            let foreign = files.foreign(&out, plan);
+            crate::outdir::refuse_foreign(&out, &foreign, a.force)?;
+        }
+        if a.keep_traces {
+            ensure_dir(&files.traces_dir).map_err(failed)?;
+        }
+        Ok(files)
+    }
+
+    /// The files in the folder `out` of another sweep (the sidecar's or the journal's
+    /// SHA-256 of the sweep file or base scenario differs from this sweep's, or a table with
+    /// neither to vouch for it), with the traces of that sweep, and a run's or flight's files.
+    fn foreign(&self, out: &Path, plan: &Plan) -> Vec<crate::outdir::Foreign> {
+        use crate::outdir::{Foreign, RUN_FILES};
+        let (sweep, scenario) = (&plan.sw.file_sha256, &plan.sw.scenario_sha256);
+        let differs = |s: &str, c: &str| {
+            (s != sweep.as_str() || c != scenario.as_str()).then(|| {
+                format!("another sweep's (sweep file SHA-256 {s}, base scenario SHA-256 {c})")
+            })
+        };
+        let mut whose: Option<String> = None;
+        if let Some(info) = read_sidecar_head(&self.json) {
+            whose = differs(&info.0, &info.1);
+        } else if let Some(h) = read_journal_head(&self.journal) {
+            whose = differs(&h.0, &h.1);
+        } else if self.csv.exists() {
+            whose = Some("a sweep table with no sidecar or journal to say whose it is".into());
+        } else if self.json.exists() || self.journal.exists() {
+            whose = Some("a sidecar or journal that does not parse".into());
+        }
+        let mut foreign: Vec<Foreign> = Vec::new();
+        if let Some(w) = whose {
+            let mine = [
+                self.csv.clone(),
+                self.csv.with_extension("parquet"),
+                self.json.clone(),
+                self.journal.clone(),
+                self.traces_dir.clone(),
+            ];
+            foreign.extend(
+                mine.into_iter()
+                    .filter(|p| p.exists())
+                    .map(|p| Foreign::new(p, w.clone())),
+            );
+        }
+        foreign.extend(
+            RUN_FILES
+                .iter()
+                .map(|n| out.join(n))
+                .filter(|p| p.exists())
+                .map(|p| Foreign::new(p, "a run's or flight's")),
+        );
+        foreign
     }
 
     /// Removes a sidecar left by an earlier run of this shard: it must not vouch for the new
@@ -319,6 +380,7 @@ impl Files {
 /// it already holds.
 fn open_journal(
     a: &SweepArgs,
+    plan: &Plan,
     files: &Files,
     header: &JournalHeader,
 ) -> Result<(Option<Journal>, JournalRows), CliError> {
@@ -329,6 +391,19 @@ fn open_journal(
             JournalError::Io { .. } => failed(e),
             other => input(other),
         })?;
+        // A journaled row goes into sweep.csv as it is: every cell must be one this sweep
+        // writes (a flipped digit in a swept value, a status or a metric is refused).
+        for (id, cells) in &rows {
+            let cells: Vec<&str> = cells.iter().map(String::as_str).collect();
+            plan.sw
+                .check_row(&cells, Some(plan.shard_col))
+                .map_err(|e| {
+                    input(anyhow!(
+                        "{}: the row of run {id}, {e}; the journal is not this sweep's as written (remove it to start afresh)",
+                        files.journal.display()
+                    ))
+                })?;
+        }
         Ok((Some(j), rows))
     } else {
         let j = Journal::create(&files.journal, header).map_err(failed)?;
@@ -624,7 +699,7 @@ pub fn sweep(a: &SweepArgs, quiet: bool) -> CliResult {
         plan.announce(a);
     }
     let header = JournalHeader::new(&plan.sw, &plan.selection, env!("CARGO_PKG_VERSION"));
-    let (journal, done_rows) = open_journal(a, &files, &header)?;
+    let (journal, done_rows) = open_journal(a, &plan, &files, &header)?;
     let mut stats = Stats::new(&plan.sw.controllers, &files.columns);
     let start = Instant::now();
     let only_row = run_rows(a, quiet, &plan, &files, journal, &done_rows, &mut stats)?;
@@ -672,6 +747,36 @@ fn reproduce(sw: &Sweep, a: &SweepArgs, id: u64) -> Vec<String> {
         second.push_str(&format!(" --set {}", shell_quote(&o)));
     }
     vec![first, second]
+}
+
+/// At most this many bytes of a sidecar or of a journal's first line are read to tell whose
+/// sweep they are.
+const HEAD_LIMIT: u64 = 1 << 20;
+
+/// The sweep file's and base scenario's SHA-256 recorded in a sidecar JSON.
+fn read_sidecar_head(path: &Path) -> Option<(String, String)> {
+    use std::io::Read;
+    let mut text = String::new();
+    std::fs::File::open(path)
+        .ok()?
+        .take(HEAD_LIMIT)
+        .read_to_string(&mut text)
+        .ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    let get = |k: &str| v.get(k)?.as_str().map(str::to_string);
+    Some((get("sweep_sha256")?, get("scenario_sha256")?))
+}
+
+/// The sweep file's and base scenario's SHA-256 in a journal's header line.
+fn read_journal_head(path: &Path) -> Option<(String, String)> {
+    use std::io::{BufRead, Read};
+    let file = std::fs::File::open(path).ok()?;
+    let mut line = String::new();
+    std::io::BufReader::new(file.take(HEAD_LIMIT))
+        .read_line(&mut line)
+        .ok()?;
+    let h: JournalHeader = serde_json::from_str(line.trim_end()).ok()?;
+    Some((h.sweep_sha256, h.scenario_sha256))
 }
 
 #[cfg(test)]

@@ -111,7 +111,9 @@ pub use execute::{
     DoneHook, REORDER_WINDOW, RunList, Selection, Stop, TraceSink, execute, execute_list,
 };
 use helictl_sim::run::Summary;
-pub use row::{METRIC_COLUMNS, RUN_METRICS, fmt_real, metric_cells, toml_inline, value_cell};
+pub use row::{
+    BadCell, METRIC_COLUMNS, RUN_METRICS, STATUSES, fmt_real, metric_cells, toml_inline, value_cell,
+};
 
 /// Everything that can be wrong with a sweep file, or with writing its rows.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

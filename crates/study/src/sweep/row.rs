@@ -146,6 +146,105 @@ impl Sweep {
     }
 }
 
+/// A cell of a `sweep.csv` row (or of a journal's) that cannot be this sweep's.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BadCell {
+    /// The column.
+    pub column: String,
+    /// The cell as found.
+    pub cell: String,
+    /// What it should be.
+    pub why: String,
+}
+
+impl core::fmt::Display for BadCell {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "column {}: `{}` {}", self.column, self.cell, self.why)
+    }
+}
+
+/// The statuses a run may have, as the `status` column writes them.
+pub const STATUSES: [&str; 3] = ["ok", "incomplete", "error"];
+
+impl Sweep {
+    /// Checks that `cells` (one row, [`columns`](Sweep::columns) order) can be a row this
+    /// sweep wrote: the run id one of its runs, the shard `shard` when given, the controller
+    /// and every swept value those the sweep file gives that run id (recomputed, since they
+    /// are a pure function of the file and the id), the status one of [`STATUSES`], every
+    /// metric empty (a run without a summary) or a number, finite in an `ok` run.
+    pub fn check_row(&self, cells: &[&str], shard: Option<u64>) -> Result<(), BadCell> {
+        let columns = self.columns();
+        let bad = |j: usize, why: String| BadCell {
+            column: columns
+                .get(j)
+                .cloned()
+                .unwrap_or_else(|| format!("#{}", j + 1)),
+            cell: cells.get(j).map_or(String::new(), |c| c.to_string()),
+            why,
+        };
+        if cells.len() != columns.len() {
+            return Err(bad(
+                cells.len().min(columns.len()),
+                format!(
+                    "the row has {} cells for {} columns",
+                    cells.len(),
+                    columns.len()
+                ),
+            ));
+        }
+        let id: u64 = cells[0]
+            .parse()
+            .map_err(|_| bad(0, "is not a run id".into()))?;
+        let spec = self.spec(id).map_err(|e| bad(0, e.to_string()))?;
+        if let Some(want) = shard
+            && cells[1].parse::<u64>().ok() != Some(want)
+        {
+            return Err(bad(1, format!("is not this shard's index {want}")));
+        }
+        let status = columns.len() - 2;
+        if !STATUSES.contains(&cells[status]) {
+            return Err(bad(
+                status,
+                "is not a status (ok, incomplete or error)".into(),
+            ));
+        }
+        // The run's own cells: what the sweep file gives this run id.
+        let expected = self.cells(
+            &RunRecord {
+                spec,
+                status: super::RunStatus::Error,
+                message: String::new(),
+                summary: None,
+            },
+            0,
+        );
+        let metrics_from = status - METRIC_COUNT;
+        for j in 2..metrics_from {
+            if cells[j] != expected[j] {
+                return Err(bad(
+                    j,
+                    format!(
+                        "is not the value the sweep file gives run {id} (`{}`)",
+                        expected[j]
+                    ),
+                ));
+            }
+        }
+        for j in metrics_from..status {
+            if cells[j].is_empty() {
+                continue;
+            }
+            let v: Real = cells[j]
+                .parse()
+                .map_err(|_| bad(j, "is not a number".into()))?;
+            if cells[status] == "ok" && !v.is_finite() {
+                return Err(bad(j, "is not finite in a run whose status is ok".into()));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// The sweep's metric columns against the metrics they come from: `sweep.csv` names every
 /// metric of `summary.json`, θ then ψ then the run metrics, one cell per column.
 #[cfg(test)]
