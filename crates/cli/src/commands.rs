@@ -38,6 +38,9 @@ pub struct Job {
     pub scenario: Scenario,
     /// Index into its controllers.
     pub controller: usize,
+    /// Run with a flight's safety supervisor between the controller and the actuator chain
+    /// (`run --supervisor`).
+    pub supervised: bool,
 }
 
 impl Job {
@@ -79,6 +82,7 @@ pub fn jobs(s: &Scenario, only_first_controller: bool) -> CliResult<Vec<Job>> {
         };
         for i in 0..n {
             out.push(Job {
+                supervised: false,
                 case: case.clone(),
                 scenario: sc.clone(),
                 controller: i,
@@ -90,9 +94,34 @@ pub fn jobs(s: &Scenario, only_first_controller: bool) -> CliResult<Vec<Job>> {
 
 /// Runs one job with a delayed progress bar.
 pub fn run_job(job: &Job, quiet: bool) -> CliResult<RunResult> {
-    let entry = &job.scenario.controllers[job.controller];
     let mut progress = Progress::new(&job.label(), job.scenario.sim.samples(), quiet);
-    run::run(&job.scenario, entry, Some(&mut progress)).map_err(input)
+    run_observed(job, &mut progress)
+}
+
+/// Runs one job feeding `observer`, through the flight's safety supervisor when
+/// `job.supervised`: armed at the initial state as a flight arms at its first measurement,
+/// it clamps and slew-limits every command (`safety.v_max`, `safety.slew_rate`) exactly as
+/// in flight, and `summary.json` counts what it changed. Its trips and stop ramp are the
+/// flight's alone: offline there is no rig to stop.
+fn run_observed(
+    job: &Job,
+    observer: &mut dyn helictl_sim::simulation::Observer,
+) -> CliResult<RunResult> {
+    let s = &job.scenario;
+    let entry = &s.controllers[job.controller];
+    let never = std::sync::atomic::AtomicBool::new(false);
+    let ran = if job.supervised {
+        let mut sup =
+            helictl_rig::supervisor::Supervisor::new(&s.safety, s.v_max(), s.sim.sample_period);
+        let i = s.initial;
+        let y0 = helictl_core::plant::State::from_array([i.q1[0], i.q1[1], i.q2[0], i.q2[1]]);
+        sup.arm(&y0)
+            .map_err(|e| input(anyhow!("--supervisor: the supervisor does not arm: {e}")))?;
+        run::run_staged(s, entry, Some(observer), &never, &mut sup)
+    } else {
+        run::run_until(s, entry, Some(observer), &never)
+    };
+    Ok(ran.map_err(input)?.expect("`never` is never set"))
 }
 
 /// Runs one job with its trace's CSV text formatted and written to `path` under a
@@ -110,11 +139,10 @@ pub fn run_job_streaming(
     ensure_dir(dir).map_err(failed)?;
     let run = || -> CliResult<(RunResult, SignalGuardedFile, std::fs::File)> {
         let (pending, file) = SignalGuardedFile::create(path).map_err(failed)?;
-        let entry = &job.scenario.controllers[job.controller];
         let mut progress = Progress::new(&job.label(), job.scenario.sim.samples(), quiet);
         let mut text = helictl_tracefile::csvio::StreamingCsv::to_sink(true, file);
         let mut both = helictl_sim::simulation::Observers(vec![&mut progress, &mut text]);
-        let r = run::run(&job.scenario, entry, Some(&mut both)).map_err(input)?;
+        let r = run_observed(job, &mut both)?;
         let file = text
             .finish()
             .with_context(|| format!("writing {}", path.display()))
@@ -177,22 +205,50 @@ fn default_out(s: &Scenario) -> PathBuf {
     PathBuf::from("out").join(s.name.replace('/', "_"))
 }
 
+/// `helictl run`'s arguments.
+// The doc comments are clap's `--help` text, written for a terminal (`[[case]]`).
+#[allow(rustdoc::broken_intra_doc_links)]
+#[derive(Debug, clap::Args)]
+pub struct RunArgs {
+    /// Scenario file or preset name (see `helictl scenarios`).
+    pub scenario: String,
+    /// Controller name in the scenario (default: its first controller).
+    #[arg(long)]
+    pub controller: Option<String>,
+    /// Only this [[case]] of the scenario (default: every case, one folder each).
+    #[arg(long)]
+    pub case: Option<String>,
+    /// Output directory (default: out/<scenario>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Override a value: --set key.path=value (e.g. quantizer.kind=none,
+    /// controller.proposed.k21=10).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+    /// Trace file format: trace.csv, trace.parquet or trace.mcap (Foxglove, PlotJuggler).
+    #[arg(long, value_enum, default_value_t)]
+    pub format: TraceFormat,
+    /// Replace the files of another run, flight or command found in the output folder
+    /// (without it such a folder is refused; a rerun of the same run replaces its own).
+    #[arg(long)]
+    pub force: bool,
+    /// Put a flight's safety supervisor between the controller and the actuator chain:
+    /// its clamp (safety.v_max) and slew limit (safety.slew_rate) shape every command as
+    /// in `fly`, and summary.json counts what they changed.
+    #[arg(long)]
+    pub supervisor: bool,
+}
+
 /// `helictl run`.
-pub fn cmd_run(
-    spec: &str,
-    controller: Option<&str>,
-    case: Option<&str>,
-    out: Option<&Path>,
-    sets: &[String],
-    format: TraceFormat,
-    force: bool,
-    quiet: bool,
-) -> CliResult {
+pub fn cmd_run(a: &RunArgs, quiet: bool) -> CliResult {
+    let (spec, sets, format, force) = (&a.scenario, &a.sets, a.format, a.force);
+    let (case, controller) = (a.case.as_deref(), a.controller.as_deref());
     let s = load(spec, sets, case, controller)?;
-    let list = jobs(&s, true)?;
-    let base = out
-        .map(Path::to_path_buf)
-        .unwrap_or_else(|| default_out(&s));
+    let mut list = jobs(&s, true)?;
+    for j in &mut list {
+        j.supervised = a.supervisor;
+    }
+    let base = a.out.clone().unwrap_or_else(|| default_out(&s));
     crate::outdir::holding(&base, || {
         refuse_other_runs(&list, &base, false, force)?;
         run_jobs(&list, &base, format, quiet)
@@ -217,7 +273,7 @@ fn refuse_other_runs(list: &[Job], base: &Path, with_controller: bool, force: bo
             crate::outdir::RUN_FILES
                 .iter()
                 .map(|n| base.join(n))
-                .filter(|p| p.exists())
+                .filter(|p| p.is_file())
                 .map(|p| crate::outdir::Foreign::new(p, whose)),
         );
         foreign.extend(
@@ -225,7 +281,7 @@ fn refuse_other_runs(list: &[Job], base: &Path, with_controller: bool, force: bo
                 .iter()
                 .filter(|n| **n != "compare.json")
                 .map(|n| base.join(n))
-                .filter(|p| p.exists())
+                .filter(|p| p.is_file())
                 .map(|p| crate::outdir::Foreign::new(p, "another command's output")),
         );
     }

@@ -19,7 +19,7 @@ use helictl_rig::realtime::{self, RealtimeReport};
 use helictl_rig::rig::Rig;
 use helictl_rig::runtime::{self, FlightRow, FlyConfig, Live, NetworkReport, TimingReport};
 use helictl_rig::server::{ServeConfig, Server};
-use helictl_rig::sim_rig::SimRig;
+use helictl_rig::sim_rig::{LockstepRig, SimRig};
 use helictl_rig::udp::{Terms, UdpRig};
 use helictl_scenario::Scenario;
 use helictl_sim::run::{self, Summary};
@@ -65,8 +65,10 @@ pub struct ScenarioArgs {
 pub struct FlyArgs {
     #[command(flatten)]
     pub scenario: ScenarioArgs,
-    /// The rig: `sim` (in this process) or `udp://HOST:PORT` (a rig speaking the wire
-    /// protocol, e.g. `helictl rig serve`).
+    /// The rig: `sim` (in this process, in wall-clock time), `sim:lockstep` (in this
+    /// process, one sample period per sample whatever the clock: the samples of
+    /// `helictl run --supervisor`) or `udp://HOST:PORT` (a rig speaking the wire protocol,
+    /// e.g. `helictl rig serve`).
     #[arg(long)]
     pub rig: String,
     /// Controller name in the scenario (default: its first controller).
@@ -328,9 +330,12 @@ fn make_rig(a: &FlyArgs, plan: &Plan) -> CliResult<Box<dyn Rig>> {
     if a.rig == "sim" {
         return Ok(Box::new(SimRig::new(&plan.job.scenario)));
     }
+    if a.rig == "sim:lockstep" {
+        return Ok(Box::new(LockstepRig::new(&plan.job.scenario)));
+    }
     let Some(hostport) = a.rig.strip_prefix("udp://") else {
         return Err(input(anyhow!(
-            "--rig {}: expected `sim` or `udp://HOST:PORT`",
+            "--rig {}: expected `sim`, `sim:lockstep` or `udp://HOST:PORT`",
             a.rig
         )));
     };
@@ -444,6 +449,8 @@ fn summarize(
         rhs_evals: 0,
         switches: plan.control.actuator.switches(),
         controller_violations: plan.control.controller.diagnostics().violations,
+        // `supervisor` is the flight summary's own section
+        stage_changes: None,
     };
     FlySummary {
         run: run::summarize(&plan.job.scenario, &plan.entry, &controlled, &report),

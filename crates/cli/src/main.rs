@@ -41,30 +41,7 @@ struct Cli {
 enum Command {
     /// Run one controller of a scenario (the first, or --controller) and write
     /// trace.csv (or trace.parquet), summary.json and the resolved scenario.toml.
-    Run {
-        /// Scenario file or preset name (see `helictl scenarios`).
-        scenario: String,
-        /// Controller name in the scenario (default: its first controller).
-        #[arg(long)]
-        controller: Option<String>,
-        /// Only this [[case]] of the scenario (default: every case, one folder each).
-        #[arg(long)]
-        case: Option<String>,
-        /// Output directory (default: out/<scenario>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Override a value: --set key.path=value (e.g. quantizer.kind=none,
-        /// controller.proposed.k21=10).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        sets: Vec<String>,
-        /// Trace file format: trace.csv, trace.parquet or trace.mcap (Foxglove, PlotJuggler).
-        #[arg(long, value_enum, default_value_t)]
-        format: output::TraceFormat,
-        /// Replace the files of another run, flight or command found in the output folder
-        /// (without it such a folder is refused; a rerun of the same run replaces its own).
-        #[arg(long)]
-        force: bool,
-    },
+    Run(commands::RunArgs),
     /// Run every controller (and case) of a scenario; print and save a comparison table.
     Compare {
         /// Scenario file or preset name.
@@ -122,24 +99,7 @@ fn main() {
     let cli = Cli::parse();
     let q = cli.quiet;
     let result = match &cli.command {
-        Command::Run {
-            scenario,
-            controller,
-            case,
-            out,
-            sets,
-            format,
-            force,
-        } => commands::cmd_run(
-            scenario,
-            controller.as_deref(),
-            case.as_deref(),
-            out.as_deref(),
-            sets,
-            *format,
-            *force,
-            q,
-        ),
+        Command::Run(a) => commands::cmd_run(a, q),
         Command::Compare {
             scenario,
             out,

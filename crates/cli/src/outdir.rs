@@ -98,12 +98,12 @@ pub fn foreign_in_run_dir(dir: &Path, resolved_toml: &str) -> Vec<Foreign> {
     let present: Vec<PathBuf> = RUN_FILES
         .iter()
         .map(|n| dir.join(n))
-        .filter(|p| p.exists())
+        .filter(|p| p.is_file())
         .collect();
     let mut out: Vec<Foreign> = OTHER_COMMAND_FILES
         .iter()
         .map(|n| dir.join(n))
-        .filter(|p| p.exists())
+        .filter(|p| p.is_file())
         .map(|p| Foreign::new(p, "another command's output"))
         .collect();
     if present.is_empty() {

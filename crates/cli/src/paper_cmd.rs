@@ -843,7 +843,7 @@ fn refuse_other_outputs(out: &Path, force: bool) -> CliResult {
         .iter()
         .chain(OTHER_COMMAND_FILES.iter().filter(|n| !own.contains(n)))
         .map(|n| out.join(n))
-        .filter(|p| p.exists())
+        .filter(|p| p.is_file())
         .map(|p| Foreign::new(p, "a run's, flight's or another command's output"))
         .collect();
     crate::outdir::refuse_foreign(out, &foreign, force)

@@ -269,3 +269,82 @@ fn bad_rig_addresses_and_durations_exit_2_and_a_failed_start_leaves_no_folder() 
     assert_eq!(code, 1, "{err}");
     assert!(!out.exists(), "{err}");
 }
+
+/// With the supervisor offline (`run --supervisor`), a flight without faults or missed
+/// samples (`--rig sim:lockstep`: the same plant, integrator and encoder, one period per
+/// sample) is the offline run: every command, reference and diagnostic column equal to the
+/// bit, and the supervisor's counts of what it changed the same. (The state columns differ by
+/// design: a flight records what it measured, an offline run the true state.)
+#[test]
+fn a_lockstep_flight_equals_the_offline_run_through_the_same_supervisor() {
+    let dir = tempfile::tempdir().unwrap();
+    let (flight, offline) = (dir.path().join("fly"), dir.path().join("run"));
+    let (code, err) = fly(&[
+        "paper-exp",
+        "--controller",
+        "proposed",
+        "--rig",
+        "sim:lockstep",
+        "--duration",
+        "2",
+        "--out",
+        flight.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let o = helictl_testkit::helictl()
+        .args([
+            "run",
+            "paper-exp",
+            "--controller",
+            "proposed",
+            "--supervisor",
+            "-q",
+        ])
+        .args([
+            "--set",
+            "sensor.kind=encoder",
+            "--set",
+            "sim.duration=2",
+            "--out",
+        ])
+        .arg(&offline)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (fs, os) = (
+        json(&flight.join("summary.json")),
+        json(&offline.join("summary.json")),
+    );
+    assert_eq!(fs["stop_reason"], "completed", "{fs}");
+    assert_eq!(fs["timing"]["missed_periods"], 0, "{fs}");
+    let n = fs["controlled_rows"].as_u64().unwrap() as usize;
+    let (fh, frows) = csv(&flight.join("trace.csv"));
+    let (oh, orows) = csv(&offline.join("trace.csv"));
+    assert_eq!(n, orows.len(), "controlled rows against offline samples");
+    let same = [
+        "t",
+        "theta_d",
+        "psi_d",
+        "c",
+        "u1",
+        "u2",
+        "qu1",
+        "qu2",
+        "theta_hat_norm",
+        "delta_hat",
+    ];
+    for name in same {
+        let (fc, oc) = (col(&fh, name), col(&oh, name));
+        for (k, (f, o)) in frows[..n].iter().zip(&orows).enumerate() {
+            assert!(
+                f[fc].to_bits() == o[oc].to_bits() || (f[fc].is_nan() && o[oc].is_nan()),
+                "{name} at row {k}: flight {} offline {}",
+                f[fc],
+                o[oc]
+            );
+        }
+    }
+    // the supervisor shaped the commands, the same way in both
+    assert!(os["supervisor"]["samples"].as_u64().unwrap() > 0, "{os}");
+    assert_eq!(fs["supervisor"], os["supervisor"]);
+}

@@ -40,6 +40,21 @@ pub trait CommandStage {
     /// The command the actuator chain receives at `t` in place of `u` (the controller's
     /// command plus the dither), V.
     fn apply(&mut self, t: Real, u: [Real; 2]) -> [Real; 2];
+    /// How much the stage has changed the commands so far, for a stage that changes them
+    /// (a safety supervisor's clamp and slew limit); `None` for one that never does.
+    fn changes(&self) -> Option<StageChanges> {
+        None
+    }
+}
+
+/// How much a [`CommandStage`] changed the controller's commands (`summary.json` →
+/// `supervisor`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct StageChanges {
+    /// Samples where the stage changed the command.
+    pub samples: u64,
+    /// The largest change of one channel's command (V).
+    pub largest: Real,
 }
 
 /// The identity stage: the command reaches the actuator chain unchanged, bit for bit.

@@ -63,14 +63,9 @@ pub enum ArmError {
 }
 
 /// How much the supervisor changed the controller's commands while armed
-/// (`summary.json` → `supervisor`).
-#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
-pub struct Changes {
-    /// Samples where the clamp or the slew limit changed the command.
-    pub samples: u64,
-    /// The largest change of one channel's command (V).
-    pub largest: Real,
-}
+/// (`summary.json` → `supervisor`): samples where the clamp or the slew limit changed the
+/// command, and the largest change of one channel's command (V).
+pub type Changes = helictl_control::path::StageChanges;
 
 /// The supervisor (see the module docs).
 #[derive(Debug, Clone)]
@@ -228,6 +223,10 @@ impl helictl_control::path::CommandStage for Supervisor {
     #[inline]
     fn apply(&mut self, _t: Real, u: [Real; 2]) -> [Real; 2] {
         self.filter(u)
+    }
+
+    fn changes(&self) -> Option<Changes> {
+        Some(self.changes)
     }
 }
 

@@ -2,6 +2,7 @@
 //! place where scenario sections become a [`ControlPath`] and a [`TruePlant`].
 
 use helictl_control::excitation::Excitation;
+use helictl_control::integrate::{Dopri5, Integrator, Rk4};
 use helictl_control::path::{ControlPath, LoopController};
 use helictl_control::sensor::{EncoderModel, Sensor};
 use helictl_control::uncertainty::TruePlant;
@@ -52,6 +53,19 @@ impl Scenario {
             sample_period: ts,
             excitation: Excitation::new(&scenario.excitation),
         })
+    }
+
+    /// The integrator of `[sim]`: RK4 with `sim.substeps` steps per sample period, or
+    /// Dormand–Prince with `sim.rtol`/`sim.atol` (SPEC §6).
+    pub fn integrator(&self) -> Integrator {
+        match self.sim.integrator {
+            crate::IntegratorKind::Rk4 => Integrator::Rk4(Rk4 {
+                substeps: self.sim.substeps,
+            }),
+            crate::IntegratorKind::Dopri5 => {
+                Integrator::Dopri5(Dopri5::new(self.sim.rtol, self.sim.atol))
+            }
+        }
     }
 
     /// The simulated true plant: the nominal model with `[true_plant]`'s scale factors and

@@ -9,9 +9,9 @@ use serde::Serialize;
 
 use crate::metrics::{self, Metrics, MetricsConfig};
 use crate::simulation::{Observer, Observers, Recorder, RunReport, Simulation, Termination};
-use helictl_control::integrate::{Dopri5, Integrator, Rk4};
+use helictl_control::path::{CommandStage, StageChanges, Unchanged};
 use helictl_control::trace::Trace;
-use helictl_scenario::{ControllerEntry, IntegratorKind, Scenario, ScenarioError};
+use helictl_scenario::{ControllerEntry, Scenario, ScenarioError};
 
 /// `ε'` of Eq. 57 used when reporting the fixed-time bound.
 pub const T_MAX_EPSILON: Real = 0.5;
@@ -48,6 +48,10 @@ pub struct Summary {
     pub real_time_factor: Real,
     /// Right-hand-side evaluations of the integrator.
     pub rhs_evals: u64,
+    /// How much a safety supervisor between the controller and the actuator chain changed
+    /// the commands (`helictl run --supervisor`); absent without one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub supervisor: Option<StageChanges>,
 }
 
 /// A finished run.
@@ -63,14 +67,7 @@ pub struct RunResult {
 /// have no cases left).
 pub fn build(scenario: &Scenario, entry: &ControllerEntry) -> Result<Simulation, ScenarioError> {
     let control = scenario.control_path(entry)?;
-    let integrator = match scenario.sim.integrator {
-        IntegratorKind::Rk4 => Integrator::Rk4(Rk4 {
-            substeps: scenario.sim.substeps,
-        }),
-        IntegratorKind::Dopri5 => {
-            Integrator::Dopri5(Dopri5::new(scenario.sim.rtol, scenario.sim.atol))
-        }
-    };
+    let integrator = scenario.integrator();
     let i = scenario.initial;
     Ok(Simulation {
         plant: scenario.true_plant(),
@@ -112,13 +109,25 @@ pub fn run_until(
     extra: Option<&mut dyn Observer>,
     stop: &AtomicBool,
 ) -> Result<Option<RunResult>, ScenarioError> {
+    run_staged(scenario, entry, extra, stop, &mut Unchanged)
+}
+
+/// [`run_until`] with `stage` between the controller and the actuator chain at every sample
+/// ([`Simulation::step_with`]): a flight's safety supervisor offline, for instance.
+pub fn run_staged(
+    scenario: &Scenario,
+    entry: &ControllerEntry,
+    extra: Option<&mut dyn Observer>,
+    stop: &AtomicBool,
+    stage: &mut dyn CommandStage,
+) -> Result<Option<RunResult>, ScenarioError> {
     let mut sim = build(scenario, entry)?;
     let mut rec = Recorder::with_capacity(scenario.sim.sample_period, sim.samples);
     let mut obs: Vec<&mut dyn Observer> = vec![&mut rec];
     if let Some(e) = extra {
         obs.push(e);
     }
-    let Some(report) = sim.run_until(&mut Observers(obs), stop) else {
+    let Some(report) = sim.run_staged(&mut Observers(obs), stop, stage) else {
         return Ok(None);
     };
     let summary = summarize(scenario, entry, &rec.trace, &report);
@@ -157,6 +166,7 @@ pub fn summarize(
         steps_per_second: report.samples as Real / wall,
         real_time_factor: report.samples as Real * scenario.sim.sample_period / wall,
         rhs_evals: report.rhs_evals,
+        supervisor: report.stage_changes,
     }
 }
 

@@ -22,7 +22,7 @@ use helictl_core::Real;
 use helictl_core::Vec2;
 
 use helictl_control::integrate::{IntegrateError, Integrator};
-use helictl_control::path::{ControlPath, Unchanged};
+use helictl_control::path::{CommandStage, ControlPath, StageChanges, Unchanged};
 use helictl_control::trace::{Sample, Trace};
 use helictl_control::uncertainty::TruePlant;
 
@@ -130,6 +130,9 @@ pub struct RunReport {
     pub switches: [u64; 2],
     /// Violations counted by the controller itself (barrier clamp events).
     pub controller_violations: u64,
+    /// How much the command stage changed the commands, for a stage that does
+    /// ([`CommandStage::changes`]).
+    pub stage_changes: Option<StageChanges>,
 }
 
 /// One closed-loop simulation, ready to run.
@@ -178,6 +181,14 @@ impl Simulation {
     /// why. A sample is returned even when the integration after it fails: it was computed.
     #[inline]
     pub fn step(&mut self) -> Option<Sample> {
+        self.step_with(&mut Unchanged)
+    }
+
+    /// [`step`](Self::step) with `stage` between the controller and the actuator chain
+    /// (as a flight's safety supervisor sits there): the command the actuator chain
+    /// receives is `stage.apply(t, u)`.
+    #[inline]
+    pub fn step_with<S: CommandStage + ?Sized>(&mut self, stage: &mut S) -> Option<Sample> {
         if self.cursor.end.is_some() {
             return None;
         }
@@ -190,7 +201,7 @@ impl Simulation {
         let t = k as Real * ts;
         let x = *self.cursor.x.get_or_insert(self.x0);
         let y = self.control.measure_true(&x);
-        let step = match self.control.step(t, &y, None, &mut Unchanged) {
+        let step = match self.control.step(t, &y, None, stage) {
             Ok(step) => step,
             Err(e) => {
                 self.cursor.end = Some(e.into());
@@ -268,8 +279,19 @@ impl Simulation {
         observer: &mut dyn Observer,
         stop: &AtomicBool,
     ) -> Option<RunReport> {
+        self.run_staged(observer, stop, &mut Unchanged)
+    }
+
+    /// [`run_until`](Self::run_until), every sample taken with `stage`
+    /// ([`step_with`](Self::step_with)).
+    pub fn run_staged(
+        &mut self,
+        observer: &mut dyn Observer,
+        stop: &AtomicBool,
+        stage: &mut dyn CommandStage,
+    ) -> Option<RunReport> {
         let start = Instant::now();
-        while let Some(sample) = self.step() {
+        while let Some(sample) = self.step_with(stage) {
             observer.on_sample(self.cursor.k - 1, &sample);
             if stop.load(Ordering::Relaxed) {
                 return None;
@@ -286,6 +308,7 @@ impl Simulation {
             rhs_evals: self.cursor.rhs_evals,
             switches: [now[0] - first[0], now[1] - first[1]],
             controller_violations: self.control.diagnostics().violations,
+            stage_changes: stage.changes(),
         })
     }
 }

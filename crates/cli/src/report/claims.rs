@@ -724,6 +724,7 @@ mod tests {
             steps_per_second: 1.0,
             real_time_factor: 1.0,
             rhs_evals: 0,
+            supervisor: None,
         };
         s.metrics.samples = 100;
         s.metrics.theta.rms = 0.1;
@@ -995,6 +996,7 @@ mod tests {
             steps_per_second: 1.0,
             real_time_factor: 1.0,
             rhs_evals: 0,
+            supervisor: None,
         };
         s.metrics.samples = 1000;
         s.metrics.violations = v;

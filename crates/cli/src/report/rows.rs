@@ -171,6 +171,7 @@ mod tests {
             steps_per_second: 0.0,
             real_time_factor: 0.0,
             rhs_evals: 0,
+            supervisor: None,
         };
         let mut row = MetricsRow::new("s/c".into(), "s", None, &summary);
         row.psi.rms = 0.25;

@@ -314,6 +314,7 @@ mod metric_column_tests {
             steps_per_second: 0.0,
             real_time_factor: 0.0,
             rhs_evals: 0,
+            supervisor: None,
         };
         let cells = crate::sweep::metric_cells(&summary);
         let cols = crate::sweep::METRIC_COLUMNS;
