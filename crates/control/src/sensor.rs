@@ -136,12 +136,26 @@ pub fn resolution(counts_per_rev: [u32; 2]) -> [Real; 2] {
     counts_per_rev.map(|c| std::f64::consts::TAU / c as Real)
 }
 
+/// How a rig's encoders are mounted (a card whose counters are zeroed where the helicopter
+/// rests, see [`EncoderModel::mount`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EncoderMount {
+    /// Counts per revolution of `[θ, ψ]`.
+    pub counts_per_rev: [u32; 2],
+    /// +1 where the counts grow with the angle, −1 where they fall.
+    pub sign: [i8; 2],
+    /// The angles at zero counts (rad).
+    pub angle_at_zero: [Real; 2],
+}
+
 /// The controller side of an encoder: counts to angles, and rates by the filtered
 /// difference of the module docs. The same code turns the simulated encoder's counts into
 /// the measurement offline and a rig's counts into the measurement in real time.
 #[derive(Debug, Clone)]
 pub struct EncoderModel {
     resolution: [Real; 2],
+    /// The angle at zero counts, once a rig has said how its encoders are mounted.
+    angle_at_zero: Option<Vec2>,
     ts: Real,
     a: Real,
     prev: Option<Vec2>,
@@ -154,6 +168,7 @@ impl EncoderModel {
     pub fn new(cfg: &SensorConfig, sample_period: Real) -> Self {
         EncoderModel {
             resolution: resolution(cfg.counts_per_rev),
+            angle_at_zero: None,
             ts: sample_period,
             a: (-std::f64::consts::TAU * cfg.rate_cutoff_hz * sample_period).exp(),
             prev: None,
@@ -161,9 +176,20 @@ impl EncoderModel {
         }
     }
 
-    /// Angle resolution per axis (rad per count).
+    /// Angle resolution per axis (rad per count; negative on an axis whose encoder
+    /// counts against the angle, see [`mount`](Self::mount)).
     pub fn resolution(&self) -> [Real; 2] {
         self.resolution
+    }
+
+    /// Takes a rig's encoders as they are mounted: from now on
+    /// `angle = sign · 2π · counts / counts_per_rev + angle_at_zero` per axis. Without a
+    /// mount the angle is `2π · counts / counts_per_rev` of the model's own
+    /// `counts_per_rev`, as offline (the simulated encoders count from angle 0).
+    pub fn mount(&mut self, m: &EncoderMount) {
+        self.resolution =
+            std::array::from_fn(|i| Real::from(m.sign[i]) * resolution(m.counts_per_rev)[i]);
+        self.angle_at_zero = Some(Vec2::new(m.angle_at_zero[0], m.angle_at_zero[1]));
     }
 
     /// The measurement of `counts`, taken `periods ≥ 1` sample periods after the previous
@@ -171,10 +197,13 @@ impl EncoderModel {
     /// elapsed time and the filter advanced by `a^periods`, the exact discretization of
     /// the first-order filter over that time. `periods = 1` is the offline sensor.
     pub fn measure(&mut self, counts: [i64; 2], periods: u32) -> State {
-        let q = Vec2::new(
+        let mut q = Vec2::new(
             counts[0] as Real * self.resolution[0],
             counts[1] as Real * self.resolution[1],
         );
+        if let Some(q0) = self.angle_at_zero {
+            q += q0;
+        }
         let prev = self.prev.unwrap_or(q);
         let (dt, a) = if periods <= 1 {
             (self.ts, self.a)
@@ -447,6 +476,29 @@ mod tests {
                 }
             }
         }
+    }
+    /// A mounted encoder: `angle = sign · 2π · counts / counts_per_rev + angle_at_zero`,
+    /// the rates from the mounted angles; an unmounted model is unchanged.
+    #[test]
+    fn a_mounted_encoder_maps_counts_with_sign_and_offset() {
+        let cfg = SensorConfig::default();
+        let mut m = EncoderModel::new(&cfg, 0.001);
+        let plain = m.clone().measure([1024, -2048], 1);
+        assert_eq!(plain.q1[0], 1024.0 * std::f64::consts::TAU / 4096.0);
+        m.mount(&EncoderMount {
+            counts_per_rev: [2000, 1000],
+            sign: [-1, 1],
+            angle_at_zero: [-0.7068, 0.25],
+        });
+        let y0 = m.measure([0, 0], 1);
+        assert_eq!((y0.q1[0], y0.q1[1]), (-0.7068, 0.25));
+        let y = m.measure([500, -250], 1);
+        let tau = std::f64::consts::TAU;
+        assert!((y.q1[0] - (-tau * 500.0 / 2000.0 - 0.7068)).abs() < 1e-12);
+        assert!((y.q1[1] - (tau * -250.0 / 1000.0 + 0.25)).abs() < 1e-12);
+        // the rate sees the mounted angles: pitch fell by a quarter turn in one period
+        assert!(y.q2[0] < 0.0 && y.q2[1] < 0.0);
+        assert_eq!(m.resolution()[0], -tau / 2000.0);
     }
 
     /// After lost samples the rate filter advances over the whole gap: the difference is

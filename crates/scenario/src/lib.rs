@@ -18,6 +18,7 @@ mod control_path;
 mod controllers;
 mod error;
 mod overrides;
+mod rig_section;
 mod safety;
 mod sections;
 
@@ -28,6 +29,7 @@ pub use controllers::{
 pub use error::ScenarioError;
 pub use helictl_control::excitation::{Excitation, ExcitationConfig, MAX_DITHER_TERMS};
 pub use overrides::{MAX_SCENARIO_BYTES, parse_value, read_capped, read_source, set_path};
+pub use rig_section::{MAX_WATCHDOG_S, QuanserConfig, QuanserPacing, RigConfig};
 pub use safety::SafetyConfig;
 pub use sections::{
     ActuatorConfig, Case, Initial, IntegratorKind, MetricsSettings, PlantConfig, SimConfig,
@@ -138,6 +140,8 @@ struct RawScenario {
     #[serde(default)]
     excitation: ExcitationConfig,
     #[serde(default)]
+    rig: RigConfig,
+    #[serde(default)]
     controller: Vec<ControllerParams>,
     #[serde(default)]
     case: Vec<Case>,
@@ -179,6 +183,8 @@ pub struct Scenario {
     pub safety: SafetyConfig,
     /// `[excitation]`: the dither added to `u_cmd` (none by default).
     pub excitation: ExcitationConfig,
+    /// `[rig]`: settings of particular rigs (`[rig.quanser]`; ignored offline).
+    pub rig: RigConfig,
     /// `[[controller]]`.
     pub controllers: Vec<ControllerEntry>,
     /// `[[case]]`.
@@ -359,6 +365,7 @@ impl Scenario {
             metrics: raw.metrics,
             safety: raw.safety,
             excitation: raw.excitation,
+            rig: raw.rig,
             controllers,
             cases: raw.case,
             table,
@@ -423,6 +430,15 @@ impl Scenario {
     /// Controller names in order.
     pub fn controller_names(&self) -> Vec<String> {
         self.controllers.iter().map(|c| c.name.clone()).collect()
+    }
+
+    /// The Quanser card's settings: `[rig.quanser]` or its defaults, `angle_at_zero`
+    /// resolved (default `initial.q1`).
+    pub fn quanser(&self) -> QuanserConfig {
+        self.rig
+            .quanser
+            .unwrap_or_default()
+            .resolved(self.initial.q1)
     }
 
     /// The voltage limits: `[actuator] v_max`, or the plant preset's.
@@ -580,6 +596,9 @@ impl Scenario {
         self.sensor.validate().map_err(|e| range("sensor", e))?;
         pos("metrics.settle_band", self.metrics.settle_band)?;
         self.safety.validate()?;
+        if let Some(q) = &self.rig.quanser {
+            q.validate(self.sim.sample_period)?;
+        }
         self.excitation
             .validate()
             .map_err(|e| ScenarioError::Range {
@@ -661,6 +680,13 @@ impl Scenario {
         // is what it was before the section existed
         if !self.excitation.is_none() {
             t.insert("excitation".into(), val(Value::try_from(self.excitation)));
+        }
+        // likewise `[rig]`, with `angle_at_zero` written out
+        if self.rig.quanser.is_some() {
+            let rig = RigConfig {
+                quanser: Some(self.quanser()),
+            };
+            t.insert("rig".into(), val(Value::try_from(rig)));
         }
         let ctrl: Vec<Value> = self
             .controllers
