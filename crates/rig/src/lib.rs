@@ -11,6 +11,7 @@
 //! - [`supervisor`]: voltage clamp, slew limit, trips, the ramp to 0 V;
 //! - [`protocol`]: the UDP wire protocol (`docs/protocol.md`), [`udp`] its controller end
 //!   and [`server`] the virtual rig;
+//! - [`quanser`]: a Quanser HIL card through the SDK's `libhil.so`, loaded at run time;
 //! - [`sim_rig`]: the in-process simulated rig; [`plant`]: the simulated helicopter with its
 //!   end stops; [`faults`]: seeded network faults;
 //! - [`clock`]: absolute-deadline pacing; [`signals`], [`realtime`]: shutdown on signals,
@@ -23,6 +24,7 @@ pub mod keyfile;
 pub mod net;
 pub mod plant;
 pub mod protocol;
+pub mod quanser;
 pub mod realtime;
 pub mod rig;
 pub mod runtime;

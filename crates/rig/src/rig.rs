@@ -9,13 +9,11 @@
 //!   [`crate::clock::Pacer`]) and then reads the rig's present state (a card read on demand,
 //!   the in-process simulated rig).
 //!
-//! To drive a Quanser card through its HIL C library, for instance: `open` opens the board
-//! and configures the encoder and analog-output channels (and the board's watchdog, with
-//! 0 V as its expiry state); `read` reads the two encoder counters (`hil_read_encoder`) and
-//! stamps the sample with the monotonic clock; `write` writes the two voltages
-//! (`hil_write_analog`); `stop` writes 0 V and closes the board. With a hardware-timed task
-//! (`hil_task_read_encoder` blocking on the card's clock) choose [`Pacing::Rig`].
+//! A Quanser HIL card is [`crate::quanser::QuanserRig`] (`--rig quanser://CARD_TYPE/ID`,
+//! docs/quanser.md): rig-paced on a hardware-timed encoder task by default, host-paced on
+//! request.
 
+use helictl_control::sensor::EncoderMount;
 use helictl_core::Real;
 
 use crate::protocol::Command;
@@ -107,6 +105,13 @@ pub trait Rig {
     }
     /// Network counters, for rigs behind a network (`None` for a local rig).
     fn network(&self) -> Option<crate::net::NetStats> {
+        None
+    }
+    /// How the rig's encoders are mounted, if its counts do not start at angle 0 (a card
+    /// zeroed where the helicopter rests): the runtime mounts the encoder model with it
+    /// after [`open`](Rig::open). `None` (the simulated and UDP rigs): counts of the
+    /// scenario's encoder from angle 0.
+    fn encoder_mount(&self) -> Option<EncoderMount> {
         None
     }
 }

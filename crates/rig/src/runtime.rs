@@ -272,6 +272,9 @@ pub fn fly(
 ) -> Result<FlyOutcome, FlyError> {
     crate::clock::precise_timers();
     let info = rig.open()?;
+    if let Some(m) = rig.encoder_mount() {
+        control.encoder_model.mount(&m);
+    }
     let ts = control.sample_period;
     if (info.sample_period - ts).abs() > 1e-9 {
         let _ = rig.stop();
