@@ -15,6 +15,7 @@ use helictl_control::sensor::SensorKind;
 use helictl_control::trace::Trace;
 use helictl_rig::faults::FaultConfig;
 use helictl_rig::protocol::Encoding;
+use helictl_rig::quanser::{self as quanser_rig, QuanserRig};
 use helictl_rig::realtime::{self, RealtimeReport};
 use helictl_rig::rig::Rig;
 use helictl_rig::runtime::{self, FlightRow, FlyConfig, Live, NetworkReport, TimingReport};
@@ -65,8 +66,9 @@ pub struct ScenarioArgs {
 pub struct FlyArgs {
     #[command(flatten)]
     pub scenario: ScenarioArgs,
-    /// The rig: `sim` (in this process) or `udp://HOST:PORT` (a rig speaking the wire
-    /// protocol, e.g. `helictl rig serve`).
+    /// The rig: `sim` (in this process), `udp://HOST:PORT` (a rig speaking the wire
+    /// protocol, e.g. `helictl rig serve`) or `quanser://CARD_TYPE/ID` (a Quanser HIL card,
+    /// e.g. quanser://q2_usb/0, wired as `[rig.quanser]` says; docs/quanser.md).
     #[arg(long)]
     pub rig: String,
     /// Controller name in the scenario (default: its first controller).
@@ -328,9 +330,18 @@ fn make_rig(a: &FlyArgs, plan: &Plan) -> CliResult<Box<dyn Rig>> {
     if a.rig == "sim" {
         return Ok(Box::new(SimRig::new(&plan.job.scenario)));
     }
+    if a.rig.starts_with("quanser://") {
+        // the library is loaded here, before the output folder exists: a missing one is
+        // bad input that leaves nothing behind
+        let (card, id) = quanser_rig::parse_uri(&a.rig)
+            .map_err(|m| input(anyhow!("--rig {}: {m}", a.rig)))?;
+        let rig = QuanserRig::new(&card, &id, &s.quanser(), s.sim.sample_period)
+            .map_err(|e| input(anyhow!("--rig {}: {e}", a.rig)))?;
+        return Ok(Box::new(rig));
+    }
     let Some(hostport) = a.rig.strip_prefix("udp://") else {
         return Err(input(anyhow!(
-            "--rig {}: expected `sim` or `udp://HOST:PORT`",
+            "--rig {}: expected `sim`, `udp://HOST:PORT` or `quanser://CARD_TYPE/ID`",
             a.rig
         )));
     };
