@@ -161,7 +161,7 @@ fn a_flight_on_the_fake_card_completes_in_the_promised_call_order() {
     let (h, trace) = csv(&dir.path().join("fly/trace.csv"));
     let theta0 = trace[0][col(&h, "theta")];
     assert!((theta0 - 0.01).abs() < 2e-3, "first pitch {theta0}");
-    let vmax = trace.iter().map(|r| r[col(&h, "v_app1")].abs()).fold(0.0, f64::max);
+    let vmax = trace.iter().map(|r| r[col(&h, "qu1")].abs()).fold(0.0, f64::max);
     assert!(vmax > 0.1, "the motors were never driven");
     // the channel map in the resolved scenario, angle_at_zero written out
     let toml = std::fs::read_to_string(dir.path().join("fly/scenario.toml")).unwrap();
@@ -187,7 +187,15 @@ fn a_withheld_reload_expires_the_fake_watchdog_and_stops_the_flight_with_it() {
     let t = s["stopped_at"].as_f64().unwrap();
     assert!((0.3..1.5).contains(&t), "stopped at {t}");
     let expired = first(&calls, "EXPIRED");
-    assert!(calls[expired + 1..].iter().any(|l| l.starts_with("hil_watchdog_reload -> 0")));
+    // the backend learned it from the card: a late reload, or a refused write and then
+    // hil_watchdog_is_expired
+    assert!(
+        calls[expired + 1..].iter().any(|l| {
+            l.starts_with("hil_watchdog_reload -> 0") || l.starts_with("hil_watchdog_is_expired -> 1")
+        }),
+        "{:?}",
+        &calls[expired..]
+    );
     assert_call_order(&calls, true);
 }
 
