@@ -333,8 +333,8 @@ fn make_rig(a: &FlyArgs, plan: &Plan) -> CliResult<Box<dyn Rig>> {
     if a.rig.starts_with("quanser://") {
         // the library is loaded here, before the output folder exists: a missing one is
         // bad input that leaves nothing behind
-        let (card, id) = quanser_rig::parse_uri(&a.rig)
-            .map_err(|m| input(anyhow!("--rig {}: {m}", a.rig)))?;
+        let (card, id) =
+            quanser_rig::parse_uri(&a.rig).map_err(|m| input(anyhow!("--rig {}: {m}", a.rig)))?;
         let rig = QuanserRig::new(&card, &id, &s.quanser(), s.sim.sample_period)
             .map_err(|e| input(anyhow!("--rig {}: {e}", a.rig)))?;
         return Ok(Box::new(rig));

@@ -49,7 +49,16 @@ fn fly_fake(
 ) -> (i32, String, Vec<String>) {
     let log = dir.join("hil.log");
     let out = helictl_testkit::helictl_process()
-        .args(["fly", "paper-sim", "--rig", rig, "--duration", duration, "-q", "--out"])
+        .args([
+            "fly",
+            "paper-sim",
+            "--rig",
+            rig,
+            "--duration",
+            duration,
+            "-q",
+            "--out",
+        ])
         .arg(dir.join("fly"))
         .args(extra)
         .env("HELICTL_HIL_LIBRARY", fake_hil())
@@ -86,7 +95,10 @@ fn first(calls: &[String], call: &str) -> usize {
 /// or write, and the end: 0 V, task stopped and deleted, watchdog stopped, card closed,
 /// nothing after; the fake saw no violation.
 fn assert_call_order(calls: &[String], task: bool) {
-    let violations: Vec<&String> = calls.iter().filter(|l| l.starts_with("VIOLATION")).collect();
+    let violations: Vec<&String> = calls
+        .iter()
+        .filter(|l| l.starts_with("VIOLATION"))
+        .collect();
     assert!(violations.is_empty(), "{violations:?}");
     let mut setup = vec![
         "hil_open",
@@ -98,22 +110,41 @@ fn assert_call_order(calls: &[String], task: bool) {
         setup.extend(["hil_task_create_encoder_reader", "hil_task_start"]);
     }
     let at: Vec<usize> = setup.iter().map(|c| first(calls, c)).collect();
-    assert!(at.windows(2).all(|w| w[0] < w[1]), "set-up out of order: {setup:?} at {at:?}");
-    let read = if task { "hil_task_read_encoder" } else { "hil_read_encoder" };
+    assert!(
+        at.windows(2).all(|w| w[0] < w[1]),
+        "set-up out of order: {setup:?} at {at:?}"
+    );
+    let read = if task {
+        "hil_task_read_encoder"
+    } else {
+        "hil_read_encoder"
+    };
     let last_setup = *at.last().unwrap();
     assert!(first(calls, read) > last_setup);
     assert!(first(calls, "hil_watchdog_reload") > last_setup);
     assert!(first(calls, "hil_write_analog") > last_setup);
     // the end
     let n = calls.len();
-    let tail: Vec<&str> = calls[n - if task { 5 } else { 3 }..].iter().map(|l| name(l)).collect();
+    let tail: Vec<&str> = calls[n - if task { 5 } else { 3 }..]
+        .iter()
+        .map(|l| name(l))
+        .collect();
     let want: &[&str] = if task {
-        &["hil_write_analog", "hil_task_stop", "hil_task_delete", "hil_watchdog_stop", "hil_close"]
+        &[
+            "hil_write_analog",
+            "hil_task_stop",
+            "hil_task_delete",
+            "hil_watchdog_stop",
+            "hil_close",
+        ]
     } else {
         &["hil_write_analog", "hil_watchdog_stop", "hil_close"]
     };
     // between the last write and the stop only the watchdog's state may be asked
-    let last_write = calls.iter().rposition(|l| name(l) == "hil_write_analog").unwrap();
+    let last_write = calls
+        .iter()
+        .rposition(|l| name(l) == "hil_write_analog")
+        .unwrap();
     assert!(
         calls[last_write].ends_with(" 0.000000,0.000000"),
         "the last write is not 0 V: {}",
@@ -143,7 +174,11 @@ fn a_flight_on_the_fake_card_completes_in_the_promised_call_order() {
     assert_call_order(&calls, true);
     assert!(calls[0] == "hil_open q2_usb 0", "{}", calls[0]);
     assert!(calls.iter().any(|l| l == "hil_watchdog_start 0.250000"));
-    assert!(calls.iter().any(|l| l.starts_with("hil_task_start 0 1000.000 ")));
+    assert!(
+        calls
+            .iter()
+            .any(|l| l.starts_with("hil_task_start 0 1000.000 "))
+    );
     let s = json(&dir.path().join("fly/summary.json"));
     assert_eq!(s["complete"], true);
     assert_eq!(s["stop_reason"], "completed");
@@ -151,9 +186,18 @@ fn a_flight_on_the_fake_card_completes_in_the_promised_call_order() {
     assert_eq!(s["timing"]["pacing"], "rig");
     // every row answered one task sample, and every sample was reloaded
     let rows = s["rows"].as_u64().unwrap();
-    let reads = calls.iter().filter(|l| name(l) == "hil_task_read_encoder").count() as u64;
-    let reloads = calls.iter().filter(|l| name(l) == "hil_watchdog_reload").count() as u64;
-    assert!(rows >= 1500 && reads >= rows && reloads == reads, "{rows} {reads} {reloads}");
+    let reads = calls
+        .iter()
+        .filter(|l| name(l) == "hil_task_read_encoder")
+        .count() as u64;
+    let reloads = calls
+        .iter()
+        .filter(|l| name(l) == "hil_watchdog_reload")
+        .count() as u64;
+    assert!(
+        rows >= 1500 && reads >= rows && reloads == reads,
+        "{rows} {reads} {reloads}"
+    );
     // the simulated helicopter was flown, and tracked: angles from counts, mounted at
     // initial.q1
     let rms = s["metrics"]["theta"]["rms"].as_f64().unwrap();
@@ -161,11 +205,17 @@ fn a_flight_on_the_fake_card_completes_in_the_promised_call_order() {
     let (h, trace) = csv(&dir.path().join("fly/trace.csv"));
     let theta0 = trace[0][col(&h, "theta")];
     assert!((theta0 - 0.01).abs() < 2e-3, "first pitch {theta0}");
-    let vmax = trace.iter().map(|r| r[col(&h, "qu1")].abs()).fold(0.0, f64::max);
+    let vmax = trace
+        .iter()
+        .map(|r| r[col(&h, "qu1")].abs())
+        .fold(0.0, f64::max);
     assert!(vmax > 0.1, "the motors were never driven");
     // the channel map in the resolved scenario, angle_at_zero written out
     let toml = std::fs::read_to_string(dir.path().join("fly/scenario.toml")).unwrap();
-    assert!(toml.contains("[rig.quanser]") && toml.contains("angle_at_zero = [0.01, 0.01]"), "{toml}");
+    assert!(
+        toml.contains("[rig.quanser]") && toml.contains("angle_at_zero = [0.01, 0.01]"),
+        "{toml}"
+    );
 }
 
 #[test]
@@ -191,7 +241,8 @@ fn a_withheld_reload_expires_the_fake_watchdog_and_stops_the_flight_with_it() {
     // hil_watchdog_is_expired
     assert!(
         calls[expired + 1..].iter().any(|l| {
-            l.starts_with("hil_watchdog_reload -> 0") || l.starts_with("hil_watchdog_is_expired -> 1")
+            l.starts_with("hil_watchdog_reload -> 0")
+                || l.starts_with("hil_watchdog_is_expired -> 1")
         }),
         "{:?}",
         &calls[expired..]
@@ -206,7 +257,12 @@ fn a_host_paced_flight_reads_on_demand_without_a_task() {
         dir.path(),
         "quanser://q8_usb/0",
         "1",
-        &["--set", "rig.quanser.pacing=\"host\"", "--set", "rig.quanser.watchdog_s=0.25"],
+        &[
+            "--set",
+            "rig.quanser.pacing=\"host\"",
+            "--set",
+            "rig.quanser.watchdog_s=0.25",
+        ],
         &[],
     );
     assert_eq!(code, 0, "{err}");
@@ -223,7 +279,15 @@ fn a_missing_library_is_bad_input_naming_the_path_and_the_variable() {
     let missing = dir.path().join("no-sdk/libhil.so");
     let out = dir.path().join("fly");
     let o = helictl_testkit::helictl_process()
-        .args(["fly", "paper-sim", "--rig", "quanser://q2_usb/0", "--duration", "1", "-q"])
+        .args([
+            "fly",
+            "paper-sim",
+            "--rig",
+            "quanser://q2_usb/0",
+            "--duration",
+            "1",
+            "-q",
+        ])
         .arg("--out")
         .arg(&out)
         .env("HELICTL_HIL_LIBRARY", &missing)
@@ -241,7 +305,10 @@ fn a_card_that_does_not_open_fails_with_the_sdks_message_and_leaves_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let (code, err, calls) = fly_fake(dir.path(), "quanser://q2_usb/3", "1", &[], &[]);
     assert_eq!(code, 1, "{err}");
-    assert!(err.contains("fake HIL: the fake card was not found"), "{err}");
+    assert!(
+        err.contains("fake HIL: the fake card was not found"),
+        "{err}"
+    );
     assert!(err.contains("quanser://q2_usb/3"), "{err}");
     assert_eq!(calls, ["hil_open q2_usb 3"]);
     assert!(!dir.path().join("fly").exists());

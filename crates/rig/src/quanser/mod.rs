@@ -79,8 +79,25 @@ impl QuanserRig {
         cfg: &QuanserConfig,
         sample_period: Real,
     ) -> Result<QuanserRig, LoadError> {
-        Ok(QuanserRig {
-            lib: Arc::new(HilLibrary::load()?),
+        Ok(QuanserRig::with_library(
+            HilLibrary::load()?,
+            card_type,
+            id,
+            cfg,
+            sample_period,
+        ))
+    }
+
+    /// [`new`](Self::new) with a library already loaded (e.g. [`HilLibrary::load_from`]).
+    pub fn with_library(
+        lib: HilLibrary,
+        card_type: &str,
+        id: &str,
+        cfg: &QuanserConfig,
+        sample_period: Real,
+    ) -> QuanserRig {
+        QuanserRig {
+            lib: Arc::new(lib),
             card_type: card_type.into(),
             id: id.into(),
             cfg: *cfg,
@@ -90,7 +107,7 @@ impl QuanserRig {
             watchdog_started: false,
             expired: false,
             sample: 0,
-        })
+        }
     }
 
     /// The path of the HIL library in use.
@@ -145,9 +162,10 @@ impl QuanserRig {
         let Some(mut card) = self.card.take() else {
             return Ok(());
         };
-        let zero = card.write_analog(&self.cfg.analog_channels, [0.0; 2]);
-        let expired = self.expired || card.watchdog_is_expired().unwrap_or(false);
-        let zero = if expired { Ok(()) } else { zero };
+        let zero = match card.write_analog(&self.cfg.analog_channels, [0.0; 2]) {
+            Err(_) if self.expired || card.watchdog_is_expired() == Ok(true) => Ok(()),
+            r => r,
+        };
         let task = card.delete_task();
         let watchdog = if std::mem::take(&mut self.watchdog_started) {
             card.watchdog_stop()

@@ -3,7 +3,8 @@
  * exports the functions of the SDK's hil.h that the backend calls, with their documented
  * prototypes, and stands in for a card wired to a 2-DOF helicopter:
  *
- * - every call is logged, one line with its arguments, to the file FAKE_HIL_LOG names;
+ * - every call is logged, one line with its arguments, appended to the file FAKE_HIL_LOG
+ *   names;
  * - the order is enforced: a non-zero write before the watchdog's analog expiration state
  *   is set and the watchdog started is refused and logged as a VIOLATION, and so is a
  *   close while outputs are driven, a task still exists or the watchdog still runs;
@@ -79,7 +80,7 @@ static long long now_ns(void) {
 static void logf_(const char *fmt, ...) {
     if (!log_) {
         const char *p = getenv("FAKE_HIL_LOG");
-        log_ = fopen(p && *p ? p : "/dev/null", "w");
+        log_ = fopen(p && *p ? p : "/dev/null", "a");
         if (!log_) return;
     }
     va_list ap;
