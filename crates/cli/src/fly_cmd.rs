@@ -335,7 +335,10 @@ fn make_rig(a: &FlyArgs, plan: &Plan) -> CliResult<Box<dyn Rig>> {
         // bad input that leaves nothing behind
         let (card, id) =
             quanser_rig::parse_uri(&a.rig).map_err(|m| input(anyhow!("--rig {}: {m}", a.rig)))?;
-        let rig = QuanserRig::new(&card, &id, &s.quanser(), s.sim.sample_period)
+        // the defaults of an absent section are checked against this scenario too
+        let cfg = s.quanser();
+        cfg.validate(s.sim.sample_period).map_err(input)?;
+        let rig = QuanserRig::new(&card, &id, &cfg, s.sim.sample_period)
             .map_err(|e| input(anyhow!("--rig {}: {e}", a.rig)))?;
         return Ok(Box::new(rig));
     }

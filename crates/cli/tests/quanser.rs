@@ -316,4 +316,14 @@ fn a_card_that_does_not_open_fails_with_the_sdks_message_and_leaves_nothing() {
     let (code, err, _) = fly_fake(dir.path(), "quanser://q2_usb", "1", &[], &[]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("CARD_TYPE/ID"), "{err}");
+    // the default watchdog (50 ms) is checked against a scenario sampled slower
+    let (code, err, _) = fly_fake(
+        dir.path(),
+        "quanser://q2_usb/0",
+        "1",
+        &["--set", "sim.sample_period=0.1"],
+        &[],
+    );
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("rig.quanser.watchdog_s"), "{err}");
 }
