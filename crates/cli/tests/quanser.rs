@@ -327,3 +327,114 @@ fn a_card_that_does_not_open_fails_with_the_sdks_message_and_leaves_nothing() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("rig.quanser.watchdog_s"), "{err}");
 }
+
+#[test]
+fn the_sign_and_the_amplifier_gain_of_the_channel_map_are_applied() {
+    let dir = tempfile::tempdir().unwrap();
+    let fake = [("FAKE_HIL_SIGN", "-1,1"), ("FAKE_HIL_GAIN", "3,3")];
+    let (code, err, calls) = fly_fake(
+        dir.path(),
+        "quanser://q2_usb/0",
+        "1.5",
+        &[
+            "--controller",
+            "pd",
+            "--set",
+            "rig.quanser.encoder_sign=[-1, 1]",
+            "--set",
+            "rig.quanser.volts_per_output=[3.0, 3.0]",
+            "--set",
+            "rig.quanser.watchdog_s=0.25",
+        ],
+        &fake,
+    );
+    assert_eq!(code, 0, "{err}");
+    assert_call_order(&calls, true);
+    let s = json(&dir.path().join("fly/summary.json"));
+    let rms = s["metrics"]["theta"]["rms"].as_f64().unwrap();
+    assert!(rms < 0.1, "pitch rms {rms}");
+    // the card writes V / 3: at most the 24 V limit / 3
+    let card: Vec<f64> = calls
+        .iter()
+        .filter(|l| name(l) == "hil_write_analog")
+        .flat_map(|l| {
+            let v = l.rsplit(' ').next().unwrap().to_string();
+            v.split(',')
+                .map(|x| x.parse::<f64>().unwrap())
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let max = card.iter().map(|v| v.abs()).fold(0.0, f64::max);
+    assert!(
+        max > 1.0 && max <= 8.0 + 1e-6,
+        "largest card output {max} V"
+    );
+
+    // the same card without the sign: pitch feedback has the wrong sign and the
+    // supervisor stops the flight
+    let dir = tempfile::tempdir().unwrap();
+    let (code, err, calls) = fly_fake(
+        dir.path(),
+        "quanser://q2_usb/0",
+        "3",
+        &[
+            "--controller",
+            "pd",
+            "--set",
+            "rig.quanser.volts_per_output=[3.0, 3.0]",
+        ],
+        &fake,
+    );
+    assert_eq!(code, 3, "{err}");
+    let s = json(&dir.path().join("fly/summary.json"));
+    let reason = s["stop_reason"].as_str().unwrap();
+    assert!(reason.starts_with("safety:"), "{reason}");
+    assert_call_order(&calls, true);
+}
+
+#[test]
+fn a_stalled_process_is_stopped_by_the_cards_watchdog() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("hil.log");
+    let out = dir.path().join("fly");
+    let mut child = helictl_testkit::helictl_process()
+        .args([
+            "fly",
+            "paper-sim",
+            "--rig",
+            "quanser://q2_usb/0",
+            "--duration",
+            "5",
+            "-q",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .env("HELICTL_HIL_LIBRARY", fake_hil())
+        .env("FAKE_HIL_LOG", &log)
+        .env("FAKE_HIL_Q0", "0.01,0.01")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // flying (the recorder's first summary is there), then frozen for 4 watchdog timeouts
+    let t0 = std::time::Instant::now();
+    while !out.join("trace.csv").exists() {
+        assert!(t0.elapsed().as_secs() < 10, "the flight never started");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    signal(&child, libc::SIGSTOP);
+    std::thread::sleep(std::time::Duration::from_millis(200));
+    signal(&child, libc::SIGCONT);
+    let code = wait_for(&mut child, "the stalled flight did not end");
+    assert_eq!(code, Some(3));
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["stop_reason"], "watchdog", "{s}");
+    let calls: Vec<String> = std::fs::read_to_string(&log)
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect();
+    first(&calls, "EXPIRED");
+    assert_call_order(&calls, true);
+}

@@ -14,8 +14,10 @@
  * - the encoder reader task paces hil_task_read_encoder on CLOCK_MONOTONIC at its
  *   frequency, and the helicopter of SPEC §1 (Eq. 1-2, Table II parameters of the paper)
  *   is integrated from the voltages written (channel 0 front, 1 back) by RK4 steps of at
- *   most 1 ms; encoder channel 0 counts pitch, 1 yaw (FAKE_HIL_CPR, default 4096,8192),
- *   from the absolute angles FAKE_HIL_Q0 (default 0,0) at which the fake starts;
+ *   most 1 ms; encoder channel 0 counts pitch, 1 yaw (FAKE_HIL_CPR, default 4096,8192;
+ *   FAKE_HIL_SIGN, default 1,1, -1 counting against the angle), from the absolute angles
+ *   FAKE_HIL_Q0 (default 0,0) at which the fake starts; the motors see the card's outputs
+ *   times FAKE_HIL_GAIN (default 1,1, an amplifier's gain);
  * - hil_open accepts identifier "0" of any card type and fails otherwise
  *   (FAKE_ERR_NO_CARD, text from msg_get_error_messageA).
  *
@@ -52,6 +54,8 @@ struct tag_card {
     double v[2];          /* voltages held: front, back */
     double zero[2];       /* angle at zero counts */
     int cpr[2];
+    int sign[2];          /* FAKE_HIL_SIGN: +1 counts with the angle, -1 against it */
+    double gain[2];       /* FAKE_HIL_GAIN: motor volts per card volt */
     int expiry_set, wd_started, wd_expired;
     double wd_timeout;
     long long last_reload_ns, t0_ns;
@@ -147,7 +151,7 @@ static void check_watchdog(void) {
 }
 
 static int counts(int axis) {
-    return (int)floor((card_.q[axis] - card_.zero[axis]) * card_.cpr[axis] / (TWO_PI));
+    return card_.sign[axis] * (int)floor((card_.q[axis] - card_.zero[axis]) * card_.cpr[axis] / TWO_PI);
 }
 
 static void pair_env(const char *name, double out[2]) {
@@ -161,14 +165,18 @@ t_error hil_open(const char *card_type, const char *card_identifier, t_card *car
     if (card_.open) return FAKE_ERR_ORDER;
     memset(&card_, 0, sizeof card_);
     memset(&task_, 0, sizeof task_);
-    double q0[2] = {0, 0}, cpr[2] = {4096, 8192};
+    double q0[2] = {0, 0}, cpr[2] = {4096, 8192}, sign[2] = {1, 1}, gain[2] = {1, 1};
     pair_env("FAKE_HIL_Q0", q0);
     pair_env("FAKE_HIL_CPR", cpr);
+    pair_env("FAKE_HIL_SIGN", sign);
+    pair_env("FAKE_HIL_GAIN", gain);
     const char *w = getenv("FAKE_HIL_WITHHOLD_RELOAD_AFTER");
     card_.withhold_after = w && *w ? atol(w) : -1;
     for (int i = 0; i < 2; i++) {
         card_.q[i] = q0[i];
         card_.cpr[i] = (int)cpr[i];
+        card_.sign[i] = sign[i] < 0 ? -1 : 1;
+        card_.gain[i] = gain[i];
     }
     card_.open = 1;
     card_.t0_ns = now_ns();
@@ -194,7 +202,7 @@ t_error hil_set_encoder_counts(t_card card, const t_uint32 ch[], t_uint32 n, con
     check_watchdog();
     for (t_uint32 i = 0; i < n; i++) {
         if (ch[i] > 1) return FAKE_ERR_ARG;
-        card->zero[ch[i]] = card->q[ch[i]] - buf[i] * TWO_PI / card->cpr[ch[i]];
+        card->zero[ch[i]] = card->q[ch[i]] - card->sign[ch[i]] * buf[i] * TWO_PI / card->cpr[ch[i]];
     }
     return 0;
 }
@@ -224,7 +232,7 @@ t_error hil_write_analog(t_card card, const t_uint32 ch[], t_uint32 n, const t_d
     advance_to((now_ns() - card->t0_ns) * 1e-9);
     for (t_uint32 i = 0; i < n; i++) {
         if (ch[i] > 1) return FAKE_ERR_ARG;
-        card->v[ch[i]] = buf[i];
+        card->v[ch[i]] = card->gain[ch[i]] * buf[i];
     }
     return 0;
 }
