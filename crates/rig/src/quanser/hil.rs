@@ -135,8 +135,16 @@ impl HilLibrary {
         // SAFETY: loading runs the library's initializers. The library is the one the user
         // named (or the SDK's): trusting it to be the Quanser HIL library is the contract
         // of this backend, as linking against it would be.
-        let lib = unsafe { libloading::Library::new(path) }.map_err(|e| LoadError::Missing {
-            tried: format!("{shown}: {e}"),
+        let lib = unsafe { libloading::Library::new(path) }.map_err(|e| {
+            let e = e.to_string();
+            LoadError::Missing {
+                // the loader's message usually names the path already
+                tried: if e.contains(&shown) {
+                    e
+                } else {
+                    format!("{shown}: {e}")
+                },
+            }
         })?;
         macro_rules! sym {
             ($name:literal) => {{

@@ -339,5 +339,12 @@ mod tests {
         let m = e.to_string();
         assert!(m.contains("/nonexistent/libhil.so"), "{m}");
         assert!(m.contains(hil::LIBRARY_ENV), "{m}");
+        // a library that is not the HIL library: the first function it lacks is named
+        let e = HilLibrary::load_from(std::path::Path::new("libm.so.6"))
+            .err()
+            .unwrap();
+        let m = e.to_string();
+        assert!(m.contains("libm.so.6") && m.contains("`hil_open`"), "{m}");
+        assert!(m.contains(hil::LIBRARY_ENV), "{m}");
     }
 }
