@@ -364,23 +364,10 @@ impl FileSet {
     }
 }
 
-/// The largest trace or record file `plot` and `identify` read: 900 MB, more than a trace
-/// of [`MAX_SAMPLES`](helictl_scenario::MAX_SAMPLES) rows at its longest text takes, so that
-/// a wrong or corrupt file is refused before it is read into memory.
-pub const MAX_INPUT_BYTES: u64 = 900_000_000;
-
-/// Refuses an input file larger than [`MAX_INPUT_BYTES`], naming it and its size.
+/// Refuses an input file larger than the 900 MB a trace may have
+/// ([`helictl_tracefile::input::MAX_INPUT_BYTES`]), naming it and its size.
 pub fn check_input_size(path: &Path) -> anyhow::Result<()> {
-    let len = std::fs::metadata(path)
-        .with_context(|| format!("cannot open {}", path.display()))?
-        .len();
-    if len > MAX_INPUT_BYTES {
-        anyhow::bail!(
-            "{} is {len} bytes, more than the {MAX_INPUT_BYTES} a trace or record may have (a trace of {} samples at most); is it the right file?",
-            path.display(),
-            helictl_scenario::MAX_SAMPLES
-        );
-    }
+    helictl_tracefile::input::check_size(path)?;
     Ok(())
 }
 
@@ -400,8 +387,9 @@ pub fn check_time_order(path: &Path, t: &[f64]) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Reads a trace file: Parquet if it starts with Parquet's magic bytes `PAR1`, MCAP if with
-/// MCAP's (`\x89MCAP0\r\n`), CSV otherwise. Files over [`MAX_INPUT_BYTES`] and times that do not increase are refused.
+/// Reads a trace file, its format told by its first bytes
+/// ([`helictl_tracefile::input::Format::of`]): files over 900 MB and times that do not
+/// increase are refused.
 pub fn read_trace_file(path: &Path) -> anyhow::Result<helictl_control::trace::Trace> {
     check_input_size(path)?;
     let trace = read_trace_unchecked(path)?;
@@ -411,16 +399,17 @@ pub fn read_trace_file(path: &Path) -> anyhow::Result<helictl_control::trace::Tr
 }
 
 fn read_trace_unchecked(path: &Path) -> anyhow::Result<helictl_control::trace::Trace> {
-    let bytes = std::fs::read(path).with_context(|| format!("cannot open {}", path.display()))?;
-    if bytes.starts_with(b"PAR1") {
-        Ok(helictl_tracefile::parquetio::read_trace_bytes(bytes)?)
-    } else if bytes.starts_with(b"\x89MCAP0\r\n") {
-        let mut tr = helictl_tracefile::mcapio::read_trace(&bytes, 0.0)?;
-        if let [a, b, ..] = tr.samples[..] {
-            tr.sample_period = b.t - a.t;
+    use helictl_tracefile::input::{self, Format};
+    let bytes = input::read(path)?;
+    Ok(match Format::of(&bytes) {
+        Format::Parquet => helictl_tracefile::parquetio::read_trace_bytes(bytes)?,
+        Format::Mcap => {
+            let mut tr = helictl_tracefile::mcapio::read_trace(&bytes, 0.0)?;
+            if let [a, b, ..] = tr.samples[..] {
+                tr.sample_period = b.t - a.t;
+            }
+            tr
         }
-        Ok(tr)
-    } else {
-        Ok(helictl_tracefile::csvio::read_trace(bytes.as_slice())?)
-    }
+        Format::Csv => helictl_tracefile::csvio::read_trace(bytes.as_slice())?,
+    })
 }

@@ -145,6 +145,92 @@ fn a_dead_runs_temporary_trace_is_removed_by_the_next_run() {
     assert!(out.join("trace.csv").exists());
 }
 
+/// `helictl ARGS -q` in `dir` under a 768 MB address-space limit: a 1 GB file cannot be read
+/// whole there, so a command that passes has read it in bounded memory or not at all.
+fn run_limited(dir: &std::path::Path, args: &[&str]) -> (i32, String) {
+    let mut c = helictl_process();
+    c.current_dir(dir).args(args).arg("-q");
+    // SAFETY: setrlimit(2) is async-signal-safe; it only lowers this child's limit.
+    unsafe {
+        std::os::unix::process::CommandExt::pre_exec(&mut c, || {
+            let lim = libc::rlimit {
+                rlim_cur: 768 << 20,
+                rlim_max: 768 << 20,
+            };
+            libc::setrlimit(libc::RLIMIT_AS, &lim);
+            Ok(())
+        });
+    }
+    let out = c.output().unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// A sparse file of 1 GB (zeros, no newline) at `path`.
+fn sparse_gb(path: &std::path::Path) {
+    std::fs::File::create(path)
+        .unwrap()
+        .set_len(1_000_000_000)
+        .unwrap();
+}
+
+#[test]
+fn metrics_merge_and_resume_refuse_a_1_gb_sparse_file_in_bounded_memory() {
+    let dir = tempfile::tempdir().unwrap();
+    let big = dir.path().join("big.csv");
+    sparse_gb(&big);
+    let (code, err) = run_limited(dir.path(), &["metrics", big.to_str().unwrap()]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("1000000000 bytes"), "{err}");
+    // a shard's table and a journal: read line by line, the endless line refused
+    let sweep = dir.path().join("s.toml");
+    std::fs::write(
+        &sweep,
+        "scenario = \"paper-sim\"\nset = [\"sim.duration=0.05\"]\ncontrollers = [\"pd\", \"proposed\"]\n",
+    )
+    .unwrap();
+    let s = sweep.to_str().unwrap();
+    let shards = dir.path().join("shards");
+    for i in ["0", "1"] {
+        let (code, err) = run_limited(
+            dir.path(),
+            &[
+                "sweep",
+                s,
+                "--shard-index",
+                i,
+                "--shard-count",
+                "2",
+                "--out",
+                shards.to_str().unwrap(),
+            ],
+        );
+        assert_eq!(code, 0, "{err}");
+    }
+    sparse_gb(&shards.join("sweep-shard-0-of-2.csv"));
+    let (code, err) = run_limited(dir.path(), &["merge", shards.to_str().unwrap()]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("sweep-shard-0-of-2.csv") && err.contains("longer than"),
+        "{err}"
+    );
+    let whole = dir.path().join("whole");
+    let (code, err) = run_limited(dir.path(), &["sweep", s, "--out", whole.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    sparse_gb(&whole.join("sweep.journal"));
+    let (code, err) = run_limited(
+        dir.path(),
+        &["sweep", s, "--resume", "--out", whole.to_str().unwrap()],
+    );
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("sweep.journal") && err.contains("longer than"),
+        "{err}"
+    );
+}
+
 #[test]
 fn plot_and_identify_refuse_a_1_gb_sparse_file_at_once_and_a_reversed_trace() {
     let dir = tempfile::tempdir().unwrap();

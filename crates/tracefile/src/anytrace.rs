@@ -294,19 +294,21 @@ impl FileColumns {
     }
 }
 
-/// Reads the columns [`metrics()`] uses from a CSV, Parquet or MCAP file (told apart by the
-/// Parquet magic bytes `PAR1` and MCAP's `\x89MCAP0\r\n`, whatever the extension).
+/// Reads the columns [`metrics()`] uses from a CSV, Parquet or MCAP file (told apart by
+/// their first bytes, [`Format::of`](crate::input::Format::of), whatever the extension) of
+/// at most [`MAX_INPUT_BYTES`](crate::input::MAX_INPUT_BYTES).
 pub fn read_file(path: &Path) -> Result<FileColumns, AnyTraceError> {
     let shown = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|e| AnyTraceError::Read {
+    let bytes = crate::input::read(path).map_err(|e| AnyTraceError::Read {
         path: shown.clone(),
         message: e.to_string(),
     })?;
+    let format = crate::input::Format::of(&bytes);
     let origin = |lines| Origin {
         name: shown.clone(),
         lines,
     };
-    if bytes.starts_with(b"PAR1") {
+    if format == crate::input::Format::Parquet {
         let values =
             parquetio::read_named_doubles(bytes::Bytes::from(bytes), &METRIC_INPUT_COLUMNS)
                 .map_err(|error| AnyTraceError::Parquet {
@@ -318,7 +320,7 @@ pub fn read_file(path: &Path) -> Result<FileColumns, AnyTraceError> {
             origin: origin(Vec::new()),
         });
     }
-    if bytes.starts_with(b"\x89MCAP0\r\n") {
+    if format == crate::input::Format::Mcap {
         let trace = crate::mcapio::read_trace(&bytes, 0.0).map_err(|e| AnyTraceError::Read {
             path: shown.clone(),
             message: e.to_string(),

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, anyhow};
 
 use helictl_study::sweep::Sweep;
+use helictl_tracefile::input::LineCapped;
 
 use super::{MergeArgs, ShardInfo};
 use crate::errors::{CliResult, failed, input};
@@ -33,6 +34,11 @@ pub(super) fn shard_of_name(name: &str) -> Option<(u64, u64)> {
     let (i, n) = rest.split_once("-of-")?;
     Some((i.parse().ok()?, n.parse().ok()?))
 }
+
+/// A shard's table, read line by line with lines of at most
+/// [`MAX_LINE_BYTES`](helictl_study::sweep::journal::MAX_LINE_BYTES): bounded memory
+/// whatever the file.
+type ShardReader = LineCapped<std::fs::File>;
 
 struct ShardFile {
     csv: PathBuf,
@@ -84,7 +90,8 @@ fn find_shards(inputs: &[PathBuf]) -> CliResult<Vec<ShardFile>> {
             continue;
         }
         let json = csv.with_extension("json");
-        let text = std::fs::read_to_string(&json).map_err(|e| {
+        // a sidecar is a few hundred bytes: at most 1 MiB of one is read
+        let text = read_capped(&json, 1 << 20).map_err(|e| {
             refuse(format!(
                 "{}: cannot read its sidecar {} ({e}); did the shard finish?",
                 csv.display(),
@@ -201,13 +208,13 @@ fn merged_path(a: &MergeArgs, shards: &[ShardFile]) -> PathBuf {
 /// differ from the first's.
 fn open_shards(
     shards: &[ShardFile],
-) -> CliResult<(Vec<csv::Reader<std::fs::File>>, csv::StringRecord)> {
+) -> CliResult<(Vec<csv::Reader<ShardReader>>, csv::StringRecord)> {
     let mut readers = Vec::new();
     for s in shards {
-        let r = csv::ReaderBuilder::new()
-            .from_path(&s.csv)
-            .map_err(|e| refuse(format!("{}: {e}", s.csv.display())))?;
-        readers.push(r);
+        let f =
+            std::fs::File::open(&s.csv).map_err(|e| refuse(format!("{}: {e}", s.csv.display())))?;
+        let capped = LineCapped::new(f, helictl_study::sweep::journal::MAX_LINE_BYTES);
+        readers.push(csv::ReaderBuilder::new().from_reader(capped));
     }
     let header = readers[0]
         .headers()
@@ -234,7 +241,7 @@ fn open_shards(
 /// runs by the `status` column.
 fn copy_runs<W: std::io::Write>(
     wtr: &mut csv::Writer<W>,
-    recs: &mut [csv::StringRecordsIntoIter<std::fs::File>],
+    recs: &mut [csv::StringRecordsIntoIter<ShardReader>],
     shards: &[ShardFile],
     n: u64,
     total: u64,
@@ -305,7 +312,7 @@ fn copy_runs<W: std::io::Write>(
 
 /// Refuses a shard with rows after the sweep's `total` runs.
 fn check_no_extra_runs(
-    recs: &mut [csv::StringRecordsIntoIter<std::fs::File>],
+    recs: &mut [csv::StringRecordsIntoIter<ShardReader>],
     shards: &[ShardFile],
     total: u64,
 ) -> anyhow::Result<()> {
@@ -347,7 +354,7 @@ pub fn merge(a: &MergeArgs, quiet: bool) -> CliResult {
     let written = write_atomic_with(&out, |w| {
         let mut wtr = csv::Writer::from_writer(w);
         wtr.write_record(&header)?;
-        let mut recs: Vec<csv::StringRecordsIntoIter<std::fs::File>> =
+        let mut recs: Vec<csv::StringRecordsIntoIter<ShardReader>> =
             readers.into_iter().map(|r| r.into_records()).collect();
         counts = copy_runs(&mut wtr, &mut recs, &shards, n, total, &sw, status_col)?;
         check_no_extra_runs(&mut recs, &shards, total)?;
@@ -430,4 +437,20 @@ fn sweep_of(a: &MergeArgs, first: &ShardFile) -> CliResult<Sweep> {
         )));
     }
     Ok(sw)
+}
+
+/// The text of `path` if it has at most `cap` bytes (else an error saying so).
+fn read_capped(path: &Path, cap: u64) -> std::io::Result<String> {
+    use std::io::Read;
+    let mut text = String::new();
+    std::fs::File::open(path)?
+        .take(cap + 1)
+        .read_to_string(&mut text)?;
+    if text.len() as u64 > cap {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("more than {cap} bytes"),
+        ));
+    }
+    Ok(text)
 }

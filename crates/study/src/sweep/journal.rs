@@ -186,16 +186,14 @@ impl Journal {
             .write(true)
             .open(path)
             .map_err(|e| Self::io(path, e))?;
-        let mut text = Vec::new();
-        file.read_to_end(&mut text).map_err(|e| Self::io(path, e))?;
         let corrupt = |line: usize, message: String| JournalError::Corrupt {
             path: path.display().to_string(),
             line,
             message,
         };
         // Complete lines end with a newline; whatever follows the last one is cut off.
-        let complete = text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
-        let mut lines = text[..complete].split(|&b| b == b'\n');
+        let (text, complete, len) = complete_lines(&mut file, path, &corrupt)?;
+        let mut lines = text.split(|&b| b == b'\n');
         let first = lines.next().filter(|l| !l.is_empty()).ok_or_else(|| {
             corrupt(
                 1,
@@ -256,9 +254,8 @@ impl Journal {
                 }
             }
         }
-        if complete < text.len() {
-            file.set_len(complete as u64)
-                .map_err(|e| Self::io(path, e))?;
+        if complete < len {
+            file.set_len(complete).map_err(|e| Self::io(path, e))?;
         }
         file.seek(SeekFrom::End(0)).map_err(|e| Self::io(path, e))?;
         Ok((
@@ -295,6 +292,48 @@ impl Journal {
     pub fn path(&self) -> &Path {
         &self.path
     }
+}
+
+/// The longest line a journal may have: a row of a sweep with hundreds of swept columns
+/// is a few kB, so a longer line is not a journal's and is refused before it is held.
+pub const MAX_LINE_BYTES: usize = 1 << 20;
+
+/// The complete lines of `file` (each ending with a newline; the newline of the last one
+/// left out), read from its start one at a time, none longer than [`MAX_LINE_BYTES`]: the
+/// bytes, where they end (a partial last line after that is a write cut short) and the
+/// file's length.
+fn complete_lines(
+    file: &mut File,
+    path: &Path,
+    corrupt: &dyn Fn(usize, String) -> JournalError,
+) -> Result<(Vec<u8>, u64, u64), JournalError> {
+    use std::io::BufRead;
+    let len = file.metadata().map_err(|e| Journal::io(path, e))?.len();
+    file.seek(SeekFrom::Start(0))
+        .map_err(|e| Journal::io(path, e))?;
+    let mut reader = std::io::BufReader::new(&mut *file);
+    let (mut text, mut line) = (Vec::new(), Vec::new());
+    let mut complete = 0u64;
+    for n in 1.. {
+        line.clear();
+        let got = (&mut reader)
+            .take(MAX_LINE_BYTES as u64 + 1)
+            .read_until(b'\n', &mut line)
+            .map_err(|e| Journal::io(path, e))?;
+        if line.last() != Some(&b'\n') {
+            if got > MAX_LINE_BYTES {
+                return Err(corrupt(
+                    n,
+                    format!("longer than {MAX_LINE_BYTES} bytes: not a journal line"),
+                ));
+            }
+            break; // the end, or a last line cut short
+        }
+        complete += got as u64;
+        text.extend_from_slice(&line);
+    }
+    text.pop(); // the last newline: `split` then gives the lines themselves
+    Ok((text, complete, len))
 }
 
 #[cfg(test)]
