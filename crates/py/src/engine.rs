@@ -13,7 +13,8 @@ use helictl_core::Vec2;
 use helictl_core::plant::{PlantParams, PlantScale, State};
 use helictl_core::reference::RefSample;
 use helictl_scenario::{
-    PRESETS, PlantConfig, Scenario, ScenarioError, parse_value, read_source, set_path,
+    ControllerEntry, PRESETS, PlantConfig, Scenario, ScenarioError, parse_value, read_source,
+    set_path,
 };
 use helictl_sim::run;
 use helictl_study::sweep::{
@@ -175,6 +176,22 @@ pub fn resolve(
     set: &[(String, Value)],
 ) -> Result<Scenario, ScenarioError> {
     source.load(set)?.resolve_single(case, controller)
+}
+
+/// [`resolve`] with `entry` (a user's controller) in place of the scenario's controllers:
+/// the scenario `simulate(scenario, controller=obj)` runs.
+pub fn resolve_with(
+    source: &Source,
+    entry: ControllerEntry,
+    case: Option<&str>,
+    set: &[(String, Value)],
+) -> Result<Scenario, ScenarioError> {
+    let mut s = source.load(set)?;
+    if let Some(c) = case {
+        s = s.case(c)?;
+    }
+    s.controllers = vec![entry];
+    s.resolve_single(None, None)
 }
 
 /// One run, laid out for NumPy.
@@ -415,6 +432,23 @@ pub fn load_sweep(path: Option<&str>, table: Option<Table>) -> Result<Sweep, Bin
     Ok(sw)
 }
 
+/// The runs of shard `(index, count)` of `sw` (all of them when `None`) and the shard index.
+fn shard_selection(sw: &Sweep, shard: Option<(u64, u64)>) -> Result<(Selection, u64), BindError> {
+    let total = sw.total_runs();
+    match shard {
+        None => Ok((Selection::all(total), 0)),
+        Some((i, n)) => {
+            if n == 0 || i >= n {
+                return Err(bad_input(
+                    "shard",
+                    format!("shard ({i}, {n}): need 0 <= index < count"),
+                ));
+            }
+            Ok((Selection::shard(total, i, n), i))
+        }
+    }
+}
+
 /// Runs a sweep (all of it, or shard `index` of `count`) on `jobs` threads (all cores when
 /// `None` or 0), as `helictl sweep` does, and returns its rows in run-id order.
 ///
@@ -427,19 +461,7 @@ pub fn run_sweep(
     stop: &AtomicBool,
     done: &AtomicU64,
 ) -> Result<SweepTable, BindError> {
-    let total = sw.total_runs();
-    let (selection, shard_index) = match shard {
-        None => (Selection::all(total), 0),
-        Some((i, n)) => {
-            if n == 0 || i >= n {
-                return Err(bad_input(
-                    "shard",
-                    format!("shard ({i}, {n}): need 0 <= index < count"),
-                ));
-            }
-            (Selection::shard(total, i, n), i)
-        }
-    };
+    let (selection, shard_index) = shard_selection(sw, shard)?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs.unwrap_or(0))
         .build()
@@ -459,6 +481,32 @@ pub fn run_sweep(
     if finished < list.len() {
         return Err(BindError::Interrupted);
     }
+    Ok(sweep_table(sw, &records, shard_index))
+}
+
+/// [`run_sweep`] one run at a time, in run-id order, on the calling thread: `run(id)` runs
+/// run `id` (`Sweep::run_until`, wherever the caller wants it to run) and returns its
+/// record, or `None` when the sweep was stopped (the result is then
+/// [`BindError::Interrupted`]). The rows are [`run_sweep`]'s: each run is a pure function of
+/// the sweep and its id.
+pub fn run_sweep_each<E: From<BindError>>(
+    sw: &Sweep,
+    shard: Option<(u64, u64)>,
+    mut run: impl FnMut(u64) -> Result<Option<RunRecord>, E>,
+) -> Result<SweepTable, E> {
+    let (selection, shard_index) = shard_selection(sw, shard)?;
+    let mut records: Vec<RunRecord> = Vec::with_capacity(selection.len as usize);
+    for id in selection.iter() {
+        match run(id)? {
+            Some(rec) => records.push(rec),
+            None => return Err(BindError::Interrupted.into()),
+        }
+    }
+    Ok(sweep_table(sw, &records, shard_index))
+}
+
+/// The rows of `records` (in run-id order) as `sweep.csv`'s columns.
+fn sweep_table(sw: &Sweep, records: &[RunRecord], shard_index: u64) -> SweepTable {
     let names = sw.columns();
     let cells: Vec<Vec<String>> = records.iter().map(|r| sw.cells(r, shard_index)).collect();
     let metric_set: std::collections::HashSet<&str> = METRIC_COLUMNS.into_iter().collect();
@@ -506,11 +554,11 @@ pub fn run_sweep(
         })
         .map(|(_, name)| name.clone())
         .collect();
-    Ok(SweepTable {
+    SweepTable {
         names,
         columns,
         counts,
-    })
+    }
 }
 
 /// Runs `f`, turning a panic into a [`BindError::Run`] so that none crosses into Python.
@@ -669,6 +717,64 @@ mod tests {
         let stopped = AtomicBool::new(true);
         let e = run_sweep(&sw, Some(1), None, &stopped, &done).unwrap_err();
         assert_eq!(e, BindError::Interrupted);
+    }
+
+    /// The PD of Eq. 62 with paper-sim's gains, written as a user's controller.
+    struct UserPd;
+
+    impl helictl_core::controller::Controller for UserPd {
+        fn step(&mut self, _t: Real, y: &State, r: &RefSample) -> Vec2 {
+            let z1 = y.q1 - r.qd;
+            let z1_dot = y.q2 - r.qd_dot;
+            Vec2::new(
+                -36.0 * z1[0] - 40.0 * z1_dot[0],
+                -36.0 * z1[1] - 40.0 * z1_dot[1],
+            )
+        }
+        fn reset(&mut self) {}
+    }
+
+    fn user_pd() -> ControllerEntry {
+        ControllerEntry::custom("mine", |_| Ok(Box::new(UserPd)))
+    }
+
+    #[test]
+    fn a_users_controller_runs_as_the_built_in_does() {
+        let src = Source::from_text("paper-sim");
+        let s = resolve_with(&src, user_pd(), None, &quick()).unwrap();
+        assert_eq!(s.controllers.len(), 1);
+        let mine = simulate(&s).unwrap();
+        let pd = simulate(&resolve(&src, Some("pd"), None, &quick()).unwrap()).unwrap();
+        let diag = TRACE_HEADER.len() * pd.n;
+        assert_eq!(mine.columns[..diag], pd.columns[..diag]);
+        assert!(mine.columns[diag..].iter().all(|v| v.is_nan()));
+        assert!(resolve_with(&Source::from_text("paper-ic"), user_pd(), None, &[]).is_err());
+    }
+
+    #[test]
+    fn a_sweep_one_run_at_a_time_has_the_parallel_sweeps_rows() {
+        let text = "scenario = \"paper-sim\"\nset = [\"sim.duration=0.2\"]\n\
+                    controllers = [\"pd\"]\n[monte_carlo]\ndraws = 2\n\
+                    [[random]]\nkey = \"initial.q1\"\ndist = \"uniform\"\nlow = -0.005\nhigh = 0.005\n";
+        let sw = load_sweep(None, Some(text.parse().unwrap()))
+            .unwrap()
+            .with_controller(user_pd())
+            .unwrap();
+        let (go, done) = (AtomicBool::new(false), AtomicU64::new(0));
+        let parallel = run_sweep(&sw, Some(2), None, &go, &done).unwrap();
+        let one = |id| sw.run(id, false).map(|(rec, _)| Some(rec));
+        let each = run_sweep_each::<BindError>(&sw, None, |id| Ok(one(id)?)).unwrap();
+        // (NaN cells, no settling time, are equal in their printed form)
+        assert_eq!(format!("{each:?}"), format!("{parallel:?}"));
+        // the user's PD and the built-in PD: the same metrics, row for row
+        let rms = each.names.iter().position(|n| n == "theta.rms").unwrap();
+        let Column::Float(v) = &each.columns[rms] else {
+            panic!("{:?}", each.columns[rms])
+        };
+        assert_eq!(v.len(), 4);
+        assert_eq!((v[0], v[2]), (v[1], v[3]));
+        let stopped = run_sweep_each::<BindError>(&sw, Some((1, 2)), |_| Ok(None));
+        assert_eq!(stopped.unwrap_err(), BindError::Interrupted);
     }
 
     #[test]

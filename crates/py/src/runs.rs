@@ -6,7 +6,7 @@ use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
 use helictl_core::Real;
-use helictl_scenario::{IntegratorKind, Scenario, ScenarioError};
+use helictl_scenario::{ControllerEntry, IntegratorKind, Scenario, ScenarioError};
 use helictl_sim::run;
 use helictl_tracefile::anytrace::{self, AnyTraceError, MetricsContext, Origin};
 use helictl_tracefile::{csvio, parquetio};
@@ -61,6 +61,15 @@ pub fn simulate_until(scenario: &Scenario, stop: &AtomicBool) -> Result<SimOutpu
     }
 }
 
+/// One controller of a comparison: a controller of the scenario by name, or a user's.
+#[derive(Debug, Clone)]
+pub enum Pick {
+    /// A `[[controller]]` of the scenario, by its name.
+    Name(String),
+    /// A controller the scenario cannot hold (a binding's object).
+    Entry(ControllerEntry),
+}
+
 /// The scenario `helictl compare` runs, one case: every controller, or those named in
 /// `controllers` (in that order), validated.
 pub fn resolve_compare(
@@ -69,16 +78,44 @@ pub fn resolve_compare(
     case: Option<&str>,
     set: &[(String, toml::Value)],
 ) -> Result<Scenario, ScenarioError> {
+    let picks: Option<Vec<Pick>> =
+        controllers.map(|names| names.iter().cloned().map(Pick::Name).collect());
+    resolve_picks(source, picks.as_deref(), case, set)
+}
+
+/// [`resolve_compare`] with the controllers picked by name or given ([`Pick`]), in order;
+/// two with one name are an error naming `controllers`.
+pub fn resolve_picks(
+    source: &Source,
+    picks: Option<&[Pick]>,
+    case: Option<&str>,
+    set: &[(String, toml::Value)],
+) -> Result<Scenario, ScenarioError> {
     let mut s = source.load(set)?;
     if let Some(c) = case {
         s = s.case(c)?;
     }
-    if let Some(names) = controllers {
-        let mut keep = Vec::with_capacity(names.len());
-        for n in names {
-            let mut one = s.clone();
-            one.select_controller(n)?;
-            keep.extend(one.controllers);
+    if let Some(picks) = picks {
+        let mut keep: Vec<ControllerEntry> = Vec::with_capacity(picks.len());
+        for p in picks {
+            match p {
+                Pick::Name(n) => {
+                    let mut one = s.clone();
+                    one.select_controller(n)?;
+                    keep.extend(one.controllers);
+                }
+                Pick::Entry(e) => keep.push(e.clone()),
+            }
+        }
+        let mut seen = std::collections::HashSet::new();
+        if let Some(dup) = keep.iter().find(|e| !seen.insert(e.name.as_str())) {
+            return Err(ScenarioError::BadOverride {
+                arg: "controllers".into(),
+                reason: format!(
+                    "two controllers are named `{}`; give each its own name",
+                    dup.name
+                ),
+            });
         }
         s.controllers = keep;
     }
@@ -97,17 +134,19 @@ pub fn resolve_compare(
     Ok(s)
 }
 
+/// Controller `index` of a comparison's scenario alone: the scenario `helictl run
+/// --controller NAME` would write.
+pub fn one_controller(scenario: &Scenario, index: usize) -> Scenario {
+    let mut one = scenario.clone();
+    one.controllers = scenario.controllers.get(index).cloned().into_iter().collect();
+    one
+}
+
 /// Every controller of `scenario` run in turn ([`simulate_until`]), each with the scenario
 /// `helictl run --controller NAME` would write.
 pub fn compare(scenario: &Scenario, stop: &AtomicBool) -> Result<Vec<SimOutput>, BindError> {
-    scenario
-        .controllers
-        .iter()
-        .map(|entry| {
-            let mut one = scenario.clone();
-            one.controllers = vec![entry.clone()];
-            simulate_until(&one, stop)
-        })
+    (0..scenario.controllers.len())
+        .map(|i| simulate_until(&one_controller(scenario, i), stop))
         .collect()
 }
 
