@@ -17,4 +17,6 @@ pub mod runs;
 #[cfg(feature = "python")]
 mod interrupt;
 #[cfg(feature = "python")]
+mod pycontroller;
+#[cfg(feature = "python")]
 mod python;

@@ -25,7 +25,7 @@ use helictl_core::plant::State;
 use helictl_core::reference::RefSample;
 use helictl_core::{Real, Vec2};
 use helictl_scenario::{ControllerEntry, FactoryResult};
-use numpy::{PyArray1, PyArrayMethods, PyUntypedArrayMethods};
+use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::{PyList, PyTuple};
 

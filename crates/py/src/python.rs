@@ -12,9 +12,14 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 use toml::{Table, Value};
 
+use std::sync::Arc;
+
+use helictl_scenario::ControllerSpec;
+
 use crate::engine::{self, BindError, Column, SimOutput, Source};
 use crate::interrupt::{interruptible, numpy_ready};
-use crate::runs::{self, TraceInput};
+use crate::pycontroller::{Raised, factory_entry, object_entry};
+use crate::runs::{self, Pick, TraceInput};
 
 /// A `BindError` as the Python exception of the same meaning.
 fn to_py(py: Python<'_>, e: BindError) -> PyErr {
@@ -30,6 +35,74 @@ fn to_py(py: Python<'_>, e: BindError) -> PyErr {
         Ok(PyErr::from_value(value))
     };
     raise().unwrap_or_else(|err| err)
+}
+
+impl From<BindError> for PyErr {
+    fn from(e: BindError) -> PyErr {
+        Python::attach(|py| to_py(py, e))
+    }
+}
+
+/// The exception a Python controller raised, for the caller: a `KeyboardInterrupt` as it
+/// is; any other as `helictl.RunError(message)` (which names the controller and the sample
+/// time) with the original as its `__cause__`.
+fn chained(py: Python<'_>, err: PyErr, message: String) -> PyErr {
+    if err.is_instance_of::<PyKeyboardInterrupt>(py) {
+        return err;
+    }
+    let e = to_py(py, BindError::Run { message });
+    e.set_cause(py, Some(err));
+    e
+}
+
+/// A Python controller's label: `name=`, else its `name` or `__name__` attribute (a str),
+/// else its class name.
+fn label(obj: &Bound<'_, PyAny>, name: Option<String>) -> PyResult<String> {
+    if let Some(n) = name {
+        return Ok(n);
+    }
+    for attr in ["name", "__name__"] {
+        if let Ok(Some(v)) = obj.getattr_opt(attr) {
+            if let Ok(s) = v.extract::<String>() {
+                return Ok(s);
+            }
+        }
+    }
+    Ok(obj.get_type().name()?.to_string())
+}
+
+/// `obj` if it can be a controller (a callable, or an object with `step`), else a
+/// `TypeError` saying what can.
+fn controller_object<'py>(obj: &Bound<'py, PyAny>, what: &str) -> PyResult<Py<PyAny>> {
+    if obj.is_callable() || obj.hasattr("step")? {
+        return Ok(obj.clone().unbind());
+    }
+    Err(PyTypeError::new_err(format!(
+        "{what}: expected a controller's name, a callable obj(t, y, ref) or an object with a \
+         method step(t, y, ref); got a {}",
+        obj.get_type().name()?
+    )))
+}
+
+/// The run of a Python controller done: its `KeyboardInterrupt` raised as it is; any other
+/// exception it raised in the dict's `exception` (the Python side raises `RunError` from
+/// it, with the partial result).
+fn python_run<'py>(
+    py: Python<'py>,
+    out: Result<SimOutput, BindError>,
+    raised: &Raised,
+) -> PyResult<Bound<'py, PyDict>> {
+    let exception = raised.take();
+    if let Some((e, _)) = &exception {
+        if e.is_instance_of::<PyKeyboardInterrupt>(py) {
+            return Err(e.clone_ref(py));
+        }
+    }
+    let d = sim_dict(py, out.map_err(|e| to_py(py, e))?)?;
+    if let Some((e, _)) = exception {
+        d.set_item("exception", e.into_value(py))?;
+    }
+    Ok(d)
 }
 
 /// A Python value as a TOML value (dicts, lists and tuples, bools, ints, floats, strings,
@@ -167,22 +240,42 @@ fn sim_dict(py: Python<'_>, out: SimOutput) -> PyResult<Bound<'_, PyDict>> {
 }
 
 /// Runs one controller of a scenario as `helictl run` does and returns [`sim_dict`]'s dict.
-/// Releases the GIL while it runs; a Ctrl-C stops it within a few milliseconds.
+/// `controller` is a controller's name in the scenario, or a Python controller (labelled
+/// `name`, see [`label`]) that replaces the scenario's. A built-in runs with the GIL
+/// released; a Python controller's run holds it on the calling thread. A Ctrl-C stops
+/// either within a few milliseconds.
 #[pyfunction]
-#[pyo3(signature = (scenario, controller=None, case=None, set=None))]
+#[pyo3(signature = (scenario, controller=None, case=None, set=None, name=None))]
 fn simulate<'py>(
     py: Python<'py>,
     scenario: &Bound<'py, PyAny>,
-    controller: Option<String>,
+    controller: Option<&Bound<'py, PyAny>>,
     case: Option<String>,
     set: Option<&Bound<'py, PyAny>>,
+    name: Option<String>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let src = source(scenario)?;
     let set = overrides(set)?;
     let stop = AtomicBool::new(false);
+    let by_name = match controller {
+        None => None,
+        Some(c) if c.is_none() => None,
+        Some(c) if c.is_instance_of::<PyString>() => Some(c.extract::<String>()?),
+        Some(obj) => {
+            let name = label(obj, name)?;
+            let raised = Raised::new();
+            let entry = object_entry(&name, controller_object(obj, "controller")?, &raised);
+            numpy_ready(py)?;
+            let out = engine::no_panic(|| {
+                let s = engine::resolve_with(&src, entry, case.as_deref(), &set)?;
+                runs::simulate_until(&s, &stop)
+            });
+            return python_run(py, out, &raised);
+        }
+    };
     let work = || {
         engine::no_panic(|| {
-            let s = engine::resolve(&src, controller.as_deref(), case.as_deref(), &set)?;
+            let s = engine::resolve(&src, by_name.as_deref(), case.as_deref(), &set)?;
             runs::simulate_until(&s, &stop)
         })
     };
@@ -190,29 +283,74 @@ fn simulate<'py>(
     sim_dict(py, out)
 }
 
-/// Runs every controller of a scenario (or those named, in order), one case, as
-/// `helictl compare` does; a list of [`sim_dict`]'s dicts. Releases the GIL; a Ctrl-C stops
-/// it.
+/// `compare`'s `controllers`: names, `(name, obj)` pairs and Python controllers (labelled
+/// by [`label`]), each Python one with the slot of its exceptions.
+fn picks(list: &[Bound<'_, PyAny>]) -> PyResult<(Vec<Pick>, Vec<(String, Arc<Raised>)>)> {
+    let mut picks = Vec::with_capacity(list.len());
+    let mut slots = Vec::new();
+    for item in list {
+        if let Ok(n) = item.extract::<String>() {
+            picks.push(Pick::Name(n));
+            continue;
+        }
+        let (name, obj) = match item.cast::<PyTuple>() {
+            Ok(t) if t.len() == 2 && t.get_item(0)?.is_instance_of::<PyString>() => {
+                (t.get_item(0)?.extract::<String>()?, t.get_item(1)?)
+            }
+            _ => (label(item, None)?, item.clone()),
+        };
+        let raised = Raised::new();
+        let obj = controller_object(&obj, "controllers")?;
+        picks.push(Pick::Entry(object_entry(&name, obj, &raised)));
+        slots.push((name, raised));
+    }
+    Ok((picks, slots))
+}
+
+/// Runs every controller of a scenario (or those given, in order: names in the scenario,
+/// Python controllers, `(name, controller)` pairs), one case, as `helictl compare` does;
+/// a list of [`sim_dict`]'s dicts. Built-ins run with the GIL released, Python
+/// controllers on the calling thread; a Ctrl-C stops it.
 #[pyfunction]
 #[pyo3(signature = (scenario, controllers=None, case=None, set=None))]
 fn compare<'py>(
     py: Python<'py>,
     scenario: &Bound<'py, PyAny>,
-    controllers: Option<Vec<String>>,
+    controllers: Option<Vec<Bound<'py, PyAny>>>,
     case: Option<String>,
     set: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Vec<Bound<'py, PyDict>>> {
     let src = source(scenario)?;
     let set = overrides(set)?;
-    let stop = AtomicBool::new(false);
-    let work = || {
-        engine::no_panic(|| {
-            let s = runs::resolve_compare(&src, controllers.as_deref(), case.as_deref(), &set)?;
-            runs::compare(&s, &stop)
-        })
+    let (chosen, slots) = match &controllers {
+        Some(list) => {
+            let (p, s) = picks(list)?;
+            (Some(p), s)
+        }
+        None => (None, Vec::new()),
     };
-    let outs = interruptible(py, &stop, work, |_| Ok(()))?.map_err(|e| to_py(py, e))?;
-    outs.into_iter().map(|o| sim_dict(py, o)).collect()
+    numpy_ready(py)?;
+    let s = engine::no_panic(|| {
+        Ok(runs::resolve_picks(
+            &src,
+            chosen.as_deref(),
+            case.as_deref(),
+            &set,
+        )?)
+    })
+    .map_err(|e| to_py(py, e))?;
+    let stop = AtomicBool::new(false);
+    let mut outs = Vec::with_capacity(s.controllers.len());
+    for i in 0..s.controllers.len() {
+        let one = runs::one_controller(&s, i);
+        let run = || engine::no_panic(|| runs::simulate_until(&one, &stop));
+        let slot = slots.iter().find(|(n, _)| *n == s.controllers[i].name);
+        outs.push(match (&s.controllers[i].spec, slot) {
+            (ControllerSpec::Custom(_), Some((_, raised))) => python_run(py, run(), raised)?,
+            _ => sim_dict(py, interruptible(py, &stop, run, |_| Ok(()))??)?,
+        });
+    }
+    Ok(outs)
 }
 
 /// A path argument (str or os.PathLike) as a string.
@@ -511,19 +649,37 @@ fn selected_runs(sw: &helictl_study::sweep::Sweep, shard: Option<(u64, u64)>) ->
     }
 }
 
+/// The sweep columns of a table, for Python.
+fn sweep_columns(py: Python<'_>, t: engine::SweepTable) -> PyResult<SweepColumns<'_>> {
+    numpy_ready(py)?;
+    let mut cols = Vec::with_capacity(t.columns.len());
+    for c in t.columns {
+        cols.push(match c {
+            Column::Int(v) => PyArray1::from_vec(py, v).into_any(),
+            Column::Float(v) => PyArray1::from_vec(py, v).into_any(),
+            Column::Text(v) => PyList::new(py, v)?.into_any(),
+        });
+    }
+    Ok((t.names, cols, t.counts))
+}
+
 /// Runs a sweep (a sweep file path or a dict of the sweep format) on `jobs` threads (all
 /// cores when None), optionally only shard `(index, count)`, and returns `(names, columns,
 /// counts)`: the columns of `sweep.csv` as float64 / int64 arrays or lists of str, and the
 /// metric columns that are counts. `progress(done, total)` is called from the calling thread
-/// as runs finish. Releases the GIL; a Ctrl-C stops it (no run starts after it).
+/// as runs finish. With `controller` (a factory of Python controllers, see
+/// [`sweep_python`]) the runs go one at a time. Releases the GIL; a Ctrl-C stops it (no run
+/// starts after it).
 #[pyfunction]
-#[pyo3(signature = (sweep, jobs=None, shard=None, progress=None))]
+#[pyo3(signature = (sweep, jobs=None, shard=None, progress=None, controller=None, name=None))]
 fn sweep<'py>(
     py: Python<'py>,
     sweep: &Bound<'py, PyAny>,
     jobs: Option<usize>,
     shard: Option<(u64, u64)>,
     progress: Option<Py<PyAny>>,
+    controller: Option<&Bound<'py, PyAny>>,
+    name: Option<String>,
 ) -> PyResult<SweepColumns<'py>> {
     let (path, table) = if let Ok(d) = sweep.cast::<PyDict>() {
         (None, Some(to_table(d, "sweep")?))
@@ -532,6 +688,9 @@ fn sweep<'py>(
     };
     let sw = engine::no_panic(|| engine::load_sweep(path.as_deref(), table))
         .map_err(|e| to_py(py, e))?;
+    if let Some(factory) = controller.filter(|c| !c.is_none()) {
+        return sweep_python(py, sw, shard, progress, factory, name);
+    }
     let total = selected_runs(&sw, shard);
     let (stop, done) = (AtomicBool::new(false), AtomicU64::new(0));
     let work = || engine::no_panic(|| engine::run_sweep(&sw, jobs, shard, &stop, &done));
@@ -547,16 +706,57 @@ fn sweep<'py>(
         }
     };
     let t = interruptible(py, &stop, work, tick)?.map_err(|e| to_py(py, e))?;
-    numpy_ready(py)?;
-    let mut cols = Vec::with_capacity(t.columns.len());
-    for c in t.columns {
-        cols.push(match c {
-            Column::Int(v) => PyArray1::from_vec(py, v).into_any(),
-            Column::Float(v) => PyArray1::from_vec(py, v).into_any(),
-            Column::Text(v) => PyList::new(py, v)?.into_any(),
-        });
+    sweep_columns(py, t)
+}
+
+/// A sweep with a Python controller added to every grid point (named `name`, see
+/// [`label`]): each of its runs calls `factory()` for a fresh object. The runs go one at a
+/// time in run-id order on the calling thread (`engine::run_sweep_each`): a Python
+/// controller's on it, holding the GIL; the built-ins' with the GIL released. An exception
+/// of a controller stops the sweep and is raised chained (`chained`).
+fn sweep_python<'py>(
+    py: Python<'py>,
+    sw: helictl_study::sweep::Sweep,
+    shard: Option<(u64, u64)>,
+    progress: Option<Py<PyAny>>,
+    factory: &Bound<'py, PyAny>,
+    name: Option<String>,
+) -> PyResult<SweepColumns<'py>> {
+    if !factory.is_callable() {
+        return Err(PyTypeError::new_err(
+            "controller: expected a factory, a callable that returns a fresh controller",
+        ));
     }
-    Ok((t.names, cols, t.counts))
+    let name = label(factory, name)?;
+    let raised = Raised::new();
+    let entry = factory_entry(&name, factory.clone().unbind(), &raised);
+    let sw = sw.with_controller(entry).map_err(|e| to_py(py, e.into()))?;
+    numpy_ready(py)?;
+    let total = selected_runs(&sw, shard);
+    let (stop, never) = (AtomicBool::new(false), AtomicBool::new(false));
+    let mut done = 0u64;
+    let t = engine::run_sweep_each(&sw, shard, |id| -> PyResult<_> {
+        py.check_signals()?;
+        let ours = sw.spec(id).is_ok_and(|spec| spec.controller == name);
+        let run = |stop: &AtomicBool| {
+            engine::no_panic(|| sw.run_until(id, false, stop).map_err(BindError::from))
+        };
+        let ran = if ours {
+            run(&never)
+        } else {
+            interruptible(py, &stop, || run(&stop), |_| Ok(()))?
+        }?;
+        if let Some((e, _)) = raised.take() {
+            let why = ran.as_ref().map_or(String::new(), |(r, _)| r.message.clone());
+            return Err(chained(py, e, format!("sweep run {id}: {why}")));
+        }
+        done += 1;
+        if let Some(cb) = &progress {
+            cb.call1(py, (done, total))?;
+        }
+        Ok(ran.map(|(rec, _)| rec))
+    })?;
+    sweep_columns(py, t)
 }
 
 /// The trace column names, in the order of `simulate`'s `data` rows.

@@ -1,5 +1,6 @@
 """A Ctrl-C (SIGINT) stops simulate, compare and sweep quickly with a plain
-KeyboardInterrupt, in a fresh process, never a PanicException."""
+KeyboardInterrupt, in a fresh process, never a PanicException: with built-in controllers,
+and with a Python controller (whose run holds the GIL on the calling thread)."""
 
 from __future__ import annotations
 
@@ -19,6 +20,11 @@ CHILD = textwrap.dedent(
     import helictl
     slow = {"sim.substeps": 10000, "sim.duration": 20}
     what = sys.argv[1]
+
+    def pd(t, y, ref):
+        return (-36.0 * (y[0] - ref[0]) - 40.0 * (y[2] - ref[2]),
+                -36.0 * (y[1] - ref[1]) - 40.0 * (y[3] - ref[3]))
+
     print("go", flush=True)
     t0 = time.perf_counter()
     try:
@@ -32,6 +38,16 @@ CHILD = textwrap.dedent(
                            "controllers": ["proposed", "pd"],
                            "grid": [{"key": "controller.proposed.k21", "values": [6, 7, 8, 9]}]},
                           jobs=2, progress=False)
+        elif what == "simulate-python":
+            helictl.simulate("paper-sim", controller=pd, set=slow)
+        elif what == "compare-python":
+            helictl.compare("paper-sim", controllers=[pd, "pd"], set=slow)
+        elif what == "sweep-python":
+            helictl.sweep({"scenario": "paper-sim",
+                           "set": ["sim.substeps=5000", "sim.duration=5"],
+                           "controllers": ["pd"],
+                           "grid": [{"key": "reference.omega", "values": [[1, 1], [2, 2]]}]},
+                          controller=lambda: pd, name="py", progress=False)
         print("finished", time.perf_counter() - t0, flush=True)
     except KeyboardInterrupt as e:
         print("interrupted", type(e).__module__, type(e).__name__, flush=True)
@@ -40,7 +56,9 @@ CHILD = textwrap.dedent(
 
 
 @pytest.mark.skipif(sys.platform == "win32", reason="SIGINT to a child needs POSIX")
-@pytest.mark.parametrize("what", ["simulate", "compare", "sweep"])
+@pytest.mark.parametrize(
+    "what", ["simulate", "compare", "sweep", "simulate-python", "compare-python", "sweep-python"]
+)
 def test_sigint_raises_keyboard_interrupt_quickly(what):
     p = subprocess.Popen(
         [sys.executable, "-c", CHILD, what],

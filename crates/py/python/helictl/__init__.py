@@ -26,7 +26,7 @@ import os
 import shutil
 import subprocess
 from pathlib import Path
-from typing import Any, Callable, Dict, Iterator, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, Iterator, List, Mapping, Optional, Protocol, Sequence, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -205,12 +205,40 @@ def _pandas(what: str) -> Any:
     return pd
 
 
+#: What a Python controller returns: the command ``[u_1, u_2]`` (V), any sequence or 1-D
+#: array of two floats.
+Command = Union[Sequence[float], FloatArray]
+
+
+class StepController(Protocol):
+    """A Python controller object: ``step(t, y, ref)`` once per sample (``t`` the sample
+    time in s, ``y = [θ, ψ, θ̇, ψ̇]`` the measurement after the sensor model, ``ref = [θ_d,
+    ψ_d, θ̇_d, ψ̇_d, θ̈_d, ψ̈_d]``, both fresh float64 arrays) returns ``[u_1, u_2]`` (V).
+    An optional ``reset()`` is called once before the run. See ``docs/python.md``, "Your
+    own controller in Python"."""
+
+    def step(self, t: float, y: FloatArray, ref: FloatArray, /) -> Command: ...
+
+
+#: A Python controller as a function: ``u = f(t, y, ref)`` (see :class:`StepController`).
+ControllerFunction = Callable[[float, FloatArray, FloatArray], Command]
+#: A Python controller: a :data:`ControllerFunction` or a :class:`StepController`.
+ControllerLike = Union[ControllerFunction, StepController]
+
+
+def _raise_from_controller(result: "SimResult", exc: BaseException) -> None:
+    """A Python controller's exception, with the sample time and controller in the message
+    and the original chained as ``__cause__``."""
+    raise RunError(f"the run did not complete: {result.message}", result) from exc
+
+
 def simulate(
     scenario: ScenarioLike,
-    controller: Optional[str] = None,
+    controller: Union[None, str, ControllerLike] = None,
     case: Optional[str] = None,
     set: Optional[Mapping[str, Any]] = None,
     *,
+    name: Optional[str] = None,
     transpose: bool = False,
     allow_incomplete: bool = False,
 ) -> SimResult:
@@ -219,24 +247,39 @@ def simulate(
     Args:
         scenario: a preset name (``"paper-sim"``), a scenario file path, TOML text, or a dict
             of the scenario format.
-        controller: the controller's name in the scenario (default: its first).
+        controller: the controller's name in the scenario (default: its first), or your own
+            controller in Python, in place of the scenario's: a callable ``obj(t, y, ref)``
+            or an object with ``obj.step(t, y, ref)`` and optionally ``obj.reset()``
+            (called once before the run). ``y`` is the measurement ``[θ, ψ, θ̇, ψ̇]`` after
+            the sensor model and ``ref`` the reference ``[θ_d, ψ_d, θ̇_d, ψ̇_d, θ̈_d, ψ̈_d]``
+            (fresh float64 arrays each call); it returns ``[u_1, u_2]`` (V), any sequence
+            or array of two floats, which goes through the actuator chain as a built-in's
+            command does.
         case: the ``[[case]]`` to run (required when the scenario has cases).
         set: overrides ``{"key.path": value}``, the paths of ``--set``
             (``{"sim.duration": 5, "quantizer.kind": "none"}``); string values are read
             as ``--set`` reads them.
+        name: the label of a Python controller (``summary["controller"]``, messages);
+            default: its ``name`` or ``__name__`` attribute, else its class name.
         transpose: return the 2-D arrays as (time, signal).
         allow_incomplete: return a run that stopped early (``success`` False) instead of
             raising :class:`RunError`.
 
     Raises:
         ScenarioError: bad input (the message names the field; ``.field`` holds it).
-        RunError: the run stopped early (a non-finite state); ``.result`` has the samples
-            so far.
+        RunError: the run stopped early (a non-finite state; a Python controller's result
+            of the wrong shape or not finite, or an exception it raised: the message names
+            the controller and the sample time, and the exception is ``__cause__``);
+            ``.result`` has the samples so far.
 
-    The GIL is released while the run executes.
+    A built-in runs with the GIL released; a Python controller's run holds it (the loop
+    runs on the calling thread). A Ctrl-C stops either with ``KeyboardInterrupt``.
     """
-    raw = _helictl.simulate(scenario, controller, case, dict(set) if set else None)
+    raw = _helictl.simulate(scenario, controller, case, dict(set) if set else None, name)
     result = SimResult(raw, transpose=transpose)
+    exc = raw.get("exception")
+    if exc is not None:
+        _raise_from_controller(result, exc)
     if not result.success and not allow_incomplete:
         raise RunError(f"the run did not complete: {result.message}", result)
     return result
@@ -244,15 +287,21 @@ def simulate(
 
 def compare(
     scenario: ScenarioLike,
-    controllers: Optional[Sequence[str]] = None,
+    controllers: Optional[Sequence[Union[str, ControllerLike, Tuple[str, ControllerLike]]]] = None,
     case: Optional[str] = None,
     set: Optional[Mapping[str, Any]] = None,
 ) -> Any:
-    """Runs every controller of a scenario (or those named, in that order) on one case, as
+    """Runs every controller of a scenario (or those given, in that order) on one case, as
     ``helictl compare`` does, and returns a pandas DataFrame of their metrics: one row per
     controller (the index), the columns ``kind``, ``success`` and the metric columns of
     ``sweep.csv`` (``theta.rms``, …, ``violations``). ``df.attrs["results"]`` maps each
-    controller to its :class:`SimResult`. The GIL is released; a Ctrl-C stops it.
+    controller to its :class:`SimResult`.
+
+    ``controllers`` mixes names of the scenario's controllers, Python controllers (as for
+    :func:`simulate`; labelled by their ``name`` or ``__name__`` attribute, else their class
+    name) and ``(name, controller)`` pairs; two with one name are a :class:`ScenarioError`.
+    A Python controller's row has ``kind`` ``custom``. An exception of a Python controller
+    raises :class:`RunError` from it. Built-ins run with the GIL released; a Ctrl-C stops it.
     """
     pd = _pandas("helictl.compare")
     raws = _helictl.compare(
@@ -262,6 +311,9 @@ def compare(
     rows = []
     for raw in raws:
         r = SimResult(raw)
+        exc = raw.get("exception")
+        if exc is not None:
+            _raise_from_controller(r, exc)
         name = str(r.metrics["controller"])
         results[name] = r
         rows.append(_metric_row(r.metrics, name))
@@ -382,6 +434,8 @@ def sweep(
     shard: Optional[Tuple[int, int]] = None,
     *,
     progress: ProgressLike = None,
+    controller: Optional[Callable[[], ControllerLike]] = None,
+    name: Optional[str] = None,
 ) -> Any:
     """Runs a sweep (``helictl sweep``) and returns its rows, in run-id order, as a pandas
     DataFrame.
@@ -396,6 +450,16 @@ def sweep(
         progress: ``None`` (default) shows a tqdm bar when tqdm is installed; ``True``
             requires it; ``False`` shows nothing; a callable is called as
             ``progress(done, total)`` from the calling thread as runs finish.
+        controller: a factory of Python controllers (see :func:`simulate`): the sweep runs
+            it beside the file's ``controllers``, at every grid point and draw, each run
+            with a fresh object from ``controller()``. The runs then go one at a time, in
+            run-id order, on the calling thread (``jobs`` is not used); the rows are those
+            of the same runs run alone. An exception of a controller stops the sweep and
+            raises :class:`RunError` from it (the message names the run, the controller
+            and the sample time).
+        name: the Python controller's name in the ``controller`` column (default: the
+            factory's ``name`` or ``__name__`` attribute, else its class name); it must
+            not be one of the file's controllers.
 
     Returns:
         A pandas DataFrame with the columns of ``sweep.csv`` (run_id, shard, controller,
@@ -415,7 +479,7 @@ def sweep(
         src = dict(src)
     callback, bar = _progress_callback(progress)
     try:
-        names, cols, counts = _helictl.sweep(src, jobs, shard, callback)
+        names, cols, counts = _helictl.sweep(src, jobs, shard, callback, controller, name)
     finally:
         if bar is not None:
             bar.close()

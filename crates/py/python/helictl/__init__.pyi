@@ -2,7 +2,7 @@
 
 import os
 from pathlib import Path
-from typing import Any, Callable, Dict, Iterator, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, Iterator, List, Mapping, Optional, Protocol, Sequence, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -45,6 +45,15 @@ ScenarioLike = Union[str, os.PathLike[str], Mapping[str, Any]]
 FloatArray = npt.NDArray[np.float64]
 TraceLike = Union[str, os.PathLike[str], "SimResult", Mapping[str, Any], Any]
 ProgressLike = Union[None, bool, Callable[[int, int], Any]]
+Command = Union[Sequence[float], FloatArray]
+
+class StepController(Protocol):
+    """A Python controller object: step(t, y, ref) -> [u_1, u_2]; optionally reset()."""
+
+    def step(self, t: float, y: FloatArray, ref: FloatArray, /) -> Command: ...
+
+ControllerFunction = Callable[[float, FloatArray, FloatArray], Command]
+ControllerLike = Union[ControllerFunction, StepController]
 
 def column_names() -> List[str]:
     """The trace columns, in trace.csv order, then the diagnostics."""
@@ -145,10 +154,11 @@ class Controller:
 
 def simulate(
     scenario: ScenarioLike,
-    controller: Optional[str] = None,
+    controller: Union[None, str, ControllerLike] = None,
     case: Optional[str] = None,
     set: Optional[Mapping[str, Any]] = None,
     *,
+    name: Optional[str] = None,
     transpose: bool = False,
     allow_incomplete: bool = False,
 ) -> SimResult:
@@ -156,7 +166,7 @@ def simulate(
 
 def compare(
     scenario: ScenarioLike,
-    controllers: Optional[Sequence[str]] = None,
+    controllers: Optional[Sequence[Union[str, ControllerLike, Tuple[str, ControllerLike]]]] = None,
     case: Optional[str] = None,
     set: Optional[Mapping[str, Any]] = None,
 ) -> pd.DataFrame:
@@ -180,6 +190,8 @@ def sweep(
     shard: Optional[Tuple[int, int]] = None,
     *,
     progress: ProgressLike = None,
+    controller: Optional[Callable[[], ControllerLike]] = None,
+    name: Optional[str] = None,
 ) -> pd.DataFrame:
     """Runs a sweep; a pandas DataFrame of sweep.csv's rows."""
 

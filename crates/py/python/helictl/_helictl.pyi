@@ -22,13 +22,14 @@ __all__ = [
 
 def simulate(
     scenario: Any,
-    controller: Optional[str] = None,
+    controller: Any = None,
     case: Optional[str] = None,
     set: Optional[Dict[str, Any]] = None,
+    name: Optional[str] = None,
 ) -> Dict[str, Any]: ...
 def compare(
     scenario: Any,
-    controllers: Optional[List[str]] = None,
+    controllers: Optional[List[Any]] = None,
     case: Optional[str] = None,
     set: Optional[Dict[str, Any]] = None,
 ) -> List[Dict[str, Any]]: ...
@@ -46,6 +47,8 @@ def sweep(
     jobs: Optional[int] = None,
     shard: Optional[Tuple[int, int]] = None,
     progress: Optional[Callable[[int, int], Any]] = None,
+    controller: Optional[Callable[[], Any]] = None,
+    name: Optional[str] = None,
 ) -> Tuple[List[str], List[Any], List[str]]: ...
 def column_names() -> List[str]: ...
 def presets() -> List[Tuple[str, str]]: ...
