@@ -18,10 +18,14 @@ CHILD = textwrap.dedent(
     """
     import sys, time
     import helictl
+    try:
+        import pandas  # imported before "go", so that the signal lands inside the run
+    except ImportError:
+        pass
     slow = {"sim.substeps": 10000, "sim.duration": 20}
     what = sys.argv[1]
 
-    def pd(t, y, ref):
+    def mypd(t, y, ref):
         return (-36.0 * (y[0] - ref[0]) - 40.0 * (y[2] - ref[2]),
                 -36.0 * (y[1] - ref[1]) - 40.0 * (y[3] - ref[3]))
 
@@ -39,15 +43,15 @@ CHILD = textwrap.dedent(
                            "grid": [{"key": "controller.proposed.k21", "values": [6, 7, 8, 9]}]},
                           jobs=2, progress=False)
         elif what == "simulate-python":
-            helictl.simulate("paper-sim", controller=pd, set=slow)
+            helictl.simulate("paper-sim", controller=mypd, set=slow)
         elif what == "compare-python":
-            helictl.compare("paper-sim", controllers=[pd, "pd"], set=slow)
+            helictl.compare("paper-sim", controllers=[mypd, "pd"], set=slow)
         elif what == "sweep-python":
             helictl.sweep({"scenario": "paper-sim",
                            "set": ["sim.substeps=5000", "sim.duration=5"],
                            "controllers": ["pd"],
                            "grid": [{"key": "reference.omega", "values": [[1, 1], [2, 2]]}]},
-                          controller=lambda: pd, name="py", progress=False)
+                          controller=lambda: mypd, name="py", progress=False)
         print("finished", time.perf_counter() - t0, flush=True)
     except KeyboardInterrupt as e:
         print("interrupted", type(e).__module__, type(e).__name__, flush=True)
