@@ -169,9 +169,8 @@ fn number(item: &Bound<'_, PyAny>, i: usize) -> Result<Real, String> {
 /// `[u_1, u_2]` from what the object returned: any sequence or 1-D array of two numbers.
 /// (Finiteness is the control path's check, the same for every user's controller.)
 fn command(out: &Bound<'_, PyAny>) -> Result<[Real; 2], String> {
-    let wrong = |n: usize| {
-        format!("it returned {n} values; a command is two numbers [u_1, u_2] (V)")
-    };
+    let wrong =
+        |n: usize| format!("it returned {n} values; a command is two numbers [u_1, u_2] (V)");
     if let Ok(t) = out.cast::<PyTuple>() {
         if t.len() != 2 {
             return Err(wrong(t.len()));
@@ -209,17 +208,17 @@ fn general_command(out: &Bound<'_, PyAny>) -> Result<[Real; 2], String> {
             type_name(out)
         )
     };
-    if let Ok(Some(ndim)) = out.getattr_opt("ndim") {
-        if ndim.extract::<usize>().ok() != Some(1) {
-            let shape = out
-                .getattr("shape")
-                .and_then(|s| s.str().map(|s| s.to_string()))
-                .unwrap_or_else(|_| "?".into());
-            return Err(format!(
-                "it returned an array of shape {shape}; a command is two numbers [u_1, u_2] \
-                 (V), shape (2,)"
-            ));
-        }
+    if let Ok(Some(ndim)) = out.getattr_opt("ndim")
+        && ndim.extract::<usize>().ok() != Some(1)
+    {
+        let shape = out
+            .getattr("shape")
+            .and_then(|s| s.str().map(|s| s.to_string()))
+            .unwrap_or_else(|_| "?".into());
+        return Err(format!(
+            "it returned an array of shape {shape}; a command is two numbers [u_1, u_2] \
+             (V), shape (2,)"
+        ));
     }
     let n = out.len().map_err(|_| not_a_command())?;
     if n != 2 {

@@ -62,10 +62,10 @@ fn label(obj: &Bound<'_, PyAny>, name: Option<String>) -> PyResult<String> {
         return Ok(n);
     }
     for attr in ["name", "__name__"] {
-        if let Ok(Some(v)) = obj.getattr_opt(attr) {
-            if let Ok(s) = v.extract::<String>() {
-                return Ok(s);
-            }
+        if let Ok(Some(v)) = obj.getattr_opt(attr)
+            && let Ok(s) = v.extract::<String>()
+        {
+            return Ok(s);
         }
     }
     Ok(obj.get_type().name()?.to_string())
@@ -93,10 +93,10 @@ fn python_run<'py>(
     raised: &Raised,
 ) -> PyResult<Bound<'py, PyDict>> {
     let exception = raised.take();
-    if let Some((e, _)) = &exception {
-        if e.is_instance_of::<PyKeyboardInterrupt>(py) {
-            return Err(e.clone_ref(py));
-        }
+    if let Some((e, _)) = &exception
+        && e.is_instance_of::<PyKeyboardInterrupt>(py)
+    {
+        return Err(e.clone_ref(py));
     }
     let d = sim_dict(py, out.map_err(|e| to_py(py, e))?)?;
     if let Some((e, _)) = exception {
@@ -283,9 +283,12 @@ fn simulate<'py>(
     sim_dict(py, out)
 }
 
+/// The Python controllers of a comparison by name, each with the slot of its exceptions.
+type Slots = Vec<(String, Arc<Raised>)>;
+
 /// `compare`'s `controllers`: names, `(name, obj)` pairs and Python controllers (labelled
 /// by [`label`]), each Python one with the slot of its exceptions.
-fn picks(list: &[Bound<'_, PyAny>]) -> PyResult<(Vec<Pick>, Vec<(String, Arc<Raised>)>)> {
+fn picks(list: &[Bound<'_, PyAny>]) -> PyResult<(Vec<Pick>, Slots)> {
     let mut picks = Vec::with_capacity(list.len());
     let mut slots = Vec::new();
     for item in list {
@@ -301,7 +304,7 @@ fn picks(list: &[Bound<'_, PyAny>]) -> PyResult<(Vec<Pick>, Vec<(String, Arc<Rai
         };
         let raised = Raised::new();
         let obj = controller_object(&obj, "controllers")?;
-        picks.push(Pick::Entry(object_entry(&name, obj, &raised)));
+        picks.push(Pick::Entry(Box::new(object_entry(&name, obj, &raised))));
         slots.push((name, raised));
     }
     Ok((picks, slots))
@@ -747,7 +750,9 @@ fn sweep_python<'py>(
             interruptible(py, &stop, || run(&stop), |_| Ok(()))?
         }?;
         if let Some((e, _)) = raised.take() {
-            let why = ran.as_ref().map_or(String::new(), |(r, _)| r.message.clone());
+            let why = ran
+                .as_ref()
+                .map_or(String::new(), |(r, _)| r.message.clone());
             return Err(chained(py, e, format!("sweep run {id}: {why}")));
         }
         done += 1;

@@ -67,7 +67,7 @@ pub enum Pick {
     /// A `[[controller]]` of the scenario, by its name.
     Name(String),
     /// A controller the scenario cannot hold (a binding's object).
-    Entry(ControllerEntry),
+    Entry(Box<ControllerEntry>),
 }
 
 /// The scenario `helictl compare` runs, one case: every controller, or those named in
@@ -104,7 +104,7 @@ pub fn resolve_picks(
                     one.select_controller(n)?;
                     keep.extend(one.controllers);
                 }
-                Pick::Entry(e) => keep.push(e.clone()),
+                Pick::Entry(e) => keep.push((**e).clone()),
             }
         }
         let mut seen = std::collections::HashSet::new();
@@ -138,7 +138,12 @@ pub fn resolve_picks(
 /// --controller NAME` would write.
 pub fn one_controller(scenario: &Scenario, index: usize) -> Scenario {
     let mut one = scenario.clone();
-    one.controllers = scenario.controllers.get(index).cloned().into_iter().collect();
+    one.controllers = scenario
+        .controllers
+        .get(index)
+        .cloned()
+        .into_iter()
+        .collect();
     one
 }
 
