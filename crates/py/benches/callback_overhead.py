@@ -9,7 +9,9 @@ Times (best of 7) three things over the same number of samples n:
   C  helictl.simulate with the built-in PD (the loop's own work: plant, recording,
      metrics).
 and reports the overhead per call (A - B - C) / n: building the two fresh float64 arrays,
-the call, reading the command back, the signal check.
+the call, reading the command back, the signal check. A, B and C are timed one after the
+other in each of 9 rounds (so that a shared machine's load hits them alike) and the median
+round is reported, with the range.
 """
 
 from __future__ import annotations
@@ -28,13 +30,10 @@ def trivial(t, y, ref):
     return U
 
 
-def best(fn, reps=7):
-    times = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+def timed(fn):
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
 
 
 def main() -> None:
@@ -49,15 +48,22 @@ def main() -> None:
         for k in range(n):
             f(k * ts, y, r)
 
-    a = best(lambda: helictl.simulate("paper-sim", controller=trivial, set=s))
-    b = best(plain)
-    c = best(lambda: helictl.simulate("paper-sim", controller="pd", set=s))
-    per = (a - b - c) / n
-    print(f"samples n = {n}")
+    rounds = []
+    for _ in range(9):
+        a = timed(lambda: helictl.simulate("paper-sim", controller=trivial, set=s))
+        b = timed(plain)
+        c = timed(lambda: helictl.simulate("paper-sim", controller="pd", set=s))
+        rounds.append((a, b, c, (a - b - c) / n))
+    rounds.sort(key=lambda r: r[3])
+    a, b, c, per = rounds[len(rounds) // 2]
+    print(f"samples n = {n}; the median of {len(rounds)} rounds:")
     print(f"A simulate, Python controller : {a * 1e3:8.2f} ms  ({a / n * 1e9:6.0f} ns/sample)")
     print(f"B plain Python loop of calls  : {b * 1e3:8.2f} ms  ({b / n * 1e9:6.0f} ns/call)")
     print(f"C simulate, built-in pd       : {c * 1e3:8.2f} ms  ({c / n * 1e9:6.0f} ns/sample)")
-    print(f"overhead per call (A - B - C) / n = {per * 1e9:.0f} ns")
+    print(
+        f"overhead per call (A - B - C) / n = {per * 1e9:.0f} ns "
+        f"(rounds: {rounds[0][3] * 1e9:.0f} to {rounds[-1][3] * 1e9:.0f} ns)"
+    )
 
 
 if __name__ == "__main__":
