@@ -348,10 +348,16 @@ fn compare<'py>(
         let one = runs::one_controller(&s, i);
         let run = || engine::no_panic(|| runs::simulate_until(&one, &stop));
         let slot = slots.iter().find(|(n, _)| *n == s.controllers[i].name);
-        outs.push(match (&s.controllers[i].spec, slot) {
+        let d = match (&s.controllers[i].spec, slot) {
             (ControllerSpec::Custom(_), Some((_, raised))) => python_run(py, run(), raised)?,
             _ => sim_dict(py, interruptible(py, &stop, run, |_| Ok(()))??)?,
-        });
+        };
+        // a Python controller's exception ends the comparison (raised from it by the caller)
+        let raised = d.contains("exception")?;
+        outs.push(d);
+        if raised {
+            break;
+        }
     }
     Ok(outs)
 }

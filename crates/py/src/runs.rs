@@ -317,6 +317,42 @@ mod tests {
         assert!(resolve_compare(&src, Some(&bad), None, &[]).is_err());
     }
 
+    /// A user's controller that commands nothing.
+    struct Zero;
+
+    impl helictl_core::controller::Controller for Zero {
+        fn step(
+            &mut self,
+            _t: Real,
+            _y: &helictl_core::plant::State,
+            _r: &helictl_core::reference::RefSample,
+        ) -> helictl_core::Vec2 {
+            helictl_core::Vec2::zeros()
+        }
+        fn reset(&mut self) {}
+    }
+
+    #[test]
+    fn a_comparison_mixes_names_and_entries() {
+        let src = Source::from_text("paper-sim");
+        let zero = || {
+            Pick::Entry(Box::new(ControllerEntry::custom("zero", |_| {
+                Ok(Box::new(Zero))
+            })))
+        };
+        let picks = [Pick::Name("pd".into()), zero()];
+        let s = resolve_picks(&src, Some(&picks), None, &quick()).unwrap();
+        assert_eq!(s.controller_names(), ["pd", "zero"]);
+        let out = compare(&s, &AtomicBool::new(false)).unwrap();
+        let n = out[1].n;
+        assert!(out[1].columns[10 * n..12 * n].iter().all(|u| *u == 0.0));
+        assert_eq!(one_controller(&s, 1).controllers.len(), 1);
+        let twice = [zero(), Pick::Name("pd".into()), zero()];
+        let e = resolve_picks(&src, Some(&twice), None, &quick()).unwrap_err();
+        assert_eq!(e.field().as_deref(), Some("controllers"));
+        assert!(e.to_string().contains("`zero`"), "{e}");
+    }
+
     #[test]
     fn metrics_of_columns_are_the_summarys() {
         let s = resolve(&Source::from_text("paper-exp"), None, None, &quick()).unwrap();
