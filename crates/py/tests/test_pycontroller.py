@@ -301,3 +301,16 @@ def test_a_sweep_stops_at_an_exception():
         helictl.sweep(SWEEP, controller=PyPD, name="pd", progress=False)
     with pytest.raises(TypeError, match="factory"):
         helictl.sweep(SWEEP, controller=PyPD(), progress=False)
+
+
+def test_a_bad_command_in_a_sweep_or_comparison_is_an_incomplete_row():
+    def nan_later(t, y, ref):
+        return (0.0, 0.0) if t < 0.2 else (math.nan, 0.0)
+
+    df = helictl.sweep(SWEEP, controller=lambda: nan_later, name="nan", progress=False)
+    rows = df[df["controller"] == "nan"]
+    assert list(rows["status"]) == ["incomplete", "incomplete"]
+    assert all("`nan`" in m and "non-finite" in m for m in rows["message"]), list(rows["message"])
+    assert list(df[df["controller"] == "pd"]["status"]) == ["ok", "ok"]
+    table = helictl.compare("paper-sim", controllers=["pd", ("nan", nan_later)], set=QUICK)
+    assert list(table["success"]) == [True, False]
