@@ -11,9 +11,13 @@ line); this package only passes arguments in and hands the results to NumPy.
 - :func:`metrics` computes the summary metrics (SPEC §8) of any trace: a file, a
   DataFrame, arrays of a Python loop.
 - :func:`sweep` runs a grid / Monte Carlo sweep in parallel and returns a DataFrame.
+- Your own controller in Python (a callable ``f(t, y, ref)`` or an object with ``step``)
+  runs in helictl's loop: ``simulate(scenario, controller=obj)``, ``compare(scenario,
+  controllers=["pd", obj])``, ``sweep(file, controller=factory)``.
 - :func:`paper` runs ``helictl paper`` (figures and report).
 
-Long calls release the GIL, so threads (and Dask's threaded workers) run in parallel, and
+Long calls release the GIL (a Python controller's run holds it), so threads (and Dask's
+threaded workers) run in parallel, and
 a Ctrl-C stops them within a few milliseconds with a plain ``KeyboardInterrupt``.
 Errors: :class:`ScenarioError` (bad input, a ``ValueError`` with ``.field``) and
 :class:`RunError` (a run that could not be completed); both pickle.
