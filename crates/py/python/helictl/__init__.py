@@ -17,8 +17,8 @@ line); this package only passes arguments in and hands the results to NumPy.
 - :func:`paper` runs ``helictl paper`` (figures and report).
 
 Long calls release the GIL (a Python controller's run holds it), so threads (and Dask's
-threaded workers) run in parallel, and
-a Ctrl-C stops them within a few milliseconds with a plain ``KeyboardInterrupt``.
+threaded workers) run in parallel, and a Ctrl-C stops them within a few milliseconds with a
+plain ``KeyboardInterrupt``.
 Errors: :class:`ScenarioError` (bad input, a ``ValueError`` with ``.field``) and
 :class:`RunError` (a run that could not be completed); both pickle.
 """
