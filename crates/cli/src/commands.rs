@@ -206,8 +206,9 @@ fn default_out(s: &Scenario) -> PathBuf {
 }
 
 /// `helictl run`'s arguments.
-// The doc comments are clap's `--help` text, written for a terminal (`[[case]]`).
-#[allow(rustdoc::broken_intra_doc_links)]
+// The doc comments are clap's `--help` text, written for a terminal (`[[case]]`,
+// `<scenario>`), not rustdoc Markdown.
+#[allow(rustdoc::broken_intra_doc_links, rustdoc::invalid_html_tags)]
 #[derive(Debug, clap::Args)]
 pub struct RunArgs {
     /// Scenario file or preset name (see `helictl scenarios`).

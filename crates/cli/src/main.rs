@@ -1,21 +1,9 @@
 //! `helictl`: run, compare, sweep and plot 2-DOF helicopter control scenarios, and
 //! reproduce the paper's figures.
 
-mod commands;
-mod errors;
-mod fly_cmd;
-mod identify_cmd;
-mod identify_plot;
-mod metrics_cmd;
-mod outdir;
-mod output;
-mod paper_cmd;
-mod plot;
-mod plot_cmd;
-mod progress;
-mod sweep_cmd;
-mod tune_cmd;
-mod tune_plot;
+use helictl_commands::{
+    commands, fly_cmd, identify_cmd, metrics_cmd, output, paper_cmd, plot_cmd, sweep_cmd, tune_cmd,
+};
 
 use std::path::PathBuf;
 

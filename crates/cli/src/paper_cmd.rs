@@ -18,6 +18,7 @@ mod report;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use anyhow::{Context, anyhow};
@@ -67,6 +68,24 @@ pub struct PaperArgs {
     /// of running them.
     #[arg(long, value_name = "FILE_OR_DIR", num_args = 1.., requires = "readings")]
     pub merge: Vec<PathBuf>,
+}
+
+impl PaperArgs {
+    /// The arguments of `helictl paper --out OUT [--set S]… [--force]`, without the readings:
+    /// what the Python package's `helictl.paper` runs.
+    pub fn report(out: PathBuf, sets: Vec<String>, force: bool) -> PaperArgs {
+        PaperArgs {
+            out,
+            force,
+            sets,
+            readings: None,
+            readings_file: None,
+            jobs: None,
+            shard_index: None,
+            shard_count: None,
+            merge: Vec::new(),
+        }
+    }
 }
 
 /// File stem of the feasibility map's figure.
@@ -242,14 +261,13 @@ fn map_command(user_sets: &[String], sets: &[String]) -> String {
 }
 
 /// Runs the map (in parallel) and collects its cells.
-fn run_map(user_sets: &[String]) -> CliResult<FeasibilityMap> {
+fn run_map(user_sets: &[String], stop: &AtomicBool) -> CliResult<FeasibilityMap> {
     let (jobs, paper_counts, paper_cutoff) = map_jobs(user_sets)?;
     let cells: Vec<Cell> = jobs
         .par_iter()
         .map(|j| {
-            let r = run::run(&j.scenario, &j.scenario.controllers[0], None)
-                .with_context(|| format!("feasibility map run {}", j.sets.join(" ")))
-                .map_err(input)?;
+            let what = format!("feasibility map run {}", j.sets.join(" "));
+            let r = run_for_report(&j.scenario, &j.scenario.controllers[0], stop, &what)?;
             Ok(Cell::new(
                 j.start,
                 j.counts,
@@ -548,14 +566,42 @@ type Task<'a> = (&'a Loaded, &'a Job, String);
 /// Runs `helictl paper` (with `--readings`, also the claims over the readings).
 pub fn paper(a: &PaperArgs, quiet: bool) -> CliResult {
     match a.readings {
-        None => main_paper(a, quiet, None),
+        None => paper_until(a, quiet, &AtomicBool::new(false)),
         Some(n) => readings::command(a, n, quiet),
     }
 }
 
+/// `helictl paper` without the readings, abandoned once `stop` is set (every run looks at it
+/// after each sample): nothing is written then but the folder, and the error is
+/// [`CliError::Stopped`](crate::errors::CliError::Stopped). For a caller that can be
+/// interrupted, as the Python package is.
+pub fn paper_until(a: &PaperArgs, quiet: bool, stop: &AtomicBool) -> CliResult {
+    main_paper(a, quiet, None, stop)
+}
+
+/// Runs controller `entry` of `scenario` for the report, abandoned when `stop` is set.
+fn run_for_report(
+    scenario: &Scenario,
+    entry: &helictl_scenario::ControllerEntry,
+    stop: &AtomicBool,
+    what: &dyn std::fmt::Display,
+) -> CliResult<RunResult> {
+    let ran = run::run_until(scenario, entry, None, stop)
+        .with_context(|| what.to_string())
+        .map_err(input)?;
+    ran.ok_or_else(|| {
+        crate::errors::CliError::Stopped(anyhow!("helictl paper was interrupted at {what}"))
+    })
+}
+
 /// The runs, figures, tables and report of `helictl paper`, with the readings section when
 /// it is given.
-fn main_paper(a: &PaperArgs, quiet: bool, readings: Option<&report::ReadingsSection>) -> CliResult {
+fn main_paper(
+    a: &PaperArgs,
+    quiet: bool,
+    readings: Option<&report::ReadingsSection>,
+    stop: &AtomicBool,
+) -> CliResult {
     let start = Instant::now();
     let loaded: Vec<Loaded> = STUDIES
         .iter()
@@ -568,7 +614,7 @@ fn main_paper(a: &PaperArgs, quiet: bool, readings: Option<&report::ReadingsSect
 
     let _lock = crate::outdir::OutDir::claim(&a.out)?;
     refuse_other_outputs(&a.out, a.force)?;
-    let (results, map) = run_all(&tasks, &a.sets)?;
+    let (results, map) = run_all(&tasks, &a.sets, stop)?;
     let by_key: BTreeMap<&str, &RunResult> = tasks
         .iter()
         .map(|(_, _, k)| k.as_str())
@@ -633,23 +679,22 @@ fn main_paper(a: &PaperArgs, quiet: bool, readings: Option<&report::ReadingsSect
 
 /// Runs every task and, alongside, the feasibility map (claim 6a); the results in the
 /// tasks' order.
-fn run_all(tasks: &[Task], user_sets: &[String]) -> CliResult<(Vec<RunResult>, FeasibilityMap)> {
+fn run_all(
+    tasks: &[Task],
+    user_sets: &[String],
+    stop: &AtomicBool,
+) -> CliResult<(Vec<RunResult>, FeasibilityMap)> {
     let (results, map) = rayon::join(
         || {
             tasks
                 .par_iter()
                 .map(|(_, job, key)| {
-                    run::run(
-                        &job.scenario,
-                        &job.scenario.controllers[job.controller],
-                        None,
-                    )
-                    .with_context(|| format!("run {key}"))
-                    .map_err(input)
+                    let entry = &job.scenario.controllers[job.controller];
+                    run_for_report(&job.scenario, entry, stop, &format!("run {key}"))
                 })
                 .collect::<CliResult<Vec<RunResult>>>()
         },
-        || run_map(user_sets),
+        || run_map(user_sets, stop),
     );
     Ok((results?, map?))
 }

@@ -253,6 +253,32 @@ pub fn sim_output(scenario: &Scenario, result: run::RunResult) -> Result<SimOutp
     })
 }
 
+/// `helictl paper --out OUT [--set S]… [--force]` in this process: the runs, figures, tables
+/// and HTML report of the command line, bit for bit; abandoned once `stop` is set
+/// ([`BindError::Interrupted`]). Bad input (a `--set` that does not fit every scenario, a
+/// folder holding another output) is [`BindError::Scenario`] with the command line's message.
+pub fn paper(
+    out: &Path,
+    sets: &[String],
+    force: bool,
+    quiet: bool,
+    stop: &AtomicBool,
+) -> Result<(), BindError> {
+    use helictl_commands::errors::CliError;
+    let args =
+        helictl_commands::paper_cmd::PaperArgs::report(out.to_path_buf(), sets.to_vec(), force);
+    helictl_commands::paper_cmd::paper_until(&args, quiet, stop).map_err(|e| match e {
+        _ if stop.load(Ordering::Relaxed) => BindError::Interrupted,
+        CliError::Input(e) => BindError::Scenario {
+            field: None,
+            message: format!("{e:#}"),
+        },
+        CliError::Failed(e) | CliError::Stopped(e) => BindError::Run {
+            message: format!("{e:#}"),
+        },
+    })
+}
+
 /// A plant whose derivative the caller integrates: the true plant of a scenario (nominal
 /// parameters × `[true_plant]` scale, plus its disturbance) or a bare parameter set.
 #[derive(Debug, Clone)]

@@ -3,6 +3,7 @@
 //! (defined in `helictl/_errors.py` so that they pickle), and results handed to NumPy
 //! without copying. The public Python API is `helictl/__init__.py`.
 
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use numpy::ndarray::Array2;
@@ -770,6 +771,23 @@ fn sweep_python<'py>(
     sweep_columns(py, t)
 }
 
+/// `helictl paper --out OUT [--set S]… [--force]` in this process (the report as a library):
+/// releases the GIL while it runs; a Ctrl-C abandons it within a sample of every run in
+/// flight.
+#[pyfunction]
+#[pyo3(signature = (out, sets, force=false, quiet=true))]
+fn paper(
+    py: Python<'_>,
+    out: PathBuf,
+    sets: Vec<String>,
+    force: bool,
+    quiet: bool,
+) -> PyResult<()> {
+    let stop = AtomicBool::new(false);
+    let work = || engine::no_panic(|| engine::paper(&out, &sets, force, quiet, &stop));
+    interruptible(py, &stop, work, |_| Ok(()))?.map_err(|e| to_py(py, e))
+}
+
 /// The trace column names, in the order of `simulate`'s `data` rows.
 #[pyfunction]
 fn column_names() -> Vec<&'static str> {
@@ -802,6 +820,7 @@ fn _helictl(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(metrics, m)?)?;
     m.add_function(wrap_pyfunction!(metric_input_columns, m)?)?;
     m.add_function(wrap_pyfunction!(sweep, m)?)?;
+    m.add_function(wrap_pyfunction!(paper, m)?)?;
     m.add_function(wrap_pyfunction!(column_names, m)?)?;
     m.add_function(wrap_pyfunction!(presets, m)?)?;
     m.add_class::<PyPlant>()?;

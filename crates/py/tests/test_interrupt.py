@@ -42,6 +42,9 @@ CHILD = textwrap.dedent(
                            "controllers": ["proposed", "pd"],
                            "grid": [{"key": "controller.proposed.k21", "values": [6, 7, 8, 9]}]},
                           jobs=2, progress=False)
+        elif what == "paper":
+            import tempfile
+            helictl.paper(tempfile.mkdtemp(), set=["sim.substeps=2000"])
         elif what == "simulate-python":
             helictl.simulate("paper-sim", controller=mypd, set=slow)
         elif what == "compare-python":
@@ -61,7 +64,8 @@ CHILD = textwrap.dedent(
 
 @pytest.mark.skipif(sys.platform == "win32", reason="SIGINT to a child needs POSIX")
 @pytest.mark.parametrize(
-    "what", ["simulate", "compare", "sweep", "simulate-python", "compare-python", "sweep-python"]
+    "what",
+    ["simulate", "compare", "sweep", "paper", "simulate-python", "compare-python", "sweep-python"],
 )
 def test_sigint_raises_keyboard_interrupt_quickly(what):
     p = subprocess.Popen(

@@ -115,7 +115,12 @@ fn in_pool(a: &PaperArgs, n: u64, quiet: bool) -> CliResult {
     if !quiet {
         print!("{}", text::terminal(&summaries, plan.count));
     }
-    super::main_paper(a, quiet, Some(&section))
+    super::main_paper(
+        a,
+        quiet,
+        Some(&section),
+        &std::sync::atomic::AtomicBool::new(false),
+    )
 }
 
 /// Today's scenarios and the readings file checked against them.

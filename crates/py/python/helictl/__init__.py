@@ -27,8 +27,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
-import subprocess
 from pathlib import Path
 from typing import Any, Callable, Dict, Iterator, List, Mapping, Optional, Protocol, Sequence, Tuple, Union
 
@@ -498,49 +496,24 @@ def sweep(
     return pd.DataFrame(table, columns=names)
 
 
-def _helictl_executable() -> str:
-    """The ``helictl`` command-line program: ``$HELICTL_BIN``, a ``bin/helictl`` bundled
-    in this package, or ``helictl`` on PATH."""
-    env = os.environ.get("HELICTL_BIN")
-    if env:
-        return env
-    here = Path(__file__).resolve().parent
-    for name in ("helictl", "helictl.exe"):
-        bundled = here / "bin" / name
-        if bundled.is_file():
-            return str(bundled)
-    found = shutil.which("helictl")
-    if found:
-        return found
-    raise RunError(
-        "helictl.paper needs the helictl program (the figures are drawn by the command "
-        "line): build it with `cargo build --release --locked` and put target/release on "
-        "PATH, or set HELICTL_BIN to its path"
-    )
+def paper(
+    out: Union[str, "os.PathLike[str]"] = "out/paper",
+    set: Optional[Sequence[str]] = None,
+    quiet: bool = True,
+    force: bool = False,
+) -> Path:
+    """Reproduces the paper's figures and report (``helictl paper --out OUT``), in this
+    process: the runs, figures, tables and ``report.html`` are the command line's, bit for
+    bit, and no ``helictl`` program is needed.
 
-
-def paper(out: Union[str, "os.PathLike[str]"] = "out/paper", set: Optional[Sequence[str]] = None, quiet: bool = True) -> Path:
-    """Reproduces the paper's figures and report (``helictl paper --out OUT``).
-
-    The figures and the HTML report are drawn by the ``helictl`` program, so this runs it:
-    ``$HELICTL_BIN``, a ``bin/helictl`` bundled in the package, or ``helictl`` on PATH.
-    ``set`` is a list of ``"key.path=value"`` overrides applied to every scenario.
-    Returns the output directory.
+    ``set`` is a list of ``"key.path=value"`` overrides applied to every scenario; ``force``
+    replaces another run's or sweep's files found in ``out`` (without it such a folder is
+    refused, as on the command line). The GIL is released while it runs; a Ctrl-C stops it
+    with ``KeyboardInterrupt``. Returns the output directory.
 
     Raises:
-        ScenarioError: bad input (exit code 2), with the command line's message.
-        RunError: a run did not complete (exit code 1), or the program was not found.
+        ScenarioError: bad input (exit code 2 on the command line), with its message.
+        RunError: a run did not complete (exit code 1).
     """
-    exe = _helictl_executable()
-    args = [exe] + (["--quiet"] if quiet else []) + ["paper", "--out", os.fspath(out)]
-    for s in set or []:
-        args += ["--set", s]
-    proc = subprocess.run(args, capture_output=True, text=True)
-    if proc.returncode != 0:
-        msg = proc.stderr.strip()
-        if msg.startswith("error: "):
-            msg = msg[len("error: ") :]
-        if proc.returncode == 2:
-            raise ScenarioError(msg, None)
-        raise RunError(msg or f"helictl paper exited with code {proc.returncode}")
+    _helictl.paper(os.fspath(out), list(set or []), force, quiet)
     return Path(os.fspath(out))

@@ -199,5 +199,6 @@ def paper(
     out: Union[str, os.PathLike[str]] = "out/paper",
     set: Optional[Sequence[str]] = None,
     quiet: bool = True,
+    force: bool = False,
 ) -> Path:
-    """Runs helictl paper --out OUT."""
+    """Runs helictl paper --out OUT, in this process."""

@@ -13,6 +13,7 @@ __all__ = [
     "metrics",
     "metric_input_columns",
     "sweep",
+    "paper",
     "column_names",
     "presets",
     "Plant",
@@ -50,5 +51,6 @@ def sweep(
     controller: Optional[Callable[[], Any]] = None,
     name: Optional[str] = None,
 ) -> Tuple[List[str], List[Any], List[str]]: ...
+def paper(out: str, sets: List[str], force: bool = False, quiet: bool = True) -> None: ...
 def column_names() -> List[str]: ...
 def presets() -> List[Tuple[str, str]]: ...
