@@ -161,3 +161,54 @@ fn two_different_sweeps_into_one_folder_the_second_is_refused_and_forced_replace
         "traces of the other sweep left beside this one's"
     );
 }
+
+/// A failed run into a folder with an earlier run's files never leaves the two mixed: without
+/// `--force` nothing is touched; with it, the folder holds the failed run's files alone (its
+/// trace so far, its `summary.json` marked incomplete, its `scenario.toml`), and the earlier
+/// run's trace in another format is gone too.
+#[test]
+fn a_failed_run_leaves_its_own_files_never_beside_an_earlier_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o");
+    let o = out.to_str().unwrap();
+    let (code, err) = run(&[
+        "run",
+        "paper-sim",
+        "--set",
+        SHORT,
+        "--format",
+        "parquet",
+        "--out",
+        o,
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let diverging = "true_plant.disturbance={ kind = \"constant\", value = [1e308, 1e308] }";
+    let failing = [
+        "run",
+        "paper-sim",
+        "--set",
+        SHORT,
+        "--set",
+        diverging,
+        "--out",
+        o,
+    ];
+    let before = std::fs::read(out.join("trace.parquet")).unwrap();
+    let (code, err) = run(&failing);
+    assert_eq!(code, 2, "{err}");
+    assert_eq!(std::fs::read(out.join("trace.parquet")).unwrap(), before);
+    assert!(!out.join("trace.csv").exists());
+    let mut forced = failing.to_vec();
+    forced.push("--force");
+    let (code, err) = run(&forced);
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        !out.join("trace.parquet").exists(),
+        "the earlier run's trace stayed"
+    );
+    assert!(out.join("trace.csv").is_file());
+    let summary: serde_json::Value =
+        serde_json::from_str(&read(&out.join("summary.json"))).unwrap();
+    assert_eq!(summary["complete"], false);
+    assert!(read(&out.join("scenario.toml")).contains("kind = \"constant\""));
+}
