@@ -297,3 +297,66 @@ fn plot_and_identify_refuse_a_1_gb_sparse_file_at_once_and_a_reversed_trace() {
         );
     }
 }
+
+/// A full disk (here a file-size limit, SIGXFSZ ignored: the write fails with EFBIG as with
+/// ENOSPC): the run fails (exit 1) with a message that names the file and gives the OS error
+/// once, for the streamed CSV, a Parquet trace, a comparison's and a sweep's traces.
+#[test]
+fn a_write_that_fails_names_the_file_and_the_os_error_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    let cases: [Vec<String>; 4] = [
+        vec!["run".into(), "paper-sim".into(), "--out".into(), d("run")],
+        vec![
+            "run".into(),
+            "paper-sim".into(),
+            "--format".into(),
+            "parquet".into(),
+            "--out".into(),
+            d("pq"),
+        ],
+        vec![
+            "compare".into(),
+            "paper-sim".into(),
+            "--out".into(),
+            d("cmp"),
+        ],
+        vec![
+            "sweep".into(),
+            concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../../sweeps/fixed-time-ic.toml"
+            )
+            .into(),
+            "--keep-traces".into(),
+            "--jobs".into(),
+            "1".into(),
+            "--out".into(),
+            d("sw"),
+        ],
+    ];
+    for args in cases {
+        let mut c = helictl_process();
+        c.args(&args).arg("-q");
+        // SAFETY: signal(2) and setrlimit(2) are async-signal-safe; they change only this child.
+        unsafe {
+            std::os::unix::process::CommandExt::pre_exec(&mut c, || {
+                libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+                let lim = libc::rlimit {
+                    rlim_cur: 200_000,
+                    rlim_max: 200_000,
+                };
+                libc::setrlimit(libc::RLIMIT_FSIZE, &lim);
+                Ok(())
+            });
+        }
+        let out = c.output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
+        assert!(
+            err.contains("writing ") && err.contains("trace"),
+            "{args:?}: {err}"
+        );
+        assert_eq!(err.matches("os error").count(), 1, "{args:?}: {err}");
+    }
+}

@@ -38,12 +38,19 @@ pub enum CsvError {
         /// The offending cell text.
         value: String,
     },
-    /// The underlying reader or writer failed.
-    #[error("trace.csv I/O error: {0}")]
-    Io(#[from] std::io::Error),
+    /// The underlying reader or writer failed. (The OS error is the message, not a
+    /// source: the caller names the file, and the OS text is printed once.)
+    #[error("{0}")]
+    Io(std::io::Error),
     /// The file is not well-formed CSV (e.g. a row with the wrong number of fields).
     #[error("trace.csv is not valid CSV: {0}")]
     Csv(csv::Error),
+}
+
+impl From<std::io::Error> for CsvError {
+    fn from(e: std::io::Error) -> Self {
+        CsvError::Io(e)
+    }
 }
 
 impl From<csv::Error> for CsvError {

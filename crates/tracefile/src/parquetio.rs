@@ -71,9 +71,16 @@ pub enum ParquetError {
         /// Columns in the header.
         columns: usize,
     },
-    /// The underlying reader or writer failed.
-    #[error("I/O error: {0}")]
-    Io(#[from] std::io::Error),
+    /// The underlying reader or writer failed. (The OS error is the message, not a
+    /// source: the caller names the file, and the OS text is printed once.)
+    #[error("{0}")]
+    Io(std::io::Error),
+}
+
+impl From<std::io::Error> for ParquetError {
+    fn from(e: std::io::Error) -> Self {
+        ParquetError::Io(e)
+    }
 }
 
 fn properties() -> Result<WriterPropertiesPtr, ParquetError> {
