@@ -455,14 +455,14 @@ int32_t helictl_controller_from_params(const struct HelictlParams *params, struc
  * `measurement` = `[θ, ψ, θ̇, ψ̇]` (4 doubles); `reference` = NULL for the scenario's
  * reference at `t`, or `[q_d(2), q̇_d(2), q̈_d(2), q⃛_d(2)]` (8 doubles). Writes the
  * commanded voltages `u_cmd` (2 doubles) and the applied voltages
- * `u_applied = clamp(Q(clamp(u_cmd)))` (2 doubles; either output may be NULL). The
+ * `v_app = clamp(Q(clamp(u_cmd)))` (2 doubles; either output may be NULL). The
  * adaptive states advance by one sample period. A non-finite command is
  * `HELICTL_ERR_RUN` (nothing is written).
  *
  * # Safety
  * `controller` NULL or a live handle; the arrays NULL or of the stated lengths.
  */
-int32_t helictl_controller_step(struct HelictlController *controller, double t, const double *measurement, const double *reference, double *u_cmd, double *u_applied);
+int32_t helictl_controller_step(struct HelictlController *controller, double t, const double *measurement, const double *reference, double *u_cmd, double *v_app);
 
 /**
  * Writes the scenario's reference at `t` to `reference` (8 doubles:

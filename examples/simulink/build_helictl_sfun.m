@@ -24,7 +24,7 @@ def.TargetLibFiles = {lib};
 % Parameters: p1 = scenario name or path (uint8 codes), p2 = controller name (uint8 codes,
 % empty for the scenario's first). Inputs: u1 = t (from a Clock block), u2 = measurement
 % [theta psi theta_dot psi_dot], u3 = reference [q_d q_d' q_d'' q_d'''] (8), u4 = use u3
-% (0 or 1). Outputs: y1 = u_cmd (2), y2 = u_applied (2). work1 holds the handle (PWork).
+% (0 or 1). Outputs: y1 = u_cmd (2), y2 = v_app (2). work1 holds the handle (PWork).
 def.StartFcnSpec     = ['void helictl_sfun_start(void **work1, uint8 p1[], ' ...
                         'int32 size(p1, 1), uint8 p2[], int32 size(p2, 1))'];
 def.OutputFcnSpec    = ['void helictl_sfun_output(void *work1, double u1, double u2[4], ' ...

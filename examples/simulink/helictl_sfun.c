@@ -40,14 +40,14 @@ void helictl_sfun_start(void **work, const uint8_t *scenario, int32_t n_scenario
 
 void helictl_sfun_output(void *work, double t, const double *measurement,
                          const double *reference, double use_reference, double *u_cmd,
-                         double *u_applied) {
+                         double *v_app) {
     HelictlController *c = (HelictlController *)work;
     int32_t s = helictl_controller_step(c, t, measurement, use_reference != 0.0 ? reference : NULL,
-                                        u_cmd, u_applied);
+                                        u_cmd, v_app);
     if (s != HELICTL_OK) {
         /* Safe output on any failure (no handle, non-finite measurement): motors off. */
         u_cmd[0] = u_cmd[1] = 0.0;
-        u_applied[0] = u_applied[1] = 0.0;
+        v_app[0] = v_app[1] = 0.0;
     }
 }
 

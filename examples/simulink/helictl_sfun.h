@@ -18,10 +18,10 @@ void helictl_sfun_start(void **work, const uint8_t *scenario, int32_t n_scenario
 
 /* Output: one control step at time t with the measurement [theta, psi, theta_dot, psi_dot]
  * and, when use_reference != 0, the reference [q_d(2), q_d'(2), q_d''(2), q_d'''(2)]
- * (else the scenario's). Writes u_cmd[2] and u_applied[2] (zeros when the step fails). */
+ * (else the scenario's). Writes u_cmd[2] and v_app[2] (zeros when the step fails). */
 void helictl_sfun_output(void *work, double t, const double *measurement,
                          const double *reference, double use_reference, double *u_cmd,
-                         double *u_applied);
+                         double *v_app);
 
 /* Terminate: frees the handle. */
 void helictl_sfun_terminate(void *work);

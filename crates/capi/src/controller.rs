@@ -111,7 +111,7 @@ pub unsafe extern "C" fn helictl_controller_from_params(
 /// `measurement` = `[θ, ψ, θ̇, ψ̇]` (4 doubles); `reference` = NULL for the scenario's
 /// reference at `t`, or `[q_d(2), q̇_d(2), q̈_d(2), q⃛_d(2)]` (8 doubles). Writes the
 /// commanded voltages `u_cmd` (2 doubles) and the applied voltages
-/// `u_applied = clamp(Q(clamp(u_cmd)))` (2 doubles; either output may be NULL). The
+/// `v_app = clamp(Q(clamp(u_cmd)))` (2 doubles; either output may be NULL). The
 /// adaptive states advance by one sample period. A non-finite command is
 /// `HELICTL_ERR_RUN` (nothing is written).
 ///
@@ -124,7 +124,7 @@ pub unsafe extern "C" fn helictl_controller_step(
     measurement: *const f64,
     reference: *const f64,
     u_cmd: *mut f64,
-    u_applied: *mut f64,
+    v_app: *mut f64,
 ) -> i32 {
     boundary!(status [mut controller, measurement] {
         // SAFETY: checked non-NULL; 4 doubles (the documented contract).
@@ -150,7 +150,7 @@ pub unsafe extern "C" fn helictl_controller_step(
         // SAFETY: NULL or room for 2 doubles each (the documented contract).
         unsafe {
             write_opt(u_cmd, &u);
-            write_opt(u_applied, &v);
+            write_opt(v_app, &v);
         }
         Ok(())
     })

@@ -54,7 +54,7 @@ const OPTIONAL: [(&str, &str); 12] = [
     ("helictl_controller_from_toml", "overrides"),
     ("helictl_controller_step", "reference"),
     ("helictl_controller_step", "u_cmd"),
-    ("helictl_controller_step", "u_applied"),
+    ("helictl_controller_step", "v_app"),
     ("helictl_plant_new", "overrides"),
     ("helictl_simulate_samples", "controller"),
     ("helictl_simulate_samples", "overrides"),

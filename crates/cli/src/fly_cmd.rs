@@ -24,7 +24,7 @@ use helictl_rig::sim_rig::{LockstepRig, SimRig};
 use helictl_rig::udp::{Terms, UdpRig};
 use helictl_scenario::Scenario;
 use helictl_sim::run::{self, Summary};
-use helictl_sim::simulation::RunReport;
+use helictl_sim::simulation::LoopReport;
 use serde::Serialize;
 
 use crate::commands::{self, Job};
@@ -456,7 +456,7 @@ fn summarize(
             .map(|r| r.sample)
             .collect(),
     };
-    let report = RunReport {
+    let report = LoopReport {
         termination: outcome.reason.clone(),
         samples: outcome.controlled_rows,
         wall_time: outcome.wall_time,

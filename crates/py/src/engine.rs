@@ -349,7 +349,7 @@ pub struct StepOutput {
     /// `u_cmd` (V), before the actuator chain.
     pub u_cmd: [Real; 2],
     /// `v_app = clamp(Q(clamp(u_cmd)))` (V), the voltages to apply.
-    pub u_applied: [Real; 2],
+    pub v_app: [Real; 2],
     /// The reference sample used.
     pub reference: RefSample,
 }
@@ -392,7 +392,7 @@ impl Controller {
             })?;
         Ok(StepOutput {
             u_cmd: step.u_cmd(),
-            u_applied: step.v_app(),
+            v_app: step.v_app(),
             reference: *step.reference(),
         })
     }
@@ -671,7 +671,7 @@ mod tests {
                 [out.columns[10 * n + k], out.columns[11 * n + k]]
             );
             assert_eq!(
-                step.u_applied,
+                step.v_app,
                 [out.columns[12 * n + k], out.columns[13 * n + k]]
             );
         }
@@ -680,7 +680,7 @@ mod tests {
         let again = c.step(0.0, &x0, None).unwrap();
         assert_eq!(again.u_cmd, [out.columns[10 * n], out.columns[11 * n]]);
         let p = Plant::of_scenario(&s);
-        let d = p.derivative(0.0, &x0, &again.u_applied);
+        let d = p.derivative(0.0, &x0, &again.v_app);
         assert_eq!(d[0], x0[2]);
         let bad = Plant::params(
             [("m".to_string(), Value::Float(-1.0))]
@@ -715,7 +715,7 @@ mod tests {
             let cmd = [out.columns[10 * n + k], out.columns[11 * n + k]];
             let applied = [out.columns[12 * n + k], out.columns[13 * n + k]];
             assert_eq!(step.u_cmd, cmd, "sample {k}");
-            assert_eq!(step.u_applied, applied, "sample {k}");
+            assert_eq!(step.v_app, applied, "sample {k}");
         }
     }
 

@@ -201,7 +201,7 @@ fn vec_n<const N: usize>(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<[f64; N
     })
 }
 
-/// `(u_cmd, u_applied)` of a controller step.
+/// `(u_cmd, v_app)` of a controller step.
 type Pair<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
 
 /// A float64 array of `v` (NumPy's C API is fetched at import, see `interrupt`).
@@ -520,7 +520,7 @@ impl PyPlant {
 
 /// One controller of a scenario behind the control path `simulate` uses (reference,
 /// controller, quantizer and saturation): `Controller("paper-sim", controller="pd")`.
-/// `step(t, measurement)` returns `(u_cmd, u_applied)`; call it once per sample period, at
+/// `step(t, measurement)` returns `(u_cmd, v_app)`; call it once per sample period, at
 /// `t = k·Ts`, with the measured `[θ, ψ, θ̇, ψ̇]`.
 #[pyclass(module = "helictl", name = "Controller")]
 struct PyController {
@@ -593,7 +593,7 @@ impl PyController {
         let mut guard = self.c();
         let inner = &mut *guard;
         let out = engine::no_panic(|| inner.step(t, &y, r.as_ref())).map_err(|e| to_py(py, e))?;
-        Ok((array(py, &out.u_cmd), array(py, &out.u_applied)))
+        Ok((array(py, &out.u_cmd), array(py, &out.v_app)))
     }
 
     /// The scenario's sensor model applied to the true state `x` (the identity for an ideal

@@ -8,7 +8,7 @@ use helictl_core::controller::ControllerParams;
 use serde::Serialize;
 
 use crate::metrics::{self, Metrics, MetricsConfig};
-use crate::simulation::{Observer, Observers, Recorder, RunReport, Simulation, Termination};
+use crate::simulation::{LoopReport, Observer, Observers, Recorder, Simulation, Termination};
 use helictl_control::path::{CommandStage, StageChanges, Unchanged};
 use helictl_control::trace::Trace;
 use helictl_scenario::{ControllerEntry, Scenario, ScenarioError};
@@ -142,7 +142,7 @@ pub fn summarize(
     scenario: &Scenario,
     entry: &ControllerEntry,
     trace: &Trace,
-    report: &RunReport,
+    report: &LoopReport,
 ) -> Summary {
     let m = metrics::compute(trace, &metrics_config(scenario));
     let fixed_time_bound = match entry.params() {

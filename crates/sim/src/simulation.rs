@@ -113,9 +113,12 @@ impl Observer for Observers<'_> {
     }
 }
 
-/// What a finished run reports besides its samples.
+/// What the loop reports when it has ended, besides its samples: how it ended and its
+/// counters. [`run::summarize`](crate::run::summarize) turns it and the trace into the
+/// run's [`Summary`](crate::run::Summary) (`summary.json`); a
+/// [`RunResult`](crate::run::RunResult) is that summary with the trace.
 #[derive(Debug, Clone, PartialEq)]
-pub struct RunReport {
+pub struct LoopReport {
     /// Why it ended.
     pub termination: Termination,
     /// Samples computed.
@@ -264,7 +267,7 @@ impl Simulation {
 
     /// Runs the loop of the module docs to its end, [`step`](Self::step) by step, feeding
     /// `observer`.
-    pub fn run(&mut self, observer: &mut dyn Observer) -> RunReport {
+    pub fn run(&mut self, observer: &mut dyn Observer) -> LoopReport {
         let never = AtomicBool::new(false);
         self.run_until(observer, &never)
             .expect("`never` is never set")
@@ -278,7 +281,7 @@ impl Simulation {
         &mut self,
         observer: &mut dyn Observer,
         stop: &AtomicBool,
-    ) -> Option<RunReport> {
+    ) -> Option<LoopReport> {
         self.run_staged(observer, stop, &mut Unchanged)
     }
 
@@ -289,7 +292,7 @@ impl Simulation {
         observer: &mut dyn Observer,
         stop: &AtomicBool,
         stage: &mut dyn CommandStage,
-    ) -> Option<RunReport> {
+    ) -> Option<LoopReport> {
         let start = Instant::now();
         while let Some(sample) = self.step_with(stage) {
             observer.on_sample(self.cursor.k - 1, &sample);
@@ -301,7 +304,7 @@ impl Simulation {
         observer.on_finish(&termination);
         let now = self.control.actuator.switches();
         let first = self.cursor.first_switches.unwrap_or(now);
-        Some(RunReport {
+        Some(LoopReport {
             termination,
             samples: self.cursor.k,
             wall_time: start.elapsed().as_secs_f64(),

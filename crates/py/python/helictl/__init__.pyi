@@ -134,7 +134,7 @@ class Controller:
         measurement: npt.ArrayLike,
         reference: Optional[Sequence[npt.ArrayLike]] = None,
     ) -> Tuple[FloatArray, FloatArray]:
-        """(u_cmd, u_applied) for the measurement [θ, ψ, θ̇, ψ̇] at time t."""
+        """(u_cmd, v_app) for the measurement [θ, ψ, θ̇, ψ̇] at time t."""
     def measure(self, x: npt.ArrayLike) -> FloatArray:
         """The scenario's sensor model applied to the true state."""
     def reset(self) -> None:
