@@ -370,3 +370,69 @@ fn a_failing_step_or_a_nan_command_ends_the_run_as_a_failure() {
         assert!(summary.contains("\"reason\": \"controller\""), "{summary}");
     }
 }
+
+/// A plugin is tuned like a built-in (`--param params.kp[0]=…` reaches its params) and flies
+/// like one: through the in-process lockstep rig a plugin PD's flight equals the built-in
+/// PD's on every command column, and both complete.
+#[test]
+fn tune_and_fly_take_a_plugin_as_they_take_a_built_in() {
+    let tmp = tempfile::tempdir().unwrap();
+    cc(tmp.path(), "mypd", &example("mypd.c"));
+    let s = scenario(tmp.path(), "s.toml", MY_PD);
+    let s = s.to_str().unwrap();
+    let tuned = tmp.path().join("tune");
+    let o = run(&[
+        "tune",
+        s,
+        "--controller",
+        "my-pd",
+        "--param",
+        "params.kp[0]=10..80",
+        "--generations",
+        "2",
+        "--set",
+        "sim.duration=0.3",
+        "--jobs",
+        "1",
+        "-q",
+        "--out",
+        tuned.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "tune: {}", stderr(&o));
+    let best = std::fs::read_to_string(tuned.join("best.toml")).unwrap();
+    assert!(
+        best.contains("\"controller.my-pd.params.kp\" = ["),
+        "{best}"
+    );
+    let fly = |c: &str| {
+        let out = tmp.path().join(format!("fly-{c}"));
+        let o = run(&[
+            "fly",
+            s,
+            "--controller",
+            c,
+            "--rig",
+            "sim:lockstep",
+            "--duration",
+            "0.5",
+            "-q",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "fly {c}: {}", stderr(&o));
+        out
+    };
+    let (plugin, built_in) = (trace_rows(&fly("my-pd")), trace_rows(&fly("pd")));
+    assert!(plugin.len() > 500, "{} rows", plugin.len());
+    assert_eq!(plugin.len(), built_in.len());
+    let h = &plugin[0];
+    let cols: Vec<usize> = ["u1", "u2", "qu1", "qu2", "theta", "psi"]
+        .iter()
+        .map(|n| h.iter().position(|c| c == n).unwrap())
+        .collect();
+    for (k, (a, b)) in plugin.iter().zip(&built_in).enumerate().skip(1) {
+        for &j in &cols {
+            assert_eq!(a[j], b[j], "row {k}, column {}", h[j]);
+        }
+    }
+}
