@@ -1,9 +1,11 @@
-//! `helictl paper` end to end, on one shortened invocation (every scenario run for 4 s):
-//! figures, run folders, metrics, claims against metrics, and a self-contained report.
+//! `helictl paper` end to end, on one shortened invocation (every scenario run for 4 s) that
+//! every test here reads: figures, run folders, metrics, claims against metrics, the
+//! feasibility map, and a self-contained report.
 
 use std::collections::BTreeMap;
 use std::fs;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
 
 use helictl_testkit::helictl;
 use serde_json::Value;
@@ -97,18 +99,39 @@ fn external_url_check_accepts_only_namespaces() {
     assert_eq!(external_urls("see http://example.org").len(), 1);
 }
 
-#[test]
-fn paper_reproduces_figures_metrics_claims_and_report() {
-    let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("paper");
-    let done = helictl()
-        .args(["paper", "--set", "sim.duration=4", "--out"])
-        .arg(&out)
-        .assert()
-        .success();
-    let stdout = String::from_utf8_lossy(&done.get_output().stdout).into_owned();
-    assert!(stdout.contains("paper's claim — measured"), "{stdout}");
+/// The one `helictl paper --set sim.duration=4` every test reads: its folder and stdout.
+struct Paper {
+    _tmp: tempfile::TempDir,
+    out: PathBuf,
+    stdout: String,
+}
 
+/// The shared report, made on first use.
+fn paper() -> &'static Paper {
+    static PAPER: OnceLock<Paper> = OnceLock::new();
+    PAPER.get_or_init(|| {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("paper");
+        let done = helictl()
+            .args(["paper", "--set", "sim.duration=4", "--out"])
+            .arg(&out)
+            .assert()
+            .success();
+        let stdout = String::from_utf8_lossy(&done.get_output().stdout).into_owned();
+        Paper {
+            _tmp: tmp,
+            out,
+            stdout,
+        }
+    })
+}
+
+/// Each figure as PNG (at least 1600×1200) and one closed SVG; the claims table printed.
+#[test]
+fn every_figure_is_a_png_and_an_svg() {
+    let out = &paper().out;
+    let stdout = &paper().stdout;
+    assert!(stdout.contains("paper's claim — measured"), "{stdout}");
     // Figures: PNG and SVG of each.
     for stem in FIGURES {
         let (w, h) = png_size(&out.join(format!("{stem}.png")));
@@ -125,8 +148,12 @@ fn paper_reproduces_figures_metrics_claims_and_report() {
         );
         assert_eq!(svg.matches("<svg").count(), 1, "{stem}.svg");
     }
+}
 
-    // metrics.json: one row per run, equal to the run's own summary.json.
+/// metrics.json: one row per run, equal to the run's own summary.json.
+#[test]
+fn metrics_json_has_one_row_per_run_equal_to_its_summary() {
+    let out = &paper().out;
     let metrics = json(&out.join("metrics.json"));
     let rows = metrics.as_array().unwrap();
     let by_run: BTreeMap<&str, &Value> = rows
@@ -183,7 +210,14 @@ fn paper_reproduces_figures_metrics_claims_and_report() {
     let toml =
         fs::read_to_string(out.join("runs/paper-sim-logarithmic/proposed/scenario.toml")).unwrap();
     assert!(toml.contains("logarithmic"), "{toml}");
+}
 
+/// metrics.csv: the rows and columns of metrics.json.
+#[test]
+fn metrics_csv_has_the_rows_and_columns_of_metrics_json() {
+    let out = &paper().out;
+    let metrics = json(&out.join("metrics.json"));
+    let rows = metrics.as_array().unwrap();
     // metrics.csv: the same rows and columns.
     let mut csv = csv::Reader::from_path(out.join("metrics.csv")).unwrap();
     let header: Vec<String> = csv.headers().unwrap().iter().map(str::to_string).collect();
@@ -205,7 +239,20 @@ fn paper_reproduces_figures_metrics_claims_and_report() {
         );
         assert_eq!(&rec[col("violations")], row["violations"].to_string());
     }
+}
 
+/// claims.json: every number read from a run equals metrics.json; verdicts follow the rules.
+#[test]
+fn claims_read_the_metrics_and_follow_their_rules() {
+    let stdout = &paper().stdout;
+    let out = &paper().out;
+    let metrics = json(&out.join("metrics.json"));
+    let rows = metrics.as_array().unwrap();
+    let by_run: BTreeMap<&str, &Value> = rows
+        .iter()
+        .map(|r| (r["run"].as_str().unwrap(), r))
+        .collect();
+    let html = fs::read_to_string(out.join("report.html")).unwrap();
     // claims.json: every number read from a run equals metrics.json; verdicts follow the rules.
     let claims = json(&out.join("claims.json"));
     let claims = claims.as_array().unwrap();
@@ -234,7 +281,6 @@ fn paper_reproduces_figures_metrics_claims_and_report() {
         .chain(feasibility["ideal"].as_array().unwrap())
         .map(|c| (c["id"].as_str().unwrap(), c))
         .collect();
-    let html = fs::read_to_string(out.join("report.html")).unwrap();
     let markdown = fs::read_to_string(out.join("claims.md")).unwrap();
     for c in claims {
         let id = c["id"].as_str().unwrap();
@@ -361,7 +407,13 @@ fn paper_reproduces_figures_metrics_claims_and_report() {
         assert_eq!(holds, expected, "claim {id}: {measured}");
         assert!(html.contains(&format!("<b>{verdict}</b>")));
     }
+}
 
+/// report.html: self-contained, every figure inlined, every run in a table.
+#[test]
+fn the_report_is_self_contained_with_every_figure_and_run() {
+    let out = &paper().out;
+    let html = fs::read_to_string(out.join("report.html")).unwrap();
     // report.html: self-contained, every figure inlined.
     assert!(html.starts_with("<!DOCTYPE html>"));
     assert!(html.trim_end().ends_with("</html>"));
@@ -407,12 +459,7 @@ fn paper_reproduces_figures_metrics_claims_and_report() {
 #[test]
 fn feasibility_map_cells_equal_separate_runs() {
     let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("paper");
-    helictl()
-        .args(["paper", "--set", "sim.duration=2", "--out"])
-        .arg(&out)
-        .assert()
-        .success();
+    let out = &paper().out;
     let map = json(&out.join("feasibility.json"));
     let grid = map["cells"].as_array().unwrap();
     let ideal = map["ideal"].as_array().unwrap();
@@ -436,7 +483,7 @@ fn feasibility_map_cells_equal_separate_runs() {
         let dir = tmp.path().join(format!("cell{k}"));
         let mut cmd = helictl();
         cmd.args(["run", "paper-exp", "--controller", "proposed"]);
-        cmd.args(["--set", "sim.duration=2"]);
+        cmd.args(["--set", "sim.duration=4"]);
         for s in cell["sets"].as_array().unwrap() {
             cmd.args(["--set", s.as_str().unwrap()]);
         }
@@ -460,7 +507,7 @@ fn feasibility_map_cells_equal_separate_runs() {
         // The command it prints is the one just run.
         let command = cell["command"].as_str().unwrap();
         assert!(
-            command.starts_with("helictl run paper-exp --controller proposed --set sim.duration=2"),
+            command.starts_with("helictl run paper-exp --controller proposed --set sim.duration=4"),
             "{command}"
         );
         for s in cell["sets"].as_array().unwrap() {
