@@ -153,6 +153,11 @@ pub fn schema(ch: &Channel) -> Value {
     })
 }
 
+/// The text of [`schema`] as the MCAP file and the live stream carry it.
+pub fn schema_text(ch: &Channel) -> String {
+    schema(ch).to_string()
+}
+
 /// The JSON message of `ch` for the row `cols` (`Sample::columns()`): `{"t": …, field: …}`.
 pub fn message(ch: &Channel, cols: &[Real]) -> Vec<u8> {
     let mut out = Vec::with_capacity(24 * (ch.fields.len() + 1));
@@ -202,8 +207,7 @@ pub fn write_trace<W: Write + ?Sized>(
         let n = if diagnostics { 6 } else { 5 };
         let mut ids = Vec::with_capacity(n);
         for ch in &CHANNELS[..n] {
-            let schema = serde_json::to_vec(&schema(ch)).expect("a schema is JSON");
-            let sid = out.add_schema(ch.schema, SCHEMA_ENCODING, &schema)?;
+            let sid = out.add_schema(ch.schema, SCHEMA_ENCODING, schema_text(ch).as_bytes())?;
             ids.push(out.add_channel(sid, ch.topic, MESSAGE_ENCODING, &BTreeMap::new())?);
         }
         out.write_metadata(&mcap::records::Metadata {

@@ -1,0 +1,214 @@
+//! Live telemetry of a flight (`helictl fly --live ADDR`) over the Foxglove WebSocket
+//! protocol v1: the channels of the MCAP trace ([`helictl_tracefile::mcapio::CHANNELS`]),
+//! with the same schemas and the same JSON messages, time-stamped with the sample time.
+//!
+//! The real-time loop's side is a [`LiveSink`]: a [`RowSink`] that keeps every n-th row
+//! (the decimation of `--live-rate`) and hands it with `try_send` to a bounded channel
+//! allocated once; a row that finds the channel full is dropped and counted. A publisher
+//! thread encodes the rows and gives the messages to the [`Hub`] (the WebSocket server,
+//! [`hub`]), whose clients each have a bounded queue of their own. Nothing a viewer does,
+//! connecting late, reading slowly or going away, reaches the loop.
+//!
+//! The stream lives above the runtime: helictl-rig knows only its [`RowSink`] trait.
+
+#![warn(missing_docs)]
+
+pub mod hub;
+
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
+use std::thread::JoinHandle;
+
+use helictl_core::Real;
+use helictl_rig::runtime::{FlightRow, RowSink};
+use helictl_tracefile::mcapio::{self, CHANNELS};
+use serde::Serialize;
+
+pub use hub::{ChannelSpec, Hub, HubConfig, HubStats, SUBPROTOCOL};
+
+/// The live stream's default rate (Hz, `--live-rate`).
+pub const DEFAULT_RATE_HZ: Real = 100.0;
+
+/// The channels of a flight's stream, in the order of their advertised ids (1, 2, …):
+/// those of the MCAP trace, with its schemas.
+pub fn flight_channels() -> Vec<ChannelSpec> {
+    CHANNELS
+        .iter()
+        .map(|c| ChannelSpec {
+            topic: c.topic.into(),
+            schema_name: c.schema.into(),
+            schema: mcapio::schema_text(c),
+        })
+        .collect()
+}
+
+/// Every how many rows one is streamed to reach at most `rate_hz` from rows every
+/// `sample_period` s: 1 (every row) for a rate at or above the sample rate.
+pub fn decimation(sample_period: Real, rate_hz: Real) -> u64 {
+    let every = (1.0 / (sample_period * rate_hz) - 1e-9).ceil();
+    if every.is_finite() && every >= 1.0 {
+        every.min(u64::MAX as Real) as u64
+    } else {
+        1
+    }
+}
+
+/// `summary.json` → `live` of a flight streamed live.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LiveReport {
+    /// The address the stream was served on (`ws://` + this).
+    pub address: String,
+    /// Every how many rows one was streamed.
+    pub every: u64,
+    /// The stream's rate (Hz): the sample rate over `every`.
+    pub rate_hz: Real,
+    /// Rows the loop handed to the stream (after decimation).
+    pub rows_streamed: u64,
+    /// Rows dropped because the publisher was behind (its queue was full).
+    pub rows_dropped: u64,
+    /// The WebSocket server's counters (clients, messages sent and dropped).
+    #[serde(flatten)]
+    pub hub: HubStats,
+}
+
+/// The real-time loop's end of the stream (see the module docs): never blocks, never
+/// allocates.
+pub struct LiveSink {
+    tx: SyncSender<FlightRow>,
+    every: u64,
+    k: u64,
+    streamed: Arc<AtomicU64>,
+    dropped: Arc<AtomicU64>,
+}
+
+impl RowSink for LiveSink {
+    fn row(&mut self, row: &FlightRow) {
+        let keep = self.k % self.every == 0;
+        self.k += 1;
+        if keep {
+            match self.tx.try_send(*row) {
+                Ok(()) => self.streamed.fetch_add(1, Ordering::Relaxed),
+                Err(_) => self.dropped.fetch_add(1, Ordering::Relaxed),
+            };
+        }
+    }
+}
+
+/// A flight's live stream: the hub and the publisher thread.
+pub struct FlightStream {
+    hub: Arc<Hub>,
+    publisher: JoinHandle<()>,
+    every: u64,
+    sample_period: Real,
+    streamed: Arc<AtomicU64>,
+    dropped: Arc<AtomicU64>,
+}
+
+impl FlightStream {
+    /// Binds `addr` and starts the stream of a flight sampled every `sample_period` s,
+    /// one row in `every`; `metadata` goes into `serverInfo`. The [`LiveSink`] is the
+    /// loop's end; the stream ends once it is dropped and [`finish`](Self::finish) is
+    /// called.
+    pub fn start(
+        addr: SocketAddr,
+        sample_period: Real,
+        every: u64,
+        metadata: &[(String, String)],
+        cfg: HubConfig,
+    ) -> std::io::Result<(FlightStream, LiveSink)> {
+        let name = concat!("helictl ", env!("CARGO_PKG_VERSION"));
+        let hub = Arc::new(Hub::bind(addr, name, metadata, &flight_channels(), cfg)?);
+        // a second of streamed rows: the publisher is never that far behind
+        let capacity = ((1.0 / (sample_period * every as Real)) as usize).clamp(256, 1 << 16);
+        let (tx, rx) = sync_channel(capacity);
+        let h = hub.clone();
+        let publisher = std::thread::Builder::new()
+            .name("live-publisher".into())
+            .spawn(move || publish_rows(&rx, &h))?;
+        let streamed = Arc::new(AtomicU64::new(0));
+        let dropped = Arc::new(AtomicU64::new(0));
+        let sink = LiveSink {
+            tx,
+            every: every.max(1),
+            k: 0,
+            streamed: streamed.clone(),
+            dropped: dropped.clone(),
+        };
+        let stream = FlightStream {
+            hub,
+            publisher,
+            every: every.max(1),
+            sample_period,
+            streamed,
+            dropped,
+        };
+        Ok((stream, sink))
+    }
+
+    /// The address the stream is served on.
+    pub fn local_addr(&self) -> SocketAddr {
+        self.hub.local_addr()
+    }
+
+    /// Waits for the publisher to send the last rows (the [`LiveSink`] must be dropped
+    /// first), closes the connections and reports.
+    pub fn finish(self) -> LiveReport {
+        let _ = self.publisher.join();
+        let addr = self.hub.local_addr();
+        let hub = match Arc::try_unwrap(self.hub) {
+            Ok(h) => h.shutdown(),
+            Err(h) => h.stats(),
+        };
+        LiveReport {
+            address: addr.to_string(),
+            every: self.every,
+            rate_hz: 1.0 / (self.sample_period * self.every as Real),
+            rows_streamed: self.streamed.load(Ordering::Relaxed),
+            rows_dropped: self.dropped.load(Ordering::Relaxed),
+            hub,
+        }
+    }
+}
+
+/// The publisher thread: every row as one message per channel, until the sink is gone.
+fn publish_rows(rx: &Receiver<FlightRow>, hub: &Hub) {
+    for (k, row) in rx.iter().enumerate() {
+        if !hub.has_subscribers() {
+            continue;
+        }
+        let cols = row.sample.columns();
+        let Ok(time) = mcapio::timestamp_ns(k, row.sample.t) else {
+            continue;
+        };
+        for (id, ch) in (1u32..).zip(CHANNELS.iter()) {
+            hub.publish(id, time, &mcapio::message(ch, &cols));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_decimation_reaches_at_most_the_rate_and_every_row_at_the_sample_rate() {
+        assert_eq!(decimation(1e-3, 100.0), 10);
+        assert_eq!(decimation(1e-3, 1000.0), 1);
+        assert_eq!(decimation(1e-3, 5000.0), 1);
+        assert_eq!(decimation(1e-3, 300.0), 4);
+        assert_eq!(decimation(2e-3, 100.0), 5);
+        assert_eq!(decimation(1e-3, 0.5), 2000);
+    }
+
+    #[test]
+    fn the_channels_are_the_mcap_traces_with_its_schemas() {
+        let ch = flight_channels();
+        assert_eq!(ch.len(), CHANNELS.len());
+        assert_eq!(ch[0].topic, "/helictl/state");
+        let schema: serde_json::Value = serde_json::from_str(&ch[0].schema).unwrap();
+        assert_eq!(schema["title"], "helictl.State");
+        assert!(schema["properties"]["theta"].is_object());
+    }
+}
