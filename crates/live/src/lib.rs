@@ -152,6 +152,11 @@ impl FlightStream {
         self.hub.local_addr()
     }
 
+    /// Whether a viewer is subscribed to a channel.
+    pub fn has_subscribers(&self) -> bool {
+        self.hub.has_subscribers()
+    }
+
     /// Waits for the publisher to send the last rows (the [`LiveSink`] must be dropped
     /// first), closes the connections and reports.
     pub fn finish(self) -> LiveReport {
