@@ -97,6 +97,8 @@ pub struct FlyArgs {
     /// Replace the files of an earlier run or flight in the output directory.
     #[arg(long)]
     pub force: bool,
+    #[command(flatten)]
+    pub live: crate::live_cmd::LiveArgs,
 }
 
 /// `helictl rig …`.
@@ -186,6 +188,8 @@ struct FlySummary {
     timing: TimingReport,
     network: Option<NetworkReport>,
     realtime: RealtimeReport,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    live: Option<helictl_live::LiveReport>,
 }
 
 fn ms_to_ns(flag: &str, ms: f64) -> CliResult<u64> {
@@ -224,6 +228,13 @@ struct Plan {
 pub fn fly(a: &FlyArgs, quiet: bool) -> CliResult {
     let mut plan = plan_flight(a, quiet)?;
     let mut rig = make_rig(a, &plan)?;
+    let meta = [
+        ("scenario".to_string(), plan.scenario.name.clone()),
+        ("controller".to_string(), plan.entry.name.clone()),
+        ("rig".to_string(), a.rig.clone()),
+    ];
+    let (stream, live_sink) =
+        crate::live_cmd::start(&a.live, plan.scenario.sim.sample_period, &meta, quiet)?.unzip();
     let out = OutDir::claim(&plan.base)?;
     if let Err(e) = out.refuse_others(&RUN_FILES, a.force) {
         out.abandon();
@@ -244,7 +255,13 @@ pub fn fly(a: &FlyArgs, quiet: bool) -> CliResult {
             return Err(e);
         }
     };
-    let flown = fly_recording(a, &mut plan, rig.as_mut(), recorder.sink(), quiet);
+    let mut sink = crate::live_cmd::Tee {
+        recorder: recorder.sink(),
+        live: live_sink,
+    };
+    let flown = fly_recording(a, &mut plan, rig.as_mut(), &mut sink, quiet);
+    drop(sink);
+    let live = crate::live_cmd::finish(stream);
     let outcome = match flown {
         Ok(o) => o,
         Err(e) => {
@@ -255,7 +272,8 @@ pub fn fly(a: &FlyArgs, quiet: bool) -> CliResult {
         }
     };
     let rows = recorder.finish(&outcome)?;
-    let summary = summarize(&plan, rig.as_ref(), &outcome, &rows, rt);
+    let mut summary = summarize(&plan, rig.as_ref(), &outcome, &rows, rt);
+    summary.live = live;
     write_json(&plan.base.join("summary.json"), &summary).map_err(failed)?;
     drop(out);
     if !quiet {
@@ -385,7 +403,7 @@ fn fly_recording(
     a: &FlyArgs,
     plan: &mut Plan,
     rig: &mut dyn Rig,
-    mut sink: RecorderSink,
+    sink: &mut dyn runtime::RowSink,
     quiet: bool,
 ) -> CliResult<runtime::FlyOutcome> {
     let ts = plan.scenario.sim.sample_period;
@@ -408,7 +426,7 @@ fn fly_recording(
         &cfg,
         helictl_rig::signals::stop_flag(),
         Some(&live),
-        &mut sink,
+        sink,
     );
     done.store(true, Ordering::Relaxed);
     if let Some(h) = status {
@@ -464,6 +482,7 @@ fn summarize(
             .network()
             .map(|n| NetworkReport::new(&n, outcome.wall_time)),
         realtime: rt,
+        live: None,
     }
 }
 

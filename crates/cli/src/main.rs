@@ -5,6 +5,7 @@ mod commands;
 mod errors;
 mod fly_cmd;
 mod identify_cmd;
+mod live_cmd;
 mod identify_plot;
 mod metrics_cmd;
 mod outdir;

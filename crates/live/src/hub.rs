@@ -386,8 +386,11 @@ fn client_loop(
 ) {
     loop {
         if shared.stop.load(Ordering::Relaxed) {
-            let _ = ws.close(None);
-            let _ = ws.flush();
+            // what was published before the end still goes out, then the close
+            if write_queued(ws, rx, shared) {
+                let _ = ws.close(None);
+                let _ = ws.flush();
+            }
             return;
         }
         match ws.read() {
@@ -414,20 +417,29 @@ fn client_loop(
                 if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {}
             Err(_) => return,
         }
-        let mut n = 0;
-        for frame in rx.try_iter() {
-            if ws.write(Message::binary(frame)).is_err() {
-                return;
-            }
-            n += 1;
-        }
-        if n > 0 {
-            if ws.flush().is_err() {
-                return;
-            }
-            shared.sent.fetch_add(n, Ordering::Relaxed);
+        if !write_queued(ws, rx, shared) {
+            return;
         }
     }
+}
+
+/// Writes the frames waiting in the queue; false when the connection failed.
+fn write_queued(ws: &mut WebSocket<TcpStream>, rx: &Receiver<Vec<u8>>, shared: &Shared) -> bool {
+    let mut n = 0;
+    for frame in rx.try_iter() {
+        if ws.write(Message::binary(frame)).is_err() {
+            shared.dropped.fetch_add(1, Ordering::Relaxed);
+            return false;
+        }
+        n += 1;
+    }
+    if n > 0 {
+        if ws.flush().is_err() {
+            return false;
+        }
+        shared.sent.fetch_add(n, Ordering::Relaxed);
+    }
+    true
 }
 
 /// A `status` message: level 0 info, 1 warning, 2 error.
