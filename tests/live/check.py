@@ -1,0 +1,93 @@
+"""Checks what tests/live/client.mjs received from `helictl fly --live` against the flight's
+trace.csv: the subprotocol, the six advertised channels with their JSON schemas, and every
+received message equal, value for value and bit for bit, to the trace's row at its
+timestamp; the rows streamed one in `every` of the trace's, and summary.json's counters.
+
+    python3 check.py RECEIVED.json FLIGHT_DIR
+"""
+
+import csv
+import json
+import math
+import struct
+import sys
+
+CHANNELS = {
+    "/helictl/state": ("helictl.State", ["theta", "psi", "theta_dot", "psi_dot"]),
+    "/helictl/reference": ("helictl.Reference", ["theta_d", "psi_d"]),
+    "/helictl/error": ("helictl.Error", ["z11", "z12", "c"]),
+    "/helictl/command": ("helictl.Command", ["u1", "u2"]),
+    "/helictl/applied": ("helictl.Applied", ["qu1", "qu2"]),
+    "/helictl/diagnostics": ("helictl.Diagnostics", ["theta_hat_norm", "delta_hat"]),
+}
+
+
+def bits(x):
+    return struct.unpack("<Q", struct.pack("<d", x))[0]
+
+
+def same(a, b):
+    return (math.isnan(a) and math.isnan(b)) or bits(a) == bits(b)
+
+
+def number(v):
+    return math.nan if v is None else float(v)
+
+
+def main(received_path, flight):
+    with open(received_path) as f:
+        got = json.load(f)
+    with open(f"{flight}/summary.json") as f:
+        summary = json.load(f)
+    with open(f"{flight}/trace.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert not [e for e in got["errors"] if not e.startswith("timed out")], got["errors"]
+    assert got["protocol"] == "foxglove.websocket.v1", got["protocol"]
+    assert got["serverInfo"]["name"].startswith("helictl"), got["serverInfo"]
+    topics = {c["topic"]: c for c in got["channels"]}
+    assert set(topics) == set(CHANNELS), sorted(topics)
+    for topic, (schema_name, fields) in CHANNELS.items():
+        c = topics[topic]
+        assert (c["encoding"], c["schemaEncoding"], c["schemaName"]) == (
+            "json",
+            "jsonschema",
+            schema_name,
+        ), c
+        schema = json.loads(c["schema"])
+        assert set(schema["properties"]) == {"t", *fields}, schema
+    # the trace's rows by their timestamp in ns
+    by_ns = {round(float(r["t"]) * 1e9): (k, r) for k, r in enumerate(rows)}
+    live = summary["live"]
+    every = live["every"]
+    per_topic = {t: [] for t in CHANNELS}
+    for m in got["messages"]:
+        ns = int(m["timestamp"])
+        assert ns in by_ns, f"{m['topic']}: no trace row at {ns} ns"
+        k, row = by_ns[ns]
+        msg = json.loads(m["json"])
+        _, fields = CHANNELS[m["topic"]]
+        assert set(msg) == {"t", *fields}, msg
+        for name in ["t", *fields]:
+            a, b = number(msg[name]), float(row[name])
+            assert same(a, b), f"{m['topic']} at {ns} ns: {name} = {a!r}, trace {b!r}"
+        per_topic[m["topic"]].append(k)
+    counts = {t: len(v) for t, v in per_topic.items()}
+    n = counts["/helictl/state"]
+    assert n >= 10, f"too few messages: {counts}"
+    assert len(set(counts.values())) == 1, counts
+    # one row in `every` of the trace (by row, not by time: a missed period leaves no row)
+    for t, ks in per_topic.items():
+        steps = {b - a for a, b in zip(ks, ks[1:])}
+        assert steps == {every} and ks[0] % every == 0, f"{t}: rows {sorted(steps)} apart, expected {every}"
+    assert live["clients_connected"] >= 1, live
+    assert live["rows_dropped"] == 0, live
+    assert live["messages_dropped"] == 0, live
+    assert live["messages_sent"] == len(got["messages"]), (live, len(got["messages"]))
+    print(
+        f"live: {len(got['messages'])} messages on {len(counts)} channels "
+        f"({n} rows, one in {every}) equal to trace.csv bit for bit"
+    )
+
+
+if __name__ == "__main__":
+    main(*sys.argv[1:])

@@ -1,0 +1,60 @@
+#!/usr/bin/env bash
+# The live stream read by a client nobody here wrote: `helictl fly --rig sim --live` on a
+# free loopback port, tests/live/client.mjs (@foxglove/ws-protocol over `ws`, installed
+# from package-lock.json) subscribed to every channel during the flight, and check.py
+# comparing every received value with trace.csv. Then the same flight with a viewer that
+# stops reading, to show the flight is not delayed (lateness percentiles printed).
+#
+#   bash tests/live/run.sh path/to/helictl [workdir]
+set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
+bin="$(cd "$(dirname "$1")" && pwd)/$(basename "$1")"
+work="${2:-$here/../../target/live-test}"
+rm -rf "$work"
+mkdir -p "$work"
+(cd "$here" && npm ci --no-audit --no-fund --silent)
+
+# flies with --live on a free port for $2 s; with a client (its flags: $3...) unless $3 is
+# `alone`; $1 names the flight's folder
+fly_live() {
+  local name="$1" duration="$2"
+  shift 2
+  local dir="$work/$name"
+  timeout 120 "$bin" fly paper-exp --controller proposed --rig sim --duration "$duration" \
+    --live 127.0.0.1:0 --live-rate "${LIVE_RATE:-100}" --out "$dir" -q 2>"$work/$name.err" &
+  local fly=$!
+  local url=""
+  for _ in $(seq 100); do
+    url="$(grep -o 'ws://[0-9.:]*' "$work/$name.err" || true)"
+    [ -n "$url" ] && break
+    sleep 0.1
+  done
+  if [ -z "$url" ]; then
+    cat "$work/$name.err" >&2
+    echo "live: the flight never printed its address" >&2
+    return 1
+  fi
+  if [ "${1:-}" != alone ]; then
+    timeout 90 node "$here/client.mjs" "$url" "$work/$name.json" --timeout-ms 60000 "$@"
+  fi
+  wait "$fly"
+}
+
+fly_live received 4
+python3 "$here/check.py" "$work/received.json" "$work/received"
+
+# lateness with and without a viewer that stops reading, every row streamed (1 kHz)
+LIVE_RATE=1000 fly_live alone 10 alone
+LIVE_RATE=1000 fly_live slow 10 --slow
+python3 - "$work" <<'EOF2'
+import json, sys
+w = sys.argv[1]
+for name in ["alone", "slow"]:
+    s = json.load(open(f"{w}/{name}/summary.json"))
+    l, live = s["timing"]["lateness_ns"], s["live"]
+    print(
+        f"live, {name}: lateness p50/p99/max {l['p50']}/{l['p99']}/{l['max']} ns, "
+        f"deadline misses {s['timing']['deadline_misses']}; clients {live['clients_connected']}, "
+        f"sent {live['messages_sent']}, dropped {live['messages_dropped']}, rows dropped {live['rows_dropped']}"
+    )
+EOF2
