@@ -165,6 +165,8 @@ pub struct ServeArgs {
     /// granted).
     #[arg(long)]
     pub realtime: bool,
+    #[command(flatten)]
+    pub live: crate::live_cmd::LiveArgs,
 }
 
 /// `summary.json` of a flight: the run's summary (metrics of the controlled part, SPEC §8)
@@ -228,13 +230,14 @@ struct Plan {
 pub fn fly(a: &FlyArgs, quiet: bool) -> CliResult {
     let mut plan = plan_flight(a, quiet)?;
     let mut rig = make_rig(a, &plan)?;
+    let ts = plan.scenario.sim.sample_period;
     let meta = [
         ("scenario".to_string(), plan.scenario.name.clone()),
         ("controller".to_string(), plan.entry.name.clone()),
         ("rig".to_string(), a.rig.clone()),
     ];
     let (stream, live_sink) =
-        crate::live_cmd::start(&a.live, plan.scenario.sim.sample_period, &meta, quiet)?.unzip();
+        crate::live_cmd::start(&a.live, ts, quiet, crate::live_cmd::flight(ts, &meta))?.unzip();
     let out = OutDir::claim(&plan.base)?;
     if let Err(e) = out.refuse_others(&RUN_FILES, a.force) {
         out.abandon();
@@ -818,10 +821,19 @@ fn serve(a: &ServeArgs, quiet: bool) -> CliResult {
         sessions: a.sessions,
         key,
     };
+    let ts = s.sim.sample_period;
+    let meta = [("scenario".to_string(), s.name.clone())];
+    let (stream, sink) = crate::live_cmd::start(&a.live, ts, quiet, |addr, every| {
+        helictl_live::RigStream::start(addr, ts, every, &meta, helictl_live::HubConfig::default())
+    })?
+    .unzip();
     let mut server = Server::bind(&s, cfg).map_err(|e| match e {
         helictl_rig::server::ServeError::Config(m) => input(anyhow!(m)),
         e => failed(anyhow!(e)),
     })?;
+    if let Some(sink) = sink {
+        server.set_sink(Box::new(sink));
+    }
     let addr = server.local_addr().map_err(failed)?;
     if !quiet {
         match &a.key {
@@ -844,9 +856,19 @@ fn serve(a: &ServeArgs, quiet: bool) -> CliResult {
     println!("listening on {addr}");
     let _ = std::io::stdout().flush();
     helictl_rig::signals::install();
-    let summary = server
-        .serve(helictl_rig::signals::stop_flag())
-        .map_err(failed)?;
+    let summary = server.serve(helictl_rig::signals::stop_flag());
+    drop(server); // its sink: the stream's end
+    let live = crate::live_cmd::finish(stream);
+    let summary = summary.map_err(failed)?;
+    if let (Some(l), Some(dir)) = (&live, &a.out) {
+        add_live_to_rig_summary(&dir.join("rig-summary.json"), l)?;
+    }
+    if let (Some(l), false) = (&live, quiet) {
+        println!(
+            "live: {} viewers, {} messages sent, {} dropped (slow viewers), {} rows dropped",
+            l.hub.clients_connected, l.hub.messages_sent, l.hub.messages_dropped, l.rows_dropped
+        );
+    }
     if !quiet {
         println!(
             "rig stopped: {} sessions, {} measurements sent, {} commands applied, {} late, {} malformed, {} bad tags, {} stale, {} foreign, {} refused unarmed, {} hellos refused (busy or rejected), {} repeated byes, {} watchdog expiries",
@@ -865,6 +887,18 @@ fn serve(a: &ServeArgs, quiet: bool) -> CliResult {
         );
     }
     Ok(())
+}
+
+/// `rig-summary.json` (written by the rig) gains the live stream's counters as `live`.
+fn add_live_to_rig_summary(path: &Path, live: &helictl_live::LiveReport) -> CliResult {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| failed(anyhow!("cannot read {}: {e}", path.display())))?;
+    let mut v: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| failed(anyhow!("{}: {e}", path.display())))?;
+    if let Some(o) = v.as_object_mut() {
+        o.insert("live".into(), serde_json::to_value(live).map_err(failed)?);
+    }
+    write_json(path, &v).map_err(failed)
 }
 
 #[cfg(test)]

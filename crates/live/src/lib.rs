@@ -9,6 +9,9 @@
 //! [`hub`]), whose clients each have a bounded queue of their own. Nothing a viewer does,
 //! connecting late, reading slowly or going away, reaches the loop.
 //!
+//! `helictl rig serve --live ADDR` streams the virtual rig's own rows ([`RigStream`]): the
+//! true plant state and the voltages held on the flight's topics, and the rig's status.
+//!
 //! The stream lives above the runtime: helictl-rig knows only its [`RowSink`] trait.
 
 #![warn(missing_docs)]
@@ -23,6 +26,7 @@ use std::thread::JoinHandle;
 
 use helictl_core::Real;
 use helictl_rig::runtime::{FlightRow, RowSink};
+use helictl_rig::server::{RigRow, RigSink};
 use helictl_tracefile::mcapio::{self, CHANNELS};
 use serde::Serialize;
 
@@ -55,7 +59,8 @@ pub fn decimation(sample_period: Real, rate_hz: Real) -> u64 {
     }
 }
 
-/// `summary.json` → `live` of a flight streamed live.
+/// `summary.json` → `live` of a flight (or `rig-summary.json` → `live` of a virtual rig)
+/// streamed live.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct LiveReport {
     /// The address the stream was served on (`ws://` + this).
@@ -73,18 +78,24 @@ pub struct LiveReport {
     pub hub: HubStats,
 }
 
-/// The real-time loop's end of the stream (see the module docs): never blocks, never
+/// How a stream turns its row `k` into messages: `publish(channel id, time ns, payload)`
+/// once per channel.
+pub type Encoder<R> = fn(k: usize, row: &R, publish: &mut dyn FnMut(u32, u64, &[u8]));
+
+/// The real-time loop's end of a stream (see the module docs): never blocks, never
 /// allocates.
-pub struct LiveSink {
-    tx: SyncSender<FlightRow>,
+pub struct LiveSink<R> {
+    tx: SyncSender<R>,
     every: u64,
     k: u64,
     streamed: Arc<AtomicU64>,
     dropped: Arc<AtomicU64>,
 }
 
-impl RowSink for LiveSink {
-    fn row(&mut self, row: &FlightRow) {
+impl<R: Copy> LiveSink<R> {
+    /// Takes the next row: every `every`-th one goes to the publisher, or is counted as
+    /// dropped when the publisher is a second behind.
+    pub fn push(&mut self, row: &R) {
         let keep = self.k % self.every == 0;
         self.k += 1;
         if keep {
@@ -96,53 +107,77 @@ impl RowSink for LiveSink {
     }
 }
 
-/// A flight's live stream: the hub and the publisher thread.
-pub struct FlightStream {
+impl RowSink for LiveSink<FlightRow> {
+    fn row(&mut self, row: &FlightRow) {
+        self.push(row);
+    }
+}
+
+impl RigSink for LiveSink<RigRow> {
+    fn row(&mut self, row: &RigRow) {
+        self.push(row);
+    }
+}
+
+/// A live stream: the hub and the publisher thread.
+pub struct Stream<R> {
     hub: Arc<Hub>,
     publisher: JoinHandle<()>,
     every: u64,
     sample_period: Real,
     streamed: Arc<AtomicU64>,
     dropped: Arc<AtomicU64>,
+    _rows: std::marker::PhantomData<fn(R)>,
 }
 
-impl FlightStream {
-    /// Binds `addr` and starts the stream of a flight sampled every `sample_period` s,
-    /// one row in `every`; `metadata` goes into `serverInfo`. The [`LiveSink`] is the
-    /// loop's end; the stream ends once it is dropped and [`finish`](Self::finish) is
-    /// called.
-    pub fn start(
+/// A flight's stream ([`flight_channels`]).
+pub type FlightStream = Stream<FlightRow>;
+
+/// A virtual rig's stream ([`rig_channels`]).
+pub type RigStream = Stream<RigRow>;
+
+impl<R: Copy + Send + 'static> Stream<R> {
+    /// Binds `addr` and starts streaming `channels`, rows sampled every `sample_period` s,
+    /// one in `every`, each turned into messages by `encode`; `metadata` goes into
+    /// `serverInfo`. The [`LiveSink`] is the loop's end; the stream ends once it is
+    /// dropped and [`finish`](Self::finish) is called.
+    #[allow(clippy::too_many_arguments)]
+    pub fn spawn(
         addr: SocketAddr,
+        channels: &[ChannelSpec],
+        encode: Encoder<R>,
         sample_period: Real,
         every: u64,
         metadata: &[(String, String)],
         cfg: HubConfig,
-    ) -> std::io::Result<(FlightStream, LiveSink)> {
+    ) -> std::io::Result<(Stream<R>, LiveSink<R>)> {
         let name = concat!("helictl ", env!("CARGO_PKG_VERSION"));
-        let hub = Arc::new(Hub::bind(addr, name, metadata, &flight_channels(), cfg)?);
+        let hub = Arc::new(Hub::bind(addr, name, metadata, channels, cfg)?);
+        let every = every.max(1);
         // a second of streamed rows: the publisher is never that far behind
         let capacity = ((1.0 / (sample_period * every as Real)) as usize).clamp(256, 1 << 16);
         let (tx, rx) = sync_channel(capacity);
         let h = hub.clone();
         let publisher = std::thread::Builder::new()
             .name("live-publisher".into())
-            .spawn(move || publish_rows(&rx, &h))?;
+            .spawn(move || publish_rows(&rx, &h, encode))?;
         let streamed = Arc::new(AtomicU64::new(0));
         let dropped = Arc::new(AtomicU64::new(0));
         let sink = LiveSink {
             tx,
-            every: every.max(1),
+            every,
             k: 0,
             streamed: streamed.clone(),
             dropped: dropped.clone(),
         };
-        let stream = FlightStream {
+        let stream = Stream {
             hub,
             publisher,
-            every: every.max(1),
+            every,
             sample_period,
             streamed,
             dropped,
+            _rows: std::marker::PhantomData,
         };
         Ok((stream, sink))
     }
@@ -177,20 +212,112 @@ impl FlightStream {
     }
 }
 
-/// The publisher thread: every row as one message per channel, until the sink is gone.
-fn publish_rows(rx: &Receiver<FlightRow>, hub: &Hub) {
+impl FlightStream {
+    /// A flight's stream (see [`Stream::spawn`]) of the [`flight_channels`].
+    pub fn start(
+        addr: SocketAddr,
+        sample_period: Real,
+        every: u64,
+        metadata: &[(String, String)],
+        cfg: HubConfig,
+    ) -> std::io::Result<(FlightStream, LiveSink<FlightRow>)> {
+        let channels = flight_channels();
+        Stream::spawn(addr, &channels, encode_flight, sample_period, every, metadata, cfg)
+    }
+}
+
+impl RigStream {
+    /// A virtual rig's stream (see [`Stream::spawn`]) of the [`rig_channels`].
+    pub fn start(
+        addr: SocketAddr,
+        sample_period: Real,
+        every: u64,
+        metadata: &[(String, String)],
+        cfg: HubConfig,
+    ) -> std::io::Result<(RigStream, LiveSink<RigRow>)> {
+        let channels = rig_channels();
+        Stream::spawn(addr, &channels, encode_rig, sample_period, every, metadata, cfg)
+    }
+}
+
+/// The publisher thread: every row as messages, until the sink is gone.
+fn publish_rows<R>(rx: &Receiver<R>, hub: &Hub, encode: Encoder<R>) {
     for (k, row) in rx.iter().enumerate() {
-        if !hub.has_subscribers() {
-            continue;
-        }
-        let cols = row.sample.columns();
-        let Ok(time) = mcapio::timestamp_ns(k, row.sample.t) else {
-            continue;
-        };
-        for (id, ch) in (1u32..).zip(CHANNELS.iter()) {
-            hub.publish(id, time, &mcapio::message(ch, &cols));
+        if hub.has_subscribers() {
+            encode(k, &row, &mut |ch, t, payload| hub.publish(ch, t, payload));
         }
     }
+}
+
+/// A flight's row: one message on each trace channel, as in its MCAP file.
+fn encode_flight(k: usize, row: &FlightRow, publish: &mut dyn FnMut(u32, u64, &[u8])) {
+    let cols = row.sample.columns();
+    let Ok(time) = mcapio::timestamp_ns(k, row.sample.t) else {
+        return;
+    };
+    for (id, ch) in (1u32..).zip(CHANNELS.iter()) {
+        publish(id, time, &mcapio::message(ch, &cols));
+    }
+}
+
+/// The topic of the virtual rig's own status.
+pub const RIG_TOPIC: &str = "/helictl/rig";
+
+/// The fields of [`RIG_TOPIC`]'s messages.
+const RIG_FIELDS: [(&str, &str); 4] = [
+    ("session", "the session (a controller's handshake)"),
+    ("sample", "the sample index since the session began"),
+    ("armed", "1 while armed, else 0"),
+    ("watchdog", "1 once the watchdog expired (outputs at 0 V), else 0"),
+];
+
+/// The channels of a virtual rig's stream: the true plant state and the voltages held, on
+/// the topics and with the schemas of a flight's, and the rig's status.
+pub fn rig_channels() -> Vec<ChannelSpec> {
+    let of = |c: &mcapio::Channel| ChannelSpec {
+        topic: c.topic.into(),
+        schema_name: c.schema.into(),
+        schema: mcapio::schema_text(c),
+    };
+    vec![
+        of(&CHANNELS[0]),
+        of(&CHANNELS[4]),
+        ChannelSpec {
+            topic: RIG_TOPIC.into(),
+            schema_name: "helictl.Rig".into(),
+            schema: mcapio::schema_of("helictl.Rig", &RIG_FIELDS).to_string(),
+        },
+    ]
+}
+
+/// A virtual rig's row: the true state, the voltages held, the status; `t` from the
+/// session's start.
+fn encode_rig(k: usize, row: &RigRow, publish: &mut dyn FnMut(u32, u64, &[u8])) {
+    let Ok(time) = mcapio::timestamp_ns(k, row.t) else {
+        return;
+    };
+    let sample = helictl_control::trace::Sample {
+        t: row.t,
+        x: row.x,
+        v_app: row.v,
+        ..Default::default()
+    };
+    let cols = sample.columns();
+    publish(1, time, &mcapio::message(&CHANNELS[0], &cols));
+    publish(2, time, &mcapio::message(&CHANNELS[4], &cols));
+    let mut status = Vec::with_capacity(96);
+    let values = [
+        Real::from(row.session),
+        row.sample as Real,
+        Real::from(u8::from(row.armed)),
+        Real::from(u8::from(row.watchdog)),
+    ];
+    mcapio::object(
+        &mut status,
+        row.t,
+        RIG_FIELDS.iter().map(|(n, _)| *n).zip(values),
+    );
+    publish(3, time, &status);
 }
 
 #[cfg(test)]

@@ -189,6 +189,35 @@ pub struct Server {
     /// The last session that ended on a bye (its peer and id), whose repeated byes are the
     /// controller's retries.
     closed: Option<(SocketAddr, u32)>,
+    /// Where every sample's row goes besides `rig.csv` (a live stream), if anywhere.
+    sink: Option<Box<dyn RigSink>>,
+}
+
+/// One sample of the virtual rig, the row it logs in `rig.csv`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RigRow {
+    /// The session.
+    pub session: u32,
+    /// The sample index of the session.
+    pub sample: u64,
+    /// Its time since the session began (s).
+    pub t: Real,
+    /// The true plant state `[θ, ψ, θ̇, ψ̇]`.
+    pub x: [Real; 4],
+    /// The voltages held.
+    pub v: [Real; 2],
+    /// The rig is armed.
+    pub armed: bool,
+    /// The watchdog expired (outputs at 0 V until a new handshake).
+    pub watchdog: bool,
+}
+
+/// Where the virtual rig's rows go as it samples (a live stream): called from the rig's
+/// loop, once per sample of a session, so it must not block (hand the row to another
+/// thread).
+pub trait RigSink: Send {
+    /// Takes the next row.
+    fn row(&mut self, row: &RigRow);
 }
 
 /// Why a server could not start or went down.
@@ -216,6 +245,11 @@ fn io(context: impl Into<String>) -> impl FnOnce(std::io::Error) -> ServeError {
 const EVENT_LOG_LIMIT: u32 = 200;
 
 impl Server {
+    /// Hands every sample's row to `sink` as well (see [`RigSink`]).
+    pub fn set_sink(&mut self, sink: Box<dyn RigSink>) {
+        self.sink = Some(sink);
+    }
+
     /// Binds the socket and prepares the plant of a validated single-case `scenario`.
     pub fn bind(scenario: &Scenario, cfg: ServeConfig) -> Result<Self, ServeError> {
         cfg.faults_in.validate().map_err(ServeError::Config)?;
@@ -269,6 +303,7 @@ impl Server {
             born_ns: now_ns(),
             event_counts: Vec::new(),
             closed: None,
+            sink: None,
             cfg,
         })
     }
@@ -877,6 +912,17 @@ impl Server {
                 u8::from(tripped)
             )
             .map_err(io("rig.csv"))?;
+        }
+        if let Some(sink) = &mut self.sink {
+            sink.row(&RigRow {
+                session: id,
+                sample,
+                t,
+                x,
+                v,
+                armed,
+                watchdog: tripped,
+            });
         }
         if expired {
             let ms = self.cfg.watchdog_ns / 1_000_000;

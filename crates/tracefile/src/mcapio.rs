@@ -139,15 +139,21 @@ fn column(name: &str) -> usize {
 
 /// The JSON schema of `ch`: an object of numbers (`t` and the fields), each described.
 pub fn schema(ch: &Channel) -> Value {
+    schema_of(ch.schema, ch.fields)
+}
+
+/// The JSON schema titled `title` of an object of numbers: `t` and `fields`
+/// (`(name, description with unit)`), each a number or `null` (not finite).
+pub fn schema_of(title: &str, fields: &[(&str, &str)]) -> Value {
     let mut props = Map::new();
     let number = |d: &str| serde_json::json!({"type": ["number", "null"], "description": d});
     props.insert("t".into(), number("sample time t_k = k·Ts (s)"));
-    for (name, d) in ch.fields {
+    for (name, d) in fields {
         props.insert((*name).into(), number(d));
     }
     serde_json::json!({
         "$schema": "https://json-schema.org/draft/2020-12/schema",
-        "title": ch.schema,
+        "title": title,
         "type": "object",
         "properties": props,
     })
@@ -161,7 +167,17 @@ pub fn schema_text(ch: &Channel) -> String {
 /// The JSON message of `ch` for the row `cols` (`Sample::columns()`): `{"t": …, field: …}`.
 pub fn message(ch: &Channel, cols: &[Real]) -> Vec<u8> {
     let mut out = Vec::with_capacity(24 * (ch.fields.len() + 1));
-    out.push(b'{');
+    object(
+        &mut out,
+        cols[0],
+        ch.fields.iter().map(|(name, _)| (*name, cols[column(name)])),
+    );
+    out
+}
+
+/// Appends the JSON object `{"t": t, name: value, …}` to `out`: every number in its
+/// shortest round-trip form, a non-finite one as `null`.
+pub fn object<'a>(out: &mut Vec<u8>, t: Real, fields: impl IntoIterator<Item = (&'a str, Real)>) {
     let put = |out: &mut Vec<u8>, name: &str, v: Real| {
         out.push(b'"');
         out.extend_from_slice(name.as_bytes());
@@ -169,13 +185,13 @@ pub fn message(ch: &Channel, cols: &[Real]) -> Vec<u8> {
         // serde_json writes a non-finite number as null
         serde_json::to_writer(&mut *out, &v).expect("writing to a Vec");
     };
-    put(&mut out, "t", cols[0]);
-    for (name, _) in ch.fields {
+    out.push(b'{');
+    put(out, "t", t);
+    for (name, v) in fields {
         out.push(b',');
-        put(&mut out, name, cols[column(name)]);
+        put(out, name, v);
     }
     out.push(b'}');
-    out
 }
 
 /// `t` (s) as MCAP's nanosecond timestamp.
