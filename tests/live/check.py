@@ -4,6 +4,10 @@ received message equal, value for value and bit for bit, to the trace's row at i
 timestamp; the rows streamed one in `every` of the trace's, and summary.json's counters.
 
     python3 check.py RECEIVED.json FLIGHT_DIR
+    python3 check.py --rig RECEIVED.json RIG_LOG_DIR
+
+With --rig, the stream of `helictl rig serve --live` against its rig.csv: the true state,
+the voltages held and the rig's status of every received sample, bit for bit.
 """
 
 import csv
@@ -89,5 +93,49 @@ def main(received_path, flight):
     )
 
 
+RIG = {
+    "/helictl/state": {"theta": "theta", "psi": "psi", "theta_dot": "theta_dot", "psi_dot": "psi_dot"},
+    "/helictl/applied": {"qu1": "v1", "qu2": "v2"},
+    "/helictl/rig": {"session": "session", "sample": "sample", "armed": "armed", "watchdog": "watchdog"},
+}
+
+
+def main_rig(received_path, log):
+    with open(received_path) as f:
+        got = json.load(f)
+    with open(f"{log}/rig.csv", newline="") as f:
+        rows = {(r["session"], r["sample"]): r for r in csv.DictReader(f)}
+    with open(f"{log}/rig-summary.json") as f:
+        live = json.load(f)["live"]
+    assert not [e for e in got["errors"] if not e.startswith("timed out")], got["errors"]
+    assert got["protocol"] == "foxglove.websocket.v1", got["protocol"]
+    assert {c["topic"] for c in got["channels"]} == set(RIG), got["channels"]
+    # a sample's messages come in channel order: the status names the row of the two before
+    pending = []
+    checked = 0
+    for m in got["messages"]:
+        msg = json.loads(m["json"])
+        pending.append((m, msg))
+        if m["topic"] != "/helictl/rig":
+            continue
+        key = (str(int(msg["session"])), str(int(msg["sample"])))
+        row = rows[key]
+        for pm, pmsg in pending:
+            assert int(pm["timestamp"]) == round(float(row["t"]) * 1e9), (pm, row)
+            assert same(number(pmsg["t"]), float(row["t"])), (pmsg, row)
+            for field, column in RIG[pm["topic"]].items():
+                a, b = number(pmsg[field]), float(row[column])
+                assert same(a, b), f"{pm['topic']} at {key}: {field} = {a!r}, rig.csv {b!r}"
+        assert len(pending) == 3, pending
+        pending = []
+        checked += 1
+    assert checked >= 10, f"too few samples: {checked}"
+    assert live["messages_sent"] == len(got["messages"]), (live, len(got["messages"]))
+    print(f"live (rig serve): {checked} samples on 3 channels equal to rig.csv bit for bit")
+
+
 if __name__ == "__main__":
-    main(*sys.argv[1:])
+    if sys.argv[1] == "--rig":
+        main_rig(*sys.argv[2:])
+    else:
+        main(*sys.argv[1:])

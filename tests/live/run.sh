@@ -43,6 +43,27 @@ fly_live() {
 fly_live received 4
 python3 "$here/check.py" "$work/received.json" "$work/received"
 
+# the virtual rig's own stream, viewed while a flight drives it
+rig_log="$work/rig"
+timeout 120 "$bin" rig serve paper-sim --listen 127.0.0.1:0 --sessions 1 --out "$rig_log" \
+  --live 127.0.0.1:0 >"$work/rig.out" 2>"$work/rig.err" &
+serve=$!
+port="" url=""
+for _ in $(seq 100); do
+  port="$(grep -o 'listening on [0-9.:]*' "$work/rig.out" | sed 's/.*://' || true)"
+  url="$(grep -o 'ws://[0-9.:]*' "$work/rig.err" || true)"
+  [ -n "$port" ] && [ -n "$url" ] && break
+  sleep 0.1
+done
+[ -n "$port" ] && [ -n "$url" ] || { cat "$work/rig.out" "$work/rig.err" >&2; exit 1; }
+timeout 90 node "$here/client.mjs" "$url" "$work/rig.json" --timeout-ms 60000 &
+viewer=$!
+sleep 1
+timeout 60 "$bin" fly paper-sim --rig "udp://127.0.0.1:$port" --duration 3 --out "$work/rig-fly" -q
+wait "$serve"
+wait "$viewer"
+python3 "$here/check.py" --rig "$work/rig.json" "$rig_log"
+
 # lateness with and without a viewer that stops reading, every row streamed (1 kHz)
 LIVE_RATE=1000 fly_live alone 10 alone
 LIVE_RATE=1000 fly_live slow 10 --slow
