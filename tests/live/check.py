@@ -24,6 +24,12 @@ CHANNELS = {
     "/helictl/applied": ("helictl.Applied", ["qu1", "qu2"]),
     "/helictl/diagnostics": ("helictl.Diagnostics", ["theta_hat_norm", "delta_hat"]),
 }
+# the flight's own channels: what the loop knew of each row besides the trace
+FLIGHT = {
+    "/helictl/supervisor": ("helictl.Supervisor", ["refused", "stopping", "limited"]),
+    "/helictl/timing": ("helictl.Timing", ["lateness_ns", "compute_ns", "periods"]),
+    "/helictl/network": ("helictl.Network", ["lost"]),
+}
 
 
 def bits(x):
@@ -49,8 +55,8 @@ def main(received_path, flight):
     assert got["protocol"] == "foxglove.websocket.v1", got["protocol"]
     assert got["serverInfo"]["name"].startswith("helictl"), got["serverInfo"]
     topics = {c["topic"]: c for c in got["channels"]}
-    assert set(topics) == set(CHANNELS), sorted(topics)
-    for topic, (schema_name, fields) in CHANNELS.items():
+    assert set(topics) == set(CHANNELS) | set(FLIGHT), sorted(topics)
+    for topic, (schema_name, fields) in (CHANNELS | FLIGHT).items():
         c = topics[topic]
         assert (c["encoding"], c["schemaEncoding"], c["schemaName"]) == (
             "json",
@@ -63,14 +69,24 @@ def main(received_path, flight):
     by_ns = {round(float(r["t"]) * 1e9): (k, r) for k, r in enumerate(rows)}
     live = summary["live"]
     every = live["every"]
-    per_topic = {t: [] for t in CHANNELS}
+    per_topic = {t: [] for t in CHANNELS | FLIGHT}
     for m in got["messages"]:
         ns = int(m["timestamp"])
         assert ns in by_ns, f"{m['topic']}: no trace row at {ns} ns"
         k, row = by_ns[ns]
         msg = json.loads(m["json"])
-        _, fields = CHANNELS[m["topic"]]
+        _, fields = (CHANNELS | FLIGHT)[m["topic"]]
         assert set(msg) == {"t", *fields}, msg
+        if m["topic"] in FLIGHT:
+            # numbers the trace does not hold, but for `refused`
+            assert same(number(msg["t"]), float(row["t"])), (msg, row)
+            assert all(float(msg[f]) >= 0 and float(msg[f]).is_integer() for f in fields), msg
+            if "refused" in msg:
+                assert msg["refused"] == float(row["refused"]), (msg, row)
+            if "periods" in msg:
+                assert msg["periods"] >= 1, msg
+            per_topic[m["topic"]].append(k)
+            continue
         for name in ["t", *fields]:
             a, b = number(msg[name]), float(row[name])
             assert same(a, b), f"{m['topic']} at {ns} ns: {name} = {a!r}, trace {b!r}"

@@ -91,7 +91,9 @@ pub struct FlyArgs {
     /// started with the same key; see docs/protocol.md, "Security").
     #[arg(long)]
     pub key: Option<PathBuf>,
-    /// Trace file format: trace.csv or trace.parquet (recorded as trace.csv while flying).
+    /// Trace file format: trace.csv, trace.parquet or trace.mcap (recorded as trace.csv
+    /// while flying; the MCAP log, with the supervisor, timing and network channels too, is
+    /// written beside trace.csv).
     #[arg(long, value_enum, default_value_t)]
     pub format: crate::output::TraceFormat,
     /// Replace the files of an earlier run or flight in the output directory.
@@ -603,8 +605,10 @@ impl Recorder {
         }
     }
 
-    /// Waits for the last rows to be written and returns them; with `--format parquet`,
-    /// the trace becomes `trace.parquet`.
+    /// Waits for the last rows to be written and returns them; with `--format parquet` the
+    /// trace becomes `trace.parquet`; with `--format mcap`, `trace.mcap` (with the flight's
+    /// own channels: supervisor, timing, network) is written beside `trace.csv`, the record
+    /// made while flying (a flight cannot be run again to compare).
     fn finish(self, outcome: &runtime::FlyOutcome) -> CliResult<Vec<FlightRow>> {
         drop(self.tx);
         let rows = self
@@ -612,15 +616,27 @@ impl Recorder {
             .join()
             .map_err(|_| failed(anyhow!("the flight recorder failed")))?
             .map_err(|e| failed(anyhow!("writing {}: {e}", self.csv.display())))?;
-        if self.format == crate::output::TraceFormat::Parquet {
+        if self.format != crate::output::TraceFormat::Csv {
             let trace = Trace {
                 sample_period: outcome.timing.period,
                 samples: rows.iter().map(|r| r.sample).collect(),
             };
-            let path = self.dir.join("trace.parquet");
-            crate::output::write_trace_file(&path, &trace, self.format).map_err(failed)?;
-            std::fs::remove_file(&self.csv)
-                .map_err(|e| failed(anyhow!("cannot remove {}: {e}", self.csv.display())))?;
+            let path = self.dir.join(format!("trace.{}", self.format.extension()));
+            if self.format == crate::output::TraceFormat::Mcap {
+                let info: Vec<f64> = rows.iter().flat_map(|r| r.info_columns()).collect();
+                let extra = helictl_tracefile::mcapio::Extra {
+                    channels: &helictl_tracefile::mcapio::FLIGHT_CHANNELS,
+                    header: &runtime::INFO_HEADER,
+                    values: &info,
+                };
+                // the log for the viewers; trace.csv stays, the flight's record
+                crate::output::write_mcap_with(&path, &trace, extra).map_err(failed)?;
+            } else {
+                crate::output::write_trace_file(&path, &trace, self.format).map_err(failed)?;
+                std::fs::remove_file(&self.csv).map_err(|e| {
+                    failed(anyhow!("cannot remove {}: {e}", self.csv.display()))
+                })?;
+            }
         }
         Ok(rows)
     }

@@ -338,6 +338,22 @@ pub fn write_trace_file(
     set.commit()
 }
 
+/// Writes `trace` as MCAP to `path` (as [`write_trace_file`]) with the channels of `extra`
+/// after the trace's: a flight's supervisor, timing and network.
+pub fn write_mcap_with(
+    path: &Path,
+    trace: &helictl_control::trace::Trace,
+    extra: helictl_tracefile::mcapio::Extra<'_>,
+) -> anyhow::Result<()> {
+    let mut set = FileSet::default();
+    set.add_pending(prepare(path, |w| {
+        let meta = std::collections::BTreeMap::new();
+        helictl_tracefile::mcapio::write_trace_with(w, trace, true, &meta, Some(extra))
+            .map_err(Into::into)
+    })?);
+    set.commit()
+}
+
 impl FileSet {
     /// Adds `trace` in `format` as the file at `path` (see [`write_trace_file`]).
     pub fn add_trace(

@@ -118,8 +118,9 @@ fn a_viewer_subscribed_during_a_flight_gets_the_traces_values_bit_for_bit() {
         .chain(helictl_control::trace::DIAGNOSTIC_HEADER.iter())
         .copied()
         .collect();
-    assert_eq!(channels.len(), 6);
-    assert!(frames.len() >= 6 * 500, "{} frames", frames.len());
+    assert_eq!(channels.len(), 9);
+    assert!(frames.len() >= 9 * 500, "{} frames", frames.len());
+    let info_names = helictl_rig::runtime::INFO_HEADER;
     for b in &frames {
         assert_eq!(b[0], 1);
         let sub = u32::from_le_bytes(b[1..5].try_into().unwrap()) as usize;
@@ -129,6 +130,15 @@ fn a_viewer_subscribed_during_a_flight_gets_the_traces_values_bit_for_bit() {
         let msg: serde_json::Map<String, serde_json::Value> =
             serde_json::from_slice(&b[13..]).unwrap();
         assert!(msg.len() >= 2, "{} {msg:?}", channels[sub]["topic"]);
+        assert_eq!(msg["t"].as_f64().map(f64::to_bits), Some(cols[0].to_bits()));
+        if sub >= 6 {
+            // the supervisor, timing and network: whole numbers the trace does not hold
+            for (name, v) in msg.iter().filter(|(n, _)| *n != "t") {
+                assert!(info_names.contains(&name.as_str()), "{name}");
+                assert!(v.as_f64().is_some_and(|x| x >= 0.0 && x.fract() == 0.0), "{name}: {v}");
+            }
+            continue;
+        }
         for (name, v) in &msg {
             let i = names.iter().position(|n| n == name).unwrap();
             let x = v.as_f64().unwrap_or(f64::NAN);

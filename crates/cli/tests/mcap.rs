@@ -134,3 +134,41 @@ fn a_sweep_keeps_mcap_traces_and_plot_reads_them() {
         .assert()
         .success();
 }
+
+#[test]
+fn a_flight_writes_its_mcap_log_beside_trace_csv_with_the_flights_own_channels() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("fly");
+    helictl()
+        .args(["fly", "paper-exp", "--rig", "sim", "--duration", "1", "-q"])
+        .args(["--format", "mcap", "--out"])
+        .arg(&out)
+        .assert()
+        .success();
+    let csv = trace_csv(&out.join("trace.csv"));
+    assert_same(&csv, &mcap(&out.join("trace.mcap")), "fly");
+    let bytes = std::fs::read(out.join("trace.mcap")).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary section");
+    let mut topics: Vec<&str> = summary.channels.values().map(|c| c.topic.as_str()).collect();
+    topics.sort_unstable();
+    assert_eq!(topics.len(), 9, "{topics:?}");
+    for t in ["/helictl/supervisor", "/helictl/timing", "/helictl/network"] {
+        assert!(topics.contains(&t), "{t}");
+    }
+    let n = csv.samples.len() as u64;
+    assert_eq!(summary.stats.unwrap().message_count, 9 * n);
+    // the supervisor's `refused` is trace.csv's, row for row
+    let (h, rows) = helictl_testkit::read::csv_numbers(&out.join("trace.csv"));
+    let refused = h.iter().position(|c| c == "refused").unwrap();
+    let mut k = 0;
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic == "/helictl/supervisor" {
+            let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+            assert_eq!(v["refused"].as_f64(), Some(rows[k][refused]), "row {k}");
+            assert_eq!(v["t"].as_f64().map(f64::to_bits), Some(csv.samples[k].t.to_bits()));
+            k += 1;
+        }
+    }
+    assert_eq!(k as u64, n);
+}

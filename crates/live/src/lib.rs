@@ -1,6 +1,7 @@
 //! Live telemetry of a flight (`helictl fly --live ADDR`) over the Foxglove WebSocket
-//! protocol v1: the channels of the MCAP trace ([`helictl_tracefile::mcapio::CHANNELS`]),
-//! with the same schemas and the same JSON messages, time-stamped with the sample time.
+//! protocol v1: the channels of the flight's MCAP log ([`helictl_tracefile::mcapio::CHANNELS`]
+//! and [`FLIGHT_CHANNELS`]), with the same schemas and the same JSON messages,
+//! time-stamped with the sample time.
 //!
 //! The real-time loop's side is a [`LiveSink`]: a [`RowSink`] that keeps every n-th row
 //! (the decimation of `--live-rate`) and hands it with `try_send` to a bounded channel
@@ -25,9 +26,9 @@ use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 
 use helictl_core::Real;
-use helictl_rig::runtime::{FlightRow, RowSink};
+use helictl_rig::runtime::{FlightRow, INFO_HEADER, RowSink};
 use helictl_rig::server::{RigRow, RigSink};
-use helictl_tracefile::mcapio::{self, CHANNELS};
+use helictl_tracefile::mcapio::{self, CHANNELS, FLIGHT_CHANNELS};
 use serde::Serialize;
 
 pub use hub::{ChannelSpec, Hub, HubConfig, HubStats, SUBPROTOCOL};
@@ -36,10 +37,12 @@ pub use hub::{ChannelSpec, Hub, HubConfig, HubStats, SUBPROTOCOL};
 pub const DEFAULT_RATE_HZ: Real = 100.0;
 
 /// The channels of a flight's stream, in the order of their advertised ids (1, 2, …):
-/// those of the MCAP trace, with its schemas.
+/// those of its MCAP log, with its schemas: the trace's, then the supervisor, timing and
+/// network.
 pub fn flight_channels() -> Vec<ChannelSpec> {
     CHANNELS
         .iter()
+        .chain(FLIGHT_CHANNELS.iter())
         .map(|c| ChannelSpec {
             topic: c.topic.into(),
             schema_name: c.schema.into(),
@@ -249,14 +252,20 @@ fn publish_rows<R>(rx: &Receiver<R>, hub: &Hub, encode: Encoder<R>) {
     }
 }
 
-/// A flight's row: one message on each trace channel, as in its MCAP file.
+/// A flight's row: one message on each channel, as in its MCAP file.
 fn encode_flight(k: usize, row: &FlightRow, publish: &mut dyn FnMut(u32, u64, &[u8])) {
     let cols = row.sample.columns();
-    let Ok(time) = mcapio::timestamp_ns(k, row.sample.t) else {
+    let t = row.sample.t;
+    let Ok(time) = mcapio::timestamp_ns(k, t) else {
         return;
     };
     for (id, ch) in (1u32..).zip(CHANNELS.iter()) {
         publish(id, time, &mcapio::message(ch, &cols));
+    }
+    let info = row.info_columns();
+    let first = CHANNELS.len() as u32 + 1;
+    for (id, ch) in (first..).zip(FLIGHT_CHANNELS.iter()) {
+        publish(id, time, &mcapio::message_in(ch, t, &INFO_HEADER, &info));
     }
 }
 
@@ -335,9 +344,21 @@ mod tests {
     }
 
     #[test]
+    fn every_field_of_the_flight_channels_is_a_column_of_the_row_info() {
+        for ch in &FLIGHT_CHANNELS {
+            for (name, _) in ch.fields {
+                assert!(INFO_HEADER.contains(name), "{}.{name}", ch.topic);
+            }
+        }
+        let all: Vec<&str> = FLIGHT_CHANNELS.iter().flat_map(|c| c.fields.iter().map(|f| f.0)).collect();
+        assert_eq!(all, INFO_HEADER);
+    }
+
+    #[test]
     fn the_channels_are_the_mcap_traces_with_its_schemas() {
         let ch = flight_channels();
-        assert_eq!(ch.len(), CHANNELS.len());
+        assert_eq!(ch.len(), CHANNELS.len() + FLIGHT_CHANNELS.len());
+        assert_eq!(ch[8].topic, "/helictl/network");
         assert_eq!(ch[0].topic, "/helictl/state");
         let schema: serde_json::Value = serde_json::from_str(&ch[0].schema).unwrap();
         assert_eq!(schema["title"], "helictl.State");

@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use helictl_control::trace::Sample;
 use helictl_live::{FlightStream, Hub, HubConfig, SUBPROTOCOL, flight_channels};
 use helictl_rig::runtime::{FlightRow, RowSink};
-use helictl_tracefile::mcapio::CHANNELS;
+use helictl_tracefile::mcapio::{CHANNELS, FLIGHT_CHANNELS};
 use serde_json::Value;
 use tungstenite::client::IntoClientRequest;
 use tungstenite::{Message, WebSocket};
@@ -115,7 +115,15 @@ fn row(k: usize) -> FlightRow {
             theta_hat_norm: 0.5 + k as f64,
             delta_hat: f64::from_bits(0x3ff0_0000_0000_0001),
         },
-        refused: false,
+        refused: k % 7 == 0,
+        info: helictl_rig::runtime::RowInfo {
+            stopping: k > 40,
+            limited: k % 3 == 0,
+            lateness_ns: 1000 * k as u64,
+            compute_ns: 17,
+            periods: 1 + (k % 2) as u64,
+            lost: k as u64 / 10,
+        },
     }
 }
 
@@ -124,8 +132,12 @@ fn the_handshake_selects_the_subprotocol_and_advertises_the_mcap_channels() {
     let h = hub(HubConfig::default());
     let mut ws = connect(h.local_addr());
     let channels = hello(&mut ws);
-    assert_eq!(channels.len(), CHANNELS.len());
-    for (i, (c, want)) in channels.iter().zip(CHANNELS.iter()).enumerate() {
+    assert_eq!(channels.len(), CHANNELS.len() + FLIGHT_CHANNELS.len());
+    for (i, (c, want)) in channels
+        .iter()
+        .zip(CHANNELS.iter().chain(FLIGHT_CHANNELS.iter()))
+        .enumerate()
+    {
         assert_eq!(c["id"], i + 1);
         assert_eq!(c["topic"], want.topic);
         assert_eq!(c["encoding"], "json");
@@ -163,12 +175,13 @@ fn subscribed_rows_arrive_as_frames_holding_the_rows_values_bit_for_bit() {
         sink.row(r);
     }
     drop(sink);
-    let mut got = vec![Vec::new(); CHANNELS.len()];
-    while got.iter().map(Vec::len).sum::<usize>() < rows.len() * CHANNELS.len() {
+    let mut got = vec![Vec::new(); channels.len()];
+    while got.iter().map(Vec::len).sum::<usize>() < rows.len() * channels.len() {
         let (sub, t, v) = frame(&ws.read().unwrap());
         got[(sub - 100) as usize].push((t, v));
     }
     for (c, msgs) in CHANNELS.iter().zip(&got) {
+        // the trace's channels: the row's trace columns
         assert_eq!(msgs.len(), rows.len(), "{}", c.topic);
         for ((t, v), r) in msgs.iter().zip(&rows) {
             assert_eq!(*t, (r.sample.t * 1e9).round() as u64);
@@ -185,10 +198,25 @@ fn subscribed_rows_arrive_as_frames_holding_the_rows_values_bit_for_bit() {
             }
         }
     }
+    // the flight's own channels: the row's information
+    for (c, msgs) in FLIGHT_CHANNELS.iter().zip(&got[CHANNELS.len()..]) {
+        assert_eq!(msgs.len(), rows.len(), "{}", c.topic);
+        for ((_, v), r) in msgs.iter().zip(&rows) {
+            let info = r.info_columns();
+            assert_eq!(v["t"].as_f64().unwrap().to_bits(), r.sample.t.to_bits());
+            for (name, _) in c.fields {
+                let i = helictl_rig::runtime::INFO_HEADER
+                    .iter()
+                    .position(|h| h == name)
+                    .unwrap();
+                assert_eq!(v[name].as_f64(), Some(info[i]), "{}.{name}", c.topic);
+            }
+        }
+    }
     let report = stream.finish();
     assert_eq!(report.rows_streamed, 50);
     assert_eq!(report.rows_dropped, 0);
-    assert_eq!(report.hub.messages_sent, 300);
+    assert_eq!(report.hub.messages_sent, 50 * 9);
     assert_eq!(report.hub.messages_dropped, 0);
 }
 
@@ -241,7 +269,7 @@ fn a_client_that_vanishes_leaves_the_publisher_running() {
     }
     // a late viewer is served as the first was
     let mut late = connect(h.local_addr());
-    assert_eq!(hello(&mut late).len(), CHANNELS.len());
+    assert_eq!(hello(&mut late).len(), flight_channels().len());
     assert_eq!(h.shutdown().clients_connected, 2);
 }
 

@@ -143,6 +143,54 @@ pub struct FlightRow {
     /// The rig refused this row's command: it reported its watchdog expired (its outputs
     /// at 0 V, `v_app` then 0), so the voltage sent never reached the motors.
     pub refused: bool,
+    /// What the loop knew of the row besides the trace: supervisor, timing, network.
+    pub info: RowInfo,
+}
+
+/// The names of [`FlightRow::info_columns`], in order (the fields of a flight's
+/// supervisor, timing and network channels in its MCAP log and live stream).
+pub const INFO_HEADER: [&str; 7] = [
+    "refused",
+    "stopping",
+    "limited",
+    "lateness_ns",
+    "compute_ns",
+    "periods",
+    "lost",
+];
+
+/// What the loop knew of a row besides the trace, at no cost to it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RowInfo {
+    /// The supervisor was stopping (the ramp to 0 V) at this row.
+    pub stopping: bool,
+    /// The supervisor's clamp or slew limit changed this row's command.
+    pub limited: bool,
+    /// Wake-up lateness of the row (ns; see [`TimingReport::lateness_ns`]).
+    pub lateness_ns: u64,
+    /// From the sample in hand to the command written (ns).
+    pub compute_ns: u64,
+    /// Periods since the previous row (1; more when samples were missed).
+    pub periods: u64,
+    /// Measurements the network lost so far ([`Rig::measurements_lost`]).
+    pub lost: u64,
+}
+
+impl FlightRow {
+    /// The row's [`INFO_HEADER`] values as numbers (a flag is 0 or 1).
+    pub fn info_columns(&self) -> [Real; INFO_HEADER.len()] {
+        let i = &self.info;
+        let flag = |b: bool| Real::from(u8::from(b));
+        [
+            flag(self.refused),
+            flag(i.stopping),
+            flag(i.limited),
+            i.lateness_ns as Real,
+            i.compute_ns as Real,
+            i.periods as Real,
+            i.lost as Real,
+        ]
+    }
 }
 
 /// Where a flight's rows go, one call per row in time order, from the real-time loop: an
@@ -501,8 +549,10 @@ impl<'a> Loop<'a> {
                 break;
             };
             self.check_stops(&s);
+            let limited_before = self.supervisor.changes().samples;
             let step = self.control_step(&s);
-            let written = self.write_and_record(rig, &s, &step, live);
+            let limited = self.supervisor.changes().samples > limited_before;
+            let written = self.write_and_record(rig, &s, &step, live, limited);
             if let Err(e) = written {
                 self.out.ramp = StopRamp::None;
                 self.stop(StopCause::Failed(e), s.t);
@@ -642,6 +692,7 @@ impl<'a> Loop<'a> {
         s: &InHand,
         step: &Step,
         live: Option<&Live>,
+        limited: bool,
     ) -> Result<(), String> {
         let v = step.v_app();
         let written = self
@@ -658,6 +709,14 @@ impl<'a> Loop<'a> {
         let mut row = FlightRow {
             sample: Sample::new(s.t, [y.q1[0], y.q1[1], y.q2[0], y.q2[1]], step),
             refused: false,
+            info: RowInfo {
+                stopping: self.supervisor.state() != SupervisorState::Armed,
+                limited,
+                lateness_ns: s.lateness,
+                compute_ns: compute,
+                periods: s.periods,
+                lost: rig.measurements_lost(),
+            },
         };
         if s.r.watchdog {
             // the rig refuses every command after its watchdog: its outputs stay at 0 V
@@ -676,7 +735,7 @@ impl<'a> Loop<'a> {
             );
             live.missed_periods
                 .store(self.out.missed_periods, Ordering::Relaxed);
-            live.lost.store(rig.measurements_lost(), Ordering::Relaxed);
+            live.lost.store(row.info.lost, Ordering::Relaxed);
         }
         written
     }

@@ -99,6 +99,60 @@ pub const CHANNELS: [Channel; 6] = [
     },
 ];
 
+/// The channels of a flight besides its trace's ([`CHANNELS`]): the supervisor, the
+/// loop's timing and the network, one message per row. Their fields are the columns of
+/// the flight's row information (`helictl_rig::runtime::INFO_HEADER`), handed over as
+/// [`Extra`].
+pub const FLIGHT_CHANNELS: [Channel; 3] = [
+    Channel {
+        topic: "/helictl/supervisor",
+        schema: "helictl.Supervisor",
+        fields: &[
+            (
+                "refused",
+                "1 when the rig refused the row's command (its watchdog expired), else 0",
+            ),
+            ("stopping", "1 while the supervisor ramps to 0 V, else 0"),
+            (
+                "limited",
+                "1 when the supervisor's clamp or slew limit changed the command, else 0",
+            ),
+        ],
+    },
+    Channel {
+        topic: "/helictl/timing",
+        schema: "helictl.Timing",
+        fields: &[
+            ("lateness_ns", "wake-up lateness of the row (ns)"),
+            (
+                "compute_ns",
+                "from the sample in hand to the command written (ns)",
+            ),
+            (
+                "periods",
+                "sample periods since the previous row (1; more when samples were missed)",
+            ),
+        ],
+    },
+    Channel {
+        topic: "/helictl/network",
+        schema: "helictl.Network",
+        fields: &[("lost", "measurements the network lost so far")],
+    },
+];
+
+/// Per-row values of extra channels (a flight's [`FLIGHT_CHANNELS`]): `header` names the
+/// columns, `values` holds one row of them per sample, row after row.
+#[derive(Debug, Clone, Copy)]
+pub struct Extra<'a> {
+    /// The channels.
+    pub channels: &'a [Channel],
+    /// The column names their fields refer to.
+    pub header: &'a [&'a str],
+    /// `header.len()` values per sample, in sample order.
+    pub values: &'a [Real],
+}
+
 /// An MCAP file could not be written or read.
 #[derive(Debug, thiserror::Error)]
 pub enum McapError {
@@ -164,6 +218,25 @@ pub fn schema_text(ch: &Channel) -> String {
     schema(ch).to_string()
 }
 
+/// The JSON message of the extra channel `ch` at time `t` for the row `cols`, whose
+/// columns `header` names: `{"t": …, field: …}` (a field not in `header` is `null`).
+pub fn message_in(ch: &Channel, t: Real, header: &[&str], cols: &[Real]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(24 * (ch.fields.len() + 1));
+    let value = |name: &str| {
+        header
+            .iter()
+            .position(|h| *h == name)
+            .and_then(|i| cols.get(i).copied())
+            .unwrap_or(Real::NAN)
+    };
+    object(
+        &mut out,
+        t,
+        ch.fields.iter().map(|(name, _)| (*name, value(name))),
+    );
+    out
+}
+
 /// The JSON message of `ch` for the row `cols` (`Sample::columns()`): `{"t": …, field: …}`.
 pub fn message(ch: &Channel, cols: &[Real]) -> Vec<u8> {
     let mut out = Vec::with_capacity(24 * (ch.fields.len() + 1));
@@ -213,6 +286,18 @@ pub fn write_trace<W: Write + ?Sized>(
     diagnostics: bool,
     metadata: &BTreeMap<String, String>,
 ) -> Result<(), McapError> {
+    write_trace_with(w, trace, diagnostics, metadata, None)
+}
+
+/// [`write_trace`], with the channels of `extra` after the trace's (a flight's
+/// supervisor, timing and network), one message per sample on each.
+pub fn write_trace_with<W: Write + ?Sized>(
+    w: &mut W,
+    trace: &Trace,
+    diagnostics: bool,
+    metadata: &BTreeMap<String, String>,
+    extra: Option<Extra<'_>>,
+) -> Result<(), McapError> {
     let mut bytes = Cursor::new(Vec::new());
     {
         let mut out = WriteOptions::new()
@@ -222,7 +307,8 @@ pub fn write_trace<W: Write + ?Sized>(
             .create(&mut bytes)?;
         let n = if diagnostics { 6 } else { 5 };
         let mut ids = Vec::with_capacity(n);
-        for ch in &CHANNELS[..n] {
+        let extra_channels = extra.map_or(&[][..], |e| e.channels);
+        for ch in CHANNELS[..n].iter().chain(extra_channels) {
             let sid = out.add_schema(ch.schema, SCHEMA_ENCODING, schema_text(ch).as_bytes())?;
             ids.push(out.add_channel(sid, ch.topic, MESSAGE_ENCODING, &BTreeMap::new())?);
         }
@@ -231,7 +317,10 @@ pub fn write_trace<W: Write + ?Sized>(
             metadata: metadata.clone(),
         })?;
         for (k, s) in trace.samples.iter().enumerate() {
-            write_row(&mut out, &ids, k, s)?;
+            write_row(&mut out, &ids[..n], k, s)?;
+            if let Some(e) = extra {
+                write_extra(&mut out, &ids[n..], k, s.t, &e)?;
+            }
         }
         out.finish()?;
     }
@@ -256,6 +345,30 @@ fn write_row<W: Write + std::io::Seek>(
             publish_time: time,
         };
         out.write_to_known_channel(&header, &message(ch, &cols))?;
+    }
+    Ok(())
+}
+
+/// One sample's messages on the extra channels of `ids` (row `k` of `e.values`; a row
+/// missing from them is all `null`).
+fn write_extra<W: Write + std::io::Seek>(
+    out: &mut mcap::Writer<W>,
+    ids: &[u16],
+    k: usize,
+    t: Real,
+    e: &Extra<'_>,
+) -> Result<(), McapError> {
+    let width = e.header.len();
+    let cols = e.values.get(k * width..(k + 1) * width).unwrap_or(&[]);
+    let time = timestamp_ns(k, t)?;
+    for (ch, &channel_id) in e.channels.iter().zip(ids) {
+        let header = MessageHeader {
+            channel_id,
+            sequence: u32::try_from(k).unwrap_or(u32::MAX),
+            log_time: time,
+            publish_time: time,
+        };
+        out.write_to_known_channel(&header, &message_in(ch, t, e.header, cols))?;
     }
     Ok(())
 }
