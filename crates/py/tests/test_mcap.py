@@ -54,3 +54,45 @@ def test_run_mcap_equals_the_csv(helictl_bin, tmp_path):
             for name in CHANNELS[channel.topic]:
                 assert body[name] == float(row[name]), (channel.topic, k, name)
         assert all(n == len(rows) for n in seen.values())
+
+
+# a flight's own channels: what the loop knew of each row besides the trace
+FLIGHT = {
+    "/helictl/supervisor": ["refused", "stopping", "limited"],
+    "/helictl/timing": ["lateness_ns", "compute_ns", "periods"],
+    "/helictl/network": ["lost"],
+}
+
+
+def test_fly_mcap_equals_its_csv_and_adds_the_flights_channels(helictl_bin, tmp_path):
+    out = tmp_path / "f"
+    subprocess.run(
+        [helictl_bin, "fly", "paper-exp", "--controller", "proposed", "--rig", "sim",
+         "--duration", "1", "-q", "--format", "mcap", "--out", str(out)],
+        check=True,
+    )
+    with open(out / "trace.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    with open(out / "trace.mcap", "rb") as f:
+        reader = mcap_reader.make_reader(f)
+        summary = reader.get_summary()
+        topics = {c.topic for c in summary.channels.values()}
+        assert topics == set(CHANNELS) | set(FLIGHT)
+        assert summary.statistics.message_count == len(topics) * len(rows)
+        seen = {t: 0 for t in topics}
+        for schema, channel, message in reader.iter_messages():
+            k = seen[channel.topic]
+            seen[channel.topic] += 1
+            body = json.loads(message.data)
+            row = rows[k]
+            assert body["t"] == float(row["t"])
+            assert message.log_time == round(float(row["t"]) * 1e9)
+            if channel.topic in FLIGHT:
+                assert set(body) == {"t", *FLIGHT[channel.topic]}
+                assert all(body[n] >= 0 and float(body[n]).is_integer() for n in FLIGHT[channel.topic])
+                if channel.topic == "/helictl/supervisor":
+                    assert body["refused"] == float(row["refused"])
+                continue
+            for name in CHANNELS[channel.topic]:
+                assert body[name] == float(row[name]), (channel.topic, k, name)
+        assert all(n == len(rows) for n in seen.values())
