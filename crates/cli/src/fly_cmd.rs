@@ -169,6 +169,19 @@ pub struct ServeArgs {
     pub realtime: bool,
     #[command(flatten)]
     pub live: crate::live_cmd::LiveArgs,
+    /// The samples' log: rig.csv only, or rig.mcap beside it (true state, voltages held and
+    /// status as MCAP channels, written at exit; needs --out).
+    #[arg(long, value_enum, default_value = "csv")]
+    pub format: RigLogFormat,
+}
+
+/// The format of `rig serve`'s sample log (`--format`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum RigLogFormat {
+    /// `rig.csv`.
+    Csv,
+    /// `rig.csv` and `rig.mcap`.
+    Mcap,
 }
 
 /// `summary.json` of a flight: the run's summary (metrics of the controlled part, SPEC §8)
@@ -633,9 +646,8 @@ impl Recorder {
                 crate::output::write_mcap_with(&path, &trace, extra).map_err(failed)?;
             } else {
                 crate::output::write_trace_file(&path, &trace, self.format).map_err(failed)?;
-                std::fs::remove_file(&self.csv).map_err(|e| {
-                    failed(anyhow!("cannot remove {}: {e}", self.csv.display()))
-                })?;
+                std::fs::remove_file(&self.csv)
+                    .map_err(|e| failed(anyhow!("cannot remove {}: {e}", self.csv.display())))?;
             }
         }
         Ok(rows)
@@ -806,6 +818,11 @@ fn read_key(path: &Path) -> CliResult<helictl_rig::protocol::Key> {
 }
 
 fn serve(a: &ServeArgs, quiet: bool) -> CliResult {
+    if a.format == RigLogFormat::Mcap && a.out.is_none() {
+        return Err(input(anyhow!(
+            "--format mcap: the log goes into the log directory: give --out DIR"
+        )));
+    }
     if !a.listen.ip().is_loopback() && !a.insecure && a.key.is_none() {
         return Err(input(anyhow!(
             "--listen {}: not a loopback address; without a key anyone who reaches the port could drive the rig: pass --key FILE (make one with `helictl rig keygen FILE`), or --insecure to listen there anyway",
@@ -879,6 +896,9 @@ fn serve(a: &ServeArgs, quiet: bool) -> CliResult {
     if let (Some(l), Some(dir)) = (&live, &a.out) {
         add_live_to_rig_summary(&dir.join("rig-summary.json"), l)?;
     }
+    if let (RigLogFormat::Mcap, Some(dir)) = (a.format, &a.out) {
+        rig_log_as_mcap(&dir.join("rig.csv"), &dir.join("rig.mcap"))?;
+    }
     if let (Some(l), false) = (&live, quiet) {
         println!(
             "live: {} viewers, {} messages sent, {} dropped (slow viewers), {} rows dropped",
@@ -905,12 +925,69 @@ fn serve(a: &ServeArgs, quiet: bool) -> CliResult {
     Ok(())
 }
 
+/// Writes the virtual rig's `rig.csv` again as MCAP (`helictl_tracefile::mcapio::write_rig_log`),
+/// every number as read (Rust's parser rounds correctly: bit for bit).
+fn rig_log_as_mcap(csv_path: &Path, mcap_path: &Path) -> CliResult {
+    let bad = |m: String| failed(anyhow!("{}: {m}", csv_path.display()));
+    let mut r = csv::Reader::from_path(csv_path).map_err(|e| bad(e.to_string()))?;
+    let header: Vec<String> = r
+        .headers()
+        .map_err(|e| bad(e.to_string()))?
+        .iter()
+        .map(str::to_owned)
+        .collect();
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| h == name)
+            .ok_or_else(|| bad(format!("no column {name}")))
+    };
+    let names = [
+        "t",
+        "theta",
+        "psi",
+        "theta_dot",
+        "psi_dot",
+        "v1",
+        "v2",
+        "session",
+        "sample",
+        "armed",
+        "watchdog",
+    ];
+    let idx = names.map(col);
+    let mut cols = [0usize; 11];
+    for (c, i) in cols.iter_mut().zip(idx) {
+        *c = i?;
+    }
+    let mut samples = Vec::new();
+    for (line, rec) in r.records().enumerate() {
+        let rec = rec.map_err(|e| bad(e.to_string()))?;
+        let mut v = [0.0f64; 11];
+        for (x, &c) in v.iter_mut().zip(&cols) {
+            let text = rec.get(c).unwrap_or("");
+            *x = text
+                .parse()
+                .map_err(|_| bad(format!("line {}: `{text}` is not a number", line + 2)))?;
+        }
+        samples.push((
+            v[0],
+            [v[1], v[2], v[3], v[4]],
+            [v[5], v[6]],
+            [v[7], v[8], v[9], v[10]],
+        ));
+    }
+    let mut bytes = Vec::new();
+    helictl_tracefile::mcapio::write_rig_log(&mut bytes, &samples).map_err(failed)?;
+    crate::output::write_atomic(mcap_path, &bytes).map_err(failed)
+}
+
 /// `rig-summary.json` (written by the rig) gains the live stream's counters as `live`.
 fn add_live_to_rig_summary(path: &Path, live: &helictl_live::LiveReport) -> CliResult {
     let text = std::fs::read_to_string(path)
         .map_err(|e| failed(anyhow!("cannot read {}: {e}", path.display())))?;
-    let mut v: serde_json::Value = serde_json::from_str(&text)
-        .map_err(|e| failed(anyhow!("{}: {e}", path.display())))?;
+    let mut v: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| failed(anyhow!("{}: {e}", path.display())))?;
     if let Some(o) = v.as_object_mut() {
         o.insert("live".into(), serde_json::to_value(live).map_err(failed)?);
     }

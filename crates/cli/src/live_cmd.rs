@@ -53,9 +53,12 @@ pub fn start<R: Copy + Send + 'static>(
         )));
     }
     let every = helictl_live::decimation(sample_period, a.live_rate);
-    let started = spawn(addr, every).map_err(|e| input(anyhow!("--live {addr}: cannot serve there: {e}")))?;
+    let started =
+        spawn(addr, every).map_err(|e| input(anyhow!("--live {addr}: cannot serve there: {e}")))?;
     if !addr.ip().is_loopback() && !quiet {
-        eprintln!("warning: serving the live stream on {addr} without authentication (--live-insecure)");
+        eprintln!(
+            "warning: serving the live stream on {addr} without authentication (--live-insecure)"
+        );
     }
     // printed even when quiet: with port 0 it is the only way to know the port
     eprintln!(

@@ -17,7 +17,15 @@ fn refused(args: &[&str], names: &str) {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("fly");
     let o = helictl()
-        .args(["fly", "paper-exp", "--rig", "sim", "--duration", "0.5", "-q"])
+        .args([
+            "fly",
+            "paper-exp",
+            "--rig",
+            "sim",
+            "--duration",
+            "0.5",
+            "-q",
+        ])
         .args(args)
         .arg("--out")
         .arg(&out)
@@ -46,8 +54,23 @@ fn bad_live_flags_are_bad_input_named_before_anything_flies() {
 /// Spawns a flight with `--live` on a free port; returns it and the stream's address.
 fn fly_live(out: &std::path::Path) -> (std::process::Child, String) {
     let mut child = helictl_process()
-        .args(["fly", "paper-exp", "--controller", "proposed", "--rig", "sim"])
-        .args(["--duration", "3", "--live", "127.0.0.1:0", "--live-rate", "1000", "-q"])
+        .args([
+            "fly",
+            "paper-exp",
+            "--controller",
+            "proposed",
+            "--rig",
+            "sim",
+        ])
+        .args([
+            "--duration",
+            "3",
+            "--live",
+            "127.0.0.1:0",
+            "--live-rate",
+            "1000",
+            "-q",
+        ])
         .arg("--out")
         .arg(out)
         .stderr(Stdio::piped())
@@ -76,8 +99,10 @@ fn a_viewer_subscribed_during_a_flight_gets_the_traces_values_bit_for_bit() {
     let out = tmp.path().join("fly");
     let (mut child, addr) = fly_live(&out);
     let mut req = format!("ws://{addr}").into_client_request().unwrap();
-    req.headers_mut()
-        .insert("Sec-WebSocket-Protocol", "foxglove.websocket.v1".parse().unwrap());
+    req.headers_mut().insert(
+        "Sec-WebSocket-Protocol",
+        "foxglove.websocket.v1".parse().unwrap(),
+    );
     let stream = TcpStream::connect(&addr).unwrap();
     stream
         .set_read_timeout(Some(Duration::from_secs(20)))
@@ -135,7 +160,10 @@ fn a_viewer_subscribed_during_a_flight_gets_the_traces_values_bit_for_bit() {
             // the supervisor, timing and network: whole numbers the trace does not hold
             for (name, v) in msg.iter().filter(|(n, _)| *n != "t") {
                 assert!(info_names.contains(&name.as_str()), "{name}");
-                assert!(v.as_f64().is_some_and(|x| x >= 0.0 && x.fract() == 0.0), "{name}: {v}");
+                assert!(
+                    v.as_f64().is_some_and(|x| x >= 0.0 && x.fract() == 0.0),
+                    "{name}: {v}"
+                );
             }
             continue;
         }

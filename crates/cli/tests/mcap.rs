@@ -1,5 +1,9 @@
-//! MCAP traces from `run`, `compare` and `sweep --keep-traces`: the same values as the CSV
-//! trace of the same run, bit for bit, on the six channels of `helictl_tracefile::mcapio`.
+//! MCAP traces from `run`, `compare`, `sweep --keep-traces` and `fly`: the same values as
+//! the CSV trace of the same run, bit for bit, on the six channels of
+//! `helictl_tracefile::mcapio` (and a flight's own three); the virtual rig's `rig.mcap`
+//! against its `rig.csv`.
+
+mod common;
 
 use std::path::Path;
 
@@ -148,8 +152,14 @@ fn a_flight_writes_its_mcap_log_beside_trace_csv_with_the_flights_own_channels()
     let csv = trace_csv(&out.join("trace.csv"));
     assert_same(&csv, &mcap(&out.join("trace.mcap")), "fly");
     let bytes = std::fs::read(out.join("trace.mcap")).unwrap();
-    let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary section");
-    let mut topics: Vec<&str> = summary.channels.values().map(|c| c.topic.as_str()).collect();
+    let summary = mcap::Summary::read(&bytes)
+        .unwrap()
+        .expect("a summary section");
+    let mut topics: Vec<&str> = summary
+        .channels
+        .values()
+        .map(|c| c.topic.as_str())
+        .collect();
     topics.sort_unstable();
     assert_eq!(topics.len(), 9, "{topics:?}");
     for t in ["/helictl/supervisor", "/helictl/timing", "/helictl/network"] {
@@ -166,9 +176,77 @@ fn a_flight_writes_its_mcap_log_beside_trace_csv_with_the_flights_own_channels()
         if m.channel.topic == "/helictl/supervisor" {
             let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
             assert_eq!(v["refused"].as_f64(), Some(rows[k][refused]), "row {k}");
-            assert_eq!(v["t"].as_f64().map(f64::to_bits), Some(csv.samples[k].t.to_bits()));
+            assert_eq!(
+                v["t"].as_f64().map(f64::to_bits),
+                Some(csv.samples[k].t.to_bits())
+            );
             k += 1;
         }
     }
     assert_eq!(k as u64, n);
+}
+
+#[test]
+fn the_virtual_rigs_log_as_mcap_holds_rig_csvs_values_bit_for_bit() {
+    let tmp = tempfile::tempdir().unwrap();
+    let log = tmp.path().join("rig");
+    let serve = common::Serve::start("paper-sim", &log, &["--format", "mcap", "--sessions", "1"]);
+    let out = tmp.path().join("fly");
+    let (code, err) = common::fly(&[
+        "paper-sim",
+        "--rig",
+        &serve.rig(),
+        "--duration",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let mut serve = serve;
+    common::wait_for(&mut serve.child, "the rig did not stop after its session");
+    let (h, rows) = common::csv(&log.join("rig.csv"));
+    let bytes = std::fs::read(log.join("rig.mcap")).unwrap();
+    let summary = mcap::Summary::read(&bytes)
+        .unwrap()
+        .expect("a summary section");
+    assert_eq!(summary.channels.len(), 3);
+    assert_eq!(summary.stats.unwrap().message_count, 3 * rows.len() as u64);
+    let fields: [(&str, &[(&str, &str)]); 3] = [
+        (
+            "/helictl/state",
+            &[
+                ("theta", "theta"),
+                ("psi", "psi"),
+                ("theta_dot", "theta_dot"),
+                ("psi_dot", "psi_dot"),
+            ],
+        ),
+        ("/helictl/applied", &[("qu1", "v1"), ("qu2", "v2")]),
+        (
+            "/helictl/rig",
+            &[
+                ("session", "session"),
+                ("sample", "sample"),
+                ("armed", "armed"),
+                ("watchdog", "watchdog"),
+            ],
+        ),
+    ];
+    let mut seen = [0usize; 3];
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let c = fields.iter().position(|f| f.0 == m.channel.topic).unwrap();
+        let row = &rows[seen[c]];
+        seen[c] += 1;
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        let t = row[common::col(&h, "t")];
+        assert_eq!(v["t"].as_f64().map(f64::to_bits), Some(t.to_bits()));
+        assert_eq!(m.log_time, (t * 1e9).round() as u64);
+        for (field, column) in fields[c].1 {
+            let want = row[common::col(&h, column)];
+            let got = v[field].as_f64().unwrap();
+            assert_eq!(got.to_bits(), want.to_bits(), "{} {field}", m.channel.topic);
+        }
+    }
+    assert_eq!(seen, [rows.len(); 3]);
 }

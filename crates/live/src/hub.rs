@@ -524,13 +524,21 @@ mod tests {
     #[test]
     fn subscriptions_are_checked_and_a_malformed_message_gets_a_status() {
         let c = client();
-        let sub = r#"{"op":"subscribe","subscriptions":[{"id":0,"channelId":2},{"id":1,"channelId":9}]}"#;
+        let sub =
+            r#"{"op":"subscribe","subscriptions":[{"id":0,"channelId":2},{"id":1,"channelId":9}]}"#;
         let reply = on_text(&c, sub, 6).expect("a status for channel 9");
         assert!(reply.contains("channel 9: no such channel"), "{reply}");
         assert_eq!(*lock(&c.subs), vec![(0, 2)]);
         let again = r#"{"op":"subscribe","subscriptions":[{"id":0,"channelId":3}]}"#;
         assert!(on_text(&c, again, 6).unwrap().contains("in use"));
-        for bad in ["", "{", "[]", r#"{"op":"nope"}"#, r#"{"op":"subscribe"}"#, "\u{0}"] {
+        for bad in [
+            "",
+            "{",
+            "[]",
+            r#"{"op":"nope"}"#,
+            r#"{"op":"subscribe"}"#,
+            "\u{0}",
+        ] {
             let reply = on_text(&c, bad, 6).expect("a status");
             assert!(reply.contains(r#""level":2"#), "{bad}: {reply}");
         }

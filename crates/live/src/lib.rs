@@ -225,7 +225,15 @@ impl FlightStream {
         cfg: HubConfig,
     ) -> std::io::Result<(FlightStream, LiveSink<FlightRow>)> {
         let channels = flight_channels();
-        Stream::spawn(addr, &channels, encode_flight, sample_period, every, metadata, cfg)
+        Stream::spawn(
+            addr,
+            &channels,
+            encode_flight,
+            sample_period,
+            every,
+            metadata,
+            cfg,
+        )
     }
 }
 
@@ -239,7 +247,15 @@ impl RigStream {
         cfg: HubConfig,
     ) -> std::io::Result<(RigStream, LiveSink<RigRow>)> {
         let channels = rig_channels();
-        Stream::spawn(addr, &channels, encode_rig, sample_period, every, metadata, cfg)
+        Stream::spawn(
+            addr,
+            &channels,
+            encode_rig,
+            sample_period,
+            every,
+            metadata,
+            cfg,
+        )
     }
 }
 
@@ -269,34 +285,18 @@ fn encode_flight(k: usize, row: &FlightRow, publish: &mut dyn FnMut(u32, u64, &[
     }
 }
 
-/// The topic of the virtual rig's own status.
-pub const RIG_TOPIC: &str = "/helictl/rig";
-
-/// The fields of [`RIG_TOPIC`]'s messages.
-const RIG_FIELDS: [(&str, &str); 4] = [
-    ("session", "the session (a controller's handshake)"),
-    ("sample", "the sample index since the session began"),
-    ("armed", "1 while armed, else 0"),
-    ("watchdog", "1 once the watchdog expired (outputs at 0 V), else 0"),
-];
-
 /// The channels of a virtual rig's stream: the true plant state and the voltages held, on
-/// the topics and with the schemas of a flight's, and the rig's status.
+/// the topics and with the schemas of a flight's, and the rig's status
+/// ([`mcapio::RIG_CHANNELS`], as in its MCAP log).
 pub fn rig_channels() -> Vec<ChannelSpec> {
-    let of = |c: &mcapio::Channel| ChannelSpec {
-        topic: c.topic.into(),
-        schema_name: c.schema.into(),
-        schema: mcapio::schema_text(c),
-    };
-    vec![
-        of(&CHANNELS[0]),
-        of(&CHANNELS[4]),
-        ChannelSpec {
-            topic: RIG_TOPIC.into(),
-            schema_name: "helictl.Rig".into(),
-            schema: mcapio::schema_of("helictl.Rig", &RIG_FIELDS).to_string(),
-        },
-    ]
+    mcapio::RIG_CHANNELS
+        .iter()
+        .map(|c| ChannelSpec {
+            topic: c.topic.into(),
+            schema_name: c.schema.into(),
+            schema: mcapio::schema_text(c),
+        })
+        .collect()
 }
 
 /// A virtual rig's row: the true state, the voltages held, the status; `t` from the
@@ -305,28 +305,15 @@ fn encode_rig(k: usize, row: &RigRow, publish: &mut dyn FnMut(u32, u64, &[u8])) 
     let Ok(time) = mcapio::timestamp_ns(k, row.t) else {
         return;
     };
-    let sample = helictl_control::trace::Sample {
-        t: row.t,
-        x: row.x,
-        v_app: row.v,
-        ..Default::default()
-    };
-    let cols = sample.columns();
-    publish(1, time, &mcapio::message(&CHANNELS[0], &cols));
-    publish(2, time, &mcapio::message(&CHANNELS[4], &cols));
-    let mut status = Vec::with_capacity(96);
-    let values = [
+    let status = [
         Real::from(row.session),
         row.sample as Real,
         Real::from(u8::from(row.armed)),
         Real::from(u8::from(row.watchdog)),
     ];
-    mcapio::object(
-        &mut status,
-        row.t,
-        RIG_FIELDS.iter().map(|(n, _)| *n).zip(values),
-    );
-    publish(3, time, &status);
+    for (id, m) in (1u32..).zip(mcapio::rig_messages(row.t, row.x, row.v, status)) {
+        publish(id, time, &m);
+    }
 }
 
 #[cfg(test)]
@@ -350,7 +337,10 @@ mod tests {
                 assert!(INFO_HEADER.contains(name), "{}.{name}", ch.topic);
             }
         }
-        let all: Vec<&str> = FLIGHT_CHANNELS.iter().flat_map(|c| c.fields.iter().map(|f| f.0)).collect();
+        let all: Vec<&str> = FLIGHT_CHANNELS
+            .iter()
+            .flat_map(|c| c.fields.iter().map(|f| f.0))
+            .collect();
         assert_eq!(all, INFO_HEADER);
     }
 

@@ -81,7 +81,10 @@ fn subscribe(ws: &mut Ws, subs: &[(u32, u32)]) {
 fn eventually(what: &str, mut cond: impl FnMut() -> bool) {
     let start = Instant::now();
     while !cond() {
-        assert!(start.elapsed() < Duration::from_secs(10), "timed out: {what}");
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "timed out: {what}"
+        );
         std::thread::sleep(Duration::from_millis(5));
     }
 }
@@ -156,7 +159,10 @@ fn the_handshake_selects_the_subprotocol_and_advertises_the_mcap_channels() {
 fn a_client_without_the_subprotocol_is_refused() {
     let h = hub(HubConfig::default());
     let e = connect_with(h.local_addr(), None).map(|_| ()).unwrap_err();
-    assert!(matches!(e, tungstenite::Error::Http(ref r) if r.status() == 400), "{e}");
+    assert!(
+        matches!(e, tungstenite::Error::Http(ref r) if r.status() == 400),
+        "{e}"
+    );
     assert!(connect_with(h.local_addr(), Some("other.v1")).is_err());
     assert_eq!(h.shutdown().clients_connected, 0);
 }
@@ -167,7 +173,9 @@ fn subscribed_rows_arrive_as_frames_holding_the_rows_values_bit_for_bit() {
     let (stream, mut sink) = FlightStream::start(loopback(), 1e-3, 1, &[], cfg).unwrap();
     let mut ws = connect(stream.local_addr());
     let channels = hello(&mut ws);
-    let subs: Vec<(u32, u32)> = (0..channels.len() as u32).map(|i| (100 + i, i + 1)).collect();
+    let subs: Vec<(u32, u32)> = (0..channels.len() as u32)
+        .map(|i| (100 + i, i + 1))
+        .collect();
     subscribe(&mut ws, &subs);
     eventually("the subscription", || stream.has_subscribers());
     let rows: Vec<FlightRow> = (0..50).map(row).collect();
@@ -227,7 +235,10 @@ fn an_unsubscribed_channel_sends_nothing_and_a_malformed_message_gets_a_status()
     hello(&mut ws);
     ws.send(Message::text("{not json")).unwrap();
     let st = text(&mut ws);
-    assert_eq!((st["op"].as_str(), st["level"].as_u64()), (Some("status"), Some(2)));
+    assert_eq!(
+        (st["op"].as_str(), st["level"].as_u64()),
+        (Some("status"), Some(2))
+    );
     ws.send(Message::binary(vec![1u8, 2, 3])).unwrap();
     assert_eq!(text(&mut ws)["op"], "status");
     subscribe(&mut ws, &[(3, 2), (4, 1)]);
@@ -264,7 +275,10 @@ fn a_client_that_vanishes_leaves_the_publisher_running() {
     let start = Instant::now();
     while h.has_subscribers() {
         h.publish(1, 1, br#"{"t":0}"#);
-        assert!(start.elapsed() < Duration::from_secs(10), "the client is never let go");
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "the client is never let go"
+        );
         std::thread::sleep(Duration::from_millis(1));
     }
     // a late viewer is served as the first was
@@ -292,7 +306,10 @@ fn a_client_that_never_reads_never_blocks_the_publisher() {
     let start = Instant::now();
     let mut k = 0u64;
     while h.has_subscribers() {
-        assert!(start.elapsed() < Duration::from_secs(30), "the stalled client is never cut off");
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "the stalled client is never cut off"
+        );
         let t = Instant::now();
         h.publish(1, k, &payload);
         slowest = slowest.max(t.elapsed());
@@ -302,7 +319,10 @@ fn a_client_that_never_reads_never_blocks_the_publisher() {
         }
     }
     // bounded by the publisher's own work, never by the client (whose writes wait 200 ms)
-    assert!(slowest < Duration::from_millis(50), "one publish took {slowest:?}");
+    assert!(
+        slowest < Duration::from_millis(50),
+        "one publish took {slowest:?}"
+    );
     assert!(h.stats().messages_dropped > 0, "{:?}", h.stats());
     drop(ws);
     let s = h.shutdown();

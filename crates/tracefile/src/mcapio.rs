@@ -141,6 +141,83 @@ pub const FLIGHT_CHANNELS: [Channel; 3] = [
     },
 ];
 
+/// The virtual rig's status channel (`helictl rig serve`), besides the true state on
+/// [`CHANNELS`]' `/helictl/state` and the voltages held on `/helictl/applied`; its fields
+/// are [`RIG_STATUS`].
+pub const RIG_CHANNEL: Channel = Channel {
+    topic: "/helictl/rig",
+    schema: "helictl.Rig",
+    fields: &[
+        ("session", "the session (a controller's handshake)"),
+        ("sample", "the sample index since the session began"),
+        ("armed", "1 while armed, else 0"),
+        (
+            "watchdog",
+            "1 once the watchdog expired (outputs at 0 V), else 0",
+        ),
+    ],
+};
+
+/// The columns of a virtual rig's status, in the order [`rig_messages`] takes them.
+pub const RIG_STATUS: [&str; 4] = ["session", "sample", "armed", "watchdog"];
+
+/// The channels of a virtual rig's log and stream, in order: true state, voltages held,
+/// status.
+pub const RIG_CHANNELS: [Channel; 3] = [CHANNELS[0], CHANNELS[4], RIG_CHANNEL];
+
+/// The messages of one virtual rig sample on [`RIG_CHANNELS`]: the true state `x`, the
+/// voltages held `v` and the `status` ([`RIG_STATUS`]) at `t` since the session began.
+pub fn rig_messages(t: Real, x: [Real; 4], v: [Real; 2], status: [Real; 4]) -> [Vec<u8>; 3] {
+    let sample = Sample {
+        t,
+        x,
+        v_app: v,
+        ..Default::default()
+    };
+    let cols = sample.columns();
+    [
+        message(&RIG_CHANNELS[0], &cols),
+        message(&RIG_CHANNELS[1], &cols),
+        message_in(&RIG_CHANNEL, t, &RIG_STATUS, &status),
+    ]
+}
+
+/// Writes a virtual rig's log as MCAP into `w`: per sample `(t, x, v, status)` (see
+/// [`rig_messages`]), its messages on [`RIG_CHANNELS`], time-stamped with `t`.
+pub fn write_rig_log<W: Write + ?Sized>(
+    w: &mut W,
+    samples: &[(Real, [Real; 4], [Real; 2], [Real; 4])],
+) -> Result<(), McapError> {
+    let mut bytes = Cursor::new(Vec::new());
+    {
+        let mut out = WriteOptions::new()
+            .compression(Some(Compression::Zstd))
+            .profile("")
+            .library(concat!("helictl ", env!("CARGO_PKG_VERSION")))
+            .create(&mut bytes)?;
+        let mut ids = Vec::with_capacity(RIG_CHANNELS.len());
+        for ch in &RIG_CHANNELS {
+            let sid = out.add_schema(ch.schema, SCHEMA_ENCODING, schema_text(ch).as_bytes())?;
+            ids.push(out.add_channel(sid, ch.topic, MESSAGE_ENCODING, &BTreeMap::new())?);
+        }
+        for (k, (t, x, v, status)) in samples.iter().enumerate() {
+            let time = timestamp_ns(k, *t)?;
+            for (m, &channel_id) in rig_messages(*t, *x, *v, *status).iter().zip(&ids) {
+                let header = MessageHeader {
+                    channel_id,
+                    sequence: u32::try_from(k).unwrap_or(u32::MAX),
+                    log_time: time,
+                    publish_time: time,
+                };
+                out.write_to_known_channel(&header, m)?;
+            }
+        }
+        out.finish()?;
+    }
+    w.write_all(bytes.get_ref())?;
+    Ok(())
+}
+
 /// Per-row values of extra channels (a flight's [`FLIGHT_CHANNELS`]): `header` names the
 /// columns, `values` holds one row of them per sample, row after row.
 #[derive(Debug, Clone, Copy)]
@@ -243,7 +320,9 @@ pub fn message(ch: &Channel, cols: &[Real]) -> Vec<u8> {
     object(
         &mut out,
         cols[0],
-        ch.fields.iter().map(|(name, _)| (*name, cols[column(name)])),
+        ch.fields
+            .iter()
+            .map(|(name, _)| (*name, cols[column(name)])),
     );
     out
 }
