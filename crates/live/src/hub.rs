@@ -276,10 +276,7 @@ fn listen(listener: TcpListener, shared: &Arc<Shared>) {
         threads.retain(|h| !h.is_finished());
         let stream = match listener.accept() {
             Ok((stream, _)) => stream,
-            Err(e) if e.kind() == ErrorKind::WouldBlock => {
-                std::thread::sleep(ACCEPT_POLL);
-                continue;
-            }
+            // nothing waiting (WouldBlock), or a connection that failed before it was taken
             Err(_) => {
                 std::thread::sleep(ACCEPT_POLL);
                 continue;

@@ -259,11 +259,29 @@ impl RigStream {
     }
 }
 
+/// How often the publisher takes the rows waiting. It polls rather than blocks in `recv`:
+/// a sender that finds the receiver asleep in `recv` has to wake it (a system call, some
+/// 15 µs measured in the loop's compute time at every row), one that finds it elsewhere
+/// only stores the row.
+const PUBLISH_EVERY: std::time::Duration = std::time::Duration::from_millis(10);
+
 /// The publisher thread: every row as messages, until the sink is gone.
 fn publish_rows<R>(rx: &Receiver<R>, hub: &Hub, encode: Encoder<R>) {
-    for (k, row) in rx.iter().enumerate() {
-        if hub.has_subscribers() {
-            encode(k, &row, &mut |ch, t, payload| hub.publish(ch, t, payload));
+    use std::sync::mpsc::TryRecvError;
+    let mut k = 0;
+    loop {
+        std::thread::sleep(PUBLISH_EVERY);
+        loop {
+            match rx.try_recv() {
+                Ok(row) => {
+                    if hub.has_subscribers() {
+                        encode(k, &row, &mut |ch, t, payload| hub.publish(ch, t, payload));
+                    }
+                    k += 1;
+                }
+                Err(TryRecvError::Empty) => break,
+                Err(TryRecvError::Disconnected) => return,
+            }
         }
     }
 }
