@@ -113,7 +113,7 @@ pub struct RigArgs {
 #[derive(Debug, Subcommand)]
 enum RigCommand {
     /// Simulate the scenario's true plant in wall-clock time as a rig on a UDP port.
-    Serve(ServeArgs),
+    Serve(Box<ServeArgs>),
     /// Write a new random key for signed datagrams to FILE (mode 0600; never overwrites).
     Keygen {
         /// The key file to create.

@@ -90,7 +90,7 @@ pub type Encoder<R> = fn(k: usize, row: &R, publish: &mut dyn FnMut(u32, u64, &[
 pub struct LiveSink<R> {
     tx: SyncSender<R>,
     every: u64,
-    k: u64,
+    skip: u64,
     streamed: Arc<AtomicU64>,
     dropped: Arc<AtomicU64>,
 }
@@ -99,8 +99,9 @@ impl<R: Copy> LiveSink<R> {
     /// Takes the next row: every `every`-th one goes to the publisher, or is counted as
     /// dropped when the publisher is a second behind.
     pub fn push(&mut self, row: &R) {
-        let keep = self.k % self.every == 0;
-        self.k += 1;
+        // rows 0, every, 2·every, … (a countdown: no division in the loop)
+        let keep = self.skip == 0;
+        self.skip = if keep { self.every - 1 } else { self.skip - 1 };
         if keep {
             match self.tx.try_send(*row) {
                 Ok(()) => self.streamed.fetch_add(1, Ordering::Relaxed),
@@ -169,7 +170,7 @@ impl<R: Copy + Send + 'static> Stream<R> {
         let sink = LiveSink {
             tx,
             every,
-            k: 0,
+            skip: 0,
             streamed: streamed.clone(),
             dropped: dropped.clone(),
         };

@@ -118,10 +118,10 @@ fn row(k: usize) -> FlightRow {
             theta_hat_norm: 0.5 + k as f64,
             delta_hat: f64::from_bits(0x3ff0_0000_0000_0001),
         },
-        refused: k % 7 == 0,
+        refused: k.is_multiple_of(7),
         info: helictl_rig::runtime::RowInfo {
             stopping: k > 40,
-            limited: k % 3 == 0,
+            limited: k.is_multiple_of(3),
             lateness_ns: 1000 * k as u64,
             compute_ns: 17,
             periods: 1 + (k % 2) as u64,
@@ -314,7 +314,7 @@ fn a_client_that_never_reads_never_blocks_the_publisher() {
         h.publish(1, k, &payload);
         slowest = slowest.max(t.elapsed());
         k += 1;
-        if k % 64 == 0 {
+        if k.is_multiple_of(64) {
             std::thread::sleep(Duration::from_millis(1));
         }
     }

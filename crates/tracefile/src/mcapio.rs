@@ -182,12 +182,12 @@ pub fn rig_messages(t: Real, x: [Real; 4], v: [Real; 2], status: [Real; 4]) -> [
     ]
 }
 
-/// Writes a virtual rig's log as MCAP into `w`: per sample `(t, x, v, status)` (see
-/// [`rig_messages`]), its messages on [`RIG_CHANNELS`], time-stamped with `t`.
-pub fn write_rig_log<W: Write + ?Sized>(
-    w: &mut W,
-    samples: &[(Real, [Real; 4], [Real; 2], [Real; 4])],
-) -> Result<(), McapError> {
+/// One virtual rig sample as [`rig_messages`] takes it: `(t, x, v, status)`.
+pub type RigSample = (Real, [Real; 4], [Real; 2], [Real; 4]);
+
+/// Writes a virtual rig's log as MCAP into `w`: per sample (see [`rig_messages`]), its
+/// messages on [`RIG_CHANNELS`], time-stamped with `t`.
+pub fn write_rig_log<W: Write + ?Sized>(w: &mut W, samples: &[RigSample]) -> Result<(), McapError> {
     let mut bytes = Cursor::new(Vec::new());
     {
         let mut out = WriteOptions::new()
