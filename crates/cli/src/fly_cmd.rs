@@ -893,36 +893,50 @@ fn serve(a: &ServeArgs, quiet: bool) -> CliResult {
     drop(server); // its sink: the stream's end
     let live = crate::live_cmd::finish(stream);
     let summary = summary.map_err(failed)?;
-    if let (Some(l), Some(dir)) = (&live, &a.out) {
+    finish_logs(a, live.as_ref())?;
+    if !quiet {
+        print_serve_summary(&summary, live.as_ref());
+    }
+    Ok(())
+}
+
+/// After serving: the live stream's counters into `rig-summary.json`, and `rig.mcap`.
+fn finish_logs(a: &ServeArgs, live: Option<&helictl_live::LiveReport>) -> CliResult {
+    if let (Some(l), Some(dir)) = (live, &a.out) {
         add_live_to_rig_summary(&dir.join("rig-summary.json"), l)?;
     }
     if let (RigLogFormat::Mcap, Some(dir)) = (a.format, &a.out) {
         rig_log_as_mcap(&dir.join("rig.csv"), &dir.join("rig.mcap"))?;
     }
-    if let (Some(l), false) = (&live, quiet) {
+    Ok(())
+}
+
+/// The virtual rig's closing lines.
+fn print_serve_summary(
+    summary: &helictl_rig::server::ServeSummary,
+    live: Option<&helictl_live::LiveReport>,
+) {
+    if let Some(l) = live {
         println!(
             "live: {} viewers, {} messages sent, {} dropped (slow viewers), {} rows dropped",
             l.hub.clients_connected, l.hub.messages_sent, l.hub.messages_dropped, l.rows_dropped
         );
     }
-    if !quiet {
-        println!(
-            "rig stopped: {} sessions, {} measurements sent, {} commands applied, {} late, {} malformed, {} bad tags, {} stale, {} foreign, {} refused unarmed, {} hellos refused (busy or rejected), {} repeated byes, {} watchdog expiries",
-            summary.sessions,
-            summary.measurements_sent,
-            summary.commands_applied,
-            summary.late,
-            summary.malformed,
-            summary.bad_tag,
-            summary.stale,
-            summary.foreign,
-            summary.unarmed,
-            summary.refused,
-            summary.bye_repeats,
-            summary.watchdog_expiries
-        );
-    }
-    Ok(())
+    println!(
+        "rig stopped: {} sessions, {} measurements sent, {} commands applied, {} late, {} malformed, {} bad tags, {} stale, {} foreign, {} refused unarmed, {} hellos refused (busy or rejected), {} repeated byes, {} watchdog expiries",
+        summary.sessions,
+        summary.measurements_sent,
+        summary.commands_applied,
+        summary.late,
+        summary.malformed,
+        summary.bad_tag,
+        summary.stale,
+        summary.foreign,
+        summary.unarmed,
+        summary.refused,
+        summary.bye_repeats,
+        summary.watchdog_expiries
+    );
 }
 
 /// Writes the virtual rig's `rig.csv` again as MCAP (`helictl_tracefile::mcapio::write_rig_log`),
