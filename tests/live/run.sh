@@ -70,12 +70,17 @@ LIVE_RATE=1000 fly_live slow 10 --slow
 python3 - "$work" <<'EOF2'
 import json, sys
 w = sys.argv[1]
+p50 = {}
 for name in ["alone", "slow"]:
     s = json.load(open(f"{w}/{name}/summary.json"))
     l, live = s["timing"]["lateness_ns"], s["live"]
+    assert s["stop_reason"] == "completed", s["stop_reason"]
+    p50[name] = l["p50"]
     print(
         f"live, {name}: lateness p50/p99/max {l['p50']}/{l['p99']}/{l['max']} ns, "
         f"deadline misses {s['timing']['deadline_misses']}; clients {live['clients_connected']}, "
         f"sent {live['messages_sent']}, dropped {live['messages_dropped']}, rows dropped {live['rows_dropped']}"
     )
+# loose, for a loaded shared machine: the tails are the machine's, the median is the loop's
+assert p50["slow"] <= 2 * p50["alone"] + 200_000, p50
 EOF2
