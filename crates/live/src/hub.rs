@@ -242,8 +242,9 @@ fn server_info(name: &str, metadata: &[(String, String)]) -> String {
     serde_json::json!({
         "op": "serverInfo",
         "name": name,
+        // no optional capability; `supportedEncodings` is only for client publishing and
+        // services, which this server does not offer
         "capabilities": [],
-        "supportedEncodings": [],
         "metadata": metadata,
         "sessionId": session.to_string(),
     })

@@ -372,3 +372,27 @@ fn shutting_down_closes_the_connections() {
         }
     }
 }
+
+#[test]
+fn a_connection_that_never_shakes_hands_gives_its_place_up() {
+    let cfg = HubConfig {
+        max_clients: 1,
+        handshake_timeout: Duration::from_millis(200),
+        ..HubConfig::default()
+    };
+    let h = hub(cfg);
+    let _silent = TcpStream::connect(h.local_addr()).unwrap();
+    let start = Instant::now();
+    let mut ws = loop {
+        if let Ok(ws) = connect_with(h.local_addr(), Some(SUBPROTOCOL)) {
+            break ws;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "the place is never given up"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert_eq!(hello(&mut ws).len(), flight_channels().len());
+    assert_eq!(h.shutdown().clients_connected, 1);
+}
