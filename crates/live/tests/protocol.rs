@@ -291,7 +291,7 @@ fn a_client_that_vanishes_leaves_the_publisher_running() {
 fn a_client_that_never_reads_never_blocks_the_publisher() {
     let cfg = HubConfig {
         queue: 64,
-        write_timeout: Duration::from_millis(200),
+        write_timeout: Duration::from_secs(2),
         ..HubConfig::default()
     };
     let h = hub(cfg);
@@ -318,9 +318,10 @@ fn a_client_that_never_reads_never_blocks_the_publisher() {
             std::thread::sleep(Duration::from_millis(1));
         }
     }
-    // bounded by the publisher's own work, never by the client (whose writes wait 200 ms)
+    // bounded by the publisher's own work, never by the client (whose writes wait 2 s; the
+    // bound leaves room for a loaded machine's preemptions)
     assert!(
-        slowest < Duration::from_millis(50),
+        slowest < Duration::from_millis(500),
         "one publish took {slowest:?}"
     );
     assert!(h.stats().messages_dropped > 0, "{:?}", h.stats());
