@@ -1,22 +1,9 @@
 //! `helictl`: run, compare, sweep and plot 2-DOF helicopter control scenarios, and
 //! reproduce the paper's figures.
 
-mod commands;
-mod errors;
-mod fly_cmd;
-mod identify_cmd;
-mod identify_plot;
-mod live_cmd;
-mod metrics_cmd;
-mod outdir;
-mod output;
-mod paper_cmd;
-mod plot;
-mod plot_cmd;
-mod progress;
-mod sweep_cmd;
-mod tune_cmd;
-mod tune_plot;
+use helictl_commands::{
+    commands, fly_cmd, identify_cmd, metrics_cmd, output, paper_cmd, plot_cmd, sweep_cmd, tune_cmd,
+};
 
 use std::path::PathBuf;
 
@@ -42,26 +29,7 @@ struct Cli {
 enum Command {
     /// Run one controller of a scenario (the first, or --controller) and write
     /// trace.csv (or trace.parquet), summary.json and the resolved scenario.toml.
-    Run {
-        /// Scenario file or preset name (see `helictl scenarios`).
-        scenario: String,
-        /// Controller name in the scenario (default: its first controller).
-        #[arg(long)]
-        controller: Option<String>,
-        /// Only this [[case]] of the scenario (default: every case, one folder each).
-        #[arg(long)]
-        case: Option<String>,
-        /// Output directory (default: out/<scenario>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Override a value: --set key.path=value (e.g. quantizer.kind=none,
-        /// controller.proposed.k21=10).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        sets: Vec<String>,
-        /// Trace file format: trace.csv, trace.parquet or trace.mcap (Foxglove, PlotJuggler).
-        #[arg(long, value_enum, default_value_t)]
-        format: output::TraceFormat,
-    },
+    Run(commands::RunArgs),
     /// Run every controller (and case) of a scenario; print and save a comparison table.
     Compare {
         /// Scenario file or preset name.
@@ -75,6 +43,10 @@ enum Command {
         /// Trace file format: trace.csv, trace.parquet or trace.mcap (Foxglove, PlotJuggler).
         #[arg(long, value_enum, default_value_t)]
         format: output::TraceFormat,
+        /// Replace the files of another run, flight or command found in the output folder
+        /// (without it such a folder is refused; a rerun of the same run replaces its own).
+        #[arg(long)]
+        force: bool,
     },
     /// List the shipped scenario presets.
     Scenarios,
@@ -115,28 +87,14 @@ fn main() {
     let cli = Cli::parse();
     let q = cli.quiet;
     let result = match &cli.command {
-        Command::Run {
-            scenario,
-            controller,
-            case,
-            out,
-            sets,
-            format,
-        } => commands::cmd_run(
-            scenario,
-            controller.as_deref(),
-            case.as_deref(),
-            out.as_deref(),
-            sets,
-            *format,
-            q,
-        ),
+        Command::Run(a) => commands::cmd_run(a, q),
         Command::Compare {
             scenario,
             out,
             sets,
             format,
-        } => commands::cmd_compare(scenario, out.as_deref(), sets, *format, q),
+            force,
+        } => commands::cmd_compare(scenario, out.as_deref(), sets, *format, *force, q),
         Command::Scenarios => commands::cmd_scenarios(),
         Command::Check { scenario, sets } => commands::cmd_check(scenario, sets),
         Command::Paper(a) => paper_cmd::paper(a, q),

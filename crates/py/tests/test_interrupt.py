@@ -1,5 +1,6 @@
 """A Ctrl-C (SIGINT) stops simulate, compare and sweep quickly with a plain
-KeyboardInterrupt, in a fresh process, never a PanicException."""
+KeyboardInterrupt, in a fresh process, never a PanicException: with built-in controllers,
+and with a Python controller (whose run holds the GIL on the calling thread)."""
 
 from __future__ import annotations
 
@@ -17,8 +18,17 @@ CHILD = textwrap.dedent(
     """
     import sys, time
     import helictl
+    try:
+        import pandas  # imported before "go", so that the signal lands inside the run
+    except ImportError:
+        pass
     slow = {"sim.substeps": 10000, "sim.duration": 20}
     what = sys.argv[1]
+
+    def mypd(t, y, ref):
+        return (-36.0 * (y[0] - ref[0]) - 40.0 * (y[2] - ref[2]),
+                -36.0 * (y[1] - ref[1]) - 40.0 * (y[3] - ref[3]))
+
     print("go", flush=True)
     t0 = time.perf_counter()
     try:
@@ -32,6 +42,19 @@ CHILD = textwrap.dedent(
                            "controllers": ["proposed", "pd"],
                            "grid": [{"key": "controller.proposed.k21", "values": [6, 7, 8, 9]}]},
                           jobs=2, progress=False)
+        elif what == "paper":
+            import tempfile
+            helictl.paper(tempfile.mkdtemp(), set=["sim.substeps=2000"])
+        elif what == "simulate-python":
+            helictl.simulate("paper-sim", controller=mypd, set=slow)
+        elif what == "compare-python":
+            helictl.compare("paper-sim", controllers=[mypd, "pd"], set=slow)
+        elif what == "sweep-python":
+            helictl.sweep({"scenario": "paper-sim",
+                           "set": ["sim.substeps=5000", "sim.duration=5"],
+                           "controllers": ["pd"],
+                           "grid": [{"key": "reference.omega", "values": [[1, 1], [2, 2]]}]},
+                          controller=lambda: mypd, name="py", progress=False)
         print("finished", time.perf_counter() - t0, flush=True)
     except KeyboardInterrupt as e:
         print("interrupted", type(e).__module__, type(e).__name__, flush=True)
@@ -40,7 +63,10 @@ CHILD = textwrap.dedent(
 
 
 @pytest.mark.skipif(sys.platform == "win32", reason="SIGINT to a child needs POSIX")
-@pytest.mark.parametrize("what", ["simulate", "compare", "sweep"])
+@pytest.mark.parametrize(
+    "what",
+    ["simulate", "compare", "sweep", "paper", "simulate-python", "compare-python", "sweep-python"],
+)
 def test_sigint_raises_keyboard_interrupt_quickly(what):
     p = subprocess.Popen(
         [sys.executable, "-c", CHILD, what],

@@ -5,6 +5,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, anyhow};
 
+use helictl_study::sweep::Sweep;
+use helictl_tracefile::input::LineCapped;
+
 use super::{MergeArgs, ShardInfo};
 use crate::errors::{CliResult, failed, input};
 use crate::output::{ensure_dir, write_atomic_with, write_json};
@@ -31,6 +34,11 @@ pub(super) fn shard_of_name(name: &str) -> Option<(u64, u64)> {
     let (i, n) = rest.split_once("-of-")?;
     Some((i.parse().ok()?, n.parse().ok()?))
 }
+
+/// A shard's table, read line by line with lines of at most
+/// [`MAX_LINE_BYTES`](helictl_study::sweep::journal::MAX_LINE_BYTES): bounded memory
+/// whatever the file.
+type ShardReader = LineCapped<std::fs::File>;
 
 struct ShardFile {
     csv: PathBuf,
@@ -82,7 +90,8 @@ fn find_shards(inputs: &[PathBuf]) -> CliResult<Vec<ShardFile>> {
             continue;
         }
         let json = csv.with_extension("json");
-        let text = std::fs::read_to_string(&json).map_err(|e| {
+        // a sidecar is a few hundred bytes: at most 1 MiB of one is read
+        let text = read_capped(&json, 1 << 20).map_err(|e| {
             refuse(format!(
                 "{}: cannot read its sidecar {} ({e}); did the shard finish?",
                 csv.display(),
@@ -199,13 +208,13 @@ fn merged_path(a: &MergeArgs, shards: &[ShardFile]) -> PathBuf {
 /// differ from the first's.
 fn open_shards(
     shards: &[ShardFile],
-) -> CliResult<(Vec<csv::Reader<std::fs::File>>, csv::StringRecord)> {
+) -> CliResult<(Vec<csv::Reader<ShardReader>>, csv::StringRecord)> {
     let mut readers = Vec::new();
     for s in shards {
-        let r = csv::ReaderBuilder::new()
-            .from_path(&s.csv)
-            .map_err(|e| refuse(format!("{}: {e}", s.csv.display())))?;
-        readers.push(r);
+        let f =
+            std::fs::File::open(&s.csv).map_err(|e| refuse(format!("{}: {e}", s.csv.display())))?;
+        let capped = LineCapped::new(f, helictl_study::sweep::journal::MAX_LINE_BYTES);
+        readers.push(csv::ReaderBuilder::new().from_reader(capped));
     }
     let header = readers[0]
         .headers()
@@ -227,15 +236,16 @@ fn open_shards(
 }
 
 /// Copies runs `0..total` in order, run `r` from shard `r mod n`, refusing a shard that
-/// ends early or holds a run out of place; returns the counts of `(ok, incomplete, error)`
+/// ends early, holds a run out of place or a row the sweep cannot have written
+/// ([`Sweep::check_row`]); returns the counts of `(ok, incomplete, error)`
 /// runs by the `status` column.
 fn copy_runs<W: std::io::Write>(
     wtr: &mut csv::Writer<W>,
-    recs: &mut [csv::StringRecordsIntoIter<std::fs::File>],
+    recs: &mut [csv::StringRecordsIntoIter<ShardReader>],
     shards: &[ShardFile],
     n: u64,
     total: u64,
-    header: &csv::StringRecord,
+    sw: &Sweep,
     status_col: Option<usize>,
 ) -> anyhow::Result<(u64, u64, u64)> {
     let mut counts = (0u64, 0u64, 0u64);
@@ -261,7 +271,9 @@ fn copy_runs<W: std::io::Write>(
             .into());
         }
         let line = r / n + 2;
-        check_cells(&shards[k], line, header, &rec)?;
+        let cells: Vec<&str> = rec.iter().collect();
+        sw.check_row(&cells, Some(shards[k].info.shard_index))
+            .map_err(|e| Refused(format!("{path}, line {line}, {e}")))?;
         let tally = &mut per_shard[k];
         match status_col.and_then(|c| rec.get(c)) {
             Some("ok") => {
@@ -298,69 +310,9 @@ fn copy_runs<W: std::io::Write>(
     Ok(counts)
 }
 
-/// The statuses a run may have.
-const STATUSES: [&str; 3] = ["ok", "incomplete", "error"];
-
-/// Refuses a row whose cells cannot be what a sweep writes: the run id and shard not
-/// integers (the shard not this file's), a status outside [`STATUSES`], or a metric (the
-/// columns from `theta.rms` up to `status`) that is not a number, or not finite in an `ok`
-/// run. Names the file, the line and the column.
-fn check_cells(
-    shard: &ShardFile,
-    line: u64,
-    header: &csv::StringRecord,
-    rec: &csv::StringRecord,
-) -> Result<(), Refused> {
-    let bad = |col: &str, cell: &str, what: &str| {
-        Refused(format!(
-            "{}, line {line}, column {col}: `{cell}` {what}",
-            shard.csv.display()
-        ))
-    };
-    let status = header
-        .iter()
-        .position(|c| c == "status")
-        .and_then(|c| rec.get(c));
-    if let Some(st) = status
-        && !STATUSES.contains(&st)
-    {
-        return Err(bad(
-            "status",
-            st,
-            "is not a status (ok, incomplete or error)",
-        ));
-    }
-    let metrics_from = header.iter().position(|c| c == "theta.rms");
-    for (j, (col, cell)) in header.iter().zip(rec.iter()).enumerate() {
-        match col {
-            "run_id" => {
-                cell.parse::<u64>()
-                    .map_err(|_| bad(col, cell, "is not a run id"))?;
-            }
-            "shard" => {
-                let want = shard.info.shard_index;
-                if cell.parse::<u64>().ok() != Some(want) {
-                    return Err(bad(col, cell, &format!("is not this shard's index {want}")));
-                }
-            }
-            "status" | "message" | "controller" | "case" => {}
-            _ if metrics_from.is_some_and(|m| j >= m) && !cell.is_empty() => {
-                let v: f64 = cell
-                    .parse()
-                    .map_err(|_| bad(col, cell, "is not a number"))?;
-                if status == Some("ok") && !v.is_finite() {
-                    return Err(bad(col, cell, "is not finite in a run whose status is ok"));
-                }
-            }
-            _ => {}
-        }
-    }
-    Ok(())
-}
-
 /// Refuses a shard with rows after the sweep's `total` runs.
 fn check_no_extra_runs(
-    recs: &mut [csv::StringRecordsIntoIter<std::fs::File>],
+    recs: &mut [csv::StringRecordsIntoIter<ShardReader>],
     shards: &[ShardFile],
     total: u64,
 ) -> anyhow::Result<()> {
@@ -385,7 +337,15 @@ pub fn merge(a: &MergeArgs, quiet: bool) -> CliResult {
     let info0 = shards[0].info.clone();
     let total = info0.runs_total;
     let out = merged_path(a, &shards);
+    let sw = sweep_of(a, &shards[0])?;
     let (readers, header) = open_shards(&shards)?;
+    if header.iter().ne(sw.columns().iter().map(String::as_str)) {
+        return Err(refuse(format!(
+            "{}: its columns are not those of the sweep file {}",
+            shards[0].csv.display(),
+            info0.sweep_file
+        )));
+    }
     let status_col = header.iter().position(|c| c == "status");
     let mut counts = (0u64, 0u64, 0u64);
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -394,9 +354,9 @@ pub fn merge(a: &MergeArgs, quiet: bool) -> CliResult {
     let written = write_atomic_with(&out, |w| {
         let mut wtr = csv::Writer::from_writer(w);
         wtr.write_record(&header)?;
-        let mut recs: Vec<csv::StringRecordsIntoIter<std::fs::File>> =
+        let mut recs: Vec<csv::StringRecordsIntoIter<ShardReader>> =
             readers.into_iter().map(|r| r.into_records()).collect();
-        counts = copy_runs(&mut wtr, &mut recs, &shards, n, total, &header, status_col)?;
+        counts = copy_runs(&mut wtr, &mut recs, &shards, n, total, &sw, status_col)?;
         check_no_extra_runs(&mut recs, &shards, total)?;
         wtr.flush()?;
         Ok(())
@@ -434,4 +394,63 @@ pub fn merge(a: &MergeArgs, quiet: bool) -> CliResult {
         );
     }
     Ok(())
+}
+
+/// The sweep file the shards ran (`--sweep`, else the path their sidecar records, as given
+/// or beside the shard), which must be the one they ran: its SHA-256 and its base scenario's
+/// as recorded. The controller and swept values of every row are recomputed from it.
+fn sweep_of(a: &MergeArgs, first: &ShardFile) -> CliResult<Sweep> {
+    let info = &first.info;
+    let recorded = PathBuf::from(&info.sweep_file);
+    let candidates: Vec<PathBuf> = match &a.sweep {
+        Some(p) => vec![p.clone()],
+        None => {
+            let beside = first
+                .csv
+                .parent()
+                .and_then(|d| recorded.file_name().map(|n| d.join(n)));
+            std::iter::once(recorded.clone()).chain(beside).collect()
+        }
+    };
+    let Some(path) = candidates.iter().find(|p| p.is_file()) else {
+        return Err(refuse(format!(
+            "the sweep file of {} ({}) is not found: pass --sweep FILE, the sweep file the shards ran, so that every row's controller and swept values can be checked",
+            first.csv.display(),
+            info.sweep_file
+        )));
+    };
+    let sw = Sweep::load(path).map_err(|e| refuse(e.to_string()))?;
+    if sw.file_sha256 != info.sweep_sha256 {
+        return Err(refuse(format!(
+            "{} is not the sweep file the shards ran: its SHA-256 is {}, the shards' {} (pass --sweep with the file they ran)",
+            path.display(),
+            sw.file_sha256,
+            info.sweep_sha256
+        )));
+    }
+    if sw.scenario_sha256 != info.scenario_sha256 {
+        return Err(refuse(format!(
+            "the base scenario of {} has changed since the shards ran: its SHA-256 is {}, the shards' {}",
+            path.display(),
+            sw.scenario_sha256,
+            info.scenario_sha256
+        )));
+    }
+    Ok(sw)
+}
+
+/// The text of `path` if it has at most `cap` bytes (else an error saying so).
+fn read_capped(path: &Path, cap: u64) -> std::io::Result<String> {
+    use std::io::Read;
+    let mut text = String::new();
+    std::fs::File::open(path)?
+        .take(cap + 1)
+        .read_to_string(&mut text)?;
+    if text.len() as u64 > cap {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("more than {cap} bytes"),
+        ));
+    }
+    Ok(text)
 }

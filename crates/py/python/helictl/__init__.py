@@ -11,10 +11,14 @@ line); this package only passes arguments in and hands the results to NumPy.
 - :func:`metrics` computes the summary metrics (SPEC §8) of any trace: a file, a
   DataFrame, arrays of a Python loop.
 - :func:`sweep` runs a grid / Monte Carlo sweep in parallel and returns a DataFrame.
+- Your own controller in Python (a callable ``f(t, y, ref)`` or an object with ``step``)
+  runs in helictl's loop: ``simulate(scenario, controller=obj)``, ``compare(scenario,
+  controllers=["pd", obj])``, ``sweep(file, controller=factory)``.
 - :func:`paper` runs ``helictl paper`` (figures and report).
 
-Long calls release the GIL, so threads (and Dask's threaded workers) run in parallel, and
-a Ctrl-C stops them within a few milliseconds with a plain ``KeyboardInterrupt``.
+Long calls release the GIL (a Python controller's run holds it), so threads (and Dask's
+threaded workers) run in parallel, and a Ctrl-C stops them within a few milliseconds with a
+plain ``KeyboardInterrupt``.
 Errors: :class:`ScenarioError` (bad input, a ``ValueError`` with ``.field``) and
 :class:`RunError` (a run that could not be completed); both pickle.
 """
@@ -23,10 +27,8 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
-import subprocess
 from pathlib import Path
-from typing import Any, Callable, Dict, Iterator, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, Iterator, List, Mapping, Optional, Protocol, Sequence, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -205,12 +207,40 @@ def _pandas(what: str) -> Any:
     return pd
 
 
+#: What a Python controller returns: the command ``[u_1, u_2]`` (V), any sequence or 1-D
+#: array of two floats.
+Command = Union[Sequence[float], FloatArray]
+
+
+class StepController(Protocol):
+    """A Python controller object: ``step(t, y, ref)`` once per sample (``t`` the sample
+    time in s, ``y = [θ, ψ, θ̇, ψ̇]`` the measurement after the sensor model, ``ref = [θ_d,
+    ψ_d, θ̇_d, ψ̇_d, θ̈_d, ψ̈_d]``, both fresh float64 arrays) returns ``[u_1, u_2]`` (V).
+    An optional ``reset()`` is called once before the run. See ``docs/python.md``, "Your
+    own controller in Python"."""
+
+    def step(self, t: float, y: FloatArray, ref: FloatArray, /) -> Command: ...
+
+
+#: A Python controller as a function: ``u = f(t, y, ref)`` (see :class:`StepController`).
+ControllerFunction = Callable[[float, FloatArray, FloatArray], Command]
+#: A Python controller: a :data:`ControllerFunction` or a :class:`StepController`.
+ControllerLike = Union[ControllerFunction, StepController]
+
+
+def _raise_from_controller(result: "SimResult", exc: BaseException) -> None:
+    """A Python controller's exception, with the sample time and controller in the message
+    and the original chained as ``__cause__``."""
+    raise RunError(f"the run did not complete: {result.message}", result) from exc
+
+
 def simulate(
     scenario: ScenarioLike,
-    controller: Optional[str] = None,
+    controller: Union[None, str, ControllerLike] = None,
     case: Optional[str] = None,
     set: Optional[Mapping[str, Any]] = None,
     *,
+    name: Optional[str] = None,
     transpose: bool = False,
     allow_incomplete: bool = False,
 ) -> SimResult:
@@ -219,24 +249,39 @@ def simulate(
     Args:
         scenario: a preset name (``"paper-sim"``), a scenario file path, TOML text, or a dict
             of the scenario format.
-        controller: the controller's name in the scenario (default: its first).
+        controller: the controller's name in the scenario (default: its first), or your own
+            controller in Python, in place of the scenario's: a callable ``obj(t, y, ref)``
+            or an object with ``obj.step(t, y, ref)`` and optionally ``obj.reset()``
+            (called once before the run). ``y`` is the measurement ``[θ, ψ, θ̇, ψ̇]`` after
+            the sensor model and ``ref`` the reference ``[θ_d, ψ_d, θ̇_d, ψ̇_d, θ̈_d, ψ̈_d]``
+            (fresh float64 arrays each call); it returns ``[u_1, u_2]`` (V), any sequence
+            or array of two floats, which goes through the actuator chain as a built-in's
+            command does.
         case: the ``[[case]]`` to run (required when the scenario has cases).
         set: overrides ``{"key.path": value}``, the paths of ``--set``
             (``{"sim.duration": 5, "quantizer.kind": "none"}``); string values are read
             as ``--set`` reads them.
+        name: the label of a Python controller (``summary["controller"]``, messages);
+            default: its ``name`` or ``__name__`` attribute, else its class name.
         transpose: return the 2-D arrays as (time, signal).
         allow_incomplete: return a run that stopped early (``success`` False) instead of
             raising :class:`RunError`.
 
     Raises:
         ScenarioError: bad input (the message names the field; ``.field`` holds it).
-        RunError: the run stopped early (a non-finite state); ``.result`` has the samples
-            so far.
+        RunError: the run stopped early (a non-finite state; a Python controller's result
+            of the wrong shape or not finite, or an exception it raised: the message names
+            the controller and the sample time, and the exception is ``__cause__``);
+            ``.result`` has the samples so far.
 
-    The GIL is released while the run executes.
+    A built-in runs with the GIL released; a Python controller's run holds it (the loop
+    runs on the calling thread). A Ctrl-C stops either with ``KeyboardInterrupt``.
     """
-    raw = _helictl.simulate(scenario, controller, case, dict(set) if set else None)
+    raw = _helictl.simulate(scenario, controller, case, dict(set) if set else None, name)
     result = SimResult(raw, transpose=transpose)
+    exc = raw.get("exception")
+    if exc is not None:
+        _raise_from_controller(result, exc)
     if not result.success and not allow_incomplete:
         raise RunError(f"the run did not complete: {result.message}", result)
     return result
@@ -244,15 +289,21 @@ def simulate(
 
 def compare(
     scenario: ScenarioLike,
-    controllers: Optional[Sequence[str]] = None,
+    controllers: Optional[Sequence[Union[str, ControllerLike, Tuple[str, ControllerLike]]]] = None,
     case: Optional[str] = None,
     set: Optional[Mapping[str, Any]] = None,
 ) -> Any:
-    """Runs every controller of a scenario (or those named, in that order) on one case, as
+    """Runs every controller of a scenario (or those given, in that order) on one case, as
     ``helictl compare`` does, and returns a pandas DataFrame of their metrics: one row per
     controller (the index), the columns ``kind``, ``success`` and the metric columns of
     ``sweep.csv`` (``theta.rms``, …, ``violations``). ``df.attrs["results"]`` maps each
-    controller to its :class:`SimResult`. The GIL is released; a Ctrl-C stops it.
+    controller to its :class:`SimResult`.
+
+    ``controllers`` mixes names of the scenario's controllers, Python controllers (as for
+    :func:`simulate`; labelled by their ``name`` or ``__name__`` attribute, else their class
+    name) and ``(name, controller)`` pairs; two with one name are a :class:`ScenarioError`.
+    A Python controller's row has ``kind`` ``custom``. An exception of a Python controller
+    raises :class:`RunError` from it. Built-ins run with the GIL released; a Ctrl-C stops it.
     """
     pd = _pandas("helictl.compare")
     raws = _helictl.compare(
@@ -262,6 +313,9 @@ def compare(
     rows = []
     for raw in raws:
         r = SimResult(raw)
+        exc = raw.get("exception")
+        if exc is not None:
+            _raise_from_controller(r, exc)
         name = str(r.metrics["controller"])
         results[name] = r
         rows.append(_metric_row(r.metrics, name))
@@ -382,6 +436,8 @@ def sweep(
     shard: Optional[Tuple[int, int]] = None,
     *,
     progress: ProgressLike = None,
+    controller: Optional[Callable[[], ControllerLike]] = None,
+    name: Optional[str] = None,
 ) -> Any:
     """Runs a sweep (``helictl sweep``) and returns its rows, in run-id order, as a pandas
     DataFrame.
@@ -396,6 +452,16 @@ def sweep(
         progress: ``None`` (default) shows a tqdm bar when tqdm is installed; ``True``
             requires it; ``False`` shows nothing; a callable is called as
             ``progress(done, total)`` from the calling thread as runs finish.
+        controller: a factory of Python controllers (see :func:`simulate`): the sweep runs
+            it beside the file's ``controllers``, at every grid point and draw, each run
+            with a fresh object from ``controller()``. The runs then go one at a time, in
+            run-id order, on the calling thread (``jobs`` is not used); the rows are those
+            of the same runs run alone. An exception of a controller stops the sweep and
+            raises :class:`RunError` from it (the message names the run, the controller
+            and the sample time).
+        name: the Python controller's name in the ``controller`` column (default: the
+            factory's ``name`` or ``__name__`` attribute, else its class name); it must
+            not be one of the file's controllers.
 
     Returns:
         A pandas DataFrame with the columns of ``sweep.csv`` (run_id, shard, controller,
@@ -415,7 +481,7 @@ def sweep(
         src = dict(src)
     callback, bar = _progress_callback(progress)
     try:
-        names, cols, counts = _helictl.sweep(src, jobs, shard, callback)
+        names, cols, counts = _helictl.sweep(src, jobs, shard, callback, controller, name)
     finally:
         if bar is not None:
             bar.close()
@@ -430,49 +496,24 @@ def sweep(
     return pd.DataFrame(table, columns=names)
 
 
-def _helictl_executable() -> str:
-    """The ``helictl`` command-line program: ``$HELICTL_BIN``, a ``bin/helictl`` bundled
-    in this package, or ``helictl`` on PATH."""
-    env = os.environ.get("HELICTL_BIN")
-    if env:
-        return env
-    here = Path(__file__).resolve().parent
-    for name in ("helictl", "helictl.exe"):
-        bundled = here / "bin" / name
-        if bundled.is_file():
-            return str(bundled)
-    found = shutil.which("helictl")
-    if found:
-        return found
-    raise RunError(
-        "helictl.paper needs the helictl program (the figures are drawn by the command "
-        "line): build it with `cargo build --release --locked` and put target/release on "
-        "PATH, or set HELICTL_BIN to its path"
-    )
+def paper(
+    out: Union[str, "os.PathLike[str]"] = "out/paper",
+    set: Optional[Sequence[str]] = None,
+    quiet: bool = True,
+    force: bool = False,
+) -> Path:
+    """Reproduces the paper's figures and report (``helictl paper --out OUT``), in this
+    process: the runs, figures, tables and ``report.html`` are the command line's, bit for
+    bit, and no ``helictl`` program is needed.
 
-
-def paper(out: Union[str, "os.PathLike[str]"] = "out/paper", set: Optional[Sequence[str]] = None, quiet: bool = True) -> Path:
-    """Reproduces the paper's figures and report (``helictl paper --out OUT``).
-
-    The figures and the HTML report are drawn by the ``helictl`` program, so this runs it:
-    ``$HELICTL_BIN``, a ``bin/helictl`` bundled in the package, or ``helictl`` on PATH.
-    ``set`` is a list of ``"key.path=value"`` overrides applied to every scenario.
-    Returns the output directory.
+    ``set`` is a list of ``"key.path=value"`` overrides applied to every scenario; ``force``
+    replaces another run's or sweep's files found in ``out`` (without it such a folder is
+    refused, as on the command line). The GIL is released while it runs; a Ctrl-C stops it
+    with ``KeyboardInterrupt``. Returns the output directory.
 
     Raises:
-        ScenarioError: bad input (exit code 2), with the command line's message.
-        RunError: a run did not complete (exit code 1), or the program was not found.
+        ScenarioError: bad input (exit code 2 on the command line), with its message.
+        RunError: a run did not complete (exit code 1).
     """
-    exe = _helictl_executable()
-    args = [exe] + (["--quiet"] if quiet else []) + ["paper", "--out", os.fspath(out)]
-    for s in set or []:
-        args += ["--set", s]
-    proc = subprocess.run(args, capture_output=True, text=True)
-    if proc.returncode != 0:
-        msg = proc.stderr.strip()
-        if msg.startswith("error: "):
-            msg = msg[len("error: ") :]
-        if proc.returncode == 2:
-            raise ScenarioError(msg, None)
-        raise RunError(msg or f"helictl paper exited with code {proc.returncode}")
+    _helictl.paper(os.fspath(out), list(set or []), force, quiet)
     return Path(os.fspath(out))

@@ -13,6 +13,7 @@ __all__ = [
     "metrics",
     "metric_input_columns",
     "sweep",
+    "paper",
     "column_names",
     "presets",
     "Plant",
@@ -22,13 +23,14 @@ __all__ = [
 
 def simulate(
     scenario: Any,
-    controller: Optional[str] = None,
+    controller: Any = None,
     case: Optional[str] = None,
     set: Optional[Dict[str, Any]] = None,
+    name: Optional[str] = None,
 ) -> Dict[str, Any]: ...
 def compare(
     scenario: Any,
-    controllers: Optional[List[str]] = None,
+    controllers: Optional[List[Any]] = None,
     case: Optional[str] = None,
     set: Optional[Dict[str, Any]] = None,
 ) -> List[Dict[str, Any]]: ...
@@ -46,6 +48,9 @@ def sweep(
     jobs: Optional[int] = None,
     shard: Optional[Tuple[int, int]] = None,
     progress: Optional[Callable[[int, int], Any]] = None,
+    controller: Optional[Callable[[], Any]] = None,
+    name: Optional[str] = None,
 ) -> Tuple[List[str], List[Any], List[str]]: ...
+def paper(out: str, sets: List[str], force: bool = False, quiet: bool = True) -> None: ...
 def column_names() -> List[str]: ...
 def presets() -> List[Tuple[str, str]]: ...
