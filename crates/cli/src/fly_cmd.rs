@@ -95,12 +95,16 @@ pub struct FlyArgs {
     /// started with the same key; see docs/protocol.md, "Security").
     #[arg(long)]
     pub key: Option<PathBuf>,
-    /// Trace file format: trace.csv or trace.parquet (recorded as trace.csv while flying).
+    /// Trace file format: trace.csv, trace.parquet or trace.mcap (recorded as trace.csv
+    /// while flying; the MCAP log, with the supervisor, timing and network channels too, is
+    /// written beside trace.csv).
     #[arg(long, value_enum, default_value_t)]
     pub format: crate::output::TraceFormat,
     /// Replace the files of an earlier run or flight in the output directory.
     #[arg(long)]
     pub force: bool,
+    #[command(flatten)]
+    pub live: crate::live_cmd::LiveArgs,
 }
 
 /// `helictl rig …`.
@@ -113,7 +117,7 @@ pub struct RigArgs {
 #[derive(Debug, Subcommand)]
 enum RigCommand {
     /// Simulate the scenario's true plant in wall-clock time as a rig on a UDP port.
-    Serve(ServeArgs),
+    Serve(Box<ServeArgs>),
     /// Write a new random key for signed datagrams to FILE (mode 0600; never overwrites).
     Keygen {
         /// The key file to create.
@@ -167,6 +171,21 @@ pub struct ServeArgs {
     /// granted).
     #[arg(long)]
     pub realtime: bool,
+    #[command(flatten)]
+    pub live: crate::live_cmd::LiveArgs,
+    /// The samples' log: rig.csv only, or rig.mcap beside it (true state, voltages held and
+    /// status as MCAP channels, written at exit; needs --out).
+    #[arg(long, value_enum, default_value = "csv")]
+    pub format: RigLogFormat,
+}
+
+/// The format of `rig serve`'s sample log (`--format`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum RigLogFormat {
+    /// `rig.csv`.
+    Csv,
+    /// `rig.csv` and `rig.mcap`.
+    Mcap,
 }
 
 /// `summary.json` of a flight: the run's summary (metrics of the controlled part, SPEC §8)
@@ -190,6 +209,8 @@ struct FlySummary {
     timing: TimingReport,
     network: Option<NetworkReport>,
     realtime: RealtimeReport,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    live: Option<helictl_live::LiveReport>,
 }
 
 fn ms_to_ns(flag: &str, ms: f64) -> CliResult<u64> {
@@ -228,6 +249,14 @@ struct Plan {
 pub fn fly(a: &FlyArgs, quiet: bool) -> CliResult {
     let mut plan = plan_flight(a, quiet)?;
     let mut rig = make_rig(a, &plan)?;
+    let ts = plan.scenario.sim.sample_period;
+    let meta = [
+        ("scenario".to_string(), plan.scenario.name.clone()),
+        ("controller".to_string(), plan.entry.name.clone()),
+        ("rig".to_string(), a.rig.clone()),
+    ];
+    let (stream, live_sink) =
+        crate::live_cmd::start(&a.live, ts, quiet, crate::live_cmd::flight(ts, &meta))?.unzip();
     let out = OutDir::claim(&plan.base)?;
     if let Err(e) = out.refuse_others(&RUN_FILES, a.force) {
         out.abandon();
@@ -248,7 +277,13 @@ pub fn fly(a: &FlyArgs, quiet: bool) -> CliResult {
             return Err(e);
         }
     };
-    let flown = fly_recording(a, &mut plan, rig.as_mut(), recorder.sink(), quiet);
+    let mut sink = crate::live_cmd::Tee {
+        recorder: recorder.sink(),
+        live: live_sink,
+    };
+    let flown = fly_recording(a, &mut plan, rig.as_mut(), &mut sink, quiet);
+    drop(sink);
+    let live = crate::live_cmd::finish(stream);
     let outcome = match flown {
         Ok(o) => o,
         Err(e) => {
@@ -259,7 +294,8 @@ pub fn fly(a: &FlyArgs, quiet: bool) -> CliResult {
         }
     };
     let rows = recorder.finish(&outcome)?;
-    let summary = summarize(&plan, rig.as_ref(), &outcome, &rows, rt);
+    let mut summary = summarize(&plan, rig.as_ref(), &outcome, &rows, rt);
+    summary.live = live;
     write_json(&plan.base.join("summary.json"), &summary).map_err(failed)?;
     drop(out);
     if !quiet {
@@ -404,7 +440,7 @@ fn fly_recording(
     a: &FlyArgs,
     plan: &mut Plan,
     rig: &mut dyn Rig,
-    mut sink: RecorderSink,
+    sink: &mut dyn runtime::RowSink,
     quiet: bool,
 ) -> CliResult<runtime::FlyOutcome> {
     let ts = plan.scenario.sim.sample_period;
@@ -427,7 +463,7 @@ fn fly_recording(
         &cfg,
         helictl_rig::signals::stop_flag(),
         Some(&live),
-        &mut sink,
+        sink,
     );
     done.store(true, Ordering::Relaxed);
     if let Some(h) = status {
@@ -485,6 +521,7 @@ fn summarize(
             .network()
             .map(|n| NetworkReport::new(&n, outcome.wall_time)),
         realtime: rt,
+        live: None,
     }
 }
 
@@ -602,8 +639,10 @@ impl Recorder {
         }
     }
 
-    /// Waits for the last rows to be written and returns them; with `--format parquet`,
-    /// the trace becomes `trace.parquet`.
+    /// Waits for the last rows to be written and returns them; with `--format parquet` the
+    /// trace becomes `trace.parquet`; with `--format mcap`, `trace.mcap` (with the flight's
+    /// own channels: supervisor, timing, network) is written beside `trace.csv`, the record
+    /// made while flying (a flight cannot be run again to compare).
     fn finish(self, outcome: &runtime::FlyOutcome) -> CliResult<Vec<FlightRow>> {
         drop(self.tx);
         let rows = self
@@ -611,15 +650,26 @@ impl Recorder {
             .join()
             .map_err(|_| failed(anyhow!("the flight recorder failed")))?
             .map_err(|e| failed(anyhow!("writing {}: {e}", self.csv.display())))?;
-        if self.format == crate::output::TraceFormat::Parquet {
+        if self.format != crate::output::TraceFormat::Csv {
             let trace = Trace {
                 sample_period: outcome.timing.period,
                 samples: rows.iter().map(|r| r.sample).collect(),
             };
-            let path = self.dir.join("trace.parquet");
-            crate::output::write_trace_file(&path, &trace, self.format).map_err(failed)?;
-            std::fs::remove_file(&self.csv)
-                .map_err(|e| failed(anyhow!("cannot remove {}: {e}", self.csv.display())))?;
+            let path = self.dir.join(format!("trace.{}", self.format.extension()));
+            if self.format == crate::output::TraceFormat::Mcap {
+                let info: Vec<f64> = rows.iter().flat_map(|r| r.info_columns()).collect();
+                let extra = helictl_tracefile::mcapio::Extra {
+                    channels: &helictl_tracefile::mcapio::FLIGHT_CHANNELS,
+                    header: &runtime::INFO_HEADER,
+                    values: &info,
+                };
+                // the log for the viewers; trace.csv stays, the flight's record
+                crate::output::write_mcap_with(&path, &trace, extra).map_err(failed)?;
+            } else {
+                crate::output::write_trace_file(&path, &trace, self.format).map_err(failed)?;
+                std::fs::remove_file(&self.csv)
+                    .map_err(|e| failed(anyhow!("cannot remove {}: {e}", self.csv.display())))?;
+            }
         }
         Ok(rows)
     }
@@ -789,6 +839,11 @@ fn read_key(path: &Path) -> CliResult<helictl_rig::protocol::Key> {
 }
 
 fn serve(a: &ServeArgs, quiet: bool) -> CliResult {
+    if a.format == RigLogFormat::Mcap && a.out.is_none() {
+        return Err(input(anyhow!(
+            "--format mcap: the log goes into the log directory: give --out DIR"
+        )));
+    }
     if !a.listen.ip().is_loopback() && !a.insecure && a.key.is_none() {
         return Err(input(anyhow!(
             "--listen {}: not a loopback address; without a key anyone who reaches the port could drive the rig: pass --key FILE (make one with `helictl rig keygen FILE`), or --insecure to listen there anyway",
@@ -820,10 +875,19 @@ fn serve(a: &ServeArgs, quiet: bool) -> CliResult {
         sessions: a.sessions,
         key,
     };
+    let ts = s.sim.sample_period;
+    let meta = [("scenario".to_string(), s.name.clone())];
+    let (stream, sink) = crate::live_cmd::start(&a.live, ts, quiet, |addr, every| {
+        helictl_live::RigStream::start(addr, ts, every, &meta, helictl_live::HubConfig::default())
+    })?
+    .unzip();
     let mut server = Server::bind(&s, cfg).map_err(|e| match e {
         helictl_rig::server::ServeError::Config(m) => input(anyhow!(m)),
         e => failed(anyhow!(e)),
     })?;
+    if let Some(sink) = sink {
+        server.set_sink(Box::new(sink));
+    }
     let addr = server.local_addr().map_err(failed)?;
     if !quiet {
         match &a.key {
@@ -846,27 +910,123 @@ fn serve(a: &ServeArgs, quiet: bool) -> CliResult {
     println!("listening on {addr}");
     let _ = std::io::stdout().flush();
     helictl_rig::signals::install();
-    let summary = server
-        .serve(helictl_rig::signals::stop_flag())
-        .map_err(failed)?;
+    let summary = server.serve(helictl_rig::signals::stop_flag());
+    drop(server); // its sink: the stream's end
+    let live = crate::live_cmd::finish(stream);
+    let summary = summary.map_err(failed)?;
+    finish_logs(a, live.as_ref())?;
     if !quiet {
-        println!(
-            "rig stopped: {} sessions, {} measurements sent, {} commands applied, {} late, {} malformed, {} bad tags, {} stale, {} foreign, {} refused unarmed, {} hellos refused (busy or rejected), {} repeated byes, {} watchdog expiries",
-            summary.sessions,
-            summary.measurements_sent,
-            summary.commands_applied,
-            summary.late,
-            summary.malformed,
-            summary.bad_tag,
-            summary.stale,
-            summary.foreign,
-            summary.unarmed,
-            summary.refused,
-            summary.bye_repeats,
-            summary.watchdog_expiries
-        );
+        print_serve_summary(&summary, live.as_ref());
     }
     Ok(())
+}
+
+/// After serving: the live stream's counters into `rig-summary.json`, and `rig.mcap`.
+fn finish_logs(a: &ServeArgs, live: Option<&helictl_live::LiveReport>) -> CliResult {
+    if let (Some(l), Some(dir)) = (live, &a.out) {
+        add_live_to_rig_summary(&dir.join("rig-summary.json"), l)?;
+    }
+    if let (RigLogFormat::Mcap, Some(dir)) = (a.format, &a.out) {
+        rig_log_as_mcap(&dir.join("rig.csv"), &dir.join("rig.mcap"))?;
+    }
+    Ok(())
+}
+
+/// The virtual rig's closing lines.
+fn print_serve_summary(
+    summary: &helictl_rig::server::ServeSummary,
+    live: Option<&helictl_live::LiveReport>,
+) {
+    if let Some(l) = live {
+        println!(
+            "live: {} viewers, {} messages sent, {} dropped (slow viewers), {} rows dropped",
+            l.hub.clients_connected, l.hub.messages_sent, l.hub.messages_dropped, l.rows_dropped
+        );
+    }
+    println!(
+        "rig stopped: {} sessions, {} measurements sent, {} commands applied, {} late, {} malformed, {} bad tags, {} stale, {} foreign, {} refused unarmed, {} hellos refused (busy or rejected), {} repeated byes, {} watchdog expiries",
+        summary.sessions,
+        summary.measurements_sent,
+        summary.commands_applied,
+        summary.late,
+        summary.malformed,
+        summary.bad_tag,
+        summary.stale,
+        summary.foreign,
+        summary.unarmed,
+        summary.refused,
+        summary.bye_repeats,
+        summary.watchdog_expiries
+    );
+}
+
+/// Writes the virtual rig's `rig.csv` again as MCAP (`helictl_tracefile::mcapio::write_rig_log`),
+/// every number as read (Rust's parser rounds correctly: bit for bit).
+fn rig_log_as_mcap(csv_path: &Path, mcap_path: &Path) -> CliResult {
+    let bad = |m: String| failed(anyhow!("{}: {m}", csv_path.display()));
+    let mut r = csv::Reader::from_path(csv_path).map_err(|e| bad(e.to_string()))?;
+    let header: Vec<String> = r
+        .headers()
+        .map_err(|e| bad(e.to_string()))?
+        .iter()
+        .map(str::to_owned)
+        .collect();
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| h == name)
+            .ok_or_else(|| bad(format!("no column {name}")))
+    };
+    let names = [
+        "t",
+        "theta",
+        "psi",
+        "theta_dot",
+        "psi_dot",
+        "v1",
+        "v2",
+        "session",
+        "sample",
+        "armed",
+        "watchdog",
+    ];
+    let idx = names.map(col);
+    let mut cols = [0usize; 11];
+    for (c, i) in cols.iter_mut().zip(idx) {
+        *c = i?;
+    }
+    let mut samples = Vec::new();
+    for (line, rec) in r.records().enumerate() {
+        let rec = rec.map_err(|e| bad(e.to_string()))?;
+        let mut v = [0.0f64; 11];
+        for (x, &c) in v.iter_mut().zip(&cols) {
+            let text = rec.get(c).unwrap_or("");
+            *x = text
+                .parse()
+                .map_err(|_| bad(format!("line {}: `{text}` is not a number", line + 2)))?;
+        }
+        samples.push((
+            v[0],
+            [v[1], v[2], v[3], v[4]],
+            [v[5], v[6]],
+            [v[7], v[8], v[9], v[10]],
+        ));
+    }
+    let mut bytes = Vec::new();
+    helictl_tracefile::mcapio::write_rig_log(&mut bytes, &samples).map_err(failed)?;
+    crate::output::write_atomic(mcap_path, &bytes).map_err(failed)
+}
+
+/// `rig-summary.json` (written by the rig) gains the live stream's counters as `live`.
+fn add_live_to_rig_summary(path: &Path, live: &helictl_live::LiveReport) -> CliResult {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| failed(anyhow!("cannot read {}: {e}", path.display())))?;
+    let mut v: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| failed(anyhow!("{}: {e}", path.display())))?;
+    if let Some(o) = v.as_object_mut() {
+        o.insert("live".into(), serde_json::to_value(live).map_err(failed)?);
+    }
+    write_json(path, &v).map_err(failed)
 }
 
 #[cfg(test)]

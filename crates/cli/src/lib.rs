@@ -7,6 +7,7 @@ pub mod errors;
 pub mod fly_cmd;
 pub mod identify_cmd;
 pub mod identify_plot;
+pub mod live_cmd;
 pub mod metrics_cmd;
 pub mod outdir;
 pub mod output;

@@ -99,6 +99,137 @@ pub const CHANNELS: [Channel; 6] = [
     },
 ];
 
+/// The channels of a flight besides its trace's ([`CHANNELS`]): the supervisor, the
+/// loop's timing and the network, one message per row. Their fields are the columns of
+/// the flight's row information (`helictl_rig::runtime::INFO_HEADER`), handed over as
+/// [`Extra`].
+pub const FLIGHT_CHANNELS: [Channel; 3] = [
+    Channel {
+        topic: "/helictl/supervisor",
+        schema: "helictl.Supervisor",
+        fields: &[
+            (
+                "refused",
+                "1 when the rig refused the row's command (its watchdog expired), else 0",
+            ),
+            ("stopping", "1 while the supervisor ramps to 0 V, else 0"),
+            (
+                "limited",
+                "1 when the supervisor's clamp or slew limit changed the command, else 0",
+            ),
+        ],
+    },
+    Channel {
+        topic: "/helictl/timing",
+        schema: "helictl.Timing",
+        fields: &[
+            ("lateness_ns", "wake-up lateness of the row (ns)"),
+            (
+                "compute_ns",
+                "from the sample in hand to the command written (ns)",
+            ),
+            (
+                "periods",
+                "sample periods since the previous row (1; more when samples were missed)",
+            ),
+        ],
+    },
+    Channel {
+        topic: "/helictl/network",
+        schema: "helictl.Network",
+        fields: &[("lost", "measurements the network lost so far")],
+    },
+];
+
+/// The virtual rig's status channel (`helictl rig serve`), besides the true state on
+/// [`CHANNELS`]' `/helictl/state` and the voltages held on `/helictl/applied`; its fields
+/// are [`RIG_STATUS`].
+pub const RIG_CHANNEL: Channel = Channel {
+    topic: "/helictl/rig",
+    schema: "helictl.Rig",
+    fields: &[
+        ("session", "the session (a controller's handshake)"),
+        ("sample", "the sample index since the session began"),
+        ("armed", "1 while armed, else 0"),
+        (
+            "watchdog",
+            "1 once the watchdog expired (outputs at 0 V), else 0",
+        ),
+    ],
+};
+
+/// The columns of a virtual rig's status, in the order [`rig_messages`] takes them.
+pub const RIG_STATUS: [&str; 4] = ["session", "sample", "armed", "watchdog"];
+
+/// The channels of a virtual rig's log and stream, in order: true state, voltages held,
+/// status.
+pub const RIG_CHANNELS: [Channel; 3] = [CHANNELS[0], CHANNELS[4], RIG_CHANNEL];
+
+/// The messages of one virtual rig sample on [`RIG_CHANNELS`]: the true state `x`, the
+/// voltages held `v` and the `status` ([`RIG_STATUS`]) at `t` since the session began.
+pub fn rig_messages(t: Real, x: [Real; 4], v: [Real; 2], status: [Real; 4]) -> [Vec<u8>; 3] {
+    let sample = Sample {
+        t,
+        x,
+        v_app: v,
+        ..Default::default()
+    };
+    let cols = sample.columns();
+    [
+        message(&RIG_CHANNELS[0], &cols),
+        message(&RIG_CHANNELS[1], &cols),
+        message_in(&RIG_CHANNEL, t, &RIG_STATUS, &status),
+    ]
+}
+
+/// One virtual rig sample as [`rig_messages`] takes it: `(t, x, v, status)`.
+pub type RigSample = (Real, [Real; 4], [Real; 2], [Real; 4]);
+
+/// Writes a virtual rig's log as MCAP into `w`: per sample (see [`rig_messages`]), its
+/// messages on [`RIG_CHANNELS`], time-stamped with `t`.
+pub fn write_rig_log<W: Write + ?Sized>(w: &mut W, samples: &[RigSample]) -> Result<(), McapError> {
+    let mut bytes = Cursor::new(Vec::new());
+    {
+        let mut out = WriteOptions::new()
+            .compression(Some(Compression::Zstd))
+            .profile("")
+            .library(concat!("helictl ", env!("CARGO_PKG_VERSION")))
+            .create(&mut bytes)?;
+        let mut ids = Vec::with_capacity(RIG_CHANNELS.len());
+        for ch in &RIG_CHANNELS {
+            let sid = out.add_schema(ch.schema, SCHEMA_ENCODING, schema_text(ch).as_bytes())?;
+            ids.push(out.add_channel(sid, ch.topic, MESSAGE_ENCODING, &BTreeMap::new())?);
+        }
+        for (k, (t, x, v, status)) in samples.iter().enumerate() {
+            let time = timestamp_ns(k, *t)?;
+            for (m, &channel_id) in rig_messages(*t, *x, *v, *status).iter().zip(&ids) {
+                let header = MessageHeader {
+                    channel_id,
+                    sequence: u32::try_from(k).unwrap_or(u32::MAX),
+                    log_time: time,
+                    publish_time: time,
+                };
+                out.write_to_known_channel(&header, m)?;
+            }
+        }
+        out.finish()?;
+    }
+    w.write_all(bytes.get_ref())?;
+    Ok(())
+}
+
+/// Per-row values of extra channels (a flight's [`FLIGHT_CHANNELS`]): `header` names the
+/// columns, `values` holds one row of them per sample, row after row.
+#[derive(Debug, Clone, Copy)]
+pub struct Extra<'a> {
+    /// The channels.
+    pub channels: &'a [Channel],
+    /// The column names their fields refer to.
+    pub header: &'a [&'a str],
+    /// `header.len()` values per sample, in sample order.
+    pub values: &'a [Real],
+}
+
 /// An MCAP file could not be written or read.
 #[derive(Debug, thiserror::Error)]
 pub enum McapError {
@@ -139,24 +270,66 @@ fn column(name: &str) -> usize {
 
 /// The JSON schema of `ch`: an object of numbers (`t` and the fields), each described.
 pub fn schema(ch: &Channel) -> Value {
+    schema_of(ch.schema, ch.fields)
+}
+
+/// The JSON schema titled `title` of an object of numbers: `t` and `fields`
+/// (`(name, description with unit)`), each a number or `null` (not finite).
+pub fn schema_of(title: &str, fields: &[(&str, &str)]) -> Value {
     let mut props = Map::new();
     let number = |d: &str| serde_json::json!({"type": ["number", "null"], "description": d});
     props.insert("t".into(), number("sample time t_k = k·Ts (s)"));
-    for (name, d) in ch.fields {
+    for (name, d) in fields {
         props.insert((*name).into(), number(d));
     }
     serde_json::json!({
         "$schema": "https://json-schema.org/draft/2020-12/schema",
-        "title": ch.schema,
+        "title": title,
         "type": "object",
         "properties": props,
     })
 }
 
+/// The text of [`schema`] as the MCAP file and the live stream carry it.
+pub fn schema_text(ch: &Channel) -> String {
+    schema(ch).to_string()
+}
+
+/// The JSON message of the extra channel `ch` at time `t` for the row `cols`, whose
+/// columns `header` names: `{"t": …, field: …}` (a field not in `header` is `null`).
+pub fn message_in(ch: &Channel, t: Real, header: &[&str], cols: &[Real]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(24 * (ch.fields.len() + 1));
+    let value = |name: &str| {
+        header
+            .iter()
+            .position(|h| *h == name)
+            .and_then(|i| cols.get(i).copied())
+            .unwrap_or(Real::NAN)
+    };
+    object(
+        &mut out,
+        t,
+        ch.fields.iter().map(|(name, _)| (*name, value(name))),
+    );
+    out
+}
+
 /// The JSON message of `ch` for the row `cols` (`Sample::columns()`): `{"t": …, field: …}`.
 pub fn message(ch: &Channel, cols: &[Real]) -> Vec<u8> {
     let mut out = Vec::with_capacity(24 * (ch.fields.len() + 1));
-    out.push(b'{');
+    object(
+        &mut out,
+        cols[0],
+        ch.fields
+            .iter()
+            .map(|(name, _)| (*name, cols[column(name)])),
+    );
+    out
+}
+
+/// Appends the JSON object `{"t": t, name: value, …}` to `out`: every number in its
+/// shortest round-trip form, a non-finite one as `null`.
+pub fn object<'a>(out: &mut Vec<u8>, t: Real, fields: impl IntoIterator<Item = (&'a str, Real)>) {
     let put = |out: &mut Vec<u8>, name: &str, v: Real| {
         out.push(b'"');
         out.extend_from_slice(name.as_bytes());
@@ -164,13 +337,13 @@ pub fn message(ch: &Channel, cols: &[Real]) -> Vec<u8> {
         // serde_json writes a non-finite number as null
         serde_json::to_writer(&mut *out, &v).expect("writing to a Vec");
     };
-    put(&mut out, "t", cols[0]);
-    for (name, _) in ch.fields {
+    out.push(b'{');
+    put(out, "t", t);
+    for (name, v) in fields {
         out.push(b',');
-        put(&mut out, name, cols[column(name)]);
+        put(out, name, v);
     }
     out.push(b'}');
-    out
 }
 
 /// `t` (s) as MCAP's nanosecond timestamp.
@@ -192,6 +365,18 @@ pub fn write_trace<W: Write + ?Sized>(
     diagnostics: bool,
     metadata: &BTreeMap<String, String>,
 ) -> Result<(), McapError> {
+    write_trace_with(w, trace, diagnostics, metadata, None)
+}
+
+/// [`write_trace`], with the channels of `extra` after the trace's (a flight's
+/// supervisor, timing and network), one message per sample on each.
+pub fn write_trace_with<W: Write + ?Sized>(
+    w: &mut W,
+    trace: &Trace,
+    diagnostics: bool,
+    metadata: &BTreeMap<String, String>,
+    extra: Option<Extra<'_>>,
+) -> Result<(), McapError> {
     let mut bytes = Cursor::new(Vec::new());
     {
         let mut out = WriteOptions::new()
@@ -201,9 +386,9 @@ pub fn write_trace<W: Write + ?Sized>(
             .create(&mut bytes)?;
         let n = if diagnostics { 6 } else { 5 };
         let mut ids = Vec::with_capacity(n);
-        for ch in &CHANNELS[..n] {
-            let schema = serde_json::to_vec(&schema(ch)).expect("a schema is JSON");
-            let sid = out.add_schema(ch.schema, SCHEMA_ENCODING, &schema)?;
+        let extra_channels = extra.map_or(&[][..], |e| e.channels);
+        for ch in CHANNELS[..n].iter().chain(extra_channels) {
+            let sid = out.add_schema(ch.schema, SCHEMA_ENCODING, schema_text(ch).as_bytes())?;
             ids.push(out.add_channel(sid, ch.topic, MESSAGE_ENCODING, &BTreeMap::new())?);
         }
         out.write_metadata(&mcap::records::Metadata {
@@ -211,7 +396,10 @@ pub fn write_trace<W: Write + ?Sized>(
             metadata: metadata.clone(),
         })?;
         for (k, s) in trace.samples.iter().enumerate() {
-            write_row(&mut out, &ids, k, s)?;
+            write_row(&mut out, &ids[..n], k, s)?;
+            if let Some(e) = extra {
+                write_extra(&mut out, &ids[n..], k, s.t, &e)?;
+            }
         }
         out.finish()?;
     }
@@ -236,6 +424,30 @@ fn write_row<W: Write + std::io::Seek>(
             publish_time: time,
         };
         out.write_to_known_channel(&header, &message(ch, &cols))?;
+    }
+    Ok(())
+}
+
+/// One sample's messages on the extra channels of `ids` (row `k` of `e.values`; a row
+/// missing from them is all `null`).
+fn write_extra<W: Write + std::io::Seek>(
+    out: &mut mcap::Writer<W>,
+    ids: &[u16],
+    k: usize,
+    t: Real,
+    e: &Extra<'_>,
+) -> Result<(), McapError> {
+    let width = e.header.len();
+    let cols = e.values.get(k * width..(k + 1) * width).unwrap_or(&[]);
+    let time = timestamp_ns(k, t)?;
+    for (ch, &channel_id) in e.channels.iter().zip(ids) {
+        let header = MessageHeader {
+            channel_id,
+            sequence: u32::try_from(k).unwrap_or(u32::MAX),
+            log_time: time,
+            publish_time: time,
+        };
+        out.write_to_known_channel(&header, &message_in(ch, t, e.header, cols))?;
     }
     Ok(())
 }
