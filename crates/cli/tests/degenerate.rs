@@ -305,35 +305,17 @@ fn plot_and_identify_refuse_a_1_gb_sparse_file_at_once_and_a_reversed_trace() {
 fn a_write_that_fails_names_the_file_and_the_os_error_once() {
     let dir = tempfile::tempdir().unwrap();
     let d = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
-    let cases: [Vec<String>; 4] = [
-        vec!["run".into(), "paper-sim".into(), "--out".into(), d("run")],
-        vec![
-            "run".into(),
-            "paper-sim".into(),
-            "--format".into(),
-            "parquet".into(),
-            "--out".into(),
-            d("pq"),
-        ],
-        vec![
-            "compare".into(),
-            "paper-sim".into(),
-            "--out".into(),
-            d("cmp"),
-        ],
-        vec![
-            "sweep".into(),
-            concat!(
-                env!("CARGO_MANIFEST_DIR"),
-                "/../../sweeps/fixed-time-ic.toml"
-            )
-            .into(),
-            "--keep-traces".into(),
-            "--jobs".into(),
-            "1".into(),
-            "--out".into(),
-            d("sw"),
-        ],
+    let (run, pq, mc, cmp, sw) = (d("run"), d("pq"), d("mc"), d("cmp"), d("sw"));
+    let sweep = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../sweeps/fixed-time-ic.toml"
+    );
+    let cases: [Vec<&str>; 5] = [
+        vec!["run", "paper-sim", "--out", &run],
+        vec!["run", "paper-sim", "--format", "parquet", "--out", &pq],
+        vec!["run", "paper-sim", "--format", "mcap", "--out", &mc],
+        vec!["compare", "paper-sim", "--out", &cmp],
+        vec!["sweep", sweep, "--keep-traces", "--jobs", "1", "--out", &sw],
     ];
     for args in cases {
         let mut c = helictl_process();

@@ -233,12 +233,14 @@ pub struct Extra<'a> {
 /// An MCAP file could not be written or read.
 #[derive(Debug, thiserror::Error)]
 pub enum McapError {
-    /// The MCAP library failed (an I/O error, a malformed file).
+    /// The MCAP library failed (an I/O error, a malformed file). (Its error is the message,
+    /// not a source, as for [`Io`](McapError::Io): printed once.)
     #[error("mcap: {0}")]
-    Mcap(#[from] mcap::McapError),
-    /// Writing the bytes failed.
+    Mcap(mcap::McapError),
+    /// Writing the bytes failed. (The OS error is the message, not a source: the caller
+    /// names the file, and the OS text is printed once.)
     #[error("{0}")]
-    Io(#[from] std::io::Error),
+    Io(std::io::Error),
     /// A sample time that no MCAP timestamp can hold.
     #[error("row {row}: t = {t} s is not a time an MCAP log can hold (finite and >= 0)")]
     Time {
@@ -257,6 +259,18 @@ pub enum McapError {
         /// What is wrong.
         message: String,
     },
+}
+
+impl From<mcap::McapError> for McapError {
+    fn from(e: mcap::McapError) -> Self {
+        McapError::Mcap(e)
+    }
+}
+
+impl From<std::io::Error> for McapError {
+    fn from(e: std::io::Error) -> Self {
+        McapError::Io(e)
+    }
 }
 
 /// The column index of `name` in `Sample::columns()`.
