@@ -15,7 +15,8 @@ target=${CARGO_TARGET_DIR:-target}
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 
-cargo build --release -q -p helictl -p helictl-tracefile --example time_run
+cargo build --release -q -p helictl
+cargo build --release -q -p helictl-tracefile --example time_run
 helictl=$target/release/helictl
 time_run=$target/release/examples/time_run
 cc -O3 -march=native -ffp-contract=off -Wall -Wextra -Werror -o "$tmp/loop" $here/loop.c -lm
