@@ -64,7 +64,8 @@ def main():
             pc_csv = os.path.join(tmp, "pd-pcontrol.csv")
             subprocess.run([py, os.path.join(HERE, "pcontrol.py"), "zoh", pc_csv], check=True,
                            stdout=subprocess.DEVNULL)
-            # RK45 at rtol 1e-10 against RK4 at 1 ms: integration error, not round-off
+            # RK45 at rtol 1e-10 against one RK4 step per 1 ms: equal to round-off on this run,
+            # but two integrators, so checked against a looser bound
             compare("pd: python-control (ZOH)", load(os.path.join(tmp, "pd", "trace.csv")),
                     load(pc_csv), 1e-6)
     sys.exit(0 if ok else 1)
