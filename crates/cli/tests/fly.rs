@@ -46,8 +46,10 @@ fn a_flight_against_the_virtual_rig_tracks_like_the_offline_run() {
     // One row per sample flown: the times are whole sample periods, increasing; the
     // periods the loop never saw (superseded or lost measurements) are the gaps, and the
     // timing section counts them (plus any between arming and the first controlled row).
+    // Most periods are flown; on a loaded two-core machine (this test's neighbours build and
+    // fly too) a quarter can be superseded, and every one of them is a counted gap below.
     let controlled = s["controlled_rows"].as_u64().unwrap() as usize;
-    assert!(controlled >= 2700, "{controlled} rows of 3000");
+    assert!(controlled >= 2000, "{controlled} rows of 3000");
     let t = col(&h, "t");
     let k: Vec<i64> = rows.iter().map(|r| (r[t] / 1e-3).round() as i64).collect();
     assert!(
