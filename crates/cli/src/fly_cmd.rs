@@ -447,7 +447,6 @@ fn fly_recording(
     helictl_rig::signals::install();
     let cfg = FlyConfig {
         duration: plan.scenario.sim.duration,
-        encoding: plan.encoding,
         safety: plan.scenario.safety,
         spin_ns: a.spin_us.saturating_mul(1000),
     };

@@ -16,8 +16,6 @@
 use helictl_control::sensor::EncoderMount;
 use helictl_core::Real;
 
-use crate::protocol::Command;
-
 /// Who sets the pace of the loop (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -57,6 +55,17 @@ pub struct Reading {
     pub watchdog: bool,
 }
 
+/// What the loop has a rig apply over the next period (SPEC §2's output of the actuator
+/// chain).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Actuation {
+    /// The voltages `[V_f, V_d]` (V).
+    pub volts: [Real; 2],
+    /// The quantizer's level index of each voltage (`None` where it is not a level: no
+    /// quantizer, or a voltage the final clamp moved).
+    pub levels: [Option<i64>; 2],
+}
+
 /// Why a rig call failed.
 #[derive(Debug, thiserror::Error)]
 pub enum RigError {
@@ -93,9 +102,10 @@ pub trait Rig {
     /// returns its present state as sample `deadline` (the runtime's deadline index).
     fn read(&mut self, deadline: u64) -> Result<Reading, RigError>;
     /// Writes the actuator values for the period that starts now, answering sample
-    /// `answers`. `command` carries voltages or level indices as agreed; `volts` are the
-    /// same values as voltages (what a local card writes).
-    fn write(&mut self, answers: u64, command: &Command, volts: [Real; 2]) -> Result<(), RigError>;
+    /// `answers`: the voltages a local card writes, or, for a rig that takes the
+    /// quantizer's levels, their indices (a rig over the network encodes them as its
+    /// channel agreed).
+    fn write(&mut self, answers: u64, out: &Actuation) -> Result<(), RigError>;
     /// Drives the outputs to 0 V and releases the rig. Called however the run ends.
     fn stop(&mut self) -> Result<(), RigError>;
     /// Measurements that never arrived so far (not those that came late or out of order);

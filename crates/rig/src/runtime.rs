@@ -45,8 +45,7 @@ use serde::Serialize;
 
 use crate::clock::{Pacer, now_ns, sleep_until};
 use crate::net::{NetCounts, NetStats, Percentiles, latency_histogram};
-use crate::protocol::{Command, Encoding};
-use crate::rig::{Pacing, Reading, Rig, RigError, RigInfo};
+use crate::rig::{Actuation, Pacing, Reading, Rig, RigError, RigInfo};
 use crate::supervisor::{Supervisor, SupervisorState};
 
 /// Settings of one flight.
@@ -54,8 +53,6 @@ use crate::supervisor::{Supervisor, SupervisorState};
 pub struct FlyConfig {
     /// Controlled time (s); the stop ramp follows.
     pub duration: Real,
-    /// The command encoding.
-    pub encoding: Encoding,
     /// The supervisor's limits.
     pub safety: SafetyConfig,
     /// Busy-wait this long before each host-paced deadline (ns; 0: sleep only).
@@ -493,23 +490,13 @@ impl<'a> Loop<'a> {
         self.out.ramp = StopRamp::None;
     }
 
-    fn encode(&self, v: [Real; 2]) -> Result<Command, String> {
-        Ok(match self.cfg.encoding {
-            Encoding::Float => Command::Float(v),
-            Encoding::Levels => {
-                let n = self.control.level_indices();
-                let mut out = [0i16; 2];
-                for i in 0..2 {
-                    out[i] = n[i].and_then(|n| i16::try_from(n).ok()).ok_or_else(|| {
-                        format!(
-                            "channel {i}: {} V is not a level the level channel can carry",
-                            v[i]
-                        )
-                    })?;
-                }
-                Command::Levels(out)
-            }
-        })
+    /// What the rig applies for the voltages `v` the control path just produced (with the
+    /// quantizer's level indices, for a rig that takes them).
+    fn actuation(&self, v: [Real; 2]) -> Actuation {
+        Actuation {
+            volts: v,
+            levels: self.control.level_indices(),
+        }
     }
 
     fn read(
@@ -580,10 +567,10 @@ impl<'a> Loop<'a> {
         };
         let y0 = self.control.measure_counts(first.counts, 1);
         let zero = self.control.hold(0.0, [0.0; 2]).v_app();
-        let arm = self
-            .encode(zero)
-            .and_then(|c| rig.write(first.sample, &c, zero).map_err(|e| e.to_string()))
-            .and_then(|_| rig.arm().map_err(|e| e.to_string()));
+        let arm = rig
+            .write(first.sample, &self.actuation(zero))
+            .and_then(|_| rig.arm())
+            .map_err(|e| e.to_string());
         if let Err(m) = arm {
             self.refuse_start(StopCause::Failed(m));
             return false;
@@ -698,9 +685,9 @@ impl<'a> Loop<'a> {
         limited: bool,
     ) -> Result<(), String> {
         let v = step.v_app();
-        let written = self
-            .encode(v)
-            .and_then(|c| rig.write(s.r.sample, &c, v).map_err(|e| e.to_string()));
+        let written = rig
+            .write(s.r.sample, &self.actuation(v))
+            .map_err(|e| e.to_string());
         let done = now_ns();
         let compute = done.saturating_sub(s.r.received_ns);
         self.out.lateness.saturating_record(s.lateness.max(1));
@@ -775,9 +762,7 @@ impl<'a> Loop<'a> {
             let u = self.supervisor.filter([0.0; 2]);
             let v = self.control.hold(0.0, u).v_app();
             k += 1;
-            if let Ok(c) = self.encode(v) {
-                let _ = rig.write(k, &c, v);
-            }
+            let _ = rig.write(k, &self.actuation(v));
             next += self.ts_ns;
             sleep_until(next);
         }

@@ -6,8 +6,7 @@ use helictl_scenario::Scenario;
 
 use crate::clock::now_ns;
 use crate::plant::VirtualPlant;
-use crate::protocol::Command;
-use crate::rig::{Pacing, Reading, Rig, RigError, RigInfo};
+use crate::rig::{Actuation, Pacing, Reading, Rig, RigError, RigInfo};
 
 /// The in-process simulated rig (see the module docs).
 pub struct SimRig {
@@ -72,12 +71,8 @@ impl Rig for SimRig {
         })
     }
 
-    fn write(
-        &mut self,
-        _answers: u64,
-        _command: &Command,
-        volts: [Real; 2],
-    ) -> Result<(), RigError> {
+    fn write(&mut self, _answers: u64, out: &Actuation) -> Result<(), RigError> {
+        let volts = out.volts;
         self.catch_up()?;
         self.plant.v = volts;
         Ok(())
@@ -181,12 +176,8 @@ impl Rig for LockstepRig {
         Ok(r)
     }
 
-    fn write(
-        &mut self,
-        _answers: u64,
-        _command: &Command,
-        volts: [Real; 2],
-    ) -> Result<(), RigError> {
+    fn write(&mut self, _answers: u64, out: &Actuation) -> Result<(), RigError> {
+        let volts = out.volts;
         self.v = volts;
         if !self.armed {
             return Ok(()); // at rest until armed

@@ -12,7 +12,7 @@ use crate::net::{NetStats, latency_histogram, wait_readable};
 use crate::protocol::{
     self, Ack, AckStatus, Body, Command, Datagram, Encoding, Header, Hello, Key, MAX_LEN, status,
 };
-use crate::rig::{Pacing, Reading, Rig, RigError, RigInfo};
+use crate::rig::{Actuation, Pacing, Reading, Rig, RigError, RigInfo};
 
 /// The terms a controller proposes in its hello.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -400,13 +400,9 @@ impl Rig for UdpRig {
         }
     }
 
-    fn write(
-        &mut self,
-        _answers: u64,
-        command: &Command,
-        _volts: [Real; 2],
-    ) -> Result<(), RigError> {
-        self.send(self.answer_seq, Body::Command(*command))
+    fn write(&mut self, _answers: u64, out: &Actuation) -> Result<(), RigError> {
+        let command = encode(self.terms.encoding, out).map_err(RigError::Failed)?;
+        self.send(self.answer_seq, Body::Command(command))
     }
 
     fn stop(&mut self) -> Result<(), RigError> {
@@ -426,4 +422,25 @@ impl Rig for UdpRig {
         s.rtt_ns = crate::net::Percentiles::of(&self.rtt);
         Some(s)
     }
+}
+
+/// The wire command of `out` under the agreed `encoding`: the voltages, or the level indices
+/// (each must be a level the 16-bit level channel can carry).
+pub fn encode(encoding: Encoding, out: &Actuation) -> Result<Command, String> {
+    Ok(match encoding {
+        Encoding::Float => Command::Float(out.volts),
+        Encoding::Levels => {
+            let level = |i: usize| {
+                out.levels[i]
+                    .and_then(|n| i16::try_from(n).ok())
+                    .ok_or_else(|| {
+                        format!(
+                            "channel {i}: {} V is not a level the level channel can carry",
+                            out.volts[i]
+                        )
+                    })
+            };
+            Command::Levels([level(0)?, level(1)?])
+        }
+    })
 }

@@ -5,7 +5,6 @@
 use helictl_control::path::Unchanged;
 use std::sync::atomic::AtomicBool;
 
-use helictl_rig::protocol::Encoding;
 use helictl_rig::runtime::{FlyConfig, fly};
 use helictl_rig::sim_rig::SimRig;
 use helictl_scenario::Scenario;
@@ -31,7 +30,6 @@ fn the_flight_applies_the_excitation_dither_as_offline() {
     let mut control = s.control_path(&entry).unwrap();
     let cfg = FlyConfig {
         duration: 0.5,
-        encoding: Encoding::Float,
         safety: s.safety,
         spin_ns: 0,
     };

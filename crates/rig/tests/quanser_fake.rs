@@ -5,10 +5,9 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use helictl_rig::protocol::Command as Cmd;
 use helictl_rig::quanser::QuanserRig;
 use helictl_rig::quanser::hil::HilLibrary;
-use helictl_rig::rig::{Pacing, Rig};
+use helictl_rig::rig::{Actuation, Pacing, Rig};
 use helictl_scenario::QuanserConfig;
 
 fn build_fake(dir: &Path) -> PathBuf {
@@ -85,7 +84,7 @@ fn every_exit_path_writes_0v_and_releases_the_card_once() {
         );
         let first = r.read(0).unwrap();
         assert_eq!((first.sample, first.watchdog), (0, false));
-        r.write(0, &Cmd::Float([3.0, 2.0]), [3.0, 2.0]).unwrap();
+        r.write(0, &volts([3.0, 2.0])).unwrap();
         assert_eq!(r.read(0).unwrap().sample, 1);
     }
     let text = std::fs::read_to_string(&log).unwrap();
@@ -115,7 +114,7 @@ fn every_exit_path_writes_0v_and_releases_the_card_once() {
     let mut r = rig(&lib, &cfg);
     r.open().unwrap();
     r.read(0).unwrap();
-    let e = r.write(0, &Cmd::Float([f64::NAN, 0.0]), [f64::NAN, 0.0]);
+    let e = r.write(0, &volts([f64::NAN, 0.0]));
     assert!(e.is_err());
     let c = calls(&log, n);
     assert_eq!(c[c.len() - 5..], END, "{c:?}");
@@ -124,4 +123,12 @@ fn every_exit_path_writes_0v_and_releases_the_card_once() {
     let text = std::fs::read_to_string(&log).unwrap();
     assert!(!text.contains("VIOLATION"), "{text}");
     assert_eq!(text.lines().count(), n + c.len(), "calls after the release");
+}
+
+/// The actuation of `v` volts (no quantizer levels: a card writes voltages).
+fn volts(v: [f64; 2]) -> Actuation {
+    Actuation {
+        volts: v,
+        levels: [None; 2],
+    }
 }

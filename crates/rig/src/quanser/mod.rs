@@ -29,8 +29,7 @@ use helictl_core::Real;
 use helictl_scenario::{QuanserConfig, QuanserPacing};
 
 use crate::clock::now_ns;
-use crate::protocol::Command;
-use crate::rig::{Pacing, Reading, Rig, RigError, RigInfo};
+use crate::rig::{Actuation, Pacing, Reading, Rig, RigError, RigInfo};
 use hil::{Card, HilError, HilLibrary, LoadError};
 
 /// The card of `quanser://CARD_TYPE/ID`: `(CARD_TYPE, ID)`, or what is wrong with it.
@@ -250,12 +249,8 @@ impl Rig for QuanserRig {
         })
     }
 
-    fn write(
-        &mut self,
-        _answers: u64,
-        _command: &Command,
-        volts: [Real; 2],
-    ) -> Result<(), RigError> {
+    fn write(&mut self, _answers: u64, out: &Actuation) -> Result<(), RigError> {
+        let volts = out.volts;
         if self.expired {
             // the card holds 0 V and refuses writes until cleared: the next reading says so
             return Ok(());
