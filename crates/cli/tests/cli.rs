@@ -1,7 +1,8 @@
 //! The `helictl` command end to end: exit codes, outputs, overrides, and one test per class
 //! of bad input (each checks that the message names the field and that nothing is written).
 
-use helictl_testkit::helictl;
+use helictl_testkit::read::json;
+use helictl_testkit::{helictl, helictl_quiet_ok};
 use std::path::Path;
 
 const HEADER: &str = "t,theta,psi,theta_dot,psi_dot,theta_d,psi_d,z11,z12,c,u1,u2,qu1,qu2";
@@ -23,18 +24,7 @@ fn rejected(args: &[&str], out: &Path) -> String {
 fn run_writes_trace_summary_and_resolved_scenario() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("r");
-    helictl()
-        .args([
-            "run",
-            "paper-sim",
-            "--set",
-            "sim.duration=0.5",
-            "-q",
-            "--out",
-        ])
-        .arg(&out)
-        .assert()
-        .success();
+    helictl_quiet_ok(&["run", "paper-sim", "--set", "sim.duration=0.5"], &out);
     let trace = std::fs::read_to_string(out.join("trace.csv")).unwrap();
     let first = trace.lines().next().unwrap();
     assert!(
@@ -42,8 +32,7 @@ fn run_writes_trace_summary_and_resolved_scenario() {
         "{first}"
     );
     assert_eq!(trace.lines().count(), 1 + 500);
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let summary = json(&out.join("summary.json"));
     assert_eq!(summary["complete"], true);
     assert_eq!(summary["controller"], "proposed");
     assert_eq!(summary["metrics"]["violations"], 0);
@@ -62,8 +51,8 @@ fn resolved_scenario_reruns_to_an_identical_trace() {
     let tmp = tempfile::tempdir().unwrap();
     let a = tmp.path().join("a");
     let b = tmp.path().join("b");
-    helictl()
-        .args([
+    helictl_quiet_ok(
+        &[
             "run",
             "paper-exp",
             "--controller",
@@ -72,20 +61,10 @@ fn resolved_scenario_reruns_to_an_identical_trace() {
             "sim.duration=0.4",
             "--set",
             "quantizer.kind=logarithmic",
-            "-q",
-            "--out",
-        ])
-        .arg(&a)
-        .assert()
-        .success();
-    helictl()
-        .arg("run")
-        .arg(a.join("scenario.toml"))
-        .arg("-q")
-        .arg("--out")
-        .arg(&b)
-        .assert()
-        .success();
+        ],
+        &a,
+    );
+    helictl_quiet_ok(&["run", a.join("scenario.toml").to_str().unwrap()], &b);
     let ta = std::fs::read(a.join("trace.csv")).unwrap();
     let tb = std::fs::read(b.join("trace.csv")).unwrap();
     assert_eq!(ta, tb);
@@ -98,8 +77,8 @@ fn resolved_scenario_reruns_to_an_identical_trace() {
 fn set_changes_the_run() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("s");
-    helictl()
-        .args([
+    helictl_quiet_ok(
+        &[
             "run",
             "paper-sim",
             "--controller",
@@ -110,12 +89,9 @@ fn set_changes_the_run() {
             "sim.sample_period=0.005",
             "--set",
             "controller.pd.kp=[10, 10]",
-            "-q",
-            "--out",
-        ])
-        .arg(&out)
-        .assert()
-        .success();
+        ],
+        &out,
+    );
     let trace = std::fs::read_to_string(out.join("trace.csv")).unwrap();
     assert_eq!(trace.lines().count(), 1 + 50);
     let resolved = std::fs::read_to_string(out.join("scenario.toml")).unwrap();
@@ -126,27 +102,12 @@ fn set_changes_the_run() {
 fn compare_writes_one_folder_per_controller_and_a_table() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("c");
-    let o = helictl()
-        .args([
-            "compare",
-            "paper-sim",
-            "--set",
-            "sim.duration=0.3",
-            "-q",
-            "--out",
-        ])
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(o.status.success());
-    let table = String::from_utf8(o.stdout).unwrap();
+    let table = helictl_quiet_ok(&["compare", "paper-sim", "--set", "sim.duration=0.3"], &out);
     for c in ["proposed", "pd", "finite-time"] {
         assert!(out.join(c).join("trace.csv").is_file());
         assert!(table.contains(c));
     }
-    let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("compare.json")).unwrap()).unwrap();
-    assert_eq!(json.as_array().unwrap().len(), 3);
+    assert_eq!(json(&out.join("compare.json")).as_array().unwrap().len(), 3);
 }
 
 #[test]
@@ -165,104 +126,77 @@ fn scenarios_lists_every_preset_and_check_validates() {
     }
 }
 
+/// Runs `helictl args` into a fresh folder, expecting exit code 2 and nothing written;
+/// asserts that stderr contains every one of `needles`.
+fn assert_rejected_naming(args: &[&str], needles: &[&str]) {
+    let tmp = tempfile::tempdir().unwrap();
+    let e = rejected(args, &tmp.path().join("o"));
+    for n in needles {
+        assert!(e.contains(n), "{args:?}: {n:?} not in {e}");
+    }
+}
+
 #[test]
 fn unknown_key_is_named_with_the_nearest_valid_key() {
-    let tmp = tempfile::tempdir().unwrap();
-    let e = rejected(
+    assert_rejected_naming(
         &["run", "paper-sim", "--set", "sim.dration=3"],
-        &tmp.path().join("o"),
+        &["dration", "did you mean `duration`"],
     );
-    assert!(
-        e.contains("dration") && e.contains("did you mean `duration`"),
-        "{e}"
-    );
-    let e = rejected(
+    assert_rejected_naming(
         &["run", "paper-sim", "--set", "controller.proposed.k13=3"],
-        &tmp.path().join("o"),
+        &["k13", "k11"],
     );
-    assert!(e.contains("k13") && e.contains("k11"), "{e}");
 }
 
 #[test]
 fn wrong_type_names_the_field() {
-    let tmp = tempfile::tempdir().unwrap();
-    let e = rejected(
+    assert_rejected_naming(
         &["run", "paper-sim", "--set", "sim.duration=abc"],
-        &tmp.path().join("o"),
-    );
-    assert!(
-        e.contains("sim.duration") && e.contains("expected f64"),
-        "{e}"
+        &["sim.duration", "expected f64"],
     );
 }
 
 #[test]
 fn out_of_range_and_non_finite_values_name_field_value_and_range() {
-    let tmp = tempfile::tempdir().unwrap();
-    let e = rejected(
-        &["run", "paper-sim", "--set", "quantizer.epsilon=1.5"],
-        &tmp.path().join("o"),
-    );
-    assert!(
-        e.contains("quantizer.epsilon") && e.contains("1.5") && e.contains("[1e-9, 1)"),
-        "{e}"
-    );
-    let e = rejected(
-        &["run", "paper-sim", "--set", "controller.proposed.k21=nan"],
-        &tmp.path().join("o"),
-    );
-    assert!(
-        e.contains("controller.proposed.k21") && e.contains("NaN"),
-        "{e}"
-    );
-    let e = rejected(
-        &["run", "paper-sim", "--set", "constraint.h=-0.1"],
-        &tmp.path().join("o"),
-    );
-    assert!(
-        e.contains("constraint.h") && e.contains("-0.1") && e.contains("> 0"),
-        "{e}"
-    );
-    let e = rejected(
-        &["run", "paper-sim", "--set", "sim.sample_period=inf"],
-        &tmp.path().join("o"),
-    );
-    assert!(e.contains("sim.sample_period") && e.contains("inf"), "{e}");
+    for (set, needles) in [
+        (
+            "quantizer.epsilon=1.5",
+            &["quantizer.epsilon", "1.5", "[1e-9, 1)"][..],
+        ),
+        (
+            "controller.proposed.k21=nan",
+            &["controller.proposed.k21", "NaN"],
+        ),
+        ("constraint.h=-0.1", &["constraint.h", "-0.1", "> 0"]),
+        ("sim.sample_period=inf", &["sim.sample_period", "inf"]),
+    ] {
+        assert_rejected_naming(&["run", "paper-sim", "--set", set], needles);
+    }
 }
 
 #[test]
 fn infeasible_start_says_by_how_much() {
-    let tmp = tempfile::tempdir().unwrap();
-    let e = rejected(
+    assert_rejected_naming(
         &["run", "paper-sim", "--set", "initial.q1=[0.05, 0.0]"],
-        &tmp.path().join("o"),
-    );
-    assert!(
-        e.contains("0.05") && e.contains("0.02") && e.contains("by 0.03"),
-        "{e}"
+        &["0.05", "0.02", "by 0.03"],
     );
 }
 
 #[test]
 fn too_many_steps_is_refused() {
-    let tmp = tempfile::tempdir().unwrap();
-    let e = rejected(
+    assert_rejected_naming(
         &["run", "paper-sim", "--set", "sim.duration=1e7"],
-        &tmp.path().join("o"),
+        &["sim.duration", "2000000"],
     );
-    assert!(e.contains("sim.duration") && e.contains("2000000"), "{e}");
 }
 
 #[test]
 fn missing_file_and_unknown_preset_are_refused() {
-    let tmp = tempfile::tempdir().unwrap();
-    let e = rejected(&["run", "no/such/file.toml"], &tmp.path().join("o"));
-    assert!(
-        e.contains("no/such/file.toml") && e.contains("No such file"),
-        "{e}"
+    assert_rejected_naming(
+        &["run", "no/such/file.toml"],
+        &["no/such/file.toml", "No such file"],
     );
-    let e = rejected(&["run", "paper-sims"], &tmp.path().join("o"));
-    assert!(e.contains("paper-sims") && e.contains("paper-sim,"), "{e}");
+    assert_rejected_naming(&["run", "paper-sims"], &["paper-sims", "paper-sim,"]);
 }
 
 #[test]
@@ -276,12 +210,10 @@ fn toml_syntax_error_gives_line_and_column() {
 
 #[test]
 fn bad_controller_name_is_refused() {
-    let tmp = tempfile::tempdir().unwrap();
-    let e = rejected(
+    assert_rejected_naming(
         &["run", "paper-sim", "--controller", "lqr"],
-        &tmp.path().join("o"),
+        &["lqr", "finite-time"],
     );
-    assert!(e.contains("lqr") && e.contains("finite-time"), "{e}");
 }
 
 #[test]
@@ -303,8 +235,7 @@ fn non_finite_state_stops_the_run_keeps_the_trace_and_exits_1() {
     assert_eq!(o.status.code(), Some(1));
     let err = String::from_utf8(o.stderr).unwrap();
     assert!(err.contains("non-finite") && err.contains("t = "), "{err}");
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let summary = json(&out.join("summary.json"));
     assert_eq!(summary["complete"], false);
     assert_eq!(summary["termination"]["reason"], "non-finite");
     assert!(summary["termination"]["t"].as_f64().is_some());

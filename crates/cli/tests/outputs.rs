@@ -4,7 +4,8 @@
 //! traces written next to them, and `compare` and `sweep` write what `run` writes for the
 //! same controller and values.
 
-use helictl_testkit::helictl;
+use helictl_testkit::read::json;
+use helictl_testkit::{helictl, helictl_quiet_ok};
 use std::collections::HashMap;
 use std::path::Path;
 
@@ -47,9 +48,15 @@ impl Trace {
     }
 }
 
-fn json(path: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
-}
+/// A half-second PD run of paper-sim.
+const PD_HALF_SECOND: [&str; 6] = [
+    "run",
+    "paper-sim",
+    "--controller",
+    "pd",
+    "--set",
+    "sim.duration=0.5",
+];
 
 fn close(a: f64, b: f64) -> bool {
     (a - b).abs() <= 1e-12 * (1.0 + b.abs())
@@ -59,20 +66,7 @@ fn close(a: f64, b: f64) -> bool {
 fn a_pd_run_writes_the_loops_samples_and_their_metrics() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("r");
-    helictl()
-        .args([
-            "run",
-            "paper-sim",
-            "--controller",
-            "pd",
-            "--set",
-            "sim.duration=0.5",
-            "-q",
-            "--out",
-        ])
-        .arg(&out)
-        .assert()
-        .success();
+    helictl_quiet_ok(&PD_HALF_SECOND, &out);
     let tr = read_trace(&out.join("trace.csv"));
     assert_eq!(tr.rows.len(), 500);
     let (a_th, a_ps) = (std::f64::consts::PI / 18.0, std::f64::consts::PI / 12.0);
@@ -123,37 +117,21 @@ fn a_pd_run_writes_the_loops_samples_and_their_metrics() {
 fn compare_writes_for_each_controller_what_run_writes_and_tabulates_its_metrics() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("c");
-    let o = helictl()
-        .args([
-            "compare",
-            "paper-sim",
-            "--set",
-            "sim.duration=0.3",
-            "-q",
-            "--out",
-        ])
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let table = String::from_utf8(o.stdout).unwrap();
+    let table = helictl_quiet_ok(&["compare", "paper-sim", "--set", "sim.duration=0.3"], &out);
     let all = json(&out.join("compare.json"));
     for (i, c) in ["proposed", "pd", "finite-time"].iter().enumerate() {
         let alone = tmp.path().join(format!("alone-{c}"));
-        helictl()
-            .args([
+        helictl_quiet_ok(
+            &[
                 "run",
                 "paper-sim",
                 "--controller",
                 c,
                 "--set",
                 "sim.duration=0.3",
-                "-q",
-                "--out",
-            ])
-            .arg(&alone)
-            .assert()
-            .success();
+            ],
+            &alone,
+        );
         assert_eq!(
             std::fs::read(out.join(c).join("trace.csv")).unwrap(),
             std::fs::read(alone.join("trace.csv")).unwrap(),
@@ -221,24 +199,10 @@ values = [[10.0, 10.0], [60.0, 60.0]]
         );
         let trace = out.join(format!("traces/run-{id}.csv"));
         let alone = tmp.path().join(format!("alone-{id}"));
-        helictl()
-            .args([
-                "run",
-                "paper-sim",
-                "--controller",
-                "pd",
-                "--set",
-                "sim.duration=0.5",
-            ])
-            .args([
-                "--set",
-                &format!("controller.pd.kp=[{kp}, {kp}]"),
-                "-q",
-                "--out",
-            ])
-            .arg(&alone)
-            .assert()
-            .success();
+        let kp_set = format!("controller.pd.kp=[{kp}, {kp}]");
+        let mut args = PD_HALF_SECOND.to_vec();
+        args.extend(["--set", &kp_set]);
+        helictl_quiet_ok(&args, &alone);
         assert_eq!(
             std::fs::read(&trace).unwrap(),
             std::fs::read(alone.join("trace.csv")).unwrap(),

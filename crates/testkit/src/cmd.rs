@@ -2,7 +2,7 @@
 //! reads removed ([`helictl_study::sweep::SCHEDULER_VARIABLES`]), so that a test run inside a
 //! Slurm, Kubernetes or AWS Batch array job does not shard its sweeps.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use helictl_study::sweep::SCHEDULER_VARIABLES;
 
@@ -24,6 +24,25 @@ pub fn helictl_process() -> std::process::Command {
 /// `helictl` as an [`assert_cmd::Command`], scheduler variables removed.
 pub fn helictl() -> assert_cmd::Command {
     assert_cmd::Command::from_std(helictl_process())
+}
+
+/// `helictl ARGS… -q --out OUT`, which must exit 0 (the failure shows its stderr); returns
+/// its stdout.
+pub fn helictl_quiet_ok(args: &[&str], out: &Path) -> String {
+    let o = helictl_process()
+        .args(args)
+        .arg("-q")
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap_or_else(|e| panic!("{args:?}: {e}"));
+    assert!(
+        o.status.success(),
+        "{args:?}: {:?}: {}",
+        o.status,
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8(o.stdout).unwrap_or_else(|e| panic!("{args:?}: stdout: {e}"))
 }
 
 #[cfg(test)]

@@ -12,4 +12,4 @@ pub mod cmd;
 pub mod fuzz;
 pub mod read;
 
-pub use cmd::{helictl, helictl_process};
+pub use cmd::{helictl, helictl_process, helictl_quiet_ok};
