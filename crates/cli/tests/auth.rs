@@ -287,24 +287,11 @@ fn a_second_controller_is_told_the_rig_is_busy() {
     let rig_log = dir.path().join("rig");
     let serve = start(&rig_log, &[]);
     let rig = format!("udp://{}", serve.addr);
-    let mut first = helictl_testkit::helictl_process()
-        .args([
-            "fly",
-            "paper-sim",
-            "--controller",
-            "finite-time",
-            "--rig",
-            &rig,
-            "--duration",
-            "4",
-            "-q",
-            "--out",
-        ])
-        .arg(dir.path().join("first"))
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut first = spawn_fly(
+        &finite_time_args(&rig, "4"),
+        &dir.path().join("first"),
+        Stdio::null(),
+    );
     std::thread::sleep(Duration::from_millis(700));
     let (code, err) = flight(&rig, &dir.path().join("second"), &[]);
     assert_eq!(code, 1, "{err}");

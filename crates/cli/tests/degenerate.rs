@@ -4,7 +4,12 @@
 
 use std::time::{Duration, Instant};
 
-use helictl_testkit::{helictl, helictl_process};
+use helictl_testkit::{helictl, helictl_process, helictl_quiet_ok};
+
+/// `run paper-sim --controller pd --set SET`.
+fn pd_run(set: &str) -> [&str; 6] {
+    ["run", "paper-sim", "--controller", "pd", "--set", set]
+}
 
 /// `helictl ARGS…`: exit code and stderr.
 fn run(args: &[&str]) -> (i32, String) {
@@ -129,18 +134,7 @@ fn a_dead_runs_temporary_trace_is_removed_by_the_next_run() {
     std::fs::create_dir_all(&out).unwrap();
     let stale = out.join(".trace.csv.4000000000-0.tmp");
     std::fs::write(&stale, "t,theta\n0,0\n").unwrap();
-    let (code, err) = run(&[
-        "run",
-        "paper-sim",
-        "--controller",
-        "pd",
-        "-q",
-        "--set",
-        "sim.duration=0.1",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert_eq!(code, 0, "{err}");
+    helictl_quiet_ok(&pd_run("sim.duration=0.1"), &out);
     assert!(!stale.exists());
     assert!(out.join("trace.csv").exists());
 }
@@ -235,45 +229,18 @@ fn metrics_merge_and_resume_refuse_a_1_gb_sparse_file_in_bounded_memory() {
 fn plot_and_identify_refuse_a_1_gb_sparse_file_at_once_and_a_reversed_trace() {
     let dir = tempfile::tempdir().unwrap();
     let big = dir.path().join("big.csv");
-    let f = std::fs::File::create(&big).unwrap();
-    f.set_len(1_000_000_000).unwrap();
-    drop(f);
+    sparse_gb(&big);
     for cmd in [
         vec!["plot", big.to_str().unwrap(), "--out", "x.png"],
         vec!["identify", big.to_str().unwrap()],
     ] {
         // under a 768 MB address-space limit the file cannot be read whole: it must not be
-        let mut c = helictl_process();
-        c.current_dir(dir.path()).args(&cmd).arg("-q");
-        // SAFETY: setrlimit(2) is async-signal-safe; it only lowers this child's limit.
-        unsafe {
-            std::os::unix::process::CommandExt::pre_exec(&mut c, || {
-                let lim = libc::rlimit {
-                    rlim_cur: 768 << 20,
-                    rlim_max: 768 << 20,
-                };
-                libc::setrlimit(libc::RLIMIT_AS, &lim);
-                Ok(())
-            });
-        }
-        let out = c.output().unwrap();
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{cmd:?}: {err}");
+        let (code, err) = run_limited(dir.path(), &cmd);
+        assert_eq!(code, 2, "{cmd:?}: {err}");
         assert!(err.contains("1000000000 bytes"), "{err}");
     }
     // a trace whose time runs backwards
-    let (code, err) = run(&[
-        "run",
-        "paper-sim",
-        "--controller",
-        "pd",
-        "-q",
-        "--set",
-        "sim.duration=0.05",
-        "--out",
-        dir.path().join("r").to_str().unwrap(),
-    ]);
-    assert_eq!(code, 0, "{err}");
+    helictl_quiet_ok(&pd_run("sim.duration=0.05"), &dir.path().join("r"));
     let text = std::fs::read_to_string(dir.path().join("r/trace.csv")).unwrap();
     let mut lines: Vec<&str> = text.lines().collect();
     lines[1..].reverse();

@@ -7,7 +7,7 @@ mod common;
 use std::net::UdpSocket;
 use std::path::Path;
 use std::process::Stdio;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use common::*;
 
@@ -155,22 +155,17 @@ fn a_killed_controller_leaves_the_rig_at_zero_volts_within_the_watchdog_time() {
     let dir = tempfile::tempdir().unwrap();
     let (rig_log, out) = (dir.path().join("rig"), dir.path().join("fly"));
     let serve = Serve::start("paper-sim", &rig_log, &["--watchdog-ms", "50"]);
-    let mut child = helictl_testkit::helictl_process()
-        .args([
-            "fly",
+    let mut child = spawn_fly(
+        &[
             "paper-sim",
             "--controller",
             "finite-time",
             "--rig",
             &serve.rig(),
-            "-q",
-            "--out",
-        ])
-        .arg(&out)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+        ],
+        &out,
+        Stdio::null(),
+    );
     std::thread::sleep(Duration::from_millis(1500));
     child.kill().unwrap();
     child.wait().unwrap();
@@ -272,33 +267,14 @@ fn a_flights_funnel_column_is_the_offline_runs_at_every_row() {
 fn sigint_ramps_the_voltages_to_zero_and_exits_3_with_every_row_complete() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("fly");
-    let mut child = helictl_testkit::helictl_process()
-        .args([
-            "fly",
-            "paper-sim",
-            "--rig",
-            "sim",
-            "--duration",
-            "20",
-            "-q",
-            "--out",
-        ])
-        .arg(&out)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = spawn_fly(
+        &["paper-sim", "--rig", "sim", "--duration", "20"],
+        &out,
+        Stdio::piped(),
+    );
     std::thread::sleep(Duration::from_millis(1500));
     signal(&child, libc::SIGINT);
-    let deadline = Instant::now() + Duration::from_secs(10);
-    let status = loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            break s;
-        }
-        assert!(Instant::now() < deadline, "fly did not stop on SIGINT");
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    assert_eq!(status.code(), Some(3));
+    assert_eq!(wait_for(&mut child, "fly did not stop on SIGINT"), Some(3));
     let s = json(&out.join("summary.json"));
     assert_eq!(s["stop_reason"], "interrupted");
     assert_eq!(s["complete"], false);

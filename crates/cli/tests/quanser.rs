@@ -39,6 +39,27 @@ fn fake_hil() -> &'static Path {
     })
 }
 
+/// `command` with the fake card as the HIL library, logging its calls to `log`, the
+/// pendulum starting at 0.01 rad on both axes.
+fn fake_card(mut command: Command, log: &Path) -> Command {
+    command
+        .env("HELICTL_HIL_LIBRARY", fake_hil())
+        .env("FAKE_HIL_LOG", log)
+        .env("FAKE_HIL_Q0", "0.01,0.01");
+    command
+}
+
+/// The fake card's call log, a call a line; with `must_exist`, a missing log fails the
+/// test, else it reads as no calls.
+fn read_log(log: &Path, must_exist: bool) -> Vec<String> {
+    let text = match std::fs::read_to_string(log) {
+        Ok(t) => t,
+        Err(e) if must_exist => panic!("{}: {e}", log.display()),
+        Err(_) => String::new(),
+    };
+    text.lines().map(String::from).collect()
+}
+
 /// `helictl fly paper-sim --rig RIG … -q` with the fake card: exit code, stderr, call log.
 fn fly_fake(
     dir: &Path,
@@ -48,30 +69,13 @@ fn fly_fake(
     env: &[(&str, &str)],
 ) -> (i32, String, Vec<String>) {
     let log = dir.join("hil.log");
-    let out = helictl_testkit::helictl_process()
-        .args([
-            "fly",
-            "paper-sim",
-            "--rig",
-            rig,
-            "--duration",
-            duration,
-            "-q",
-            "--out",
-        ])
-        .arg(dir.join("fly"))
-        .args(extra)
-        .env("HELICTL_HIL_LIBRARY", fake_hil())
-        .env("FAKE_HIL_LOG", &log)
-        .env("FAKE_HIL_Q0", "0.01,0.01")
+    let mut args = vec!["paper-sim", "--rig", rig, "--duration", duration];
+    args.extend_from_slice(extra);
+    let out = fake_card(fly_command(&args, &dir.join("fly")), &log)
         .envs(env.iter().copied())
         .output()
         .unwrap();
-    let calls = std::fs::read_to_string(&log)
-        .unwrap_or_default()
-        .lines()
-        .map(String::from)
-        .collect();
+    let calls = read_log(&log, false);
     (
         out.status.code().unwrap_or(-1),
         String::from_utf8_lossy(&out.stderr).into_owned(),
@@ -397,25 +401,22 @@ fn a_stalled_process_is_stopped_by_the_cards_watchdog() {
     let dir = tempfile::tempdir().unwrap();
     let log = dir.path().join("hil.log");
     let out = dir.path().join("fly");
-    let mut child = helictl_testkit::helictl_process()
-        .args([
-            "fly",
-            "paper-sim",
-            "--rig",
-            "quanser://q2_usb/0",
-            "--duration",
-            "5",
-            "-q",
-        ])
-        .arg("--out")
-        .arg(&out)
-        .env("HELICTL_HIL_LIBRARY", fake_hil())
-        .env("FAKE_HIL_LOG", &log)
-        .env("FAKE_HIL_Q0", "0.01,0.01")
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = fake_card(
+        fly_command(
+            &[
+                "paper-sim",
+                "--rig",
+                "quanser://q2_usb/0",
+                "--duration",
+                "5",
+            ],
+            &out,
+        ),
+        &log,
+    )
+    .stderr(std::process::Stdio::null())
+    .spawn()
+    .unwrap();
     // flying (the recorder's first summary is there), then frozen for 4 watchdog timeouts
     let t0 = std::time::Instant::now();
     while !out.join("trace.csv").exists() {
@@ -430,11 +431,7 @@ fn a_stalled_process_is_stopped_by_the_cards_watchdog() {
     assert_eq!(code, Some(3));
     let s = json(&out.join("summary.json"));
     assert_eq!(s["stop_reason"], "watchdog", "{s}");
-    let calls: Vec<String> = std::fs::read_to_string(&log)
-        .unwrap()
-        .lines()
-        .map(String::from)
-        .collect();
+    let calls = read_log(&log, true);
     first(&calls, "EXPIRED");
     assert_call_order(&calls, true);
 }

@@ -5,55 +5,17 @@
 
 mod common;
 
-use std::path::Path;
-use std::process::{Child, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Stdio;
+use std::time::Duration;
 
 use common::*;
-
-/// `helictl fly paper-sim --controller finite-time` against `rig` into `out`, spawned.
-fn spawn_fly(rig: &str, duration: &str, out: &Path) -> Child {
-    helictl_testkit::helictl_process()
-        .args([
-            "fly",
-            "paper-sim",
-            "--controller",
-            "finite-time",
-            "--rig",
-            rig,
-            "--duration",
-            duration,
-            "-q",
-            "--out",
-        ])
-        .arg(out)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap()
-}
-
-/// Waits until `out/trace.csv` has more than `rows` rows (at most 10 s).
-fn wait_rows(out: &Path, rows: usize) {
-    let deadline = Instant::now() + Duration::from_secs(10);
-    loop {
-        let n = std::fs::read_to_string(out.join("trace.csv"))
-            .map(|t| t.lines().count())
-            .unwrap_or(0);
-        if n > rows + 1 {
-            return;
-        }
-        assert!(Instant::now() < deadline, "the flight did not start");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
 
 #[test]
 fn a_stalled_controller_stops_on_the_rigs_watchdog_and_claims_no_refused_voltage() {
     let dir = tempfile::tempdir().unwrap();
     let (rig_log, out) = (dir.path().join("rig"), dir.path().join("fly"));
     let serve = Serve::start("paper-sim", &rig_log, &["--watchdog-ms", "50"]);
-    let mut child = spawn_fly(&serve.rig(), "6", &out);
+    let mut child = spawn_finite_time(&serve.rig(), "6", &out);
     wait_rows(&out, 1000);
     signal(&child, libc::SIGSTOP);
     std::thread::sleep(Duration::from_millis(200));
@@ -81,7 +43,7 @@ fn a_flight_killed_mid_air_leaves_a_trace_to_within_0_2_s_and_says_it_did_not_fi
     let dir = tempfile::tempdir().unwrap();
     let (rig_log, out) = (dir.path().join("rig"), dir.path().join("fly"));
     let serve = Serve::start("paper-sim", &rig_log, &[]);
-    let mut child = spawn_fly(&serve.rig(), "10", &out);
+    let mut child = spawn_finite_time(&serve.rig(), "10", &out);
     wait_rows(&out, 1500);
     child.kill().unwrap();
     child.wait().unwrap();
@@ -143,7 +105,7 @@ fn a_controller_restarted_right_after_a_crash_takes_the_rig_over() {
     let rig_log = dir.path().join("rig");
     let serve = Serve::start("paper-sim", &rig_log, &["--watchdog-ms", "50"]);
     let first = dir.path().join("first");
-    let mut child = spawn_fly(&serve.rig(), "10", &first);
+    let mut child = spawn_finite_time(&serve.rig(), "10", &first);
     wait_rows(&first, 500);
     child.kill().unwrap();
     child.wait().unwrap();
@@ -172,22 +134,11 @@ fn a_clean_flight_shows_nothing_foreign_on_the_rig() {
 fn two_writers_into_one_folder_the_second_exits_2_naming_the_first() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("fly");
-    let mut first = helictl_testkit::helictl_process()
-        .args([
-            "fly",
-            "paper-sim",
-            "--rig",
-            "sim",
-            "--duration",
-            "3",
-            "-q",
-            "--out",
-        ])
-        .arg(&out)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut first = spawn_fly(
+        &["paper-sim", "--rig", "sim", "--duration", "3"],
+        &out,
+        Stdio::null(),
+    );
     wait_rows(&out, 10);
     let second = helictl_testkit::helictl()
         .args([
@@ -209,40 +160,20 @@ fn two_writers_into_one_folder_the_second_exits_2_naming_the_first() {
         Some(0)
     );
     // the folder holds a flight now: another is refused unless --force
-    let (code, err) = fly(&[
-        "paper-sim",
-        "--rig",
-        "sim",
-        "--duration",
-        "0.1",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let short = |force: &'static [&'static str]| {
+        let mut args = vec!["paper-sim", "--rig", "sim", "--duration", "0.1"];
+        args.extend_from_slice(force);
+        args.extend(["--out", out.to_str().unwrap()]);
+        fly(&args)
+    };
+    let (code, err) = short(&[]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("--force"), "{err}");
-    let (code, err) = fly(&[
-        "paper-sim",
-        "--rig",
-        "sim",
-        "--duration",
-        "0.1",
-        "--force",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let (code, err) = short(&["--force"]);
     assert_eq!(code, 0, "{err}");
     // a lock left by a dead process is taken over
     std::fs::write(out.join(".helictl.lock"), "4000000000\n").unwrap();
-    let (code, err) = fly(&[
-        "paper-sim",
-        "--rig",
-        "sim",
-        "--duration",
-        "0.1",
-        "--force",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let (code, err) = short(&["--force"]);
     assert_eq!(code, 0, "{err}");
     assert!(!out.join(".helictl.lock").exists());
 }

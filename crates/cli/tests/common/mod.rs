@@ -4,7 +4,7 @@
 
 use std::io::{BufRead, BufReader};
 use std::path::Path;
-use std::process::{Child, Stdio};
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
@@ -98,10 +98,29 @@ pub fn fly(args: &[&str]) -> (i32, String) {
     )
 }
 
-/// paper-sim's finite-time controller (robust to delay and loss) flown for `duration`
-/// seconds against `rig`, writing to `out`.
-pub fn fly_finite_time(rig: &str, duration: &str, out: &Path, extra: &[&str]) -> (i32, String) {
-    let mut args = vec![
+/// The command `helictl fly ARGS… -q --out OUT`, stdout discarded, for a test to add to and
+/// spawn.
+pub fn fly_command(args: &[&str], out: &Path) -> Command {
+    let mut c = helictl_testkit::helictl_process();
+    c.arg("fly")
+        .args(args)
+        .arg("-q")
+        .arg("--out")
+        .arg(out)
+        .stdout(Stdio::null());
+    c
+}
+
+/// `helictl fly ARGS… -q --out OUT`, spawned with stdout discarded and `stderr` as its
+/// stderr.
+pub fn spawn_fly(args: &[&str], out: &Path, stderr: Stdio) -> Child {
+    fly_command(args, out).stderr(stderr).spawn().unwrap()
+}
+
+/// paper-sim's finite-time controller (robust to delay and loss) against `rig` for
+/// `duration` seconds: the arguments of `helictl fly` before `--out`.
+pub fn finite_time_args<'a>(rig: &'a str, duration: &'a str) -> [&'a str; 7] {
+    [
         "paper-sim",
         "--controller",
         "finite-time",
@@ -109,11 +128,37 @@ pub fn fly_finite_time(rig: &str, duration: &str, out: &Path, extra: &[&str]) ->
         rig,
         "--duration",
         duration,
-        "--out",
-        out.to_str().unwrap(),
-    ];
+    ]
+}
+
+/// paper-sim's finite-time controller (robust to delay and loss) flown for `duration`
+/// seconds against `rig`, writing to `out`.
+pub fn fly_finite_time(rig: &str, duration: &str, out: &Path, extra: &[&str]) -> (i32, String) {
+    let mut args = finite_time_args(rig, duration).to_vec();
+    args.extend(["--out", out.to_str().unwrap()]);
     args.extend_from_slice(extra);
     fly(&args)
+}
+
+/// paper-sim's finite-time controller flown for `duration` seconds against `rig` into
+/// `out`, spawned (stderr piped).
+pub fn spawn_finite_time(rig: &str, duration: &str, out: &Path) -> Child {
+    spawn_fly(&finite_time_args(rig, duration), out, Stdio::piped())
+}
+
+/// Waits until `out/trace.csv` has more than `rows` rows (at most 10 s).
+pub fn wait_rows(out: &Path, rows: usize) {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        let n = std::fs::read_to_string(out.join("trace.csv"))
+            .map(|t| t.lines().count())
+            .unwrap_or(0);
+        if n > rows + 1 {
+            return;
+        }
+        assert!(Instant::now() < deadline, "the flight did not start");
+        std::thread::sleep(Duration::from_millis(20));
+    }
 }
 
 /// A JSON file.
