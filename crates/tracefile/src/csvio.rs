@@ -13,7 +13,9 @@ use std::io::{Read, Write};
 use helictl_core::Real;
 use thiserror::Error;
 
-use helictl_control::trace::{DIAGNOSTIC_HEADER, Sample, TRACE_HEADER, Trace};
+use helictl_control::trace::{COLUMNS, DIAGNOSTIC_HEADER, Sample, TRACE_HEADER, Trace};
+
+use crate::columns::{sample_from_columns, sample_period, trace_columns};
 
 /// Why a `trace.csv` could not be read or written.
 #[derive(Debug, Error)]
@@ -345,17 +347,7 @@ pub fn read_trace<R: Read>(r: R) -> Result<Trace, CsvError> {
     let headers = rdr.headers()?.clone();
     let find = |name: &str| headers.iter().position(|h| h == name);
 
-    let mut missing = Vec::new();
-    let mut idx = [0usize; 14];
-    for (slot, name) in idx.iter_mut().zip(TRACE_HEADER) {
-        match find(name) {
-            Some(i) => *slot = i,
-            None => missing.push(name.to_string()),
-        }
-    }
-    if !missing.is_empty() {
-        return Err(CsvError::MissingColumns { missing });
-    }
+    let idx = trace_columns(find).map_err(|missing| CsvError::MissingColumns { missing })?;
     let diag_idx = DIAGNOSTIC_HEADER.map(find);
 
     let mut samples = Vec::new();
@@ -370,32 +362,19 @@ pub fn read_trace<R: Read>(r: R) -> Result<Trace, CsvError> {
                 value: text.to_string(),
             })
         };
-        let mut v = [0.0; 14];
+        let mut v = [0.0; COLUMNS];
         for ((val, &col), name) in v.iter_mut().zip(&idx).zip(TRACE_HEADER) {
             *val = cell(col, name)?;
         }
-        let mut diag = [0.0; 2];
-        for ((val, col), name) in diag.iter_mut().zip(diag_idx).zip(DIAGNOSTIC_HEADER) {
+        let diag = v[TRACE_HEADER.len()..].iter_mut().zip(diag_idx);
+        for ((val, col), name) in diag.zip(DIAGNOSTIC_HEADER) {
             if let Some(col) = col {
                 *val = cell(col, name)?;
             }
         }
-        samples.push(Sample {
-            t: v[0],
-            x: [v[1], v[2], v[3], v[4]],
-            qd: [v[5], v[6]],
-            z1: [v[7], v[8]],
-            c: v[9],
-            u_cmd: [v[10], v[11]],
-            v_app: [v[12], v[13]],
-            theta_hat_norm: diag[0],
-            delta_hat: diag[1],
-        });
+        samples.push(sample_from_columns(v));
     }
-    let sample_period = match samples.as_slice() {
-        [a, b, ..] => b.t - a.t,
-        _ => 0.0,
-    };
+    let sample_period = sample_period(&samples);
     Ok(Trace {
         sample_period,
         samples,
@@ -405,6 +384,13 @@ pub fn read_trace<R: Read>(r: R) -> Result<Trace, CsvError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Sample `k` at t = k ms, its other columns `f(1)` to `f(15)` in that order.
+    fn timed_sample(k: usize, mut f: impl FnMut(usize) -> f64) -> Sample {
+        sample_from_columns(core::array::from_fn(|j| {
+            if j == 0 { k as f64 * 0.001 } else { f(j) }
+        }))
+    }
 
     fn awkward_trace() -> Trace {
         let specials = [
@@ -429,17 +415,7 @@ mod tests {
                         base * (k as f64 + 0.7)
                     }
                 };
-                Sample {
-                    t: k as f64 * 0.001,
-                    x: [f(1), f(2), f(3), f(4)],
-                    qd: [f(5), f(6)],
-                    z1: [f(7), f(8)],
-                    c: f(9),
-                    u_cmd: [f(10), f(11)],
-                    v_app: [f(12), f(13)],
-                    theta_hat_norm: f(14),
-                    delta_hat: f(15),
-                }
+                timed_sample(k, f)
             })
             .collect();
         Trace {
@@ -485,23 +461,13 @@ mod tests {
         let specials = awkward_trace().samples;
         let samples = (0..n)
             .map(|k| {
-                let mut f = |j: usize| match (k + j) % 4 {
+                let f = |j: usize| match (k + j) % 4 {
                     0 => f64::from_bits(next()),
                     1 => (next() >> 11) as f64 / (1u64 << 53) as f64 - 0.5,
                     2 => k as f64 * 0.001,
                     _ => bits(&specials[k % specials.len()])[j % 16] as f64,
                 };
-                Sample {
-                    t: k as f64 * 0.001,
-                    x: [f(1), f(2), f(3), f(4)],
-                    qd: [f(5), f(6)],
-                    z1: [f(7), f(8)],
-                    c: f(9),
-                    u_cmd: [f(10), f(11)],
-                    v_app: [f(12), f(13)],
-                    theta_hat_norm: f(14),
-                    delta_hat: f(15),
-                }
+                timed_sample(k, f)
             })
             .collect();
         Trace {

@@ -8,6 +8,7 @@
 #![warn(missing_docs)]
 
 pub mod anytrace;
+mod columns;
 pub mod csvio;
 pub mod input;
 pub mod mcapio;

@@ -30,6 +30,8 @@ use thiserror::Error;
 
 use helictl_control::trace::{DIAGNOSTIC_HEADER, Sample, TRACE_HEADER, Trace};
 
+use crate::columns::{sample_from_columns, sample_period, trace_columns};
+
 /// Rows per row group: 16 columns of 8 bytes make 2 MiB of values per group before
 /// compression.
 pub const ROW_GROUP_ROWS: usize = 16 * 1024;
@@ -199,17 +201,7 @@ pub fn read_trace<R: ChunkReader + 'static>(r: R) -> Result<Trace, ParquetError>
     let reader = SerializedFileReader::new(r)?;
     let schema = reader.metadata().file_metadata().schema_descr_ptr();
     let find = |name: &str| (0..schema.num_columns()).find(|&i| schema.column(i).name() == name);
-    let mut missing = Vec::new();
-    let mut idx = [0usize; 14];
-    for (slot, name) in idx.iter_mut().zip(TRACE_HEADER) {
-        match find(name) {
-            Some(i) => *slot = i,
-            None => missing.push(name.to_string()),
-        }
-    }
-    if !missing.is_empty() {
-        return Err(ParquetError::MissingColumns { missing });
-    }
+    let idx = trace_columns(find).map_err(|missing| ParquetError::MissingColumns { missing })?;
     let diag = DIAGNOSTIC_HEADER.map(find);
     let mut samples = Vec::new();
     let mut cols: Vec<Vec<Real>> = vec![Vec::new(); 16];
@@ -228,25 +220,10 @@ pub fn read_trace<R: ChunkReader + 'static>(r: R) -> Result<Trace, ParquetError>
                 None => cols[14 + k].resize(rows, 0.0),
             }
         }
-        samples.extend((0..rows).map(|j| {
-            let v = |k: usize| cols[k][j];
-            Sample {
-                t: v(0),
-                x: [v(1), v(2), v(3), v(4)],
-                qd: [v(5), v(6)],
-                z1: [v(7), v(8)],
-                c: v(9),
-                u_cmd: [v(10), v(11)],
-                v_app: [v(12), v(13)],
-                theta_hat_norm: v(14),
-                delta_hat: v(15),
-            }
-        }));
+        samples
+            .extend((0..rows).map(|j| sample_from_columns(core::array::from_fn(|k| cols[k][j]))));
     }
-    let sample_period = match samples.as_slice() {
-        [a, b, ..] => b.t - a.t,
-        _ => 0.0,
-    };
+    let sample_period = sample_period(&samples);
     Ok(Trace {
         sample_period,
         samples,
