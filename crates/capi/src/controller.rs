@@ -9,11 +9,11 @@ use helictl_core::plant::State;
 use helictl_core::reference::RefSample;
 use helictl_scenario::Scenario;
 
-use crate::boundary::{opt_text, put, read, read_opt, write, write_opt};
+use crate::boundary::{put, read, read_opt, write, write_opt};
 use crate::error::Error;
 #[cfg(doc)]
 use crate::helictl_params_default;
-use crate::params::{HelictlParams, overrides as override_lines, params_scenario, resolve};
+use crate::params::{HelictlParams, params_scenario, resolve};
 
 /// An opaque controller: the control path of one controller (reference, controller,
 /// quantizer and saturation). Create with `helictl_controller_from_*`, free with
@@ -46,13 +46,7 @@ pub unsafe extern "C" fn helictl_controller_from_file(
 ) -> i32 {
     boundary!(status [out, str scenario] {
         // SAFETY: the documented contract.
-        let (ctrl, sets) = unsafe {
-            (
-                opt_text(controller, "controller")?,
-                opt_text(overrides, "overrides")?,
-            )
-        };
-        let s = resolve(scenario, ctrl, &override_lines(sets), false)?;
+        let s = unsafe { resolve(scenario, controller, overrides, false) }?;
         // SAFETY: checked non-NULL.
         unsafe { put(out, new_controller(&s)?) };
         Ok(())
@@ -72,13 +66,7 @@ pub unsafe extern "C" fn helictl_controller_from_toml(
 ) -> i32 {
     boundary!(status [out, str toml_text] {
         // SAFETY: the documented contract.
-        let (ctrl, sets) = unsafe {
-            (
-                opt_text(controller, "controller")?,
-                opt_text(overrides, "overrides")?,
-            )
-        };
-        let s = resolve(toml_text, ctrl, &override_lines(sets), true)?;
+        let s = unsafe { resolve(toml_text, controller, overrides, true) }?;
         // SAFETY: checked non-NULL.
         unsafe { put(out, new_controller(&s)?) };
         Ok(())

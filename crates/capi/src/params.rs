@@ -10,6 +10,7 @@ use helictl_scenario::{Scenario, set_path};
 use serde::{Deserialize, Serialize, de::DeserializeOwned};
 use toml::{Table, Value};
 
+use crate::boundary::opt_text;
 use crate::error::Error;
 #[cfg(doc)]
 use crate::helictl_controller_from_params;
@@ -183,14 +184,26 @@ pub(crate) fn overrides(lines: Option<&str>) -> Vec<String> {
         .unwrap_or_default()
 }
 
-/// A scenario from a preset name, a path or TOML text, with `--set` overrides, one case and
-/// one controller selected and validated, as `helictl run` does.
-pub(crate) fn resolve(
+/// A scenario from a preset name, a path or (with `text_only`) TOML text, with `overrides`
+/// (see [`overrides`]), one case and controller `controller` (NULL: the first) selected and
+/// validated, as `helictl run` does.
+///
+/// # Safety
+/// `controller` and `overrides` NULL or NUL-terminated.
+pub(crate) unsafe fn resolve(
     spec: &str,
-    controller: Option<&str>,
-    sets: &[String],
+    controller: *const c_char,
+    overrides: *const c_char,
     text_only: bool,
 ) -> Result<Scenario, Error> {
+    // SAFETY: the caller's contract.
+    let (controller, lines) = unsafe {
+        (
+            opt_text(controller, "controller")?,
+            opt_text(overrides, "overrides")?,
+        )
+    };
+    let sets = &self::overrides(lines);
     let s = if text_only {
         Scenario::from_toml(spec, "<text>", sets)?
     } else {

@@ -8,13 +8,29 @@ use helictl_core::Vec2;
 use helictl_scenario::{Scenario, ScenarioError};
 use toml::{Table, Value};
 
-use crate::boundary::{opt_text, put, read, write};
-use crate::params::{HelictlPlantParams, overrides as override_lines, plant_table, resolve};
+use crate::boundary::{put, read, write};
+use crate::params::{HelictlPlantParams, plant_table, resolve};
 
 /// An opaque plant: a scenario's true plant, or a bare parameter set. Create with
 /// [`helictl_plant_new`] or [`helictl_plant_from_params`], free with [`helictl_plant_free`].
 pub struct HelictlPlant {
     plant: TruePlant,
+}
+
+/// Writes a new handle on the true plant of `s` to `out`.
+///
+/// # Safety
+/// `out` non-NULL and writable.
+unsafe fn put_true_plant(out: *mut *mut HelictlPlant, s: &Scenario) {
+    // SAFETY: the caller's contract.
+    unsafe {
+        put(
+            out,
+            Box::new(HelictlPlant {
+                plant: s.true_plant(),
+            }),
+        )
+    };
 }
 
 /// Creates the true plant of a scenario (preset name, file path or TOML text, with
@@ -31,17 +47,9 @@ pub unsafe extern "C" fn helictl_plant_new(
 ) -> i32 {
     boundary!(status [out, str scenario] {
         // SAFETY: the documented contract.
-        let sets = unsafe { opt_text(overrides, "overrides") }?;
-        let s = resolve(scenario, None, &override_lines(sets), false)?;
+        let s = unsafe { resolve(scenario, std::ptr::null(), overrides, false) }?;
         // SAFETY: checked non-NULL.
-        unsafe {
-            put(
-                out,
-                Box::new(HelictlPlant {
-                    plant: s.true_plant(),
-                }),
-            )
-        };
+        unsafe { put_true_plant(out, &s) };
         Ok(())
     })
 }
@@ -67,14 +75,7 @@ pub unsafe extern "C" fn helictl_plant_from_params(
             .validate()
             .map_err(|e| ScenarioError::from_param("plant", e))?;
         // SAFETY: checked non-NULL.
-        unsafe {
-            put(
-                out,
-                Box::new(HelictlPlant {
-                    plant: s.true_plant(),
-                }),
-            )
-        };
+        unsafe { put_true_plant(out, &s) };
         Ok(())
     })
 }

@@ -7,9 +7,9 @@ use std::sync::OnceLock;
 use helictl_control::trace::{COLUMNS, Sample};
 use helictl_sim::run;
 
-use crate::boundary::{opt_text, write};
+use crate::boundary::write;
 use crate::error::{Error, HelictlStatus};
-use crate::params::{overrides as override_lines, resolve};
+use crate::params::resolve;
 
 /// Number of trace columns a simulated sample has (see [`helictl_column_name`]).
 pub const HELICTL_COLUMNS: usize = 16;
@@ -52,13 +52,7 @@ pub unsafe extern "C" fn helictl_simulate_samples(
 ) -> i32 {
     boundary!(status [samples, str scenario] {
         // SAFETY: the documented contract.
-        let (ctrl, sets) = unsafe {
-            (
-                opt_text(controller, "controller")?,
-                opt_text(overrides, "overrides")?,
-            )
-        };
-        let s = resolve(scenario, ctrl, &override_lines(sets), false)?;
+        let s = unsafe { resolve(scenario, controller, overrides, false) }?;
         // SAFETY: checked non-NULL.
         unsafe { samples.write_unaligned(s.sim.samples()) };
         Ok(())
@@ -87,13 +81,7 @@ pub unsafe extern "C" fn helictl_simulate(
 ) -> i32 {
     boundary!(status [samples, buffer, str scenario] {
         // SAFETY: the documented contract.
-        let (ctrl, sets) = unsafe {
-            (
-                opt_text(controller, "controller")?,
-                opt_text(overrides, "overrides")?,
-            )
-        };
-        let s = resolve(scenario, ctrl, &override_lines(sets), false)?;
+        let s = unsafe { resolve(scenario, controller, overrides, false) }?;
         let needed = s.sim.samples();
         if needed.saturating_mul(HELICTL_COLUMNS) > capacity {
             // SAFETY: checked non-NULL.

@@ -1,28 +1,15 @@
 //! The C ABI called as C calls it: NULL handles and bad parameters are error codes, the
 //! loop through the ABI is `helictl run`'s, buffers are checked.
 
-use std::ffi::{CStr, CString};
+mod common;
+
+use std::ffi::CStr;
 use std::ptr::{null, null_mut};
 
+use common::*;
 use helictl::*;
 use helictl_scenario::Scenario;
 use helictl_sim::run;
-
-fn last_error() -> String {
-    unsafe { CStr::from_ptr(helictl_last_error()) }
-        .to_string_lossy()
-        .into_owned()
-}
-
-fn last_field() -> String {
-    unsafe { CStr::from_ptr(helictl_last_error_field()) }
-        .to_string_lossy()
-        .into_owned()
-}
-
-fn cs(s: &str) -> CString {
-    CString::new(s).unwrap()
-}
 
 #[test]
 fn null_pointers_are_error_codes() {

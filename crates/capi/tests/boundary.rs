@@ -2,22 +2,13 @@
 //! checked (`HELICTL_ERR_NULL`, the last error naming it), the `*_free` functions ignore NULL
 //! and leave the last error alone, and the statuses keep their integers.
 
-use std::ffi::{CStr, CString, c_char};
+mod common;
+
+use std::ffi::{CString, c_char};
 use std::ptr::{null, null_mut};
 
+use common::*;
 use helictl::*;
-
-fn last_error() -> String {
-    unsafe { CStr::from_ptr(helictl_last_error()) }
-        .to_string_lossy()
-        .into_owned()
-}
-
-fn last_field() -> String {
-    unsafe { CStr::from_ptr(helictl_last_error_field()) }
-        .to_string_lossy()
-        .into_owned()
-}
 
 /// The prototypes of `include/helictl.h`: name and parameters (type and name), one line each.
 fn header_prototypes() -> Vec<(String, Vec<(String, String)>)> {
