@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use helictl_core::Real;
 use helictl_study::tune::TuneResult;
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use crate::identify_plot::{range_of, render_both};
@@ -15,6 +16,72 @@ const FEASIBLE: RGBColor = RGBColor(31, 119, 180);
 const INFEASIBLE: RGBColor = RGBColor(200, 200, 200);
 const START: RGBColor = RGBColor(214, 39, 40);
 const BEST: RGBColor = RGBColor(44, 160, 44);
+
+/// A chart of two real axes.
+type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// A chart of the tune figures' layout on `root`: `caption`, axes described by `desc`
+/// (x, y), spanning `series`.
+fn chart_on<'a, DB>(
+    root: &'a DrawingArea<DB, Shift>,
+    caption: &str,
+    desc: (&str, &str),
+    series: &[&[(Real, Real)]],
+) -> anyhow::Result<Chart<'a, DB>>
+where
+    DB: DrawingBackend,
+    DB::ErrorType: 'static,
+{
+    let (x0, x1) = range_of(series, 0);
+    let (y0, y1) = range_of(series, 1);
+    let mut chart = ChartBuilder::on(root)
+        .caption(caption, (FONT_FAMILY, 30))
+        .margin(20)
+        .x_label_area_size(60)
+        .y_label_area_size(110)
+        .build_cartesian_2d(x0..x1, y0..y1)?;
+    chart
+        .configure_mesh()
+        .x_desc(desc.0)
+        .y_desc(desc.1)
+        .label_style((FONT_FAMILY, 20))
+        .axis_desc_style((FONT_FAMILY, 22))
+        .draw()?;
+    Ok(chart)
+}
+
+/// Draws `points` as filled circles of `color`, in the legend as `label`.
+fn circles<'a, DB: 'a>(
+    chart: &mut Chart<'a, DB>,
+    points: impl Iterator<Item = (Real, Real)>,
+    color: RGBColor,
+    label: &str,
+) -> anyhow::Result<()>
+where
+    DB: DrawingBackend,
+    DB::ErrorType: 'static,
+{
+    chart
+        .draw_series(points.map(|p| Circle::new(p, 4, color.filled())))?
+        .label(label)
+        .legend(move |(x, y)| Circle::new((x + 10, y), 5, color.filled()));
+    Ok(())
+}
+
+/// Draws the legend of the series labelled so far.
+fn legend<'a, DB: 'a>(chart: &mut Chart<'a, DB>) -> anyhow::Result<()>
+where
+    DB: DrawingBackend,
+    DB::ErrorType: 'static,
+{
+    chart
+        .configure_series_labels()
+        .label_font((FONT_FAMILY, 20))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()?;
+    Ok(())
+}
 
 fn draw_convergence<DB>(root: &DrawingArea<DB, Shift>, r: &TuneResult) -> anyhow::Result<()>
 where
@@ -35,63 +102,31 @@ where
         .filter(|(_, s)| s.is_finite())
         .map(|(g, s)| (g as Real, *s))
         .collect();
-    let (x0, x1) = range_of(&[&pts, &best], 0);
-    let (y0, y1) = range_of(&[&pts, &best], 1);
-    let mut chart = ChartBuilder::on(root)
-        .caption(
-            "helictl tune: objective per evaluation and best so far",
-            (FONT_FAMILY, 30),
-        )
-        .margin(20)
-        .x_label_area_size(60)
-        .y_label_area_size(110)
-        .build_cartesian_2d(x0..x1, y0..y1)?;
-    chart
-        .configure_mesh()
-        .x_desc("generation (0: the starting gains)")
-        .y_desc("objective (mean or worst over the draws)")
-        .label_style((FONT_FAMILY, 20))
-        .axis_desc_style((FONT_FAMILY, 22))
-        .draw()?;
-    let feasible: Vec<(Real, Real)> = r
-        .evaluations
-        .iter()
-        .filter(|e| e.feasible && e.score.is_finite())
-        .map(|e| (e.generation as Real, e.score))
-        .collect();
-    let infeasible: Vec<(Real, Real)> = r
-        .evaluations
-        .iter()
-        .filter(|e| !e.feasible && e.score.is_finite())
-        .map(|e| (e.generation as Real, e.score))
-        .collect();
-    chart
-        .draw_series(
-            infeasible
-                .iter()
-                .map(|p| Circle::new(*p, 4, INFEASIBLE.filled())),
-        )?
-        .label("infeasible evaluation")
-        .legend(|(x, y)| Circle::new((x + 10, y), 5, INFEASIBLE.filled()));
-    chart
-        .draw_series(
-            feasible
-                .iter()
-                .map(|p| Circle::new(*p, 4, FEASIBLE.filled())),
-        )?
-        .label("feasible evaluation")
-        .legend(|(x, y)| Circle::new((x + 10, y), 5, FEASIBLE.filled()));
+    let mut chart = chart_on(
+        root,
+        "helictl tune: objective per evaluation and best so far",
+        (
+            "generation (0: the starting gains)",
+            "objective (mean or worst over the draws)",
+        ),
+        &[&pts, &best],
+    )?;
+    for (feasible, color, label) in [
+        (false, INFEASIBLE, "infeasible evaluation"),
+        (true, FEASIBLE, "feasible evaluation"),
+    ] {
+        let points = r
+            .evaluations
+            .iter()
+            .filter(|e| e.feasible == feasible && e.score.is_finite())
+            .map(|e| (e.generation as Real, e.score));
+        circles(&mut chart, points, color, label)?;
+    }
     chart
         .draw_series(LineSeries::new(best.iter().copied(), BEST.stroke_width(3)))?
         .label("best so far")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], BEST.stroke_width(3)));
-    chart
-        .configure_series_labels()
-        .label_font((FONT_FAMILY, 20))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()?;
-    Ok(())
+    legend(&mut chart)
 }
 
 fn draw_tradeoff<DB>(root: &DrawingArea<DB, Shift>, r: &TuneResult) -> anyhow::Result<()>
@@ -103,44 +138,27 @@ where
     let point = |e: &helictl_study::tune::Evaluation| (e.energy, e.theta_rms + e.psi_rms);
     let finite = |p: &(Real, Real)| p.0.is_finite() && p.1.is_finite();
     let all: Vec<(Real, Real)> = r.evaluations.iter().map(point).filter(finite).collect();
-    let (x0, x1) = range_of(&[&all], 0);
-    let (y0, y1) = range_of(&[&all], 1);
-    let mut chart = ChartBuilder::on(root)
-        .caption(
-            "helictl tune: tracking error vs applied-voltage energy, every evaluation",
-            (FONT_FAMILY, 30),
-        )
-        .margin(20)
-        .x_label_area_size(60)
-        .y_label_area_size(110)
-        .build_cartesian_2d(x0..x1, y0..y1)?;
-    chart
-        .configure_mesh()
-        .x_desc("∫(V_f² + V_d²) dt, mean over the draws (V²·s)")
-        .y_desc("RMS z11 + RMS z12, mean over the draws (rad)")
-        .label_style((FONT_FAMILY, 20))
-        .axis_desc_style((FONT_FAMILY, 22))
-        .draw()?;
-    let (feas, infeas): (Vec<_>, Vec<_>) = r.evaluations.iter().partition(|e| e.feasible);
-    chart
-        .draw_series(
-            infeas
-                .iter()
-                .map(|e| point(e))
-                .filter(finite)
-                .map(|p| Circle::new(p, 4, INFEASIBLE.filled())),
-        )?
-        .label("infeasible")
-        .legend(|(x, y)| Circle::new((x + 10, y), 5, INFEASIBLE.filled()));
-    chart
-        .draw_series(
-            feas.iter()
-                .map(|e| point(e))
-                .filter(finite)
-                .map(|p| Circle::new(p, 4, FEASIBLE.filled())),
-        )?
-        .label("feasible")
-        .legend(|(x, y)| Circle::new((x + 10, y), 5, FEASIBLE.filled()));
+    let mut chart = chart_on(
+        root,
+        "helictl tune: tracking error vs applied-voltage energy, every evaluation",
+        (
+            "∫(V_f² + V_d²) dt, mean over the draws (V²·s)",
+            "RMS z11 + RMS z12, mean over the draws (rad)",
+        ),
+        &[&all],
+    )?;
+    for (feasible, color, label) in [
+        (false, INFEASIBLE, "infeasible"),
+        (true, FEASIBLE, "feasible"),
+    ] {
+        let points = r
+            .evaluations
+            .iter()
+            .filter(|e| e.feasible == feasible)
+            .map(point)
+            .filter(finite);
+        circles(&mut chart, points, color, label)?;
+    }
     for (e, c, label) in [
         (&r.start, START, "starting gains"),
         (&r.best, BEST, "tuned gains"),
@@ -153,13 +171,7 @@ where
                 .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 8, c.filled()));
         }
     }
-    chart
-        .configure_series_labels()
-        .label_font((FONT_FAMILY, 20))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()?;
-    Ok(())
+    legend(&mut chart)
 }
 
 /// Writes `dir/tune_convergence.{png,svg}` and `dir/tune_tradeoff.{png,svg}`.

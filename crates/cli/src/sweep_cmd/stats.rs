@@ -11,8 +11,29 @@ struct TableMetric {
     larger_is_worse: bool,
     /// Format: 0 = `{:.3e}`, 1 = seconds, 2 = count.
     format: u8,
+    /// The columns of a row whose values it is.
+    source: Source,
+}
+
+/// Where a table metric's value comes from in a row.
+enum Source {
+    /// The settling time: infinite when its cell is empty (it never settled).
+    SettlingTime,
+    /// One column's number.
+    Column(&'static str),
+    /// The sum of two columns' numbers (θ and ψ).
+    Sum(&'static str, &'static str),
+}
+
+impl TableMetric {
     /// The value from a row's cells (`cell(column)` parses one; `None` when it is empty).
-    get: fn(&Cell) -> f64,
+    fn get(&self, cell: &Cell) -> f64 {
+        match self.source {
+            Source::SettlingTime => cell("settling_time").unwrap_or(f64::INFINITY),
+            Source::Column(column) => num(cell, column),
+            Source::Sum(a, b) => num(cell, a) + num(cell, b),
+        }
+    }
 }
 
 /// Looks up a cell of a row by column name, as a number (`None` when empty).
@@ -24,73 +45,46 @@ fn num(cell: &Cell, column: &str) -> f64 {
     cell(column).unwrap_or(f64::NAN)
 }
 
+/// The table metric of one column, named after it, printed as `{:.3e}`.
+const fn column(name: &'static str, larger_is_worse: bool) -> TableMetric {
+    TableMetric {
+        name,
+        larger_is_worse,
+        format: 0,
+        source: Source::Column(name),
+    }
+}
+
+/// The table metric `name`, larger worse, from `source`, printed as `format`.
+const fn worse_when_larger(name: &'static str, format: u8, source: Source) -> TableMetric {
+    TableMetric {
+        name,
+        larger_is_worse: true,
+        format,
+        source,
+    }
+}
+
 const TABLE: [TableMetric; 11] = [
-    TableMetric {
-        name: "settling_time (s)",
-        larger_is_worse: true,
-        format: 1,
-        get: |c| c("settling_time").unwrap_or(f64::INFINITY),
-    },
-    TableMetric {
-        name: "theta.rms",
-        larger_is_worse: true,
-        format: 0,
-        get: |c| num(c, "theta.rms"),
-    },
-    TableMetric {
-        name: "psi.rms",
-        larger_is_worse: true,
-        format: 0,
-        get: |c| num(c, "psi.rms"),
-    },
-    TableMetric {
-        name: "theta.rms_last_half",
-        larger_is_worse: true,
-        format: 0,
-        get: |c| num(c, "theta.rms_last_half"),
-    },
-    TableMetric {
-        name: "psi.rms_last_half",
-        larger_is_worse: true,
-        format: 0,
-        get: |c| num(c, "psi.rms_last_half"),
-    },
-    TableMetric {
-        name: "theta.max_abs",
-        larger_is_worse: true,
-        format: 0,
-        get: |c| num(c, "theta.max_abs"),
-    },
-    TableMetric {
-        name: "psi.max_abs",
-        larger_is_worse: true,
-        format: 0,
-        get: |c| num(c, "psi.max_abs"),
-    },
-    TableMetric {
-        name: "min_margin",
-        larger_is_worse: false,
-        format: 0,
-        get: |c| num(c, "min_margin"),
-    },
-    TableMetric {
-        name: "violations",
-        larger_is_worse: true,
-        format: 2,
-        get: |c| num(c, "violations"),
-    },
-    TableMetric {
-        name: "control_energy (θ+ψ)",
-        larger_is_worse: true,
-        format: 0,
-        get: |c| num(c, "theta.control_energy") + num(c, "psi.control_energy"),
-    },
-    TableMetric {
-        name: "switches_per_s (θ+ψ)",
-        larger_is_worse: true,
-        format: 0,
-        get: |c| num(c, "theta.switches_per_s") + num(c, "psi.switches_per_s"),
-    },
+    worse_when_larger("settling_time (s)", 1, Source::SettlingTime),
+    column("theta.rms", true),
+    column("psi.rms", true),
+    column("theta.rms_last_half", true),
+    column("psi.rms_last_half", true),
+    column("theta.max_abs", true),
+    column("psi.max_abs", true),
+    column("min_margin", false),
+    worse_when_larger("violations", 2, Source::Column("violations")),
+    worse_when_larger(
+        "control_energy (θ+ψ)",
+        0,
+        Source::Sum("theta.control_energy", "psi.control_energy"),
+    ),
+    worse_when_larger(
+        "switches_per_s (θ+ψ)",
+        0,
+        Source::Sum("theta.switches_per_s", "psi.switches_per_s"),
+    ),
 ];
 
 fn fmt_stat(x: f64, format: u8) -> String {
@@ -184,9 +178,9 @@ impl Stats {
             return;
         }
         for (m, v) in TABLE.iter().zip(st.values.iter_mut()) {
-            v.push((m.get)(&cell));
+            v.push(m.get(&cell));
         }
-        let t = (TABLE[0].get)(&cell);
+        let t = TABLE[0].get(&cell);
         if self.slowest.is_none_or(|(_, w)| t > w) {
             self.slowest = Some((id, t));
         }
