@@ -822,47 +822,60 @@ mod tests {
         }
     }
 
+    /// Feeds `u` in order to `q`, and to `lit` (which must give the same, bit for bit) when
+    /// there is one; every output is `want(u)` to 1e-12 relative.
+    fn assert_ramp(
+        what: &str,
+        q: &mut Hysteresis,
+        mut lit: Option<&mut HysteresisLiteral>,
+        u: impl Iterator<Item = Real>,
+        want: impl Fn(Real) -> Real,
+    ) {
+        for u in u {
+            let want = want(u);
+            let got = q.quantize(u);
+            assert!(
+                (got - want).abs() <= 1e-12 * want.abs().max(1.0),
+                "{what} u={u}: {got} vs {want}"
+            );
+            if let Some(lit) = lit.as_deref_mut() {
+                assert_eq!(lit.quantize(u), got, "literal {what} u={u}");
+            }
+        }
+    }
+
     #[test]
     fn loop_equals_eq8_on_monotone_ramps_up_and_down() {
         let (u_min, eps) = (0.02, 0.1);
-        let mut q = hyst(u_min, eps);
-        let mut lit = HysteresisLiteral::new(u_min, eps, 0.0).unwrap();
         let n = 20_000;
+        let ramp = |k: usize| 20.0 * (k as Real + 0.123) / n as Real;
         // up from 0 to 20 V, avoiding the exact band edges where Eq. 8 is ambiguous
-        for k in 1..=n {
-            let u = 20.0 * (k as Real + 0.123) / n as Real;
-            let want = eq8_up(u, u_min, eps);
-            let got = q.quantize(u);
-            assert!(
-                (got - want).abs() <= 1e-12 * want.max(1.0),
-                "up u={u}: {got} vs {want}"
-            );
-            assert_eq!(lit.quantize(u), got, "literal up u={u}");
-        }
+        let mut lit = HysteresisLiteral::new(u_min, eps, 0.0).unwrap();
+        assert_ramp(
+            "up",
+            &mut hyst(u_min, eps),
+            Some(&mut lit),
+            (1..=n).map(ramp),
+            |u| eq8_up(u, u_min, eps),
+        );
         // A monotone decrease starts from above the ramp: reversing inside a band is where
         // the literal Eq. 8 and the loop part ways (see `HysteresisLiteral`).
-        let mut q = Hysteresis::new(u_min, eps, 21.0).unwrap();
         let mut lit = HysteresisLiteral::new(u_min, eps, 21.0).unwrap();
-        for k in (0..n).rev() {
-            let u = 20.0 * (k as Real + 0.123) / n as Real;
-            let want = eq8_down(u, u_min, eps);
-            let got = q.quantize(u);
-            assert!(
-                (got - want).abs() <= 1e-12 * want.max(1.0),
-                "down u={u}: {got} vs {want}"
-            );
-            assert_eq!(lit.quantize(u), got, "literal down u={u}");
-        }
+        assert_ramp(
+            "down",
+            &mut Hysteresis::new(u_min, eps, 21.0).unwrap(),
+            Some(&mut lit),
+            (0..n).rev().map(ramp),
+            |u| eq8_down(u, u_min, eps),
+        );
         // and the mirror image on the negative side
-        let mut q = hyst(u_min, eps);
-        for k in 1..=n {
-            let u = -20.0 * (k as Real + 0.123) / n as Real;
-            let want = -eq8_up(-u, u_min, eps);
-            assert!(
-                (q.quantize(u) - want).abs() <= 1e-12 * want.abs().max(1.0),
-                "u={u}"
-            );
-        }
+        assert_ramp(
+            "negative",
+            &mut hyst(u_min, eps),
+            None,
+            (1..=n).map(|k| -ramp(k)),
+            |u| -eq8_up(-u, u_min, eps),
+        );
     }
 
     #[test]
