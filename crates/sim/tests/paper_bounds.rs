@@ -3,26 +3,19 @@
 //! three of headroom), and RK4 against Dormand–Prince to the accuracy that a fourth-order
 //! method has at these step sizes.
 
+mod common;
+
+use common::load;
 use helictl_control::integrate::{Dopri5, Rk4};
 use helictl_control::uncertainty::{Disturbance, TruePlant};
 use helictl_core::Real;
 use helictl_core::plant::{PlantParams, PlantScale};
 use helictl_scenario::Scenario;
-use helictl_sim::run::{RunResult, run};
+use helictl_sim::run::RunResult;
 
-fn load(sets: &[&str]) -> Scenario {
-    let s = Scenario::load(
-        "paper-sim",
-        &sets.iter().map(|s| s.to_string()).collect::<Vec<_>>(),
-    )
-    .unwrap();
-    s.validate().unwrap();
-    s
-}
-
+/// The run of `s`'s controller `name`, which must complete.
 fn run_named(s: &Scenario, name: &str) -> RunResult {
-    let e = s.controllers.iter().find(|c| c.name == name).unwrap();
-    let r = run(s, e, None).unwrap();
+    let r = common::run_named(s, name);
     assert!(r.summary.complete, "{name}: {}", r.summary.termination);
     r
 }

@@ -2,24 +2,12 @@
 //! steady offset, every controller and both plant presets run. (The integrators' agreement
 //! is pinned to fourth order in `paper_bounds.rs`.)
 
+mod common;
+
+use common::{load, run_named};
 use helictl_core::controller::ControllerParams;
 use helictl_scenario::{ControllerEntry, Scenario};
 use helictl_sim::run::{RunResult, run};
-
-fn load(sets: &[&str]) -> Scenario {
-    let s = Scenario::load(
-        "paper-sim",
-        &sets.iter().map(|s| s.to_string()).collect::<Vec<_>>(),
-    )
-    .unwrap();
-    s.validate().unwrap();
-    s
-}
-
-fn run_named(s: &Scenario, name: &str) -> RunResult {
-    let e = s.controllers.iter().find(|c| c.name == name).unwrap();
-    run(s, e, None).unwrap()
-}
 
 #[test]
 fn proposed_stays_inside_c_with_zero_violations() {

@@ -321,6 +321,27 @@ pub struct RefStep {
     pub h_inv_norm: f64,
 }
 
+impl RefStep {
+    /// The step of a law without a backstepping stage (PD, open loop): `u` its one term, no
+    /// α (whose derivative is exactly zero), no barrier.
+    pub fn direct(u: V2) -> RefStep {
+        RefStep {
+            u,
+            alpha: V2::zeros(),
+            alpha_terms: vec![],
+            alpha_dot: Some(Fd {
+                value: V2::zeros(),
+                err: 0.0,
+            }),
+            z2: V2::zeros(),
+            terms: vec![("u", u)],
+            violated: false,
+            cancellation: 1.0,
+            h_inv_norm: 0.0,
+        }
+    }
+}
+
 /// ‖m‖∞, the largest row sum of |m_ij|.
 pub fn inf_norm(m: &Matrix2<f64>) -> f64 {
     (m[(0, 0)].abs() + m[(0, 1)].abs()).max(m[(1, 0)].abs() + m[(1, 1)].abs())
@@ -671,20 +692,7 @@ impl RefController {
             RefController::FiniteTime(c) => c.step(t, y, r),
             RefController::Pd { p, plant, gravity } => {
                 let u = pd(p, plant, *gravity, y, r);
-                RefStep {
-                    u,
-                    alpha: V2::zeros(),
-                    alpha_terms: vec![],
-                    alpha_dot: Some(Fd {
-                        value: V2::zeros(),
-                        err: 0.0,
-                    }),
-                    z2: V2::zeros(),
-                    terms: vec![("u", u)],
-                    violated: false,
-                    cancellation: 1.0,
-                    h_inv_norm: 0.0,
-                }
+                RefStep::direct(u)
             }
             RefController::OpenLoop(p) => {
                 // `voltage` until the first step time, then each step's voltages from its time.
@@ -692,20 +700,7 @@ impl RefController {
                 for s in p.steps.iter().filter(|s| s[0] <= t) {
                     u = V2::new(s[1], s[2]);
                 }
-                RefStep {
-                    u,
-                    alpha: V2::zeros(),
-                    alpha_terms: vec![],
-                    alpha_dot: Some(Fd {
-                        value: V2::zeros(),
-                        err: 0.0,
-                    }),
-                    z2: V2::zeros(),
-                    terms: vec![("u", u)],
-                    violated: false,
-                    cancellation: 1.0,
-                    h_inv_norm: 0.0,
-                }
+                RefStep::direct(u)
             }
         }
     }
