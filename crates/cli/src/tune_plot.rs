@@ -51,14 +51,14 @@ where
 }
 
 /// Draws `points` as filled circles of `color`, in the legend as `label`.
-fn circles<'a, DB: 'a>(
+fn circles<'a, DB>(
     chart: &mut Chart<'a, DB>,
     points: impl Iterator<Item = (Real, Real)>,
     color: RGBColor,
     label: &str,
 ) -> anyhow::Result<()>
 where
-    DB: DrawingBackend,
+    DB: DrawingBackend + 'a,
     DB::ErrorType: 'static,
 {
     chart
@@ -69,9 +69,9 @@ where
 }
 
 /// Draws the legend of the series labelled so far.
-fn legend<'a, DB: 'a>(chart: &mut Chart<'a, DB>) -> anyhow::Result<()>
+fn legend<'a, DB>(chart: &mut Chart<'a, DB>) -> anyhow::Result<()>
 where
-    DB: DrawingBackend,
+    DB: DrawingBackend + 'a,
     DB::ErrorType: 'static,
 {
     chart
