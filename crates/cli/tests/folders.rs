@@ -5,7 +5,7 @@
 
 use std::path::Path;
 
-use helictl_testkit::helictl;
+use helictl_testkit::{helictl, helictl_quiet_ok};
 
 /// `helictl ARGS -q`: (exit code, stderr).
 fn run(args: &[&str]) -> (i32, String) {
@@ -27,11 +27,9 @@ fn a_run_of_another_scenario_is_refused_unless_forced_and_a_rerun_replaces_its_o
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("o");
     let o = out.to_str().unwrap();
-    let (code, err) = run(&["run", "paper-sim", "--set", SHORT, "--out", o]);
-    assert_eq!(code, 0, "{err}");
+    helictl_quiet_ok(&["run", "paper-sim", "--set", SHORT], &out);
     // the same run again: its own files, replaced
-    let (code, err) = run(&["run", "paper-sim", "--set", SHORT, "--out", o]);
-    assert_eq!(code, 0, "{err}");
+    helictl_quiet_ok(&["run", "paper-sim", "--set", SHORT], &out);
     let before = (
         read(&out.join("trace.csv")),
         read(&out.join("scenario.toml")),
@@ -77,8 +75,7 @@ fn a_comparison_and_a_report_refuse_a_single_runs_folder_and_a_run_refuses_their
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("o");
     let o = out.to_str().unwrap();
-    let (code, err) = run(&["run", "paper-sim", "--set", SHORT, "--out", o]);
-    assert_eq!(code, 0, "{err}");
+    helictl_quiet_ok(&["run", "paper-sim", "--set", SHORT], &out);
     let (code, err) = run(&["compare", "paper-sim", "--set", SHORT, "--out", o]);
     assert_eq!(code, 2, "{err}");
     assert!(

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use helictl_scenario::PRESETS;
-use helictl_testkit::helictl;
+use helictl_testkit::{helictl, helictl_quiet_ok};
 use serde_json::Value;
 
 /// Every `summary.json` under `dir`.
@@ -63,13 +63,17 @@ fn every_shipped_scenarios_trace_gives_its_summary_metrics() {
 fn parquet_folders_and_out_files_give_the_same() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("run");
-    helictl()
-        .args(["-q", "run", "paper-exp", "--format", "parquet", "--set"])
-        .arg("sim.duration=3")
-        .arg("--out")
-        .arg(&dir)
-        .assert()
-        .success();
+    helictl_quiet_ok(
+        &[
+            "run",
+            "paper-exp",
+            "--format",
+            "parquet",
+            "--set",
+            "sim.duration=3",
+        ],
+        &dir,
+    );
     let want = summary_metrics(&dir.join("summary.json"));
     assert_eq!(metrics_of(&[dir.to_str().unwrap()]), want);
     let out = tmp.path().join("m.json");
@@ -92,13 +96,17 @@ fn parquet_folders_and_out_files_give_the_same() {
 fn a_log_with_fewer_columns_and_a_given_scenario() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("run");
-    helictl()
-        .args(["-q", "run", "paper-sim", "--controller", "pd", "--set"])
-        .arg("sim.duration=2.5")
-        .arg("--out")
-        .arg(&dir)
-        .assert()
-        .success();
+    helictl_quiet_ok(
+        &[
+            "run",
+            "paper-sim",
+            "--controller",
+            "pd",
+            "--set",
+            "sim.duration=2.5",
+        ],
+        &dir,
+    );
     let text = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();

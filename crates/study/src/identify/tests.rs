@@ -53,6 +53,17 @@ pub(crate) fn synthetic(
     (rec, s, truth)
 }
 
+/// `e` is within three standard errors of the true value `t` (record seed `seed`).
+fn assert_within_3_sigma(seed: u64, e: &ParamEstimate, t: Real) {
+    assert!(
+        (e.value - t).abs() < 3.0 * e.std_error,
+        "seed {seed} {}: {} vs {t}, 3 sigma = {}",
+        e.name,
+        e.value,
+        3.0 * e.std_error
+    );
+}
+
 #[test]
 fn recovers_the_quanser_parameters_within_tolerance_and_3_sigma() {
     // 20 s records: long enough for 2 % on every pitch parameter (the weakest, K_py, has a
@@ -85,13 +96,7 @@ fn recovers_the_quanser_parameters_within_tolerance_and_3_sigma() {
                 e.name,
                 e.value
             );
-            assert!(
-                (e.value - t).abs() < 3.0 * e.std_error,
-                "seed {seed} {}: {} vs {t}, 3 sigma = {}",
-                e.name,
-                e.value,
-                3.0 * e.std_error
-            );
+            assert_within_3_sigma(seed, e, t);
         }
         eprintln!(
             "seed {seed} fit {:?} cond {:.3e} cf {:.2}",
@@ -303,13 +308,7 @@ fn the_bias_corrected_segments_recover_within_tolerance_and_3_sigma_without_the_
             assert!((e.open_loop_segments - e.bias_correction - e.value).abs() < 1e-15);
             let tol = if i < 4 { 0.02 } else { 0.05 };
             assert!(rel < tol, "seed {seed} {}: {} vs {t}", e.name, e.value);
-            assert!(
-                (e.value - t).abs() < 3.0 * e.std_error,
-                "seed {seed} {}: {} vs {t}, 3 sigma = {}",
-                e.name,
-                e.value,
-                3.0 * e.std_error
-            );
+            assert_within_3_sigma(seed, e, t);
         }
         let e = &id.estimates[0];
         let n = seeds.len() as Real;
