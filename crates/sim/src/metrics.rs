@@ -789,22 +789,8 @@ mod tests {
     const TS: Real = 0.01;
 
     /// A trace on `t_k = k·Ts` whose sample `k` is `make(k, &mut sample)`.
-    fn trace_with(n: usize, mut make: impl FnMut(usize, &mut Sample)) -> Trace {
-        let samples = (0..n)
-            .map(|k| {
-                let mut s = Sample {
-                    t: k as Real * TS,
-                    c: 1.0,
-                    ..Sample::default()
-                };
-                make(k, &mut s);
-                s
-            })
-            .collect();
-        Trace {
-            sample_period: TS,
-            samples,
-        }
+    fn trace_with(n: usize, make: impl FnMut(usize, &mut Sample)) -> Trace {
+        helictl_testkit::trace::trace_with(n, TS, make)
     }
 
     fn close(a: Real, b: Real) -> bool {

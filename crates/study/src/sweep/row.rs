@@ -255,22 +255,8 @@ mod metric_column_tests {
 
     const TS: Real = 0.01;
 
-    fn trace_with(n: usize, mut make: impl FnMut(usize, &mut Sample)) -> Trace {
-        let samples = (0..n)
-            .map(|k| {
-                let mut s = Sample {
-                    t: k as Real * TS,
-                    c: 1.0,
-                    ..Sample::default()
-                };
-                make(k, &mut s);
-                s
-            })
-            .collect();
-        Trace {
-            sample_period: TS,
-            samples,
-        }
+    fn trace_with(n: usize, make: impl FnMut(usize, &mut Sample)) -> Trace {
+        helictl_testkit::trace::trace_with(n, TS, make)
     }
 
     fn cosine(a: Real, p: usize, k: usize) -> Real {
