@@ -2,7 +2,7 @@
 //! of bad input (each checks that the message names the field and that nothing is written).
 
 use helictl_testkit::read::json;
-use helictl_testkit::{helictl, helictl_quiet_ok};
+use helictl_testkit::{helictl, helictl_quiet_ok, pd_run};
 use std::path::Path;
 
 const HEADER: &str = "t,theta,psi,theta_dot,psi_dot,theta_d,psi_d,z11,z12,c,u1,u2,qu1,qu2";
@@ -77,21 +77,12 @@ fn resolved_scenario_reruns_to_an_identical_trace() {
 fn set_changes_the_run() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("s");
-    helictl_quiet_ok(
-        &[
-            "run",
-            "paper-sim",
-            "--controller",
-            "pd",
-            "--set",
-            "sim.duration=0.25",
-            "--set",
-            "sim.sample_period=0.005",
-            "--set",
-            "controller.pd.kp=[10, 10]",
-        ],
-        &out,
-    );
+    let sets = [
+        "sim.duration=0.25",
+        "sim.sample_period=0.005",
+        "controller.pd.kp=[10, 10]",
+    ];
+    helictl_quiet_ok(&pd_run(&sets), &out);
     let trace = std::fs::read_to_string(out.join("trace.csv")).unwrap();
     assert_eq!(trace.lines().count(), 1 + 50);
     let resolved = std::fs::read_to_string(out.join("scenario.toml")).unwrap();

@@ -4,12 +4,7 @@
 
 use std::time::{Duration, Instant};
 
-use helictl_testkit::{helictl, helictl_process, helictl_quiet_ok};
-
-/// `run paper-sim --controller pd --set SET`.
-fn pd_run(set: &str) -> [&str; 6] {
-    ["run", "paper-sim", "--controller", "pd", "--set", set]
-}
+use helictl_testkit::{helictl, helictl_process, helictl_quiet_ok, pd_run};
 
 /// `helictl ARGS…`: exit code and stderr.
 fn run(args: &[&str]) -> (i32, String) {
@@ -134,7 +129,7 @@ fn a_dead_runs_temporary_trace_is_removed_by_the_next_run() {
     std::fs::create_dir_all(&out).unwrap();
     let stale = out.join(".trace.csv.4000000000-0.tmp");
     std::fs::write(&stale, "t,theta\n0,0\n").unwrap();
-    helictl_quiet_ok(&pd_run("sim.duration=0.1"), &out);
+    helictl_quiet_ok(&pd_run(&["sim.duration=0.1"]), &out);
     assert!(!stale.exists());
     assert!(out.join("trace.csv").exists());
 }
@@ -240,7 +235,7 @@ fn plot_and_identify_refuse_a_1_gb_sparse_file_at_once_and_a_reversed_trace() {
         assert!(err.contains("1000000000 bytes"), "{err}");
     }
     // a trace whose time runs backwards
-    helictl_quiet_ok(&pd_run("sim.duration=0.05"), &dir.path().join("r"));
+    helictl_quiet_ok(&pd_run(&["sim.duration=0.05"]), &dir.path().join("r"));
     let text = std::fs::read_to_string(dir.path().join("r/trace.csv")).unwrap();
     let mut lines: Vec<&str> = text.lines().collect();
     lines[1..].reverse();

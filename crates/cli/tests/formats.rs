@@ -301,18 +301,5 @@ fn an_interrupted_run_leaves_neither_a_trace_nor_its_temporary_file() {
     // No trace, no temporary file, no lock (the signal handler removes the folder's lock
     // with the temporary trace); the next run in the folder starts.
     assert_eq!(files(&out), Vec::<String>::new(), "files left in {out:?}");
-    helictl_testkit::helictl()
-        .args([
-            "run",
-            "paper-sim",
-            "--controller",
-            "pd",
-            "--set",
-            "sim.duration=0.1",
-            "-q",
-        ])
-        .arg("--out")
-        .arg(&out)
-        .assert()
-        .success();
+    helictl_testkit::helictl_quiet_ok(&helictl_testkit::pd_run(&["sim.duration=0.1"]), &out);
 }

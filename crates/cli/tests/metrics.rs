@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use helictl_scenario::PRESETS;
-use helictl_testkit::{helictl, helictl_quiet_ok};
+use helictl_testkit::{helictl, helictl_quiet_ok, pd_run};
 use serde_json::Value;
 
 /// Every `summary.json` under `dir`.
@@ -96,17 +96,7 @@ fn parquet_folders_and_out_files_give_the_same() {
 fn a_log_with_fewer_columns_and_a_given_scenario() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("run");
-    helictl_quiet_ok(
-        &[
-            "run",
-            "paper-sim",
-            "--controller",
-            "pd",
-            "--set",
-            "sim.duration=2.5",
-        ],
-        &dir,
-    );
+    helictl_quiet_ok(&pd_run(&["sim.duration=2.5"]), &dir);
     let text = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();

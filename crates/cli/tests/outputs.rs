@@ -5,7 +5,7 @@
 //! same controller and values.
 
 use helictl_testkit::read::json;
-use helictl_testkit::{helictl, helictl_quiet_ok};
+use helictl_testkit::{helictl, helictl_quiet_ok, pd_run};
 use std::collections::HashMap;
 use std::path::Path;
 
@@ -48,16 +48,6 @@ impl Trace {
     }
 }
 
-/// A half-second PD run of paper-sim.
-const PD_HALF_SECOND: [&str; 6] = [
-    "run",
-    "paper-sim",
-    "--controller",
-    "pd",
-    "--set",
-    "sim.duration=0.5",
-];
-
 fn close(a: f64, b: f64) -> bool {
     (a - b).abs() <= 1e-12 * (1.0 + b.abs())
 }
@@ -66,7 +56,7 @@ fn close(a: f64, b: f64) -> bool {
 fn a_pd_run_writes_the_loops_samples_and_their_metrics() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("r");
-    helictl_quiet_ok(&PD_HALF_SECOND, &out);
+    helictl_quiet_ok(&pd_run(&["sim.duration=0.5"]), &out);
     let tr = read_trace(&out.join("trace.csv"));
     assert_eq!(tr.rows.len(), 500);
     let (a_th, a_ps) = (std::f64::consts::PI / 18.0, std::f64::consts::PI / 12.0);
@@ -200,9 +190,7 @@ values = [[10.0, 10.0], [60.0, 60.0]]
         let trace = out.join(format!("traces/run-{id}.csv"));
         let alone = tmp.path().join(format!("alone-{id}"));
         let kp_set = format!("controller.pd.kp=[{kp}, {kp}]");
-        let mut args = PD_HALF_SECOND.to_vec();
-        args.extend(["--set", &kp_set]);
-        helictl_quiet_ok(&args, &alone);
+        helictl_quiet_ok(&pd_run(&["sim.duration=0.5", &kp_set]), &alone);
         assert_eq!(
             std::fs::read(&trace).unwrap(),
             std::fs::read(alone.join("trace.csv")).unwrap(),

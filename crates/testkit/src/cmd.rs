@@ -45,6 +45,15 @@ pub fn helictl_quiet_ok(args: &[&str], out: &Path) -> String {
     String::from_utf8(o.stdout).unwrap_or_else(|e| panic!("{args:?}: stdout: {e}"))
 }
 
+/// The arguments `run paper-sim --controller pd`, then `--set S` for each of `sets`.
+pub fn pd_run<'a>(sets: &[&'a str]) -> Vec<&'a str> {
+    let mut args = vec!["run", "paper-sim", "--controller", "pd"];
+    for s in sets {
+        args.extend(["--set", s]);
+    }
+    args
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -14,4 +14,4 @@ pub mod fuzz;
 pub mod read;
 pub mod trace;
 
-pub use cmd::{helictl, helictl_process, helictl_quiet_ok};
+pub use cmd::{helictl, helictl_process, helictl_quiet_ok, pd_run};
