@@ -247,32 +247,22 @@ fn the_loop_through_the_abi_is_the_rust_run() {
             }
             // The whole run into a caller's buffer: too small first, then exact.
             let n = direct.trace.samples.len();
-            let mut got = 0usize;
             let mut buf = vec![0.0; n * HELICTL_COLUMNS];
-            assert_eq!(
-                helictl_simulate(
+            // (status, samples reported) of a run into `buf` said to hold `capacity` doubles
+            let mut simulate = |capacity: usize| {
+                let mut got = 0usize;
+                let status = helictl_simulate(
                     scn.as_ptr(),
                     ctl.as_ptr(),
                     ovr.as_ptr(),
                     buf.as_mut_ptr(),
-                    10,
-                    &mut got
-                ),
-                HELICTL_ERR_BUFFER
-            );
-            assert_eq!(got, n);
-            assert_eq!(
-                helictl_simulate(
-                    scn.as_ptr(),
-                    ctl.as_ptr(),
-                    ovr.as_ptr(),
-                    buf.as_mut_ptr(),
-                    buf.len(),
-                    &mut got
-                ),
-                HELICTL_OK
-            );
-            assert_eq!(got, n);
+                    capacity,
+                    &mut got,
+                );
+                (status, got)
+            };
+            assert_eq!(simulate(10), (HELICTL_ERR_BUFFER, n));
+            assert_eq!(simulate(n * HELICTL_COLUMNS), (HELICTL_OK, n));
             let s3 = &direct.trace.samples[3];
             assert_eq!(
                 &buf[3 * HELICTL_COLUMNS..3 * HELICTL_COLUMNS + 5],

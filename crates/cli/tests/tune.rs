@@ -148,44 +148,21 @@ fn a_tuned_constrained_controller_has_no_violation_on_any_held_out_draw() {
 #[test]
 fn bad_requests_are_rejected_before_anything_runs() {
     let tmp = tempfile::tempdir().unwrap();
-    for (args, want) in [
+    let pd = "pd";
+    for (controller, param, extra, want) in [
+        (pd, "kq=1..2", &[][..], "has no field `kq`"),
+        (pd, "kp=5..1", &[], "must be below"),
+        (pd, "kp=1..5", &["--draws", "3"], "[[random]]"),
         (
-            vec!["paper-sim", "--controller", "pd", "--param", "kq=1..2"],
-            "has no field `kq`",
-        ),
-        (
-            vec!["paper-sim", "--controller", "pd", "--param", "kp=5..1"],
-            "must be below",
-        ),
-        (
-            vec![
-                "paper-sim",
-                "--controller",
-                "pd",
-                "--param",
-                "kp=1..5",
-                "--draws",
-                "3",
-            ],
-            "[[random]]",
-        ),
-        (
-            vec![
-                "paper-sim",
-                "--controller",
-                "pd",
-                "--param",
-                "kp=1..5",
-                "--objective",
-                "theta.rmse=1",
-            ],
+            pd,
+            "kp=1..5",
+            &["--objective", "theta.rmse=1"],
             "is not a metric",
         ),
-        (
-            vec!["paper-sim", "--controller", "nope", "--param", "kp=1..5"],
-            "nope",
-        ),
+        ("nope", "kp=1..5", &[], "nope"),
     ] {
+        let mut args = vec!["paper-sim", "--controller", controller, "--param", param];
+        args.extend_from_slice(extra);
         let o = helictl()
             .arg("tune")
             .args(&args)
