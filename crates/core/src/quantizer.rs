@@ -193,6 +193,25 @@ pub(crate) struct Levels {
 }
 
 impl Levels {
+    /// The levels of a quantizer `kind` (logarithmic or hysteresis) of `u_min` and
+    /// `epsilon`, after those and its `initial_input` are checked.
+    fn checked(
+        kind: QuantizerKind,
+        u_min: Real,
+        epsilon: Real,
+        initial_input: Real,
+    ) -> Result<Levels, ParamError> {
+        QuantizerParams {
+            kind,
+            u_min,
+            epsilon,
+            step: 1.0,
+        }
+        .validate()?;
+        finite("initial_input", initial_input)?;
+        Ok(Levels::new(u_min, epsilon))
+    }
+
     pub(crate) fn new(u_min: Real, eps: Real) -> Self {
         let zeta = (1.0 - eps) / (1.0 + eps);
         let mut lv = Levels {
@@ -357,15 +376,7 @@ impl Hysteresis {
     /// A quantizer whose memory is that of a monotone ramp from 0 to `initial_input`
     /// (0 = start in the dead zone).
     pub fn new(u_min: Real, epsilon: Real, initial_input: Real) -> Result<Self, ParamError> {
-        QuantizerParams {
-            kind: QuantizerKind::Hysteresis,
-            u_min,
-            epsilon,
-            step: 1.0,
-        }
-        .validate()?;
-        finite("initial_input", initial_input)?;
-        let levels = Levels::new(u_min, epsilon);
+        let levels = Levels::checked(QuantizerKind::Hysteresis, u_min, epsilon, initial_input)?;
         let n = levels.level_up(initial_input.abs());
         let sign = if initial_input < 0.0 { -1.0 } else { 1.0 };
         let output = Output::new(sign * levels.value(n));
@@ -486,15 +497,7 @@ pub struct Logarithmic {
 impl Logarithmic {
     /// A logarithmic quantizer; `initial_input` sets the initial output level.
     pub fn new(u_min: Real, epsilon: Real, initial_input: Real) -> Result<Self, ParamError> {
-        QuantizerParams {
-            kind: QuantizerKind::Logarithmic,
-            u_min,
-            epsilon,
-            step: 1.0,
-        }
-        .validate()?;
-        finite("initial_input", initial_input)?;
-        let levels = Levels::new(u_min, epsilon);
+        let levels = Levels::checked(QuantizerKind::Logarithmic, u_min, epsilon, initial_input)?;
         let initial = Self::map(&levels, initial_input);
         Ok(Logarithmic {
             levels,
