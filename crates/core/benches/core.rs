@@ -11,14 +11,14 @@ use std::time::Duration;
 use criterion::{Criterion, criterion_group, criterion_main};
 use helictl_core::constraint::Constraint;
 use helictl_core::controller::{
-    AnyController, Controller, ControllerContext, ControllerParams, FiniteTimeParams,
-    OpenLoopParams, PdParams, ProposedParams,
+    AnyController, Controller, ControllerContext, ControllerParams, ProposedParams,
 };
 use helictl_core::plant::{PlantParams, State};
 use helictl_core::quantizer::{AnyQuantizer, Quantizer, QuantizerKind, QuantizerParams};
 use helictl_core::rbf::{CenterSpec, MAX_NODES, RbfNetwork};
 use helictl_core::reference::{RefSample, Reference};
 use helictl_core::{Real, Vec2};
+use helictl_testkit::controllers::every_default_controller;
 
 /// Sample period of every benchmark trajectory (s).
 const TS: Real = 1e-3;
@@ -78,14 +78,7 @@ fn trajectory() -> Vec<Point> {
 fn controllers(c: &mut Criterion) {
     let traj = trajectory();
     let ctx = context();
-    let all = [
-        ControllerParams::Proposed(ProposedParams::default()),
-        ControllerParams::ProposedUnconstrained(ProposedParams::default()),
-        ControllerParams::Pd(PdParams::default()),
-        ControllerParams::PdGravity(PdParams::default()),
-        ControllerParams::FiniteTime(FiniteTimeParams::default()),
-        ControllerParams::OpenLoop(OpenLoopParams::default()),
-    ];
+    let all = every_default_controller();
     let mut g = c.benchmark_group("controller_step");
     for params in &all {
         let mut ctrl = Box::new(AnyController::new(params, &ctx).unwrap());

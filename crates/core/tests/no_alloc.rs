@@ -1,15 +1,13 @@
 //! A controller step allocates nothing on the heap: a counting global allocator proves it.
 
 use helictl_core::constraint::Constraint;
-use helictl_core::controller::{
-    AnyController, Controller, ControllerContext, ControllerParams, FiniteTimeParams,
-    OpenLoopParams, PdParams, ProposedParams,
-};
+use helictl_core::controller::{AnyController, Controller, ControllerContext};
 use helictl_core::plant::{PlantParams, State};
 use helictl_core::quantizer::{ActuatorChain, QuantizerKind, QuantizerParams};
 use helictl_core::reference::Reference;
 
 use helictl_testkit::alloc::{Counting, allocations};
+use helictl_testkit::controllers::every_default_controller;
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
@@ -21,14 +19,7 @@ fn controller_and_actuator_steps_do_not_allocate() {
         constraint: Constraint::default(),
         sample_period: 1e-3,
     };
-    let all = [
-        ControllerParams::Proposed(ProposedParams::default()),
-        ControllerParams::ProposedUnconstrained(ProposedParams::default()),
-        ControllerParams::Pd(PdParams::default()),
-        ControllerParams::PdGravity(PdParams::default()),
-        ControllerParams::FiniteTime(FiniteTimeParams::default()),
-        ControllerParams::OpenLoop(OpenLoopParams::default()),
-    ];
+    let all = every_default_controller();
     let reference = Reference::default();
     for params in &all {
         let mut ctrl = Box::new(AnyController::new(params, &ctx).unwrap());
