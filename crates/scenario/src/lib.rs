@@ -861,30 +861,29 @@ mod tests {
         assert!(e.to_string().contains("did you mean `proposed`"), "{e}");
     }
 
-    #[test]
-    fn range_errors_name_field_value_and_range() {
-        let e = Scenario::load("paper-sim", &["quantizer.epsilon=1.5".into()])
+    /// The error of validating paper-sim with the one override `set`, which must fail.
+    fn invalid_paper_sim(set: &str) -> ScenarioError {
+        Scenario::load("paper-sim", &[set.into()])
             .unwrap()
             .validate()
-            .unwrap_err();
+            .unwrap_err()
+    }
+
+    #[test]
+    fn range_errors_name_field_value_and_range() {
+        let e = invalid_paper_sim("quantizer.epsilon=1.5");
         let m = e.to_string();
         assert!(
             m.contains("quantizer.epsilon") && m.contains("1.5") && m.contains("[1e-9, 1)"),
             "{m}"
         );
-        let e = Scenario::load("paper-sim", &["controller.proposed.k11=nan".into()])
-            .unwrap()
-            .validate()
-            .unwrap_err();
+        let e = invalid_paper_sim("controller.proposed.k11=nan");
         assert!(e.to_string().contains("controller.proposed.k11"), "{e}");
     }
 
     #[test]
     fn infeasible_start_says_by_how_much() {
-        let e = Scenario::load("paper-sim", &["initial.q1=[0.05, 0.0]".into()])
-            .unwrap()
-            .validate()
-            .unwrap_err();
+        let e = invalid_paper_sim("initial.q1=[0.05, 0.0]");
         match e {
             ScenarioError::InfeasibleStart {
                 norm, c0, excess, ..
@@ -925,10 +924,7 @@ mod tests {
 
     #[test]
     fn too_many_steps_is_rejected() {
-        let e = Scenario::load("paper-sim", &["sim.duration=1e9".into()])
-            .unwrap()
-            .validate()
-            .unwrap_err();
+        let e = invalid_paper_sim("sim.duration=1e9");
         assert!(matches!(e, ScenarioError::TooManySteps { .. }), "{e}");
     }
 
