@@ -7,7 +7,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
-use helictl_testkit::helictl;
+use helictl_testkit::{helictl, helictl_quiet_ok};
 
 fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -53,6 +53,15 @@ fn scenario(dir: &Path, file: &str, controllers: &str) -> PathBuf {
     p
 }
 
+/// A temporary folder with the example PD plugin compiled in it and its scenario
+/// [`MY_PD`] as `s.toml`.
+fn my_pd_folder() -> (tempfile::TempDir, PathBuf) {
+    let tmp = tempfile::tempdir().unwrap();
+    cc(tmp.path(), "mypd", &example("mypd.c"));
+    let s = scenario(tmp.path(), "s.toml", MY_PD);
+    (tmp, s)
+}
+
 const MY_PD: &str = r#"
 [[controller]]
 kind = "plugin"
@@ -82,25 +91,12 @@ fn trace_rows(dir: &Path) -> Vec<Vec<String>> {
 
 #[test]
 fn the_plugin_pd_equals_the_built_in_pd_bit_for_bit() {
-    let tmp = tempfile::tempdir().unwrap();
-    cc(tmp.path(), "mypd", &example("mypd.c"));
-    let s = scenario(tmp.path(), "s.toml", MY_PD);
+    let (tmp, s) = my_pd_folder();
     let s = s.to_str().unwrap();
     for sensor in ["sensor.kind=\"ideal\"", "sensor.kind=\"encoder\""] {
         let out = |c: &str| tmp.path().join(format!("{c}-{}", sensor.len()));
         for c in ["my-pd", "pd"] {
-            let o = run(&[
-                "run",
-                s,
-                "--controller",
-                c,
-                "--set",
-                sensor,
-                "-q",
-                "--out",
-                out(c).to_str().unwrap(),
-            ]);
-            assert!(o.status.success(), "{c}: {}", stderr(&o));
+            helictl_quiet_ok(&["run", s, "--controller", c, "--set", sensor], &out(c));
         }
         let (plugin, built_in) = (trace_rows(&out("my-pd")), trace_rows(&out("pd")));
         assert_eq!(plugin.len(), 1001, "{sensor}");
@@ -125,20 +121,9 @@ fn the_plugin_pd_equals_the_built_in_pd_bit_for_bit() {
 
 #[test]
 fn the_resolved_scenario_of_a_plugin_run_reruns_to_the_same_trace() {
-    let tmp = tempfile::tempdir().unwrap();
-    cc(tmp.path(), "mypd", &example("mypd.c"));
-    let s = scenario(tmp.path(), "s.toml", MY_PD);
+    let (tmp, s) = my_pd_folder();
     let a = tmp.path().join("a");
-    let o = run(&[
-        "run",
-        s.to_str().unwrap(),
-        "--controller",
-        "my-pd",
-        "-q",
-        "--out",
-        a.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    helictl_quiet_ok(&["run", s.to_str().unwrap(), "--controller", "my-pd"], &a);
     let resolved = std::fs::read_to_string(a.join("scenario.toml")).unwrap();
     assert!(resolved.contains("kind = \"plugin\""), "{resolved}");
     assert!(resolved.contains("libmypd.so"), "{resolved}");
@@ -146,55 +131,30 @@ fn the_resolved_scenario_of_a_plugin_run_reruns_to_the_same_trace() {
     let elsewhere = tempfile::tempdir().unwrap();
     std::fs::copy(a.join("scenario.toml"), elsewhere.path().join("again.toml")).unwrap();
     let b = tmp.path().join("b");
-    let o = run(&[
-        "run",
-        elsewhere.path().join("again.toml").to_str().unwrap(),
-        "-q",
-        "--out",
-        b.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    let again = elsewhere.path().join("again.toml");
+    helictl_quiet_ok(&["run", again.to_str().unwrap()], &b);
     assert_eq!(trace_rows(&a), trace_rows(&b));
 }
 
 #[test]
 fn set_compare_and_sweep_reach_a_plugins_params() {
-    let tmp = tempfile::tempdir().unwrap();
-    cc(tmp.path(), "mypd", &example("mypd.c"));
-    let s = scenario(tmp.path(), "s.toml", MY_PD);
+    let (tmp, s) = my_pd_folder();
     let s = s.to_str().unwrap();
     let out = |n: &str| tmp.path().join(n).to_str().unwrap().to_string();
     // --set controller.my-pd.params.kp changes the plugin's gains
-    let o = run(&[
-        "run",
-        s,
-        "--controller",
-        "my-pd",
-        "--set",
-        "controller.my-pd.params.kp=[10.0, 10.0]",
-        "-q",
-        "--out",
-        &out("soft"),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let o = run(&[
-        "run",
-        s,
-        "--controller",
-        "my-pd",
-        "-q",
-        "--out",
-        &out("stiff"),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    let soft_kp = "controller.my-pd.params.kp=[10.0, 10.0]";
+    let run_my_pd = ["run", s, "--controller", "my-pd"];
+    helictl_quiet_ok(
+        &[&run_my_pd[..], &["--set", soft_kp]].concat(),
+        Path::new(&out("soft")),
+    );
+    helictl_quiet_ok(&run_my_pd, Path::new(&out("stiff")));
     assert_ne!(
         trace_rows(Path::new(&out("soft"))),
         trace_rows(Path::new(&out("stiff")))
     );
     // compare: the plugin beside the built-in, one table
-    let o = run(&["compare", s, "-q", "--out", &out("cmp")]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let table = String::from_utf8_lossy(&o.stdout);
+    let table = helictl_quiet_ok(&["compare", s], Path::new(&out("cmp")));
     assert!(table.contains("my-pd") && table.contains("pd"), "{table}");
     assert!(Path::new(&out("cmp")).join("my-pd/trace.csv").is_file());
     let json = std::fs::read_to_string(Path::new(&out("cmp")).join("compare.json")).unwrap();
