@@ -223,15 +223,20 @@ fn faulty_scenario(dir: &Path, library: &str, params: &str) -> PathBuf {
     )
 }
 
-/// `helictl run` of `s` that must exit 2 without writing; returns stderr.
-fn rejected(s: &Path, out: &Path) -> String {
-    let o = run(&[
+/// `helictl run S -q --out OUT`, whatever its exit.
+fn run_quiet(s: &Path, out: &Path) -> Output {
+    run(&[
         "run",
         s.to_str().unwrap(),
         "-q",
         "--out",
         out.to_str().unwrap(),
-    ]);
+    ])
+}
+
+/// `helictl run` of `s` that must exit 2 without writing; returns stderr.
+fn rejected(s: &Path, out: &Path) -> String {
+    let o = run_quiet(s, out);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(!out.exists(), "{} was written", out.display());
     stderr(&o)
@@ -303,13 +308,7 @@ fn a_failing_step_or_a_nan_command_ends_the_run_as_a_failure() {
     ] {
         let s = faulty_scenario(tmp.path(), "libfaulty.so", params);
         let out = tmp.path().join(format!("o{}", params.len()));
-        let o = run(&[
-            "run",
-            s.to_str().unwrap(),
-            "-q",
-            "--out",
-            out.to_str().unwrap(),
-        ]);
+        let o = run_quiet(&s, &out);
         let e = stderr(&o);
         assert_eq!(o.status.code(), Some(1), "{e}");
         let t = if expected.contains("7") {

@@ -193,6 +193,18 @@ pub struct Scenario {
     table: Table,
 }
 
+/// `v` is finite and positive, or the range error naming `field`.
+fn finite_positive(field: &str, v: Real) -> Result<(), ScenarioError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(ScenarioError::Range {
+            field: field.to_string(),
+            message: format!("{v} is out of range: must be finite and > 0"),
+        })
+    }
+}
+
 impl Scenario {
     /// Loads `spec` (file path or preset name) and applies `overrides` (`key.path=value`).
     /// A plugin's relative `library` in a file is relative to the file's folder; in an
@@ -477,16 +489,7 @@ impl Scenario {
     /// at most [`MAX_SAMPLES`], the RK4 work within [`MAX_RHS_EVALS`] (SPEC §6).
     fn validate_sim(&self) -> Result<(), ScenarioError> {
         let sim = &self.sim;
-        let pos = |field: &str, v: Real| -> Result<(), ScenarioError> {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(ScenarioError::Range {
-                    field: field.to_string(),
-                    message: format!("{v} is out of range: must be finite and > 0"),
-                })
-            }
-        };
+        let pos = finite_positive;
         pos("sim.duration", sim.duration)?;
         pos("sim.sample_period", sim.sample_period)?;
         pos("sim.rtol", sim.rtol)?;
@@ -539,16 +542,7 @@ impl Scenario {
     /// constraint (Eq. 28), actuator, quantizer (Eq. 8), sensor, metrics, safety, excitation.
     fn validate_sections(&self) -> Result<(), ScenarioError> {
         let range = ScenarioError::from_param;
-        let pos = |field: &str, v: Real| -> Result<(), ScenarioError> {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(ScenarioError::Range {
-                    field: field.to_string(),
-                    message: format!("{v} is out of range: must be finite and > 0"),
-                })
-            }
-        };
+        let pos = finite_positive;
         self.plant
             .params()
             .validate()
