@@ -70,34 +70,19 @@ impl JournalHeader {
 
     /// The first field in which `found` differs from `self`, with both values.
     fn difference(&self, found: &JournalHeader) -> Option<(&'static str, String, String)> {
-        let pairs: [(&'static str, String, String); 7] = [
-            ("format", self.format.clone(), found.format.clone()),
-            (
-                "sweep file SHA-256",
-                self.sweep_sha256.clone(),
-                found.sweep_sha256.clone(),
-            ),
-            (
-                "base scenario SHA-256",
-                self.scenario_sha256.clone(),
-                found.scenario_sha256.clone(),
-            ),
-            (
-                "helictl version",
-                self.helictl_version.clone(),
-                found.helictl_version.clone(),
-            ),
-            (
-                "run count",
-                self.runs_total.to_string(),
-                found.runs_total.to_string(),
-            ),
-            (
-                "selected runs (first, step, count)",
-                format!("{}, {}, {}", self.first, self.step, self.len),
-                format!("{}, {}, {}", found.first, found.step, found.len),
-            ),
-            ("columns", self.columns.join(","), found.columns.join(",")),
+        let field = |name: &'static str, value: fn(&JournalHeader) -> String| {
+            (name, value(self), value(found))
+        };
+        let pairs = [
+            field("format", |h| h.format.clone()),
+            field("sweep file SHA-256", |h| h.sweep_sha256.clone()),
+            field("base scenario SHA-256", |h| h.scenario_sha256.clone()),
+            field("helictl version", |h| h.helictl_version.clone()),
+            field("run count", |h| h.runs_total.to_string()),
+            field("selected runs (first, step, count)", |h| {
+                format!("{}, {}, {}", h.first, h.step, h.len)
+            }),
+            field("columns", |h| h.columns.join(",")),
         ];
         pairs.into_iter().find(|(_, a, b)| a != b)
     }
