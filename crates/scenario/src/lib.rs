@@ -193,6 +193,18 @@ pub struct Scenario {
     table: Table,
 }
 
+/// `v` is finite and positive, or the range error naming `field`.
+fn finite_positive(field: &str, v: Real) -> Result<(), ScenarioError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(ScenarioError::Range {
+            field: field.to_string(),
+            message: format!("{v} is out of range: must be finite and > 0"),
+        })
+    }
+}
+
 impl Scenario {
     /// Loads `spec` (file path or preset name) and applies `overrides` (`key.path=value`).
     /// A plugin's relative `library` in a file is relative to the file's folder; in an
@@ -477,16 +489,7 @@ impl Scenario {
     /// at most [`MAX_SAMPLES`], the RK4 work within [`MAX_RHS_EVALS`] (SPEC §6).
     fn validate_sim(&self) -> Result<(), ScenarioError> {
         let sim = &self.sim;
-        let pos = |field: &str, v: Real| -> Result<(), ScenarioError> {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(ScenarioError::Range {
-                    field: field.to_string(),
-                    message: format!("{v} is out of range: must be finite and > 0"),
-                })
-            }
-        };
+        let pos = finite_positive;
         pos("sim.duration", sim.duration)?;
         pos("sim.sample_period", sim.sample_period)?;
         pos("sim.rtol", sim.rtol)?;
@@ -539,16 +542,7 @@ impl Scenario {
     /// constraint (Eq. 28), actuator, quantizer (Eq. 8), sensor, metrics, safety, excitation.
     fn validate_sections(&self) -> Result<(), ScenarioError> {
         let range = ScenarioError::from_param;
-        let pos = |field: &str, v: Real| -> Result<(), ScenarioError> {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(ScenarioError::Range {
-                    field: field.to_string(),
-                    message: format!("{v} is out of range: must be finite and > 0"),
-                })
-            }
-        };
+        let pos = finite_positive;
         self.plant
             .params()
             .validate()
@@ -861,30 +855,29 @@ mod tests {
         assert!(e.to_string().contains("did you mean `proposed`"), "{e}");
     }
 
-    #[test]
-    fn range_errors_name_field_value_and_range() {
-        let e = Scenario::load("paper-sim", &["quantizer.epsilon=1.5".into()])
+    /// The error of validating paper-sim with the one override `set`, which must fail.
+    fn invalid_paper_sim(set: &str) -> ScenarioError {
+        Scenario::load("paper-sim", &[set.into()])
             .unwrap()
             .validate()
-            .unwrap_err();
+            .unwrap_err()
+    }
+
+    #[test]
+    fn range_errors_name_field_value_and_range() {
+        let e = invalid_paper_sim("quantizer.epsilon=1.5");
         let m = e.to_string();
         assert!(
             m.contains("quantizer.epsilon") && m.contains("1.5") && m.contains("[1e-9, 1)"),
             "{m}"
         );
-        let e = Scenario::load("paper-sim", &["controller.proposed.k11=nan".into()])
-            .unwrap()
-            .validate()
-            .unwrap_err();
+        let e = invalid_paper_sim("controller.proposed.k11=nan");
         assert!(e.to_string().contains("controller.proposed.k11"), "{e}");
     }
 
     #[test]
     fn infeasible_start_says_by_how_much() {
-        let e = Scenario::load("paper-sim", &["initial.q1=[0.05, 0.0]".into()])
-            .unwrap()
-            .validate()
-            .unwrap_err();
+        let e = invalid_paper_sim("initial.q1=[0.05, 0.0]");
         match e {
             ScenarioError::InfeasibleStart {
                 norm, c0, excess, ..
@@ -925,10 +918,7 @@ mod tests {
 
     #[test]
     fn too_many_steps_is_rejected() {
-        let e = Scenario::load("paper-sim", &["sim.duration=1e9".into()])
-            .unwrap()
-            .validate()
-            .unwrap_err();
+        let e = invalid_paper_sim("sim.duration=1e9");
         assert!(matches!(e, ScenarioError::TooManySteps { .. }), "{e}");
     }
 
