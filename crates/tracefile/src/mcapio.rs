@@ -499,26 +499,14 @@ pub fn read_trace(bytes: &[u8], sample_period: Real) -> Result<Trace, McapError>
             rows[index][column(name)] = num(name)?;
         }
     }
-    let samples = rows.iter().map(sample_of).collect();
+    let samples = rows
+        .iter()
+        .map(|r| crate::columns::sample_from_columns(*r))
+        .collect();
     Ok(Trace {
         sample_period,
         samples,
     })
-}
-
-/// The sample of a row of `Sample::columns()`.
-fn sample_of(r: &[Real; 16]) -> Sample {
-    Sample {
-        t: r[0],
-        x: [r[1], r[2], r[3], r[4]],
-        qd: [r[5], r[6]],
-        z1: [r[7], r[8]],
-        c: r[9],
-        u_cmd: [r[10], r[11]],
-        v_app: [r[12], r[13]],
-        theta_hat_norm: r[14],
-        delta_hat: r[15],
-    }
 }
 
 #[cfg(test)]

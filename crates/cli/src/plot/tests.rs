@@ -108,20 +108,25 @@ const LAYOUTS: [(Layout, &[&str]); 3] = [
     ),
 ];
 
+/// The two series most tests draw: `a` labelled "proposed", `b` "PD".
+fn proposed_and_pd<'a>(a: &'a Trace, b: &'a Trace) -> [Series<'a>; 2] {
+    [
+        Series {
+            label: "proposed",
+            trace: a,
+        },
+        Series {
+            label: "PD",
+            trace: b,
+        },
+    ]
+}
+
 #[test]
 fn every_layout_renders_png_and_svg_with_two_series() {
     let dir = tempfile::tempdir().unwrap();
     let (a, b) = (synthetic(3000, 1.5), synthetic(2500, 0.5));
-    let series = [
-        Series {
-            label: "proposed",
-            trace: &a,
-        },
-        Series {
-            label: "PD",
-            trace: &b,
-        },
-    ];
+    let series = proposed_and_pd(&a, &b);
     for (layout, labels) in LAYOUTS {
         let spec = FigureSpec {
             title: "Fig. test",
@@ -432,16 +437,7 @@ fn padded_range_guards() {
 fn plot_timing() {
     let dir = tempfile::tempdir().unwrap();
     let (a, b) = (synthetic(20_000, 1.5), synthetic(20_000, 0.5));
-    let series = [
-        Series {
-            label: "proposed",
-            trace: &a,
-        },
-        Series {
-            label: "PD",
-            trace: &b,
-        },
-    ];
+    let series = proposed_and_pd(&a, &b);
     for layout in [Layout::Sim6, Layout::Exp4, Layout::Compare2] {
         let spec = FigureSpec {
             title: "timing",
