@@ -269,22 +269,14 @@ fn refuse_other_runs(list: &[Job], base: &Path, with_controller: bool, force: bo
         ));
     }
     if with_controller {
+        use crate::outdir::{OTHER_COMMAND_FILES, RUN_FILES, present};
         let whose = "a single run's (this folder is a comparison's)";
-        foreign.extend(
-            crate::outdir::RUN_FILES
-                .iter()
-                .map(|n| base.join(n))
-                .filter(|p| p.is_file())
-                .map(|p| crate::outdir::Foreign::new(p, whose)),
-        );
-        foreign.extend(
-            crate::outdir::OTHER_COMMAND_FILES
-                .iter()
-                .filter(|n| **n != "compare.json")
-                .map(|n| base.join(n))
-                .filter(|p| p.is_file())
-                .map(|p| crate::outdir::Foreign::new(p, "another command's output")),
-        );
+        foreign.extend(present(base, &RUN_FILES, whose));
+        let others: Vec<&str> = OTHER_COMMAND_FILES
+            .into_iter()
+            .filter(|n| *n != "compare.json")
+            .collect();
+        foreign.extend(present(base, &others, "another command's output"));
     }
     crate::outdir::refuse_foreign(base, &foreign, force)
 }

@@ -95,50 +95,34 @@ pub fn refuse_foreign(dir: &Path, foreign: &[Foreign], force: bool) -> CliResult
 /// `scenario.toml`, and another command's files ([`OTHER_COMMAND_FILES`]). A rerun of the
 /// same run replaces its files and is not refused.
 pub fn foreign_in_run_dir(dir: &Path, resolved_toml: &str) -> Vec<Foreign> {
-    let present: Vec<PathBuf> = RUN_FILES
-        .iter()
-        .map(|n| dir.join(n))
-        .filter(|p| p.is_file())
-        .collect();
-    let mut out: Vec<Foreign> = OTHER_COMMAND_FILES
-        .iter()
-        .map(|n| dir.join(n))
-        .filter(|p| p.is_file())
-        .map(|p| Foreign::new(p, "another command's output"))
-        .collect();
-    if present.is_empty() {
-        return out;
-    }
+    let mut out = present(dir, &OTHER_COMMAND_FILES, "another command's output");
     let whose = if is_flight_summary(&dir.join("summary.json")) {
-        Some("a flight's")
+        "a flight's"
     } else {
-        match read_small(&dir.join("scenario.toml")) {
-            Some(text) if text == resolved_toml => None,
-            Some(_) => Some("a run of another scenario or controller"),
-            None => Some("a run whose scenario.toml is missing"),
+        match helictl_scenario::read_capped(&dir.join("scenario.toml")) {
+            Ok(text) if text == resolved_toml => return out,
+            Ok(_) => "a run of another scenario or controller",
+            Err(_) => "a run whose scenario.toml is missing",
         }
     };
-    if let Some(whose) = whose {
-        out.extend(present.into_iter().map(|p| Foreign::new(p, whose)));
-    }
+    out.extend(present(dir, &RUN_FILES, whose));
     out
 }
 
-/// At most this many bytes of a file are read to tell whose it is.
-const SMALL_FILE: u64 = 16 << 20;
-
-/// The text of a file of at most [`SMALL_FILE`] bytes (`None`: missing, too big, not UTF-8).
-fn read_small(path: &Path) -> Option<String> {
-    let meta = std::fs::metadata(path).ok()?;
-    if meta.len() > SMALL_FILE {
-        return None;
-    }
-    std::fs::read_to_string(path).ok()
+/// The files among `names` in `dir` (regular files only), each as `whose`.
+pub fn present(dir: &Path, names: &[&str], whose: &str) -> Vec<Foreign> {
+    names
+        .iter()
+        .map(|n| dir.join(n))
+        .filter(|p| p.is_file())
+        .map(|p| Foreign::new(p, whose))
+        .collect()
 }
 
 /// Whether `summary.json` is a flight's (it names the rig).
 fn is_flight_summary(path: &Path) -> bool {
-    read_small(path)
+    helictl_scenario::read_capped(path)
+        .ok()
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
         .is_some_and(|v| v.get("rig").is_some())
 }
@@ -245,13 +229,8 @@ impl OutDir {
     /// Refuses a folder that holds any of `names` (another run's or flight's files) unless
     /// `force`; with `force`, removes them, so that nothing stale stays beside new files.
     pub fn refuse_others(&self, names: &[&str], force: bool) -> CliResult {
-        let present: Vec<Foreign> = names
-            .iter()
-            .map(|n| self.dir.join(n))
-            .filter(|p| p.exists())
-            .map(|path| Foreign::new(path, "another run's or flight's"))
-            .collect();
-        refuse_foreign(&self.dir, &present, force)
+        let found = present(&self.dir, names, "another run's or flight's");
+        refuse_foreign(&self.dir, &found, force)
     }
 
     /// Releases the folder after a start that failed: the lock goes, and so does the folder

@@ -882,14 +882,12 @@ fn draw(
 /// Refuses (before anything runs) a report folder holding a run's, flight's, comparison's or
 /// sweep's files at its top, unless `force`: the report's own files are replaced.
 fn refuse_other_outputs(out: &Path, force: bool) -> CliResult {
-    use crate::outdir::{Foreign, OTHER_COMMAND_FILES, RUN_FILES};
+    use crate::outdir::{OTHER_COMMAND_FILES, RUN_FILES, present};
     let own = ["claims.json", "report.html"];
-    let foreign: Vec<Foreign> = RUN_FILES
-        .iter()
-        .chain(OTHER_COMMAND_FILES.iter().filter(|n| !own.contains(n)))
-        .map(|n| out.join(n))
-        .filter(|p| p.is_file())
-        .map(|p| Foreign::new(p, "a run's, flight's or another command's output"))
+    let names: Vec<&str> = RUN_FILES
+        .into_iter()
+        .chain(OTHER_COMMAND_FILES.into_iter().filter(|n| !own.contains(n)))
         .collect();
-    crate::outdir::refuse_foreign(out, &foreign, force)
+    let whose = "a run's, flight's or another command's output";
+    crate::outdir::refuse_foreign(out, &present(out, &names, whose), force)
 }

@@ -104,6 +104,18 @@ struct Paper {
     _tmp: tempfile::TempDir,
     out: PathBuf,
     stdout: String,
+    /// The rows of its metrics.json.
+    metrics: Vec<Value>,
+}
+
+impl Paper {
+    /// The metrics rows by run name.
+    fn by_run(&self) -> BTreeMap<&str, &Value> {
+        self.metrics
+            .iter()
+            .map(|r| (r["run"].as_str().unwrap(), r))
+            .collect()
+    }
 }
 
 /// The shared report, made on first use.
@@ -118,10 +130,12 @@ fn paper() -> &'static Paper {
             .assert()
             .success();
         let stdout = String::from_utf8_lossy(&done.get_output().stdout).into_owned();
+        let metrics = json(&out.join("metrics.json")).as_array().unwrap().clone();
         Paper {
             _tmp: tmp,
             out,
             stdout,
+            metrics,
         }
     })
 }
@@ -154,12 +168,7 @@ fn every_figure_is_a_png_and_an_svg() {
 #[test]
 fn metrics_json_has_one_row_per_run_equal_to_its_summary() {
     let out = &paper().out;
-    let metrics = json(&out.join("metrics.json"));
-    let rows = metrics.as_array().unwrap();
-    let by_run: BTreeMap<&str, &Value> = rows
-        .iter()
-        .map(|r| (r["run"].as_str().unwrap(), r))
-        .collect();
+    let by_run = paper().by_run();
     assert_eq!(by_run.keys().copied().collect::<Vec<_>>(), {
         let mut v = RUNS.to_vec();
         v.sort();
@@ -216,8 +225,7 @@ fn metrics_json_has_one_row_per_run_equal_to_its_summary() {
 #[test]
 fn metrics_csv_has_the_rows_and_columns_of_metrics_json() {
     let out = &paper().out;
-    let metrics = json(&out.join("metrics.json"));
-    let rows = metrics.as_array().unwrap();
+    let rows = &paper().metrics;
     // metrics.csv: the same rows and columns.
     let mut csv = csv::Reader::from_path(out.join("metrics.csv")).unwrap();
     let header: Vec<String> = csv.headers().unwrap().iter().map(str::to_string).collect();
@@ -246,12 +254,7 @@ fn metrics_csv_has_the_rows_and_columns_of_metrics_json() {
 fn claims_read_the_metrics_and_follow_their_rules() {
     let stdout = &paper().stdout;
     let out = &paper().out;
-    let metrics = json(&out.join("metrics.json"));
-    let rows = metrics.as_array().unwrap();
-    let by_run: BTreeMap<&str, &Value> = rows
-        .iter()
-        .map(|r| (r["run"].as_str().unwrap(), r))
-        .collect();
+    let by_run = paper().by_run();
     let html = fs::read_to_string(out.join("report.html")).unwrap();
     // claims.json: every number read from a run equals metrics.json; verdicts follow the rules.
     let claims = json(&out.join("claims.json"));

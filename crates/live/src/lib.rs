@@ -216,42 +216,47 @@ impl<R: Copy + Send + 'static> Stream<R> {
     }
 }
 
-impl FlightStream {
-    /// A flight's stream (see [`Stream::spawn`]) of the [`flight_channels`].
-    pub fn start(
-        addr: SocketAddr,
-        sample_period: Real,
-        every: u64,
-        metadata: &[(String, String)],
-        cfg: HubConfig,
-    ) -> std::io::Result<(FlightStream, LiveSink<FlightRow>)> {
-        let channels = flight_channels();
-        Stream::spawn(
-            addr,
-            &channels,
-            encode_flight,
-            sample_period,
-            every,
-            metadata,
-            cfg,
-        )
+/// A row type a stream carries: its channels and how a row becomes their messages.
+pub trait LiveRow: Copy + Send + 'static {
+    /// The channels advertised for these rows.
+    fn channels() -> Vec<ChannelSpec>;
+    /// Row `k`'s messages, one per channel.
+    fn encode(k: usize, row: &Self, publish: &mut dyn FnMut(u32, u64, &[u8]));
+}
+
+impl LiveRow for FlightRow {
+    fn channels() -> Vec<ChannelSpec> {
+        flight_channels()
+    }
+    fn encode(k: usize, row: &Self, publish: &mut dyn FnMut(u32, u64, &[u8])) {
+        encode_flight(k, row, publish)
     }
 }
 
-impl RigStream {
-    /// A virtual rig's stream (see [`Stream::spawn`]) of the [`rig_channels`].
+impl LiveRow for RigRow {
+    fn channels() -> Vec<ChannelSpec> {
+        rig_channels()
+    }
+    fn encode(k: usize, row: &Self, publish: &mut dyn FnMut(u32, u64, &[u8])) {
+        encode_rig(k, row, publish)
+    }
+}
+
+impl<R: LiveRow> Stream<R> {
+    /// The stream of `R`'s channels (see [`Stream::spawn`]): a flight's
+    /// ([`flight_channels`]) or a virtual rig's ([`rig_channels`]).
     pub fn start(
         addr: SocketAddr,
         sample_period: Real,
         every: u64,
         metadata: &[(String, String)],
         cfg: HubConfig,
-    ) -> std::io::Result<(RigStream, LiveSink<RigRow>)> {
-        let channels = rig_channels();
+    ) -> std::io::Result<(Stream<R>, LiveSink<R>)> {
+        let channels = R::channels();
         Stream::spawn(
             addr,
             &channels,
-            encode_rig,
+            R::encode,
             sample_period,
             every,
             metadata,

@@ -351,13 +351,11 @@ impl Files {
                     .map(|p| Foreign::new(p, w.clone())),
             );
         }
-        foreign.extend(
-            RUN_FILES
-                .iter()
-                .map(|n| out.join(n))
-                .filter(|p| p.exists())
-                .map(|p| Foreign::new(p, "a run's or flight's")),
-        );
+        foreign.extend(crate::outdir::present(
+            out,
+            &RUN_FILES,
+            "a run's or flight's",
+        ));
         foreign
     }
 
@@ -753,18 +751,11 @@ fn reproduce(sw: &Sweep, a: &SweepArgs, id: u64) -> Vec<String> {
 /// sweep they are.
 const HEAD_LIMIT: u64 = 1 << 20;
 
-/// The sweep file's and base scenario's SHA-256 recorded in a sidecar JSON.
+/// The sweep file's and base scenario's SHA-256 recorded in a sidecar ([`ShardInfo`]).
 fn read_sidecar_head(path: &Path) -> Option<(String, String)> {
-    use std::io::Read;
-    let mut text = String::new();
-    std::fs::File::open(path)
-        .ok()?
-        .take(HEAD_LIMIT)
-        .read_to_string(&mut text)
-        .ok()?;
-    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
-    let get = |k: &str| v.get(k)?.as_str().map(str::to_string);
-    Some((get("sweep_sha256")?, get("scenario_sha256")?))
+    let text = helictl_scenario::read_capped(path).ok()?;
+    let info: ShardInfo = serde_json::from_str(&text).ok()?;
+    Some((info.sweep_sha256, info.scenario_sha256))
 }
 
 /// The sweep file's and base scenario's SHA-256 in a journal's header line.

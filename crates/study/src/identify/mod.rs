@@ -663,8 +663,7 @@ fn yaw_anchor(rec: &Record, cfg: &IdentifyConfig) -> Real {
 
 /// The relative standard error of `J_d` in a fit that estimated it.
 fn rel_j_d(o: &oe::OeOutput) -> Real {
-    let k = o.free.iter().position(|&i| i == 4).unwrap_or(0);
-    o.std_errors[k] / o.values[4].abs()
+    std_error_of(o, 4) / o.values[4].abs()
 }
 
 /// The yaw decision (see the module docs, identifiability): whether `J_d` is held at the
