@@ -37,6 +37,9 @@ pub struct RigInfo {
     pub sample_period: Real,
     /// Encoder resolution (counts per revolution) of `[θ, ψ]`.
     pub counts_per_rev: [u32; 2],
+    /// Whether [`Rig::write`] reads [`Actuation::levels`] (a rig on the level channel);
+    /// otherwise the loop does not compute them.
+    pub takes_levels: bool,
 }
 
 /// One sample read from a rig.

@@ -269,8 +269,6 @@ pub struct Live {
     t: AtomicU64,
     err: AtomicU64,
     v: [AtomicU64; 2],
-    /// Deadline misses so far.
-    pub misses: AtomicU64,
     /// Measurements lost on the network so far (never arrived; see [`Rig::measurements_lost`]).
     pub lost: AtomicU64,
     /// Periods the loop never saw so far (lost, superseded or skipped).
@@ -409,6 +407,8 @@ struct Loop<'a> {
     ts: Real,
     ts_ns: u64,
     pacing: Pacing,
+    /// The rig reads the quantizer's level indices ([`RigInfo::takes_levels`]).
+    takes_levels: bool,
     supervisor: Supervisor,
     best_offset: Option<i128>,
     sink: &'a mut dyn RowSink,
@@ -437,6 +437,7 @@ impl<'a> Loop<'a> {
             ts,
             ts_ns: (ts * 1e9).round() as u64,
             pacing: info.pacing,
+            takes_levels: info.takes_levels,
             supervisor,
             best_offset: None,
             sink,
@@ -495,7 +496,11 @@ impl<'a> Loop<'a> {
     fn actuation(&self, v: [Real; 2]) -> Actuation {
         Actuation {
             volts: v,
-            levels: self.control.level_indices(),
+            levels: if self.takes_levels {
+                self.control.level_indices()
+            } else {
+                [None; 2]
+            },
         }
     }
 
@@ -719,10 +724,6 @@ impl<'a> Loop<'a> {
         if let Some(live) = live {
             live.store(s.t, (z1[0] * z1[0] + z1[1] * z1[1]).sqrt(), v);
             live.steps.fetch_add(1, Ordering::Relaxed);
-            live.misses.store(
-                self.out.deadline_misses + self.out.missed_periods,
-                Ordering::Relaxed,
-            );
             live.missed_periods
                 .store(self.out.missed_periods, Ordering::Relaxed);
             live.lost.store(row.info.lost, Ordering::Relaxed);

@@ -51,6 +51,7 @@ impl Rig for SimRig {
             pacing: Pacing::Host,
             sample_period: self.sample_period,
             counts_per_rev: self.counts_per_rev,
+            takes_levels: false,
         })
     }
 
@@ -151,6 +152,7 @@ impl Rig for LockstepRig {
             pacing: Pacing::Rig,
             sample_period: self.sample_period,
             counts_per_rev: self.counts_per_rev,
+            takes_levels: false,
         })
     }
 

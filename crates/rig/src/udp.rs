@@ -343,6 +343,7 @@ impl Rig for UdpRig {
                         pacing: Pacing::Rig,
                         sample_period: f64::from(ack.sample_period_ns) * 1e-9,
                         counts_per_rev: ack.counts_per_rev,
+                        takes_levels: t.encoding == Encoding::Levels,
                     });
                 }
             }

@@ -209,6 +209,7 @@ impl Rig for QuanserRig {
             pacing: self.pacing(),
             sample_period: self.sample_period,
             counts_per_rev: self.cfg.counts_per_rev,
+            takes_levels: false,
         })
     }
 
