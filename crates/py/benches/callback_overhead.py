@@ -2,7 +2,7 @@
 
     python crates/py/benches/callback_overhead.py [seconds_simulated]
 
-Times (best of 7) three things over the same number of samples n:
+Times three things (9 rounds, the median reported) over the same number of samples n:
   A  helictl.simulate with a Python controller whose function is trivial (returns a
      constant tuple);
   B  the same function called n times in a plain Python loop (what the function costs);

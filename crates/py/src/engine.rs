@@ -71,7 +71,7 @@ impl std::error::Error for BindError {}
 impl From<ScenarioError> for BindError {
     fn from(e: ScenarioError) -> Self {
         BindError::Scenario {
-            field: field_of(&e),
+            field: e.field(),
             message: e.to_string(),
         }
     }
@@ -81,7 +81,7 @@ impl From<SweepError> for BindError {
     fn from(e: SweepError) -> Self {
         let field = match &e {
             SweepError::Invalid { field, .. } => Some(field.clone()),
-            SweepError::Scenario { error, .. } => field_of(error),
+            SweepError::Scenario { error, .. } => error.field(),
             SweepError::RunId { .. } => Some("run_id".into()),
             SweepError::Io { .. } | SweepError::Format { .. } | SweepError::Output { .. } => None,
         };
@@ -103,12 +103,6 @@ pub fn bad_input(field: &str, message: String) -> BindError {
         field: Some(field.to_string()),
         message,
     }
-}
-
-/// The field a scenario error is about: the dotted path of the value at fault, `scenario`
-/// when the scenario itself could not be found or read, `None` for a syntax error.
-pub fn field_of(e: &ScenarioError) -> Option<String> {
-    e.field()
 }
 
 /// Where a scenario comes from.
@@ -645,15 +639,15 @@ mod tests {
     fn errors_name_the_field() {
         let set = vec![("quantizer.epsilon".to_string(), Value::Float(1.5))];
         let e = resolve(&Source::from_text("paper-sim"), None, None, &set).unwrap_err();
-        assert_eq!(field_of(&e).as_deref(), Some("quantizer.epsilon"));
+        assert_eq!(e.field().as_deref(), Some("quantizer.epsilon"));
         let e = resolve(&Source::from_text("no-such-preset"), None, None, &[]).unwrap_err();
-        assert_eq!(field_of(&e).as_deref(), Some("scenario"));
+        assert_eq!(e.field().as_deref(), Some("scenario"));
         let e = resolve(&Source::from_text("[sim]\ndration = 1\n"), None, None, &[]).unwrap_err();
-        assert_eq!(field_of(&e).as_deref(), Some("sim.dration"));
+        assert_eq!(e.field().as_deref(), Some("sim.dration"));
         let e = resolve(&Source::from_text("paper-ic"), None, None, &[]).unwrap_err();
-        assert_eq!(field_of(&e).as_deref(), Some("case"));
+        assert_eq!(e.field().as_deref(), Some("case"));
         let e = resolve(&Source::from_text("paper-sim"), Some("nope"), None, &[]).unwrap_err();
-        assert_eq!(field_of(&e).as_deref(), Some("controller"));
+        assert_eq!(e.field().as_deref(), Some("controller"));
     }
 
     #[test]

@@ -7,10 +7,6 @@
 //! `#[cfg(test)] mod name;` loads) and `#[test]` functions are skipped, and so are the
 //! bodies of `macro_rules!`, which are not parsed as items. Fails listing every function
 //! over the limit with `file:line` and length.
-//!
-//! [`PENDING`] names the long functions that are still to be split in files under other
-//! work; the guard skips exactly those, and fails once one of them is short (take it off the
-//! list then).
 
 use std::path::{Path, PathBuf};
 
@@ -18,10 +14,6 @@ use syn::visit::Visit;
 
 /// The longest a function may be, in lines.
 const MAX_LINES: usize = 100;
-
-/// Functions known to be over the limit, `(file, function)`, to be split where their files
-/// are being changed; nothing else may be.
-const PENDING: [(&str, &str); 0] = [];
 
 /// One function found too long.
 struct Long {
@@ -257,14 +249,8 @@ fn no_function_outside_tests_is_longer_than_the_limit() {
         "no `#[cfg(test)] mod name;` found: the scan of module files is broken"
     );
 
-    let pending = |l: &Long| {
-        PENDING
-            .iter()
-            .any(|&(file, name)| l.file == Path::new(file) && l.name == name)
-    };
     let report: Vec<String> = long
         .iter()
-        .filter(|l| !pending(l))
         .map(|l| {
             format!(
                 "{}:{}: `{}` is {} lines",
@@ -280,19 +266,5 @@ fn no_function_outside_tests_is_longer_than_the_limit() {
         "{} function(s) longer than {MAX_LINES} lines (split them into named steps):\n{}",
         report.len(),
         report.join("\n")
-    );
-    let short: Vec<String> = PENDING
-        .iter()
-        .filter(|&&(file, name)| {
-            !long
-                .iter()
-                .any(|l| l.file == Path::new(file) && l.name == name)
-        })
-        .map(|(file, name)| format!("{file}: `{name}`"))
-        .collect();
-    assert!(
-        short.is_empty(),
-        "no longer over {MAX_LINES} lines (or gone): take them off PENDING:\n{}",
-        short.join("\n")
     );
 }
