@@ -109,18 +109,23 @@ fn run_observed(
 ) -> CliResult<RunResult> {
     let s = &job.scenario;
     let entry = &s.controllers[job.controller];
-    let never = std::sync::atomic::AtomicBool::new(false);
-    let ran = if job.supervised {
+    let mut supervisor = None;
+    if job.supervised {
         let mut sup =
             helictl_rig::supervisor::Supervisor::new(&s.safety, s.v_max(), s.sim.sample_period);
         let i = s.initial;
         let y0 = helictl_core::plant::State::from_array([i.q1[0], i.q1[1], i.q2[0], i.q2[1]]);
         sup.arm(&y0)
             .map_err(|e| input(anyhow!("--supervisor: the supervisor does not arm: {e}")))?;
-        run::run_staged(s, entry, Some(observer), &never, &mut sup)
-    } else {
-        run::run_until(s, entry, Some(observer), &never)
+        supervisor = Some(sup);
+    }
+    let mut unchanged = helictl_control::path::Unchanged;
+    let stage: &mut dyn helictl_control::path::CommandStage = match supervisor.as_mut() {
+        Some(sup) => sup,
+        None => &mut unchanged,
     };
+    let never = std::sync::atomic::AtomicBool::new(false);
+    let ran = run::run_staged(s, entry, Some(observer), &never, stage);
     Ok(ran.map_err(input)?.expect("`never` is never set"))
 }
 
