@@ -419,13 +419,7 @@ fn read_trace_unchecked(path: &Path) -> anyhow::Result<helictl_control::trace::T
     let bytes = input::read(path)?;
     Ok(match Format::of(&bytes) {
         Format::Parquet => helictl_tracefile::parquetio::read_trace_bytes(bytes)?,
-        Format::Mcap => {
-            let mut tr = helictl_tracefile::mcapio::read_trace(&bytes, 0.0)?;
-            if let [a, b, ..] = tr.samples[..] {
-                tr.sample_period = b.t - a.t;
-            }
-            tr
-        }
+        Format::Mcap => helictl_tracefile::mcapio::read_trace(&bytes)?,
         Format::Csv => helictl_tracefile::csvio::read_trace(bytes.as_slice())?,
     })
 }

@@ -13,7 +13,7 @@ use helictl_testkit::read::trace_csv;
 
 fn mcap(path: &Path) -> Trace {
     let bytes = std::fs::read(path).unwrap();
-    helictl_tracefile::mcapio::read_trace(&bytes, 1e-3).unwrap()
+    helictl_tracefile::mcapio::read_trace(&bytes).unwrap()
 }
 
 fn assert_same(a: &Trace, b: &Trace, what: &str) {

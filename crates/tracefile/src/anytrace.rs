@@ -321,7 +321,7 @@ pub fn read_file(path: &Path) -> Result<FileColumns, AnyTraceError> {
         });
     }
     if format == crate::input::Format::Mcap {
-        let trace = crate::mcapio::read_trace(&bytes, 0.0).map_err(|e| AnyTraceError::Read {
+        let trace = crate::mcapio::read_trace(&bytes).map_err(|e| AnyTraceError::Read {
             path: shown.clone(),
             message: e.to_string(),
         })?;

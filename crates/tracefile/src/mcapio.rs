@@ -468,9 +468,10 @@ fn write_extra<W: Write + std::io::Seek>(
 
 /// Reads a trace written by [`write_trace`] back: the rows in time order, every value as
 /// written (`null` as NaN); a channel missing from the file leaves its columns 0 (the
-/// diagnostics of a trace written without them). `sample_period` is the trace's Ts.
-pub fn read_trace(bytes: &[u8], sample_period: Real) -> Result<Trace, McapError> {
-    let mut rows: Vec<[Real; 16]> = Vec::new();
+/// diagnostics of a trace written without them); the sample period is `t₁ − t₀`, as the CSV
+/// and Parquet readers take it.
+pub fn read_trace(bytes: &[u8]) -> Result<Trace, McapError> {
+    let mut rows: Vec<[Real; helictl_control::trace::COLUMNS]> = Vec::new();
     let mut counts = [0usize; 6];
     for m in mcap::MessageStream::new(bytes)? {
         let m = m?;
@@ -499,12 +500,12 @@ pub fn read_trace(bytes: &[u8], sample_period: Real) -> Result<Trace, McapError>
             rows[index][column(name)] = num(name)?;
         }
     }
-    let samples = rows
+    let samples: Vec<_> = rows
         .iter()
         .map(|r| crate::columns::sample_from_columns(*r))
         .collect();
     Ok(Trace {
-        sample_period,
+        sample_period: crate::columns::sample_period(&samples),
         samples,
     })
 }
@@ -541,7 +542,7 @@ mod tests {
         let tr = trace();
         let mut bytes = Vec::new();
         write_trace(&mut bytes, &tr, true, &BTreeMap::new()).unwrap();
-        let back = read_trace(&bytes, tr.sample_period).unwrap();
+        let back = read_trace(&bytes).unwrap();
         assert_eq!(back.samples.len(), tr.samples.len());
         for (a, b) in tr.samples.iter().zip(&back.samples) {
             for (x, y) in a.columns().iter().zip(b.columns()) {
