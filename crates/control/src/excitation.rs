@@ -91,29 +91,26 @@ impl ExcitationConfig {
     /// Amplitudes finite and `≥ 0`, `hold > 0`, `0 < f_min ≤ f_max` finite, `1 ≤ terms ≤ 64`,
     /// `start ≥ 0`; errors name the field as `excitation.FIELD`.
     pub fn validate(&self) -> Result<(), ExcitationError> {
-        let err = |field: &str, message: String| ExcitationError {
-            field: format!("excitation.{field}"),
-            message,
-        };
-        let amp = |a: &[Real; 2]| {
-            if a.iter().all(|x| x.is_finite() && *x >= 0.0) {
+        // `Ok` where `ok`, else the field's error with the message (formatted only then).
+        let require = |ok: bool, field: &str, message: &dyn Fn() -> String| {
+            if ok {
                 Ok(())
             } else {
-                Err(err(
-                    "amplitude",
-                    format!("{a:?} is out of range: each must be finite and >= 0 (V)"),
-                ))
+                Err(ExcitationError {
+                    field: format!("excitation.{field}"),
+                    message: message(),
+                })
             }
         };
-        let start_ok = |s: Real| {
-            if s.is_finite() && s >= 0.0 {
-                Ok(())
-            } else {
-                Err(err(
-                    "start",
-                    format!("{s} is out of range: must be finite and >= 0 (s)"),
-                ))
-            }
+        let common = |a: &[Real; 2], s: Real| {
+            require(
+                a.iter().all(|x| x.is_finite() && *x >= 0.0),
+                "amplitude",
+                &|| format!("{a:?} is out of range: each must be finite and >= 0 (V)"),
+            )?;
+            require(s.is_finite() && s >= 0.0, "start", &|| {
+                format!("{s} is out of range: must be finite and >= 0 (s)")
+            })
         };
         match self {
             ExcitationConfig::None => Ok(()),
@@ -123,15 +120,10 @@ impl ExcitationConfig {
                 start,
                 ..
             } => {
-                amp(amplitude)?;
-                start_ok(*start)?;
-                if !(hold.is_finite() && *hold > 0.0) {
-                    return Err(err(
-                        "hold",
-                        format!("{hold} is out of range: must be finite and > 0 (s)"),
-                    ));
-                }
-                Ok(())
+                common(amplitude, *start)?;
+                require(hold.is_finite() && *hold > 0.0, "hold", &|| {
+                    format!("{hold} is out of range: must be finite and > 0 (s)")
+                })
             }
             ExcitationConfig::Multisine {
                 amplitude,
@@ -141,27 +133,16 @@ impl ExcitationConfig {
                 start,
                 ..
             } => {
-                amp(amplitude)?;
-                start_ok(*start)?;
-                if !(f_min.is_finite() && *f_min > 0.0) {
-                    return Err(err(
-                        "f_min",
-                        format!("{f_min} is out of range: must be finite and > 0 (Hz)"),
-                    ));
-                }
-                if !(f_max.is_finite() && f_max >= f_min) {
-                    return Err(err(
-                        "f_max",
-                        format!("{f_max} is out of range: must be finite and >= f_min = {f_min}"),
-                    ));
-                }
-                if *terms == 0 || *terms > MAX_DITHER_TERMS {
-                    return Err(err(
-                        "terms",
-                        format!("{terms} is out of range: must be in 1..={MAX_DITHER_TERMS}"),
-                    ));
-                }
-                Ok(())
+                common(amplitude, *start)?;
+                require(f_min.is_finite() && *f_min > 0.0, "f_min", &|| {
+                    format!("{f_min} is out of range: must be finite and > 0 (Hz)")
+                })?;
+                require(f_max.is_finite() && f_max >= f_min, "f_max", &|| {
+                    format!("{f_max} is out of range: must be finite and >= f_min = {f_min}")
+                })?;
+                require((1..=MAX_DITHER_TERMS).contains(terms), "terms", &|| {
+                    format!("{terms} is out of range: must be in 1..={MAX_DITHER_TERMS}")
+                })
             }
         }
     }
@@ -331,34 +312,27 @@ mod tests {
 
     #[test]
     fn bad_values_name_the_field() {
-        let e = ExcitationConfig::Prbs {
-            amplitude: [1.0, Real::NAN],
-            hold: 0.02,
+        let prbs = |amplitude, hold| ExcitationConfig::Prbs {
+            amplitude,
+            hold,
             seed: 1,
             start: 0.0,
-        }
-        .validate()
-        .unwrap_err();
-        assert!(e.to_string().contains("excitation.amplitude"), "{e}");
-        let e = ExcitationConfig::Prbs {
-            amplitude: [1.0, 1.0],
-            hold: 0.0,
-            seed: 1,
-            start: 0.0,
-        }
-        .validate()
-        .unwrap_err();
-        assert!(e.to_string().contains("excitation.hold"), "{e}");
-        let e = ExcitationConfig::Multisine {
+        };
+        let inverted_band = ExcitationConfig::Multisine {
             amplitude: [1.0, 1.0],
             f_min: 2.0,
             f_max: 1.0,
             terms: 3,
             seed: 1,
             start: 0.0,
+        };
+        for (config, field) in [
+            (prbs([1.0, Real::NAN], 0.02), "excitation.amplitude"),
+            (prbs([1.0, 1.0], 0.0), "excitation.hold"),
+            (inverted_band, "excitation.f_max"),
+        ] {
+            let e = config.validate().unwrap_err();
+            assert!(e.to_string().contains(field), "{field}: {e}");
         }
-        .validate()
-        .unwrap_err();
-        assert!(e.to_string().contains("excitation.f_max"), "{e}");
     }
 }

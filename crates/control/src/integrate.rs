@@ -207,39 +207,27 @@ fn rk4_step<const N: usize, R: Rhs<N>>(f: &mut R, ta: Real, tb: Real, x: &[Real;
     )
 }
 
-// Dormand–Prince 5(4) tableau (Hairer–Nørsett–Wanner, Table II.5.2).
-const C2: Real = 1.0 / 5.0;
-const C3: Real = 3.0 / 10.0;
-const C4: Real = 4.0 / 5.0;
-const C5: Real = 8.0 / 9.0;
-const A21: Real = 1.0 / 5.0;
-const A31: Real = 3.0 / 40.0;
-const A32: Real = 9.0 / 40.0;
-const A41: Real = 44.0 / 45.0;
-const A42: Real = -56.0 / 15.0;
-const A43: Real = 32.0 / 9.0;
-const A51: Real = 19372.0 / 6561.0;
-const A52: Real = -25360.0 / 2187.0;
-const A53: Real = 64448.0 / 6561.0;
-const A54: Real = -212.0 / 729.0;
-const A61: Real = 9017.0 / 3168.0;
-const A62: Real = -355.0 / 33.0;
-const A63: Real = 46732.0 / 5247.0;
-const A64: Real = 49.0 / 176.0;
-const A65: Real = -5103.0 / 18656.0;
-// Fifth-order weights; also row 7 of A (FSAL). b2 = b7 = 0.
-const B1: Real = 35.0 / 384.0;
-const B3: Real = 500.0 / 1113.0;
-const B4: Real = 125.0 / 192.0;
-const B5: Real = -2187.0 / 6784.0;
-const B6: Real = 11.0 / 84.0;
-// Error weights e = b − b̂ (fifth minus embedded fourth order). e2 = 0.
-const E1: Real = 71.0 / 57600.0;
-const E3: Real = -71.0 / 16695.0;
-const E4: Real = 71.0 / 1920.0;
-const E5: Real = -17253.0 / 339200.0;
-const E6: Real = 22.0 / 525.0;
-const E7: Real = -1.0 / 40.0;
+// Dormand–Prince 5(4) tableau (Hairer–Nørsett–Wanner, Table II.5.2): the nodes c2…c5 (c6 =
+// c7 = 1), the rows of A below the diagonal, the fifth-order weights b (also row 7 of A,
+// FSAL; b2 = b7 = 0) and the error weights e = b − b̂ (fifth minus embedded fourth order;
+// e2 = 0).
+#[rustfmt::skip]
+mod dopri {
+    use super::Real;
+    pub const C: [Real; 4] = [1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0];
+    pub const A2: [Real; 1] = [1.0 / 5.0];
+    pub const A3: [Real; 2] = [3.0 / 40.0, 9.0 / 40.0];
+    pub const A4: [Real; 3] = [44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0];
+    pub const A5: [Real; 4] = [19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0];
+    pub const A6: [Real; 5] =
+        [9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0, 49.0 / 176.0, -5103.0 / 18656.0];
+    /// b1, b3, b4, b5, b6.
+    pub const B: [Real; 5] = [35.0 / 384.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0];
+    /// e1, e3, e4, e5, e6, e7.
+    pub const E: [Real; 6] =
+        [71.0 / 57600.0, -71.0 / 16695.0, 71.0 / 1920.0, -17253.0 / 339200.0, 22.0 / 525.0, -1.0 / 40.0];
+}
+use dopri::{A2, A3, A4, A5, A6, B, C, E};
 
 /// Step-size controller: safety factor and the limits of the change factor.
 const SAFETY: Real = 0.9;
@@ -415,25 +403,20 @@ impl Dopri5 {
         x: &[Real; N],
         k1: &[Real; N],
     ) -> Trial<N> {
-        let k2 = f.eval(t + C2 * hs, &stage(x, hs, [A21], [k1]));
-        let k3 = f.eval(t + C3 * hs, &stage(x, hs, [A31, A32], [k1, &k2]));
-        let k4 = f.eval(t + C4 * hs, &stage(x, hs, [A41, A42, A43], [k1, &k2, &k3]));
-        let k5 = f.eval(
-            t + C5 * hs,
-            &stage(x, hs, [A51, A52, A53, A54], [k1, &k2, &k3, &k4]),
-        );
-        let k6 = f.eval(
-            t_new,
-            &stage(x, hs, [A61, A62, A63, A64, A65], [k1, &k2, &k3, &k4, &k5]),
-        );
-        let x_new = stage(x, hs, [B1, B3, B4, B5, B6], [k1, &k3, &k4, &k5, &k6]);
+        let k2 = f.eval(t + C[0] * hs, &stage(x, hs, A2, [k1]));
+        let k3 = f.eval(t + C[1] * hs, &stage(x, hs, A3, [k1, &k2]));
+        let k4 = f.eval(t + C[2] * hs, &stage(x, hs, A4, [k1, &k2, &k3]));
+        let k5 = f.eval(t + C[3] * hs, &stage(x, hs, A5, [k1, &k2, &k3, &k4]));
+        let k6 = f.eval(t_new, &stage(x, hs, A6, [k1, &k2, &k3, &k4, &k5]));
+        let x_new = stage(x, hs, B, [k1, &k3, &k4, &k5, &k6]);
         let k7 = f.eval(t_new, &x_new);
 
         let mut sum = 0.0;
         let mut bad = None;
         for i in 0..N {
+            let [e1, e3, e4, e5, e6, e7] = E;
             let e =
-                hs * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]);
+                hs * (e1 * k1[i] + e3 * k3[i] + e4 * k4[i] + e5 * k5[i] + e6 * k6[i] + e7 * k7[i]);
             if bad.is_none() && !(x_new[i].is_finite() && e.is_finite()) {
                 bad = Some(i);
             }
@@ -1291,6 +1274,14 @@ mod tests {
         }
     }
 
+    /// The time and state index of a `NonFinite` error; any other error fails the test.
+    fn non_finite_at(e: &IntegrateError) -> (Real, usize) {
+        match *e {
+            IntegrateError::NonFinite { t, index } => (t, index),
+            ref other => panic!("{other:?}"),
+        }
+    }
+
     #[test]
     fn non_finite_is_reported_with_time_and_index() {
         // Component 1 turns NaN once t > 0.5.
@@ -1299,13 +1290,9 @@ mod tests {
         let e = Rk4 { substeps: 10 }
             .advance(&mut { f }, 0.0, 1.0, &mut x)
             .unwrap_err();
-        match e {
-            IntegrateError::NonFinite { t, index } => {
-                assert_eq!(index, 1);
-                assert!((t - 0.6).abs() < 1e-12, "{t}");
-            }
-            other => panic!("{other:?}"),
-        }
+        let (t, index) = non_finite_at(&e);
+        assert_eq!(index, 1);
+        assert!((t - 0.6).abs() < 1e-12, "{t}");
         assert!(x.iter().all(|v| v.is_finite()));
         assert!((x[1] - 0.5).abs() < 1e-12);
         let msg = e.to_string();
@@ -1315,13 +1302,9 @@ mod tests {
         let e = Dopri5::new(1e-8, 1e-10)
             .advance(&mut { f }, 0.0, 1.0, &mut x)
             .unwrap_err();
-        match e {
-            IntegrateError::NonFinite { t, index } => {
-                assert_eq!(index, 1);
-                assert!((t - 0.5).abs() < 1e-9, "{t}");
-            }
-            other => panic!("{other:?}"),
-        }
+        let (t, index) = non_finite_at(&e);
+        assert_eq!(index, 1);
+        assert!((t - 0.5).abs() < 1e-9, "{t}");
         assert!(x.iter().all(|v| v.is_finite()));
 
         // A non-finite state on entry is reported at t0.
