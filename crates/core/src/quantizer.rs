@@ -625,6 +625,20 @@ pub enum AnyQuantizer {
     None(Identity),
 }
 
+/// `$body` with `$q` bound to the quantizer inside each variant of an [`AnyQuantizer`]
+/// (the one place that lists the variants for dispatch).
+macro_rules! each_kind {
+    ($any:expr, $q:ident => $body:expr) => {
+        match $any {
+            AnyQuantizer::Hysteresis($q) => $body,
+            AnyQuantizer::HysteresisLiteral($q) => $body,
+            AnyQuantizer::Logarithmic($q) => $body,
+            AnyQuantizer::Uniform($q) => $body,
+            AnyQuantizer::None($q) => $body,
+        }
+    };
+}
+
 impl AnyQuantizer {
     /// Builds the quantizer `params.kind` with initial input `initial_input`.
     pub fn new(params: &QuantizerParams, initial_input: Real) -> Result<Self, ParamError> {
@@ -649,39 +663,20 @@ impl AnyQuantizer {
             QuantizerKind::None => AnyQuantizer::None(Identity::new(initial_input)),
         })
     }
-
-    fn inner(&mut self) -> &mut dyn Quantizer {
-        match self {
-            AnyQuantizer::Hysteresis(q) => q,
-            AnyQuantizer::HysteresisLiteral(q) => q,
-            AnyQuantizer::Logarithmic(q) => q,
-            AnyQuantizer::Uniform(q) => q,
-            AnyQuantizer::None(q) => q,
-        }
-    }
-    fn inner_ref(&self) -> &dyn Quantizer {
-        match self {
-            AnyQuantizer::Hysteresis(q) => q,
-            AnyQuantizer::HysteresisLiteral(q) => q,
-            AnyQuantizer::Logarithmic(q) => q,
-            AnyQuantizer::Uniform(q) => q,
-            AnyQuantizer::None(q) => q,
-        }
-    }
 }
 
 impl Quantizer for AnyQuantizer {
     fn quantize(&mut self, u: Real) -> Real {
-        self.inner().quantize(u)
+        each_kind!(self, q => q.quantize(u))
     }
     fn reset(&mut self) {
-        self.inner().reset()
+        each_kind!(self, q => q.reset())
     }
     fn level(&self) -> Real {
-        self.inner_ref().level()
+        each_kind!(self, q => q.level())
     }
     fn switches(&self) -> u64 {
-        self.inner_ref().switches()
+        each_kind!(self, q => q.switches())
     }
 }
 

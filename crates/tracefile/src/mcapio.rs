@@ -182,6 +182,16 @@ pub fn rig_messages(t: Real, x: [Real; 4], v: [Real; 2], status: [Real; 4]) -> [
     ]
 }
 
+/// An MCAP writer into `bytes` as every helictl file has it: zstd-compressed chunks, no
+/// profile, helictl and its version as the writing library.
+fn writer(bytes: &mut Cursor<Vec<u8>>) -> Result<mcap::Writer<&mut Cursor<Vec<u8>>>, McapError> {
+    Ok(WriteOptions::new()
+        .compression(Some(Compression::Zstd))
+        .profile("")
+        .library(concat!("helictl ", env!("CARGO_PKG_VERSION")))
+        .create(bytes)?)
+}
+
 /// One virtual rig sample as [`rig_messages`] takes it: `(t, x, v, status)`.
 pub type RigSample = (Real, [Real; 4], [Real; 2], [Real; 4]);
 
@@ -190,11 +200,7 @@ pub type RigSample = (Real, [Real; 4], [Real; 2], [Real; 4]);
 pub fn write_rig_log<W: Write + ?Sized>(w: &mut W, samples: &[RigSample]) -> Result<(), McapError> {
     let mut bytes = Cursor::new(Vec::new());
     {
-        let mut out = WriteOptions::new()
-            .compression(Some(Compression::Zstd))
-            .profile("")
-            .library(concat!("helictl ", env!("CARGO_PKG_VERSION")))
-            .create(&mut bytes)?;
+        let mut out = writer(&mut bytes)?;
         let mut ids = Vec::with_capacity(RIG_CHANNELS.len());
         for ch in &RIG_CHANNELS {
             let sid = out.add_schema(ch.schema, SCHEMA_ENCODING, schema_text(ch).as_bytes())?;
@@ -393,11 +399,7 @@ pub fn write_trace_with<W: Write + ?Sized>(
 ) -> Result<(), McapError> {
     let mut bytes = Cursor::new(Vec::new());
     {
-        let mut out = WriteOptions::new()
-            .compression(Some(Compression::Zstd))
-            .profile("")
-            .library(concat!("helictl ", env!("CARGO_PKG_VERSION")))
-            .create(&mut bytes)?;
+        let mut out = writer(&mut bytes)?;
         let n = if diagnostics { 6 } else { 5 };
         let mut ids = Vec::with_capacity(n);
         let extra_channels = extra.map_or(&[][..], |e| e.channels);

@@ -69,6 +69,17 @@ pub struct Deciding {
     pub change: f64,
 }
 
+impl Deciding {
+    /// The two sides' hold fractions and labels, `"0.40 (below) vs 0.90 (above)"`.
+    pub fn split_text(&self) -> String {
+        let [a, b] = &self.groups;
+        format!(
+            "{:.2} ({}) vs {:.2} ({})",
+            a.hold_fraction, a.label, b.hold_fraction, b.label
+        )
+    }
+}
+
 /// A group of the readings `members` selects, by the verdicts `holds`.
 fn group(label: String, members: &[bool], holds: &[bool]) -> Group {
     let readings = members.iter().filter(|m| **m).count() as u64;

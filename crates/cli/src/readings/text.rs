@@ -134,15 +134,7 @@ pub fn section(results: &Results, claims: &[ClaimSummary], png: Vec<u8>) -> Read
                 format!("{:.3}–{:.3}", c.interval[0], c.interval[1]),
                 today(c).to_string(),
                 c.deciding.as_ref().map_or("—".into(), |d| d.key.clone()),
-                c.deciding.as_ref().map_or("—".into(), |d| {
-                    format!(
-                        "{:.2} ({}) vs {:.2} ({})",
-                        d.groups[0].hold_fraction,
-                        d.groups[0].label,
-                        d.groups[1].hold_fraction,
-                        d.groups[1].label
-                    )
-                }),
+                c.deciding.as_ref().map_or("—".into(), Deciding::split_text),
             ]
         })
         .collect();
@@ -202,21 +194,12 @@ pub fn markdown(claims: &[ClaimSummary]) -> String {
         "| # | holds | fraction | 95 % interval | today | deciding choice | fractions (split) |\n|---|---|---|---|---|---|---|\n",
     );
     for c in claims {
-        let (key, split) =
-            c.deciding
-                .as_ref()
-                .map_or(("—".to_string(), "—".to_string()), |d| {
-                    (
-                        format!("`{}`", d.key),
-                        format!(
-                            "{:.2} ({}) vs {:.2} ({})",
-                            d.groups[0].hold_fraction,
-                            d.groups[0].label,
-                            d.groups[1].hold_fraction,
-                            d.groups[1].label
-                        ),
-                    )
-                });
+        let (key, split) = c
+            .deciding
+            .as_ref()
+            .map_or(("—".to_string(), "—".to_string()), |d| {
+                (format!("`{}`", d.key), d.split_text())
+            });
         s.push_str(&format!(
             "| {} | {} / {} | {:.3} | {:.3}–{:.3} | {} | {key} | {split} |\n",
             c.id,
