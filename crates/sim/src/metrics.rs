@@ -504,22 +504,18 @@ pub fn ripple_rms(x: &[Real], h: usize) -> Real {
 
 /// [`ripple_rms`] of the commanded input `u_cmd_i` (V).
 pub fn u_ripple_rms(trace: &Trace, axis: Axis) -> Real {
-    let u: Vec<Real> = trace
-        .samples
-        .iter()
-        .map(|s| s.u_cmd[axis.index()])
-        .collect();
-    ripple_rms(&u, ripple_half_width(trace.sample_period))
+    ripple_of(trace, |s| s.u_cmd[axis.index()])
 }
 
 /// [`ripple_rms`] of the applied voltage `v_app_i` (V).
 pub fn v_ripple_rms(trace: &Trace, axis: Axis) -> Real {
-    let v: Vec<Real> = trace
-        .samples
-        .iter()
-        .map(|s| s.v_app[axis.index()])
-        .collect();
-    ripple_rms(&v, ripple_half_width(trace.sample_period))
+    ripple_of(trace, |s| s.v_app[axis.index()])
+}
+
+/// [`ripple_rms`] of one column of the trace, at the window of its sample period.
+fn ripple_of(trace: &Trace, column: impl Fn(&Sample) -> Real) -> Real {
+    let values: Vec<Real> = trace.samples.iter().map(column).collect();
+    ripple_rms(&values, ripple_half_width(trace.sample_period))
 }
 
 /// All metrics of one axis.

@@ -607,6 +607,13 @@ mod tests {
         assert_eq!(streamed.finish().unwrap().taken.len(), full);
     }
 
+    /// The CSV text of `awkward_trace()`, with or without the diagnostic columns.
+    fn awkward_csv(diagnostics: bool) -> Vec<u8> {
+        let mut buf = Vec::new();
+        write_trace(&mut buf, &awkward_trace(), diagnostics).unwrap();
+        buf
+    }
+
     fn bits(s: &Sample) -> Vec<u64> {
         let mut v: Vec<u64> = mandatory_values(s).iter().map(|x| x.to_bits()).collect();
         v.push(s.theta_hat_norm.to_bits());
@@ -617,9 +624,7 @@ mod tests {
     #[test]
     fn round_trip_is_bit_exact() {
         let trace = awkward_trace();
-        let mut buf = Vec::new();
-        write_trace(&mut buf, &trace, true).unwrap();
-        let back = read_trace(buf.as_slice()).unwrap();
+        let back = read_trace(awkward_csv(true).as_slice()).unwrap();
         assert_eq!(back.samples.len(), trace.samples.len());
         for (a, b) in trace.samples.iter().zip(&back.samples) {
             assert_eq!(bits(a), bits(b));
@@ -629,19 +634,14 @@ mod tests {
 
     #[test]
     fn header_is_exact() {
-        let trace = awkward_trace();
-        let mut plain = Vec::new();
-        write_trace(&mut plain, &trace, false).unwrap();
-        let text = String::from_utf8(plain).unwrap();
+        let text = String::from_utf8(awkward_csv(false)).unwrap();
         assert_eq!(
             text.lines().next().unwrap(),
             "t,theta,psi,theta_dot,psi_dot,theta_d,psi_d,z11,z12,c,u1,u2,qu1,qu2"
         );
         assert_eq!(text.lines().count(), 26);
 
-        let mut diag = Vec::new();
-        write_trace(&mut diag, &trace, true).unwrap();
-        let text = String::from_utf8(diag).unwrap();
+        let text = String::from_utf8(awkward_csv(true)).unwrap();
         assert_eq!(
             text.lines().next().unwrap(),
             "t,theta,psi,theta_dot,psi_dot,theta_d,psi_d,z11,z12,c,u1,u2,qu1,qu2,\
@@ -652,9 +652,7 @@ mod tests {
     #[test]
     fn without_diagnostics_they_read_as_zero() {
         let trace = awkward_trace();
-        let mut buf = Vec::new();
-        write_trace(&mut buf, &trace, false).unwrap();
-        let back = read_trace(buf.as_slice()).unwrap();
+        let back = read_trace(awkward_csv(false).as_slice()).unwrap();
         assert!(
             back.samples
                 .iter()
@@ -703,10 +701,7 @@ mod tests {
 
     #[test]
     fn bad_number_names_line_and_column() {
-        let trace = awkward_trace();
-        let mut buf = Vec::new();
-        write_trace(&mut buf, &trace, false).unwrap();
-        let mut text = String::from_utf8(buf).unwrap();
+        let mut text = String::from_utf8(awkward_csv(false)).unwrap();
         // Corrupt the `c` cell of the third data row (line 4 of the file).
         let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
         let mut cells: Vec<String> = lines[3].split(',').map(str::to_string).collect();

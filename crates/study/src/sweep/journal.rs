@@ -339,15 +339,21 @@ mod tests {
         }
     }
 
+    /// A fresh folder for one test's journal (`name` unique per test) and the journal's path.
+    fn scratch(name: &str) -> (std::path::PathBuf, std::path::PathBuf) {
+        let dir = std::env::temp_dir().join(format!("helictl-{name}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("j");
+        (dir, path)
+    }
+
     fn row(id: u64, x: &str) -> Vec<String> {
         vec![id.to_string(), x.to_string()]
     }
 
     #[test]
     fn rows_survive_a_cut_last_line_and_resume_appends() {
-        let dir = std::env::temp_dir().join(format!("helictl-journal-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("j1");
+        let (dir, path) = scratch("journal");
         let mut j = Journal::create(&path, &header()).unwrap();
         j.append(&row(1, "a\nb \"q\"")).unwrap();
         j.append(&row(3, "c")).unwrap();
@@ -369,9 +375,7 @@ mod tests {
 
     #[test]
     fn another_sweep_or_a_bad_row_is_refused() {
-        let dir = std::env::temp_dir().join(format!("helictl-journal2-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("j");
+        let (dir, path) = scratch("journal2");
         let mut j = Journal::create(&path, &header()).unwrap();
         j.append(&row(1, "a")).unwrap();
         drop(j);
