@@ -488,12 +488,7 @@ impl Server {
     fn authentic(&mut self, d: &Datagram, bytes: &[u8], from: SocketAddr) -> bool {
         let signed = protocol::is_signed(bytes);
         let fail = |srv: &mut Server, status: Option<AckStatus>, why: &str| {
-            srv.summary.bad_tag += 1;
-            let sid = srv.session.as_ref().map_or(0, |s| s.id);
-            if let Some(s) = &mut srv.session {
-                s.rejected += 1;
-            }
-            srv.event(sid, "bad-tag", why);
+            srv.refuse(|t| &mut t.bad_tag, "bad-tag", why);
             if let (Some(st), Body::Hello(h)) = (status, &d.body) {
                 let ack = srv.ack_body(st, h.encoding, h.quantizer, 0);
                 srv.ack(from, 0, d.header.seq, ack, h.nonce);
@@ -602,15 +597,10 @@ impl Server {
     }
 
     fn handle(&mut self, bytes: &[u8], from: SocketAddr, at: u64) -> Result<(), ServeError> {
-        let sid = self.session.as_ref().map_or(0, |s| s.id);
         let d = match protocol::decode(bytes) {
             Ok(d) => d,
             Err(e) => {
-                self.summary.malformed += 1;
-                if let Some(s) = &mut self.session {
-                    s.rejected += 1;
-                }
-                self.event(sid, "malformed", &e.to_string());
+                self.refuse(|t| &mut t.malformed, "malformed", &e.to_string());
                 return Ok(());
             }
         };
@@ -641,13 +631,8 @@ impl Server {
     }
 
     fn foreign(&mut self) {
-        self.summary.foreign += 1;
-        let sid = self.session.as_ref().map_or(0, |s| s.id);
-        if let Some(s) = &mut self.session {
-            s.rejected += 1;
-        }
-        self.event(
-            sid,
+        self.refuse(
+            |t| &mut t.foreign,
             "foreign",
             "datagram from another address, session or direction dropped",
         );
@@ -745,6 +730,20 @@ impl Server {
         );
     }
 
+    /// Drops a datagram: one more in the summary's `total` and in the session's `rejected`
+    /// count (if one is open), logged as a `kind` event of the session (0: none).
+    fn refuse(&mut self, total: fn(&mut ServeSummary) -> &mut u64, kind: &str, detail: &str) {
+        *total(&mut self.summary) += 1;
+        let sid = match &mut self.session {
+            Some(s) => {
+                s.rejected += 1;
+                s.id
+            }
+            None => 0,
+        };
+        self.event(sid, kind, detail);
+    }
+
     fn on_command(&mut self, hdr: &Header, c: &Command, from: SocketAddr, at: u64) {
         let Some(s) = &mut self.session else {
             self.foreign();
@@ -756,49 +755,35 @@ impl Server {
         }
         s.last_rx_ns = at;
         if hdr.seq <= s.rx_seq {
-            s.rejected += 1;
-            self.summary.stale += 1;
-            let id = s.id;
-            self.event(
-                id,
-                "stale",
-                &format!(
-                    "command seq {} at or below {}",
-                    hdr.seq,
-                    self.session.as_ref().map_or(0, |s| s.rx_seq)
-                ),
-            );
+            let detail = format!("command seq {} at or below {}", hdr.seq, s.rx_seq);
+            self.refuse(|t| &mut t.stale, "stale", &detail);
             return;
         }
         let Some(v) = s.voltage(c) else {
-            s.rejected += 1;
-            self.summary.malformed += 1;
-            let id = s.id;
-            self.event(
-                id,
+            self.refuse(
+                |t| &mut t.malformed,
                 "malformed",
                 "level index outside the agreed level set, or a level command on a float channel",
             );
             return;
         };
         if matches!(c, Command::Float(_)) && s.encoding != Encoding::Float {
-            s.rejected += 1;
-            self.summary.malformed += 1;
-            let id = s.id;
-            self.event(id, "malformed", "a float command on a level channel");
+            self.refuse(
+                |t| &mut t.malformed,
+                "malformed",
+                "a float command on a level channel",
+            );
             return;
         }
         s.rx_seq = hdr.seq;
         if s.tripped || (!s.armed && v != [0.0; 2]) {
-            s.rejected += 1;
-            self.summary.unarmed += 1;
-            let id = s.id;
             let why = if s.tripped {
                 "after the watchdog (a new handshake re-arms)"
             } else {
                 "before arming with 0 V"
             };
-            self.event(id, "unarmed", &format!("command {v:?} V refused {why}"));
+            let detail = format!("command {v:?} V refused {why}");
+            self.refuse(|t| &mut t.unarmed, "unarmed", &detail);
             return;
         }
         let newly_armed = !s.armed;
