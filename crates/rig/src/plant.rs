@@ -40,8 +40,7 @@ impl VirtualPlant {
     /// The true plant, initial state and encoder of a validated `scenario`, with substeps no
     /// longer than a quarter of its sample period (its RK4 step).
     pub fn new(scenario: &Scenario) -> Self {
-        let i = scenario.initial;
-        let x0 = [i.q1[0], i.q1[1], i.q2[0], i.q2[1]];
+        let x0 = scenario.initial.to_array();
         VirtualPlant {
             plant: scenario.true_plant(),
             encoder: Encoder::new(&scenario.sensor),

@@ -702,7 +702,7 @@ impl<'a> Loop<'a> {
         }
         let y = &s.y;
         let mut row = FlightRow {
-            sample: Sample::new(s.t, [y.q1[0], y.q1[1], y.q2[0], y.q2[1]], step),
+            sample: Sample::new(s.t, y.to_array(), step),
             refused: false,
             info: RowInfo {
                 stopping: self.supervisor.state() != SupervisorState::Armed,

@@ -117,8 +117,7 @@ impl LockstepRig {
     /// The true plant, initial state, integrator and encoder of a validated single-case
     /// `scenario`.
     pub fn new(scenario: &Scenario) -> Self {
-        let i = scenario.initial;
-        let x0 = [i.q1[0], i.q1[1], i.q2[0], i.q2[1]];
+        let x0 = scenario.initial.to_array();
         LockstepRig {
             plant: scenario.true_plant(),
             integrator: scenario.integrator(),

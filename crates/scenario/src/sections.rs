@@ -144,6 +144,13 @@ pub struct Initial {
     pub q2: [Real; 2],
 }
 
+impl Initial {
+    /// The state `[θ, ψ, θ̇, ψ̇]`.
+    pub fn to_array(&self) -> [Real; 4] {
+        [self.q1[0], self.q1[1], self.q2[0], self.q2[1]]
+    }
+}
+
 impl Default for Initial {
     fn default() -> Self {
         Initial {
