@@ -3,6 +3,7 @@
  * (include/helictl_plugin.h). Enough JSON for {"params": {"kp": [36.0, 36.0], ...}, ...}:
  * objects, arrays, numbers, strings; no allocation. helictl writes every number as the
  * shortest text that reads back to the same double, and strtod reads it back exactly.
+ * cfg_instance makes the instance a create returns.
  */
 #ifndef HELICTL_EXAMPLE_CONFIG_H
 #define HELICTL_EXAMPLE_CONFIG_H
@@ -88,6 +89,18 @@ static inline int cfg_number(const char *json, const char *key, double *out, cha
         return -1;
     }
     return 0;
+}
+
+/* What a create returns: a malloc'd copy of the `size` bytes at `value` (the instance's
+ * state), or NULL with "out of memory" in err. */
+static inline void *cfg_instance(const void *value, size_t size, char *err, size_t len) {
+    void *self = malloc(size);
+    if (self == NULL) {
+        snprintf(err, len, "out of memory");
+        return NULL;
+    }
+    memcpy(self, value, size);
+    return self;
 }
 
 #endif

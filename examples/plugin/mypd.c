@@ -30,13 +30,7 @@ static void *mypd_create(const char *config_json, char *err, size_t err_len) {
             return NULL;
         }
     }
-    MyPd *self = malloc(sizeof *self);
-    if (self == NULL) {
-        snprintf(err, err_len, "out of memory");
-        return NULL;
-    }
-    *self = pd;
-    return self;
+    return cfg_instance(&pd, sizeof pd, err, err_len);
 }
 
 /* The built-in's finite_command: NaN -> 0 V, +-inf -> +-DBL_MAX (saturated downstream). */

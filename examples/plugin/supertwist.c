@@ -40,13 +40,7 @@ static void *st_create(const char *config_json, char *err, size_t err_len) {
             return NULL;
         }
     }
-    SuperTwist *self = malloc(sizeof *self);
-    if (self == NULL) {
-        snprintf(err, err_len, "out of memory");
-        return NULL;
-    }
-    *self = st;
-    return self;
+    return cfg_instance(&st, sizeof st, err, err_len);
 }
 
 static double sign(double s) { return s > 0.0 ? 1.0 : (s < 0.0 ? -1.0 : 0.0); }
