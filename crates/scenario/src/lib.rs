@@ -248,20 +248,29 @@ impl Scenario {
             self.select_controller(c)?;
         }
         self.validate()?;
-        if !self.cases.is_empty() {
-            let names: Vec<&str> = self.cases.iter().map(|c| c.name.as_str()).collect();
-            return Err(ScenarioError::BadOverride {
-                arg: "case".into(),
-                reason: format!(
-                    "scenario `{}` has cases ({}); choose one (`--case` on the command line, \
-                     `case=` in Python) or apply one case's overrides",
-                    self.name,
-                    names.join(", ")
-                ),
-            });
-        }
+        self.no_cases_left(|name, cases| {
+            format!(
+                "scenario `{name}` has cases ({cases}); choose one (`--case` on the command line, \
+                 `case=` in Python) or apply one case's overrides"
+            )
+        })?;
         self.controllers.truncate(1);
         Ok(self)
+    }
+
+    /// Ok when no `[[case]]` is left to choose; else an error naming the field `case`, of
+    /// the `reason` made from the scenario's name and its cases' names (comma-separated).
+    pub fn no_cases_left(
+        &self,
+        reason: impl FnOnce(&str, &str) -> String,
+    ) -> Result<(), ScenarioError> {
+        if self.cases.is_empty() {
+            return Ok(());
+        }
+        Err(ScenarioError::BadOverride {
+            arg: "case".into(),
+            reason: reason(&self.name, &self.case_list()),
+        })
     }
 
     /// Parses TOML text (`source_name` is used in messages) and applies `overrides`.
@@ -389,14 +398,7 @@ impl Scenario {
         let case = self.cases.iter().find(|c| c.name == name).ok_or_else(|| {
             ScenarioError::BadOverride {
                 arg: name.to_string(),
-                reason: format!(
-                    "no case `{name}` (cases: {})",
-                    self.cases
-                        .iter()
-                        .map(|c| c.name.as_str())
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                ),
+                reason: format!("no case `{name}` (cases: {})", self.case_list()),
             }
         })?;
         let mut t = self.table.clone();
@@ -442,6 +444,12 @@ impl Scenario {
     /// Controller names in order.
     pub fn controller_names(&self) -> Vec<String> {
         self.controllers.iter().map(|c| c.name.clone()).collect()
+    }
+
+    /// The names of the `[[case]]`s, comma-separated ("" without cases).
+    pub fn case_list(&self) -> String {
+        let names: Vec<&str> = self.cases.iter().map(|c| c.name.as_str()).collect();
+        names.join(", ")
     }
 
     /// The Quanser card's settings: `[rig.quanser]` or its defaults, `angle_at_zero`
