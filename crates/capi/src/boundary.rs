@@ -5,6 +5,8 @@
 use std::ffi::{CStr, c_char};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
+use helictl_plugin::boundary::panic_message;
+
 use crate::error::{Error, HelictlStatus, set_last_error};
 
 /// The body of every `extern "C"` function, in one of three forms:
@@ -81,12 +83,7 @@ fn catch<T>(f: impl FnOnce() -> T) -> Option<T> {
     match catch_unwind(AssertUnwindSafe(run)) {
         Ok(v) => Some(v),
         Err(p) => {
-            let what = p
-                .downcast_ref::<String>()
-                .cloned()
-                .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
-                .unwrap_or_else(|| "unknown panic".into());
-            set_last_error(&format!("internal error (panic): {what}"), None);
+            set_last_error(&panic_message(p.as_ref()), None);
             None
         }
     }

@@ -17,6 +17,8 @@
 //! instance per run from it); it is opened afresh when the file at its path changes.
 #![warn(missing_docs)]
 
+pub mod boundary;
+
 use std::collections::HashMap;
 use std::ffi::{CStr, CString, c_char, c_int, c_void};
 use std::path::{Path, PathBuf};
@@ -328,15 +330,8 @@ impl Controller for PluginController {
     /// Calls the plugin's `step`; `u` starts as NaN, so a `step` that writes no command
     /// gives a non-finite one. A non-zero return is recorded as the [`fault`](Self::fault).
     fn step(&mut self, t: Real, y: &State, r: &RefSample) -> Vec2 {
-        let y = [y.q1[0], y.q1[1], y.q2[0], y.q2[1]];
-        let r = [
-            r.qd[0],
-            r.qd[1],
-            r.qd_dot[0],
-            r.qd_dot[1],
-            r.qd_ddot[0],
-            r.qd_ddot[1],
-        ];
+        let y = y.to_array();
+        let r = boundary::reference_array(r);
         let mut u = [Real::NAN; 2];
         // SAFETY: a live instance, 4, 6 and 2 doubles, as the header says.
         let status = unsafe {

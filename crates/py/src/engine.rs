@@ -12,6 +12,7 @@ use helictl_core::Real;
 use helictl_core::Vec2;
 use helictl_core::plant::{PlantParams, PlantScale, State};
 use helictl_core::reference::RefSample;
+use helictl_plugin::boundary::panic_message;
 use helictl_scenario::{
     ControllerEntry, PRESETS, PlantConfig, Scenario, ScenarioError, parse_value, read_source,
     set_path,
@@ -585,16 +586,9 @@ fn sweep_table(sw: &Sweep, records: &[RunRecord], shard_index: u64) -> SweepTabl
 pub fn no_panic<T>(f: impl FnOnce() -> Result<T, BindError>) -> Result<T, BindError> {
     match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
         Ok(r) => r,
-        Err(p) => {
-            let what = p
-                .downcast_ref::<String>()
-                .cloned()
-                .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
-                .unwrap_or_else(|| "unknown panic".into());
-            Err(BindError::Run {
-                message: format!("internal error (panic): {what}"),
-            })
-        }
+        Err(p) => Err(BindError::Run {
+            message: panic_message(p.as_ref()),
+        }),
     }
 }
 

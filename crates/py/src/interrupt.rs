@@ -20,6 +20,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
 use std::time::Duration;
 
+use helictl_plugin::boundary::panic_text;
 use numpy::PyArray1;
 use pyo3::exceptions::{PyImportError, PyKeyboardInterrupt, PyRuntimeError};
 use pyo3::prelude::*;
@@ -119,11 +120,7 @@ pub fn numpy_ready(py: Python<'_>) -> PyResult<()> {
             Ok(())
         }
         Err(payload) => {
-            let what = payload
-                .downcast_ref::<String>()
-                .cloned()
-                .or_else(|| payload.downcast_ref::<&str>().map(|s| s.to_string()))
-                .unwrap_or_default();
+            let what = panic_text(payload.as_ref()).unwrap_or_default();
             if what.contains("KeyboardInterrupt") {
                 Err(PyKeyboardInterrupt::new_err(()))
             } else {
