@@ -7,6 +7,7 @@ use helictl_control::path::{ControlPath, Unchanged};
 use helictl_core::Vec2;
 use helictl_core::plant::State;
 use helictl_core::reference::RefSample;
+use helictl_plugin::boundary::reference_array;
 use helictl_scenario::Scenario;
 
 use crate::boundary::{put, read, read_opt, write, write_opt};
@@ -31,6 +32,26 @@ fn new_controller(s: &Scenario) -> Result<Box<HelictlController>, Error> {
     }))
 }
 
+/// The body of [`helictl_controller_from_file`] (`text_only` false) and
+/// [`helictl_controller_from_toml`]: the controller of the scenario `spec` resolves to, handed
+/// to the caller through `out`.
+///
+/// # Safety
+/// `out` non-NULL and writable; `controller` and `overrides` NULL or NUL-terminated.
+unsafe fn put_resolved(
+    out: *mut *mut HelictlController,
+    spec: &str,
+    controller: *const c_char,
+    overrides: *const c_char,
+    text_only: bool,
+) -> Result<(), Error> {
+    // SAFETY: the caller's contract.
+    let s = unsafe { resolve(spec, controller, overrides, text_only) }?;
+    // SAFETY: the caller's contract.
+    unsafe { put(out, new_controller(&s)?) };
+    Ok(())
+}
+
 /// Creates the controller `controller` (NULL or "": the first) of a scenario given as a preset
 /// name (`paper-sim`) or a file path, with `overrides` (NULL, "", or `key.path=value`
 /// lines separated by newlines or `;`, as `--set`). On success `*out` is the new handle.
@@ -45,11 +66,8 @@ pub unsafe extern "C" fn helictl_controller_from_file(
     out: *mut *mut HelictlController,
 ) -> i32 {
     boundary!(status [out, str scenario] {
-        // SAFETY: the documented contract.
-        let s = unsafe { resolve(scenario, controller, overrides, false) }?;
-        // SAFETY: checked non-NULL.
-        unsafe { put(out, new_controller(&s)?) };
-        Ok(())
+        // SAFETY: the documented contract; `out` checked non-NULL.
+        unsafe { put_resolved(out, scenario, controller, overrides, false) }
     })
 }
 
@@ -65,11 +83,8 @@ pub unsafe extern "C" fn helictl_controller_from_toml(
     out: *mut *mut HelictlController,
 ) -> i32 {
     boundary!(status [out, str toml_text] {
-        // SAFETY: the documented contract.
-        let s = unsafe { resolve(toml_text, controller, overrides, true) }?;
-        // SAFETY: checked non-NULL.
-        unsafe { put(out, new_controller(&s)?) };
-        Ok(())
+        // SAFETY: the documented contract; `out` checked non-NULL.
+        unsafe { put_resolved(out, toml_text, controller, overrides, true) }
     })
 }
 
@@ -157,18 +172,11 @@ pub unsafe extern "C" fn helictl_controller_reference(
 ) -> i32 {
     boundary!(status [ref controller, reference] {
         let r = controller.path.reference.sample(t);
-        let v = [
-            r.qd[0],
-            r.qd[1],
-            r.qd_dot[0],
-            r.qd_dot[1],
-            r.qd_ddot[0],
-            r.qd_ddot[1],
-            r.qd_dddot[0],
-            r.qd_dddot[1],
-        ];
         // SAFETY: non-NULL, room for 8 doubles.
-        unsafe { write(reference, &v) };
+        unsafe {
+            write(reference, &reference_array(&r));
+            write(reference.add(6), &[r.qd_dddot[0], r.qd_dddot[1]]);
+        }
         Ok(())
     })
 }

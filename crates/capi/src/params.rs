@@ -281,6 +281,11 @@ fn convert<T: Serialize, U: DeserializeOwned>(params: &T) -> U {
         .expect("every field of a C gain struct is a field of its core struct")
 }
 
+/// A TOML table of these entries.
+fn table(entries: Vec<(&str, Value)>) -> Table {
+    entries.into_iter().map(|(k, v)| (k.into(), v)).collect()
+}
+
 fn pair(v: [f64; 2]) -> Value {
     Value::Array(vec![Value::Float(v[0]), Value::Float(v[1])])
 }
@@ -308,25 +313,30 @@ pub(crate) fn params_scenario(p: &HelictlParams) -> Result<Scenario, Error> {
             ),
         )
     })?;
-    let mut t = Table::new();
-    let mut sim = Table::new();
-    sim.insert("sample_period".into(), Value::Float(p.sample_period));
-    t.insert("sim".into(), Value::Table(sim));
-    t.insert("plant".into(), Value::Table(plant_table(&p.plant)));
-    let mut act = Table::new();
-    act.insert("v_max".into(), pair(p.v_max));
-    t.insert("actuator".into(), Value::Table(act));
-    let mut con = Table::new();
-    con.insert("k".into(), Value::Float(p.constraint_k));
-    con.insert("rho".into(), Value::Float(p.constraint_rho));
-    con.insert("h".into(), Value::Float(p.constraint_h));
-    t.insert("constraint".into(), Value::Table(con));
-    let mut q = Table::new();
-    q.insert("kind".into(), Value::String(quantizer.into()));
-    q.insert("u_min".into(), Value::Float(p.quantizer_u_min));
-    q.insert("epsilon".into(), Value::Float(p.quantizer_epsilon));
-    q.insert("step".into(), Value::Float(p.quantizer_step));
-    t.insert("quantizer".into(), Value::Table(q));
+    let f = Value::Float;
+    let sub = |entries: Vec<(&str, Value)>| Value::Table(table(entries));
+    let mut t = table(vec![
+        ("sim", sub(vec![("sample_period", f(p.sample_period))])),
+        ("plant", Value::Table(plant_table(&p.plant))),
+        ("actuator", sub(vec![("v_max", pair(p.v_max))])),
+        (
+            "constraint",
+            sub(vec![
+                ("k", f(p.constraint_k)),
+                ("rho", f(p.constraint_rho)),
+                ("h", f(p.constraint_h)),
+            ]),
+        ),
+        (
+            "quantizer",
+            sub(vec![
+                ("kind", Value::String(quantizer.into())),
+                ("u_min", f(p.quantizer_u_min)),
+                ("epsilon", f(p.quantizer_epsilon)),
+                ("step", f(p.quantizer_step)),
+            ]),
+        ),
+    ]);
     let mut c = Table::new();
     c.insert("kind".into(), Value::String(kind.into()));
     c.extend(match p.kind {
