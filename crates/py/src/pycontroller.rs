@@ -24,6 +24,7 @@ use helictl_core::controller::{Controller, ControllerContext};
 use helictl_core::plant::State;
 use helictl_core::reference::RefSample;
 use helictl_core::{Real, Vec2};
+use helictl_plugin::boundary::reference_array;
 use helictl_scenario::{ControllerEntry, FactoryResult};
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
@@ -125,18 +126,8 @@ impl PyCallback {
                 self.call.insert(c).bind(py)
             }
         };
-        let y = PyArray1::from_slice(py, &[y.q1[0], y.q1[1], y.q2[0], y.q2[1]]);
-        let r = PyArray1::from_slice(
-            py,
-            &[
-                r.qd[0],
-                r.qd[1],
-                r.qd_dot[0],
-                r.qd_dot[1],
-                r.qd_ddot[0],
-                r.qd_ddot[1],
-            ],
-        );
+        let y = PyArray1::from_slice(py, &y.to_array());
+        let r = PyArray1::from_slice(py, &reference_array(r));
         let out = call.call1((t, y, r))?;
         match command(&out) {
             Ok(u) => Ok(u),
@@ -169,15 +160,8 @@ fn number(item: &Bound<'_, PyAny>, i: usize) -> Result<Real, String> {
 /// `[u_1, u_2]` from what the object returned: any sequence or 1-D array of two numbers.
 /// (Finiteness is the control path's check, the same for every user's controller.)
 fn command(out: &Bound<'_, PyAny>) -> Result<[Real; 2], String> {
-    let wrong =
-        |n: usize| format!("it returned {n} values; a command is two numbers [u_1, u_2] (V)");
     if let Ok(t) = out.cast::<PyTuple>() {
-        if t.len() != 2 {
-            return Err(wrong(t.len()));
-        }
-        let a = t.get_item(0).map_err(|e| e.to_string())?;
-        let b = t.get_item(1).map_err(|e| e.to_string())?;
-        return Ok([number(&a, 0)?, number(&b, 1)?]);
+        return two(t.len(), |i| t.get_item(i).map_err(|e| e.to_string()));
     }
     if let Ok(a) = out.cast::<PyArray1<Real>>() {
         let ro = a.readonly();
@@ -185,18 +169,29 @@ fn command(out: &Bound<'_, PyAny>) -> Result<[Real; 2], String> {
         return if v.len() == 2 {
             Ok([v[0], v[1]])
         } else {
-            Err(wrong(v.len()))
+            Err(wrong_count(v.len()))
         };
     }
     if let Ok(l) = out.cast::<PyList>() {
-        if l.len() != 2 {
-            return Err(wrong(l.len()));
-        }
-        let a = l.get_item(0).map_err(|e| e.to_string())?;
-        let b = l.get_item(1).map_err(|e| e.to_string())?;
-        return Ok([number(&a, 0)?, number(&b, 1)?]);
+        return two(l.len(), |i| l.get_item(i).map_err(|e| e.to_string()));
     }
     general_command(out)
+}
+
+/// Why `n` values are not a command.
+fn wrong_count(n: usize) -> String {
+    format!("it returned {n} values; a command is two numbers [u_1, u_2] (V)")
+}
+
+/// `[u_1, u_2]` from the `len` items of a sequence, read by `item` (its error as it says).
+fn two<'py>(
+    len: usize,
+    item: impl Fn(usize) -> Result<Bound<'py, PyAny>, String>,
+) -> Result<[Real; 2], String> {
+    if len != 2 {
+        return Err(wrong_count(len));
+    }
+    Ok([number(&item(0)?, 0)?, number(&item(1)?, 1)?])
 }
 
 /// [`command`] for any other sequence (an ndarray of another dtype, a custom sequence).
@@ -221,13 +216,7 @@ fn general_command(out: &Bound<'_, PyAny>) -> Result<[Real; 2], String> {
         ));
     }
     let n = out.len().map_err(|_| not_a_command())?;
-    if n != 2 {
-        return Err(format!(
-            "it returned {n} values; a command is two numbers [u_1, u_2] (V)"
-        ));
-    }
-    let item = |i: usize| out.get_item(i).map_err(|_| not_a_command());
-    Ok([number(&item(0)?, 0)?, number(&item(1)?, 1)?])
+    two(n, |i| out.get_item(i).map_err(|_| not_a_command()))
 }
 
 impl Controller for PyCallback {

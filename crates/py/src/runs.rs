@@ -32,7 +32,6 @@ pub struct RunSetup {
 impl RunSetup {
     /// The setup of a scenario.
     pub fn of(s: &Scenario) -> RunSetup {
-        let i = s.initial;
         RunSetup {
             sample_period: s.sim.sample_period,
             duration: s.sim.duration,
@@ -41,7 +40,7 @@ impl RunSetup {
                 IntegratorKind::Dopri5 => "dopri5",
             },
             substeps: s.sim.substeps,
-            initial_state: [i.q1[0], i.q1[1], i.q2[0], i.q2[1]],
+            initial_state: s.initial.to_array(),
         }
     }
 }
@@ -120,17 +119,9 @@ pub fn resolve_picks(
         s.controllers = keep;
     }
     s.validate()?;
-    if !s.cases.is_empty() {
-        let names: Vec<&str> = s.cases.iter().map(|c| c.name.as_str()).collect();
-        return Err(ScenarioError::BadOverride {
-            arg: "case".into(),
-            reason: format!(
-                "scenario `{}` has cases; choose one with case= ({})",
-                s.name,
-                names.join(", ")
-            ),
-        });
-    }
+    s.no_cases_left(|name, cases| {
+        format!("scenario `{name}` has cases; choose one with case= ({cases})")
+    })?;
     Ok(s)
 }
 
