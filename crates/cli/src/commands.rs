@@ -113,8 +113,7 @@ fn run_observed(
     if job.supervised {
         let mut sup =
             helictl_rig::supervisor::Supervisor::new(&s.safety, s.v_max(), s.sim.sample_period);
-        let i = s.initial;
-        let y0 = helictl_core::plant::State::from_array([i.q1[0], i.q1[1], i.q2[0], i.q2[1]]);
+        let y0 = helictl_core::plant::State::from_array(s.initial.to_array());
         sup.arm(&y0)
             .map_err(|e| input(anyhow!("--supervisor: the supervisor does not arm: {e}")))?;
         supervisor = Some(sup);
@@ -468,14 +467,7 @@ pub fn cmd_check(spec: &str, sets: &[String]) -> CliResult {
     );
     println!("  controllers: {}", s.controller_names().join(", "));
     if !s.cases.is_empty() {
-        println!(
-            "  cases: {}",
-            s.cases
-                .iter()
-                .map(|c| c.name.as_str())
-                .collect::<Vec<_>>()
-                .join(", ")
-        );
+        println!("  cases: {}", s.case_list());
     }
     integration_check(&s)?;
     for c in &s.controllers {

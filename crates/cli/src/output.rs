@@ -131,6 +131,26 @@ pub fn guard_lock(path: Option<&Path>) {
     let _ = path;
 }
 
+/// Has SIGTERM and SIGINT call `handler`, the first time `installed` is passed (later
+/// calls with it do nothing).
+///
+/// # Safety
+/// `handler` calls only async-signal-safe functions.
+#[cfg(unix)]
+pub(crate) unsafe fn on_term_signals(
+    installed: &'static std::sync::Once,
+    handler: extern "C" fn(libc::c_int),
+) {
+    installed.call_once(|| {
+        for sig in [libc::SIGTERM, libc::SIGINT] {
+            // SAFETY: signal(2) with a handler the caller vouches for.
+            unsafe {
+                libc::signal(sig, handler as libc::sighandler_t);
+            }
+        }
+    });
+}
+
 #[cfg(unix)]
 extern "C" fn remove_guarded_and_reraise(sig: libc::c_int) {
     let lock = GUARDED_LOCK.swap(std::ptr::null_mut(), Ordering::SeqCst);
@@ -163,15 +183,8 @@ impl SignalGuardedFile {
         {
             use std::os::unix::ffi::OsStrExt;
             static INSTALLED: std::sync::Once = std::sync::Once::new();
-            INSTALLED.call_once(|| {
-                let handler = remove_guarded_and_reraise as extern "C" fn(libc::c_int);
-                for sig in [libc::SIGTERM, libc::SIGINT] {
-                    // SAFETY: the handler only calls async-signal-safe functions.
-                    unsafe {
-                        libc::signal(sig, handler as libc::sighandler_t);
-                    }
-                }
-            });
+            // SAFETY: the handler only calls async-signal-safe functions.
+            unsafe { on_term_signals(&INSTALLED, remove_guarded_and_reraise) };
             // A path with a NUL byte cannot have been created: `create` above failed then.
             let guarded = std::ffi::CString::new(pending.tmp.as_os_str().as_bytes())
                 .map_or(std::ptr::null_mut(), std::ffi::CString::into_raw);

@@ -493,50 +493,60 @@ fn simulation_plans(loaded: &[Loaded]) -> Vec<FigurePlan> {
 
 /// The experiment figures of Sec. V, Figs. 7–10, of `study` (file stems ending in `suffix`).
 fn experiment_plans(loaded: &[Loaded], study: &'static str, suffix: &str) -> Vec<FigurePlan> {
-    let mut plans = Vec::new();
     let c = constraint(loaded, study);
-    plans.push(FigurePlan::new(
-        &format!("fig7{suffix}"),
-        study,
-        Layout::Exp4,
-        format!("Fig. 7 — proposed control ({study}, {c})"),
-        format!(
-            "Fig. 7 ({study}). Results of the proposed control: (a) θ, (b) ψ, (c) z11 and \
-             z12 with ±c ({c}), (d) input voltages V_f and V_d."
+    // (figure number, layout, title, caption, the controllers it draws)
+    let figures: [(u32, Layout, String, String, &[&str]); 4] = [
+        (
+            7,
+            Layout::Exp4,
+            format!("Fig. 7 — proposed control ({study}, {c})"),
+            format!(
+                "Fig. 7 ({study}). Results of the proposed control: (a) θ, (b) ψ, (c) z11 and \
+                 z12 with ±c ({c}), (d) input voltages V_f and V_d."
+            ),
+            &["proposed"],
         ),
-        pick(loaded, study, &["proposed"]),
-    ));
-    plans.push(FigurePlan::new(
-        &format!("fig8{suffix}"),
-        study,
-        Layout::Exp4,
-        format!("Fig. 8 — proposed control without output constraint ({study}, bound {c})"),
-        format!(
-            "Fig. 8 ({study}). Results of the proposed control without output constraint; \
-             the bound ±c ({c}) is drawn but not enforced, so any violation shows."
+        (
+            8,
+            Layout::Exp4,
+            format!("Fig. 8 — proposed control without output constraint ({study}, bound {c})"),
+            format!(
+                "Fig. 8 ({study}). Results of the proposed control without output constraint; \
+                 the bound ±c ({c}) is drawn but not enforced, so any violation shows."
+            ),
+            &["proposed-unconstrained"],
         ),
-        pick(loaded, study, &["proposed-unconstrained"]),
-    ));
-    plans.push(FigurePlan::new(
-        &format!("fig9{suffix}"),
-        study,
-        Layout::Exp4,
-        format!("Fig. 9 — finite-time control ({study}, {c})"),
-        format!("Fig. 9 ({study}). Results of the finite-time control, panels as in Fig. 7."),
-        pick(loaded, study, &["finite-time"]),
-    ));
-    plans.push(FigurePlan::new(
-        &format!("fig10{suffix}"),
-        study,
-        Layout::Compare2,
-        format!("Fig. 10 — proposed vs finite-time control ({study}, {c})"),
-        format!(
-            "Fig. 10 ({study}). Comparison of the proposed and finite-time controls: (a) \
-             errors z11 and z12 with ±c, (b) input voltages V_f and V_d."
+        (
+            9,
+            Layout::Exp4,
+            format!("Fig. 9 — finite-time control ({study}, {c})"),
+            format!("Fig. 9 ({study}). Results of the finite-time control, panels as in Fig. 7."),
+            &["finite-time"],
         ),
-        pick(loaded, study, &["proposed", "finite-time"]),
-    ));
-    plans
+        (
+            10,
+            Layout::Compare2,
+            format!("Fig. 10 — proposed vs finite-time control ({study}, {c})"),
+            format!(
+                "Fig. 10 ({study}). Comparison of the proposed and finite-time controls: (a) \
+                 errors z11 and z12 with ±c, (b) input voltages V_f and V_d."
+            ),
+            &["proposed", "finite-time"],
+        ),
+    ];
+    figures
+        .into_iter()
+        .map(|(n, layout, title, caption, controllers)| {
+            FigurePlan::new(
+                &format!("fig{n}{suffix}"),
+                study,
+                layout,
+                title,
+                caption,
+                pick(loaded, study, controllers),
+            )
+        })
+        .collect()
 }
 
 /// The figures of the report, in its order; a figure none of whose runs were made is left

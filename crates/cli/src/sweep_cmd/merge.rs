@@ -122,37 +122,25 @@ fn check_shards(shards: &mut [ShardFile]) -> CliResult<u64> {
     for s in shards.iter().skip(1) {
         let i = &s.info;
         let p = s.csv.display();
-        let differ = |what: &str, a: &dyn fmt::Display, b: &dyn fmt::Display| {
-            refuse(format!(
-                "the shards come from different sweeps: {f_path} has {what} {a}, {p} has {b}; merge only the shards of one sweep file"
-            ))
-        };
-        if i.sweep_sha256 != f.sweep_sha256 {
-            return Err(differ(
-                "sweep file SHA-256",
-                &f.sweep_sha256,
-                &i.sweep_sha256,
-            ));
-        }
-        if i.scenario_sha256 != f.scenario_sha256 {
-            return Err(differ(
+        // What every shard of one sweep agrees on (each compared as written).
+        let agreed: [(&str, &dyn fmt::Display, &dyn fmt::Display); 5] = [
+            ("sweep file SHA-256", &f.sweep_sha256, &i.sweep_sha256),
+            (
                 "base scenario SHA-256",
                 &f.scenario_sha256,
                 &i.scenario_sha256,
-            ));
-        }
-        if i.helictl_version != f.helictl_version {
-            return Err(differ(
-                "helictl version",
-                &f.helictl_version,
-                &i.helictl_version,
-            ));
-        }
-        if i.shard_count != f.shard_count {
-            return Err(differ("shard count", &f.shard_count, &i.shard_count));
-        }
-        if i.runs_total != f.runs_total {
-            return Err(differ("run count", &f.runs_total, &i.runs_total));
+            ),
+            ("helictl version", &f.helictl_version, &i.helictl_version),
+            ("shard count", &f.shard_count, &i.shard_count),
+            ("run count", &f.runs_total, &i.runs_total),
+        ];
+        for (what, a, b) in agreed {
+            let (a, b) = (a.to_string(), b.to_string());
+            if a != b {
+                return Err(refuse(format!(
+                    "the shards come from different sweeps: {f_path} has {what} {a}, {p} has {b}; merge only the shards of one sweep file"
+                )));
+            }
         }
     }
     let n = f.shard_count;

@@ -22,16 +22,9 @@ pub fn stop_on_term() -> &'static AtomicBool {
     #[cfg(unix)]
     {
         static INSTALLED: std::sync::Once = std::sync::Once::new();
-        INSTALLED.call_once(|| {
-            let handler = on_signal as extern "C" fn(libc::c_int);
-            for sig in [libc::SIGTERM, libc::SIGINT] {
-                // SAFETY: the handler only stores to an atomic and calls signal(2), both
-                // async-signal-safe.
-                unsafe {
-                    libc::signal(sig, handler as libc::sighandler_t);
-                }
-            }
-        });
+        // SAFETY: the handler only stores to an atomic and calls signal(2), both
+        // async-signal-safe.
+        unsafe { crate::output::on_term_signals(&INSTALLED, on_signal) };
     }
     &STOP
 }
