@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use anyhow::anyhow;
 use helictl_core::Real;
 use helictl_core::plant::PlantPreset;
+use helictl_report::identify_plot::{self, IdentifyFigure};
 use helictl_scenario::Scenario;
 use helictl_study::identify::{
     self, Columns, Fit, Identification, IdentifyConfig, Record, Refinement,
@@ -14,7 +15,6 @@ use helictl_study::identify::{
 use serde::Serialize;
 
 use crate::errors::{CliResult, failed, input};
-use crate::identify_plot::{self, IdentifyFigure};
 use crate::output::{ensure_dir, write_atomic, write_json};
 
 /// Arguments of `helictl identify`.

@@ -9,12 +9,8 @@
 //! `claims.md`, `report.html`, and the feasibility map of claim 6a: `feasibility.json` (every
 //! cell with the `helictl run` command that repeats it) and `feasibility.png` / `.svg`.
 
-#[path = "feasibility_plot.rs"]
-mod feasibility_plot;
 #[path = "readings/mod.rs"]
 mod readings;
-#[path = "report/mod.rs"]
-mod report;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -22,6 +18,8 @@ use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use anyhow::{Context, anyhow};
+use helictl_report::plot::{FigureSpec, Layout, Series, render_both};
+use helictl_report::{self as report, feasibility_plot};
 use helictl_scenario::Scenario;
 use helictl_sim::run::{self, RunResult};
 use rayon::prelude::*;
@@ -29,7 +27,6 @@ use rayon::prelude::*;
 use crate::commands::{Job, TraceOut, jobs, write_run};
 use crate::errors::{CliResult, failed, input};
 use crate::output::{ensure_dir, write_atomic, write_atomic_with, write_json};
-use crate::plot::{FigureSpec, Layout, Series, render_both};
 use helictl_study::sweep::fmt_real;
 use report::{Cell, FeasibilityMap, MetricsRow, ReportFigure, ReportSection, ScenarioFacts, Start};
 

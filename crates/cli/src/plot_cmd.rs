@@ -7,10 +7,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, anyhow};
 use helictl_control::trace::Trace;
+use helictl_report::plot::{FigureSpec, Layout, Series, render};
 
 use crate::errors::{CliResult, failed, input};
 use crate::output::ensure_dir;
-use crate::plot::{FigureSpec, Layout, Series, render};
 
 /// Arguments of `helictl plot`.
 #[derive(clap::Args)]

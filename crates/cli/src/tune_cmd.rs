@@ -191,7 +191,7 @@ pub fn tune(a: &TuneArgs, quiet: bool) -> CliResult {
         write_plants(&out.join("plants.csv"), d, &cfg).map_err(failed)?;
     }
     write_json(&out.join("tune.json"), &result).map_err(failed)?;
-    crate::tune_plot::render(&result, &out).map_err(failed)?;
+    helictl_report::tune_plot::render(&result, &out).map_err(failed)?;
     print_table(&result, &cfg, &out, quiet);
     Ok(())
 }

@@ -4,11 +4,11 @@
 
 use std::path::Path;
 
+use helictl_report::plot::{FONT_FAMILY, write_png_and_svg};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::output::ClaimSummary;
-use crate::plot::{FONT_FAMILY, write_png_and_svg};
 
 /// Colour of the bars.
 const BAR: RGBColor = RGBColor(110, 150, 200);

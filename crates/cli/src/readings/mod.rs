@@ -23,11 +23,11 @@ pub mod stats;
 pub mod text;
 
 use anyhow::{Context, anyhow};
+use helictl_report::{self as report, MetricsRow};
 use helictl_sim::run;
 use rayon::prelude::*;
 use toml::{Table, Value};
 
-use super::report::{self, MetricsRow};
 use super::{Loaded, PaperArgs, STUDIES, load, run_key, scenario_facts};
 use crate::errors::{CliResult, failed, input};
 use crate::output::{ensure_dir, write_atomic};

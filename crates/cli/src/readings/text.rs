@@ -2,10 +2,11 @@
 //! Markdown table of `docs/claims.md`, generated from the results so they change when the
 //! results do.
 
+use helictl_report::{ReadingsSection, ReportFigure};
+
 use super::STEM;
 use super::output::{ClaimSummary, Results};
 use super::stats::Deciding;
-use crate::paper_cmd::report::{ReadingsSection, ReportFigure};
 
 /// Below this upper interval bound a claim counts as failing whatever the reading; above
 /// [`ROBUST_HOLDS`] as holding.

@@ -29,7 +29,7 @@ where
 }
 
 /// Min/max-bucket decimation of `(x, y)` to about [`MAX_POINTS`], skipping non-finite `y`.
-pub fn decimate(x: &[Real], y: &[Real]) -> Vec<(Real, Real)> {
+fn decimate(x: &[Real], y: &[Real]) -> Vec<(Real, Real)> {
     let pts: Vec<(Real, Real)> = x
         .iter()
         .zip(y)

@@ -9,7 +9,7 @@
 use helictl_sim::run::Summary;
 use serde::Serialize;
 
-use super::e3;
+use crate::e3;
 
 /// Where a feasibility run starts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]

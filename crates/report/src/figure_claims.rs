@@ -3,11 +3,11 @@
 //! of z1, sign changes of z1 in the first 2 s, ripple of u and of the applied voltage about a
 //! 0.1 s moving mean).
 
-use super::claims::{
+use crate::claims::{
     AXIS, ClaimDef, INSIDE_RULE, Outcome, Reader, Verdict, inside, not_below, times,
 };
-use super::e3;
-use super::feasibility::Start;
+use crate::e3;
+use crate::feasibility::Start;
 
 /// A claim that one run's metric is below (or above) another run's on both axes.
 struct Compare {

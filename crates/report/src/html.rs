@@ -5,9 +5,9 @@ use std::fmt::Write as _;
 
 use helictl_sim::run::T_MAX_EPSILON;
 
-use super::claims::Claim;
-use super::e3;
-use super::rows::MetricsRow;
+use crate::claims::Claim;
+use crate::e3;
+use crate::rows::MetricsRow;
 
 /// Escapes text for HTML element content and attribute values.
 pub fn esc(text: &str) -> String {

@@ -20,7 +20,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::{FontStyle, register_font};
 
-use crate::output::write_atomic;
+use crate::atomic::write_atomic;
 
 mod draw;
 #[cfg(test)]
@@ -70,7 +70,9 @@ pub const MAX_LINE_POINTS: usize = 4000;
 
 /// File formats [`render`] can write, by extension.
 const VALID_EXTENSIONS: &str = ".png, .svg";
-pub(crate) const FONT_FAMILY: &str = "sans-serif";
+/// The font family every figure's text is set in: the bundled DejaVu Sans, registered under
+/// this name before a figure is drawn (by [`write_png_and_svg`] as by [`render`]).
+pub const FONT_FAMILY: &str = "sans-serif";
 const FONT_BYTES: &[u8] = include_bytes!("../../../../assets/fonts/DejaVuSans.ttf");
 const TITLE_PX: u32 = 32;
 const CAPTION_PX: u32 = 24;
@@ -177,11 +179,7 @@ where
 
 /// Writes `stem.png` and `stem.svg`, drawn by `draw_png` and `draw_svg` (the same drawing on
 /// the two backends), each rendered in memory and written with [`write_atomic`].
-pub(crate) fn write_png_and_svg<F, G>(
-    stem: &Path,
-    draw_png: F,
-    draw_svg: G,
-) -> anyhow::Result<Rendered>
+pub fn write_png_and_svg<F, G>(stem: &Path, draw_png: F, draw_svg: G) -> anyhow::Result<Rendered>
 where
     F: FnOnce(&DrawingArea<BitMapBackend, Shift>) -> anyhow::Result<()>,
     G: FnOnce(&DrawingArea<SVGBackend, Shift>) -> anyhow::Result<()>,

@@ -431,7 +431,7 @@ fn padded_range_guards() {
     assert_eq!((lo, hi), (-0.5, 10.5));
 }
 
-/// `cargo test --release -p helictl plot_timing -- --ignored --nocapture`
+/// `cargo test --release -p helictl-report plot_timing -- --ignored --nocapture`
 #[test]
 #[ignore]
 fn plot_timing() {

@@ -7,9 +7,9 @@ use helictl_sim::run::T_MAX_EPSILON;
 use serde::Serialize;
 use serde_json::{Map, Value};
 
-use super::e3;
-use super::feasibility::{Cell, FeasibilityMap, Start};
-use super::rows::{MetricsRow, ScenarioFacts};
+use crate::e3;
+use crate::feasibility::{Cell, FeasibilityMap, Start};
+use crate::rows::{MetricsRow, ScenarioFacts};
 
 /// Largest relative spread (max − min) / mean of the paper-ic settling times that still
 /// counts as "nearly independent of the initial condition" (claim 5).
@@ -240,7 +240,7 @@ pub fn claims(
             .unwrap_or_else(|| "c".to_string())
     };
     let mut defs = paper_claims(&rows, facts);
-    defs.extend(super::figure_claims::claims(&c_of));
+    defs.extend(crate::figure_claims::claims(&c_of));
     defs.into_iter().map(|d| decide(&rows, map, d)).collect()
 }
 
@@ -706,7 +706,7 @@ fn map_why(r: &mut Reader, map: &FeasibilityMap) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::paper_cmd::report::feasibility::{Cell, FeasibilityMap, Start};
+    use crate::feasibility::{Cell, FeasibilityMap, Start};
     use helictl_sim::run::Summary;
 
     fn row(run: &str, scenario: &str, controller: &str) -> MetricsRow {

@@ -9,8 +9,8 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use super::report::{Cell, FeasibilityMap, Start};
 use crate::plot::{FIGURE_SIZE, FONT_FAMILY, write_png_and_svg};
+use crate::{Cell, FeasibilityMap, Start};
 
 /// Colour of a cell without violations.
 const FEASIBLE: RGBColor = RGBColor(120, 200, 130);

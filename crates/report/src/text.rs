@@ -2,7 +2,7 @@
 
 use std::fmt::Write as _;
 
-use super::claims::Claim;
+use crate::claims::Claim;
 
 /// The claims as a plain-text table for the terminal.
 pub fn claims_text(claims: &[Claim]) -> String {
