@@ -108,6 +108,14 @@ const LAYOUTS: [(Layout, &[&str]); 3] = [
     ),
 ];
 
+/// The one series of the tests that draw one: `a` labelled "proposed".
+fn proposed(a: &Trace) -> [Series<'_>; 1] {
+    [Series {
+        label: "proposed",
+        trace: a,
+    }]
+}
+
 /// The two series most tests draw: `a` labelled "proposed", `b` "PD".
 fn proposed_and_pd<'a>(a: &'a Trace, b: &'a Trace) -> [Series<'a>; 2] {
     [
@@ -166,10 +174,7 @@ fn every_layout_renders_png_and_svg_with_two_series() {
 fn title_text_is_drawn() {
     let dir = tempfile::tempdir().unwrap();
     let a = synthetic(500, 1.0);
-    let series = [Series {
-        label: "proposed",
-        trace: &a,
-    }];
+    let series = proposed(&a);
     let spec = FigureSpec {
         title: "Fig. 3 title θψ",
         layout: Layout::Sim6,
@@ -210,28 +215,31 @@ fn title_text_is_drawn() {
     assert_eq!(dark, 0);
 }
 
-#[test]
-fn unknown_extension_is_refused() {
+/// The error of rendering a one-series figure to `name` in a fresh folder, with the files
+/// that folder holds afterwards.
+fn render_error(name: &str) -> (String, Vec<String>) {
     let dir = tempfile::tempdir().unwrap();
     let a = synthetic(100, 1.0);
-    let series = [Series {
-        label: "proposed",
-        trace: &a,
-    }];
+    let series = proposed(&a);
     let spec = FigureSpec {
         title: "x",
         layout: Layout::Exp4,
         series: &series,
     };
+    let err = render(&spec, &dir.path().join(name)).unwrap_err();
+    (format!("{err:#}"), only_final_files(dir.path()))
+}
+
+#[test]
+fn unknown_extension_is_refused() {
     for name in ["fig.jpg", "fig"] {
-        let err = render(&spec, &dir.path().join(name)).unwrap_err();
-        let msg = format!("{err:#}");
+        let (msg, files) = render_error(name);
         assert!(msg.contains(".png") && msg.contains(".svg"), "{msg}");
         if name == "fig.jpg" {
             assert!(msg.contains(".jpg"), "{msg}");
         }
+        assert!(files.is_empty(), "{files:?}");
     }
-    assert!(only_final_files(dir.path()).is_empty());
 }
 
 #[test]
@@ -239,16 +247,7 @@ fn empty_trace_is_refused_and_nothing_written() {
     let dir = tempfile::tempdir().unwrap();
     let a = synthetic(100, 1.0);
     let empty = Trace::default();
-    let series = [
-        Series {
-            label: "proposed",
-            trace: &a,
-        },
-        Series {
-            label: "PD",
-            trace: &empty,
-        },
-    ];
+    let series = proposed_and_pd(&a, &empty);
     let spec = FigureSpec {
         title: "x",
         layout: Layout::Sim6,
@@ -271,19 +270,8 @@ fn empty_trace_is_refused_and_nothing_written() {
 
 #[test]
 fn missing_directory_is_a_clear_error() {
-    let dir = tempfile::tempdir().unwrap();
-    let a = synthetic(100, 1.0);
-    let series = [Series {
-        label: "proposed",
-        trace: &a,
-    }];
-    let spec = FigureSpec {
-        title: "x",
-        layout: Layout::Exp4,
-        series: &series,
-    };
-    let err = render(&spec, &dir.path().join("nope/fig.svg")).unwrap_err();
-    assert!(format!("{err:#}").contains("does not exist"), "{err:#}");
+    let (msg, _) = render_error("nope/fig.svg");
+    assert!(msg.contains("does not exist"), "{msg}");
 }
 
 #[test]
@@ -344,10 +332,7 @@ fn an_initial_peak_of_u_is_clipped_and_reported() {
     for s in &mut a.samples[..20] {
         s.u_cmd = [4000.0, -1500.0];
     }
-    let series = [Series {
-        label: "proposed",
-        trace: &a,
-    }];
+    let series = proposed(&a);
     let spec = FigureSpec {
         title: "x",
         layout: Layout::Sim6,
@@ -374,10 +359,7 @@ fn an_initial_peak_of_u_is_clipped_and_reported() {
     );
     // Without a peak nothing is clipped.
     let b = synthetic(2000, 1.0);
-    let series = [Series {
-        label: "proposed",
-        trace: &b,
-    }];
+    let series = proposed(&b);
     let fig = Figure::build(&FigureSpec {
         series: &series,
         ..spec
