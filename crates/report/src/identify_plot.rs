@@ -1,11 +1,13 @@
 //! The figure of `helictl identify`: measured vs simulated θ and ψ (the segment simulations
 //! of the output-error fit, and the closed-loop re-simulation when the record's scenario is
-//! known) and the residuals, as PNG and SVG. Also the PNG/SVG writer the tune figures share.
+//! known) and the residuals, as PNG and SVG. Also what the tune figures share with it: the
+//! PNG/SVG writer, the axis ranges and the legend.
 
 use std::path::{Path, PathBuf};
 
 use helictl_core::Real;
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use crate::plot::{FONT_FAMILY, write_png_and_svg};
@@ -130,9 +132,21 @@ where
             .label(l.label)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(3)));
     }
+    legend(&mut chart, 18)
+}
+
+/// Draws the legend of the series labelled so far on `chart`, its labels `label_px` high.
+pub(crate) fn legend<'a, DB>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    label_px: u32,
+) -> anyhow::Result<()>
+where
+    DB: DrawingBackend + 'a,
+    DB::ErrorType: 'static,
+{
     chart
         .configure_series_labels()
-        .label_font((FONT_FAMILY, 18))
+        .label_font((FONT_FAMILY, label_px))
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .draw()?;

@@ -4,12 +4,12 @@
 use std::path::{Path, PathBuf};
 
 use helictl_core::Real;
-use helictl_study::tune::TuneResult;
+use helictl_study::tune::{Evaluation, TuneResult};
 use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
-use crate::identify_plot::{range_of, render_both};
+use crate::identify_plot::{legend, range_of, render_both};
 use crate::plot::FONT_FAMILY;
 
 const FEASIBLE: RGBColor = RGBColor(31, 119, 180);
@@ -50,37 +50,36 @@ where
     Ok(chart)
 }
 
-/// Draws `points` as filled circles of `color`, in the legend as `label`.
-fn circles<'a, DB>(
+/// Draws the evaluations whose `point` is finite as filled circles, the infeasible ones
+/// first, in the legend as `labels` (infeasible, feasible).
+fn evaluations<'a, DB>(
     chart: &mut Chart<'a, DB>,
-    points: impl Iterator<Item = (Real, Real)>,
-    color: RGBColor,
-    label: &str,
+    r: &TuneResult,
+    point: impl Fn(&Evaluation) -> (Real, Real),
+    labels: [&str; 2],
 ) -> anyhow::Result<()>
 where
     DB: DrawingBackend + 'a,
     DB::ErrorType: 'static,
 {
-    chart
-        .draw_series(points.map(|p| Circle::new(p, 4, color.filled())))?
-        .label(label)
-        .legend(move |(x, y)| Circle::new((x + 10, y), 5, color.filled()));
+    for (feasible, color, label) in [(false, INFEASIBLE, labels[0]), (true, FEASIBLE, labels[1])] {
+        let points = r
+            .evaluations
+            .iter()
+            .filter(|e| e.feasible == feasible)
+            .map(&point)
+            .filter(finite);
+        chart
+            .draw_series(points.map(|p| Circle::new(p, 4, color.filled())))?
+            .label(label)
+            .legend(move |(x, y)| Circle::new((x + 10, y), 5, color.filled()));
+    }
     Ok(())
 }
 
-/// Draws the legend of the series labelled so far.
-fn legend<'a, DB>(chart: &mut Chart<'a, DB>) -> anyhow::Result<()>
-where
-    DB: DrawingBackend + 'a,
-    DB::ErrorType: 'static,
-{
-    chart
-        .configure_series_labels()
-        .label_font((FONT_FAMILY, 20))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()?;
-    Ok(())
+/// Both coordinates are finite.
+fn finite(p: &(Real, Real)) -> bool {
+    p.0.is_finite() && p.1.is_finite()
 }
 
 fn draw_convergence<DB>(root: &DrawingArea<DB, Shift>, r: &TuneResult) -> anyhow::Result<()>
@@ -111,22 +110,19 @@ where
         ),
         &[&pts, &best],
     )?;
-    for (feasible, color, label) in [
-        (false, INFEASIBLE, "infeasible evaluation"),
-        (true, FEASIBLE, "feasible evaluation"),
-    ] {
-        let points = r
-            .evaluations
-            .iter()
-            .filter(|e| e.feasible == feasible && e.score.is_finite())
-            .map(|e| (e.generation as Real, e.score));
-        circles(&mut chart, points, color, label)?;
-    }
+    // a generation is finite: the points kept are those of a finite score
+    let score = |e: &Evaluation| (e.generation as Real, e.score);
+    evaluations(
+        &mut chart,
+        r,
+        score,
+        ["infeasible evaluation", "feasible evaluation"],
+    )?;
     chart
         .draw_series(LineSeries::new(best.iter().copied(), BEST.stroke_width(3)))?
         .label("best so far")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], BEST.stroke_width(3)));
-    legend(&mut chart)
+    legend(&mut chart, 20)
 }
 
 fn draw_tradeoff<DB>(root: &DrawingArea<DB, Shift>, r: &TuneResult) -> anyhow::Result<()>
@@ -135,8 +131,7 @@ where
     DB::ErrorType: 'static,
 {
     root.fill(&WHITE)?;
-    let point = |e: &helictl_study::tune::Evaluation| (e.energy, e.theta_rms + e.psi_rms);
-    let finite = |p: &(Real, Real)| p.0.is_finite() && p.1.is_finite();
+    let point = |e: &Evaluation| (e.energy, e.theta_rms + e.psi_rms);
     let all: Vec<(Real, Real)> = r.evaluations.iter().map(point).filter(finite).collect();
     let mut chart = chart_on(
         root,
@@ -147,18 +142,7 @@ where
         ),
         &[&all],
     )?;
-    for (feasible, color, label) in [
-        (false, INFEASIBLE, "infeasible"),
-        (true, FEASIBLE, "feasible"),
-    ] {
-        let points = r
-            .evaluations
-            .iter()
-            .filter(|e| e.feasible == feasible)
-            .map(point)
-            .filter(finite);
-        circles(&mut chart, points, color, label)?;
-    }
+    evaluations(&mut chart, r, point, ["infeasible", "feasible"])?;
     for (e, c, label) in [
         (&r.start, START, "starting gains"),
         (&r.best, BEST, "tuned gains"),
@@ -171,7 +155,7 @@ where
                 .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 8, c.filled()));
         }
     }
-    legend(&mut chart)
+    legend(&mut chart, 20)
 }
 
 /// Writes `dir/tune_convergence.{png,svg}` and `dir/tune_tradeoff.{png,svg}`.
