@@ -10,6 +10,7 @@ use crate::e3;
 use crate::feasibility::Start;
 
 /// A claim that one run's metric is below (or above) another run's on both axes.
+#[derive(Clone)]
 struct Compare {
     /// Row number.
     id: &'static str,
@@ -33,6 +34,25 @@ struct Compare {
     above: bool,
     /// Further measured context for why it fails.
     context: fn(&mut Reader, &Compare) -> Result<String, String>,
+}
+
+impl Compare {
+    /// A row with nothing set: a caller of [`per_experiment`] gives the fields both
+    /// experiments share and takes the rest from here, which [`per_experiment`] then sets
+    /// (the id, the claim and the runs).
+    const TEMPLATE: Compare = Compare {
+        id: "",
+        claim: String::new(),
+        a: String::new(),
+        b: String::new(),
+        names: ["", ""],
+        metric: "",
+        what: "",
+        unit: "",
+        shown: None,
+        above: false,
+        context: nothing,
+    };
 }
 
 /// A number as the table prints it: counts whole, the rest in short scientific form.
@@ -337,17 +357,13 @@ fn simulation_comparisons() -> Vec<Compare> {
 /// Claims 11–12: the proposed control without against with the output constraint in the
 /// experiments (Fig. 8); `c_of` gives a scenario's constraint as text.
 fn constraint_comparisons(c_of: &dyn Fn(&str) -> String) -> Vec<Compare> {
-    let mut rows = Vec::new();
-    for (x, s) in EXP {
-        rows.push(Compare {
-            id: if x == "a" { "11a" } else { "11b" },
-            claim: format!(
-                "Without the output constraint the errors exhibit significant oscillations \
-                 ({s}, {}, Fig. 8(c))",
-                c_of(s)
-            ),
-            a: format!("{s}/proposed-unconstrained"),
-            b: format!("{s}/proposed"),
+    let runs = ["proposed-unconstrained", "proposed"];
+    let mut rows = per_experiment(
+        ["11a", "11b"],
+        "Without the output constraint the errors exhibit significant oscillations",
+        ("8(c)", runs),
+        c_of,
+        Compare {
             names: [UNCONSTRAINED, CONSTRAINED],
             metric: "tv_per_s",
             what: "total variation of z1 per second",
@@ -355,19 +371,16 @@ fn constraint_comparisons(c_of: &dyn Fn(&str) -> String) -> Vec<Compare> {
             shown: None,
             above: true,
             context: constrained,
-        });
-    }
-    for (x, s) in EXP {
-        rows.push(Compare {
-            id: if x == "a" { "12a" } else { "12b" },
-            claim: format!(
-                "Without the output constraint the input voltage falls short of the expected \
-                 results, read as: it fluctuates more than with the constraint ({s}, {}, \
-                 Fig. 8(d))",
-                c_of(s)
-            ),
-            a: format!("{s}/proposed-unconstrained"),
-            b: format!("{s}/proposed"),
+            ..Compare::TEMPLATE
+        },
+    );
+    rows.extend(per_experiment(
+        ["12a", "12b"],
+        "Without the output constraint the input voltage falls short of the expected \
+         results, read as: it fluctuates more than with the constraint",
+        ("8(d)", runs),
+        c_of,
+        Compare {
             names: [UNCONSTRAINED, CONSTRAINED],
             metric: "v_ripple_rms",
             what: "ripple of the applied voltage about its 0.1 s moving mean (RMS)",
@@ -375,9 +388,32 @@ fn constraint_comparisons(c_of: &dyn Fn(&str) -> String) -> Vec<Compare> {
             shown: None,
             above: true,
             context: sensor,
-        });
-    }
+            ..Compare::TEMPLATE
+        },
+    ));
     rows
+}
+
+/// `row` once per experiment of [`EXP`], with the id from `ids`: the claim `said` followed
+/// by the scenario, its constraint and the figure panel of `(figure, runs)`, comparing the
+/// scenario's runs of the controllers `runs` (`a`, `b`).
+fn per_experiment(
+    ids: [&'static str; 2],
+    said: &str,
+    (figure, runs): (&str, [&str; 2]),
+    c_of: &dyn Fn(&str) -> String,
+    row: Compare,
+) -> Vec<Compare> {
+    ids.into_iter()
+        .zip(EXP)
+        .map(|(id, (_, s))| Compare {
+            id,
+            claim: format!("{said} ({s}, {}, Fig. {figure})", c_of(s)),
+            a: format!("{s}/{}", runs[0]),
+            b: format!("{s}/{}", runs[1]),
+            ..row.clone()
+        })
+        .collect()
 }
 
 /// Claims 13: the finite-time control's errors inside the constraint in the experiments
@@ -403,18 +439,14 @@ fn finite_time_inside<'a>(c_of: &dyn Fn(&str) -> String) -> Vec<ClaimDef<'a>> {
 /// Claims 14–15: the proposed against the finite-time control in the experiments
 /// (Fig. 10).
 fn experiment_comparisons(c_of: &dyn Fn(&str) -> String) -> Vec<Compare> {
-    let mut later = Vec::new();
-    for (x, s) in EXP {
-        let run = |c: &str| format!("{s}/{c}");
-        let c = c_of(s);
-        later.push(Compare {
-            id: if x == "a" { "14a" } else { "14b" },
-            claim: format!(
-                "The proposed control exhibits less volatility in the system errors than the \
-                 finite-time control ({s}, {c}, Fig. 10(a))"
-            ),
-            a: run("proposed"),
-            b: run("finite-time"),
+    let runs = ["proposed", "finite-time"];
+    let mut later = per_experiment(
+        ["14a", "14b"],
+        "The proposed control exhibits less volatility in the system errors than the \
+         finite-time control",
+        ("10(a)", runs),
+        c_of,
+        Compare {
             names: [PROPOSED, FINITE],
             metric: "tv_per_s",
             what: "total variation of z1 per second",
@@ -422,19 +454,15 @@ fn experiment_comparisons(c_of: &dyn Fn(&str) -> String) -> Vec<Compare> {
             shown: None,
             above: false,
             context: constrained,
-        });
-    }
-    for (x, s) in EXP {
-        let run = |c: &str| format!("{s}/{c}");
-        let c = c_of(s);
-        later.push(Compare {
-            id: if x == "a" { "15a" } else { "15b" },
-            claim: format!(
-                "The proposed control has smaller input oscillations than the finite-time \
-                 control ({s}, {c}, Fig. 10(b))"
-            ),
-            a: run("proposed"),
-            b: run("finite-time"),
+            ..Compare::TEMPLATE
+        },
+    );
+    later.extend(per_experiment(
+        ["15a", "15b"],
+        "The proposed control has smaller input oscillations than the finite-time control",
+        ("10(b)", runs),
+        c_of,
+        Compare {
             names: [PROPOSED, FINITE],
             metric: "v_ripple_rms",
             what: "ripple of the applied voltage about its 0.1 s moving mean (RMS)",
@@ -446,8 +474,9 @@ fn experiment_comparisons(c_of: &dyn Fn(&str) -> String) -> Vec<Compare> {
             )),
             above: false,
             context: constrained_and_sensor,
-        });
-    }
+            ..Compare::TEMPLATE
+        },
+    ));
     later
 }
 
