@@ -20,7 +20,7 @@ import time
 import control as ct
 import numpy as np
 
-from reference import AMP, COLUMNS, DURATION, KD, KP, OMEGA, TS, VMAX, C_H, Hysteresis, rhs
+from reference import AMP, DURATION, KD, KP, OMEGA, TS, VMAX, C_H, Hysteresis, rhs, write_trace
 
 AMP_, OM_ = np.array(AMP), np.array(OMEGA)
 IVP = {"method": "RK45", "rtol": 1e-10, "atol": 1e-12}
@@ -77,11 +77,7 @@ def main():
     t0 = time.perf_counter()
     rows = run_zoh(n) if mode == "zoh" else run_continuous(n)
     print(f"pd {mode} samples={n} python-control {time.perf_counter() - t0:.3f} s")
-    if out != "-":
-        with open(out, "w") as f:
-            f.write(COLUMNS + "\n")
-            for r in rows:
-                f.write(",".join(repr(float(v)) for v in r) + "\n")
+    write_trace(rows, out)
 
 
 if __name__ == "__main__":

@@ -152,6 +152,17 @@ def run(kind, substeps):
     return rows
 
 
+def write_trace(rows, out):
+    """Writes rows as helictl's trace.csv (its header, every value round-tripping) to out,
+    or nothing when out is "-"."""
+    if out == "-":
+        return
+    with open(out, "w") as f:
+        f.write(COLUMNS + "\n")
+        for r in rows:
+            f.write(",".join(repr(float(v)) for v in r) + "\n")
+
+
 def main():
     kind = sys.argv[1] if len(sys.argv) > 1 else "proposed"
     substeps = int(sys.argv[2]) if len(sys.argv) > 2 else 1
@@ -159,11 +170,7 @@ def main():
     t0 = time.perf_counter()
     rows = run(kind, substeps)
     print(f"{kind} substeps={substeps} samples={len(rows)} loop {time.perf_counter() - t0:.3f} s")
-    if out != "-":
-        with open(out, "w") as f:
-            f.write(COLUMNS + "\n")
-            for r in rows:
-                f.write(",".join(repr(float(v)) for v in r) + "\n")
+    write_trace(rows, out)
 
 
 if __name__ == "__main__":
