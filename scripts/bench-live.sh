@@ -9,6 +9,8 @@
 #   bash scripts/bench-live.sh [SECONDS] [ROUNDS]    (after cargo build --release; npm ci in tests/live)
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# shellcheck source=tests/live/lib.sh
+. tests/live/lib.sh
 secs="${1:-10}"
 rounds="${2:-2}"
 bin="$PWD/target/release/helictl"
@@ -25,12 +27,8 @@ flight() { # name, mode (nolive, none, viewer, slow), live rate
     "${live[@]}" --out "$dir" -q 2>"$work/$name.err" &
   local fly=$!
   if [ "$mode" = viewer ] || [ "$mode" = slow ]; then
-    local url=""
-    for _ in $(seq 100); do
-      url="$(grep -o 'ws://[0-9.:]*' "$work/$name.err" || true)"
-      [ -n "$url" ] && break
-      sleep 0.1
-    done
+    local url
+    url="$(live_url "$work/$name.err")"
     local flags=()
     [ "$mode" = slow ] && flags=(--slow)
     timeout $((secs + 60)) node tests/live/client.mjs "$url" "$work/$name.json" \

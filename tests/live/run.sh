@@ -8,6 +8,8 @@
 #   bash tests/live/run.sh path/to/helictl [workdir]
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
+# shellcheck source=tests/live/lib.sh
+. "$here/lib.sh"
 bin="$(cd "$(dirname "$1")" && pwd)/$(basename "$1")"
 work="${2:-$here/../../target/live-test}"
 rm -rf "$work"
@@ -23,12 +25,8 @@ fly_live() {
   timeout 120 "$bin" fly paper-exp --controller proposed --rig sim --duration "$duration" \
     --live 127.0.0.1:0 --live-rate "${LIVE_RATE:-100}" --out "$dir" -q 2>"$work/$name.err" &
   local fly=$!
-  local url=""
-  for _ in $(seq 100); do
-    url="$(grep -o 'ws://[0-9.:]*' "$work/$name.err" || true)"
-    [ -n "$url" ] && break
-    sleep 0.1
-  done
+  local url
+  url="$(live_url "$work/$name.err")"
   if [ -z "$url" ]; then
     cat "$work/$name.err" >&2
     echo "live: the flight never printed its address" >&2
