@@ -254,31 +254,17 @@ fn a_key_readable_by_others_is_refused_and_so_is_an_open_address_without_one() {
             key.to_str().unwrap(),
         ],
     ] {
-        let o = helictl_testkit::helictl_process()
-            .args(&args)
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        let err = helictl_testkit::helictl_exits(2, &args);
         assert!(
             err.contains("too open") && err.contains("chmod 600"),
             "{err}"
         );
     }
-    let o = helictl_testkit::helictl_process()
-        .args(["rig", "serve", "paper-sim", "--listen", "0.0.0.0:0"])
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&o.stderr);
+    let err =
+        helictl_testkit::helictl_exits(2, ["rig", "serve", "paper-sim", "--listen", "0.0.0.0:0"]);
     assert!(err.contains("--key") && err.contains("--insecure"), "{err}");
     // keygen never overwrites.
-    let o = helictl_testkit::helictl_process()
-        .args(["rig", "keygen"])
-        .arg(&key)
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(2));
+    helictl_testkit::helictl_exits(2, ["rig", "keygen", key.to_str().unwrap()]);
 }
 
 #[test]

@@ -4,27 +4,20 @@
 
 use std::time::{Duration, Instant};
 
-use helictl_testkit::{helictl, helictl_process, helictl_quiet_ok, pd_run};
-
-/// `helictl ARGS…`: exit code and stderr.
-fn run(args: &[&str]) -> (i32, String) {
-    let o = helictl().args(args).output().unwrap();
-    (
-        o.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
-}
+use helictl_testkit::{
+    code_and_stderr, helictl_code, helictl_process, helictl_quiet_ok, pd_run, write_file,
+};
 
 #[test]
 fn a_duration_shorter_than_a_sample_is_refused_naming_sim_duration() {
-    let (code, err) = run(&["check", "paper-sim", "--set", "sim.duration=1e-300"]);
+    let (code, err) = helictl_code(&["check", "paper-sim", "--set", "sim.duration=1e-300"]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("sim.duration"), "{err}");
 }
 
 #[test]
 fn a_huge_initial_angle_is_refused_naming_initial_q1() {
-    let (code, err) = run(&["check", "paper-sim", "--set", "initial.q1=[1e308, 0.0]"]);
+    let (code, err) = helictl_code(&["check", "paper-sim", "--set", "initial.q1=[1e308, 0.0]"]);
     assert_eq!(code, 2, "{err}");
     assert!(
         err.contains("initial.q1") && err.contains("out of range"),
@@ -37,16 +30,15 @@ fn a_huge_initial_angle_is_refused_naming_initial_q1() {
 fn an_open_loop_schedule_over_64_steps_says_the_limit() {
     let dir = tempfile::tempdir().unwrap();
     let steps: Vec<String> = (0..65).map(|i| format!("[{}.0, 0.0, 0.0]", i)).collect();
-    let p = dir.path().join("ol.toml");
-    std::fs::write(
-        &p,
+    let p = write_file(
+        dir.path(),
+        "ol.toml",
         format!(
             "name = \"ol\"\n[[controller]]\nname = \"ol\"\nkind = \"open-loop\"\nsteps = [{}]\n",
             steps.join(", ")
         ),
-    )
-    .unwrap();
-    let (code, err) = run(&["check", p.to_str().unwrap()]);
+    );
+    let (code, err) = helictl_code(&["check", p.to_str().unwrap()]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("65 steps") && err.contains("64"), "{err}");
 }
@@ -54,16 +46,15 @@ fn an_open_loop_schedule_over_64_steps_says_the_limit() {
 #[test]
 fn a_uniform_draw_whose_width_overflows_is_refused() {
     let dir = tempfile::tempdir().unwrap();
-    let p = dir.path().join("wide.toml");
-    std::fs::write(
-        &p,
+    let p = write_file(
+        dir.path(),
+        "wide.toml",
         "scenario = \"paper-sim\"\nset = [\"sim.duration=0.1\"]\ncontrollers = [\"pd\"]\nseed = 1\n\
          [monte_carlo]\ndraws = 2\n\
          [[random]]\nkey = \"initial.q1\"\ndist = \"uniform\"\nlow = [-1e308, 0.0]\nhigh = [1e308, 0.0]\n",
-    )
-    .unwrap();
+    );
     let out = dir.path().join("out");
-    let (code, err) = run(&[
+    let (code, err) = helictl_code(&[
         "sweep",
         p.to_str().unwrap(),
         "-q",
@@ -150,11 +141,7 @@ fn run_limited(dir: &std::path::Path, args: &[&str]) -> (i32, String) {
             Ok(())
         });
     }
-    let out = c.output().unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    code_and_stderr(&mut c)
 }
 
 /// A sparse file of 1 GB (zeros, no newline) at `path`.
@@ -174,12 +161,11 @@ fn metrics_merge_and_resume_refuse_a_1_gb_sparse_file_in_bounded_memory() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("1000000000 bytes"), "{err}");
     // a shard's table and a journal: read line by line, the endless line refused
-    let sweep = dir.path().join("s.toml");
-    std::fs::write(
-        &sweep,
+    let sweep = write_file(
+        dir.path(),
+        "s.toml",
         "scenario = \"paper-sim\"\nset = [\"sim.duration=0.05\"]\ncontrollers = [\"pd\", \"proposed\"]\n",
-    )
-    .unwrap();
+    );
     let s = sweep.to_str().unwrap();
     let shards = dir.path().join("shards");
     for i in ["0", "1"] {
@@ -245,14 +231,13 @@ fn plot_and_identify_refuse_a_1_gb_sparse_file_at_once_and_a_reversed_trace() {
         vec!["plot", rev.to_str().unwrap(), "--out", "y.png"],
         vec!["identify", rev.to_str().unwrap()],
     ] {
-        let out = helictl_process()
-            .current_dir(dir.path())
-            .args(&cmd)
-            .arg("-q")
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{cmd:?}: {err}");
+        let (code, err) = code_and_stderr(
+            helictl_process()
+                .current_dir(dir.path())
+                .args(&cmd)
+                .arg("-q"),
+        );
+        assert_eq!(code, 2, "{cmd:?}: {err}");
         assert!(
             err.contains("line 3") && err.contains("must increase"),
             "{cmd:?}: {err}"

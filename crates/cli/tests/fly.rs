@@ -10,6 +10,7 @@ use std::process::Stdio;
 use std::time::Duration;
 
 use common::*;
+use helictl_testkit::write_file;
 
 fn rms_after(p: &Path, t0: f64) -> f64 {
     let (h, rows) = csv(p);
@@ -300,12 +301,11 @@ fn sigint_ramps_the_voltages_to_zero_and_exits_3_with_every_row_complete() {
 #[test]
 fn an_open_loop_climb_trips_the_pitch_limit() {
     let dir = tempfile::tempdir().unwrap();
-    let scenario = dir.path().join("climb.toml");
-    std::fs::write(
-        &scenario,
+    let scenario = write_file(
+        dir.path(),
+        "climb.toml",
         "name = \"climb\"\n[sim]\nduration = 5.0\n[plant]\npreset = \"quanser\"\n[initial]\nq1 = [0.0, 0.0]\nq2 = [0.0, 0.0]\n[[controller]]\nkind = \"open-loop\"\nvoltage = [24.0, 0.0]\n[safety]\nrate_limit = [50.0, 50.0]\n",
-    )
-    .unwrap();
+    );
     let out = dir.path().join("fly");
     let (code, err) = fly(&[
         scenario.to_str().unwrap(),
@@ -444,12 +444,9 @@ fn bad_flags_exit_2_before_touching_a_rig() {
         assert_eq!(code, 2, "{args:?}: {err}");
         assert!(err.contains("error:"), "{err}");
     }
-    let st = helictl_testkit::helictl_process()
-        .args(["rig", "serve", "paper-sim", "--listen", "0.0.0.0:0", "-q"])
-        .output()
-        .unwrap();
-    assert_eq!(st.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&st.stderr).contains("--insecure"));
+    let open = ["rig", "serve", "paper-sim", "--listen", "0.0.0.0:0", "-q"];
+    let err = helictl_testkit::helictl_exits(2, open);
+    assert!(err.contains("--insecure"), "{err}");
 }
 
 #[test]

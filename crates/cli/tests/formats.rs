@@ -5,7 +5,8 @@
 use std::path::Path;
 
 use helictl_control::trace::Trace;
-use helictl_testkit::helictl;
+use helictl_testkit::read::file_names;
+use helictl_testkit::{helictl, helictl_exits, write_file};
 
 fn read_csv(p: &Path) -> Trace {
     helictl_tracefile::csvio::read_trace(std::fs::File::open(p).unwrap()).unwrap()
@@ -97,23 +98,20 @@ fn parquet_traces_equal_the_csv_traces_bit_for_bit_and_plot_reads_both() {
     // Neither CSV nor Parquet: the error names the file.
     let bad = tmp.path().join("bad.parquet");
     std::fs::write(&bad, b"PAR1 not really").unwrap();
-    let o = helictl()
-        .arg("plot")
-        .arg(&bad)
-        .arg("--out")
-        .arg(tmp.path().join("x.png"))
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("bad.parquet"));
+    let x = tmp.path().join("x.png");
+    let err = helictl_exits(
+        2,
+        ["plot", bad.to_str().unwrap(), "--out", x.to_str().unwrap()],
+    );
+    assert!(err.contains("bad.parquet"), "{err}");
 }
 
 #[test]
 fn a_parquet_sweep_keeps_parquet_traces_and_writes_its_table_as_parquet() {
     let tmp = tempfile::tempdir().unwrap();
-    let file = tmp.path().join("s.toml");
-    std::fs::write(
-        &file,
+    let file = write_file(
+        tmp.path(),
+        "s.toml",
         r#"
 scenario = "paper-sim"
 set = ["sim.duration=0.5"]
@@ -122,8 +120,7 @@ controllers = ["proposed", "pd"]
 key = "controller.proposed.k21"
 values = [8, 12]
 "#,
-    )
-    .unwrap();
+    );
     let run = |f: &str| {
         let out = tmp.path().join(f);
         helictl()
@@ -207,10 +204,7 @@ fn the_trace_written_during_a_run_equals_the_one_formatted_after_it() {
         5000
     );
     assert!(streamed == formatted, "the two trace.csv differ");
-    let names: Vec<String> = std::fs::read_dir(tmp.path().join("run"))
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
+    let names = file_names(&tmp.path().join("run"));
     assert_eq!(names.len(), 3, "{names:?}");
 }
 
@@ -228,12 +222,11 @@ fn a_trace_that_cannot_be_put_in_place_fails_the_run_and_leaves_no_temporary_fil
     assert_eq!(o.status.code(), Some(1), "{o:?}");
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("trace.csv"), "{err}");
-    let mut names: Vec<String> = std::fs::read_dir(&out)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    names.sort();
-    assert_eq!(names, ["trace.csv"], "only the directory that was there");
+    assert_eq!(
+        file_names(&out),
+        ["trace.csv"],
+        "only the directory that was there"
+    );
     assert!(out.join("trace.csv/keep").is_dir());
 }
 

@@ -29,34 +29,21 @@ fn replay(target: &str, min: usize, check: fn(&[u8])) {
     }
 }
 
-#[test]
-fn scenario_corpus() {
-    replay("scenario", 6, invariants::scenario);
-}
+/// Every fuzz target with its invariant and the fewest corpus files it must have.
+const TARGETS: [(&str, usize, fn(&[u8])); 6] = [
+    ("scenario", 6, invariants::scenario),
+    ("sweep", 2, invariants::sweep),
+    ("set_override", 3, invariants::set_override),
+    ("trace_csv", 4, invariants::trace_csv),
+    ("protocol", 12, invariants::protocol),
+    ("identify_record", 3, invariants::identify_record),
+];
 
 #[test]
-fn sweep_corpus() {
-    replay("sweep", 2, invariants::sweep);
-}
-
-#[test]
-fn set_override_corpus() {
-    replay("set_override", 3, invariants::set_override);
-}
-
-#[test]
-fn trace_csv_corpus() {
-    replay("trace_csv", 4, invariants::trace_csv);
-}
-
-#[test]
-fn protocol_corpus() {
-    replay("protocol", 12, invariants::protocol);
-}
-
-#[test]
-fn identify_record_corpus() {
-    replay("identify_record", 3, invariants::identify_record);
+fn every_corpus_file_keeps_its_target_invariant() {
+    for (target, min, check) in TARGETS {
+        replay(target, min, check);
+    }
 }
 
 /// The corpus's regression cases are still what they were found as: the scenarios that hung

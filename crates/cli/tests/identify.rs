@@ -9,20 +9,12 @@
 
 use std::path::{Path, PathBuf};
 
-use helictl_testkit::helictl;
+use helictl_testkit::read::{assert_files, json};
+use helictl_testkit::{helictl, helictl_exits, path_arg};
 use serde_json::Value;
 
 /// True-plant scale factors: every estimated parameter 5–10 % off the Quanser values.
-const SCALE: [(&str, f64); 8] = [
-    ("J_f", 1.08),
-    ("D_f", 0.9),
-    ("K_pp", 1.05),
-    ("K_py", 0.9),
-    ("J_d", 0.93),
-    ("D_d", 1.1),
-    ("K_yp", 1.1),
-    ("K_yy", 0.95),
-];
+const SCALE: [(&str, f64); 8] = helictl_testkit::identify::TRUE_PLANT_SCALE;
 
 /// Quanser values (SPEC §1) of the parameters of [`SCALE`].
 #[allow(clippy::approx_constant)] // D_d = 0.318 is a measured value, not 1/π
@@ -73,15 +65,14 @@ fn identify(data: &Path, out: &Path, extra: &[&str]) -> Value {
         .args(extra)
         .assert()
         .success();
-    for f in [
+    let files = [
         "plant.toml",
         "identify.json",
         "identify.png",
         "identify.svg",
-    ] {
-        assert!(out.join(f).is_file(), "{f}");
-    }
-    serde_json::from_str(&std::fs::read_to_string(out.join("identify.json")).unwrap()).unwrap()
+    ];
+    assert_files(out, &files);
+    json(&out.join("identify.json"))
 }
 
 #[test]
@@ -238,23 +229,14 @@ fn bad_records_fail_with_a_clear_error() {
             "non-uniform sampling after t = 1.999 s",
         ),
     ];
+    let out = d.join("o");
     for (path, want) in cases {
-        let o = helictl()
-            .arg("identify")
-            .arg(&path)
-            .arg("--out")
-            .arg(d.join("o"))
-            .output()
-            .unwrap();
-        assert_eq!(o.status.code(), Some(2), "{}", path.display());
-        let e = String::from_utf8_lossy(&o.stderr);
+        let e = helictl_exits(2, ["identify", path_arg(&path), "--out", path_arg(&out)]);
         assert!(e.contains(want), "{}: {e}", path.display());
     }
     let missing = d.join("missing.csv");
     std::fs::write(&missing, "t,theta,psi,qu1\n0,0,0,0\n").unwrap();
-    let o = helictl().arg("identify").arg(&missing).output().unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    let e = String::from_utf8_lossy(&o.stderr);
+    let e = helictl_exits(2, ["identify", path_arg(&missing)]);
     assert!(
         e.contains("no column `qu2`") && e.contains("--columns"),
         "{e}"
@@ -269,7 +251,7 @@ fn bad_records_fail_with_a_clear_error() {
         .unwrap();
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(e.contains("too short"), "{e}");
-    assert!(!d.join("o").exists(), "nothing is written on bad input");
+    assert!(!out.exists(), "nothing is written on bad input");
 }
 
 #[test]

@@ -8,31 +8,24 @@ use std::process::Stdio;
 use std::time::Duration;
 
 use helictl_testkit::cmd::helictl_process;
-use helictl_testkit::helictl;
 use helictl_testkit::read::{json, trace_csv};
+use helictl_testkit::{helictl_exits, path_arg};
 use tungstenite::Message;
 use tungstenite::client::IntoClientRequest;
 
 fn refused(args: &[&str], names: &str) {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("fly");
-    let o = helictl()
-        .args([
-            "fly",
-            "paper-exp",
-            "--rig",
-            "sim",
-            "--duration",
-            "0.5",
-            "-q",
-        ])
-        .args(args)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+    let flight = [
+        "fly",
+        "paper-exp",
+        "--rig",
+        "sim",
+        "--duration",
+        "0.5",
+        "-q",
+    ];
+    let err = helictl_exits(2, [&flight[..], args, &["--out", path_arg(&out)]].concat());
     assert!(err.contains(names), "{args:?}: {err}");
     assert!(!out.exists(), "{args:?} left {}", out.display());
 }

@@ -8,8 +8,8 @@ mod common;
 use std::path::Path;
 
 use helictl_control::trace::Trace;
-use helictl_testkit::helictl;
 use helictl_testkit::read::trace_csv;
+use helictl_testkit::{helictl, write_file};
 
 fn mcap(path: &Path) -> Trace {
     let bytes = std::fs::read(path).unwrap();
@@ -103,14 +103,13 @@ fn run_and_compare_write_the_csv_values_as_mcap() {
 #[test]
 fn a_sweep_keeps_mcap_traces_and_plot_reads_them() {
     let tmp = tempfile::tempdir().unwrap();
-    let file = tmp.path().join("s.toml");
-    std::fs::write(
-        &file,
+    let file = write_file(
+        tmp.path(),
+        "s.toml",
         "scenario = \"paper-sim\"\nset = [\"sim.duration=0.3\"]\ncontrollers = [\"pd\"]\n\
          seed = 1\n\n[monte_carlo]\ndraws = 2\n\n[[random]]\nkey = \"true_plant.scale.m\"\n\
          dist = \"scale\"\nrel = 0.1\n",
-    )
-    .unwrap();
+    );
     let out = tmp.path().join("sw");
     helictl()
         .arg("sweep")

@@ -5,7 +5,7 @@
 //! same controller and values.
 
 use helictl_testkit::read::json;
-use helictl_testkit::{helictl, helictl_quiet_ok, pd_run};
+use helictl_testkit::{helictl, helictl_quiet_ok, pd_run, write_file};
 use std::collections::HashMap;
 use std::path::Path;
 
@@ -150,9 +150,9 @@ fn compare_writes_for_each_controller_what_run_writes_and_tabulates_its_metrics(
 #[test]
 fn a_swept_runs_trace_and_row_are_those_of_the_run_alone() {
     let tmp = tempfile::tempdir().unwrap();
-    let file = tmp.path().join("kp.toml");
-    std::fs::write(
-        &file,
+    let file = write_file(
+        tmp.path(),
+        "kp.toml",
         r#"
 scenario = "paper-sim"
 set = ["sim.duration=0.5"]
@@ -161,8 +161,7 @@ controllers = ["pd"]
 key = "controller.pd.kp"
 values = [[10.0, 10.0], [60.0, 60.0]]
 "#,
-    )
-    .unwrap();
+    );
     let out = tmp.path().join("s");
     helictl()
         .arg("sweep")

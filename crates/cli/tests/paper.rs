@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use helictl_testkit::helictl;
+use helictl_testkit::read::png_size;
 use serde_json::Value;
 
 const FIGURES: [&str; 14] = [
@@ -51,14 +52,6 @@ const RUNS: [&str; 18] = [
 fn json(path: &Path) -> Value {
     let text = fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     serde_json::from_str(&text).unwrap()
-}
-
-fn png_size(path: &Path) -> (u32, u32) {
-    let decoder = png::Decoder::new(fs::File::open(path).unwrap());
-    let mut reader = decoder.read_info().unwrap();
-    let mut buf = vec![0; reader.output_buffer_size()];
-    let info = reader.next_frame(&mut buf).unwrap();
-    (info.width, info.height)
 }
 
 /// Escapes as the report does, to find claim texts in it.
@@ -325,6 +318,24 @@ fn claims_read_the_metrics_and_follow_their_rules() {
         assert!(html.contains(&esc(c["claim"].as_str().unwrap())));
         assert!(markdown.contains(&format!("| {id} |")) && markdown.contains(measured));
         assert!(stdout.contains(measured), "claim {id} not printed");
+        // Claims 11–12 and 14–15: on paper-exp (a) or paper-exp-relaxed (b), the proposed
+        // controller's tv_per_s (the first claim) or v_ripple_rms (the second) below `other`'s.
+        let exp_below = |other: &str, tv_claim: &str| {
+            let s = if id.ends_with('a') {
+                "paper-exp"
+            } else {
+                "paper-exp-relaxed"
+            };
+            let m = if id.starts_with(tv_claim) {
+                "tv_per_s"
+            } else {
+                "v_ripple_rms"
+            };
+            below(
+                axes(&format!("{s}/proposed"), m),
+                axes(&format!("{s}/{other}"), m),
+            )
+        };
         let expected = match id {
             "1" => num("paper-sim/proposed", "violations") == 0.0,
             "2" => {
@@ -371,40 +382,10 @@ fn claims_read_the_metrics_and_follow_their_rules() {
                 axes("paper-sim/proposed", "v_ripple_rms"),
                 axes("paper-sim/finite-time", "v_ripple_rms"),
             ),
-            "11a" | "11b" | "12a" | "12b" => {
-                let s = if id.ends_with('a') {
-                    "paper-exp"
-                } else {
-                    "paper-exp-relaxed"
-                };
-                let m = if id.starts_with("11") {
-                    "tv_per_s"
-                } else {
-                    "v_ripple_rms"
-                };
-                below(
-                    axes(&format!("{s}/proposed"), m),
-                    axes(&format!("{s}/proposed-unconstrained"), m),
-                )
-            }
+            "11a" | "11b" | "12a" | "12b" => exp_below("proposed-unconstrained", "11"),
             "13a" => num("paper-exp/finite-time", "violations") == 0.0,
             "13b" => num("paper-exp-relaxed/finite-time", "violations") == 0.0,
-            "14a" | "14b" | "15a" | "15b" => {
-                let s = if id.ends_with('a') {
-                    "paper-exp"
-                } else {
-                    "paper-exp-relaxed"
-                };
-                let m = if id.starts_with("14") {
-                    "tv_per_s"
-                } else {
-                    "v_ripple_rms"
-                };
-                below(
-                    axes(&format!("{s}/proposed"), m),
-                    axes(&format!("{s}/finite-time"), m),
-                )
-            }
+            "14a" | "14b" | "15a" | "15b" => exp_below("finite-time", "14"),
             other => panic!("unexpected claim {other}"),
         };
         assert_eq!(holds, expected, "claim {id}: {measured}");

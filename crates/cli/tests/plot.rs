@@ -4,34 +4,22 @@
 use std::fs;
 use std::path::Path;
 
-use helictl_testkit::helictl;
-
-fn png_size(path: &Path) -> (u32, u32) {
-    let decoder = png::Decoder::new(fs::File::open(path).unwrap());
-    let mut reader = decoder.read_info().unwrap();
-    let mut buf = vec![0; reader.output_buffer_size()];
-    let info = reader.next_frame(&mut buf).unwrap();
-    (info.width, info.height)
-}
+use helictl_testkit::read::{file_names, png_size};
+use helictl_testkit::{helictl, helictl_exits, helictl_quiet_ok, path_arg};
 
 /// Two one-second runs of paper-sim, in `dir/runs/<controller>/trace.csv`.
 fn two_runs(dir: &Path) -> [std::path::PathBuf; 2] {
     ["proposed", "pd"].map(|c| {
         let out = dir.join("runs").join(c);
-        helictl()
-            .args([
-                "-q",
-                "run",
-                "paper-sim",
-                "--set",
-                "sim.duration=1",
-                "--controller",
-                c,
-            ])
-            .arg("--out")
-            .arg(&out)
-            .assert()
-            .success();
+        let run = [
+            "run",
+            "paper-sim",
+            "--set",
+            "sim.duration=1",
+            "--controller",
+            c,
+        ];
+        helictl_quiet_ok(&run, &out);
         out.join("trace.csv")
     })
 }
@@ -56,14 +44,8 @@ fn overlays_two_traces_as_png_and_svg() {
 
     // Labels default to the folder names; the SVG carries them as text.
     let svg_path = dir.path().join("sub/fig.svg");
-    helictl()
-        .args(["-q", "plot"])
-        .arg(&a)
-        .arg(&b)
-        .args(["--layout", "exp4", "--out"])
-        .arg(&svg_path)
-        .assert()
-        .success();
+    let (a, b) = (path_arg(&a), path_arg(&b));
+    helictl_quiet_ok(&["plot", a, b, "--layout", "exp4"], &svg_path);
     let svg = fs::read_to_string(&svg_path).unwrap();
     assert!(svg.contains("<svg") && svg.contains("</svg>"));
     for label in [
@@ -78,16 +60,11 @@ fn overlays_two_traces_as_png_and_svg() {
 
     // Given labels replace them, in order.
     let svg_path = dir.path().join("labelled.svg");
-    helictl()
-        .args(["-q", "plot"])
-        .arg(&a)
-        .arg(&b)
-        .args([
-            "--layout", "compare2", "--label", "mine", "--label", "theirs", "--out",
-        ])
-        .arg(&svg_path)
-        .assert()
-        .success();
+    let labels = ["--label", "mine", "--label", "theirs"];
+    helictl_quiet_ok(
+        &[&["plot", a, b, "--layout", "compare2"], &labels[..]].concat(),
+        &svg_path,
+    );
     let svg = fs::read_to_string(&svg_path).unwrap();
     assert!(svg.contains("mine z11") && svg.contains("theirs V_f"));
     assert!(!svg.contains("proposed z11"));
@@ -99,35 +76,28 @@ fn csv_without_the_trace_columns_is_refused_and_nothing_is_written() {
     let bad = dir.path().join("bad.csv");
     fs::write(&bad, "t,theta,psi,z11\n0,0,0,0\n0.001,0,0,0\n").unwrap();
     let out_dir = dir.path().join("figs");
-    let out = helictl()
-        .arg("plot")
-        .arg(&bad)
-        .arg("--out")
-        .arg(out_dir.join("fig.png"))
-        .assert()
-        .code(2);
-    let stderr = String::from_utf8_lossy(&out.get_output().stderr).into_owned();
+    let fig = out_dir.join("fig.png");
+    let stderr = helictl_exits(2, ["plot", path_arg(&bad), "--out", path_arg(&fig)]);
     for col in ["theta_dot", "psi_dot", "theta_d", "z12", "qu1", "qu2"] {
         assert!(stderr.contains(col), "`{col}` not named in: {stderr}");
     }
     assert!(stderr.contains("bad.csv"), "{stderr}");
     assert!(!out_dir.exists(), "an output directory was created");
-    let names: Vec<_> = fs::read_dir(dir.path())
-        .unwrap()
-        .map(|e| e.unwrap().file_name())
-        .collect();
-    assert_eq!(names, ["bad.csv"]);
+    assert_eq!(file_names(dir.path()), ["bad.csv"]);
 
     // A good trace next to the bad one does not change that.
     let [good, _] = two_runs(dir.path());
-    helictl()
-        .arg("plot")
-        .arg(&good)
-        .arg(&bad)
-        .arg("--out")
-        .arg(out_dir.join("fig.svg"))
-        .assert()
-        .code(2);
+    let fig = out_dir.join("fig.svg");
+    helictl_exits(
+        2,
+        [
+            "plot",
+            path_arg(&good),
+            path_arg(&bad),
+            "--out",
+            path_arg(&fig),
+        ],
+    );
     assert!(!out_dir.exists());
 }
 
@@ -135,30 +105,25 @@ fn csv_without_the_trace_columns_is_refused_and_nothing_is_written() {
 fn bad_arguments_exit_2() {
     let dir = tempfile::tempdir().unwrap();
     let missing = dir.path().join("nope/trace.csv");
-    let out = helictl().arg("plot").arg(&missing).assert().code(2);
-    let stderr = String::from_utf8_lossy(&out.get_output().stderr).into_owned();
+    let stderr = helictl_exits(2, ["plot", path_arg(&missing)]);
     assert!(stderr.contains("cannot open"), "{stderr}");
     let [a, _] = two_runs(dir.path());
-    let out = helictl()
-        .arg("plot")
-        .arg(&a)
-        .arg("--out")
-        .arg(dir.path().join("fig.jpg"))
-        .assert()
-        .code(2);
-    let stderr = String::from_utf8_lossy(&out.get_output().stderr).into_owned();
+    let (jpg, png) = (dir.path().join("fig.jpg"), dir.path().join("fig.png"));
+    let stderr = helictl_exits(2, ["plot", path_arg(&a), "--out", path_arg(&jpg)]);
     assert!(
         stderr.contains(".png") && stderr.contains(".svg"),
         "{stderr}"
     );
-    assert!(!dir.path().join("fig.jpg").exists());
-    helictl()
-        .arg("plot")
-        .arg(&a)
-        .args(["--label", "x", "--label", "y"])
-        .arg("--out")
-        .arg(dir.path().join("fig.png"))
-        .assert()
-        .code(2);
-    assert!(!dir.path().join("fig.png").exists());
+    assert!(!jpg.exists());
+    let labels = ["--label", "x", "--label", "y"];
+    helictl_exits(
+        2,
+        [
+            &["plot", path_arg(&a)],
+            &labels[..],
+            &["--out", path_arg(&png)],
+        ]
+        .concat(),
+    );
+    assert!(!png.exists());
 }

@@ -2,10 +2,11 @@
 //! the rows of an uninterrupted one; SIGTERM finishes the runs in flight and exits 3 with a
 //! journal to resume from; a resumed shard refuses the journal of a different sweep file.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, Stdio};
 
 use helictl_testkit::helictl_process as helictl;
+use helictl_testkit::write_file;
 use std::time::{Duration, Instant};
 
 /// 1500 runs of 1 s: long enough as a whole to be stopped in the middle.
@@ -30,12 +31,6 @@ high = [0.2, 0.2]
 }
 
 const RUNS: usize = 1500;
-
-fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
-}
 
 fn sweep(file: &Path, out: &Path, extra: &[&str]) -> Command {
     let mut c = helictl();
@@ -85,7 +80,7 @@ fn uninterrupted(file: &Path, out: &Path) -> Vec<u8> {
 #[test]
 fn a_killed_sweep_resumed_gives_the_rows_of_an_uninterrupted_one() {
     let tmp = tempfile::tempdir().unwrap();
-    let file = write(tmp.path(), "s.toml", &sweep_file(5));
+    let file = write_file(tmp.path(), "s.toml", &sweep_file(5));
     let want = uninterrupted(&file, &tmp.path().join("all"));
     assert_eq!(want.iter().filter(|&&b| b == b'\n').count(), RUNS + 1);
 
@@ -122,7 +117,7 @@ fn a_killed_sweep_resumed_gives_the_rows_of_an_uninterrupted_one() {
 #[test]
 fn sigterm_finishes_the_runs_in_flight_and_exits_3() {
     let tmp = tempfile::tempdir().unwrap();
-    let file = write(tmp.path(), "s.toml", &sweep_file(6));
+    let file = write_file(tmp.path(), "s.toml", &sweep_file(6));
     let want = uninterrupted(&file, &tmp.path().join("all"));
     let out = tmp.path().join("term");
     let child = start_and_wait(&file, &out, "sweep.journal", &[], 30);
@@ -148,8 +143,8 @@ fn sigterm_finishes_the_runs_in_flight_and_exits_3() {
 #[test]
 fn a_resumed_shard_refuses_the_journal_of_a_different_sweep_file() {
     let tmp = tempfile::tempdir().unwrap();
-    let a = write(tmp.path(), "a.toml", &sweep_file(7));
-    let b = write(tmp.path(), "b.toml", &sweep_file(8));
+    let a = write_file(tmp.path(), "a.toml", &sweep_file(7));
+    let b = write_file(tmp.path(), "b.toml", &sweep_file(8));
     let out = tmp.path().join("shards");
     let shard = ["--shard-index", "1", "--shard-count", "3"];
     let mut child = start_and_wait(&a, &out, "sweep-shard-1-of-3.journal", &shard, 10);
@@ -197,7 +192,7 @@ fn a_resumed_shard_refuses_the_journal_of_a_different_sweep_file() {
 #[test]
 fn resume_refuses_a_journal_row_whose_cells_the_sweep_did_not_write() {
     let tmp = tempfile::tempdir().unwrap();
-    let file = write(tmp.path(), "a.toml", &sweep_file(7));
+    let file = write_file(tmp.path(), "a.toml", &sweep_file(7));
     let out = tmp.path().join("o");
     let mut child = start_and_wait(&file, &out, "sweep.journal", &[], 4);
     child.kill().unwrap();

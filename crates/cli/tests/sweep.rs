@@ -4,9 +4,10 @@
 //! as rows, bad input rejected before anything is written, and the Slurm script of
 //! docs/sweeps-on-a-cluster.md run with simulated array variables.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use helictl_testkit::helictl;
+use helictl_testkit::read::file_names;
+use helictl_testkit::{helictl, helictl_exits, path_arg, write_file};
 
 /// 7 runs of 0.5 s: one constrained controller in a funnel, 7 random starts and masses.
 const SMALL: &str = r#"
@@ -29,12 +30,6 @@ key = "true_plant.scale.m"
 dist = "scale"
 rel = 0.3
 "#;
-
-fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
-}
 
 /// The rows of a CSV file (header first).
 fn rows(path: &Path) -> Vec<Vec<String>> {
@@ -91,7 +86,7 @@ fn json(path: &Path) -> serde_json::Value {
 #[test]
 fn three_shards_merge_into_the_unsharded_sweep_row_for_row() {
     let tmp = tempfile::tempdir().unwrap();
-    let file = write(tmp.path(), "small.toml", SMALL);
+    let file = write_file(tmp.path(), "small.toml", SMALL);
     let all = tmp.path().join("all");
     sweep_ok(&["--jobs", "2", "-q"], &file, &all);
     let whole = rows(&all.join("sweep.csv"));
@@ -157,7 +152,7 @@ fn three_shards_merge_into_the_unsharded_sweep_row_for_row() {
 #[test]
 fn merge_refuses_shards_of_different_sweeps_and_missing_shards() {
     let tmp = tempfile::tempdir().unwrap();
-    let file = write(tmp.path(), "small.toml", SMALL);
+    let file = write_file(tmp.path(), "small.toml", SMALL);
     let out = tmp.path().join("res");
     for i in ["0", "1"] {
         sweep_ok(
@@ -174,7 +169,7 @@ fn merge_refuses_shards_of_different_sweeps_and_missing_shards() {
     assert!(!out.join("sweep.csv").exists());
 
     // Shard 2 of an edited sweep file (same runs, different bytes).
-    write(tmp.path(), "small.toml", &format!("{SMALL}# edited\n"));
+    write_file(tmp.path(), "small.toml", &format!("{SMALL}# edited\n"));
     sweep_ok(
         &["--shard-index", "2", "--shard-count", "3", "-q"],
         &file,
@@ -191,7 +186,7 @@ fn merge_refuses_shards_of_different_sweeps_and_missing_shards() {
 
     // A shard of a different split of the same sweep.
     let other = tmp.path().join("other");
-    write(tmp.path(), "small.toml", SMALL);
+    write_file(tmp.path(), "small.toml", SMALL);
     sweep_ok(
         &["--shard-index", "2", "--shard-count", "3", "-q"],
         &file,
@@ -248,7 +243,7 @@ fn merge_refuses_shards_of_different_sweeps_and_missing_shards() {
 #[test]
 fn a_run_alone_gives_the_same_row_and_the_printed_run_line_the_same_metrics() {
     let tmp = tempfile::tempdir().unwrap();
-    let file = write(tmp.path(), "small.toml", SMALL);
+    let file = write_file(tmp.path(), "small.toml", SMALL);
     let out = tmp.path().join("o");
     let stdout = sweep_ok(&[], &file, &out);
     let whole = rows(&out.join("sweep.csv"));
@@ -315,7 +310,7 @@ fn a_run_alone_gives_the_same_row_and_the_printed_run_line_the_same_metrics() {
 fn a_failing_run_is_a_row_with_its_error_and_the_sweep_exits_0() {
     let tmp = tempfile::tempdir().unwrap();
     // c = 0.02 and a start at ‖z1(0)‖ = 0.5·√2: infeasible for the constrained controller.
-    let file = write(
+    let file = write_file(
         tmp.path(),
         "bad-start.toml",
         r#"
@@ -370,7 +365,7 @@ fn bad_input_exits_2_before_anything_is_written() {
         (SMALL, &["--shard-index", "1"], "shard count"),
     ];
     for (k, (text, args, needle)) in cases.iter().enumerate() {
-        let file = write(tmp.path(), &format!("b{k}.toml"), text);
+        let file = write_file(tmp.path(), &format!("b{k}.toml"), text);
         let out = tmp.path().join(format!("o{k}"));
         let o = helictl()
             .arg("sweep")
@@ -393,7 +388,7 @@ fn bad_input_exits_2_before_anything_is_written() {
 #[test]
 fn keep_traces_writes_one_trace_per_run() {
     let tmp = tempfile::tempdir().unwrap();
-    let file = write(tmp.path(), "small.toml", SMALL);
+    let file = write_file(tmp.path(), "small.toml", SMALL);
     let out = tmp.path().join("o");
     sweep_ok(&["--keep-traces", "--jobs", "2", "-q"], &file, &out);
     for id in 0..7 {
@@ -401,17 +396,14 @@ fn keep_traces_writes_one_trace_per_run() {
         assert!(t.starts_with("t,theta,psi,"), "{id}");
         assert_eq!(t.lines().count(), 1 + 500);
     }
-    let names: Vec<String> = std::fs::read_dir(out.join("traces"))
-        .unwrap()
-        .map(|e| e.unwrap().file_name().into_string().unwrap())
-        .collect();
+    let names = file_names(&out.join("traces"));
     assert_eq!(names.len(), 7, "{names:?}");
 }
 
 #[test]
 fn the_slurm_script_shards_by_the_array_variables_and_merges() {
     let tmp = tempfile::tempdir().unwrap();
-    let file = write(tmp.path(), "small.toml", SMALL);
+    let file = write_file(tmp.path(), "small.toml", SMALL);
     let all = tmp.path().join("all");
     sweep_ok(&["-q"], &file, &all);
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/slurm-sweep.sh");
@@ -460,7 +452,7 @@ fn the_slurm_script_shards_by_the_array_variables_and_merges() {
 #[test]
 fn merge_refuses_each_corrupted_cell_naming_file_line_and_column() {
     let tmp = tempfile::tempdir().unwrap();
-    let file = write(tmp.path(), "small.toml", SMALL);
+    let file = write_file(tmp.path(), "small.toml", SMALL);
     let clean = tmp.path().join("clean");
     for i in ["0", "1"] {
         sweep_ok(
@@ -532,7 +524,7 @@ fn merge_refuses_each_corrupted_cell_naming_file_line_and_column() {
 #[test]
 fn merge_needs_the_sweep_file_the_shards_ran() {
     let tmp = tempfile::tempdir().unwrap();
-    let file = write(tmp.path(), "small.toml", SMALL);
+    let file = write_file(tmp.path(), "small.toml", SMALL);
     let shards = tmp.path().join("shards");
     for i in ["0", "1"] {
         sweep_ok(
@@ -551,15 +543,7 @@ fn merge_needs_the_sweep_file_the_shards_ran() {
         "{err}"
     );
     std::fs::write(&file, SMALL.replace("seed = 9", "seed = 10")).unwrap();
-    let edited = helictl()
-        .arg("merge")
-        .arg(&shards)
-        .arg("--sweep")
-        .arg(&file)
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&edited.stderr);
-    assert_eq!(edited.status.code(), Some(2), "{err}");
+    let err = helictl_exits(2, ["merge", path_arg(&shards), "--sweep", path_arg(&file)]);
     assert!(
         err.contains("is not the sweep file the shards ran"),
         "{err}"

@@ -9,7 +9,8 @@
 
 use std::path::Path;
 
-use helictl_testkit::helictl;
+use helictl_testkit::read::{assert_files, json};
+use helictl_testkit::{helictl, helictl_exits, path_arg};
 use serde_json::Value;
 
 /// Monte Carlo plants around paper-sim: mass ±20 %, pitch friction ±30 %.
@@ -41,7 +42,7 @@ fn tune(dir: &Path, out: &str, args: &[&str]) -> Value {
         .arg(&o)
         .assert()
         .success();
-    for f in [
+    let files = [
         "best.toml",
         "tune.csv",
         "tune.json",
@@ -49,10 +50,9 @@ fn tune(dir: &Path, out: &str, args: &[&str]) -> Value {
         "tune_convergence.svg",
         "tune_tradeoff.png",
         "tune_tradeoff.svg",
-    ] {
-        assert!(o.join(f).is_file(), "{f}");
-    }
-    serde_json::from_str(&std::fs::read_to_string(o.join("tune.json")).unwrap()).unwrap()
+    ];
+    assert_files(&o, &files);
+    json(&o.join("tune.json"))
 }
 
 const PD: [&str; 16] = [
@@ -148,6 +148,8 @@ fn a_tuned_constrained_controller_has_no_violation_on_any_held_out_draw() {
 #[test]
 fn bad_requests_are_rejected_before_anything_runs() {
     let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("o");
+    let o = path_arg(&out);
     let pd = "pd";
     for (controller, param, extra, want) in [
         (pd, "kq=1..2", &[][..], "has no field `kq`"),
@@ -163,16 +165,9 @@ fn bad_requests_are_rejected_before_anything_runs() {
     ] {
         let mut args = vec!["paper-sim", "--controller", controller, "--param", param];
         args.extend_from_slice(extra);
-        let o = helictl()
-            .arg("tune")
-            .args(&args)
-            .arg("--out")
-            .arg(tmp.path().join("o"))
-            .output()
-            .unwrap();
-        assert_eq!(o.status.code(), Some(2), "{args:?}");
-        let e = String::from_utf8_lossy(&o.stderr);
+        args.extend(["--out", o]);
+        let e = helictl_exits(2, [&["tune"], &args[..]].concat());
         assert!(e.contains(want), "{args:?}: {e}");
     }
-    assert!(!tmp.path().join("o").exists());
+    assert!(!out.exists());
 }

@@ -2,6 +2,7 @@
 //! reads removed ([`helictl_study::sweep::SCHEDULER_VARIABLES`]), so that a test run inside a
 //! Slurm, Kubernetes or AWS Batch array job does not shard its sweeps.
 
+use std::ffi::{OsStr, OsString};
 use std::path::{Path, PathBuf};
 
 use helictl_study::sweep::SCHEDULER_VARIABLES;
@@ -43,6 +44,45 @@ pub fn helictl_quiet_ok(args: &[&str], out: &Path) -> String {
         String::from_utf8_lossy(&o.stderr)
     );
     String::from_utf8(o.stdout).unwrap_or_else(|e| panic!("{args:?}: stdout: {e}"))
+}
+
+/// A path as a command argument (the tests' temporary paths are UTF-8).
+pub fn path_arg(path: &Path) -> &str {
+    path.to_str()
+        .unwrap_or_else(|| panic!("{} is not UTF-8", path.display()))
+}
+
+/// `helictl ARGS…`: its exit code (-1 if a signal ended it) and its stderr.
+pub fn helictl_code<I, S>(args: I) -> (i32, String)
+where
+    I: IntoIterator<Item = S>,
+    S: AsRef<OsStr>,
+{
+    code_and_stderr(helictl_process().args(args))
+}
+
+/// Runs `command` to its end: its exit code (-1 if a signal ended it) and its stderr.
+pub fn code_and_stderr(command: &mut std::process::Command) -> (i32, String) {
+    let o = command
+        .output()
+        .unwrap_or_else(|e| panic!("{command:?}: {e}"));
+    (
+        o.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+/// `helictl ARGS…`, which must exit with `code` (the failure names the arguments and shows
+/// stderr); returns its stderr.
+pub fn helictl_exits<I, S>(code: i32, args: I) -> String
+where
+    I: IntoIterator<Item = S>,
+    S: AsRef<OsStr>,
+{
+    let args: Vec<OsString> = args.into_iter().map(|a| a.as_ref().to_owned()).collect();
+    let (got, err) = helictl_code(&args);
+    assert_eq!(got, code, "{args:?}: {err}");
+    err
 }
 
 /// The arguments `run paper-sim --controller pd`, then `--set S` for each of `sets`.

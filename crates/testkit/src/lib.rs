@@ -4,15 +4,22 @@
 //! file: the one builder of `helictl` commands ([`cmd`]), readers of the files runs write
 //! ([`read`]), the built-in controllers ([`controllers`]), a counting allocator for the
 //! tests that prove a step allocates nothing ([`alloc`]), traces built sample by sample
-//! ([`trace`]), and the invariants the fuzz targets and the stable corpus replay check
+//! ([`trace`]), files written for a command to read ([`files`]), the identification tests' true plant
+//! ([`identify`]), and the invariants the fuzz targets and the stable corpus replay check
 //! ([`fuzz`]). Dev-only: no library depends on it.
 #![warn(missing_docs)]
 
 pub mod alloc;
 pub mod cmd;
 pub mod controllers;
+pub mod files;
 pub mod fuzz;
+pub mod identify;
 pub mod read;
 pub mod trace;
 
-pub use cmd::{helictl, helictl_process, helictl_quiet_ok, pd_run};
+pub use cmd::{
+    code_and_stderr, helictl, helictl_code, helictl_exits, helictl_process, helictl_quiet_ok,
+    path_arg, pd_run,
+};
+pub use files::write_file;

@@ -7,8 +7,6 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use serde_json::Value;
-
 /// A virtual rig on a free loopback port, killed when dropped.
 pub struct Serve {
     pub child: Child,
@@ -86,16 +84,7 @@ pub fn wait_for(child: &mut Child, what: &str) -> Option<i32> {
 
 /// `helictl fly ARGS… -q`: exit code and stderr.
 pub fn fly(args: &[&str]) -> (i32, String) {
-    let out = helictl_testkit::helictl_process()
-        .arg("fly")
-        .args(args)
-        .arg("-q")
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    helictl_testkit::helictl_code([&["fly"], args, &["-q"]].concat())
 }
 
 /// The command `helictl fly ARGS… -q --out OUT`, stdout discarded, for a test to add to and
@@ -161,25 +150,8 @@ pub fn wait_rows(out: &Path, rows: usize) {
     }
 }
 
-/// A JSON file.
-pub fn json(p: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
-}
-
-/// Rows of a CSV as (header, rows of floats); every row must have every field.
-pub fn csv(p: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
-    let text = std::fs::read_to_string(p).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
-    let rows = lines
-        .map(|l| {
-            let r: Vec<f64> = l.split(',').map(|c| c.parse::<f64>().unwrap()).collect();
-            assert_eq!(r.len(), header.len(), "incomplete row {l:?}");
-            r
-        })
-        .collect();
-    (header, rows)
-}
+#[allow(unused_imports)] // not every test file reads both
+pub use helictl_testkit::read::{csv_numbers as csv, json};
 
 /// The index of column `name`.
 pub fn col(h: &[String], name: &str) -> usize {
