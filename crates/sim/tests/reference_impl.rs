@@ -224,33 +224,35 @@ fn report(name: &str, w: &Worst) {
     eprintln!("{name}: {w:?}");
 }
 
-#[test]
-fn paper_sim_matches_the_reference_step_by_step() {
-    let s = load("paper-sim");
-    for e in &s.controllers {
-        let w = compare_run(&s, e);
-        report(&format!("paper-sim/{}", e.name), &w);
-    }
-}
-
-#[test]
-fn paper_ic_matches_the_reference_step_by_step() {
-    let s = load("paper-ic");
+/// Every run of the preset `name` (each of its cases, each controller) step by step against
+/// the reference.
+fn every_run_matches_the_reference(name: &str) {
+    let s = load(name);
     for (case, sc) in s.expand_cases().unwrap() {
+        let run = match case {
+            Some(case) => format!("{name}/{case}"),
+            None => name.to_string(),
+        };
         for e in &sc.controllers {
             let w = compare_run(&sc, e);
-            report(&format!("paper-ic/{case:?}/{}", e.name), &w);
+            report(&format!("{run}/{}", e.name), &w);
         }
     }
 }
 
 #[test]
+fn paper_sim_matches_the_reference_step_by_step() {
+    every_run_matches_the_reference("paper-sim");
+}
+
+#[test]
+fn paper_ic_matches_the_reference_step_by_step() {
+    every_run_matches_the_reference("paper-ic");
+}
+
+#[test]
 fn paper_exp_matches_the_reference_step_by_step() {
-    let s = load("paper-exp");
-    for e in &s.controllers {
-        let w = compare_run(&s, e);
-        report(&format!("paper-exp/{}", e.name), &w);
-    }
+    every_run_matches_the_reference("paper-exp");
 }
 
 // ---------------------------------------------------------------------------------------

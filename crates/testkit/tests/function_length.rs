@@ -106,54 +106,66 @@ impl<'ast> Visit<'ast> for Scanner<'_> {
     }
 
     fn visit_item_fn(&mut self, f: &'ast syn::ItemFn) {
-        if is_test(&f.attrs) {
-            return;
-        }
-        self.check(&f.sig.ident, &f.sig, &f.block);
-        // Nested functions are reported on their own, without the enclosing owner.
-        let owner = std::mem::take(&mut self.owner);
-        syn::visit::visit_item_fn(self, f);
-        self.owner = owner;
+        self.function(&f.attrs, &f.sig, Some(&f.block), |s| {
+            syn::visit::visit_item_fn(s, f)
+        });
     }
 
     fn visit_item_impl(&mut self, i: &'ast syn::ItemImpl) {
-        if is_test(&i.attrs) {
-            return;
-        }
-        self.owner.push(type_name(&i.self_ty));
-        syn::visit::visit_item_impl(self, i);
-        self.owner.pop();
+        self.owned(&i.attrs, type_name(&i.self_ty), |s| {
+            syn::visit::visit_item_impl(s, i)
+        });
     }
 
     fn visit_impl_item_fn(&mut self, f: &'ast syn::ImplItemFn) {
-        if is_test(&f.attrs) {
-            return;
-        }
-        self.check(&f.sig.ident, &f.sig, &f.block);
-        let owner = std::mem::take(&mut self.owner);
-        syn::visit::visit_impl_item_fn(self, f);
-        self.owner = owner;
+        self.function(&f.attrs, &f.sig, Some(&f.block), |s| {
+            syn::visit::visit_impl_item_fn(s, f)
+        });
     }
 
     fn visit_item_trait(&mut self, t: &'ast syn::ItemTrait) {
-        if is_test(&t.attrs) {
-            return;
-        }
-        self.owner.push(t.ident.to_string());
-        syn::visit::visit_item_trait(self, t);
-        self.owner.pop();
+        self.owned(&t.attrs, t.ident.to_string(), |s| {
+            syn::visit::visit_item_trait(s, t)
+        });
     }
 
     fn visit_trait_item_fn(&mut self, f: &'ast syn::TraitItemFn) {
-        if is_test(&f.attrs) {
+        self.function(&f.attrs, &f.sig, f.default.as_ref(), |s| {
+            syn::visit::visit_trait_item_fn(s, f)
+        });
+    }
+}
+
+impl Scanner<'_> {
+    /// A function that is not a test: checked if it has a body, then visited by `visit`
+    /// without the enclosing owner (nested functions are reported on their own).
+    fn function(
+        &mut self,
+        attrs: &[syn::Attribute],
+        sig: &syn::Signature,
+        block: Option<&syn::Block>,
+        visit: impl FnOnce(&mut Self),
+    ) {
+        if is_test(attrs) {
             return;
         }
-        if let Some(block) = &f.default {
-            self.check(&f.sig.ident, &f.sig, block);
+        if let Some(block) = block {
+            self.check(&sig.ident, sig, block);
         }
         let owner = std::mem::take(&mut self.owner);
-        syn::visit::visit_trait_item_fn(self, f);
+        visit(self);
         self.owner = owner;
+    }
+
+    /// An impl or trait that is not a test: visited by `visit` with `owner` the owner of its
+    /// functions.
+    fn owned(&mut self, attrs: &[syn::Attribute], owner: String, visit: impl FnOnce(&mut Self)) {
+        if is_test(attrs) {
+            return;
+        }
+        self.owner.push(owner);
+        visit(self);
+        self.owner.pop();
     }
 }
 

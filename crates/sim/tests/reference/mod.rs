@@ -246,6 +246,14 @@ fn v2(v: &helictl_core::Vec2) -> V2 {
     V2::new(v[0], v[1])
 }
 
+/// The rates q2 of the state `y` = (q1, q2), its tracking error z1 = q1 − q_d and that
+/// error's rate ż1 = q2 − q̇_d.
+fn errors(y: &[f64; 4], r: &RefSample) -> (V2, V2, V2) {
+    let q1 = V2::new(y[0], y[1]);
+    let q2 = V2::new(y[2], y[3]);
+    (q2, q1 - v2(&r.qd), q2 - v2(&r.qd_dot))
+}
+
 /// A derivative by finite differences with a bound on its error.
 #[derive(Debug, Clone, Copy)]
 pub struct Fd {
@@ -461,10 +469,7 @@ impl Proposed {
     /// piece) is taken as 0 and reported as `None`.
     pub fn step(&mut self, t: f64, y: &[f64; 4], r: &RefSample) -> RefStep {
         let p = self.p.clone();
-        let q1 = V2::new(y[0], y[1]);
-        let q2 = V2::new(y[2], y[3]);
-        let z1 = q1 - v2(&r.qd);
-        let z1_dot = q2 - v2(&r.qd_dot);
+        let (q2, z1, z1_dot) = errors(y, r);
         let c = c_of(&self.constraint, t);
         let (alpha_terms, _) = self.alpha_terms(&z1, c, &v2(&r.qd_dot));
         let alpha: V2 = alpha_terms.iter().map(|(_, v)| v).sum();
@@ -582,10 +587,7 @@ impl FiniteTime {
 
     pub fn step(&mut self, _t: f64, y: &[f64; 4], r: &RefSample) -> RefStep {
         let p = self.p.clone();
-        let q1 = V2::new(y[0], y[1]);
-        let q2 = V2::new(y[2], y[3]);
-        let z1 = q1 - v2(&r.qd);
-        let z1_dot = q2 - v2(&r.qd_dot);
+        let (q2, z1, z1_dot) = errors(y, r);
         let qd_dot = v2(&r.qd_dot);
         let qd_ddot = v2(&r.qd_ddot);
         let alpha = self.alpha(&z1, &qd_dot);

@@ -9,16 +9,7 @@ use helictl_control::sensor::{Encoder, SensorConfig};
 
 /// True-plant scale factors of the synthetic records: every estimated parameter off its
 /// nominal value by 5–10 %.
-pub(crate) const SCALE: [(&str, Real); 8] = [
-    ("J_f", 1.08),
-    ("D_f", 0.9),
-    ("K_pp", 1.05),
-    ("K_py", 0.9),
-    ("J_d", 0.93),
-    ("D_d", 1.1),
-    ("K_yp", 1.1),
-    ("K_yy", 0.95),
-];
+pub(crate) const SCALE: [(&str, Real); 8] = helictl_testkit::identify::TRUE_PLANT_SCALE;
 
 /// A record of `identify-excitation` with `extra` overrides and dither seed `seed`, its
 /// angles quantized by the scenario's encoder; returns it, the scenario and the true plant.
@@ -53,6 +44,32 @@ pub(crate) fn synthetic(
     (rec, s, truth)
 }
 
+/// Estimate `i` (`e`) of seed `seed` within 2 % of the truth `t` for a pitch parameter (the
+/// first four), within 5 % for a yaw one.
+fn assert_within_tolerance(seed: u64, i: usize, e: &ParamEstimate, t: Real) {
+    let rel = (e.value - t).abs() / t.abs();
+    let tol = if i < 4 { 0.02 } else { 0.05 };
+    assert!(
+        rel < tol,
+        "seed {seed} {}: {} vs {t} ({rel})",
+        e.name,
+        e.value
+    );
+}
+
+/// The synthetic 20 s record of `seed` identified with `cfg`, its scenario known, which must
+/// take the refinement `want`: the record, the identification and the true plant.
+fn identified_as(
+    seed: u64,
+    cfg: &IdentifyConfig,
+    want: Refinement,
+) -> (Record, Identification, PlantParams) {
+    let (rec, s, truth) = synthetic(seed, 20.0, &[]);
+    let id = identify_with(&rec, cfg, Some(&s)).unwrap();
+    assert_eq!(id.refinement, want, "seed {seed}: {}", id.refinement_note);
+    (rec, id, truth)
+}
+
 /// `e` is within three standard errors of the true value `t` (record seed `seed`).
 fn assert_within_3_sigma(seed: u64, e: &ParamEstimate, t: Real) {
     assert!(
@@ -80,7 +97,6 @@ fn recovers_the_quanser_parameters_within_tolerance_and_3_sigma() {
         for (i, e) in id.estimates.iter().enumerate() {
             let t = get(&truth, i);
             let rel = (e.value - t).abs() / t.abs();
-            let tol = if i < 4 { 0.02 } else { 0.05 };
             eprintln!(
                 "seed {seed} {}: {:.6} true {:.6} rel err {:.2e} se {:.2e} ({:.2} sigma)",
                 e.name,
@@ -90,12 +106,7 @@ fn recovers_the_quanser_parameters_within_tolerance_and_3_sigma() {
                 e.std_error,
                 (e.value - t).abs() / e.std_error
             );
-            assert!(
-                rel < tol,
-                "seed {seed} {}: {} vs {t} ({rel})",
-                e.name,
-                e.value
-            );
+            assert_within_tolerance(seed, i, e, t);
             assert_within_3_sigma(seed, e, t);
         }
         eprintln!(
@@ -136,14 +147,7 @@ fn the_closed_loop_refinement_is_used_when_asked_for_and_recovers_within_toleran
     let mut cfg = IdentifyConfig::new(PlantPreset::Quanser);
     cfg.closed_loop = true;
     for seed in [1, 2, 3] {
-        let (rec, s, truth) = synthetic(seed, 20.0, &[]);
-        let id = identify_with(&rec, &cfg, Some(&s)).unwrap();
-        assert_eq!(
-            id.refinement,
-            Refinement::ClosedLoop,
-            "{}",
-            id.refinement_note
-        );
+        let (rec, id, truth) = identified_as(seed, &cfg, Refinement::ClosedLoop);
         assert!(
             id.refinement_note.contains("pd-gravity"),
             "{}",
@@ -165,8 +169,7 @@ fn the_closed_loop_refinement_is_used_when_asked_for_and_recovers_within_toleran
                 e.name,
                 (e.value - t).abs() / e.std_error
             );
-            let tol = if i < 4 { 0.02 } else { 0.05 };
-            assert!(rel < tol, "seed {seed} {}: {} vs {t}", e.name, e.value);
+            assert_within_tolerance(seed, i, e, t);
         }
     }
 }
@@ -285,19 +288,11 @@ fn the_bias_corrected_segments_recover_within_tolerance_and_3_sigma_without_the_
     let (mut mean, mut se2, mut mean_before) = (0.0, 0.0, 0.0);
     let seeds = [1, 2, 3, 4];
     for seed in seeds {
-        let (rec, s, truth) = synthetic(seed, 20.0, &[]);
-        let id = identify_with(&rec, &cfg, Some(&s)).unwrap();
-        assert_eq!(
-            id.refinement,
-            Refinement::OpenLoopSegmentsBiasCorrected,
-            "{}",
-            id.refinement_note
-        );
+        let (_, id, truth) = identified_as(seed, &cfg, Refinement::OpenLoopSegmentsBiasCorrected);
         assert_eq!(id.bias_replicates, 4);
         assert!(id.identifiability.yaw_identifiable);
         for (i, e) in id.estimates.iter().enumerate() {
             let t = get(&truth, i);
-            let rel = (e.value - t).abs() / t.abs();
             eprintln!(
                 "seed {seed} {}: corrected {:+.2e} ({:.2} sigma), segments {:+.2e}",
                 e.name,
@@ -306,8 +301,7 @@ fn the_bias_corrected_segments_recover_within_tolerance_and_3_sigma_without_the_
                 (e.open_loop_segments - t) / t
             );
             assert!((e.open_loop_segments - e.bias_correction - e.value).abs() < 1e-15);
-            let tol = if i < 4 { 0.02 } else { 0.05 };
-            assert!(rel < tol, "seed {seed} {}: {} vs {t}", e.name, e.value);
+            assert_within_tolerance(seed, i, e, t);
             assert_within_3_sigma(seed, e, t);
         }
         let e = &id.estimates[0];
