@@ -10,14 +10,14 @@ use helictl_testkit::{
 
 #[test]
 fn a_duration_shorter_than_a_sample_is_refused_naming_sim_duration() {
-    let (code, err) = helictl_code(&["check", "paper-sim", "--set", "sim.duration=1e-300"]);
+    let (code, err) = helictl_code(["check", "paper-sim", "--set", "sim.duration=1e-300"]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("sim.duration"), "{err}");
 }
 
 #[test]
 fn a_huge_initial_angle_is_refused_naming_initial_q1() {
-    let (code, err) = helictl_code(&["check", "paper-sim", "--set", "initial.q1=[1e308, 0.0]"]);
+    let (code, err) = helictl_code(["check", "paper-sim", "--set", "initial.q1=[1e308, 0.0]"]);
     assert_eq!(code, 2, "{err}");
     assert!(
         err.contains("initial.q1") && err.contains("out of range"),
@@ -38,7 +38,7 @@ fn an_open_loop_schedule_over_64_steps_says_the_limit() {
             steps.join(", ")
         ),
     );
-    let (code, err) = helictl_code(&["check", p.to_str().unwrap()]);
+    let (code, err) = helictl_code(["check", p.to_str().unwrap()]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("65 steps") && err.contains("64"), "{err}");
 }
@@ -54,7 +54,7 @@ fn a_uniform_draw_whose_width_overflows_is_refused() {
          [[random]]\nkey = \"initial.q1\"\ndist = \"uniform\"\nlow = [-1e308, 0.0]\nhigh = [1e308, 0.0]\n",
     );
     let out = dir.path().join("out");
-    let (code, err) = helictl_code(&[
+    let (code, err) = helictl_code([
         "sweep",
         p.to_str().unwrap(),
         "-q",

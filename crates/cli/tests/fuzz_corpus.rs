@@ -29,8 +29,11 @@ fn replay(target: &str, min: usize, check: fn(&[u8])) {
     }
 }
 
+/// A fuzz target's name, the fewest corpus files it must have and its invariant.
+type Target = (&'static str, usize, fn(&[u8]));
+
 /// Every fuzz target with its invariant and the fewest corpus files it must have.
-const TARGETS: [(&str, usize, fn(&[u8])); 6] = [
+const TARGETS: [Target; 6] = [
     ("scenario", 6, invariants::scenario),
     ("sweep", 2, invariants::sweep),
     ("set_override", 3, invariants::set_override),

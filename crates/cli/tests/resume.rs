@@ -80,7 +80,7 @@ fn uninterrupted(file: &Path, out: &Path) -> Vec<u8> {
 #[test]
 fn a_killed_sweep_resumed_gives_the_rows_of_an_uninterrupted_one() {
     let tmp = tempfile::tempdir().unwrap();
-    let file = write_file(tmp.path(), "s.toml", &sweep_file(5));
+    let file = write_file(tmp.path(), "s.toml", sweep_file(5));
     let want = uninterrupted(&file, &tmp.path().join("all"));
     assert_eq!(want.iter().filter(|&&b| b == b'\n').count(), RUNS + 1);
 
@@ -117,7 +117,7 @@ fn a_killed_sweep_resumed_gives_the_rows_of_an_uninterrupted_one() {
 #[test]
 fn sigterm_finishes_the_runs_in_flight_and_exits_3() {
     let tmp = tempfile::tempdir().unwrap();
-    let file = write_file(tmp.path(), "s.toml", &sweep_file(6));
+    let file = write_file(tmp.path(), "s.toml", sweep_file(6));
     let want = uninterrupted(&file, &tmp.path().join("all"));
     let out = tmp.path().join("term");
     let child = start_and_wait(&file, &out, "sweep.journal", &[], 30);
@@ -143,8 +143,8 @@ fn sigterm_finishes_the_runs_in_flight_and_exits_3() {
 #[test]
 fn a_resumed_shard_refuses_the_journal_of_a_different_sweep_file() {
     let tmp = tempfile::tempdir().unwrap();
-    let a = write_file(tmp.path(), "a.toml", &sweep_file(7));
-    let b = write_file(tmp.path(), "b.toml", &sweep_file(8));
+    let a = write_file(tmp.path(), "a.toml", sweep_file(7));
+    let b = write_file(tmp.path(), "b.toml", sweep_file(8));
     let out = tmp.path().join("shards");
     let shard = ["--shard-index", "1", "--shard-count", "3"];
     let mut child = start_and_wait(&a, &out, "sweep-shard-1-of-3.journal", &shard, 10);
@@ -192,7 +192,7 @@ fn a_resumed_shard_refuses_the_journal_of_a_different_sweep_file() {
 #[test]
 fn resume_refuses_a_journal_row_whose_cells_the_sweep_did_not_write() {
     let tmp = tempfile::tempdir().unwrap();
-    let file = write_file(tmp.path(), "a.toml", &sweep_file(7));
+    let file = write_file(tmp.path(), "a.toml", sweep_file(7));
     let out = tmp.path().join("o");
     let mut child = start_and_wait(&file, &out, "sweep.journal", &[], 4);
     child.kill().unwrap();

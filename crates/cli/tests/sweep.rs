@@ -169,7 +169,7 @@ fn merge_refuses_shards_of_different_sweeps_and_missing_shards() {
     assert!(!out.join("sweep.csv").exists());
 
     // Shard 2 of an edited sweep file (same runs, different bytes).
-    write_file(tmp.path(), "small.toml", &format!("{SMALL}# edited\n"));
+    write_file(tmp.path(), "small.toml", format!("{SMALL}# edited\n"));
     sweep_ok(
         &["--shard-index", "2", "--shard-count", "3", "-q"],
         &file,
