@@ -255,14 +255,11 @@ fn a_key_readable_by_others_is_refused_and_so_is_an_open_address_without_one() {
         ],
     ] {
         let err = helictl_testkit::helictl_exits(2, &args);
-        assert!(
-            err.contains("too open") && err.contains("chmod 600"),
-            "{err}"
-        );
+        helictl_testkit::assert_names_all(&err, &["too open", "chmod 600"]);
     }
     let err =
         helictl_testkit::helictl_exits(2, ["rig", "serve", "paper-sim", "--listen", "0.0.0.0:0"]);
-    assert!(err.contains("--key") && err.contains("--insecure"), "{err}");
+    helictl_testkit::assert_names_all(&err, &["--key", "--insecure"]);
     // keygen never overwrites.
     helictl_testkit::helictl_exits(2, ["rig", "keygen", key.to_str().unwrap()]);
 }

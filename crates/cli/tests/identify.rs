@@ -10,7 +10,7 @@
 use std::path::{Path, PathBuf};
 
 use helictl_testkit::read::{assert_files, json};
-use helictl_testkit::{helictl, helictl_exits, path_arg};
+use helictl_testkit::{assert_names_all, helictl, helictl_exits, path_arg};
 use serde_json::Value;
 
 /// True-plant scale factors: every estimated parameter 5–10 % off the Quanser values.
@@ -237,10 +237,7 @@ fn bad_records_fail_with_a_clear_error() {
     let missing = d.join("missing.csv");
     std::fs::write(&missing, "t,theta,psi,qu1\n0,0,0,0\n").unwrap();
     let e = helictl_exits(2, ["identify", path_arg(&missing)]);
-    assert!(
-        e.contains("no column `qu2`") && e.contains("--columns"),
-        "{e}"
-    );
+    assert_names_all(&e, &["no column `qu2`", "--columns"]);
     // and --columns names it
     std::fs::write(&missing, "t,theta,psi,qu1,Vd\n0,0,0,0,0\n").unwrap();
     let o = helictl()

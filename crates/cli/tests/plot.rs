@@ -5,7 +5,7 @@ use std::fs;
 use std::path::Path;
 
 use helictl_testkit::read::{file_names, png_size};
-use helictl_testkit::{helictl, helictl_exits, helictl_quiet_ok, path_arg};
+use helictl_testkit::{assert_names_all, helictl, helictl_exits, helictl_quiet_ok, path_arg};
 
 /// Two one-second runs of paper-sim, in `dir/runs/<controller>/trace.csv`.
 fn two_runs(dir: &Path) -> [std::path::PathBuf; 2] {
@@ -78,10 +78,9 @@ fn csv_without_the_trace_columns_is_refused_and_nothing_is_written() {
     let out_dir = dir.path().join("figs");
     let fig = out_dir.join("fig.png");
     let stderr = helictl_exits(2, ["plot", path_arg(&bad), "--out", path_arg(&fig)]);
-    for col in ["theta_dot", "psi_dot", "theta_d", "z12", "qu1", "qu2"] {
-        assert!(stderr.contains(col), "`{col}` not named in: {stderr}");
-    }
-    assert!(stderr.contains("bad.csv"), "{stderr}");
+    let columns = ["theta_dot", "psi_dot", "theta_d", "z12", "qu1", "qu2"];
+    assert_names_all(&stderr, &columns);
+    assert_names_all(&stderr, &["bad.csv"]);
     assert!(!out_dir.exists(), "an output directory was created");
     assert_eq!(file_names(dir.path()), ["bad.csv"]);
 
@@ -110,10 +109,7 @@ fn bad_arguments_exit_2() {
     let [a, _] = two_runs(dir.path());
     let (jpg, png) = (dir.path().join("fig.jpg"), dir.path().join("fig.png"));
     let stderr = helictl_exits(2, ["plot", path_arg(&a), "--out", path_arg(&jpg)]);
-    assert!(
-        stderr.contains(".png") && stderr.contains(".svg"),
-        "{stderr}"
-    );
+    assert_names_all(&stderr, &[".png", ".svg"]);
     assert!(!jpg.exists());
     let labels = ["--label", "x", "--label", "y"];
     helictl_exits(

@@ -85,6 +85,14 @@ where
     err
 }
 
+/// `text` (a command's stderr) names every one of `words`; the failure shows the first
+/// word missing and the whole text.
+pub fn assert_names_all(text: &str, words: &[&str]) {
+    if let Some(w) = words.iter().find(|w| !text.contains(**w)) {
+        panic!("`{w}` not named in: {text}");
+    }
+}
+
 /// The arguments `run paper-sim --controller pd`, then `--set S` for each of `sets`.
 pub fn pd_run<'a>(sets: &[&'a str]) -> Vec<&'a str> {
     let mut args = vec!["run", "paper-sim", "--controller", "pd"];

@@ -19,7 +19,7 @@ pub mod read;
 pub mod trace;
 
 pub use cmd::{
-    code_and_stderr, helictl, helictl_code, helictl_exits, helictl_process, helictl_quiet_ok,
-    path_arg, pd_run,
+    assert_names_all, code_and_stderr, helictl, helictl_code, helictl_exits, helictl_process,
+    helictl_quiet_ok, path_arg, pd_run,
 };
 pub use files::write_file;
