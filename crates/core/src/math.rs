@@ -64,6 +64,24 @@ pub(crate) fn exp(x0: Real) -> Real {
     if x0 < UNDERFLOW { 0.0 } else { v }
 }
 
+/// Below this magnitude a double can have a fractional part (2^52).
+const INTEGRAL: Real = 4_503_599_627_370_496.0;
+
+/// `libm::round(x)` (nearest integer, ties away from 0), bitwise, inlined: libm's own
+/// `trunc(x + copysign(½ − ¼ε, x))` with the truncation done by a conversion to `i64`,
+/// exact below 2^52; larger magnitudes, ±∞ and NaN are returned as they are, as libm does.
+/// The RBF basis picks its nearest node with it on every evaluation.
+#[inline(always)]
+pub(crate) fn round(x: Real) -> Real {
+    if x.abs() < INTEGRAL {
+        let t = x + (0.5 - 0.25 * Real::EPSILON).copysign(x);
+        // `as` truncates toward 0; the sign puts back libm's −0 for t in (−1, 0)
+        ((t as i64) as Real).copysign(t)
+    } else {
+        x
+    }
+}
+
 /// The proof that the processor has AVX2: [`Avx2::detect`], which asks the processor (once,
 /// then cached by std), is the only way to make one, so code that holds an `Avx2` may run
 /// AVX2 instructions. Loops over the RBF nodes run in their AVX2 build with it: LLVM
@@ -206,13 +224,19 @@ fn geometric_gaussians_generic(out: &mut [Real], j0: usize, k: Real, rho: Real, 
     }
 }
 
+/// The first power of each of four lanes, `[s, s·r, s·r², (s·r²)·r]`, and their stride r⁴.
+#[inline(always)]
+fn lane_powers(s: Real, r: Real) -> ([Real; 4], Real) {
+    let r2 = r * r;
+    let r4 = r2 * r2;
+    ([s, s * r, s * r2, (s * r2) * r], r4)
+}
+
 /// `dst[i] = (s·r^i)·w[i]`, the powers in four lanes with stride r⁴ (a dependency chain a
 /// quarter of the length).
 #[inline(always)]
 fn scaled_powers(dst: &mut [Real], s: Real, r: Real, w: &[Real]) {
-    let r2 = r * r;
-    let r4 = r2 * r2;
-    let mut p = [s, s * r, s * r2, (s * r2) * r];
+    let (mut p, r4) = lane_powers(s, r);
     let mut d = dst.chunks_exact_mut(4);
     let mut wc = w.chunks_exact(4);
     for (d, wv) in (&mut d).zip(&mut wc) {
@@ -230,9 +254,7 @@ fn scaled_powers(dst: &mut [Real], s: Real, r: Real, w: &[Real]) {
 /// operations in the same order (`dst` and `w` of one length).
 #[inline(always)]
 fn scaled_powers_reversed(dst: &mut [Real], s: Real, r: Real, w: &[Real]) {
-    let r2 = r * r;
-    let r4 = r2 * r2;
-    let mut p = [s, s * r, s * r2, (s * r2) * r];
+    let (mut p, r4) = lane_powers(s, r);
     let mut d = dst.rchunks_exact_mut(4);
     let mut wc = w.chunks_exact(4);
     for (d, wv) in (&mut d).zip(&mut wc) {
@@ -364,6 +386,50 @@ mod tests {
             assert_eq!(exp(x).to_bits(), libm::exp(x).to_bits(), "exp({x:e})");
         }
         assert!(exp(Real::NAN).is_nan());
+    }
+
+    #[test]
+    fn round_is_bitwise_libm() {
+        let check = |x: Real| {
+            let (got, want) = (round(x), libm::round(x));
+            assert!(
+                got.to_bits() == want.to_bits() || (x.is_nan() && got.is_nan()),
+                "round({x:e}) = {got:e}, libm {want:e}"
+            );
+        };
+        for i in -4000..=4000 {
+            let x = i as Real * 0.125; // every half-integer, and quarters between
+            for off in -2i64..=2 {
+                check(Real::from_bits((x.to_bits() as i64 + off) as u64));
+            }
+        }
+        let mut s: u64 = 0x1234_5678_9abc_def1;
+        for _ in 0..200_000 {
+            s = s
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            check(Real::from_bits(s)); // every exponent, NaN and ±∞ among them
+            check((s >> 11) as Real / (1u64 << 53) as Real * 200.0 - 100.0);
+        }
+        for x in [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            0.49999999999999994,
+            -0.49999999999999994,
+            INTEGRAL,
+            -INTEGRAL,
+            INTEGRAL - 0.5,
+            -(INTEGRAL - 0.5),
+            INTEGRAL / 2.0 + 0.5,
+            1e300,
+            Real::INFINITY,
+            Real::NEG_INFINITY,
+            Real::NAN,
+        ] {
+            check(x);
+        }
     }
 
     #[test]

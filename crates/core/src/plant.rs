@@ -381,8 +381,26 @@ impl PlantParams {
     /// [`g_vec`](Self::g_vec) and [`h_inv`](Self::h_inv)).
     #[inline]
     pub fn g_vec_and_h_inv(&self, x: &State) -> (Vec2, Option<Mat2>) {
-        let (s, c) = crate::math::sincos(x.q1[0]);
-        (self.g_vec_sc(x, s, c), self.h_mat_cos(c).try_inverse())
+        self.inverse_model().g_vec_and_h_inv(x)
+    }
+
+    /// The state-independent part of [`g_vec_and_h_inv`](Self::g_vec_and_h_inv), computed
+    /// once: what a controller keeps to invert the nominal model at every step.
+    #[inline]
+    pub fn inverse_model(&self) -> InverseModel {
+        let ml2 = self.m * self.l * self.l;
+        let jp = self.pitch_inertia();
+        InverseModel {
+            neg_mgl: -self.m * self.g * self.l,
+            d_f: self.d_f,
+            ml2,
+            two_ml2: 2.0 * ml2,
+            neg_d_d: -self.d_d,
+            j_d: self.j_d,
+            jp,
+            h_pitch: [self.k_pp / jp, self.k_py / jp],
+            k_yaw: [self.k_yp, self.k_yy],
+        }
     }
 
     /// Angular accelerations `q̇2 = G(q) + H(q) u` (Eq. 4 with ΔG = ΔH = 0).
@@ -474,6 +492,57 @@ impl HeldAccel {
         let pitch = self.neg_mgl * c - self.d_f * td - ml2 * pd * pd * s * c + self.torque[0];
         let yaw = self.neg_d_d * pd + self.two_ml2 * pd * td * s * c + self.torque[1];
         Vec2::new(pitch * self.inv_jp, yaw * inv_jy)
+    }
+}
+
+/// G(q) of Eq. 6 and H(θ)⁻¹ of Eq. 7 for a controller that inverts the nominal model
+/// ([`PlantParams::inverse_model`]): the products of parameters, the pitch inertia and H's
+/// first row (which does not depend on θ) are computed once, the rest with the same
+/// operations in the same order as [`PlantParams::g_vec`] and [`PlantParams::h_inv`], so
+/// that [`InverseModel::g_vec_and_h_inv`] is bitwise theirs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InverseModel {
+    /// `−m g l`.
+    neg_mgl: Real,
+    /// `D_f`.
+    d_f: Real,
+    /// `m l²`.
+    ml2: Real,
+    /// `2 m l²`.
+    two_ml2: Real,
+    /// `−D_d`.
+    neg_d_d: Real,
+    /// `J_d`.
+    j_d: Real,
+    /// The pitch inertia `J_f + m l²`.
+    jp: Real,
+    /// H's first row `[K_pp, K_py] / (J_f + m l²)` (Eq. 7).
+    h_pitch: [Real; 2],
+    /// `[K_yp, K_yy]`, H's second row times the yaw inertia.
+    k_yaw: [Real; 2],
+}
+
+impl InverseModel {
+    /// `G(q)` (Eq. 6) and `H(θ)⁻¹` (Eq. 7, `None` only for a singular thrust matrix), one
+    /// sine and cosine of θ for both: bitwise [`PlantParams::g_vec`] and
+    /// [`PlantParams::h_inv`].
+    #[inline]
+    pub fn g_vec_and_h_inv(&self, x: &State) -> (Vec2, Option<Mat2>) {
+        let (s, c) = crate::math::sincos(x.q1[0]);
+        let (td, pd) = (x.q2[0], x.q2[1]);
+        let ml2 = self.ml2;
+        let jy = self.j_d + ml2 * c * c;
+        let g = Vec2::new(
+            (self.neg_mgl * c - self.d_f * td - ml2 * pd * pd * s * c) / self.jp,
+            (self.neg_d_d * pd + self.two_ml2 * pd * td * s * c) / jy,
+        );
+        let h = Mat2::new(
+            self.h_pitch[0],
+            self.h_pitch[1],
+            self.k_yaw[0] / jy,
+            self.k_yaw[1] / jy,
+        );
+        (g, h.try_inverse())
     }
 }
 

@@ -242,8 +242,8 @@ impl RbfNetwork {
             let spread: Real = z.iter().map(|&zk| (zk - m) * (zk - m)).sum();
             if let Some(g) = &self.geometric {
                 let last = (self.nodes - 1) as Real;
-                // libm: `f64::round` is not in `core` (the crate builds without std).
-                let j0 = libm::round((m - self.diagonal[0]) * g.inv_step).clamp(0.0, last);
+                // `f64::round` is not in `core` (the crate builds without std): libm's, inlined.
+                let j0 = crate::math::round((m - self.diagonal[0]) * g.inv_step).clamp(0.0, last);
                 // `clamp` keeps a NaN; it fails the range test below and takes the direct form.
                 let r = m - self.diagonal[j0 as usize];
                 let log_rho = r * g.rate;

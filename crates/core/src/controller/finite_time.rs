@@ -16,7 +16,7 @@ use super::{Controller, ControllerContext, Diagnostics, gap, nn_input};
 use crate::constraint::Constraint;
 use crate::dual::Dual;
 use crate::error::{ParamError, non_negative, positive};
-use crate::plant::{PlantParams, State};
+use crate::plant::{InverseModel, State};
 use crate::rbf::{CenterSpec, RbfNetwork};
 use crate::reference::RefSample;
 use crate::{Real, Vec2};
@@ -119,7 +119,8 @@ impl Sig {
 #[derive(Debug, Clone)]
 pub struct FiniteTime {
     p: FiniteTimeParams,
-    plant: PlantParams,
+    /// The nominal model G, H⁻¹ of Eq. 6–7, its constant part computed once.
+    model: InverseModel,
     constraint: Constraint,
     ts: Real,
     net: RbfNetwork,
@@ -137,7 +138,7 @@ impl FiniteTime {
         ctx.validate()?;
         Ok(FiniteTime {
             p: p.clone(),
-            plant: ctx.plant,
+            model: ctx.plant.inverse_model(),
             constraint: ctx.constraint,
             ts: ctx.sample_period,
             net: RbfNetwork::new(p.nodes, &p.centers, p.width_sq)?,
@@ -178,21 +179,16 @@ impl Controller for FiniteTime {
 
         self.phi.eval(&self.net, &nn_input(y, r));
         let nn = self.theta_hat.output(&self.phi);
-        let (g, h_inv) = self.plant.g_vec_and_h_inv(y);
+        let (g, h_inv) = self.model.g_vec_and_h_inv(y);
         let bracket = -g - z1 - nn + alpha_dot - z2 * 0.5 - sig2 * p.k2;
         let u = match h_inv {
             Some(hi) => hi * bracket,
             None => Vec2::zeros(),
         };
         // Θ̂̇ = Γ(Φ z2ᵀ − σ_Θ Θ̂), one explicit step of Ts, after u, which does not need it.
-        let mut norm_sq =
+        let norm_sq =
             self.theta_hat
                 .update::<false>(&self.phi, z2, self.ts * p.gamma_theta, p.sigma_theta);
-        if !norm_sq.is_finite() {
-            // an overflowing step restarts the weights from 0 (see the proposed controller)
-            self.theta_hat = Weights::zero();
-            norm_sq = 0.0;
-        }
 
         self.diag.theta_hat_norm = libm::sqrt(norm_sq);
         self.diag.v1 = 0.5 * z1.norm_squared();
@@ -217,6 +213,7 @@ impl Controller for FiniteTime {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::plant::PlantParams;
     use crate::reference::Reference;
 
     #[test]

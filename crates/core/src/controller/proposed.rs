@@ -6,7 +6,7 @@ use super::{Controller, ControllerContext, Diagnostics, gap, nn_input};
 use crate::constraint::Constraint;
 use crate::dual::{Dual, DualVec2, dot_self};
 use crate::error::{ParamError, non_negative, positive};
-use crate::plant::{PlantParams, State};
+use crate::plant::{InverseModel, State};
 use crate::rbf::{CenterSpec, RbfNetwork};
 use crate::reference::RefSample;
 use crate::{Real, Vec2};
@@ -111,7 +111,8 @@ impl ProposedParams {
 #[derive(Debug, Clone)]
 pub struct Proposed {
     p: ProposedParams,
-    plant: PlantParams,
+    /// The nominal model G, H⁻¹ of Eq. 6–7, its constant part computed once.
+    model: InverseModel,
     constraint: Constraint,
     ts: Real,
     constrained: bool,
@@ -156,7 +157,7 @@ impl Proposed {
         let net = RbfNetwork::new(p.nodes, &p.centers, p.width_sq)?;
         Ok(Proposed {
             p: p.clone(),
-            plant: ctx.plant,
+            model: ctx.plant.inverse_model(),
             constraint: ctx.constraint,
             ts: ctx.sample_period,
             constrained,
@@ -263,7 +264,7 @@ impl Controller for Proposed {
         );
         let barrier = if self.constrained { 0.5 / vc.g } else { 0.5 };
         // Eq. 37 with SPEC's corrected last term −k22·¼(z2ᵀz2)z2.
-        let (g, h_inv) = self.plant.g_vec_and_h_inv(y);
+        let (g, h_inv) = self.model.g_vec_and_h_inv(y);
         let bracket = -g - z2 * barrier - nn + alpha_dot
             - th * self.delta_hat
             - z2 * 0.5
@@ -275,15 +276,9 @@ impl Controller for Proposed {
         };
 
         // Eq. 38 and 39, one explicit step of Ts each, after u, which does not need them.
-        let mut norm_sq =
+        let norm_sq =
             self.theta_hat
                 .update::<true>(&self.phi, z2, self.ts * p.gamma_theta, p.sigma_theta);
-        if !norm_sq.is_finite() {
-            // The step overflowed (a state or gain far out of scale): the weights restart
-            // from 0 rather than carry ∞ or NaN into every later command.
-            self.theta_hat = Weights::zero();
-            norm_sq = 0.0;
-        }
         let dh = self.delta_hat;
         let next = dh + self.ts * p.phi_delta * (z2.dot(&th) - dh * dh * dh - p.sigma_delta * dh);
         // likewise δ̂ holds its value through a step that would make it non-finite
@@ -318,6 +313,7 @@ impl Controller for Proposed {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::plant::PlantParams;
     use crate::reference::Reference;
 
     fn ctx(constraint: Constraint) -> ControllerContext {

@@ -96,8 +96,9 @@ impl Weights {
         output_kernel::<Lanes>((), wa, wb, phi)
     }
 
-    /// One explicit step of `Θ̂ ← Θ̂ + kg (Φ z2ᵀ − [Θ̂Θ̂ᵀΘ̂] − σ Θ̂)`, the bracketed cubic term
-    /// only if `CUBIC`; returns ‖Θ̂‖² (Frobenius) of the new weights.
+    /// One explicit step of `Θ̂ ← Θ̂ + kg (Φ z2ᵀ − [Θ̂Θ̂ᵀΘ̂] − σ Θ̂)` (Eq. 38; the finite-time
+    /// law without the bracketed cubic term, `CUBIC = false`); returns ‖Θ̂‖² (Frobenius) of
+    /// the new weights. A step that overflows restarts the weights from Θ̂ = 0 (and returns 0).
     #[inline]
     pub(crate) fn update<const CUBIC: bool>(
         &mut self,
@@ -123,7 +124,15 @@ impl Weights {
         #[cfg(not(all(feature = "std", target_arch = "x86_64")))]
         let [aa, ab, bb] = update_kernel::<Lanes, CUBIC>((), wa, wb, phi, &law);
         self.gram = [[aa, ab], [ab, bb]];
-        aa + bb
+        let norm_sq = aa + bb;
+        if norm_sq.is_finite() {
+            norm_sq
+        } else {
+            // The step overflowed (a state or gain far out of scale): the weights restart
+            // from 0 rather than carry ∞ or NaN into every later command.
+            *self = Weights::zero();
+            0.0
+        }
     }
 }
 
