@@ -7,7 +7,6 @@ use helictl_control::path::{ControlPath, Unchanged};
 use helictl_core::Vec2;
 use helictl_core::plant::State;
 use helictl_core::reference::RefSample;
-use helictl_plugin::boundary::reference_array;
 use helictl_scenario::Scenario;
 
 use crate::boundary::{put, read, read_opt, write, write_opt};
@@ -174,7 +173,7 @@ pub unsafe extern "C" fn helictl_controller_reference(
         let r = controller.path.reference.sample(t);
         // SAFETY: non-NULL, room for 8 doubles.
         unsafe {
-            write(reference, &reference_array(&r));
+            write(reference, &r.to_array());
             write(reference.add(6), &[r.qd_dddot[0], r.qd_dddot[1]]);
         }
         Ok(())

@@ -23,6 +23,22 @@ pub struct RefSample {
     pub qd_dddot: Vec2,
 }
 
+impl RefSample {
+    /// `[q_d(2), q̇_d(2), q̈_d(2)]`: the six numbers a controller's step receives across a
+    /// foreign boundary (a C plugin's `step` in `include/helictl_plugin.h`, the C API's
+    /// reference output, a Python controller's `ref`).
+    pub fn to_array(&self) -> [Real; 6] {
+        [
+            self.qd[0],
+            self.qd[1],
+            self.qd_dot[0],
+            self.qd_dot[1],
+            self.qd_ddot[0],
+            self.qd_ddot[1],
+        ]
+    }
+}
+
 /// One term `a sin(ω t + φ)` per axis of a multisine.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]

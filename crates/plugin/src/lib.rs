@@ -331,7 +331,7 @@ impl Controller for PluginController {
     /// gives a non-finite one. A non-zero return is recorded as the [`fault`](Self::fault).
     fn step(&mut self, t: Real, y: &State, r: &RefSample) -> Vec2 {
         let y = y.to_array();
-        let r = boundary::reference_array(r);
+        let r = r.to_array();
         let mut u = [Real::NAN; 2];
         // SAFETY: a live instance, 4, 6 and 2 doubles, as the header says.
         let status = unsafe {

@@ -24,7 +24,6 @@ use helictl_core::controller::{Controller, ControllerContext};
 use helictl_core::plant::State;
 use helictl_core::reference::RefSample;
 use helictl_core::{Real, Vec2};
-use helictl_plugin::boundary::reference_array;
 use helictl_scenario::{ControllerEntry, FactoryResult};
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
@@ -127,7 +126,7 @@ impl PyCallback {
             }
         };
         let y = PyArray1::from_slice(py, &y.to_array());
-        let r = PyArray1::from_slice(py, &reference_array(r));
+        let r = PyArray1::from_slice(py, &r.to_array());
         let out = call.call1((t, y, r))?;
         match command(&out) {
             Ok(u) => Ok(u),
