@@ -94,7 +94,15 @@ def main(received_path, flight):
     counts = {t: len(v) for t, v in per_topic.items()}
     n = counts["/helictl/state"]
     assert n >= 10, f"too few messages: {counts}"
-    assert len(set(counts.values())) == 1, counts
+    # The client subscribes channel by channel (one message each), so a row sent between two
+    # subscriptions reaches only the channels subscribed by then. From the first row every
+    # channel has, each row reaches every channel, to the end.
+    first = max(ks[0] for ks in per_topic.values())
+    common = [k for k in per_topic["/helictl/state"] if k >= first]
+    for t, ks in per_topic.items():
+        early = [k for k in ks if k < first]
+        assert len(early) <= 20, f"{t}: {len(early)} rows before every channel was subscribed"
+        assert ks[len(early):] == common, f"{t}: rows differ from /helictl/state after row {first}"
     # one row in `every` of the trace (by row, not by time: a missed period leaves no row)
     for t, ks in per_topic.items():
         steps = {b - a for a, b in zip(ks, ks[1:])}
@@ -136,6 +144,9 @@ def main_rig(received_path, log):
             continue
         key = (str(int(msg["session"])), str(int(msg["sample"])))
         row = rows[key]
+        if checked == 0:
+            # rows sent while the client was still subscribing reached only some channels
+            pending = [p for p in pending if p[0]["timestamp"] == m["timestamp"]]
         for pm, pmsg in pending:
             assert int(pm["timestamp"]) == round(float(row["t"]) * 1e9), (pm, row)
             assert same(number(pmsg["t"]), float(row["t"])), (pmsg, row)
