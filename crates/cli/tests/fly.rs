@@ -464,11 +464,16 @@ fn reordered_datagrams_are_dropped_as_stale_and_never_applied() {
     assert!(code == 0 || code == 3, "{err}");
     let s = json(&out.join("summary.json"));
     let rig = json(&rig_log.join("rig-summary.json"));
-    let fly_stale = s["network"]["stale"].as_u64().unwrap();
+    // A measurement older than the newest taken is dropped here as `reordered` (it was
+    // counted lost when the newer one came, and is not any more) or, if it was not, as
+    // `stale`; a command older than the newest applied is `stale` at the rig. (`stale` alone
+    // here was 0 in one flight of six: its reordered measurements were all `reordered`.)
+    let net = &s["network"];
+    let fly_dropped = net["reordered"].as_u64().unwrap() + net["stale"].as_u64().unwrap();
     let rig_stale = rig["stale"].as_u64().unwrap();
     assert!(
-        fly_stale > 0 && rig_stale > 0,
-        "stale: {fly_stale} here, {rig_stale} at the rig"
+        fly_dropped > 0 && rig_stale > 0,
+        "dropped as out of order: {fly_dropped} here, {rig_stale} at the rig"
     );
     // The rig applied commands in strictly increasing sequence order only.
     let (h, cmds) = csv(&rig_log.join("commands.csv"));

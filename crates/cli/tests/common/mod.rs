@@ -5,18 +5,29 @@
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
+use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
-/// A virtual rig on a free loopback port, killed when dropped.
+/// One served rig (and so one real-time flight against it) at a time in a test binary: the
+/// tests of a binary run on parallel threads, and several 1 kHz loops with their rigs on two
+/// cores make one another miss periods, a load the tests would then measure as their own
+/// (a flight flew 1941 of its 3000 periods beside five others).
+static ONE_RIG: Mutex<()> = Mutex::new(());
+
+/// A virtual rig on a free loopback port, killed when dropped; while it lives no other test
+/// of the binary starts one ([`ONE_RIG`]).
 pub struct Serve {
     pub child: Child,
     pub addr: String,
+    _turn: MutexGuard<'static, ()>,
 }
 
 impl Serve {
     /// `helictl rig serve SCENARIO --listen 127.0.0.1:0 --out OUT EXTRA…`; waits for the
     /// address it prints.
     pub fn start(scenario: &str, out: &Path, extra: &[&str]) -> Serve {
+        // a test that failed while holding it leaves it poisoned, and the rest still run
+        let turn = ONE_RIG.lock().unwrap_or_else(|e| e.into_inner());
         let mut child = helictl_testkit::helictl_process()
             .args([
                 "rig",
@@ -42,7 +53,11 @@ impl Serve {
             .strip_prefix("listening on ")
             .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
             .to_string();
-        Serve { child, addr }
+        Serve {
+            child,
+            addr,
+            _turn: turn,
+        }
     }
     /// `udp://ADDR`.
     pub fn rig(&self) -> String {
