@@ -321,52 +321,22 @@ impl PlantParams {
     /// Yaw inertia `J_d + m l² cos²θ` (kg·m²).
     #[inline]
     pub fn yaw_inertia(&self, theta: Real) -> Real {
-        self.yaw_inertia_cos(libm::cos(theta))
-    }
-
-    /// `J_d + m l² c²` for `c = cos θ`.
-    #[inline]
-    fn yaw_inertia_cos(&self, c: Real) -> Real {
-        self.j_d + self.m * self.l * self.l * c * c
+        self.inverse_model().yaw_inertia(libm::cos(theta))
     }
 
     /// The drift `G(q)` of Eq. 6 (with `cos θ` as in Eq. 1).
     #[inline]
     pub fn g_vec(&self, x: &State) -> Vec2 {
         let (s, c) = crate::math::sincos(x.q1[0]);
-        self.g_vec_sc(x, s, c)
-    }
-
-    /// G of Eq. 6 from `s = sin θ`, `c = cos θ`: every function of the model evaluates the
-    /// trigonometry once and shares it.
-    #[inline]
-    fn g_vec_sc(&self, x: &State, s: Real, c: Real) -> Vec2 {
-        let (td, pd) = (x.q2[0], x.q2[1]);
-        let ml2 = self.m * self.l * self.l;
-        Vec2::new(
-            (-self.m * self.g * self.l * c - self.d_f * td - ml2 * pd * pd * s * c)
-                / self.pitch_inertia(),
-            (-self.d_d * pd + 2.0 * ml2 * pd * td * s * c) / (self.j_d + ml2 * c * c),
-        )
+        let model = self.inverse_model();
+        model.g_with(x, s, c, model.yaw_inertia(c))
     }
 
     /// The input gain `H(q)` of Eq. 7 (depends on θ only).
     #[inline]
     pub fn h_mat(&self, theta: Real) -> Mat2 {
-        self.h_mat_cos(libm::cos(theta))
-    }
-
-    /// H of Eq. 7 from `c = cos θ`.
-    #[inline]
-    fn h_mat_cos(&self, c: Real) -> Mat2 {
-        let jp = self.pitch_inertia();
-        let jy = self.yaw_inertia_cos(c);
-        Mat2::new(
-            self.k_pp / jp,
-            self.k_py / jp,
-            self.k_yp / jy,
-            self.k_yy / jy,
-        )
+        let model = self.inverse_model();
+        model.h_with(model.yaw_inertia(libm::cos(theta)))
     }
 
     /// `H(θ)⁻¹`, in closed form. `None` only if the thrust matrix is singular (rejected by
@@ -497,9 +467,9 @@ impl HeldAccel {
 
 /// G(q) of Eq. 6 and H(θ)⁻¹ of Eq. 7 for a controller that inverts the nominal model
 /// ([`PlantParams::inverse_model`]): the products of parameters, the pitch inertia and H's
-/// first row (which does not depend on θ) are computed once, the rest with the same
-/// operations in the same order as [`PlantParams::g_vec`] and [`PlantParams::h_inv`], so
-/// that [`InverseModel::g_vec_and_h_inv`] is bitwise theirs.
+/// first row (which does not depend on θ) are computed once. [`PlantParams::g_vec`],
+/// [`PlantParams::h_mat`] and [`PlantParams::yaw_inertia`] are this model's formulas, so
+/// [`InverseModel::g_vec_and_h_inv`] is bitwise theirs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct InverseModel {
     /// `−m g l`.
@@ -529,20 +499,36 @@ impl InverseModel {
     #[inline]
     pub fn g_vec_and_h_inv(&self, x: &State) -> (Vec2, Option<Mat2>) {
         let (s, c) = crate::math::sincos(x.q1[0]);
+        let jy = self.yaw_inertia(c);
+        (self.g_with(x, s, c, jy), self.h_with(jy).try_inverse())
+    }
+
+    /// The yaw inertia `J_d + m l² c²` for `c = cos θ`.
+    #[inline]
+    fn yaw_inertia(&self, c: Real) -> Real {
+        self.j_d + self.ml2 * c * c
+    }
+
+    /// G of Eq. 6 from `s = sin θ`, `c = cos θ` and the yaw inertia `jy` at that θ.
+    #[inline]
+    fn g_with(&self, x: &State, s: Real, c: Real, jy: Real) -> Vec2 {
         let (td, pd) = (x.q2[0], x.q2[1]);
         let ml2 = self.ml2;
-        let jy = self.j_d + ml2 * c * c;
-        let g = Vec2::new(
+        Vec2::new(
             (self.neg_mgl * c - self.d_f * td - ml2 * pd * pd * s * c) / self.jp,
             (self.neg_d_d * pd + self.two_ml2 * pd * td * s * c) / jy,
-        );
-        let h = Mat2::new(
+        )
+    }
+
+    /// H of Eq. 7 from the yaw inertia `jy` at θ.
+    #[inline]
+    fn h_with(&self, jy: Real) -> Mat2 {
+        Mat2::new(
             self.h_pitch[0],
             self.h_pitch[1],
             self.k_yaw[0] / jy,
             self.k_yaw[1] / jy,
-        );
-        (g, h.try_inverse())
+        )
     }
 }
 
