@@ -119,9 +119,7 @@ pub fn resolve_picks(
         s.controllers = keep;
     }
     s.validate()?;
-    s.no_cases_left(|name, cases| {
-        format!("scenario `{name}` has cases; choose one with case= ({cases})")
-    })?;
+    s.no_cases_left()?;
     Ok(s)
 }
 

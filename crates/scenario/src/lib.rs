@@ -248,28 +248,25 @@ impl Scenario {
             self.select_controller(c)?;
         }
         self.validate()?;
-        self.no_cases_left(|name, cases| {
-            format!(
-                "scenario `{name}` has cases ({cases}); choose one (`--case` on the command line, \
-                 `case=` in Python) or apply one case's overrides"
-            )
-        })?;
+        self.no_cases_left()?;
         self.controllers.truncate(1);
         Ok(self)
     }
 
-    /// Ok when no `[[case]]` is left to choose; else an error naming the field `case`, of
-    /// the `reason` made from the scenario's name and its cases' names (comma-separated).
-    pub fn no_cases_left(
-        &self,
-        reason: impl FnOnce(&str, &str) -> String,
-    ) -> Result<(), ScenarioError> {
+    /// Ok when no `[[case]]` is left to choose; else the one error every driver gives for
+    /// it (CLI, C, Python): the field `case`, the scenario's name and its cases.
+    pub fn no_cases_left(&self) -> Result<(), ScenarioError> {
         if self.cases.is_empty() {
             return Ok(());
         }
         Err(ScenarioError::BadOverride {
             arg: "case".into(),
-            reason: reason(&self.name, &self.case_list()),
+            reason: format!(
+                "scenario `{}` has cases ({}); choose one (`--case` on the command line, \
+                 `case=` in Python) or apply one case's overrides",
+                self.name,
+                self.case_list()
+            ),
         })
     }
 
