@@ -97,6 +97,18 @@ fn delay_and_jitter_without_loss_lose_nothing() {
     assert_eq!(n["lost"], 0, "{n}");
     assert_eq!(n["loss_rate"], 0.0, "{n}");
     assert!(n["reordered"].as_u64().unwrap() > 0, "{n}");
+    // the rig applied the flight's commands: it armed though the arming 0 V may be
+    // overtaken (it was, and the whole flight's commands were refused as unarmed)
+    let rig = json(&rig_log.join("rig-summary.json"));
+    let (applied, sent) = (
+        rig["commands_applied"].as_u64().unwrap(),
+        n["sent"].as_u64().unwrap(),
+    );
+    assert!(
+        applied * 10 > sent * 8,
+        "{applied} of {sent} commands applied: {rig}"
+    );
+    assert_eq!(rig["unarmed"], 0, "{rig}");
 }
 
 #[test]

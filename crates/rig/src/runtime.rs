@@ -653,7 +653,9 @@ impl<'a> Loop<'a> {
                 self.out.ramp = StopRamp::None;
             }
         }
-        if s.periods - 1 > u64::from(self.cfg.safety.max_lost) {
+        // the first row's gap is the arming's (a rig confirms it within one read timeout)
+        let first_row = self.sample0 == Some(s.r.sample);
+        if !first_row && s.periods - 1 > u64::from(self.cfg.safety.max_lost) {
             self.stop(StopCause::RigLost, s.t);
         }
         if s.r.sample - self.sample0.unwrap_or(s.r.sample) >= self.n_samples {

@@ -313,8 +313,9 @@ impl Server {
         self.sock.local_addr()
     }
 
-    /// Serves until `stop` is set or the configured number of sessions has ended; the
-    /// outputs are at 0 V and the logs flushed when it returns.
+    /// Serves until `stop` is set or the configured number of sessions has ended (and the
+    /// measurements delayed by the emulated network have gone out); the outputs are at 0 V
+    /// and the logs flushed when it returns.
     pub fn serve(&mut self, stop: &AtomicBool) -> Result<ServeSummary, ServeError> {
         crate::clock::precise_timers();
         let result = self.serve_loop(stop);
@@ -334,6 +335,7 @@ impl Server {
             }
             if let Some(n) = self.cfg.sessions
                 && self.ended >= n
+                && self.outbox.is_empty()
             {
                 return Ok(());
             }
@@ -996,7 +998,7 @@ impl Server {
             self.session = None;
             self.ended += 1;
             self.inbox.clear();
-            self.outbox.clear();
+            // Measurements already on the (emulated) wire still arrive, as on a network.
         }
         if let Some(l) = &mut self.logs {
             let _ = l.samples.flush();
@@ -1050,6 +1052,26 @@ mod tests {
         }
     }
 
+    /// The hello of a controller flying `s` at 1 kHz.
+    fn hello(s: &Scenario, nonce: u64) -> Datagram {
+        Datagram {
+            header: Header {
+                session: 0,
+                seq: 1,
+                answers: 0,
+                send_time_ns: 0,
+            },
+            body: Body::Hello(Hello {
+                sample_period_ns: 1_000_000,
+                encoding: Encoding::Float,
+                quantizer: s.quantizer,
+                v_max: s.v_max(),
+                counts_per_rev: s.sensor.counts_per_rev,
+                nonce,
+            }),
+        }
+    }
+
     /// Once a controller holds the rig, a datagram from another address is dropped even
     /// when its tag verifies with the session's own key; a tag made with any other key and
     /// a replayed sequence number are dropped too; only the controller's valid commands move
@@ -1074,23 +1096,8 @@ mod tests {
             .unwrap();
         let (a, b) = (ctrl.local_addr().unwrap(), "127.0.0.1:9".parse().unwrap());
         let nonce = 0x1234_5678_9abc_def0;
-        let hello = Datagram {
-            header: Header {
-                session: 0,
-                seq: 1,
-                answers: 0,
-                send_time_ns: 0,
-            },
-            body: Body::Hello(Hello {
-                sample_period_ns: 1_000_000,
-                encoding: Encoding::Float,
-                quantizer: s.quantizer,
-                v_max: s.v_max(),
-                counts_per_rev: s.sensor.counts_per_rev,
-                nonce,
-            }),
-        };
-        srv.handle(&signed(&hello, &key, &[]), a, now_ns()).unwrap();
+        srv.handle(&signed(&hello(&s, nonce), &key, &[]), a, now_ns())
+            .unwrap();
         let mut buf = [0u8; 2048];
         let (n, _) = ctrl.recv_from(&mut buf).unwrap();
         assert!(protocol::verify(&buf[..n], &key, &nonce.to_le_bytes()));
@@ -1130,6 +1137,57 @@ mod tests {
         srv.handle(&raw[..n], a, now_ns()).unwrap();
         assert_eq!(srv.summary.bad_tag, 2);
         assert_eq!(srv.plant.v, [0.5, 0.5]);
+    }
+
+    /// A measurement the rig sent before the bye came, still delayed by the emulated
+    /// network when the session ends, reaches the controller, as on a network (the rig
+    /// dropped it with the session, and a flight then counted it lost).
+    #[test]
+    fn measurements_on_the_emulated_wire_arrive_after_the_session_ends() {
+        let s = Scenario::load("paper-sim", &[]).unwrap();
+        let delayed = FaultConfig {
+            delay_ns: 30_000_000,
+            ..FaultConfig::default()
+        };
+        let cfg = ServeConfig {
+            listen: "127.0.0.1:0".parse().unwrap(),
+            watchdog_ns: 50_000_000,
+            faults_in: FaultConfig::default(),
+            faults_out: delayed,
+            seed: 1,
+            out: None,
+            sessions: Some(1),
+            key: None,
+        };
+        let mut srv = Server::bind(&s, cfg).unwrap();
+        let ctrl = UdpSocket::bind("127.0.0.1:0").unwrap();
+        ctrl.set_read_timeout(Some(std::time::Duration::from_secs(2)))
+            .unwrap();
+        let a = ctrl.local_addr().unwrap();
+        let encode = |d: &Datagram| {
+            let mut buf = [0u8; MAX_LEN];
+            let n = protocol::encode(d, &mut buf);
+            buf[..n].to_vec()
+        };
+        srv.handle(&encode(&hello(&s, 1)), a, now_ns()).unwrap();
+        let mut buf = [0u8; 2048];
+        let (n, _) = ctrl.recv_from(&mut buf).unwrap();
+        let id = protocol::decode(&buf[..n]).unwrap().header.session;
+        srv.handle(&encode(&command(id, 2, [0.0; 2])), a, now_ns())
+            .unwrap();
+        srv.sample(now_ns()).unwrap();
+        let mut bye = command(id, 3, [0.0; 2]);
+        bye.body = Body::Bye;
+        srv.handle(&encode(&bye), a, now_ns()).unwrap();
+        assert!(srv.session.is_none());
+        let summary = srv.serve(&AtomicBool::new(false)).unwrap();
+        assert_eq!(summary.measurements_sent, 1);
+        let (n, _) = ctrl.recv_from(&mut buf).unwrap();
+        let d = protocol::decode(&buf[..n]).unwrap();
+        assert!(
+            matches!(d.body, Body::Measurement(m) if m.sample == 0),
+            "{d:?}"
+        );
     }
 
     #[test]

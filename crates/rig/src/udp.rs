@@ -46,6 +46,8 @@ pub struct UdpRig {
     rtt: Histogram<u64>,
     last_rtt: u32,
     timeout_ns: u64,
+    /// The last command written (the arming command is sent again until the rig arms).
+    last_command: Option<Command>,
     buf: [u8; MAX_LEN],
     /// The shared key, if datagrams are signed.
     key: Option<Key>,
@@ -84,6 +86,7 @@ impl UdpRig {
             rtt: latency_histogram(),
             last_rtt: 0,
             timeout_ns: (timeout.max(1e-3) * 1e9) as u64,
+            last_command: None,
             buf: [0; MAX_LEN],
             key,
             session_key: None,
@@ -193,9 +196,6 @@ impl UdpRig {
         }
         if let Some((seq, sample)) = self.last_rx {
             if m.sample < sample && self.arrived_late(sample, m.sample) {
-                // counted lost when the newer sample came; it was only late
-                self.stats.counts.lost -= 1;
-                self.stats.counts.reordered += 1;
                 return None;
             }
             if d.header.seq <= seq || m.sample <= sample {
@@ -231,14 +231,65 @@ impl UdpRig {
     }
 
     /// Whether sample `k`, older than the newest sample `newest`, was still missing (and
-    /// now is not): a measurement out of order, not a lost one and not a replay.
+    /// now is not): a measurement out of order, not a lost one and not a replay. It was
+    /// counted lost when the newer sample came; it is counted reordered instead.
     fn arrived_late(&mut self, newest: u64, k: u64) -> bool {
         let i = newest - 1 - k;
         if i >= 64 || self.missing & (1 << i) == 0 {
             return false;
         }
         self.missing &= !(1 << i);
+        self.stats.counts.lost -= 1;
+        self.stats.counts.reordered += 1;
         true
+    }
+
+    /// The newest measurement accepted (and when it came) once at least one has come, or
+    /// `None` if none came by `until` (ns of the monotonic clock); the older ones waiting
+    /// with it were late (superseded).
+    fn newest_until(
+        &mut self,
+        until: u64,
+    ) -> Result<Option<(protocol::Measurement, u64)>, RigError> {
+        let mut got = None;
+        loop {
+            while let Some(d) = self.try_recv()? {
+                if let Some(m) = self.accept(&d) {
+                    if got.is_some() {
+                        self.stats.counts.superseded += 1;
+                    }
+                    got = Some((m, now_ns()));
+                }
+            }
+            let now = now_ns();
+            if got.is_some() || now >= until {
+                return Ok(got);
+            }
+            wait_readable(&self.sock, until - now);
+        }
+    }
+
+    /// After the byes: waits, at most one read timeout, for the measurements still missing
+    /// behind the newest one, so that a measurement only delayed past the flight's end is
+    /// counted reordered, not lost. Newer measurements are not taken (the flight is over);
+    /// a flight with no hole does not wait.
+    fn settle(&mut self) {
+        let until = now_ns() + self.timeout_ns;
+        while self.missing != 0 {
+            while let Ok(Some(d)) = self.try_recv() {
+                if let (Body::Measurement(m), Some((_, newest))) = (d.body, self.last_rx)
+                    && d.header.session == self.session
+                    && m.sample < newest
+                {
+                    self.arrived_late(newest, m.sample);
+                }
+            }
+            let now = now_ns();
+            if now >= until || self.missing == 0 {
+                return;
+            }
+            wait_readable(&self.sock, until - now);
+        }
     }
 
     /// The error of a refusing ack (rejected terms or a key mismatch).
@@ -366,43 +417,49 @@ impl Rig for UdpRig {
         )))
     }
 
+    /// The rig arms on the first command of 0 V, which the runtime has sent through
+    /// `write`. That command may be lost, or reach the rig after a newer one and be
+    /// dropped as stale, so until a measurement reports the rig armed it is sent again,
+    /// answering each measurement, for at most one read timeout. The measurements read here come before the first row
+    /// (the runtime counts them as the arming's missed periods).
     fn arm(&mut self) -> Result<(), RigError> {
-        // The rig arms on the first command of 0 V; the runtime sends it through `write`.
-        Ok(())
+        let Some(zero) = self.last_command else {
+            return Err(RigError::Failed(
+                "arming before the 0 V command was written".into(),
+            ));
+        };
+        let until = now_ns() + self.timeout_ns;
+        let mut sent = 1;
+        while let Some((m, _)) = self.newest_until(until)? {
+            if m.status & status::ARMED != 0 {
+                return Ok(());
+            }
+            self.send(self.answer_seq, Body::Command(zero))?;
+            sent += 1;
+        }
+        Err(RigError::Refused(format!(
+            "the rig at {} did not report armed within {} ms of the first 0 V command ({sent} sent): it would not apply the flight's commands",
+            self.peer,
+            self.timeout_ns / 1_000_000
+        )))
     }
 
     fn read(&mut self, _deadline: u64) -> Result<Reading, RigError> {
-        let until = now_ns() + self.timeout_ns;
-        let mut got: Option<(protocol::Measurement, u64)> = None;
-        loop {
-            // Take everything waiting: the newest measurement wins, older ones were late.
-            while let Some(d) = self.try_recv()? {
-                if let Some(m) = self.accept(&d) {
-                    if got.is_some() {
-                        self.stats.counts.superseded += 1;
-                    }
-                    got = Some((m, now_ns()));
-                }
-            }
-            if let Some((m, received_ns)) = got {
-                return Ok(Reading {
-                    sample: m.sample,
-                    counts: [i64::from(m.counts[0]), i64::from(m.counts[1])],
-                    received_ns,
-                    applied: Some(m.applied),
-                    watchdog: m.status & status::WATCHDOG != 0,
-                });
-            }
-            let now = now_ns();
-            if now >= until {
-                return Err(RigError::Timeout(self.timeout_ns / 1_000_000));
-            }
-            wait_readable(&self.sock, until - now);
-        }
+        let Some((m, received_ns)) = self.newest_until(now_ns() + self.timeout_ns)? else {
+            return Err(RigError::Timeout(self.timeout_ns / 1_000_000));
+        };
+        Ok(Reading {
+            sample: m.sample,
+            counts: [i64::from(m.counts[0]), i64::from(m.counts[1])],
+            received_ns,
+            applied: Some(m.applied),
+            watchdog: m.status & status::WATCHDOG != 0,
+        })
     }
 
     fn write(&mut self, _answers: u64, out: &Actuation) -> Result<(), RigError> {
         let command = encode(self.terms.encoding, out).map_err(RigError::Failed)?;
+        self.last_command = Some(command);
         self.send(self.answer_seq, Body::Command(command))
     }
 
@@ -411,6 +468,7 @@ impl Rig for UdpRig {
         for _ in 0..3 {
             self.send(self.answer_seq, Body::Bye)?;
         }
+        self.settle();
         Ok(())
     }
 
@@ -444,4 +502,171 @@ pub fn encode(encoding: Encoding, out: &Actuation) -> Result<Command, String> {
             Command::Levels([level(0)?, level(1)?])
         }
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A peer that plays the rig's side of an open session on loopback.
+    fn session_pair(timeout: Real) -> (UdpRig, UdpSocket, SocketAddr) {
+        let peer = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let terms = Terms {
+            sample_period: 1e-3,
+            encoding: Encoding::Float,
+            quantizer: QuantizerParams::default(),
+            v_max: [24.0, 24.0],
+            counts_per_rev: [4096, 4096],
+        };
+        let mut rig = UdpRig::new(peer.local_addr().unwrap(), terms, timeout, None).unwrap();
+        rig.session = 7;
+        let port = rig.sock.local_addr().unwrap().port();
+        (rig, peer, SocketAddr::from(([127, 0, 0, 1], port)))
+    }
+
+    fn send_measurement(peer: &UdpSocket, to: SocketAddr, sample: u64) {
+        send_status(peer, to, sample, 0);
+    }
+
+    fn send_status(peer: &UdpSocket, to: SocketAddr, sample: u64, bits: u8) {
+        let d = Datagram {
+            header: Header {
+                session: 7,
+                seq: sample as u32 + 1,
+                answers: 0,
+                send_time_ns: now_ns(),
+            },
+            body: Body::Measurement(protocol::Measurement {
+                sample,
+                counts: [0, 0],
+                applied: [0.0, 0.0],
+                status: bits,
+                last_rtt_ns: 0,
+                late: 0,
+                rejected: 0,
+            }),
+        };
+        let mut buf = [0; MAX_LEN];
+        let n = protocol::encode(&d, &mut buf);
+        peer.send_to(&buf[..n], to).unwrap();
+    }
+
+    fn read_sample(rig: &mut UdpRig) -> u64 {
+        rig.read(0).unwrap().sample
+    }
+
+    #[test]
+    fn a_measurement_delayed_past_the_flights_end_is_reordered_not_lost() {
+        let (mut rig, peer, to) = session_pair(2.0);
+        for k in [1, 2, 4] {
+            send_measurement(&peer, to, k);
+            assert_eq!(read_sample(&mut rig), k);
+        }
+        assert_eq!(
+            rig.measurements_lost(),
+            1,
+            "sample 3 is missing while 4 is the newest"
+        );
+        let late = std::thread::spawn(move || {
+            std::thread::sleep(std::time::Duration::from_millis(30));
+            send_measurement(&peer, to, 5); // newer: the flight is over, not taken
+            send_measurement(&peer, to, 3);
+            peer
+        });
+        rig.stop().unwrap();
+        let peer = late.join().unwrap();
+        let n = rig.network().unwrap().counts;
+        assert_eq!((n.lost, n.reordered, n.received), (0, 1, 3), "{n:?}");
+        // the byes went out before the wait
+        let mut buf = [0; MAX_LEN];
+        let (len, _) = peer.recv_from(&mut buf).unwrap();
+        assert_eq!(protocol::decode(&buf[..len]).unwrap().body, Body::Bye);
+    }
+
+    #[test]
+    fn a_measurement_that_never_comes_is_lost_after_one_timeout() {
+        let (mut rig, peer, to) = session_pair(0.05);
+        for k in [1, 3] {
+            send_measurement(&peer, to, k);
+            assert_eq!(read_sample(&mut rig), k);
+        }
+        let t0 = now_ns();
+        rig.stop().unwrap();
+        let waited = (now_ns() - t0) as Real * 1e-9;
+        assert_eq!(rig.measurements_lost(), 1);
+        assert!(
+            (0.04..2.0).contains(&waited),
+            "waited {waited} s for the hole"
+        );
+    }
+
+    fn zero() -> Actuation {
+        Actuation {
+            volts: [0.0; 2],
+            levels: [None; 2],
+        }
+    }
+
+    /// The commands the peer got, in order.
+    fn commands(peer: &UdpSocket) -> Vec<Body> {
+        peer.set_nonblocking(true).unwrap();
+        let mut buf = [0; MAX_LEN];
+        let mut got = vec![];
+        while let Ok((n, _)) = peer.recv_from(&mut buf) {
+            got.push(protocol::decode(&buf[..n]).unwrap().body);
+        }
+        got
+    }
+
+    #[test]
+    fn arming_sends_0_v_again_until_the_rig_reports_armed() {
+        let (mut rig, peer, to) = session_pair(2.0);
+        send_measurement(&peer, to, 0);
+        assert_eq!(read_sample(&mut rig), 0);
+        rig.write(0, &zero()).unwrap();
+        let peer = std::thread::spawn(move || {
+            // the first 0 V was lost: two more measurements, unarmed, then armed
+            for k in 1..3 {
+                std::thread::sleep(std::time::Duration::from_millis(5));
+                send_measurement(&peer, to, k);
+            }
+            std::thread::sleep(std::time::Duration::from_millis(5));
+            send_status(&peer, to, 3, status::ARMED);
+            peer
+        });
+        rig.arm().unwrap();
+        let peer = peer.join().unwrap();
+        let zero_v = Body::Command(Command::Float([0.0; 2]));
+        assert_eq!(commands(&peer), vec![zero_v; 3]);
+    }
+
+    #[test]
+    fn a_rig_that_never_arms_is_an_error_naming_it() {
+        let (mut rig, peer, to) = session_pair(0.05);
+        send_measurement(&peer, to, 0);
+        assert_eq!(read_sample(&mut rig), 0);
+        rig.write(0, &zero()).unwrap();
+        let peer = std::thread::spawn(move || {
+            for k in 1..40 {
+                std::thread::sleep(std::time::Duration::from_millis(2));
+                send_measurement(&peer, to, k);
+            }
+            peer
+        });
+        let e = rig.arm().unwrap_err().to_string();
+        peer.join().unwrap();
+        assert!(e.contains("did not report armed within 50 ms"), "{e}");
+        assert!(e.starts_with("the rig at 127.0.0.1:"), "{e}");
+    }
+
+    #[test]
+    fn a_flight_without_holes_does_not_wait_at_its_end() {
+        let (mut rig, peer, to) = session_pair(30.0);
+        send_measurement(&peer, to, 1);
+        assert_eq!(read_sample(&mut rig), 1);
+        let t0 = now_ns();
+        rig.stop().unwrap();
+        assert!(now_ns() - t0 < 10_000_000_000, "a 30 s timeout was waited");
+        assert_eq!(rig.measurements_lost(), 0);
+    }
 }
