@@ -3,6 +3,7 @@
 
 use std::fmt::Write as _;
 
+use helictl_sim::metrics::AxisMetrics;
 use helictl_sim::run::T_MAX_EPSILON;
 
 use crate::claims::Claim;
@@ -115,106 +116,101 @@ fn opt(v: Option<f64>, digits: usize) -> String {
         .unwrap_or_else(|| "never".into())
 }
 
-/// The column headings of [`metrics_table`], one per entry of [`metrics_cells`].
-const METRICS_HEAD: [&str; 39] = [
-    "run",
-    "kind",
-    "complete",
-    "RMS z11",
-    "RMS z12",
-    "RMS z11 2nd half",
-    "RMS z12 2nd half",
-    "max|z11|",
-    "max|z12|",
-    "IAE z11",
-    "IAE z12",
-    "ITAE z11",
-    "ITAE z12",
-    "settle θ (s)",
-    "settle ψ (s)",
-    "settle (s)",
-    "T_max (s)",
-    "min margin",
-    "violations",
-    "first violation (s)",
-    "applied energy θ (V²s)",
-    "applied energy ψ (V²s)",
-    "saturated u1",
-    "saturated u2",
-    "quantizer switches",
-    "TV z11 (rad/s)",
-    "TV z12 (rad/s)",
-    "TV z11 0–2 s",
-    "TV z12 0–2 s",
-    "sign changes z11 0–2 s",
-    "sign changes z12 0–2 s",
-    "ripple u1 (V)",
-    "ripple u2 (V)",
-    "ripple V_f (V)",
-    "ripple V_d (V)",
-    "TV V_f (V/s)",
-    "TV V_d (V/s)",
-    "barrier clamps",
-    "wall (s)",
-];
+/// One column of [`metrics_table`] (or two, one per axis: θ's then ψ's).
+enum Column {
+    /// A column of the run.
+    Run(&'static str, fn(&MetricsRow) -> String),
+    /// A column per axis, headed `[θ's, ψ's]`.
+    Axes([&'static str; 2], fn(&AxisMetrics) -> String),
+}
 
-/// One run's row of [`metrics_table`], as text, in the order of [`METRICS_HEAD`].
-fn metrics_cells(r: &MetricsRow) -> [String; 39] {
-    [
-        r.run.clone(),
-        r.kind.clone(),
+fn fixed3(x: f64) -> String {
+    format!("{x:.3}")
+}
+
+fn or_dash(v: Option<f64>) -> String {
+    v.map_or_else(|| "—".into(), fixed3)
+}
+
+/// The columns of [`metrics_table`], in order; headings and cells both come from here.
+const METRICS_COLUMNS: &[Column] = &[
+    Column::Run("run", |r| r.run.clone()),
+    Column::Run("kind", |r| r.kind.clone()),
+    Column::Run("complete", |r| {
         if r.complete {
             "yes".into()
         } else {
             format!("NO: {}", r.termination)
-        },
-        e3(r.theta.rms),
-        e3(r.psi.rms),
-        e3(r.theta.rms_last_half),
-        e3(r.psi.rms_last_half),
-        e3(r.theta.max_abs),
-        e3(r.psi.max_abs),
-        e3(r.theta.iae),
-        e3(r.psi.iae),
-        e3(r.theta.itae),
-        e3(r.psi.itae),
-        opt(r.theta.settling_time, 3),
-        opt(r.psi.settling_time, 3),
-        opt(r.settling_time, 3),
-        r.fixed_time_bound
-            .map(|x| format!("{x:.3}"))
-            .unwrap_or_else(|| "—".into()),
-        e3(r.min_margin),
-        r.violations.to_string(),
-        r.first_violation
-            .map(|x| format!("{x:.3}"))
-            .unwrap_or_else(|| "—".into()),
-        e3(r.theta.control_energy),
-        e3(r.psi.control_energy),
-        format!("{:.3}", r.theta.saturated_fraction),
-        format!("{:.3}", r.psi.saturated_fraction),
-        r.quantizer_switches_total.to_string(),
-        e3(r.theta.tv_per_s),
-        e3(r.psi.tv_per_s),
-        e3(r.theta.tv_per_s_start),
-        e3(r.psi.tv_per_s_start),
-        r.theta.sign_changes_start.to_string(),
-        r.psi.sign_changes_start.to_string(),
-        e3(r.theta.u_ripple_rms),
-        e3(r.psi.u_ripple_rms),
-        e3(r.theta.v_ripple_rms),
-        e3(r.psi.v_ripple_rms),
-        e3(r.theta.v_tv_per_s),
-        e3(r.psi.v_tv_per_s),
-        r.controller_violations.to_string(),
-        format!("{:.3}", r.wall_time),
-    ]
+        }
+    }),
+    Column::Axes(["RMS z11", "RMS z12"], |a| e3(a.rms)),
+    Column::Axes(["RMS z11 2nd half", "RMS z12 2nd half"], |a| {
+        e3(a.rms_last_half)
+    }),
+    Column::Axes(["max|z11|", "max|z12|"], |a| e3(a.max_abs)),
+    Column::Axes(["IAE z11", "IAE z12"], |a| e3(a.iae)),
+    Column::Axes(["ITAE z11", "ITAE z12"], |a| e3(a.itae)),
+    Column::Axes(["settle θ (s)", "settle ψ (s)"], |a| {
+        opt(a.settling_time, 3)
+    }),
+    Column::Run("settle (s)", |r| opt(r.settling_time, 3)),
+    Column::Run("T_max (s)", |r| or_dash(r.fixed_time_bound)),
+    Column::Run("min margin", |r| e3(r.min_margin)),
+    Column::Run("violations", |r| r.violations.to_string()),
+    Column::Run("first violation (s)", |r| or_dash(r.first_violation)),
+    Column::Axes(
+        ["applied energy θ (V²s)", "applied energy ψ (V²s)"],
+        |a| e3(a.control_energy),
+    ),
+    Column::Axes(["saturated u1", "saturated u2"], |a| {
+        fixed3(a.saturated_fraction)
+    }),
+    Column::Run("quantizer switches", |r| {
+        r.quantizer_switches_total.to_string()
+    }),
+    Column::Axes(["TV z11 (rad/s)", "TV z12 (rad/s)"], |a| e3(a.tv_per_s)),
+    Column::Axes(["TV z11 0–2 s", "TV z12 0–2 s"], |a| {
+        e3(a.tv_per_s_start)
+    }),
+    Column::Axes(
+        ["sign changes z11 0–2 s", "sign changes z12 0–2 s"],
+        |a| a.sign_changes_start.to_string(),
+    ),
+    Column::Axes(["ripple u1 (V)", "ripple u2 (V)"], |a| e3(a.u_ripple_rms)),
+    Column::Axes(["ripple V_f (V)", "ripple V_d (V)"], |a| e3(a.v_ripple_rms)),
+    Column::Axes(["TV V_f (V/s)", "TV V_d (V/s)"], |a| e3(a.v_tv_per_s)),
+    Column::Run("barrier clamps", |r| r.controller_violations.to_string()),
+    Column::Run("wall (s)", |r| fixed3(r.wall_time)),
+];
+
+/// The headings of [`metrics_table`].
+fn metrics_head() -> Vec<&'static str> {
+    let mut h = Vec::new();
+    for c in METRICS_COLUMNS {
+        match c {
+            Column::Run(name, _) => h.push(*name),
+            Column::Axes(names, _) => h.extend(names),
+        }
+    }
+    h
+}
+
+/// One run's row of [`metrics_table`], as text, in the order of [`metrics_head`].
+fn metrics_cells(r: &MetricsRow) -> Vec<String> {
+    let mut cells = Vec::new();
+    for c in METRICS_COLUMNS {
+        match c {
+            Column::Run(_, cell) => cells.push(cell(r)),
+            Column::Axes(_, cell) => cells.extend([cell(&r.theta), cell(&r.psi)]),
+        }
+    }
+    cells
 }
 
 /// The metrics table of some runs.
 fn metrics_table(html: &mut String, rows: &[&MetricsRow]) {
     html.push_str("<div class=\"wide\"><table>\n<tr>");
-    for (i, h) in METRICS_HEAD.iter().enumerate() {
+    for (i, h) in metrics_head().iter().enumerate() {
         let class = if i < 2 { " class=\"l\"" } else { "" };
         let _ = write!(html, "<th{class}>{}</th>", esc(h));
     }
@@ -395,17 +391,22 @@ fn readings_section(h: &mut String, r: &ReadingsSection) {
 
 /// The feasibility map of claim 6a, inlined.
 fn feasibility_figure(h: &mut String, f: &ReportFigure) {
+    figure(
+        h,
+        f,
+        "; every cell in feasibility.json with the <code>helictl run</code> command that repeats it",
+    );
+}
+
+/// Figure `f` inlined, its caption naming its files and then `more` (HTML).
+fn figure(h: &mut String, f: &ReportFigure, more: &str) {
+    let stem = esc(&f.stem);
     let _ = writeln!(
         h,
-        "<figure id=\"{}\"><img alt=\"{}\" src=\"data:image/png;base64,{}\">\
-         <figcaption>{} ({}.png, {}.svg; every cell in feasibility.json with the \
-         <code>helictl run</code> command that repeats it)</figcaption></figure>",
-        esc(&f.stem),
-        esc(&f.caption),
-        base64(&f.png),
-        esc(&f.caption),
-        esc(&f.stem),
-        esc(&f.stem)
+        "<figure id=\"{stem}\"><img alt=\"{caption}\" src=\"data:image/png;base64,{png}\">\
+         <figcaption>{caption} ({stem}.png, {stem}.svg{more})</figcaption></figure>",
+        caption = esc(&f.caption),
+        png = base64(&f.png),
     );
 }
 
@@ -483,17 +484,7 @@ fn section(h: &mut String, s: &ReportSection, rows: &[MetricsRow]) {
         esc(&s.constraint)
     );
     for f in &s.figures {
-        let _ = writeln!(
-            h,
-            "<figure id=\"{}\"><img alt=\"{}\" src=\"data:image/png;base64,{}\">\
-             <figcaption>{} ({}.png, {}.svg)</figcaption></figure>",
-            esc(&f.stem),
-            esc(&f.caption),
-            base64(&f.png),
-            esc(&f.caption),
-            esc(&f.stem),
-            esc(&f.stem)
-        );
+        figure(h, f, "");
     }
     let runs: Vec<&MetricsRow> = rows.iter().filter(|r| r.scenario == s.name).collect();
     metrics_table(h, &runs);

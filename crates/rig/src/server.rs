@@ -1052,6 +1052,23 @@ mod tests {
         }
     }
 
+    /// A rig serving `s` on a loopback port: a 50 ms watchdog, no faults, no key, no log,
+    /// then what `set` changes.
+    fn loopback(s: &Scenario, set: impl FnOnce(&mut ServeConfig)) -> Server {
+        let mut cfg = ServeConfig {
+            listen: "127.0.0.1:0".parse().unwrap(),
+            watchdog_ns: 50_000_000,
+            faults_in: FaultConfig::default(),
+            faults_out: FaultConfig::default(),
+            seed: 1,
+            out: None,
+            sessions: None,
+            key: None,
+        };
+        set(&mut cfg);
+        Server::bind(s, cfg).unwrap()
+    }
+
     /// The hello of a controller flying `s` at 1 kHz.
     fn hello(s: &Scenario, nonce: u64) -> Datagram {
         Datagram {
@@ -1080,17 +1097,7 @@ mod tests {
     fn only_the_controller_that_armed_the_rig_drives_it() {
         let s = Scenario::load("paper-sim", &[]).unwrap();
         let key = Key::new([42; 32]);
-        let cfg = ServeConfig {
-            listen: "127.0.0.1:0".parse().unwrap(),
-            watchdog_ns: 50_000_000,
-            faults_in: FaultConfig::default(),
-            faults_out: FaultConfig::default(),
-            seed: 1,
-            out: None,
-            sessions: None,
-            key: Some(key.clone()),
-        };
-        let mut srv = Server::bind(&s, cfg).unwrap();
+        let mut srv = loopback(&s, |c| c.key = Some(key.clone()));
         let ctrl = UdpSocket::bind("127.0.0.1:0").unwrap();
         ctrl.set_read_timeout(Some(std::time::Duration::from_secs(2)))
             .unwrap();
@@ -1149,17 +1156,10 @@ mod tests {
             delay_ns: 30_000_000,
             ..FaultConfig::default()
         };
-        let cfg = ServeConfig {
-            listen: "127.0.0.1:0".parse().unwrap(),
-            watchdog_ns: 50_000_000,
-            faults_in: FaultConfig::default(),
-            faults_out: delayed,
-            seed: 1,
-            out: None,
-            sessions: Some(1),
-            key: None,
-        };
-        let mut srv = Server::bind(&s, cfg).unwrap();
+        let mut srv = loopback(&s, |c| {
+            c.faults_out = delayed;
+            c.sessions = Some(1);
+        });
         let ctrl = UdpSocket::bind("127.0.0.1:0").unwrap();
         ctrl.set_read_timeout(Some(std::time::Duration::from_secs(2)))
             .unwrap();
@@ -1195,17 +1195,7 @@ mod tests {
         let s = Scenario::load("paper-sim", &[]).unwrap();
         let dir = std::env::temp_dir().join(format!("helictl-events-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
-        let cfg = ServeConfig {
-            listen: "127.0.0.1:0".parse().unwrap(),
-            watchdog_ns: 50_000_000,
-            faults_in: FaultConfig::default(),
-            faults_out: FaultConfig::default(),
-            seed: 1,
-            out: Some(dir.clone()),
-            sessions: None,
-            key: None,
-        };
-        let mut srv = Server::bind(&s, cfg).unwrap();
+        let mut srv = loopback(&s, |c| c.out = Some(dir.clone()));
         for _ in 0..1050 {
             srv.event(1, "busy", "hello refused");
         }
