@@ -157,22 +157,7 @@ mod tests {
     /// is the JSON object's keys.
     #[test]
     fn rows_have_every_axis_metric() {
-        let summary = Summary {
-            scenario: "s".into(),
-            controller: "c".into(),
-            kind: "proposed".into(),
-            complete: true,
-            termination: helictl_sim::simulation::Termination::Completed,
-            metrics: Default::default(),
-            fixed_time_bound: None,
-            controller_violations: 0,
-            quantizer_switches: [0, 0],
-            wall_time: 0.0,
-            steps_per_second: 0.0,
-            real_time_factor: 0.0,
-            rhs_evals: 0,
-            supervisor: None,
-        };
+        let summary = helictl_testkit::trace::summary_of(Default::default());
         let mut row = MetricsRow::new("s/c".into(), "s", None, &summary);
         row.psi.rms = 0.25;
         let mut w = csv::Writer::from_writer(Vec::new());

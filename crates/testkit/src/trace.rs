@@ -27,3 +27,25 @@ pub fn trace_with(
         samples,
     }
 }
+
+/// The summary of a completed run of controller `c` (kind `proposed`) on scenario `s` with
+/// `metrics`, every count 0 and no timing: for the tests of what reads a summary (the
+/// report's rows, the sweep's metric cells).
+pub fn summary_of(metrics: helictl_sim::metrics::Metrics) -> helictl_sim::run::Summary {
+    helictl_sim::run::Summary {
+        scenario: "s".into(),
+        controller: "c".into(),
+        kind: "proposed".into(),
+        complete: true,
+        termination: helictl_sim::simulation::Termination::Completed,
+        metrics,
+        fixed_time_bound: None,
+        controller_violations: 0,
+        quantizer_switches: [0, 0],
+        wall_time: 0.0,
+        steps_per_second: 0.0,
+        real_time_factor: 0.0,
+        rhs_evals: 0,
+        supervisor: None,
+    }
+}

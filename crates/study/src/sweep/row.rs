@@ -286,22 +286,7 @@ mod metric_column_tests {
         });
         let m = compute(&tr, &MetricsConfig::default());
         let v = serde_json::to_value(&m).unwrap();
-        let summary = helictl_sim::run::Summary {
-            scenario: "s".into(),
-            controller: "c".into(),
-            kind: "proposed".into(),
-            complete: true,
-            termination: helictl_sim::simulation::Termination::Completed,
-            metrics: m,
-            fixed_time_bound: None,
-            controller_violations: 0,
-            quantizer_switches: [0, 0],
-            wall_time: 0.0,
-            steps_per_second: 0.0,
-            real_time_factor: 0.0,
-            rhs_evals: 0,
-            supervisor: None,
-        };
+        let summary = helictl_testkit::trace::summary_of(m);
         let cells = crate::sweep::metric_cells(&summary);
         let cols = crate::sweep::METRIC_COLUMNS;
         assert_eq!(cells.len(), cols.len());
