@@ -29,31 +29,46 @@ def run(helictl_bin, out, fmt):
     )
 
 
-def test_run_mcap_equals_the_csv(helictl_bin, tmp_path):
-    run(helictl_bin, tmp_path / "c", "csv")
-    run(helictl_bin, tmp_path / "m", "mcap")
-    with open(tmp_path / "c" / "trace.csv", newline="") as f:
+def assert_mcap_equals_csv(mcap_path, csv_path, own=None):
+    """The MCAP trace has the channels of CHANNELS and `own` (a flight's own: name → its
+    fields), JSON messages with JSON schemas, one message a row on every channel, each
+    stamped with the row's time; CHANNELS' values are the CSV's, `own`'s whole counts."""
+    own = own or {}
+    with open(csv_path, newline="") as f:
         rows = list(csv.DictReader(f))
-    with open(tmp_path / "m" / "trace.mcap", "rb") as f:
+    with open(mcap_path, "rb") as f:
         reader = mcap_reader.make_reader(f)
         summary = reader.get_summary()
         topics = {c.topic: c for c in summary.channels.values()}
-        assert set(topics) == set(CHANNELS)
+        assert set(topics) == set(CHANNELS) | set(own)
         for c in topics.values():
             assert c.message_encoding == "json"
             assert summary.schemas[c.schema_id].encoding == "jsonschema"
-        assert summary.statistics.message_count == len(CHANNELS) * len(rows)
-        seen = {t: 0 for t in CHANNELS}
-        for schema, channel, message in reader.iter_messages():
+        assert summary.statistics.message_count == len(topics) * len(rows)
+        seen = {t: 0 for t in topics}
+        for _schema, channel, message in reader.iter_messages():
             k = seen[channel.topic]
             seen[channel.topic] += 1
             body = json.loads(message.data)
             row = rows[k]
             assert body["t"] == float(row["t"])
             assert message.log_time == round(float(row["t"]) * 1e9)
+            if channel.topic in own:
+                fields = own[channel.topic]
+                assert set(body) == {"t", *fields}
+                assert all(body[n] >= 0 and float(body[n]).is_integer() for n in fields)
+                if channel.topic == "/helictl/supervisor":
+                    assert body["refused"] == float(row["refused"])
+                continue
             for name in CHANNELS[channel.topic]:
                 assert body[name] == float(row[name]), (channel.topic, k, name)
         assert all(n == len(rows) for n in seen.values())
+
+
+def test_run_mcap_equals_the_csv(helictl_bin, tmp_path):
+    run(helictl_bin, tmp_path / "c", "csv")
+    run(helictl_bin, tmp_path / "m", "mcap")
+    assert_mcap_equals_csv(tmp_path / "m" / "trace.mcap", tmp_path / "c" / "trace.csv")
 
 
 # a flight's own channels: what the loop knew of each row besides the trace
@@ -71,28 +86,4 @@ def test_fly_mcap_equals_its_csv_and_adds_the_flights_channels(helictl_bin, tmp_
          "--duration", "1", "-q", "--format", "mcap", "--out", str(out)],
         check=True,
     )
-    with open(out / "trace.csv", newline="") as f:
-        rows = list(csv.DictReader(f))
-    with open(out / "trace.mcap", "rb") as f:
-        reader = mcap_reader.make_reader(f)
-        summary = reader.get_summary()
-        topics = {c.topic for c in summary.channels.values()}
-        assert topics == set(CHANNELS) | set(FLIGHT)
-        assert summary.statistics.message_count == len(topics) * len(rows)
-        seen = {t: 0 for t in topics}
-        for schema, channel, message in reader.iter_messages():
-            k = seen[channel.topic]
-            seen[channel.topic] += 1
-            body = json.loads(message.data)
-            row = rows[k]
-            assert body["t"] == float(row["t"])
-            assert message.log_time == round(float(row["t"]) * 1e9)
-            if channel.topic in FLIGHT:
-                assert set(body) == {"t", *FLIGHT[channel.topic]}
-                assert all(body[n] >= 0 and float(body[n]).is_integer() for n in FLIGHT[channel.topic])
-                if channel.topic == "/helictl/supervisor":
-                    assert body["refused"] == float(row["refused"])
-                continue
-            for name in CHANNELS[channel.topic]:
-                assert body[name] == float(row[name]), (channel.topic, k, name)
-        assert all(n == len(rows) for n in seen.values())
+    assert_mcap_equals_csv(out / "trace.mcap", out / "trace.csv", FLIGHT)

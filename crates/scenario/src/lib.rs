@@ -812,6 +812,19 @@ mod tests {
         assert_eq!(p, PlantParams::quanser());
     }
 
+    /// The key, the suggestion and the table of an unknown-key error.
+    fn unknown_key(e: &ScenarioError) -> (&str, Option<&str>, &str) {
+        match e {
+            ScenarioError::UnknownKey {
+                key,
+                suggestion,
+                path,
+                ..
+            } => (key, suggestion.as_deref(), path),
+            other => panic!("not an unknown key: {other:?}"),
+        }
+    }
+
     #[test]
     fn unknown_key_names_the_nearest_valid_key() {
         let e = Scenario::from_toml(
@@ -820,35 +833,12 @@ mod tests {
             &[],
         )
         .unwrap_err();
-        match &e {
-            ScenarioError::UnknownKey {
-                key,
-                suggestion,
-                path,
-                ..
-            } => {
-                assert_eq!(key, "dration");
-                assert_eq!(suggestion.as_deref(), Some("duration"));
-                assert_eq!(path, "sim");
-            }
-            other => panic!("{other:?}"),
-        }
+        assert_eq!(unknown_key(&e), ("dration", Some("duration"), "sim"));
         let e = Scenario::from_toml("[[controller]]\nkind = \"proposed\"\nk13 = 3\n", "t", &[])
             .unwrap_err();
         assert!(e.to_string().contains("k13"), "{e}");
         let e = Scenario::from_toml("nmae = \"x\"\n", "t", &[]).unwrap_err();
-        match &e {
-            ScenarioError::UnknownKey {
-                key,
-                suggestion,
-                path,
-                ..
-            } => {
-                assert_eq!((key.as_str(), path.as_str()), ("nmae", "(top level)"));
-                assert_eq!(suggestion.as_deref(), Some("name"));
-            }
-            other => panic!("{other:?}"),
-        }
+        assert_eq!(unknown_key(&e), ("nmae", Some("name"), "(top level)"));
         let e = Scenario::from_toml(
             "[true_plant.scale]\nmm = 2\n[[controller]]\nkind = \"pd\"\n",
             "t",

@@ -116,6 +116,19 @@ fn proposed(a: &Trace) -> [Series<'_>; 1] {
     }]
 }
 
+/// Renders the proposed series of a synthetic `n`-sample run as figure `title` in `layout`
+/// to `path`.
+fn render_proposed(n: usize, title: &str, layout: Layout, path: &Path) -> anyhow::Result<()> {
+    let a = synthetic(n, 1.0);
+    let series = proposed(&a);
+    let spec = FigureSpec {
+        title,
+        layout,
+        series: &series,
+    };
+    render(&spec, path)
+}
+
 /// The two series most tests draw: `a` labelled "proposed", `b` "PD".
 fn proposed_and_pd<'a>(a: &'a Trace, b: &'a Trace) -> [Series<'a>; 2] {
     [
@@ -173,15 +186,8 @@ fn every_layout_renders_png_and_svg_with_two_series() {
 #[test]
 fn title_text_is_drawn() {
     let dir = tempfile::tempdir().unwrap();
-    let a = synthetic(500, 1.0);
-    let series = proposed(&a);
-    let spec = FigureSpec {
-        title: "Fig. 3 title θψ",
-        layout: Layout::Sim6,
-        series: &series,
-    };
     let path = dir.path().join("t.png");
-    render(&spec, &path).unwrap();
+    render_proposed(500, "Fig. 3 title θψ", Layout::Sim6, &path).unwrap();
     let (w, _, buf, color) = decode_png(&path);
     let channels = match color {
         png::ColorType::Rgb => 3,
@@ -206,7 +212,7 @@ fn title_text_is_drawn() {
     assert!(mid_dark > 200, "{mid_dark}");
 
     // Without a title the same rows stay white, so the dark pixels above were text.
-    render(&FigureSpec { title: "", ..spec }, &path).unwrap();
+    render_proposed(500, "", Layout::Sim6, &path).unwrap();
     let (_, _, buf, _) = decode_png(&path);
     let dark = buf[..(w as usize * rows * channels)]
         .chunks(channels)
@@ -219,14 +225,7 @@ fn title_text_is_drawn() {
 /// that folder holds afterwards.
 fn render_error(name: &str) -> (String, Vec<String>) {
     let dir = tempfile::tempdir().unwrap();
-    let a = synthetic(100, 1.0);
-    let series = proposed(&a);
-    let spec = FigureSpec {
-        title: "x",
-        layout: Layout::Exp4,
-        series: &series,
-    };
-    let err = render(&spec, &dir.path().join(name)).unwrap_err();
+    let err = render_proposed(100, "x", Layout::Exp4, &dir.path().join(name)).unwrap_err();
     (format!("{err:#}"), only_final_files(dir.path()))
 }
 

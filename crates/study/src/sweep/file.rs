@@ -41,11 +41,8 @@ struct RawSweep {
 struct RawGrid {
     key: String,
     values: Vec<Value>,
-    #[serde(default)]
     scenarios: Option<Vec<String>>,
-    #[serde(default)]
     reason: Option<String>,
-    #[serde(default)]
     spec: Option<String>,
 }
 
@@ -96,13 +93,9 @@ struct RawRandom {
     mean: Option<OneOrMany>,
     std: Option<OneOrMany>,
     rel: Option<OneOrMany>,
-    #[serde(default)]
     values: Option<Vec<Value>>,
-    #[serde(default)]
     scenarios: Option<Vec<String>>,
-    #[serde(default)]
     reason: Option<String>,
-    #[serde(default)]
     spec: Option<String>,
 }
 
