@@ -618,43 +618,42 @@ mod tests {
         got
     }
 
-    #[test]
-    fn arming_sends_0_v_again_until_the_rig_reports_armed() {
-        let (mut rig, peer, to) = session_pair(2.0);
+    /// Arms a rig with a `timeout` whose peer, after the first measurement and the 0 V
+    /// command, sends measurements 1, 2, … with status bits `statuses`, `gap_ms` apart;
+    /// the outcome and the commands the peer got.
+    fn arm_against(
+        timeout: Real,
+        statuses: Vec<u8>,
+        gap_ms: u64,
+    ) -> (Result<(), RigError>, Vec<Body>) {
+        let (mut rig, peer, to) = session_pair(timeout);
         send_measurement(&peer, to, 0);
         assert_eq!(read_sample(&mut rig), 0);
         rig.write(0, &zero()).unwrap();
         let peer = std::thread::spawn(move || {
-            // the first 0 V was lost: two more measurements, unarmed, then armed
-            for k in 1..3 {
-                std::thread::sleep(std::time::Duration::from_millis(5));
-                send_measurement(&peer, to, k);
+            for (k, bits) in (1..).zip(statuses) {
+                std::thread::sleep(std::time::Duration::from_millis(gap_ms));
+                send_status(&peer, to, k, bits);
             }
-            std::thread::sleep(std::time::Duration::from_millis(5));
-            send_status(&peer, to, 3, status::ARMED);
             peer
         });
-        rig.arm().unwrap();
-        let peer = peer.join().unwrap();
+        let armed = rig.arm();
+        (armed, commands(&peer.join().unwrap()))
+    }
+
+    #[test]
+    fn arming_sends_0_v_again_until_the_rig_reports_armed() {
+        // the first 0 V was lost: two more measurements, unarmed, then armed
+        let (armed, got) = arm_against(2.0, vec![0, 0, status::ARMED], 5);
+        armed.unwrap();
         let zero_v = Body::Command(Command::Float([0.0; 2]));
-        assert_eq!(commands(&peer), vec![zero_v; 3]);
+        assert_eq!(got, vec![zero_v; 3]);
     }
 
     #[test]
     fn a_rig_that_never_arms_is_an_error_naming_it() {
-        let (mut rig, peer, to) = session_pair(0.05);
-        send_measurement(&peer, to, 0);
-        assert_eq!(read_sample(&mut rig), 0);
-        rig.write(0, &zero()).unwrap();
-        let peer = std::thread::spawn(move || {
-            for k in 1..40 {
-                std::thread::sleep(std::time::Duration::from_millis(2));
-                send_measurement(&peer, to, k);
-            }
-            peer
-        });
-        let e = rig.arm().unwrap_err().to_string();
-        peer.join().unwrap();
+        let (armed, _) = arm_against(0.05, vec![0; 40], 2);
+        let e = armed.unwrap_err().to_string();
         assert!(e.contains("did not report armed within 50 ms"), "{e}");
         assert!(e.starts_with("the rig at 127.0.0.1:"), "{e}");
     }
