@@ -122,24 +122,8 @@ done
 [[ "${state}" == idle* ]] || { log "the node did not come up (state: ${state:-none})"; exit 1; }
 log "one-node Slurm up: $(sinfo -h -o '%P %D %c %T')"
 
-# The sweep: 4 shards, each a few seconds on one CPU.
-cat > "${W}/ci.toml" <<'EOF'
-description = "ci-slurm: 480 runs of 10 s, proposed vs finite-time from random starts"
-scenario = "paper-sim"
-set = ["sim.duration=10", "constraint.k=0.5", "constraint.rho=1.0", "constraint.h=0.02"]
-controllers = ["proposed", "finite-time"]
-seed = 11
-settle_band = 0.005
-
-[monte_carlo]
-draws = 240
-
-[[random]]
-key = "initial.q1"
-dist = "uniform"
-low = [-0.3, -0.3]
-high = [0.3, 0.3]
-EOF
+# The sweep (scripts/ci-slurm.toml): 4 shards, each a few seconds on one CPU.
+cp "${ROOT}/scripts/ci-slurm.toml" "${W}/ci.toml"
 "${HELICTL}" sweep "${W}/ci.toml" --out "${W}/all" --quiet >/dev/null
 log "unsharded sweep: $(($(wc -l < "${W}/all/sweep.csv") - 1)) rows"
 
