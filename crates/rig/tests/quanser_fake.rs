@@ -2,33 +2,12 @@
 //! here with `cc`; the test fails without it): the shutdown on every exit path. The fake
 //! keeps one card per process, so the phases run in one test, in order.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::Path;
 
 use helictl_rig::quanser::QuanserRig;
 use helictl_rig::quanser::hil::HilLibrary;
 use helictl_rig::rig::{Actuation, Pacing, Rig};
 use helictl_scenario::QuanserConfig;
-
-fn build_fake(dir: &Path) -> PathBuf {
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fake_hil/fake_hil.c");
-    let lib = dir.join("libhil.so");
-    let out = Command::new("cc")
-        .args(["-shared", "-fPIC", "-O2", "-o"])
-        .arg(&lib)
-        .arg(&src)
-        .arg("-lm")
-        .output()
-        .unwrap_or_else(|e| {
-            panic!("this test builds a fake libhil.so with `cc` ({e}); install a C compiler")
-        });
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    lib
-}
 
 /// The log's lines from `from` on, by call name.
 fn calls(log: &Path, from: usize) -> Vec<String> {
@@ -60,7 +39,7 @@ const END: [&str; 5] = [
 #[test]
 fn every_exit_path_writes_0v_and_releases_the_card_once() {
     let dir = tempfile::tempdir().unwrap();
-    let lib = build_fake(dir.path());
+    let lib = helictl_testkit::hil::build_fake_hil(dir.path());
     let log = dir.path().join("hil.log");
     // SAFETY: set before any thread of this test process reads the environment (one test)
     unsafe { std::env::set_var("FAKE_HIL_LOG", &log) };

@@ -10,6 +10,7 @@ use helictl_sim::run;
 use helictl_study::sweep::{
     self, Distribution, RunRecord, RunStatus, Selection, Sweep, SweepError, draw_rng,
 };
+use helictl_testkit::{assert_names_all, fixture_text};
 use rand_core::Rng;
 use toml::Value;
 
@@ -21,52 +22,16 @@ fn parse_err(text: &str) -> SweepError {
     Sweep::from_toml(text, "test.toml", Path::new(".")).unwrap_err()
 }
 
-/// 2 × 3 grid, 2 draws, 2 controllers = 24 runs.
-const ORDERED: &str = r#"
-scenario = "paper-sim"
-set = ["sim.duration=0.05"]
-controllers = ["proposed", "finite-time"]
-seed = 11
+/// 2 × 3 grid, 2 draws, 2 controllers = 24 runs (the fixture `ordered.toml`).
+fn ordered() -> String {
+    fixture_text("ordered.toml")
+}
 
-[[grid]]
-key = "controller.proposed.k21"
-values = [4, 8]
-
-[[grid]]
-key = "quantizer.epsilon"
-values = [0.1, 0.2, 0.3]
-
-[monte_carlo]
-draws = 2
-
-[[random]]
-key = "initial.q1"
-dist = "uniform"
-low = [-0.005, -0.005]
-high = [0.005, 0.005]
-"#;
-
-/// A small sweep of ~0.5 s runs: 7 draws of one controller in a funnel.
-const SMALL: &str = r#"
-scenario = "paper-sim"
-set = ["sim.duration=0.3", "constraint.k=0.5", "constraint.rho=1.0"]
-controllers = ["proposed"]
-seed = 5
-
-[monte_carlo]
-draws = 7
-
-[[random]]
-key = "initial.q1"
-dist = "uniform"
-low = -0.2
-high = 0.2
-
-[[random]]
-key = "true_plant.scale.m"
-dist = "scale"
-rel = 0.3
-"#;
+/// A small sweep of ~0.3 s runs: 7 draws of one controller in a funnel (the fixture
+/// `small-scalar-bounds.toml`).
+fn small() -> Sweep {
+    parse(&fixture_text("small-scalar-bounds.toml"))
+}
 
 fn pool(n: usize) -> rayon::ThreadPool {
     rayon::ThreadPoolBuilder::new()
@@ -95,7 +60,7 @@ fn row(sw: &Sweep, r: &RunRecord) -> Vec<String> {
 
 #[test]
 fn run_ids_put_the_controller_fastest_then_the_draw_then_the_grid_point() {
-    let sw = parse(ORDERED);
+    let sw = parse(&ordered());
     assert_eq!(sw.grid_points(), 6);
     assert_eq!(sw.draws, 2);
     assert_eq!(sw.total_runs(), 24);
@@ -137,7 +102,7 @@ fn run_ids_put_the_controller_fastest_then_the_draw_then_the_grid_point() {
 
 #[test]
 fn draws_depend_on_the_seed_and_the_draw_only() {
-    let sw = parse(ORDERED);
+    let sw = parse(&ordered());
     let q1 = |id: u64| sw.spec(id).unwrap().values[2].1.clone();
     // Same draw: equal for both controllers and every grid point (common random numbers).
     for id in 0..24 {
@@ -150,7 +115,7 @@ fn draws_depend_on_the_seed_and_the_draw_only() {
     let backward: Vec<Value> = (0..24).rev().map(q1).collect();
     assert!(forward.iter().eq(backward.iter().rev()));
     // A different master seed changes the draws; the generator is keyed by (seed, draw).
-    let other = parse(&ORDERED.replace("seed = 11", "seed = 12"));
+    let other = parse(&ordered().replace("seed = 11", "seed = 12"));
     assert_ne!(other.spec(0).unwrap().values[2].1, q1(0));
     assert_eq!(
         draw_rng(11, 1).next_u64(),
@@ -160,7 +125,7 @@ fn draws_depend_on_the_seed_and_the_draw_only() {
     assert_ne!(draw_rng(11, 1).next_u64(), draw_rng(11, 2).next_u64());
     assert_ne!(draw_rng(11, 1).next_u64(), draw_rng(12, 1).next_u64());
     // Adding controllers or grid points does not change draw m.
-    let fewer = parse(&ORDERED.replace(
+    let fewer = parse(&ordered().replace(
         "controllers = [\"proposed\", \"finite-time\"]",
         "controllers = [\"finite-time\"]",
     ));
@@ -228,7 +193,7 @@ rel = [0.5, 0.0]
 
 #[test]
 fn results_do_not_depend_on_threads_or_shards() {
-    let sw = parse(SMALL);
+    let sw = small();
     sw.check().unwrap();
     assert_eq!(sw.total_runs(), 7);
     let all = collect(&sw, &Selection::all(7), 1);
@@ -264,7 +229,7 @@ fn results_do_not_depend_on_threads_or_shards() {
 
 #[test]
 fn a_run_told_to_stop_is_abandoned_and_a_stopping_sweep_hands_on_nothing_it_did_not_finish() {
-    let sw = parse(SMALL);
+    let sw = small();
     let stopped = AtomicBool::new(true);
     assert!(sw.run_until(0, false, &stopped).unwrap().is_none());
     let go = AtomicBool::new(false);
@@ -296,7 +261,7 @@ fn a_run_told_to_stop_is_abandoned_and_a_stopping_sweep_hands_on_nothing_it_did_
 
 #[test]
 fn a_run_repeats_from_the_scenario_and_its_overrides() {
-    let sw = parse(SMALL);
+    let sw = small();
     for id in [0, 6] {
         let (rec, _) = sw.run(id, false).unwrap();
         let spec = sw.spec(id).unwrap();
@@ -378,56 +343,61 @@ values = [[0.0, 0.0], [0.5, 0.5], [0.001, 0.0]]
     assert_eq!(&cells[3..5], ["0.5", "0.5"]);
 }
 
+/// Each bad file is rejected, the message naming every word of its case.
 #[test]
 fn bad_files_are_rejected_with_the_key() {
-    let e = parse_err("scenario = \"paper-sim\"\nsed = 1\n").to_string();
-    assert!(e.contains("sed") && e.contains("line 2"), "{e}");
-    let e = parse_err("scenario = \"paper-sim\"\n[[grid]]\nkey = \"a\"\nvalue = [1]\n").to_string();
-    assert!(e.contains("value"), "{e}");
-    let e = parse_err("scenario = \"no-such-preset\"\n").to_string();
-    assert!(e.contains("no-such-preset"), "{e}");
-    let e = parse_err("scenario = \"paper-sim\"\ncontrollers = [\"lqr\"]\n").to_string();
-    assert!(
-        e.contains("controllers[0]") && e.contains("lqr") && e.contains("finite-time"),
-        "{e}"
-    );
-    let e = parse_err(
-        "scenario = \"paper-sim\"\n[[random]]\nkey = \"initial.q1\"\ndist = \"uniform\"\nlow = 0\nhigh = 1\n",
-    )
-    .to_string();
-    assert!(e.contains("monte_carlo"), "{e}");
     let mc =
         "scenario = \"paper-sim\"\n[monte_carlo]\ndraws = 3\n[[random]]\nkey = \"initial.q1\"\n";
-    let e = parse_err(&format!(
-        "{mc}dist = \"uniform\"\nlow = 0\nhigh = 1\nmean = 0\n"
-    ))
-    .to_string();
-    assert!(
-        e.contains("random[0].mean") && e.contains("low, high"),
-        "{e}"
-    );
-    let e = parse_err(&format!("{mc}dist = \"uniform\"\nlow = 1\nhigh = 0\n")).to_string();
-    assert!(e.contains("random[0].high"), "{e}");
-    let e = parse_err(&format!("{mc}dist = \"normal\"\nmean = 0\nstd = -1\n")).to_string();
-    assert!(e.contains("random[0].std"), "{e}");
+    let cases: [(String, &[&str]); 12] = [
+        ("scenario = \"paper-sim\"\nsed = 1\n".into(), &["sed", "line 2"]),
+        (
+            "scenario = \"paper-sim\"\n[[grid]]\nkey = \"a\"\nvalue = [1]\n".into(),
+            &["value"],
+        ),
+        ("scenario = \"no-such-preset\"\n".into(), &["no-such-preset"]),
+        (
+            "scenario = \"paper-sim\"\ncontrollers = [\"lqr\"]\n".into(),
+            &["controllers[0]", "lqr", "finite-time"],
+        ),
+        (
+            "scenario = \"paper-sim\"\n[[random]]\nkey = \"initial.q1\"\ndist = \"uniform\"\nlow = 0\nhigh = 1\n"
+                .into(),
+            &["monte_carlo"],
+        ),
+        (
+            format!("{mc}dist = \"uniform\"\nlow = 0\nhigh = 1\nmean = 0\n"),
+            &["random[0].mean", "low, high"],
+        ),
+        (
+            format!("{mc}dist = \"uniform\"\nlow = 1\nhigh = 0\n"),
+            &["random[0].high"],
+        ),
+        (
+            format!("{mc}dist = \"normal\"\nmean = 0\nstd = -1\n"),
+            &["random[0].std"],
+        ),
+        (format!("{mc}dist = \"gamma\"\n"), &["gamma"]),
+        (
+            format!(
+                "{mc}dist = \"scale\"\nrel = 0.1\n[[grid]]\nkey = \"initial.q1\"\nvalues = [[0, 0]]\n"
+            ),
+            &["swept twice"],
+        ),
+        (
+            "scenario = \"paper-sim\"\n[[grid]]\nkey = \"sim.duration\"\nvalues = [1, [2, 3]]\n"
+                .into(),
+            &["grid[0].values[1]"],
+        ),
+        ("scenario = \"paper-ic\"\n".into(), &["case", "q0=0.30"]),
+    ];
+    for (text, words) in &cases {
+        assert_names_all(&parse_err(text).to_string(), words);
+    }
+    // bounds of different lengths: invalid, whatever the message
     let e = parse_err(&format!(
         "{mc}dist = \"uniform\"\nlow = [0, 0, 0]\nhigh = [1, 1]\n"
     ));
     assert!(matches!(e, SweepError::Invalid { .. }), "{e}");
-    let e = parse_err(&format!("{mc}dist = \"gamma\"\n")).to_string();
-    assert!(e.contains("gamma"), "{e}");
-    let e = parse_err(&format!(
-        "{mc}dist = \"scale\"\nrel = 0.1\n[[grid]]\nkey = \"initial.q1\"\nvalues = [[0, 0]]\n"
-    ))
-    .to_string();
-    assert!(e.contains("swept twice"), "{e}");
-    let e = parse_err(
-        "scenario = \"paper-sim\"\n[[grid]]\nkey = \"sim.duration\"\nvalues = [1, [2, 3]]\n",
-    )
-    .to_string();
-    assert!(e.contains("grid[0].values[1]"), "{e}");
-    let e = parse_err("scenario = \"paper-ic\"\n").to_string();
-    assert!(e.contains("case") && e.contains("q0=0.30"), "{e}");
 }
 
 #[test]
@@ -526,7 +496,7 @@ fn a_sweep_file_that_is_not_a_regular_file_is_refused_at_once() {
 /// being written, whose error is the sink's own (here an I/O error), with its message.
 #[test]
 fn a_failing_sink_stops_the_sweep_with_its_typed_error() {
-    let sw = parse(SMALL);
+    let sw = small();
     let e = sweep::execute(&sw, &Selection::all(7), &pool(2), None, None, |r| {
         if r.spec.run_id == 2 {
             Err(sweep::SinkError::row(std::io::Error::other("disk full")))

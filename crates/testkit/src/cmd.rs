@@ -52,6 +52,17 @@ pub fn path_arg(path: &Path) -> &str {
         .unwrap_or_else(|| panic!("{} is not UTF-8", path.display()))
 }
 
+/// A finished command's `output` says it exited 0; the failure names `what` (the command,
+/// its arguments or its task) and shows its status and stderr.
+pub fn assert_ok(output: &std::process::Output, what: &str) {
+    assert!(
+        output.status.success(),
+        "{what}: {:?}: {}",
+        output.status,
+        String::from_utf8_lossy(&output.stderr)
+    );
+}
+
 /// `helictl ARGS…`: its exit code (-1 if a signal ended it) and its stderr.
 pub fn helictl_code<I, S>(args: I) -> (i32, String)
 where
