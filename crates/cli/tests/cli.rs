@@ -22,8 +22,7 @@ fn rejected(args: &[&str], out: &Path) -> String {
 
 #[test]
 fn run_writes_trace_summary_and_resolved_scenario() {
-    let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("r");
+    let (_tmp, out) = helictl_testkit::temp_path("r");
     helictl_quiet_ok(&["run", "paper-sim", "--set", "sim.duration=0.5"], &out);
     let trace = std::fs::read_to_string(out.join("trace.csv")).unwrap();
     let first = trace.lines().next().unwrap();
@@ -48,8 +47,7 @@ fn run_writes_trace_summary_and_resolved_scenario() {
 
 #[test]
 fn resolved_scenario_reruns_to_an_identical_trace() {
-    let tmp = tempfile::tempdir().unwrap();
-    let a = tmp.path().join("a");
+    let (tmp, a) = helictl_testkit::temp_path("a");
     let b = tmp.path().join("b");
     helictl_quiet_ok(
         &[
@@ -75,8 +73,7 @@ fn resolved_scenario_reruns_to_an_identical_trace() {
 
 #[test]
 fn set_changes_the_run() {
-    let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("s");
+    let (_tmp, out) = helictl_testkit::temp_path("s");
     let sets = [
         "sim.duration=0.25",
         "sim.sample_period=0.005",
@@ -91,8 +88,7 @@ fn set_changes_the_run() {
 
 #[test]
 fn compare_writes_one_folder_per_controller_and_a_table() {
-    let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("c");
+    let (_tmp, out) = helictl_testkit::temp_path("c");
     let table = helictl_quiet_ok(&["compare", "paper-sim", "--set", "sim.duration=0.3"], &out);
     for c in ["proposed", "pd", "finite-time"] {
         assert!(out.join(c).join("trace.csv").is_file());
@@ -192,8 +188,7 @@ fn missing_file_and_unknown_preset_are_refused() {
 
 #[test]
 fn toml_syntax_error_gives_line_and_column() {
-    let tmp = tempfile::tempdir().unwrap();
-    let f = tmp.path().join("bad.toml");
+    let (tmp, f) = helictl_testkit::temp_path("bad.toml");
     std::fs::write(&f, "name = \"x\"\n\n[sim\nduration = 1\n").unwrap();
     let e = rejected(&["run", f.to_str().unwrap()], &tmp.path().join("o"));
     assert!(e.contains("line 3") && e.contains("column"), "{e}");
@@ -209,8 +204,7 @@ fn bad_controller_name_is_refused() {
 
 #[test]
 fn non_finite_state_stops_the_run_keeps_the_trace_and_exits_1() {
-    let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("nf");
+    let (_tmp, out) = helictl_testkit::temp_path("nf");
     let o = helictl()
         .args([
             "run",
@@ -247,8 +241,7 @@ fn the_readme_scenario_example_is_valid() {
         .expect("a toml example in README.md")
         + 8;
     let end = start + readme[start..].find("```").unwrap();
-    let tmp = tempfile::tempdir().unwrap();
-    let f = tmp.path().join("readme.toml");
+    let (_tmp, f) = helictl_testkit::temp_path("readme.toml");
     std::fs::write(&f, &readme[start..end]).unwrap();
     helictl().arg("check").arg(&f).assert().success();
 }

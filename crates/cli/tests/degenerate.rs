@@ -2,33 +2,34 @@
 //! integrator cannot run for hours, and a dead process's temporary files do not outlive the
 //! next run in their folder.
 
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+use helictl_testkit::files::TempDir;
 use helictl_testkit::{
-    code_and_stderr, helictl_code, helictl_process, helictl_quiet_ok, pd_run, write_file,
+    assert_names_all, code_and_stderr, helictl_exits, helictl_process, helictl_quiet_ok, path_arg,
+    pd_run, temp_dir, temp_fixture, write_file,
 };
 
 #[test]
 fn a_duration_shorter_than_a_sample_is_refused_naming_sim_duration() {
-    let (code, err) = helictl_code(["check", "paper-sim", "--set", "sim.duration=1e-300"]);
-    assert_eq!(code, 2, "{err}");
+    let err = helictl_exits(2, ["check", "paper-sim", "--set", "sim.duration=1e-300"]);
     assert!(err.contains("sim.duration"), "{err}");
 }
 
 #[test]
 fn a_huge_initial_angle_is_refused_naming_initial_q1() {
-    let (code, err) = helictl_code(["check", "paper-sim", "--set", "initial.q1=[1e308, 0.0]"]);
-    assert_eq!(code, 2, "{err}");
-    assert!(
-        err.contains("initial.q1") && err.contains("out of range"),
-        "{err}"
+    let err = helictl_exits(
+        2,
+        ["check", "paper-sim", "--set", "initial.q1=[1e308, 0.0]"],
     );
+    assert_names_all(&err, &["initial.q1", "out of range"]);
     assert!(!err.contains("inf"), "no infinite norm: {err}");
 }
 
 #[test]
 fn an_open_loop_schedule_over_64_steps_says_the_limit() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = temp_dir();
     let steps: Vec<String> = (0..65).map(|i| format!("[{}.0, 0.0, 0.0]", i)).collect();
     let p = write_file(
         dir.path(),
@@ -38,36 +39,21 @@ fn an_open_loop_schedule_over_64_steps_says_the_limit() {
             steps.join(", ")
         ),
     );
-    let (code, err) = helictl_code(["check", p.to_str().unwrap()]);
-    assert_eq!(code, 2, "{err}");
-    assert!(err.contains("65 steps") && err.contains("64"), "{err}");
+    let err = helictl_exits(2, ["check", path_arg(&p)]);
+    assert_names_all(&err, &["65 steps", "64"]);
 }
 
 #[test]
 fn a_uniform_draw_whose_width_overflows_is_refused() {
-    let dir = tempfile::tempdir().unwrap();
-    let p = write_file(
-        dir.path(),
-        "wide.toml",
-        "scenario = \"paper-sim\"\nset = [\"sim.duration=0.1\"]\ncontrollers = [\"pd\"]\nseed = 1\n\
-         [monte_carlo]\ndraws = 2\n\
-         [[random]]\nkey = \"initial.q1\"\ndist = \"uniform\"\nlow = [-1e308, 0.0]\nhigh = [1e308, 0.0]\n",
-    );
+    let (dir, p) = temp_fixture("wide-uniform.toml");
     let out = dir.path().join("out");
-    let (code, err) = helictl_code([
-        "sweep",
-        p.to_str().unwrap(),
-        "-q",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert_eq!(code, 2, "{err}");
-    assert!(err.contains("high") && err.contains("overflows"), "{err}");
+    let err = helictl_exits(2, ["sweep", path_arg(&p), "-q", "--out", path_arg(&out)]);
+    assert_names_all(&err, &["high", "overflows"]);
 }
 
 #[test]
 fn dopri5_at_extreme_tolerances_stops_on_its_work_budget() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = temp_dir();
     let mut child = helictl_process()
         .args([
             "run",
@@ -115,7 +101,7 @@ fn dopri5_at_extreme_tolerances_stops_on_its_work_budget() {
 
 #[test]
 fn a_dead_runs_temporary_trace_is_removed_by_the_next_run() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = temp_dir();
     let out = dir.path().join("run");
     std::fs::create_dir_all(&out).unwrap();
     let stale = out.join(".trace.csv.4000000000-0.tmp");
@@ -152,73 +138,76 @@ fn sparse_gb(path: &std::path::Path) {
         .unwrap();
 }
 
-#[test]
-fn metrics_merge_and_resume_refuse_a_1_gb_sparse_file_in_bounded_memory() {
-    let dir = tempfile::tempdir().unwrap();
+/// A fresh temporary folder (removed when dropped) holding a sparse file of 1 GB,
+/// `big.csv`: the folder and the file's path.
+fn temp_sparse_gb() -> (TempDir, PathBuf) {
+    let dir = temp_dir();
     let big = dir.path().join("big.csv");
     sparse_gb(&big);
-    let (code, err) = run_limited(dir.path(), &["metrics", big.to_str().unwrap()]);
-    assert_eq!(code, 2, "{err}");
-    assert!(err.contains("1000000000 bytes"), "{err}");
+    (dir, big)
+}
+
+/// [`run_limited`], which must exit 0.
+fn ok_limited(dir: &Path, args: &[&str]) {
+    let (code, err) = run_limited(dir, args);
+    assert_eq!(code, 0, "{args:?}: {err}");
+}
+
+/// [`run_limited`], which must exit 2 naming every one of `words`.
+fn refused_limited(dir: &Path, args: &[&str], words: &[&str]) {
+    let (code, err) = run_limited(dir, args);
+    assert_eq!(code, 2, "{args:?}: {err}");
+    assert_names_all(&err, words);
+}
+
+#[test]
+fn metrics_merge_and_resume_refuse_a_1_gb_sparse_file_in_bounded_memory() {
+    let (dir, big) = temp_sparse_gb();
+    refused_limited(
+        dir.path(),
+        &["metrics", path_arg(&big)],
+        &["1000000000 bytes"],
+    );
     // a shard's table and a journal: read line by line, the endless line refused
     let sweep = write_file(
         dir.path(),
         "s.toml",
         "scenario = \"paper-sim\"\nset = [\"sim.duration=0.05\"]\ncontrollers = [\"pd\", \"proposed\"]\n",
     );
-    let s = sweep.to_str().unwrap();
+    let s = path_arg(&sweep);
     let shards = dir.path().join("shards");
     for i in ["0", "1"] {
-        let (code, err) = run_limited(
+        let shard = ["--shard-index", i, "--shard-count", "2"];
+        ok_limited(
             dir.path(),
-            &[
-                "sweep",
-                s,
-                "--shard-index",
-                i,
-                "--shard-count",
-                "2",
-                "--out",
-                shards.to_str().unwrap(),
-            ],
+            &[&["sweep", s][..], &shard, &["--out", path_arg(&shards)]].concat(),
         );
-        assert_eq!(code, 0, "{err}");
     }
     sparse_gb(&shards.join("sweep-shard-0-of-2.csv"));
-    let (code, err) = run_limited(dir.path(), &["merge", shards.to_str().unwrap()]);
-    assert_eq!(code, 2, "{err}");
-    assert!(
-        err.contains("sweep-shard-0-of-2.csv") && err.contains("longer than"),
-        "{err}"
+    refused_limited(
+        dir.path(),
+        &["merge", path_arg(&shards)],
+        &["sweep-shard-0-of-2.csv", "longer than"],
     );
     let whole = dir.path().join("whole");
-    let (code, err) = run_limited(dir.path(), &["sweep", s, "--out", whole.to_str().unwrap()]);
-    assert_eq!(code, 0, "{err}");
+    ok_limited(dir.path(), &["sweep", s, "--out", path_arg(&whole)]);
     sparse_gb(&whole.join("sweep.journal"));
-    let (code, err) = run_limited(
+    refused_limited(
         dir.path(),
-        &["sweep", s, "--resume", "--out", whole.to_str().unwrap()],
-    );
-    assert_eq!(code, 2, "{err}");
-    assert!(
-        err.contains("sweep.journal") && err.contains("longer than"),
-        "{err}"
+        &["sweep", s, "--resume", "--out", path_arg(&whole)],
+        &["sweep.journal", "longer than"],
     );
 }
 
 #[test]
 fn plot_and_identify_refuse_a_1_gb_sparse_file_at_once_and_a_reversed_trace() {
-    let dir = tempfile::tempdir().unwrap();
-    let big = dir.path().join("big.csv");
-    sparse_gb(&big);
+    let (dir, big) = temp_sparse_gb();
     for cmd in [
-        vec!["plot", big.to_str().unwrap(), "--out", "x.png"],
-        vec!["identify", big.to_str().unwrap()],
+        vec!["plot", path_arg(&big), "--out", "x.png"],
+        vec!["identify", path_arg(&big)],
     ] {
         // under a 768 MB address-space limit the file cannot be read whole: it must not be
-        let (code, err) = run_limited(dir.path(), &cmd);
-        assert_eq!(code, 2, "{cmd:?}: {err}");
-        assert!(err.contains("1000000000 bytes"), "{err}");
+        refused_limited(dir.path(), &cmd, &["1000000000 bytes"]);
     }
     // a trace whose time runs backwards
     helictl_quiet_ok(&pd_run(&["sim.duration=0.05"]), &dir.path().join("r"));
@@ -238,10 +227,7 @@ fn plot_and_identify_refuse_a_1_gb_sparse_file_at_once_and_a_reversed_trace() {
                 .arg("-q"),
         );
         assert_eq!(code, 2, "{cmd:?}: {err}");
-        assert!(
-            err.contains("line 3") && err.contains("must increase"),
-            "{cmd:?}: {err}"
-        );
+        assert_names_all(&err, &["line 3", "must increase"]);
     }
 }
 
@@ -250,7 +236,7 @@ fn plot_and_identify_refuse_a_1_gb_sparse_file_at_once_and_a_reversed_trace() {
 /// once, for the streamed CSV, a Parquet trace, a comparison's and a sweep's traces.
 #[test]
 fn a_write_that_fails_names_the_file_and_the_os_error_once() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = temp_dir();
     let d = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
     let (run, pq, mc, cmp, sw) = (d("run"), d("pq"), d("mc"), d("cmp"), d("sw"));
     let sweep = concat!(

@@ -22,12 +22,19 @@ fn read(p: &Path) -> String {
 
 const SHORT: &str = "sim.duration=0.2";
 
+/// A fresh temporary folder (removed when dropped) holding the folder `o` of a short
+/// paper-sim run: the folder and `o`.
+fn short_run() -> (helictl_testkit::files::TempDir, std::path::PathBuf) {
+    let dir = helictl_testkit::temp_dir();
+    let out = dir.path().join("o");
+    helictl_quiet_ok(&["run", "paper-sim", "--set", SHORT], &out);
+    (dir, out)
+}
+
 #[test]
 fn a_run_of_another_scenario_is_refused_unless_forced_and_a_rerun_replaces_its_own() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("o");
+    let (_dir, out) = short_run();
     let o = out.to_str().unwrap();
-    helictl_quiet_ok(&["run", "paper-sim", "--set", SHORT], &out);
     // the same run again: its own files, replaced
     helictl_quiet_ok(&["run", "paper-sim", "--set", SHORT], &out);
     let before = (
@@ -72,10 +79,8 @@ fn a_run_of_another_scenario_is_refused_unless_forced_and_a_rerun_replaces_its_o
 
 #[test]
 fn a_comparison_and_a_report_refuse_a_single_runs_folder_and_a_run_refuses_theirs() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("o");
+    let (dir, out) = short_run();
     let o = out.to_str().unwrap();
-    helictl_quiet_ok(&["run", "paper-sim", "--set", SHORT], &out);
     let (code, err) = run(&["compare", "paper-sim", "--set", SHORT, "--out", o]);
     assert_eq!(code, 2, "{err}");
     assert!(
@@ -165,8 +170,7 @@ fn two_different_sweeps_into_one_folder_the_second_is_refused_and_forced_replace
 /// run's trace in another format is gone too.
 #[test]
 fn a_failed_run_leaves_its_own_files_never_beside_an_earlier_runs() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("o");
+    let (_dir, out) = helictl_testkit::temp_path("o");
     let o = out.to_str().unwrap();
     let (code, err) = run(&[
         "run",

@@ -6,7 +6,7 @@ use std::path::Path;
 
 use helictl_control::trace::Trace;
 use helictl_testkit::read::file_names;
-use helictl_testkit::{helictl, helictl_exits, write_file};
+use helictl_testkit::{helictl, helictl_exits, helictl_quiet_ok, path_arg, temp_fixture};
 
 fn read_csv(p: &Path) -> Trace {
     helictl_tracefile::csvio::read_trace(std::fs::File::open(p).unwrap()).unwrap()
@@ -108,28 +108,13 @@ fn parquet_traces_equal_the_csv_traces_bit_for_bit_and_plot_reads_both() {
 
 #[test]
 fn a_parquet_sweep_keeps_parquet_traces_and_writes_its_table_as_parquet() {
-    let tmp = tempfile::tempdir().unwrap();
-    let file = write_file(
-        tmp.path(),
-        "s.toml",
-        r#"
-scenario = "paper-sim"
-set = ["sim.duration=0.5"]
-controllers = ["proposed", "pd"]
-[[grid]]
-key = "controller.proposed.k21"
-values = [8, 12]
-"#,
-    );
+    let (tmp, file) = temp_fixture("k21-grid.toml");
     let run = |f: &str| {
         let out = tmp.path().join(f);
-        helictl()
-            .arg("sweep")
-            .arg(&file)
-            .args(["--keep-traces", "-q", "--format", f, "--out"])
-            .arg(&out)
-            .assert()
-            .success();
+        helictl_quiet_ok(
+            &["sweep", path_arg(&file), "--keep-traces", "--format", f],
+            &out,
+        );
         out
     };
     let (csv, pq) = (run("csv"), run("parquet"));
@@ -151,8 +136,7 @@ values = [8, 12]
 
 #[test]
 fn a_saturated_run_reports_an_applied_energy_within_v_max_squared_times_t() {
-    let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("exp");
+    let (_tmp, out) = helictl_testkit::temp_path("exp");
     helictl()
         .args(["run", "paper-exp", "--set", "sim.duration=2", "-q", "--out"])
         .arg(&out)
@@ -211,8 +195,7 @@ fn the_trace_written_during_a_run_equals_the_one_formatted_after_it() {
 #[test]
 fn a_trace_that_cannot_be_put_in_place_fails_the_run_and_leaves_no_temporary_file() {
     // a directory where trace.csv should go: the streamed file cannot be renamed onto it
-    let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("run");
+    let (_tmp, out) = helictl_testkit::temp_path("run");
     std::fs::create_dir_all(out.join("trace.csv").join("keep")).unwrap();
     let o = helictl()
         .args(["run", "paper-sim", "--set", "sim.duration=1", "-q", "--out"])
@@ -237,8 +220,7 @@ fn an_interrupted_run_leaves_neither_a_trace_nor_its_temporary_file() {
     use std::time::{Duration, Instant};
     // the longest run allowed (2·10⁶ samples, seconds of work): interrupted while its trace
     // is being written, it must leave no file behind, named or temporary
-    let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("run");
+    let (_tmp, out) = helictl_testkit::temp_path("run");
     let mut child = helictl_testkit::helictl_process()
         .args([
             "run",

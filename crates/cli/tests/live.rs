@@ -14,8 +14,7 @@ use tungstenite::Message;
 use tungstenite::client::IntoClientRequest;
 
 fn refused(args: &[&str], names: &str) {
-    let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("fly");
+    let (_tmp, out) = helictl_testkit::temp_path("fly");
     let flight = [
         "fly",
         "paper-exp",
@@ -88,8 +87,7 @@ fn fly_live(out: &std::path::Path) -> (std::process::Child, String) {
 
 #[test]
 fn a_viewer_subscribed_during_a_flight_gets_the_traces_values_bit_for_bit() {
-    let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("fly");
+    let (_tmp, out) = helictl_testkit::temp_path("fly");
     let (mut child, addr) = fly_live(&out);
     let mut req = format!("ws://{addr}").into_client_request().unwrap();
     req.headers_mut().insert(

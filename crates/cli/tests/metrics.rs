@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use helictl_scenario::PRESETS;
-use helictl_testkit::{helictl, helictl_quiet_ok, pd_run};
+use helictl_testkit::{assert_names_all, helictl, helictl_quiet_ok, pd_run};
 use serde_json::Value;
 
 /// Every `summary.json` under `dir`.
@@ -61,8 +61,7 @@ fn every_shipped_scenarios_trace_gives_its_summary_metrics() {
 
 #[test]
 fn parquet_folders_and_out_files_give_the_same() {
-    let tmp = tempfile::tempdir().unwrap();
-    let dir = tmp.path().join("run");
+    let (tmp, dir) = helictl_testkit::temp_path("run");
     helictl_quiet_ok(
         &[
             "run",
@@ -94,8 +93,7 @@ fn parquet_folders_and_out_files_give_the_same() {
 /// and the sample period.
 #[test]
 fn a_log_with_fewer_columns_and_a_given_scenario() {
-    let tmp = tempfile::tempdir().unwrap();
-    let dir = tmp.path().join("run");
+    let (tmp, dir) = helictl_testkit::temp_path("run");
     helictl_quiet_ok(&pd_run(&["sim.duration=2.5"]), &dir);
     let text = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
     let mut lines = text.lines();
@@ -126,16 +124,12 @@ fn a_log_with_fewer_columns_and_a_given_scenario() {
     // Without a scenario there is no c(t): the message says what would do.
     let e = helictl().arg("metrics").arg(&path).assert().code(2);
     let err = String::from_utf8_lossy(&e.get_output().stderr).into_owned();
-    assert!(
-        err.contains("no column `c`") && err.contains("--scenario"),
-        "{err}"
-    );
+    assert_names_all(&err, &["no column `c`", "--scenario"]);
 }
 
 #[test]
 fn bad_input_names_the_column_or_the_line() {
-    let tmp = tempfile::tempdir().unwrap();
-    let p = tmp.path().join("t.csv");
+    let (_tmp, p) = helictl_testkit::temp_path("t.csv");
     let cases = [
         ("t,z11,z12,c,u1,u2,qu1\n0,0,0,1,0,0,0\n", "no column `qu2`"),
         (

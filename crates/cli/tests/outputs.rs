@@ -5,7 +5,7 @@
 //! same controller and values.
 
 use helictl_testkit::read::json;
-use helictl_testkit::{helictl, helictl_quiet_ok, pd_run, write_file};
+use helictl_testkit::{helictl_quiet_ok, path_arg, pd_run, temp_fixture};
 use std::collections::HashMap;
 use std::path::Path;
 
@@ -54,8 +54,7 @@ fn close(a: f64, b: f64) -> bool {
 
 #[test]
 fn a_pd_run_writes_the_loops_samples_and_their_metrics() {
-    let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("r");
+    let (_tmp, out) = helictl_testkit::temp_path("r");
     helictl_quiet_ok(&pd_run(&["sim.duration=0.5"]), &out);
     let tr = read_trace(&out.join("trace.csv"));
     assert_eq!(tr.rows.len(), 500);
@@ -105,8 +104,7 @@ fn a_pd_run_writes_the_loops_samples_and_their_metrics() {
 
 #[test]
 fn compare_writes_for_each_controller_what_run_writes_and_tabulates_its_metrics() {
-    let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("c");
+    let (tmp, out) = helictl_testkit::temp_path("c");
     let table = helictl_quiet_ok(&["compare", "paper-sim", "--set", "sim.duration=0.3"], &out);
     let all = json(&out.join("compare.json"));
     for (i, c) in ["proposed", "pd", "finite-time"].iter().enumerate() {
@@ -149,27 +147,9 @@ fn compare_writes_for_each_controller_what_run_writes_and_tabulates_its_metrics(
 
 #[test]
 fn a_swept_runs_trace_and_row_are_those_of_the_run_alone() {
-    let tmp = tempfile::tempdir().unwrap();
-    let file = write_file(
-        tmp.path(),
-        "kp.toml",
-        r#"
-scenario = "paper-sim"
-set = ["sim.duration=0.5"]
-controllers = ["pd"]
-[[grid]]
-key = "controller.pd.kp"
-values = [[10.0, 10.0], [60.0, 60.0]]
-"#,
-    );
+    let (tmp, file) = temp_fixture("kp-grid.toml");
     let out = tmp.path().join("s");
-    helictl()
-        .arg("sweep")
-        .arg(&file)
-        .args(["--keep-traces", "-q", "--out"])
-        .arg(&out)
-        .assert()
-        .success();
+    helictl_quiet_ok(&["sweep", path_arg(&file), "--keep-traces"], &out);
     let csv = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();

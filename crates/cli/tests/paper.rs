@@ -115,8 +115,7 @@ impl Paper {
 fn paper() -> &'static Paper {
     static PAPER: OnceLock<Paper> = OnceLock::new();
     PAPER.get_or_init(|| {
-        let tmp = tempfile::tempdir().unwrap();
-        let out = tmp.path().join("paper");
+        let (tmp, out) = helictl_testkit::temp_path("paper");
         let done = helictl()
             .args(["paper", "--set", "sim.duration=4", "--out"])
             .arg(&out)

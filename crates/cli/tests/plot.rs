@@ -72,8 +72,7 @@ fn overlays_two_traces_as_png_and_svg() {
 
 #[test]
 fn csv_without_the_trace_columns_is_refused_and_nothing_is_written() {
-    let dir = tempfile::tempdir().unwrap();
-    let bad = dir.path().join("bad.csv");
+    let (dir, bad) = helictl_testkit::temp_path("bad.csv");
     fs::write(&bad, "t,theta,psi,z11\n0,0,0,0\n0.001,0,0,0\n").unwrap();
     let out_dir = dir.path().join("figs");
     let fig = out_dir.join("fig.png");
@@ -102,8 +101,7 @@ fn csv_without_the_trace_columns_is_refused_and_nothing_is_written() {
 
 #[test]
 fn bad_arguments_exit_2() {
-    let dir = tempfile::tempdir().unwrap();
-    let missing = dir.path().join("nope/trace.csv");
+    let (dir, missing) = helictl_testkit::temp_path("nope/trace.csv");
     let stderr = helictl_exits(2, ["plot", path_arg(&missing)]);
     assert!(stderr.contains("cannot open"), "{stderr}");
     let [a, _] = two_runs(dir.path());

@@ -244,8 +244,7 @@ fn rejected(s: &Path, out: &Path) -> String {
 
 #[test]
 fn a_library_that_cannot_be_used_is_bad_input() {
-    let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("out");
+    let (tmp, out) = helictl_testkit::temp_path("out");
     // missing file
     let e = rejected(&faulty_scenario(tmp.path(), "libnone.so", ""), &out);
     assert!(
@@ -340,24 +339,23 @@ fn tune_and_fly_take_a_plugin_as_they_take_a_built_in() {
     let s = scenario(tmp.path(), "s.toml", MY_PD);
     let s = s.to_str().unwrap();
     let tuned = tmp.path().join("tune");
-    let o = run(&[
+    let tune = [
         "tune",
         s,
         "--controller",
         "my-pd",
         "--param",
         "params.kp[0]=10..80",
+    ];
+    let budget = [
         "--generations",
         "2",
         "--set",
         "sim.duration=0.3",
         "--jobs",
         "1",
-        "-q",
-        "--out",
-        tuned.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "tune: {}", stderr(&o));
+    ];
+    helictl_quiet_ok(&[&tune[..], &budget].concat(), &tuned);
     let best = std::fs::read_to_string(tuned.join("best.toml")).unwrap();
     assert!(
         best.contains("\"controller.my-pd.params.kp\" = ["),
@@ -365,20 +363,11 @@ fn tune_and_fly_take_a_plugin_as_they_take_a_built_in() {
     );
     let fly = |c: &str| {
         let out = tmp.path().join(format!("fly-{c}"));
-        let o = run(&[
-            "fly",
-            s,
-            "--controller",
-            c,
-            "--rig",
-            "sim:lockstep",
-            "--duration",
-            "0.5",
-            "-q",
-            "--out",
-            out.to_str().unwrap(),
-        ]);
-        assert!(o.status.success(), "fly {c}: {}", stderr(&o));
+        let lockstep = ["--rig", "sim:lockstep", "--duration", "0.5"];
+        helictl_quiet_ok(
+            &[&["fly", s, "--controller", c][..], &lockstep].concat(),
+            &out,
+        );
         out
     };
     let (plugin, built_in) = (trace_rows(&fly("my-pd")), trace_rows(&fly("pd")));

@@ -6,28 +6,13 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 
 use helictl_testkit::helictl_process as helictl;
-use helictl_testkit::write_file;
+use helictl_testkit::{fixture_text, temp_file, write_file};
 use std::time::{Duration, Instant};
 
-/// 1500 runs of 1 s: long enough as a whole to be stopped in the middle.
+/// 1500 runs of 1 s (the fixture `resume.toml`), seeded with `seed`: long enough as a
+/// whole to be stopped in the middle.
 fn sweep_file(seed: u64) -> String {
-    format!(
-        r#"
-scenario = "paper-sim"
-set = ["sim.duration=1", "constraint.k=0.5", "constraint.rho=1.0"]
-controllers = ["proposed", "pd"]
-seed = {seed}
-
-[monte_carlo]
-draws = 750
-
-[[random]]
-key = "initial.q1"
-dist = "uniform"
-low = [-0.2, -0.2]
-high = [0.2, 0.2]
-"#
-    )
+    format!("seed = {seed}\n{}", fixture_text("resume.toml"))
 }
 
 const RUNS: usize = 1500;
@@ -79,8 +64,7 @@ fn uninterrupted(file: &Path, out: &Path) -> Vec<u8> {
 
 #[test]
 fn a_killed_sweep_resumed_gives_the_rows_of_an_uninterrupted_one() {
-    let tmp = tempfile::tempdir().unwrap();
-    let file = write_file(tmp.path(), "s.toml", sweep_file(5));
+    let (tmp, file) = temp_file("s.toml", sweep_file(5));
     let want = uninterrupted(&file, &tmp.path().join("all"));
     assert_eq!(want.iter().filter(|&&b| b == b'\n').count(), RUNS + 1);
 
@@ -116,8 +100,7 @@ fn a_killed_sweep_resumed_gives_the_rows_of_an_uninterrupted_one() {
 #[cfg(unix)]
 #[test]
 fn sigterm_finishes_the_runs_in_flight_and_exits_3() {
-    let tmp = tempfile::tempdir().unwrap();
-    let file = write_file(tmp.path(), "s.toml", sweep_file(6));
+    let (tmp, file) = temp_file("s.toml", sweep_file(6));
     let want = uninterrupted(&file, &tmp.path().join("all"));
     let out = tmp.path().join("term");
     let child = start_and_wait(&file, &out, "sweep.journal", &[], 30);
@@ -142,8 +125,7 @@ fn sigterm_finishes_the_runs_in_flight_and_exits_3() {
 
 #[test]
 fn a_resumed_shard_refuses_the_journal_of_a_different_sweep_file() {
-    let tmp = tempfile::tempdir().unwrap();
-    let a = write_file(tmp.path(), "a.toml", sweep_file(7));
+    let (tmp, a) = temp_file("a.toml", sweep_file(7));
     let b = write_file(tmp.path(), "b.toml", sweep_file(8));
     let out = tmp.path().join("shards");
     let shard = ["--shard-index", "1", "--shard-count", "3"];
@@ -191,8 +173,7 @@ fn a_resumed_shard_refuses_the_journal_of_a_different_sweep_file() {
 /// metric, or another controller, is refused by --resume naming the journal, run and column.
 #[test]
 fn resume_refuses_a_journal_row_whose_cells_the_sweep_did_not_write() {
-    let tmp = tempfile::tempdir().unwrap();
-    let file = write_file(tmp.path(), "a.toml", sweep_file(7));
+    let (tmp, file) = temp_file("a.toml", sweep_file(7));
     let out = tmp.path().join("o");
     let mut child = start_and_wait(&file, &out, "sweep.journal", &[], 4);
     child.kill().unwrap();

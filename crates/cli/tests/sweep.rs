@@ -4,32 +4,17 @@
 //! as rows, bad input rejected before anything is written, and the Slurm script of
 //! docs/sweeps-on-a-cluster.md run with simulated array variables.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
+use helictl_testkit::files::TempDir;
 use helictl_testkit::read::file_names;
-use helictl_testkit::{helictl, helictl_exits, path_arg, write_file};
+use helictl_testkit::{
+    assert_ok, fixture_text, helictl, helictl_exits, path_arg, temp_fixture, write_file,
+};
 
-/// 7 runs of 0.5 s: one constrained controller in a funnel, 7 random starts and masses.
-const SMALL: &str = r#"
-scenario = "paper-sim"
-set = ["sim.duration=0.5", "constraint.k=0.5", "constraint.rho=1.0"]
-controllers = ["proposed"]
-seed = 9
-
-[monte_carlo]
-draws = 7
-
-[[random]]
-key = "initial.q1"
-dist = "uniform"
-low = [-0.2, -0.2]
-high = [0.2, 0.2]
-
-[[random]]
-key = "true_plant.scale.m"
-dist = "scale"
-rel = 0.3
-"#;
+/// The sweep of most tests here: 7 runs of 0.5 s, one constrained controller in a funnel,
+/// 7 random starts and masses (`seed = 9`).
+const SMALL: &str = "small.toml";
 
 /// The rows of a CSV file (header first).
 fn rows(path: &Path) -> Vec<Vec<String>> {
@@ -67,12 +52,28 @@ fn sweep_ok(args: &[&str], file: &Path, out: &Path) -> String {
         .args(args)
         .output()
         .unwrap();
-    assert!(
-        o.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert_ok(&o, &format!("sweep {args:?}"));
     String::from_utf8(o.stdout).unwrap()
+}
+
+/// Shards `indices` of `count` of the sweep `file`, into `out` (each must exit 0).
+fn sweep_shards(file: &Path, out: &Path, count: &str, indices: &[&str]) {
+    for i in indices {
+        sweep_ok(
+            &["--shard-index", i, "--shard-count", count, "-q"],
+            file,
+            out,
+        );
+    }
+}
+
+/// [`SMALL`] in a temporary directory, sharded as [`sweep_shards`] into its folder `out`: the
+/// directory, the sweep file and the shards' folder.
+fn small_shards(out: &str, count: &str, indices: &[&str]) -> (TempDir, PathBuf, PathBuf) {
+    let (tmp, file) = temp_fixture(SMALL);
+    let out = tmp.path().join(out);
+    sweep_shards(&file, &out, count, indices);
+    (tmp, file, out)
 }
 
 fn merge(args: &[&Path]) -> std::process::Output {
@@ -85,8 +86,7 @@ fn json(path: &Path) -> serde_json::Value {
 
 #[test]
 fn three_shards_merge_into_the_unsharded_sweep_row_for_row() {
-    let tmp = tempfile::tempdir().unwrap();
-    let file = write_file(tmp.path(), "small.toml", SMALL);
+    let (tmp, file) = temp_fixture(SMALL);
     let all = tmp.path().join("all");
     sweep_ok(&["--jobs", "2", "-q"], &file, &all);
     let whole = rows(&all.join("sweep.csv"));
@@ -100,11 +100,7 @@ fn three_shards_merge_into_the_unsharded_sweep_row_for_row() {
 
     // Shard 0 from the flags, 1 from Slurm's variables, 2 from a Kubernetes Indexed Job's.
     let shards = tmp.path().join("shards");
-    sweep_ok(
-        &["--shard-index", "0", "--shard-count", "3", "-q"],
-        &file,
-        &shards,
-    );
+    sweep_shards(&file, &shards, "3", &["0"]);
     let o = helictl()
         .arg("sweep")
         .arg(&file)
@@ -115,7 +111,7 @@ fn three_shards_merge_into_the_unsharded_sweep_row_for_row() {
         .env("SLURM_ARRAY_TASK_COUNT", "3")
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_ok(&o, "shard 1 from Slurm's variables");
     let o = helictl()
         .arg("sweep")
         .arg(&file)
@@ -126,7 +122,7 @@ fn three_shards_merge_into_the_unsharded_sweep_row_for_row() {
         .env("HELICTL_SHARD_COUNT", "3")
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_ok(&o, "shard 2 from a Kubernetes Indexed Job's");
     for i in 0..3u64 {
         let part = rows(&shards.join(format!("sweep-shard-{i}-of-3.csv")));
         assert_eq!(part[0], whole[0]);
@@ -141,7 +137,7 @@ fn three_shards_merge_into_the_unsharded_sweep_row_for_row() {
         );
     }
     let o = merge(&[&shards]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_ok(&o, "merge");
     let merged = rows(&shards.join("sweep.csv"));
     assert_eq!(without_shard(merged), without_shard(whole));
     let info = json(&shards.join("sweep.json"));
@@ -151,16 +147,7 @@ fn three_shards_merge_into_the_unsharded_sweep_row_for_row() {
 
 #[test]
 fn merge_refuses_shards_of_different_sweeps_and_missing_shards() {
-    let tmp = tempfile::tempdir().unwrap();
-    let file = write_file(tmp.path(), "small.toml", SMALL);
-    let out = tmp.path().join("res");
-    for i in ["0", "1"] {
-        sweep_ok(
-            &["--shard-index", i, "--shard-count", "3", "-q"],
-            &file,
-            &out,
-        );
-    }
+    let (tmp, file, out) = small_shards("res", "3", &["0", "1"]);
     // Missing shard 2.
     let o = merge(&[&out]);
     assert_eq!(o.status.code(), Some(2));
@@ -169,12 +156,8 @@ fn merge_refuses_shards_of_different_sweeps_and_missing_shards() {
     assert!(!out.join("sweep.csv").exists());
 
     // Shard 2 of an edited sweep file (same runs, different bytes).
-    write_file(tmp.path(), "small.toml", format!("{SMALL}# edited\n"));
-    sweep_ok(
-        &["--shard-index", "2", "--shard-count", "3", "-q"],
-        &file,
-        &out,
-    );
+    write_file(tmp.path(), SMALL, fixture_text(SMALL) + "# edited\n");
+    sweep_shards(&file, &out, "3", &["2"]);
     let o = merge(&[&out]);
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
@@ -186,17 +169,9 @@ fn merge_refuses_shards_of_different_sweeps_and_missing_shards() {
 
     // A shard of a different split of the same sweep.
     let other = tmp.path().join("other");
-    write_file(tmp.path(), "small.toml", SMALL);
-    sweep_ok(
-        &["--shard-index", "2", "--shard-count", "3", "-q"],
-        &file,
-        &other,
-    );
-    sweep_ok(
-        &["--shard-index", "1", "--shard-count", "2", "-q"],
-        &file,
-        &other,
-    );
+    write_file(tmp.path(), SMALL, fixture_text(SMALL));
+    sweep_shards(&file, &other, "3", &["2"]);
+    sweep_shards(&file, &other, "2", &["1"]);
     let o = merge(&[
         &out.join("sweep-shard-0-of-3.csv"),
         &out.join("sweep-shard-1-of-3.csv"),
@@ -217,7 +192,7 @@ fn merge_refuses_shards_of_different_sweeps_and_missing_shards() {
         .arg(&target)
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_ok(&o, "merge of the right three files");
     assert_eq!(rows(&target).len(), 8);
 
     // A shard whose rows were tampered with (a run id twice).
@@ -242,8 +217,7 @@ fn merge_refuses_shards_of_different_sweeps_and_missing_shards() {
 
 #[test]
 fn a_run_alone_gives_the_same_row_and_the_printed_run_line_the_same_metrics() {
-    let tmp = tempfile::tempdir().unwrap();
-    let file = write_file(tmp.path(), "small.toml", SMALL);
+    let (tmp, file) = temp_fixture(SMALL);
     let out = tmp.path().join("o");
     let stdout = sweep_ok(&[], &file, &out);
     let whole = rows(&out.join("sweep.csv"));
@@ -282,11 +256,7 @@ fn a_run_alone_gives_the_same_row_and_the_printed_run_line_the_same_metrics() {
         .env("PATH", path)
         .output()
         .unwrap();
-    assert!(
-        o.status.success(),
-        "{line}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert_ok(&o, line);
     let summary = json(&run_dir.join("summary.json"));
     let h = &whole[0];
     for metric in ["theta.rms", "psi.itae", "min_margin"] {
@@ -308,20 +278,8 @@ fn a_run_alone_gives_the_same_row_and_the_printed_run_line_the_same_metrics() {
 
 #[test]
 fn a_failing_run_is_a_row_with_its_error_and_the_sweep_exits_0() {
-    let tmp = tempfile::tempdir().unwrap();
     // c = 0.02 and a start at ‖z1(0)‖ = 0.5·√2: infeasible for the constrained controller.
-    let file = write_file(
-        tmp.path(),
-        "bad-start.toml",
-        r#"
-scenario = "paper-sim"
-set = ["sim.duration=0.2"]
-controllers = ["proposed", "pd"]
-[[grid]]
-key = "initial.q1"
-values = [[0.0, 0.0], [0.5, 0.5]]
-"#,
-    );
+    let (tmp, file) = temp_fixture("bad-start.toml");
     let out = tmp.path().join("o");
     let stdout = sweep_ok(&[], &file, &out);
     let r = rows(&out.join("sweep.csv"));
@@ -343,7 +301,8 @@ values = [[0.0, 0.0], [0.5, 0.5]]
 
 #[test]
 fn bad_input_exits_2_before_anything_is_written() {
-    let tmp = tempfile::tempdir().unwrap();
+    let tmp = helictl_testkit::temp_dir();
+    let small = fixture_text(SMALL);
     let cases: [(&str, &[&str], &str); 6] = [
         ("scenario = \"paper-sim\"\nsed = 1\n", &[], "sed"),
         (
@@ -356,13 +315,13 @@ fn bad_input_exits_2_before_anything_is_written() {
             &[],
             "lqr",
         ),
-        (SMALL, &["--only", "7"], "--only 7"),
+        (&small, &["--only", "7"], "--only 7"),
         (
-            SMALL,
+            &small,
             &["--shard-index", "3", "--shard-count", "3"],
             "out of range",
         ),
-        (SMALL, &["--shard-index", "1"], "shard count"),
+        (&small, &["--shard-index", "1"], "shard count"),
     ];
     for (k, (text, args, needle)) in cases.iter().enumerate() {
         let file = write_file(tmp.path(), &format!("b{k}.toml"), text);
@@ -387,8 +346,7 @@ fn bad_input_exits_2_before_anything_is_written() {
 
 #[test]
 fn keep_traces_writes_one_trace_per_run() {
-    let tmp = tempfile::tempdir().unwrap();
-    let file = write_file(tmp.path(), "small.toml", SMALL);
+    let (tmp, file) = temp_fixture(SMALL);
     let out = tmp.path().join("o");
     sweep_ok(&["--keep-traces", "--jobs", "2", "-q"], &file, &out);
     for id in 0..7 {
@@ -402,8 +360,7 @@ fn keep_traces_writes_one_trace_per_run() {
 
 #[test]
 fn the_slurm_script_shards_by_the_array_variables_and_merges() {
-    let tmp = tempfile::tempdir().unwrap();
-    let file = write_file(tmp.path(), "small.toml", SMALL);
+    let (tmp, file) = temp_fixture(SMALL);
     let all = tmp.path().join("all");
     sweep_ok(&["-q"], &file, &all);
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/slurm-sweep.sh");
@@ -428,11 +385,7 @@ fn the_slurm_script_shards_by_the_array_variables_and_merges() {
             .env("HELICTL", &bin)
             .output()
             .unwrap();
-        assert!(
-            o.status.success(),
-            "task {task}: {}",
-            String::from_utf8_lossy(&o.stderr)
-        );
+        assert_ok(&o, &format!("task {task}"));
         assert!(
             results
                 .join(format!("sweep-shard-{task}-of-4.csv"))
@@ -440,7 +393,7 @@ fn the_slurm_script_shards_by_the_array_variables_and_merges() {
         );
     }
     let o = merge(&[&results]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_ok(&o, "merge");
     assert_eq!(
         without_shard(rows(&results.join("sweep.csv"))),
         without_shard(rows(&all.join("sweep.csv")))
@@ -451,16 +404,7 @@ fn the_slurm_script_shards_by_the_array_variables_and_merges() {
 /// sidecar whose counts disagree with its table.
 #[test]
 fn merge_refuses_each_corrupted_cell_naming_file_line_and_column() {
-    let tmp = tempfile::tempdir().unwrap();
-    let file = write_file(tmp.path(), "small.toml", SMALL);
-    let clean = tmp.path().join("clean");
-    for i in ["0", "1"] {
-        sweep_ok(
-            &["--shard-index", i, "--shard-count", "2", "-q"],
-            &file,
-            &clean,
-        );
-    }
+    let (tmp, _file, clean) = small_shards("clean", "2", &["0", "1"]);
     let shard0 = "sweep-shard-0-of-2.csv";
     let text = std::fs::read_to_string(clean.join(shard0)).unwrap();
     let header: Vec<String> = text
@@ -523,16 +467,7 @@ fn merge_refuses_each_corrupted_cell_naming_file_line_and_column() {
 /// missing or edited one is refused.
 #[test]
 fn merge_needs_the_sweep_file_the_shards_ran() {
-    let tmp = tempfile::tempdir().unwrap();
-    let file = write_file(tmp.path(), "small.toml", SMALL);
-    let shards = tmp.path().join("shards");
-    for i in ["0", "1"] {
-        sweep_ok(
-            &["--shard-index", i, "--shard-count", "2", "-q"],
-            &file,
-            &shards,
-        );
-    }
+    let (tmp, file, shards) = small_shards("shards", "2", &["0", "1"]);
     let moved = tmp.path().join("moved.toml");
     std::fs::rename(&file, &moved).unwrap();
     let o = merge(&[&shards]);
@@ -542,7 +477,7 @@ fn merge_needs_the_sweep_file_the_shards_ran() {
         err.contains("small.toml") && err.contains("--sweep"),
         "{err}"
     );
-    std::fs::write(&file, SMALL.replace("seed = 9", "seed = 10")).unwrap();
+    std::fs::write(&file, fixture_text(SMALL).replace("seed = 9", "seed = 10")).unwrap();
     let err = helictl_exits(2, ["merge", path_arg(&shards), "--sweep", path_arg(&file)]);
     assert!(
         err.contains("is not the sweep file the shards ran"),
@@ -555,6 +490,6 @@ fn merge_needs_the_sweep_file_the_shards_ran() {
         .arg(&moved)
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_ok(&o, "merge --sweep of the moved file");
     assert!(shards.join("sweep.csv").is_file());
 }

@@ -10,29 +10,14 @@
 use std::path::Path;
 
 use helictl_testkit::read::{assert_files, json};
-use helictl_testkit::{helictl, helictl_exits, path_arg};
+use helictl_testkit::{fixture_text, helictl, helictl_exits, path_arg, write_file};
 use serde_json::Value;
 
-/// Monte Carlo plants around paper-sim: mass ±20 %, pitch friction ±30 %.
-const SWEEP: &str = r#"
-scenario = "paper-sim"
-set = ["sim.duration=3"]
-seed = 3
-
-[[random]]
-key = "true_plant.scale.m"
-dist = "scale"
-rel = 0.2
-
-[[random]]
-key = "true_plant.scale.D_f"
-dist = "scale"
-rel = 0.3
-"#;
-
+/// `helictl tune` of the sweep `tune-mc.toml` (Monte Carlo plants around paper-sim: mass
+/// ±20 %, pitch friction ±30 %), written to `dir/mc.toml`, with `args`, into `dir/out`
+/// (which must exit 0 and write every file of a tuning): its tune.json.
 fn tune(dir: &Path, out: &str, args: &[&str]) -> Value {
-    let sweep = dir.join("mc.toml");
-    std::fs::write(&sweep, SWEEP).unwrap();
+    let sweep = write_file(dir, "mc.toml", fixture_text("tune-mc.toml"));
     let o = dir.join(out);
     helictl()
         .arg("tune")
@@ -147,8 +132,7 @@ fn a_tuned_constrained_controller_has_no_violation_on_any_held_out_draw() {
 
 #[test]
 fn bad_requests_are_rejected_before_anything_runs() {
-    let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("o");
+    let (_tmp, out) = helictl_testkit::temp_path("o");
     let o = path_arg(&out);
     let pd = "pd";
     for (controller, param, extra, want) in [
