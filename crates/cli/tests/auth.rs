@@ -12,6 +12,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
 
 use common::*;
+use helictl_testkit::path_arg;
 
 fn start(out: &Path, extra: &[&str]) -> Serve {
     Serve::start("paper-sim", out, extra)
@@ -19,6 +20,22 @@ fn start(out: &Path, extra: &[&str]) -> Serve {
 
 fn flight(rig: &str, out: &Path, extra: &[&str]) -> (i32, String) {
     fly_finite_time(rig, "1.5", out, extra)
+}
+
+/// A flight signed with `key` against `rig` into `out` beside `adversary`, a thread that
+/// sends datagrams of its own until `stop` is set: set and joined when the flight ends.
+/// The flight's exit code and stderr.
+fn fly_beside(
+    rig: &str,
+    out: &Path,
+    key: &Path,
+    stop: &AtomicBool,
+    adversary: std::thread::JoinHandle<()>,
+) -> (i32, String) {
+    let flown = flight(rig, out, &["--key", path_arg(key)]);
+    stop.store(true, Ordering::Relaxed);
+    adversary.join().unwrap();
+    flown
 }
 
 fn keygen(path: &Path) {
@@ -32,11 +49,18 @@ fn keygen(path: &Path) {
     assert_eq!(mode, 0o600);
 }
 
-#[test]
-fn a_signed_flight_completes_and_a_second_sender_is_never_applied() {
-    let dir = tempfile::tempdir().unwrap();
+/// A fresh temporary folder (removed when dropped) with a key made by `helictl rig keygen`
+/// in it, `rig.key`: the folder and the key's path.
+fn temp_key() -> (helictl_testkit::files::TempDir, std::path::PathBuf) {
+    let dir = helictl_testkit::temp_dir();
     let key = dir.path().join("rig.key");
     keygen(&key);
+    (dir, key)
+}
+
+#[test]
+fn a_signed_flight_completes_and_a_second_sender_is_never_applied() {
+    let (dir, key) = temp_key();
     let (rig_log, out) = (dir.path().join("rig"), dir.path().join("fly"));
     let serve = start(&rig_log, &["--key", key.to_str().unwrap()]);
     // A second socket sends well-formed commands: unsigned and signed with the shared key,
@@ -81,13 +105,13 @@ fn a_signed_flight_completes_and_a_second_sender_is_never_applied() {
             }
         })
     };
-    let (code, err) = flight(
+    let (code, err) = fly_beside(
         &format!("udp://{}", serve.addr),
         &out,
-        &["--key", key.to_str().unwrap()],
+        &key,
+        &stop,
+        intruder,
     );
-    stop.store(true, Ordering::Relaxed);
-    intruder.join().unwrap();
     serve.stop();
     assert_eq!(code, 0, "{err}");
     let s = json(&out.join("summary.json"));
@@ -121,9 +145,7 @@ fn a_signed_flight_completes_and_a_second_sender_is_never_applied() {
 
 #[test]
 fn replayed_datagrams_are_dropped_and_counted() {
-    let dir = tempfile::tempdir().unwrap();
-    let key = dir.path().join("rig.key");
-    keygen(&key);
+    let (dir, key) = temp_key();
     let (rig_log, out) = (dir.path().join("rig"), dir.path().join("fly"));
     let serve = start(&rig_log, &["--key", key.to_str().unwrap()]);
     let rig_addr: SocketAddr = serve.addr.parse().unwrap();
@@ -168,13 +190,7 @@ fn replayed_datagrams_are_dropped_and_counted() {
             }
         })
     };
-    let (code, err) = flight(
-        &format!("udp://{proxy_addr}"),
-        &out,
-        &["--key", key.to_str().unwrap()],
-    );
-    stop.store(true, Ordering::Relaxed);
-    relay.join().unwrap();
+    let (code, err) = fly_beside(&format!("udp://{proxy_addr}"), &out, &key, &stop, relay);
     serve.stop();
     assert_eq!(code, 0, "{err}");
     let replays = replayed.load(Ordering::Relaxed);
@@ -231,9 +247,7 @@ fn a_wrong_key_fails_the_handshake_and_applies_nothing() {
 
 #[test]
 fn a_key_readable_by_others_is_refused_and_so_is_an_open_address_without_one() {
-    let dir = tempfile::tempdir().unwrap();
-    let key = dir.path().join("rig.key");
-    keygen(&key);
+    let (_dir, key) = temp_key();
     std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o644)).unwrap();
     for args in [
         vec![
@@ -266,8 +280,7 @@ fn a_key_readable_by_others_is_refused_and_so_is_an_open_address_without_one() {
 
 #[test]
 fn a_second_controller_is_told_the_rig_is_busy() {
-    let dir = tempfile::tempdir().unwrap();
-    let rig_log = dir.path().join("rig");
+    let (dir, rig_log) = helictl_testkit::temp_path("rig");
     let serve = start(&rig_log, &[]);
     let rig = format!("udp://{}", serve.addr);
     let mut first = spawn_fly(

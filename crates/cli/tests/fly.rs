@@ -10,7 +10,7 @@ use std::process::Stdio;
 use std::time::Duration;
 
 use common::*;
-use helictl_testkit::write_file;
+use helictl_testkit::temp_fixture;
 
 fn rms_after(p: &Path, t0: f64) -> f64 {
     let (h, rows) = csv(p);
@@ -28,15 +28,7 @@ fn a_flight_against_the_virtual_rig_tracks_like_the_offline_run() {
         dir.path().join("off"),
     );
     let serve = Serve::start("paper-sim", &rig_log, &[]);
-    let (code, err) = fly(&[
-        "paper-sim",
-        "--rig",
-        &serve.rig(),
-        "--duration",
-        "3",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let (code, err) = fly_paper_sim(&serve.rig(), "3", &out, &[]);
     assert_eq!(code, 0, "{err}");
     serve.stop();
 
@@ -122,11 +114,8 @@ fn a_flight_against_the_virtual_rig_tracks_like_the_offline_run() {
 
 #[test]
 fn loss_is_counted_near_its_injected_rate_and_delay_makes_commands_late() {
-    let dir = tempfile::tempdir().unwrap();
-    let (rig_log, out) = (dir.path().join("rig"), dir.path().join("fly"));
-    let serve = Serve::start("paper-sim", &rig_log, &["--loss", "0.15", "--seed", "3"]);
-    let (code, err) = fly_finite_time(&serve.rig(), "3", &out, &[]);
-    serve.stop();
+    let (dir, rig_log, out) = rig_and_flight();
+    let (code, err) = fly_served(&rig_log, &["--loss", "0.15", "--seed", "3"], "3", &out);
     assert_eq!(code, 0, "{err}");
     let s = json(&out.join("summary.json"));
     assert_eq!(s["stop_reason"], "completed");
@@ -138,11 +127,7 @@ fn loss_is_counted_near_its_injected_rate_and_delay_makes_commands_late() {
     // 3 ms each way at a 1 ms period: every command answers a measurement that is no
     // longer the newest when it arrives.
     let (rig_log, out) = (dir.path().join("rig-d"), dir.path().join("fly-d"));
-    let serve = Serve::start("paper-sim", &rig_log, &["--delay-ms", "3"]);
-    let (code, err) = fly_finite_time(&serve.rig(), "1", &out, &[]);
-    serve.stop();
-    assert!(code == 0 || code == 3, "{err}");
-    let s = json(&out.join("summary.json"));
+    let s = fly_served_summary(&rig_log, &["--delay-ms", "3"], "1", &out);
     let late = s["network"]["late"].as_u64().unwrap();
     let rig = json(&rig_log.join("rig-summary.json"));
     let applied = rig["commands_applied"].as_u64().unwrap();
@@ -155,8 +140,7 @@ fn loss_is_counted_near_its_injected_rate_and_delay_makes_commands_late() {
 
 #[test]
 fn a_killed_controller_leaves_the_rig_at_zero_volts_within_the_watchdog_time() {
-    let dir = tempfile::tempdir().unwrap();
-    let (rig_log, out) = (dir.path().join("rig"), dir.path().join("fly"));
+    let (_dir, rig_log, out) = rig_and_flight();
     let serve = Serve::start("paper-sim", &rig_log, &["--watchdog-ms", "50"]);
     let mut child = spawn_fly(
         &[
@@ -268,13 +252,7 @@ fn a_flights_funnel_column_is_the_offline_runs_at_every_row() {
 
 #[test]
 fn sigint_ramps_the_voltages_to_zero_and_exits_3_with_every_row_complete() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("fly");
-    let mut child = spawn_fly(
-        &["paper-sim", "--rig", "sim", "--duration", "20"],
-        &out,
-        Stdio::piped(),
-    );
+    let (_dir, out, mut child) = spawn_sim_flight("20", Stdio::piped());
     std::thread::sleep(Duration::from_millis(1500));
     signal(&child, libc::SIGINT);
     assert_eq!(wait_for(&mut child, "fly did not stop on SIGINT"), Some(3));
@@ -300,12 +278,7 @@ fn sigint_ramps_the_voltages_to_zero_and_exits_3_with_every_row_complete() {
 
 #[test]
 fn an_open_loop_climb_trips_the_pitch_limit() {
-    let dir = tempfile::tempdir().unwrap();
-    let scenario = write_file(
-        dir.path(),
-        "climb.toml",
-        "name = \"climb\"\n[sim]\nduration = 5.0\n[plant]\npreset = \"quanser\"\n[initial]\nq1 = [0.0, 0.0]\nq2 = [0.0, 0.0]\n[[controller]]\nkind = \"open-loop\"\nvoltage = [24.0, 0.0]\n[safety]\nrate_limit = [50.0, 50.0]\n",
-    );
+    let (dir, scenario) = temp_fixture("climb.toml");
     let out = dir.path().join("fly");
     let (code, err) = fly(&[
         scenario.to_str().unwrap(),
@@ -328,8 +301,7 @@ fn an_open_loop_climb_trips_the_pitch_limit() {
 
 #[test]
 fn a_rig_flooded_with_garbage_keeps_serving_the_controller() {
-    let dir = tempfile::tempdir().unwrap();
-    let (rig_log, out) = (dir.path().join("rig"), dir.path().join("fly"));
+    let (_dir, rig_log, out) = rig_and_flight();
     let serve = Serve::start("paper-sim", &rig_log, &[]);
     let addr = serve.addr.clone();
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
@@ -385,17 +357,7 @@ fn the_level_channel_moves_fewer_bytes_and_the_rig_applies_the_quantized_voltage
             dir.path().join(channel),
         );
         let serve = Serve::start("paper-sim", &rig_log, &[]);
-        let (code, err) = fly(&[
-            "paper-sim",
-            "--rig",
-            &serve.rig(),
-            "--duration",
-            "2",
-            "--channel",
-            channel,
-            "--out",
-            out.to_str().unwrap(),
-        ]);
+        let (code, err) = fly_paper_sim(&serve.rig(), "2", &out, &["--channel", channel]);
         serve.stop();
         assert_eq!(code, 0, "{err}");
         let s = json(&out.join("summary.json"));
@@ -415,8 +377,7 @@ fn the_level_channel_moves_fewer_bytes_and_the_rig_applies_the_quantized_voltage
 
 #[test]
 fn bad_flags_exit_2_before_touching_a_rig() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("x");
+    let (_dir, out) = helictl_testkit::temp_path("x");
     for args in [
         vec!["paper-sim", "--rig", "tcp://nowhere"],
         vec!["paper-sim", "--rig", "udp://not an address"],
@@ -451,18 +412,9 @@ fn bad_flags_exit_2_before_touching_a_rig() {
 
 #[test]
 fn reordered_datagrams_are_dropped_as_stale_and_never_applied() {
-    let dir = tempfile::tempdir().unwrap();
-    let (rig_log, out) = (dir.path().join("rig"), dir.path().join("fly"));
     // ±1.5 ms of jitter at a 1 ms period reorders datagrams in both directions.
-    let serve = Serve::start(
-        "paper-sim",
-        &rig_log,
-        &["--delay-ms", "1.5", "--jitter-ms", "1.5", "--seed", "5"],
-    );
-    let (code, err) = fly_finite_time(&serve.rig(), "1.5", &out, &[]);
-    serve.stop();
-    assert!(code == 0 || code == 3, "{err}");
-    let s = json(&out.join("summary.json"));
+    let jitter = ["--delay-ms", "1.5", "--jitter-ms", "1.5", "--seed", "5"];
+    let (_dir, rig_log, out, s) = fly_served_temp(&jitter, "1.5");
     let rig = json(&rig_log.join("rig-summary.json"));
     // A measurement older than the newest taken is dropped here as `reordered` (it was
     // counted lost when the newer one came, and is not any more) or, if it was not, as

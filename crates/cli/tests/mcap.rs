@@ -9,7 +9,7 @@ use std::path::Path;
 
 use helictl_control::trace::Trace;
 use helictl_testkit::read::trace_csv;
-use helictl_testkit::{helictl, write_file};
+use helictl_testkit::{helictl, helictl_quiet_ok, path_arg, temp_fixture};
 
 fn mcap(path: &Path) -> Trace {
     let bytes = std::fs::read(path).unwrap();
@@ -102,30 +102,18 @@ fn run_and_compare_write_the_csv_values_as_mcap() {
 
 #[test]
 fn a_sweep_keeps_mcap_traces_and_plot_reads_them() {
-    let tmp = tempfile::tempdir().unwrap();
-    let file = write_file(
-        tmp.path(),
-        "s.toml",
-        "scenario = \"paper-sim\"\nset = [\"sim.duration=0.3\"]\ncontrollers = [\"pd\"]\n\
-         seed = 1\n\n[monte_carlo]\ndraws = 2\n\n[[random]]\nkey = \"true_plant.scale.m\"\n\
-         dist = \"scale\"\nrel = 0.1\n",
-    );
+    let (tmp, file) = temp_fixture("mass-draws.toml");
     let out = tmp.path().join("sw");
-    helictl()
-        .arg("sweep")
-        .arg(&file)
-        .args([
-            "--keep-traces",
-            "--format",
-            "mcap",
-            "-q",
-            "-j",
-            "1",
-            "--out",
-        ])
-        .arg(&out)
-        .assert()
-        .success();
+    let sweep = [
+        "sweep",
+        path_arg(&file),
+        "--keep-traces",
+        "--format",
+        "mcap",
+        "-j",
+        "1",
+    ];
+    helictl_quiet_ok(&sweep, &out);
     let t = mcap(&out.join("traces/run-0.mcap"));
     assert_eq!(t.samples.len(), 300);
     assert!(out.join("sweep.csv").exists(), "the table stays CSV");
@@ -140,8 +128,7 @@ fn a_sweep_keeps_mcap_traces_and_plot_reads_them() {
 
 #[test]
 fn a_flight_writes_its_mcap_log_beside_trace_csv_with_the_flights_own_channels() {
-    let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("fly");
+    let (_tmp, out) = helictl_testkit::temp_path("fly");
     helictl()
         .args(["fly", "paper-exp", "--rig", "sim", "--duration", "1", "-q"])
         .args(["--format", "mcap", "--out"])
@@ -187,19 +174,10 @@ fn a_flight_writes_its_mcap_log_beside_trace_csv_with_the_flights_own_channels()
 
 #[test]
 fn the_virtual_rigs_log_as_mcap_holds_rig_csvs_values_bit_for_bit() {
-    let tmp = tempfile::tempdir().unwrap();
-    let log = tmp.path().join("rig");
+    let (tmp, log) = helictl_testkit::temp_path("rig");
     let serve = common::Serve::start("paper-sim", &log, &["--format", "mcap", "--sessions", "1"]);
     let out = tmp.path().join("fly");
-    let (code, err) = common::fly(&[
-        "paper-sim",
-        "--rig",
-        &serve.rig(),
-        "--duration",
-        "1",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let (code, err) = common::fly_paper_sim(&serve.rig(), "1", &out, &[]);
     assert_eq!(code, 0, "{err}");
     let mut serve = serve;
     common::wait_for(&mut serve.child, "the rig did not stop after its session");

@@ -11,31 +11,16 @@ use std::process::Command;
 use std::sync::OnceLock;
 
 use common::*;
+use helictl_testkit::files::TempDir;
+use helictl_testkit::{assert_names_all, temp_dir};
 
 /// The fake `libhil.so`, built once per test process.
 fn fake_hil() -> &'static Path {
     static LIB: OnceLock<PathBuf> = OnceLock::new();
     LIB.get_or_init(|| {
-        let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("../rig/tests/fake_hil/fake_hil.c");
         let dir = std::env::temp_dir().join(format!("helictl-fake-hil-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let lib = dir.join("libhil.so");
-        let out = Command::new("cc")
-            .args(["-shared", "-fPIC", "-O2", "-Wall", "-o"])
-            .arg(&lib)
-            .arg(&src)
-            .arg("-lm")
-            .output()
-            .unwrap_or_else(|e| {
-                panic!("these tests build a fake libhil.so with `cc`, which did not run ({e}); install a C compiler")
-            });
-        assert!(
-            out.status.success(),
-            "cc failed on {}:\n{}",
-            src.display(),
-            String::from_utf8_lossy(&out.stderr)
-        );
-        lib
+        helictl_testkit::hil::build_fake_hil(&dir)
     })
 }
 
@@ -81,6 +66,19 @@ fn fly_fake(
         String::from_utf8_lossy(&out.stderr).into_owned(),
         calls,
     )
+}
+
+/// [`fly_fake`] in a fresh temporary folder: the folder (removed when dropped), exit code,
+/// stderr, call log.
+fn fly_fake_temp(
+    rig: &str,
+    duration: &str,
+    extra: &[&str],
+    env: &[(&str, &str)],
+) -> (TempDir, i32, String, Vec<String>) {
+    let dir = temp_dir();
+    let (code, err, calls) = fly_fake(dir.path(), rig, duration, extra, env);
+    (dir, code, err, calls)
 }
 
 fn name(line: &str) -> &str {
@@ -165,9 +163,7 @@ fn assert_call_order(calls: &[String], task: bool) {
 
 #[test]
 fn a_flight_on_the_fake_card_completes_in_the_promised_call_order() {
-    let dir = tempfile::tempdir().unwrap();
-    let (code, err, calls) = fly_fake(
-        dir.path(),
+    let (dir, code, err, calls) = fly_fake_temp(
         "quanser://q2_usb/0",
         "1.5",
         // a generous watchdog: a loaded machine must not stop this flight
@@ -216,17 +212,12 @@ fn a_flight_on_the_fake_card_completes_in_the_promised_call_order() {
     assert!(vmax > 0.1, "the motors were never driven");
     // the channel map in the resolved scenario, angle_at_zero written out
     let toml = std::fs::read_to_string(dir.path().join("fly/scenario.toml")).unwrap();
-    assert!(
-        toml.contains("[rig.quanser]") && toml.contains("angle_at_zero = [0.01, 0.01]"),
-        "{toml}"
-    );
+    assert_names_all(&toml, &["[rig.quanser]", "angle_at_zero = [0.01, 0.01]"]);
 }
 
 #[test]
 fn a_withheld_reload_expires_the_fake_watchdog_and_stops_the_flight_with_it() {
-    let dir = tempfile::tempdir().unwrap();
-    let (code, err, calls) = fly_fake(
-        dir.path(),
+    let (dir, code, err, calls) = fly_fake_temp(
         "quanser://q2_usb/0",
         "3",
         &[],
@@ -256,9 +247,7 @@ fn a_withheld_reload_expires_the_fake_watchdog_and_stops_the_flight_with_it() {
 
 #[test]
 fn a_host_paced_flight_reads_on_demand_without_a_task() {
-    let dir = tempfile::tempdir().unwrap();
-    let (code, err, calls) = fly_fake(
-        dir.path(),
+    let (dir, code, err, calls) = fly_fake_temp(
         "quanser://q8_usb/0",
         "1",
         &[
@@ -279,8 +268,7 @@ fn a_host_paced_flight_reads_on_demand_without_a_task() {
 
 #[test]
 fn a_missing_library_is_bad_input_naming_the_path_and_the_variable() {
-    let dir = tempfile::tempdir().unwrap();
-    let missing = dir.path().join("no-sdk/libhil.so");
+    let (dir, missing) = helictl_testkit::temp_path("no-sdk/libhil.so");
     let out = dir.path().join("fly");
     let o = helictl_testkit::helictl_process()
         .args([
@@ -306,8 +294,7 @@ fn a_missing_library_is_bad_input_naming_the_path_and_the_variable() {
 
 #[test]
 fn a_card_that_does_not_open_fails_with_the_sdks_message_and_leaves_nothing() {
-    let dir = tempfile::tempdir().unwrap();
-    let (code, err, calls) = fly_fake(dir.path(), "quanser://q2_usb/3", "1", &[], &[]);
+    let (dir, code, err, calls) = fly_fake_temp("quanser://q2_usb/3", "1", &[], &[]);
     assert_eq!(code, 1, "{err}");
     assert!(
         err.contains("fake HIL: the fake card was not found"),
@@ -334,10 +321,8 @@ fn a_card_that_does_not_open_fails_with_the_sdks_message_and_leaves_nothing() {
 
 #[test]
 fn the_sign_and_the_amplifier_gain_of_the_channel_map_are_applied() {
-    let dir = tempfile::tempdir().unwrap();
     let fake = [("FAKE_HIL_SIGN", "-1,1"), ("FAKE_HIL_GAIN", "3,3")];
-    let (code, err, calls) = fly_fake(
-        dir.path(),
+    let (dir, code, err, calls) = fly_fake_temp(
         "quanser://q2_usb/0",
         "1.5",
         &[
@@ -376,9 +361,7 @@ fn the_sign_and_the_amplifier_gain_of_the_channel_map_are_applied() {
 
     // the same card without the sign: pitch feedback has the wrong sign and the
     // supervisor stops the flight
-    let dir = tempfile::tempdir().unwrap();
-    let (code, err, calls) = fly_fake(
-        dir.path(),
+    let (dir, code, err, calls) = fly_fake_temp(
         "quanser://q2_usb/0",
         "3",
         &[
@@ -398,8 +381,7 @@ fn the_sign_and_the_amplifier_gain_of_the_channel_map_are_applied() {
 
 #[test]
 fn a_stalled_process_is_stopped_by_the_cards_watchdog() {
-    let dir = tempfile::tempdir().unwrap();
-    let log = dir.path().join("hil.log");
+    let (dir, log) = helictl_testkit::temp_path("hil.log");
     let out = dir.path().join("fly");
     let mut child = fake_card(
         fly_command(

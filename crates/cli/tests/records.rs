@@ -12,8 +12,7 @@ use common::*;
 
 #[test]
 fn a_stalled_controller_stops_on_the_rigs_watchdog_and_claims_no_refused_voltage() {
-    let dir = tempfile::tempdir().unwrap();
-    let (rig_log, out) = (dir.path().join("rig"), dir.path().join("fly"));
+    let (_dir, rig_log, out) = rig_and_flight();
     let serve = Serve::start("paper-sim", &rig_log, &["--watchdog-ms", "50"]);
     let mut child = spawn_finite_time(&serve.rig(), "6", &out);
     wait_rows(&out, 1000);
@@ -40,8 +39,7 @@ fn a_stalled_controller_stops_on_the_rigs_watchdog_and_claims_no_refused_voltage
 
 #[test]
 fn a_flight_killed_mid_air_leaves_a_trace_to_within_0_2_s_and_says_it_did_not_finish() {
-    let dir = tempfile::tempdir().unwrap();
-    let (rig_log, out) = (dir.path().join("rig"), dir.path().join("fly"));
+    let (dir, rig_log, out) = rig_and_flight();
     let serve = Serve::start("paper-sim", &rig_log, &[]);
     let mut child = spawn_finite_time(&serve.rig(), "10", &out);
     wait_rows(&out, 1500);
@@ -82,17 +80,8 @@ fn a_flight_killed_mid_air_leaves_a_trace_to_within_0_2_s_and_says_it_did_not_fi
 
 #[test]
 fn delay_and_jitter_without_loss_lose_nothing() {
-    let dir = tempfile::tempdir().unwrap();
-    let (rig_log, out) = (dir.path().join("rig"), dir.path().join("fly"));
-    let serve = Serve::start(
-        "paper-sim",
-        &rig_log,
-        &["--delay-ms", "2", "--jitter-ms", "1", "--seed", "4"],
-    );
-    let (code, err) = fly_finite_time(&serve.rig(), "2", &out, &[]);
-    serve.stop();
-    assert!(code == 0 || code == 3, "{err}");
-    let s = json(&out.join("summary.json"));
+    let faults = ["--delay-ms", "2", "--jitter-ms", "1", "--seed", "4"];
+    let (_dir, rig_log, _out, s) = fly_served_temp(&faults, "2");
     let n = &s["network"];
     assert_eq!(n["lost"], 0, "{n}");
     assert_eq!(n["loss_rate"], 0.0, "{n}");
@@ -113,8 +102,7 @@ fn delay_and_jitter_without_loss_lose_nothing() {
 
 #[test]
 fn a_controller_restarted_right_after_a_crash_takes_the_rig_over() {
-    let dir = tempfile::tempdir().unwrap();
-    let rig_log = dir.path().join("rig");
+    let (dir, rig_log) = helictl_testkit::temp_path("rig");
     let serve = Serve::start("paper-sim", &rig_log, &["--watchdog-ms", "50"]);
     let first = dir.path().join("first");
     let mut child = spawn_finite_time(&serve.rig(), "10", &first);
@@ -131,11 +119,8 @@ fn a_controller_restarted_right_after_a_crash_takes_the_rig_over() {
 
 #[test]
 fn a_clean_flight_shows_nothing_foreign_on_the_rig() {
-    let dir = tempfile::tempdir().unwrap();
-    let (rig_log, out) = (dir.path().join("rig"), dir.path().join("fly"));
-    let serve = Serve::start("paper-sim", &rig_log, &[]);
-    let (code, err) = fly_finite_time(&serve.rig(), "0.5", &out, &[]);
-    serve.stop();
+    let (_dir, rig_log, out) = rig_and_flight();
+    let (code, err) = fly_served(&rig_log, &[], "0.5", &out);
     assert_eq!(code, 0, "{err}");
     let rig = json(&rig_log.join("rig-summary.json"));
     assert_eq!(rig["foreign"], 0, "{rig}");
@@ -144,13 +129,7 @@ fn a_clean_flight_shows_nothing_foreign_on_the_rig() {
 
 #[test]
 fn two_writers_into_one_folder_the_second_exits_2_naming_the_first() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("fly");
-    let mut first = spawn_fly(
-        &["paper-sim", "--rig", "sim", "--duration", "3"],
-        &out,
-        Stdio::null(),
-    );
+    let (_dir, out, mut first) = spawn_sim_flight("3", Stdio::null());
     wait_rows(&out, 10);
     let second = helictl_testkit::helictl()
         .args([
@@ -192,8 +171,7 @@ fn two_writers_into_one_folder_the_second_exits_2_naming_the_first() {
 
 #[test]
 fn bad_rig_addresses_and_durations_exit_2_and_a_failed_start_leaves_no_folder() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("never");
+    let (_dir, out) = helictl_testkit::temp_path("never");
     let o = out.to_str().unwrap();
     let (code, err) = fly(&["paper-sim", "--rig", "udp://nohost.invalid:1", "--out", o]);
     assert_eq!(code, 2, "{err}");

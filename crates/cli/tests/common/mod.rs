@@ -3,7 +3,7 @@
 #![allow(dead_code)]
 
 use std::io::{BufRead, BufReader};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, Instant};
@@ -77,6 +77,58 @@ impl Drop for Serve {
     }
 }
 
+/// A fresh temporary folder (removed when dropped) and, in it, the paths of a rig's log
+/// folder `rig` and of a flight's folder `fly` (neither created).
+pub fn rig_and_flight() -> (helictl_testkit::files::TempDir, PathBuf, PathBuf) {
+    let dir = helictl_testkit::temp_dir();
+    let (rig_log, out) = (dir.path().join("rig"), dir.path().join("fly"));
+    (dir, rig_log, out)
+}
+
+/// paper-sim's finite-time controller flown for `duration` seconds into `out`, against a
+/// virtual rig served for it with `serve_extra` (its log in `rig_log`) and stopped after
+/// the flight: the flight's exit code and stderr.
+pub fn fly_served(
+    rig_log: &Path,
+    serve_extra: &[&str],
+    duration: &str,
+    out: &Path,
+) -> (i32, String) {
+    let serve = Serve::start("paper-sim", rig_log, serve_extra);
+    let flown = fly_finite_time(&serve.rig(), duration, out, &[]);
+    serve.stop();
+    flown
+}
+
+/// [`fly_served`], which must end completed or stopped by the supervisor (exit 0 or 3;
+/// delay and jitter may trip it): the flight's summary.json.
+pub fn fly_served_summary(
+    rig_log: &Path,
+    serve_extra: &[&str],
+    duration: &str,
+    out: &Path,
+) -> serde_json::Value {
+    let (code, err) = fly_served(rig_log, serve_extra, duration, out);
+    assert!(code == 0 || code == 3, "{err}");
+    json(&out.join("summary.json"))
+}
+
+/// [`fly_served_summary`] in a fresh temporary folder ([`rig_and_flight`]): the folder, the
+/// rig's log folder, the flight's folder and its summary.json.
+pub fn fly_served_temp(
+    serve_extra: &[&str],
+    duration: &str,
+) -> (
+    helictl_testkit::files::TempDir,
+    PathBuf,
+    PathBuf,
+    serde_json::Value,
+) {
+    let (dir, rig_log, out) = rig_and_flight();
+    let summary = fly_served_summary(&rig_log, serve_extra, duration, &out);
+    (dir, rig_log, out, summary)
+}
+
 /// Sends `sig` to a child process.
 pub fn signal(child: &Child, sig: i32) {
     // SAFETY: kill(2) on our own child's pid.
@@ -119,6 +171,35 @@ pub fn fly_command(args: &[&str], out: &Path) -> Command {
 /// stderr.
 pub fn spawn_fly(args: &[&str], out: &Path, stderr: Stdio) -> Child {
     fly_command(args, out).stderr(stderr).spawn().unwrap()
+}
+
+/// paper-sim with its own controller flown for `duration` seconds against `rig` into
+/// `out`, with `extra` arguments: exit code and stderr.
+pub fn fly_paper_sim(rig: &str, duration: &str, out: &Path, extra: &[&str]) -> (i32, String) {
+    let out = helictl_testkit::path_arg(out);
+    let args = [
+        "paper-sim",
+        "--rig",
+        rig,
+        "--duration",
+        duration,
+        "--out",
+        out,
+    ];
+    fly(&[&args[..], extra].concat())
+}
+
+/// paper-sim flown for `duration` seconds on the in-process rig (`--rig sim`) into the
+/// folder `fly` of a fresh temporary folder, spawned with stdout discarded and `stderr` as
+/// its stderr: the temporary folder (removed when dropped), `fly` and the flight.
+pub fn spawn_sim_flight(
+    duration: &str,
+    stderr: Stdio,
+) -> (helictl_testkit::files::TempDir, PathBuf, Child) {
+    let (dir, out) = helictl_testkit::temp_path("fly");
+    let args = ["paper-sim", "--rig", "sim", "--duration", duration];
+    let child = spawn_fly(&args, &out, stderr);
+    (dir, out, child)
 }
 
 /// paper-sim's finite-time controller (robust to delay and loss) against `rig` for
