@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use helictl_testkit::helictl;
-use helictl_testkit::read::png_size;
+use helictl_testkit::read::{png_size, scalar_metric_names};
 use serde_json::Value;
 
 const FIGURES: [&str; 14] = [
@@ -180,14 +180,10 @@ fn metrics_json_has_one_row_per_run_equal_to_its_summary() {
                 assert_eq!(&row[format!("{axis}_{k}")], v, "{run}: {axis}.{k}");
             }
         }
-        for k in [
-            "settling_time",
-            "min_margin",
-            "violations",
-            "first_violation",
-            "duration",
-            "samples",
-        ] {
+        // the six of Metrics: settling time, margin, violations, the first, duration, samples
+        let scalars = scalar_metric_names();
+        assert_eq!(scalars.len(), 6, "{scalars:?}");
+        for k in &scalars {
             assert_eq!(&row[k], &m[k], "{run}: {k}");
         }
         for k in [

@@ -12,6 +12,22 @@ pub fn json(path: &Path) -> Value {
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
+/// The names of the scalar metrics of a summary's `metrics` (all but the per-axis objects
+/// `theta` and `psi`): the fields of [`helictl_sim::metrics::Metrics`] itself, so that a test
+/// that compares them does not keep a copy of the list.
+pub fn scalar_metric_names() -> Vec<String> {
+    let metrics = serde_json::to_value(helictl_sim::metrics::Metrics::default())
+        .unwrap_or_else(|e| panic!("Metrics as JSON: {e}"));
+    let fields = metrics
+        .as_object()
+        .unwrap_or_else(|| panic!("Metrics is not a JSON object: {metrics}"));
+    fields
+        .iter()
+        .filter(|(_, v)| !v.is_object())
+        .map(|(k, _)| k.clone())
+        .collect()
+}
+
 /// A `trace.csv`, read by helictl's own reader (header and numbers checked).
 pub fn trace_csv(path: &Path) -> Trace {
     let f = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
@@ -99,6 +115,19 @@ pub fn assert_files(dir: &Path, names: &[&str]) {
             dir.join(name).is_file(),
             "no file {name} in {}",
             dir.display()
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_scalar_metrics_are_the_fields_beside_the_axes() {
+        let names = super::scalar_metric_names();
+        assert!(names.iter().any(|n| n == "violations"), "{names:?}");
+        assert!(
+            !names.iter().any(|n| n == "theta" || n == "psi"),
+            "{names:?}"
         );
     }
 }
