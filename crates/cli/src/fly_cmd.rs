@@ -776,7 +776,7 @@ const STATUS_WIDTH: usize = 79;
 /// The live status text: time, ‖z1‖, voltages, periods the loop missed and measurements
 /// the network lost (with their share), cut and padded to [`STATUS_WIDTH`] columns.
 fn status_text(t: f64, e: f64, v: [f64; 2], missed: u64, lost: u64, steps: u64) -> String {
-    let share = 100.0 * lost as f64 / ((steps + lost) as f64).max(1.0);
+    let share = 100.0 * lost as f64 / (steps as f64 + lost as f64).max(1.0);
     let mut line = format!(
         "t {t:7.3} s |z1| {e:.2e} V [{:+6.2} {:+6.2}] missed {missed} lost {lost} ({share:.1}%)",
         v[0], v[1]

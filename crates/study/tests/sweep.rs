@@ -235,14 +235,20 @@ fn a_run_told_to_stop_is_abandoned_and_a_stopping_sweep_hands_on_nothing_it_did_
     let go = AtomicBool::new(false);
     let (rec, _) = sw.run_until(3, false, &go).unwrap().unwrap();
     assert_eq!(row(&sw, &rec), row(&sw, &sw.run(3, false).unwrap().0));
-    // The flag set as the first run finishes: with the runs in flight abandoned, what the
-    // sink gets is a prefix of the sweep, each row the run's own.
+    // The flag set as run 0 finishes: with the runs in flight abandoned, what the sink gets
+    // is a prefix of the sweep, run 0 at least, each row the run's own. (Set as the first
+    // run to finish does, the sink may rightly get nothing: run 1 can finish first, and
+    // run 0, still in flight, is abandoned.)
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(2)
         .build()
         .unwrap();
     let flag = AtomicBool::new(false);
-    let hook = |_: &RunRecord| flag.store(true, Ordering::Relaxed);
+    let hook = |r: &RunRecord| {
+        if r.spec.run_id == 0 {
+            flag.store(true, Ordering::Relaxed);
+        }
+    };
     let list = sweep::RunList::Selection(Selection::all(sw.total_runs()));
     let mut got = Vec::new();
     let stop = sweep::Stop::abandoning(&flag);

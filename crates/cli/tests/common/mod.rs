@@ -255,7 +255,8 @@ pub fn col(h: &[String], name: &str) -> usize {
 }
 
 /// The rig applied exactly the controller's quantized voltages, command by command, in
-/// sequence order (the first command is the arming 0 V). Bitwise but for the sign of zero.
+/// sequence order (first the arming 0 V: one, or a few more sent until a measurement
+/// reported the rig armed). Bitwise but for the sign of zero.
 /// A row records what the rig held over its period, so the row of a command that arrived
 /// late (after the next sample) holds the voltage before it, and is not compared.
 pub fn assert_applied_equals_controller(rig_log: &Path, out: &Path) {
@@ -268,13 +269,19 @@ pub fn assert_applied_equals_controller(rig_log: &Path, out: &Path) {
         cmds.windows(2).all(|w| w[1][seq] > w[0][seq]),
         "applied in sequence order"
     );
-    assert_eq!(cmds[0][v1], 0.0);
-    assert_eq!(
+    // one applied command per row, after the arming ones
+    let arming = cmds.len().saturating_sub(rows.len());
+    assert!(
+        (1..=10).contains(&arming),
+        "{} commands applied for {} rows: {arming} while arming",
         cmds.len(),
-        rows.len() + 1,
-        "one applied command per row, plus arming"
+        rows.len()
     );
-    for (r, c) in rows.iter().zip(&cmds[1..]) {
+    assert!(
+        cmds[..arming].iter().all(|c| c[v1] == 0.0 && c[v2] == 0.0),
+        "the arming commands are 0 V"
+    );
+    for (r, c) in rows.iter().zip(&cmds[arming..]) {
         if c[late] != 0.0 {
             continue;
         }
