@@ -42,6 +42,25 @@ pub struct RigInfo {
     pub takes_levels: bool,
 }
 
+impl RigInfo {
+    /// A rig `name` that takes voltages (not the quantizer's levels), paced by `pacing`,
+    /// sampling every `sample_period` seconds with encoders of `counts_per_rev`.
+    pub fn of_voltages(
+        name: String,
+        pacing: Pacing,
+        sample_period: Real,
+        counts_per_rev: [u32; 2],
+    ) -> Self {
+        RigInfo {
+            name,
+            pacing,
+            sample_period,
+            counts_per_rev,
+            takes_levels: false,
+        }
+    }
+}
+
 /// One sample read from a rig.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Reading {

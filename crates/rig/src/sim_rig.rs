@@ -46,13 +46,12 @@ impl Rig for SimRig {
     fn open(&mut self) -> Result<RigInfo, RigError> {
         self.plant.reset();
         self.start_ns = now_ns();
-        Ok(RigInfo {
-            name: "sim".into(),
-            pacing: Pacing::Host,
-            sample_period: self.sample_period,
-            counts_per_rev: self.counts_per_rev,
-            takes_levels: false,
-        })
+        Ok(RigInfo::of_voltages(
+            "sim".into(),
+            Pacing::Host,
+            self.sample_period,
+            self.counts_per_rev,
+        ))
     }
 
     fn arm(&mut self) -> Result<(), RigError> {
@@ -146,13 +145,12 @@ impl Rig for LockstepRig {
         (self.sample, self.k, self.armed, self.v) = (0, 0, false, [0.0; 2]);
         self.encoder.reset();
         self.start_ns = now_ns();
-        Ok(RigInfo {
-            name: "sim:lockstep".into(),
-            pacing: Pacing::Rig,
-            sample_period: self.sample_period,
-            counts_per_rev: self.counts_per_rev,
-            takes_levels: false,
-        })
+        Ok(RigInfo::of_voltages(
+            "sim:lockstep".into(),
+            Pacing::Rig,
+            self.sample_period,
+            self.counts_per_rev,
+        ))
     }
 
     fn arm(&mut self) -> Result<(), RigError> {

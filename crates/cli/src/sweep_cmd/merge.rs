@@ -408,21 +408,26 @@ fn sweep_of(a: &MergeArgs, first: &ShardFile) -> CliResult<Sweep> {
         )));
     };
     let sw = Sweep::load(path).map_err(|e| refuse(e.to_string()))?;
-    if sw.file_sha256 != info.sweep_sha256 {
-        return Err(refuse(format!(
-            "{} is not the sweep file the shards ran: its SHA-256 is {}, the shards' {} (pass --sweep with the file they ran)",
-            path.display(),
-            sw.file_sha256,
-            info.sweep_sha256
-        )));
-    }
-    if sw.scenario_sha256 != info.scenario_sha256 {
-        return Err(refuse(format!(
-            "the base scenario of {} has changed since the shards ran: its SHA-256 is {}, the shards' {}",
-            path.display(),
-            sw.scenario_sha256,
-            info.scenario_sha256
-        )));
+    let p = path.display();
+    for (ours, theirs, what, hint) in [
+        (
+            &sw.file_sha256,
+            &info.sweep_sha256,
+            format!("{p} is not the sweep file the shards ran"),
+            " (pass --sweep with the file they ran)",
+        ),
+        (
+            &sw.scenario_sha256,
+            &info.scenario_sha256,
+            format!("the base scenario of {p} has changed since the shards ran"),
+            "",
+        ),
+    ] {
+        if ours != theirs {
+            return Err(refuse(format!(
+                "{what}: its SHA-256 is {ours}, the shards' {theirs}{hint}"
+            )));
+        }
     }
     Ok(sw)
 }

@@ -262,17 +262,29 @@ pub struct Card {
 }
 
 impl Card {
+    /// `name`, one of the HIL calls that write two values to two channels, as `f`:
+    /// `f(card, channels, 2, values)`.
+    fn write_two<T>(
+        &self,
+        name: &'static str,
+        f: unsafe extern "C" fn(TCard, *const u32, u32, *const T) -> TError,
+        channels: &[u32; 2],
+        values: &[T; 2],
+    ) -> Result<(), HilError> {
+        // SAFETY: the open card, two channels and two values in arrays of that length, the
+        // arguments `f` (a function of the loaded library) takes.
+        let r = unsafe { f(self.card, channels.as_ptr(), 2, values.as_ptr()) };
+        self.lib.check(name, r).map(|_| ())
+    }
+
     /// `hil_set_encoder_counts` of `channels` to `counts`.
     pub fn set_encoder_counts(
         &self,
         channels: &[u32; 2],
         counts: [i32; 2],
     ) -> Result<(), HilError> {
-        // SAFETY: the open card, two channels and two counts in arrays of that length.
-        let r = unsafe {
-            (self.lib.api.set_encoder_counts)(self.card, channels.as_ptr(), 2, counts.as_ptr())
-        };
-        self.lib.check("hil_set_encoder_counts", r).map(|_| ())
+        let f = self.lib.api.set_encoder_counts;
+        self.write_two("hil_set_encoder_counts", f, channels, &counts)
     }
 
     /// `hil_read_encoder` of `channels` (host-paced: the present counts).
@@ -287,10 +299,8 @@ impl Card {
 
     /// `hil_write_analog` of `volts` (card outputs) to `channels`.
     pub fn write_analog(&self, channels: &[u32; 2], volts: [f64; 2]) -> Result<(), HilError> {
-        // SAFETY: the open card, two channels, two voltages.
-        let r =
-            unsafe { (self.lib.api.write_analog)(self.card, channels.as_ptr(), 2, volts.as_ptr()) };
-        self.lib.check("hil_write_analog", r).map(|_| ())
+        let f = self.lib.api.write_analog;
+        self.write_two("hil_write_analog", f, channels, &volts)
     }
 
     /// `hil_watchdog_set_analog_expiration_state`: `volts` on `channels` once expired.
@@ -299,18 +309,13 @@ impl Card {
         channels: &[u32; 2],
         volts: [f64; 2],
     ) -> Result<(), HilError> {
-        // SAFETY: the open card, two channels, two voltages.
-        let r = unsafe {
-            (self.lib.api.watchdog_set_analog_expiration_state)(
-                self.card,
-                channels.as_ptr(),
-                2,
-                volts.as_ptr(),
-            )
-        };
-        self.lib
-            .check("hil_watchdog_set_analog_expiration_state", r)
-            .map(|_| ())
+        let f = self.lib.api.watchdog_set_analog_expiration_state;
+        self.write_two(
+            "hil_watchdog_set_analog_expiration_state",
+            f,
+            channels,
+            &volts,
+        )
     }
 
     /// `hil_watchdog_start` with `timeout` seconds.

@@ -204,13 +204,12 @@ impl Rig for QuanserRig {
                 self.lib.path()
             )));
         }
-        Ok(RigInfo {
-            name: self.name(),
-            pacing: self.pacing(),
-            sample_period: self.sample_period,
-            counts_per_rev: self.cfg.counts_per_rev,
-            takes_levels: false,
-        })
+        Ok(RigInfo::of_voltages(
+            self.name(),
+            self.pacing(),
+            self.sample_period,
+            self.cfg.counts_per_rev,
+        ))
     }
 
     fn arm(&mut self) -> Result<(), RigError> {
