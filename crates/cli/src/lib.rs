@@ -12,6 +12,7 @@ pub mod outdir;
 pub mod output;
 pub mod paper_cmd;
 pub mod plot_cmd;
+pub mod pool;
 pub mod progress;
 pub mod sweep_cmd;
 pub mod tune_cmd;

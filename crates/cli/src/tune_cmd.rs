@@ -160,10 +160,7 @@ pub fn tune(a: &TuneArgs, quiet: bool) -> CliResult {
         },
         source,
     };
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(a.jobs.unwrap_or(0))
-        .build()
-        .map_err(|e| failed(anyhow!("cannot start worker threads: {e}")))?;
+    let pool = crate::pool::worker_pool(a.jobs)?;
     let bar = if quiet {
         ProgressBar::hidden()
     } else {

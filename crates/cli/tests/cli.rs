@@ -298,3 +298,37 @@ fn check_estimates_the_integration_error_and_warns_on_a_coarse_step() {
         "{err}"
     );
 }
+
+/// `--jobs 0` is refused alike by every command with a worker pool (tune took it for
+/// "every core").
+#[test]
+fn jobs_0_is_refused_by_sweep_tune_and_paper_readings() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (sweep, tune) = (
+        helictl_testkit::files::fixture("small.toml"),
+        helictl_testkit::files::fixture("tune-mc.toml"),
+    );
+    let (sweep, tune) = (sweep.to_str().unwrap(), tune.to_str().unwrap());
+    let out = tmp.path().join("o");
+    let tail = ["--jobs", "0", "--out", out.to_str().unwrap()];
+    let tune_pd = [
+        "tune",
+        tune,
+        "--controller",
+        "pd",
+        "--param",
+        "kp[0]=5..300",
+    ];
+    for c in [
+        &["sweep", sweep][..],
+        &tune_pd,
+        &["paper", "--readings", "1"],
+    ] {
+        let err = helictl_testkit::helictl_exits(2, [c, &tail].concat());
+        assert!(
+            err.contains("--jobs 0 is out of range: must be ≥ 1"),
+            "{c:?}: {err}"
+        );
+        assert!(!out.exists(), "{c:?} left {}", out.display());
+    }
+}

@@ -50,13 +50,7 @@ pub const STEM: &str = "claims-readings";
 
 /// Runs `helictl paper --readings N` in a pool of `--jobs` threads (every core without it).
 pub fn command(a: &PaperArgs, n: u64, quiet: bool) -> CliResult {
-    if a.jobs == Some(0) {
-        return Err(input(anyhow!("--jobs 0 is out of range: must be ≥ 1")));
-    }
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(a.jobs.unwrap_or(0))
-        .build()
-        .map_err(|e| failed(anyhow!("cannot start the worker threads: {e}")))?;
+    let pool = crate::pool::worker_pool(a.jobs)?;
     pool.install(|| in_pool(a, n, quiet))
 }
 

@@ -219,13 +219,7 @@ impl Plan {
                 total.saturating_sub(1)
             )));
         }
-        if a.jobs == Some(0) {
-            return Err(input(anyhow!("--jobs 0 is out of range: must be ≥ 1")));
-        }
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(a.jobs.unwrap_or(0))
-            .build()
-            .map_err(|e| failed(anyhow!("cannot start worker threads: {e}")))?;
+        let pool = crate::pool::worker_pool(a.jobs)?;
         let threads = pool.current_num_threads();
         let (selection, base_name, shard_col) = match (a.only, &shard) {
             (Some(id), _) => (Selection::only(id), format!("sweep-run-{id}"), 0),
