@@ -6,7 +6,6 @@
 use std::net::{SocketAddr, TcpStream};
 use std::time::{Duration, Instant};
 
-use helictl_control::trace::Sample;
 use helictl_live::{FlightStream, Hub, HubConfig, SUBPROTOCOL, flight_channels};
 use helictl_rig::runtime::{FlightRow, RowSink};
 use helictl_tracefile::mcapio::{CHANNELS, FLIGHT_CHANNELS};
@@ -105,19 +104,8 @@ fn hub(cfg: HubConfig) -> Hub {
 }
 
 fn row(k: usize) -> FlightRow {
-    let t = k as f64 * 1e-3;
     FlightRow {
-        sample: Sample {
-            t,
-            x: [0.1 * t.sin(), 1e-300 * t, -t, 3.0 / (k as f64 + 1.0)],
-            qd: [0.2, -0.1],
-            z1: [1e-17 * k as f64, -0.0],
-            c: 0.02,
-            u_cmd: [4.6e3, -1.0 / 3.0],
-            v_app: [24.0, -0.8],
-            theta_hat_norm: 0.5 + k as f64,
-            delta_hat: f64::from_bits(0x3ff0_0000_0000_0001),
-        },
+        sample: helictl_testkit::trace::awkward_sample(k),
         refused: k.is_multiple_of(7),
         info: helictl_rig::runtime::RowInfo {
             stopping: k > 40,

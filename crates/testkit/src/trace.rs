@@ -49,3 +49,21 @@ pub fn summary_of(metrics: helictl_sim::metrics::Metrics) -> helictl_sim::run::S
         supervisor: None,
     }
 }
+
+/// Sample `k` (of a 1 kHz trace) whose numbers try a file format's round trip: a product
+/// near the smallest normal, −0.0, thirds, a voltage at the limit, a diagnostic one ulp
+/// above 1 and another that grows with `k`.
+pub fn awkward_sample(k: usize) -> Sample {
+    let t = k as Real * 1e-3;
+    Sample {
+        t,
+        x: [0.1 * t.sin(), 1e-300 * t, -t, 3.0 / (k as Real + 1.0)],
+        qd: [0.2, -0.1],
+        z1: [1e-17 * k as Real, -0.0],
+        c: 0.02,
+        u_cmd: [4.6e3, -1.0 / 3.0],
+        v_app: [24.0, -0.8],
+        theta_hat_norm: 0.5 + k as Real,
+        delta_hat: f64::from_bits(0x3ff0_0000_0000_0001),
+    }
+}

@@ -518,19 +518,9 @@ mod tests {
 
     fn trace() -> Trace {
         let samples = (0..2500)
-            .map(|k| {
-                let t = k as Real * 1e-3;
-                Sample {
-                    t,
-                    x: [0.1 * t.sin(), 1e-300 * t, -t, 3.0 / (k as Real + 1.0)],
-                    qd: [0.2, -0.1],
-                    z1: [1e-17 * k as Real, -0.0],
-                    c: 0.02,
-                    u_cmd: [4.6e3, -1.0 / 3.0],
-                    v_app: [24.0, -0.8],
-                    theta_hat_norm: if k == 7 { Real::NAN } else { 0.5 },
-                    delta_hat: f64::from_bits(0x3ff0_0000_0000_0001),
-                }
+            .map(|k| Sample {
+                theta_hat_norm: if k == 7 { Real::NAN } else { 0.5 },
+                ..helictl_testkit::trace::awkward_sample(k)
             })
             .collect();
         Trace {
