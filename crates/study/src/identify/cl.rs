@@ -244,7 +244,6 @@ pub(super) fn fit(
         &opts,
     )
     .map_err(|_| diverged())?;
-    let cov = lm::covariance(&out.jacobian, &out.residuals);
     // residual correlation over lags up to 2 s (the closed loop's response to what it does
     // not reproduce lasts about its settling time)
     let max_lag = ((2.0 / (rec.sample_period * pb.dec as Real)).ceil() as usize).max(2);
@@ -253,30 +252,13 @@ pub(super) fn fit(
             .map(|k| out.residuals[2 * k + axis])
             .collect()
     };
-    let cf = 0.5
-        * (oe::correlation_factor_of(&[seq(0)], max_lag)
-            + oe::correlation_factor_of(&[seq(1)], max_lag));
-    let cf = cf.max(1.0);
-    let cov_g = &cov.cov * cf;
-    let (covariance, std_errors, correlations, condition) = oe::uncertainty(&cov_g, &pb.free, cfg);
-    let values = oe::unscaled(base, &pb.free, out.p.as_slice(), cfg);
+    let factors = [0, 1].map(|axis| oe::correlation_factor_of(&[seq(axis)], max_lag));
     let sim = pb.simulate(&out.p).ok_or_else(diverged)?;
     let simulated = [
         sim.iter().map(|y| y[0]).collect(),
         sim.iter().map(|y| y[1]).collect(),
     ];
-    Ok(OeOutput {
-        values,
-        free: pb.free.clone(),
-        std_errors,
-        correlations,
-        covariance,
-        condition,
-        s2: cov.s2,
-        correlation_factor: cf,
-        iterations: out.iterations,
-        converged: out.converged,
-        segments: 1,
-        simulated,
-    })
+    Ok(OeOutput::of_fit(
+        cfg, base, &pb.free, &out, factors, 1, simulated,
+    ))
 }

@@ -65,12 +65,7 @@ pub fn pseudo_inverse_sym(a: &DMatrix<Real>) -> (DMatrix<Real>, Real) {
         return (DMatrix::zeros(0, 0), 1.0);
     }
     let eig = SymmetricEigen::new(a.clone());
-    let lmax = eig.eigenvalues.iter().cloned().fold(0.0, Real::max);
-    let lmin = eig
-        .eigenvalues
-        .iter()
-        .cloned()
-        .fold(Real::INFINITY, Real::min);
+    let (lmax, condition) = spread(&eig.eigenvalues);
     let floor = 1e-14 * lmax;
     let mut d = DMatrix::zeros(n, n);
     for i in 0..n {
@@ -80,12 +75,29 @@ pub fn pseudo_inverse_sym(a: &DMatrix<Real>) -> (DMatrix<Real>, Real) {
         }
     }
     let inv = &eig.eigenvectors * d * eig.eigenvectors.transpose();
+    (inv, condition)
+}
+
+/// `√(λ_max/λ_min)` of a symmetric positive semi-definite matrix (∞ when singular; 1 when
+/// it is empty).
+pub(crate) fn condition_sym(a: &DMatrix<Real>) -> Real {
+    if a.nrows() == 0 {
+        return 1.0;
+    }
+    spread(&SymmetricEigen::new(a.clone()).eigenvalues).1
+}
+
+/// The largest of a symmetric matrix's `eigenvalues` (at least 0), `λ_max`, and
+/// `√(λ_max/λ_min)` (∞ when `λ_min ≤ 0`).
+fn spread(eigenvalues: &DVector<Real>) -> (Real, Real) {
+    let lmax = eigenvalues.iter().cloned().fold(0.0, Real::max);
+    let lmin = eigenvalues.iter().cloned().fold(Real::INFINITY, Real::min);
     let condition = if lmin > 0.0 {
         (lmax / lmin).sqrt()
     } else {
         Real::INFINITY
     };
-    (inv, condition)
+    (lmax, condition)
 }
 
 /// A linear least-squares fit `y ≈ X p`.

@@ -75,7 +75,7 @@ mod tests;
 
 use helictl_core::Real;
 use helictl_core::plant::{PlantParams, PlantPreset, PlantScale};
-use nalgebra::{DMatrix, DVector, SymmetricEigen};
+use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
 
 use helictl_scenario::{ControllerEntry, Scenario, ScenarioError};
@@ -1065,23 +1065,4 @@ pub fn resimulate(
     let ps: Vec<Real> = r.trace.samples[..n].iter().map(|s| s.x[1]).collect();
     let fit = Fit::of([&rec.theta[..n], &rec.psi[..n]], [&th, &ps]);
     Ok((r, fit))
-}
-
-/// `√(λ_max/λ_min)` of a symmetric positive definite matrix (∞ when singular).
-pub(crate) fn condition_sym(a: &DMatrix<Real>) -> Real {
-    if a.nrows() == 0 {
-        return 1.0;
-    }
-    let e = SymmetricEigen::new(a.clone());
-    let hi = e.eigenvalues.iter().cloned().fold(0.0, Real::max);
-    let lo = e
-        .eigenvalues
-        .iter()
-        .cloned()
-        .fold(Real::INFINITY, Real::min);
-    if lo > 0.0 {
-        (hi / lo).sqrt()
-    } else {
-        Real::INFINITY
-    }
 }

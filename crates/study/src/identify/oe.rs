@@ -7,8 +7,8 @@ use helictl_core::plant::{PlantParams, PlantScale};
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
-use super::lm::{self, LmOptions};
-use super::{IdentifyConfig, IdentifyError, Record, condition_sym, get, set};
+use super::lm::{self, LmOptions, condition_sym};
+use super::{IdentifyConfig, IdentifyError, Record, get, set};
 use helictl_control::integrate::Rk4;
 use helictl_control::uncertainty::{Disturbance, TruePlant};
 
@@ -325,7 +325,7 @@ fn initial_point(
 
 /// Levenberg–Marquardt from `p` in two passes: pass 1 unweighted, pass 2 with each axis
 /// weighted by 1/RMS of its pass-1 residuals (left in `pb.weights`). Returns the last
-/// pass's output and the iterations of both.
+/// pass's output with the iterations of both.
 fn two_pass_lm(
     pb: &mut Problem,
     cfg: &IdentifyConfig,
@@ -333,7 +333,7 @@ fn two_pass_lm(
     mut p: DVector<Real>,
     lower: &DVector<Real>,
     upper: &DVector<Real>,
-) -> Result<(lm::LmResult, usize), IdentifyError> {
+) -> Result<lm::LmResult, IdentifyError> {
     let opts = LmOptions {
         max_iterations: cfg.max_iterations,
         ..LmOptions::default()
@@ -364,10 +364,11 @@ fn two_pass_lm(
         }
         result = Some(out);
     }
-    let out = result.ok_or_else(|| IdentifyError::Fit {
+    let mut out = result.ok_or_else(|| IdentifyError::Fit {
         message: "no LM pass ran".into(),
     })?;
-    Ok((out, iterations))
+    out.iterations = iterations;
+    Ok(out)
 }
 
 /// The simulated angles of every segment from its estimated initial state, with the
@@ -398,34 +399,56 @@ pub(super) fn fit(
 ) -> Result<OeOutput, IdentifyError> {
     let free: Vec<usize> = (0..8).filter(|&i| !(fix_j_d && i == 4)).collect();
     let mut pb = Problem::new(rec, cfg, free);
-    let ng = pb.ng();
     let nseg = pb.segments.len();
     let mut base = *start;
     base[4] = if fix_j_d { cfg.prior.j_d } else { base[4] };
     let (p, lower, upper) = initial_point(&pb, cfg, rates, start);
-    let (out, iterations) = two_pass_lm(&mut pb, cfg, &base, p, &lower, &upper)?;
-    let cov = lm::covariance(&out.jacobian, &out.residuals);
-    let cf = 0.5
-        * (correlation_factor(&pb, &out.residuals, 0) + correlation_factor(&pb, &out.residuals, 1));
-    let cf = cf.max(1.0);
-    let cov_g = cov.cov.view((0, 0), (ng, ng)).into_owned() * cf;
-    let (covariance, std_errors, correlations, condition) = uncertainty(&cov_g, &pb.free, cfg);
-    let values = unscaled(base, &pb.free, out.p.as_slice(), cfg);
+    let out = two_pass_lm(&mut pb, cfg, &base, p, &lower, &upper)?;
+    let factors = [0, 1].map(|axis| correlation_factor(&pb, &out.residuals, axis));
     let simulated = simulated_segments(&pb, &out.p, &base);
-    Ok(OeOutput {
-        values,
-        free: pb.free.clone(),
-        std_errors,
-        correlations,
-        covariance,
-        condition,
-        s2: cov.s2,
-        correlation_factor: cf,
-        iterations,
-        converged: out.converged,
-        segments: nseg,
-        simulated,
-    })
+    Ok(OeOutput::of_fit(
+        cfg, base, &pb.free, &out, factors, nseg, simulated,
+    ))
+}
+
+impl OeOutput {
+    /// The output of a fit of the parameters `free` (scaled by the prior: the first
+    /// `free.len()` of `out.p`, any initial states after them) that ended at `out`: the
+    /// covariance `s²(JᵀJ)⁻¹` of the free parameters times the correlation factor (the mean
+    /// of the two axes' `factors`, at least 1), in physical units with its standard errors,
+    /// correlations and condition; the values `base` with the free ones unscaled; the
+    /// `simulated` angles over `segments` segments.
+    pub(super) fn of_fit(
+        cfg: &IdentifyConfig,
+        base: [Real; 8],
+        free: &[usize],
+        out: &lm::LmResult,
+        factors: [Real; 2],
+        segments: usize,
+        simulated: [Vec<Real>; 2],
+    ) -> OeOutput {
+        let ng = free.len();
+        let cov = lm::covariance(&out.jacobian, &out.residuals);
+        let cf = 0.5 * (factors[0] + factors[1]);
+        let cf = cf.max(1.0);
+        let cov_g = cov.cov.view((0, 0), (ng, ng)).into_owned() * cf;
+        let (covariance, std_errors, correlations, condition) = uncertainty(&cov_g, free, cfg);
+        let values = unscaled(base, free, out.p.as_slice(), cfg);
+        OeOutput {
+            values,
+            free: free.to_vec(),
+            std_errors,
+            correlations,
+            covariance,
+            condition,
+            s2: cov.s2,
+            correlation_factor: cf,
+            iterations: out.iterations,
+            converged: out.converged,
+            segments,
+            simulated,
+        }
+    }
 }
 
 /// Each axis's weight, 1/RMS of its rows of the interleaved residuals `[θ₀, ψ₀, θ₁, …]` (1
@@ -441,12 +464,7 @@ pub(super) fn axis_weights(residuals: &[Real]) -> [Real; 2] {
 
 /// The parameters in their units: `base` with each free parameter `free[k]` set to the
 /// scaled estimate `p[k]` times its prior.
-pub(super) fn unscaled(
-    base: [Real; 8],
-    free: &[usize],
-    p: &[Real],
-    cfg: &IdentifyConfig,
-) -> [Real; 8] {
+fn unscaled(base: [Real; 8], free: &[usize], p: &[Real], cfg: &IdentifyConfig) -> [Real; 8] {
     let mut values = base;
     for (k, &i) in free.iter().enumerate() {
         values[i] = p[k] * get(&cfg.prior, i);
@@ -457,7 +475,7 @@ pub(super) fn unscaled(
 /// The physical covariance, standard errors and correlations of the free parameters from
 /// the covariance `cov_g` of their scaled values (each scaled by the prior's value), and the
 /// condition number of the scaled information matrix.
-pub(super) fn uncertainty(
+fn uncertainty(
     cov_g: &DMatrix<Real>,
     free: &[usize],
     cfg: &IdentifyConfig,
