@@ -174,15 +174,27 @@ fn the_closed_loop_refinement_is_used_when_asked_for_and_recovers_within_toleran
     }
 }
 
+/// [`identify_with`] on `rec` with `scenario`, asserting that it refines on the open-loop
+/// segments and says `why` in its note.
+fn identify_on_segments(
+    rec: &Record,
+    cfg: &IdentifyConfig,
+    scenario: Option<&Scenario>,
+    why: &str,
+) -> Identification {
+    let id = identify_with(rec, cfg, scenario).unwrap();
+    assert_eq!(id.refinement, Refinement::OpenLoopSegments);
+    assert!(id.refinement_note.contains(why), "{}", id.refinement_note);
+    id
+}
+
 #[test]
 fn the_refinement_falls_back_to_the_segments_and_says_why() {
     let (rec, s, _) = synthetic(1, 20.0, &[]);
     let mut cfg = IdentifyConfig::new(PlantPreset::Quanser);
     // the bias correction switched off
     cfg.bias_replicates = 0;
-    let id = identify_with(&rec, &cfg, Some(&s)).unwrap();
-    assert_eq!(id.refinement, Refinement::OpenLoopSegments);
-    assert!(id.refinement_note.contains("off"), "{}", id.refinement_note);
+    let id = identify_on_segments(&rec, &cfg, Some(&s), "off");
     assert!(id.simulated_closed_loop.is_none());
     assert_eq!(id.fit, id.segments_fit);
     assert_eq!(id.bias_replicates, 0);
@@ -193,22 +205,10 @@ fn the_refinement_falls_back_to_the_segments_and_says_why() {
     cfg.bias_replicates = 4;
     let mut ideal = s.clone();
     ideal.sensor.kind = helictl_control::sensor::SensorKind::Ideal;
-    let id = identify_with(&rec, &cfg, Some(&ideal)).unwrap();
-    assert_eq!(id.refinement, Refinement::OpenLoopSegments);
-    assert!(
-        id.refinement_note.contains("ideal sensor"),
-        "{}",
-        id.refinement_note
-    );
+    identify_on_segments(&rec, &cfg, Some(&ideal), "ideal sensor");
     cfg.closed_loop = true;
     // no scenario (a plain CSV)
-    let id = identify_with(&rec, &cfg, None).unwrap();
-    assert_eq!(id.refinement, Refinement::OpenLoopSegments);
-    assert!(
-        id.refinement_note.contains("no scenario"),
-        "{}",
-        id.refinement_note
-    );
+    let id = identify_on_segments(&rec, &cfg, None, "no scenario");
     for e in &id.estimates {
         assert_eq!(e.value, e.open_loop_segments);
     }
@@ -224,13 +224,7 @@ fn the_refinement_falls_back_to_the_segments_and_says_why() {
             helictl_core::controller::OpenLoopParams::default(),
         ),
     );
-    let id = identify_with(&rec, &cfg, Some(&open)).unwrap();
-    assert_eq!(id.refinement, Refinement::OpenLoopSegments);
-    assert!(
-        id.refinement_note.contains("open loop"),
-        "{}",
-        id.refinement_note
-    );
+    identify_on_segments(&rec, &cfg, Some(&open), "open loop");
 }
 
 #[test]
