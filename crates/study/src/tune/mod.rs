@@ -769,11 +769,7 @@ impl Tuner<'_> {
         rs: &[DrawResult],
     ) -> Evaluation {
         let n = rs.len().max(1) as Real;
-        let mean = rs.iter().map(|r| r.objective).sum::<Real>() / n;
-        let worst = rs
-            .iter()
-            .map(|r| r.objective)
-            .fold(Real::NEG_INFINITY, Real::max);
+        let (mean, worst) = mean_and_worst(rs);
         let avg = |f: fn(&DrawResult) -> Real| rs.iter().map(f).sum::<Real>() / n;
         Evaluation {
             generation,
@@ -808,19 +804,27 @@ impl Tuner<'_> {
                 r
             })
             .collect();
-        let k = draws.len().max(1) as Real;
+        let (mean, worst) = mean_and_worst(&draws);
         Holdout {
             values: values.to_vec(),
-            mean: draws.iter().map(|r| r.objective).sum::<Real>() / k,
-            worst: draws
-                .iter()
-                .map(|r| r.objective)
-                .fold(Real::NEG_INFINITY, Real::max),
+            mean,
+            worst,
             infeasible: draws.iter().filter(|r| !r.feasible).count(),
             max_violations: draws.iter().map(|r| r.violations).max().unwrap_or(0),
             draws,
         }
     }
+}
+
+/// The mean and the worst (largest) objective of the draws `rs` (the mean of none is 0).
+fn mean_and_worst(rs: &[DrawResult]) -> (Real, Real) {
+    let n = rs.len().max(1) as Real;
+    let mean = rs.iter().map(|r| r.objective).sum::<Real>() / n;
+    let worst = rs
+        .iter()
+        .map(|r| r.objective)
+        .fold(Real::NEG_INFINITY, Real::max);
+    (mean, worst)
 }
 
 impl TuneConfig {
