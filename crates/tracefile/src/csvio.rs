@@ -458,11 +458,9 @@ mod tests {
     /// A long trace of awkward values: random bit patterns (every exponent, subnormals,
     /// NaN payloads, infinities), the specials, and the kind of values a run records.
     fn random_trace(n: usize) -> Trace {
-        let mut state: u64 = 0x853c_49e6_748f_ea9b;
+        let mut step = crate::lcg(0x853c_49e6_748f_ea9b);
         let mut next = move || {
-            state = state
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
+            let state = step();
             state ^ (state >> 29)
         };
         let specials = awkward_trace().samples;

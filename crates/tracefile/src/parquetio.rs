@@ -320,28 +320,12 @@ pub fn write_table<W: Write + Send>(
                     col.typed::<ByteArrayType>().write_batch(&v, None, None)?;
                 }
                 CellType::Int => {
-                    let (mut v, mut defs) = (Vec::new(), Vec::new());
-                    for (row, c) in cells.enumerate() {
-                        if c.is_empty() {
-                            defs.push(0);
-                        } else {
-                            v.push(c.parse::<i64>().map_err(|_| bad(row, c, "an integer"))?);
-                            defs.push(1);
-                        }
-                    }
+                    let (v, defs) = optional_cells::<i64>(cells, "an integer", &bad)?;
                     col.typed::<Int64Type>()
                         .write_batch(&v, Some(&defs), None)?;
                 }
                 CellType::Double => {
-                    let (mut v, mut defs) = (Vec::new(), Vec::new());
-                    for (row, c) in cells.enumerate() {
-                        if c.is_empty() {
-                            defs.push(0);
-                        } else {
-                            v.push(c.parse::<f64>().map_err(|_| bad(row, c, "a number"))?);
-                            defs.push(1);
-                        }
-                    }
+                    let (v, defs) = optional_cells::<f64>(cells, "a number", &bad)?;
                     col.typed::<DoubleType>()
                         .write_batch(&v, Some(&defs), None)?;
                 }
@@ -355,17 +339,35 @@ pub fn write_table<W: Write + Send>(
     Ok(())
 }
 
+/// A numeric column's `cells` parsed as `T`: the values of the non-empty cells, and every
+/// cell's definition level (0 where it is empty: a null). A cell that does not parse is the
+/// error `bad(row, cell, what)`.
+fn optional_cells<'c, T: std::str::FromStr>(
+    cells: impl Iterator<Item = &'c str>,
+    what: &str,
+    bad: impl Fn(usize, &str, &str) -> ParquetError,
+) -> Result<(Vec<T>, Vec<i16>), ParquetError> {
+    let (mut v, mut defs) = (Vec::new(), Vec::new());
+    for (row, c) in cells.enumerate() {
+        if c.is_empty() {
+            defs.push(0);
+        } else {
+            v.push(c.parse::<T>().map_err(|_| bad(row, c, what))?);
+            defs.push(1);
+        }
+    }
+    Ok((v, defs))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use parquet::record::Field;
 
     fn trace(n: usize) -> Trace {
-        let mut state: u64 = 0x9e37_79b9_7f4a_7c15;
+        let mut step = crate::lcg(0x9e37_79b9_7f4a_7c15);
         let mut next = move || {
-            state = state
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
+            let state = step();
             f64::from_bits(state ^ (state >> 31))
         };
         let samples = (0..n)
