@@ -476,20 +476,31 @@ fn claim7<'a>(c_of: &dyn Fn(&str) -> String) -> ClaimDef<'a> {
     )
 }
 
+/// The axes `i` where `a[i]` is not `want` (less or greater) than `b[i]` (NaN is neither),
+/// each described by `say(i)`: why an "on both axes" comparison failed.
+pub(super) fn failing_axes(
+    a: [f64; 2],
+    b: [f64; 2],
+    want: std::cmp::Ordering,
+    say: impl Fn(usize) -> String,
+) -> Vec<String> {
+    (0..2)
+        .filter(|&i| a[i].partial_cmp(&b[i]) != Some(want))
+        .map(say)
+        .collect()
+}
+
 /// Why a "below on both axes" comparison failed: the axes where `a` is not below `b`.
 pub(super) fn not_below(a: [f64; 2], b: [f64; 2], what: &str, other: &str) -> String {
-    let parts: Vec<String> = (0..2)
-        .filter(|&i| a[i].partial_cmp(&b[i]) != Some(std::cmp::Ordering::Less))
-        .map(|i| {
-            format!(
-                "on {} {what} is {} {other} ({} vs {})",
-                AXIS[i],
-                times(a[i], b[i]),
-                e3(a[i]),
-                e3(b[i])
-            )
-        })
-        .collect();
+    let parts = failing_axes(a, b, std::cmp::Ordering::Less, |i| {
+        format!(
+            "on {} {what} is {} {other} ({} vs {})",
+            AXIS[i],
+            times(a[i], b[i]),
+            e3(a[i]),
+            e3(b[i])
+        )
+    });
     if parts.is_empty() {
         format!("{what} is below {other} on both axes")
     } else {
@@ -739,8 +750,8 @@ mod tests {
             row("paper-sim/proposed", "paper-sim", "proposed"),
             row("paper-sim/pd", "paper-sim", "pd"),
         ];
-        rows[1].psi.rms = 0.2;
-        rows[1].theta.rms = 0.2;
+        rows[1].metrics.psi.rms = 0.2;
+        rows[1].metrics.theta.rms = 0.2;
         let c = claims(&rows, &BTreeMap::new(), None);
         let get = |id: &str| c.iter().find(|c| c.id == id).unwrap().clone();
         assert!(get("1").holds, "{:?}", get("1"));
@@ -758,7 +769,7 @@ mod tests {
         let mut rows = Vec::new();
         for (k, t) in [1.0, 1.2, 1.4, 1.6].iter().enumerate() {
             let mut r = row(&format!("paper-ic/q{k}/proposed"), "paper-ic", "proposed");
-            r.settling_time = Some(*t);
+            r.metrics.settling_time = Some(*t);
             rows.push(r);
         }
         let five = |rows: &[MetricsRow]| {
@@ -771,9 +782,9 @@ mod tests {
         assert!(c.holds, "{c:?}");
         let rel = c.numbers.iter().find(|n| n.name == "spread/mean").unwrap();
         assert!((rel.value.as_f64().unwrap() - 0.6 / 1.3).abs() < 1e-12);
-        rows[3].settling_time = Some(5.5); // beyond T_max = 5
+        rows[3].metrics.settling_time = Some(5.5); // beyond T_max = 5
         assert!(!five(&rows).holds);
-        rows[3].settling_time = None;
+        rows[3].metrics.settling_time = None;
         assert!(!five(&rows).holds);
     }
 
@@ -781,12 +792,16 @@ mod tests {
     fn set(r: &mut MetricsRow, metric: &str, v: [f64; 2]) {
         match metric {
             "sign_changes_start" => {
-                r.theta.sign_changes_start = v[0] as u64;
-                r.psi.sign_changes_start = v[1] as u64;
+                r.metrics.theta.sign_changes_start = v[0] as u64;
+                r.metrics.psi.sign_changes_start = v[1] as u64;
             }
-            "u_ripple_rms" => (r.theta.u_ripple_rms, r.psi.u_ripple_rms) = (v[0], v[1]),
-            "v_ripple_rms" => (r.theta.v_ripple_rms, r.psi.v_ripple_rms) = (v[0], v[1]),
-            "tv_per_s" => (r.theta.tv_per_s, r.psi.tv_per_s) = (v[0], v[1]),
+            "u_ripple_rms" => {
+                (r.metrics.theta.u_ripple_rms, r.metrics.psi.u_ripple_rms) = (v[0], v[1])
+            }
+            "v_ripple_rms" => {
+                (r.metrics.theta.v_ripple_rms, r.metrics.psi.v_ripple_rms) = (v[0], v[1])
+            }
+            "tv_per_s" => (r.metrics.theta.tv_per_s, r.metrics.psi.tv_per_s) = (v[0], v[1]),
             other => panic!("no metric {other}"),
         }
     }
@@ -952,13 +967,13 @@ mod tests {
         ] {
             let mut rows = oscillation_rows();
             let k = at(&rows, &format!("{scenario}/proposed"));
-            rows[k].violations = 5;
+            rows[k].metrics.violations = 5;
             let why = verdict(&rows, claim).why.unwrap();
             assert!(
                 why.contains(&format!("not feasible there (claim {named})")),
                 "{why}"
             );
-            rows[k].violations = 0;
+            rows[k].metrics.violations = 0;
             let why = verdict(&rows, claim).why.unwrap();
             assert!(why.contains("it stays inside its constraint"), "{why}");
         }
@@ -973,8 +988,8 @@ mod tests {
             let mut rows = oscillation_rows();
             let k = rows.iter().position(|r| r.run == run).unwrap();
             assert!(verdict(&rows, id).holds, "{id}");
-            rows[k].violations = 12;
-            rows[k].first_violation = Some(0.25);
+            rows[k].metrics.violations = 12;
+            rows[k].metrics.first_violation = Some(0.25);
             let c = verdict(&rows, id);
             assert!(!c.holds, "{id}");
             assert!(c.why.unwrap().contains("t = 0.250 s"), "{id}");
@@ -1067,7 +1082,7 @@ mod tests {
             ],
         };
         let mut rows = vec![row("paper-exp/proposed", "paper-exp", "proposed")];
-        rows[0].violations = 700;
+        rows[0].metrics.violations = 700;
         let six = |rows: &[MetricsRow], map: &FeasibilityMap| {
             claims(rows, &BTreeMap::new(), Some(map))
                 .into_iter()
@@ -1110,7 +1125,7 @@ mod tests {
             "{why}"
         );
         // Holding, it has no why.
-        rows[0].violations = 0;
+        rows[0].metrics.violations = 0;
         assert!(six(&rows, &map).why.is_none());
     }
 }

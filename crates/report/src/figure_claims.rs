@@ -4,7 +4,7 @@
 //! 0.1 s moving mean).
 
 use crate::claims::{
-    AXIS, ClaimDef, INSIDE_RULE, Outcome, Reader, Verdict, inside, not_below, times,
+    AXIS, ClaimDef, INSIDE_RULE, Outcome, Reader, Verdict, failing_axes, inside, not_below, times,
 };
 use crate::e3;
 use crate::feasibility::Start;
@@ -137,22 +137,19 @@ impl Compare {
 
 /// Why an "above on both axes" comparison failed: the axes where `a` is not above `b`.
 fn not_above(a: [f64; 2], b: [f64; 2], c: &Compare) -> String {
-    let parts: Vec<String> = (0..2)
-        .filter(|&i| a[i].partial_cmp(&b[i]) != Some(std::cmp::Ordering::Greater))
-        .map(|i| {
-            format!(
-                "on {} {}'s {} is only {} {}'s ({} vs {}{})",
-                AXIS[i],
-                c.names[0],
-                c.what,
-                times(a[i], b[i]),
-                c.names[1],
-                fmt(a[i], c.unit),
-                fmt(b[i], c.unit),
-                unit_suffix(c.unit)
-            )
-        })
-        .collect();
+    let parts = failing_axes(a, b, std::cmp::Ordering::Greater, |i| {
+        format!(
+            "on {} {}'s {} is only {} {}'s ({} vs {}{})",
+            AXIS[i],
+            c.names[0],
+            c.what,
+            times(a[i], b[i]),
+            c.names[1],
+            fmt(a[i], c.unit),
+            fmt(b[i], c.unit),
+            unit_suffix(c.unit)
+        )
+    });
     parts.join("; ")
 }
 
