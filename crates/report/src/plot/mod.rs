@@ -396,6 +396,19 @@ impl PanelBuilder<'_> {
         p
     }
 
+    /// An error panel of both axes' errors z11 and z12 (see [`Self::errors`]).
+    fn both_errors(&self, caption: &str) -> Panel {
+        use fields::*;
+        self.errors(caption, "z11, z12 (rad)", &[("z11", Z11), ("z12", Z12)])
+    }
+
+    /// A panel of both input voltages V_f and V_d of every series, drawn as held steps.
+    fn voltages(&self, caption: &str) -> Panel {
+        use fields::*;
+        let fields = [("V_f", V1), ("V_d", V2)];
+        self.panel(caption.into(), "V_f, V_d (V)".into(), &fields, true)
+    }
+
     /// [`Layout::Sim6`] (Figs. 3–5): tracking, errors, commands and quantized inputs.
     fn sim6(&self) -> Vec<Panel> {
         use fields::*;
@@ -428,35 +441,16 @@ impl PanelBuilder<'_> {
         vec![
             self.tracking("a", "θ", THETA, THETA_D),
             self.tracking("b", "ψ", PSI, PSI_D),
-            self.errors(
-                "(c) tracking errors z11 and z12",
-                "z11, z12 (rad)",
-                &[("z11", Z11), ("z12", Z12)],
-            ),
-            self.panel(
-                "(d) input voltages V_f and V_d".into(),
-                "V_f, V_d (V)".into(),
-                &[("V_f", V1), ("V_d", V2)],
-                true,
-            ),
+            self.both_errors("(c) tracking errors z11 and z12"),
+            self.voltages("(d) input voltages V_f and V_d"),
         ]
     }
 
     /// [`Layout::Compare2`] (Fig. 10): errors and input voltages compared.
     fn compare2(&self) -> Vec<Panel> {
-        use fields::*;
         vec![
-            self.errors(
-                "(a) comparison of errors z11 and z12",
-                "z11, z12 (rad)",
-                &[("z11", Z11), ("z12", Z12)],
-            ),
-            self.panel(
-                "(b) comparison of input voltages V_f and V_d".into(),
-                "V_f, V_d (V)".into(),
-                &[("V_f", V1), ("V_d", V2)],
-                true,
-            ),
+            self.both_errors("(a) comparison of errors z11 and z12"),
+            self.voltages("(b) comparison of input voltages V_f and V_d"),
         ]
     }
 }
