@@ -101,14 +101,8 @@ where
     DB::ErrorType: 'static,
 {
     let all: Vec<&[(Real, Real)]> = lines.iter().map(|l| l.points.as_slice()).collect();
-    let (x0, x1) = range_of(&all, 0);
+    let mut chart = chart_spanning(area, title, [26, 14, 50, 90], &all)?;
     let (y0, y1) = range_of(&all, 1);
-    let mut chart = ChartBuilder::on(area)
-        .caption(title, (FONT_FAMILY, 26))
-        .margin(14)
-        .x_label_area_size(50)
-        .y_label_area_size(90)
-        .build_cartesian_2d(x0..x1, y0..y1)?;
     let small = y0.abs().max(y1.abs()) < 1e-2;
     let fmt = move |v: &Real| {
         if small {
@@ -135,11 +129,35 @@ where
     legend(&mut chart, 18)
 }
 
+/// A chart of two real axes.
+pub(crate) type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// A chart on `area` spanning every point of `series` ([`range_of`]), captioned `caption`
+/// and laid out by `sizes`: the caption's font size, the margin and the x and y label
+/// areas (px).
+pub(crate) fn chart_spanning<'a, DB>(
+    area: &'a DrawingArea<DB, Shift>,
+    caption: &str,
+    sizes: [i32; 4],
+    series: &[&[(Real, Real)]],
+) -> anyhow::Result<Chart<'a, DB>>
+where
+    DB: DrawingBackend,
+    DB::ErrorType: 'static,
+{
+    let (x0, x1) = range_of(series, 0);
+    let (y0, y1) = range_of(series, 1);
+    let chart = ChartBuilder::on(area)
+        .caption(caption, (FONT_FAMILY, sizes[0]))
+        .margin(sizes[1])
+        .x_label_area_size(sizes[2])
+        .y_label_area_size(sizes[3])
+        .build_cartesian_2d(x0..x1, y0..y1)?;
+    Ok(chart)
+}
+
 /// Draws the legend of the series labelled so far on `chart`, its labels `label_px` high.
-pub(crate) fn legend<'a, DB>(
-    chart: &mut ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
-    label_px: u32,
-) -> anyhow::Result<()>
+pub(crate) fn legend<'a, DB>(chart: &mut Chart<'a, DB>, label_px: u32) -> anyhow::Result<()>
 where
     DB: DrawingBackend + 'a,
     DB::ErrorType: 'static,

@@ -6,19 +6,15 @@ use std::path::{Path, PathBuf};
 use helictl_core::Real;
 use helictl_study::tune::{Evaluation, TuneResult};
 use plotters::coord::Shift;
-use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
-use crate::identify_plot::{legend, range_of, render_both};
+use crate::identify_plot::{Chart, chart_spanning, legend, render_both};
 use crate::plot::FONT_FAMILY;
 
 const FEASIBLE: RGBColor = RGBColor(31, 119, 180);
 const INFEASIBLE: RGBColor = RGBColor(200, 200, 200);
 const START: RGBColor = RGBColor(214, 39, 40);
 const BEST: RGBColor = RGBColor(44, 160, 44);
-
-/// A chart of two real axes.
-type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
 /// A chart of the tune figures' layout on `root`: `caption`, axes described by `desc`
 /// (x, y), spanning `series`.
@@ -32,14 +28,7 @@ where
     DB: DrawingBackend,
     DB::ErrorType: 'static,
 {
-    let (x0, x1) = range_of(series, 0);
-    let (y0, y1) = range_of(series, 1);
-    let mut chart = ChartBuilder::on(root)
-        .caption(caption, (FONT_FAMILY, 30))
-        .margin(20)
-        .x_label_area_size(60)
-        .y_label_area_size(110)
-        .build_cartesian_2d(x0..x1, y0..y1)?;
+    let mut chart = chart_spanning(root, caption, [30, 20, 60, 110], series)?;
     chart
         .configure_mesh()
         .x_desc(desc.0)
