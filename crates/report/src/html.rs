@@ -153,11 +153,13 @@ const METRICS_COLUMNS: &[Column] = &[
     Column::Axes(["settle θ (s)", "settle ψ (s)"], |a| {
         opt(a.settling_time, 3)
     }),
-    Column::Run("settle (s)", |r| opt(r.settling_time, 3)),
+    Column::Run("settle (s)", |r| opt(r.metrics.settling_time, 3)),
     Column::Run("T_max (s)", |r| or_dash(r.fixed_time_bound)),
-    Column::Run("min margin", |r| e3(r.min_margin)),
-    Column::Run("violations", |r| r.violations.to_string()),
-    Column::Run("first violation (s)", |r| or_dash(r.first_violation)),
+    Column::Run("min margin", |r| e3(r.metrics.min_margin)),
+    Column::Run("violations", |r| r.metrics.violations.to_string()),
+    Column::Run("first violation (s)", |r| {
+        or_dash(r.metrics.first_violation)
+    }),
     Column::Axes(
         ["applied energy θ (V²s)", "applied energy ψ (V²s)"],
         |a| e3(a.control_energy),
@@ -201,7 +203,7 @@ fn metrics_cells(r: &MetricsRow) -> Vec<String> {
     for c in METRICS_COLUMNS {
         match c {
             Column::Run(_, cell) => cells.push(cell(r)),
-            Column::Axes(_, cell) => cells.extend([cell(&r.theta), cell(&r.psi)]),
+            Column::Axes(_, cell) => cells.extend([cell(&r.metrics.theta), cell(&r.metrics.psi)]),
         }
     }
     cells
@@ -427,7 +429,7 @@ fn fixed_time_table(h: &mut String, rep: &Report) {
     );
     for r in rep.rows.iter().filter(|r| r.fixed_time_bound.is_some()) {
         let tmax = r.fixed_time_bound.unwrap_or(f64::NAN);
-        let below = match r.settling_time {
+        let below = match r.metrics.settling_time {
             Some(t) if t < tmax => "yes",
             Some(_) => "no",
             None => "no (never settles)",
@@ -437,9 +439,9 @@ fn fixed_time_table(h: &mut String, rep: &Report) {
             "<tr><td class=\"l\">{}</td><td>{tmax:.3}</td><td>{}</td><td>{}</td><td>{}</td>\
              <td class=\"l\">{below}</td></tr>",
             esc(&r.run),
-            opt(r.theta.settling_time, 3),
-            opt(r.psi.settling_time, 3),
-            opt(r.settling_time, 3)
+            opt(r.metrics.theta.settling_time, 3),
+            opt(r.metrics.psi.settling_time, 3),
+            opt(r.metrics.settling_time, 3)
         );
     }
     h.push_str("</table>\n");
@@ -454,7 +456,7 @@ fn initial_conditions_table(h: &mut String, rows: &[MetricsRow]) {
          <th class=\"l\">below T_max</th></tr>\n",
     );
     for r in rows.iter().filter(|r| r.scenario == "paper-ic") {
-        let below = match (r.settling_time, r.fixed_time_bound) {
+        let below = match (r.metrics.settling_time, r.fixed_time_bound) {
             (Some(t), Some(b)) if t < b => "yes",
             _ => "no",
         };
@@ -463,11 +465,11 @@ fn initial_conditions_table(h: &mut String, rows: &[MetricsRow]) {
             "<tr><td class=\"l\">{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td>\
              <td>{}</td><td class=\"l\">{below}</td></tr>",
             esc(r.case.as_deref().unwrap_or("")),
-            e3(r.theta.max_abs),
-            e3(r.psi.max_abs),
-            opt(r.theta.settling_time, 3),
-            opt(r.psi.settling_time, 3),
-            opt(r.settling_time, 3),
+            e3(r.metrics.theta.max_abs),
+            e3(r.metrics.psi.max_abs),
+            opt(r.metrics.theta.settling_time, 3),
+            opt(r.metrics.psi.settling_time, 3),
+            opt(r.metrics.settling_time, 3),
             opt(r.fixed_time_bound, 3)
         );
     }

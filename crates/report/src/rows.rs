@@ -1,7 +1,7 @@
 //! The flat metrics rows of `metrics.json` and `metrics.csv`, and the scenario facts the
 //! claims need.
 
-use helictl_sim::metrics::AxisMetrics;
+use helictl_sim::metrics::{AxisMetrics, Metrics};
 use helictl_sim::run::Summary;
 use serde::ser::{Serialize, SerializeStruct, Serializer};
 
@@ -25,23 +25,9 @@ pub struct MetricsRow {
     pub complete: bool,
     /// Why the run ended.
     pub termination: String,
-    /// The pitch axis' metrics: the columns `theta_NAME` for every name of
-    /// [`AxisMetrics::NAMES`].
-    pub theta: AxisMetrics,
-    /// The yaw axis' metrics: the columns `psi_NAME`.
-    pub psi: AxisMetrics,
-    /// Settling time of both axes (s).
-    pub settling_time: Option<f64>,
-    /// min over samples of c − ‖z1‖ (rad).
-    pub min_margin: f64,
-    /// Samples with ‖z1‖ ≥ c.
-    pub violations: u64,
-    /// Time of the first violation (s).
-    pub first_violation: Option<f64>,
-    /// Simulated duration (s).
-    pub duration: f64,
-    /// Number of samples.
-    pub samples: usize,
+    /// The run's metrics: the columns `theta_NAME`, then `psi_NAME`, for every name of
+    /// [`AxisMetrics::NAMES`], then those of the run as a whole (`settling_time` to `samples`).
+    pub metrics: Metrics,
     /// Barrier clamps counted by the controller.
     pub controller_violations: u64,
     /// Output switches counted by the pitch channel's quantizer.
@@ -59,8 +45,6 @@ pub struct MetricsRow {
 impl MetricsRow {
     /// The row of run `run` of scenario `scenario`.
     pub fn new(run: String, scenario: &str, case: Option<&str>, s: &Summary) -> Self {
-        let m = &s.metrics;
-        let (t, p) = (&m.theta, &m.psi);
         MetricsRow {
             run,
             scenario: scenario.to_string(),
@@ -69,14 +53,7 @@ impl MetricsRow {
             kind: s.kind.clone(),
             complete: s.complete,
             termination: s.termination.to_string(),
-            theta: t.clone(),
-            psi: p.clone(),
-            settling_time: m.settling_time,
-            min_margin: m.min_margin,
-            violations: m.violations,
-            first_violation: m.first_violation,
-            duration: m.duration,
-            samples: m.samples,
+            metrics: s.metrics.clone(),
             controller_violations: s.controller_violations,
             quantizer_switches_theta: s.quantizer_switches[0],
             quantizer_switches_psi: s.quantizer_switches[1],
@@ -102,18 +79,19 @@ impl Serialize for MetricsRow {
         st.serialize_field("termination", &self.termination)?;
         for (names, axis) in AxisMetrics::UNDERSCORED
             .iter()
-            .zip([&self.theta, &self.psi])
+            .zip([&self.metrics.theta, &self.metrics.psi])
         {
             for (name, value) in names.iter().zip(axis.values()) {
                 st.serialize_field(name, &value)?;
             }
         }
-        st.serialize_field("settling_time", &self.settling_time)?;
-        st.serialize_field("min_margin", &self.min_margin)?;
-        st.serialize_field("violations", &self.violations)?;
-        st.serialize_field("first_violation", &self.first_violation)?;
-        st.serialize_field("duration", &self.duration)?;
-        st.serialize_field("samples", &self.samples)?;
+        let m = &self.metrics;
+        st.serialize_field("settling_time", &m.settling_time)?;
+        st.serialize_field("min_margin", &m.min_margin)?;
+        st.serialize_field("violations", &m.violations)?;
+        st.serialize_field("first_violation", &m.first_violation)?;
+        st.serialize_field("duration", &m.duration)?;
+        st.serialize_field("samples", &m.samples)?;
         st.serialize_field("controller_violations", &self.controller_violations)?;
         st.serialize_field("quantizer_switches_theta", &self.quantizer_switches_theta)?;
         st.serialize_field("quantizer_switches_psi", &self.quantizer_switches_psi)?;
@@ -159,7 +137,7 @@ mod tests {
     fn rows_have_every_axis_metric() {
         let summary = helictl_testkit::trace::summary_of(Default::default());
         let mut row = MetricsRow::new("s/c".into(), "s", None, &summary);
-        row.psi.rms = 0.25;
+        row.metrics.psi.rms = 0.25;
         let mut w = csv::Writer::from_writer(Vec::new());
         w.serialize(&row).unwrap();
         let text = String::from_utf8(w.into_inner().unwrap()).unwrap();
