@@ -4,7 +4,7 @@
 //! with its time derivative (ż1 = q2 − q̇_d, ċ, q̈_d) and evaluating α once in dual arithmetic
 //! gives α and the exact total derivative α̇ used in Eq. 37, with no finite difference.
 
-use crate::Real;
+use crate::{Real, Vec2};
 use core::ops::{Add, AddAssign, Div, Mul, Neg, Sub};
 
 /// A dual number: value `re` and derivative `du`.
@@ -118,6 +118,19 @@ pub type DualVec2 = [Dual; 2];
 /// `aᵀa` for a dual 2-vector.
 pub fn dot_self(a: &DualVec2) -> Dual {
     a[0] * a[0] + a[1] * a[1]
+}
+
+/// Each axis of `value` seeded with its time derivative, axis by axis `value[i] + rate[i]·ε`.
+#[inline]
+pub fn seed(value: Vec2, rate: Vec2) -> DualVec2 {
+    [Dual::new(value[0], rate[0]), Dual::new(value[1], rate[1])]
+}
+
+/// The values and the derivatives of a dual 2-vector, as two vectors (the inverse of
+/// [`seed`]).
+#[inline]
+pub fn split(a: DualVec2) -> (Vec2, Vec2) {
+    (Vec2::new(a[0].re, a[1].re), Vec2::new(a[0].du, a[1].du))
 }
 
 #[cfg(test)]

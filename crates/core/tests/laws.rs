@@ -268,6 +268,33 @@ fn small_network() -> (CenterSpec, Real) {
     (CenterSpec::Explicit(list), 4.0)
 }
 
+/// `$ty` (the proposed or the finite-time parameters) with the two nodes of
+/// [`small_network`], the rates Γ = 50 and σ_Θ = 0.5 of the hand computations, and the
+/// fields given.
+macro_rules! small_network_params {
+    ($ty:ident { $($field:ident: $value:expr),* $(,)? }) => {{
+        let (centers, width_sq) = small_network();
+        $ty {
+            nodes: 2,
+            centers,
+            width_sq,
+            gamma_theta: 50.0,
+            sigma_theta: 0.5,
+            $($field: $value,)*
+            ..Default::default()
+        }
+    }};
+}
+
+/// The command moved from `u1` to `u2` by `du`, to 1e-12 relative.
+fn assert_command_moved_by(u1: Vec2, u2: Vec2, du: Vec2) {
+    assert!(
+        ((u2 - u1) - du).abs().max() <= 1e-12 * (1.0 + du.abs().max()),
+        "u2 − u1 = {:?}, want {du:?}",
+        u2 - u1
+    );
+}
+
 /// The measurement and reference of the hand computation: constant reference, so z2 and α̇
 /// are the same at both steps.
 fn hand_state() -> (State, RefSample, [Real; 2]) {
@@ -282,17 +309,10 @@ fn hand_state() -> (State, RefSample, [Real; 2]) {
 
 #[test]
 fn eq38_and_eq39_advance_by_one_explicit_step_per_sample() {
-    let (centers, width_sq) = small_network();
-    let p = ProposedParams {
-        nodes: 2,
-        centers,
-        width_sq,
-        gamma_theta: 50.0,
+    let p = small_network_params!(ProposedParams {
         phi_delta: 20.0,
-        sigma_theta: 0.5,
         sigma_delta: 0.5,
-        ..Default::default()
-    };
+    });
     let ts = 0.01;
     let mut c = Proposed::new(&p, &ctx(ts), true).unwrap();
     let (y, r, phi) = hand_state();
@@ -318,11 +338,7 @@ fn eq38_and_eq39_advance_by_one_explicit_step_per_sample() {
     let nn = [0, 1].map(|i| phi[0] * theta1[0][i] + phi[1] * theta1[1][i]);
     let hi = PlantParams::paper().h_inv(y.q1[0]).unwrap();
     let du = hi * Vec2::new(-nn[0] - th[0] * delta1, -nn[1] - th[1] * delta1);
-    assert!(
-        ((u2 - u1) - du).abs().max() <= 1e-12 * (1.0 + du.abs().max()),
-        "u2 − u1 = {:?}, want {du:?}",
-        u2 - u1
-    );
+    assert_command_moved_by(u1, u2, du);
 
     // Eq. 38: Θ̂2 = Θ̂1 + TsΓ(Φ z2ᵀ − Θ̂1 Θ̂1ᵀ Θ̂1 − σ_Θ Θ̂1), by hand with the Gram matrix Θ̂1ᵀΘ̂1
     let gram =
@@ -358,15 +374,7 @@ fn eq38_and_eq39_advance_by_one_explicit_step_per_sample() {
 
 #[test]
 fn finite_time_weights_follow_their_sigma_modification_law() {
-    let (centers, width_sq) = small_network();
-    let p = FiniteTimeParams {
-        nodes: 2,
-        centers,
-        width_sq,
-        gamma_theta: 50.0,
-        sigma_theta: 0.5,
-        ..Default::default()
-    };
+    let p = small_network_params!(FiniteTimeParams {});
     let ts = 0.01;
     let mut c = FiniteTime::new(&p, &ctx(ts)).unwrap();
     let (y, r, phi) = hand_state();
@@ -387,11 +395,7 @@ fn finite_time_weights_follow_their_sigma_modification_law() {
     // and u2 − u1 = −H⁻¹ Θ̂1ᵀΦ = −H⁻¹ TsΓ (ΦᵀΦ) z2: the sign of the driving term
     let hi = PlantParams::paper().h_inv(y.q1[0]).unwrap();
     let du = -(hi * z2) * (kg * (phi[0].powi(2) + phi[1].powi(2)));
-    assert!(
-        ((u2 - u1) - du).abs().max() <= 1e-12 * (1.0 + du.abs().max()),
-        "{:?} vs {du:?}",
-        u2 - u1
-    );
+    assert_command_moved_by(u1, u2, du);
 }
 
 // ---------------------------------------------------------------------------------------

@@ -12,9 +12,9 @@
 //! saturation.
 
 use super::weights::{Basis, Weights};
-use super::{Controller, ControllerContext, Diagnostics, gap, nn_input};
+use super::{Controller, ControllerContext, Diagnostics, cancel_input_gain, gap, nn_input};
 use crate::constraint::Constraint;
-use crate::dual::Dual;
+use crate::dual::{Dual, seed, split};
 use crate::error::{ParamError, non_negative, positive};
 use crate::plant::{InverseModel, State};
 use crate::rbf::{CenterSpec, RbfNetwork};
@@ -162,15 +162,8 @@ impl Controller for FiniteTime {
         let p = &self.p;
         let z1 = y.q1 - r.qd;
         let z1_dot = y.q2 - r.qd_dot;
-        let al = self.virtual_control(
-            [Dual::new(z1[0], z1_dot[0]), Dual::new(z1[1], z1_dot[1])],
-            [
-                Dual::new(r.qd_dot[0], r.qd_ddot[0]),
-                Dual::new(r.qd_dot[1], r.qd_ddot[1]),
-            ],
-        );
-        let alpha = Vec2::new(al[0].re, al[1].re);
-        let alpha_dot = Vec2::new(al[0].du, al[1].du);
+        let al = self.virtual_control(seed(z1, z1_dot), seed(r.qd_dot, r.qd_ddot));
+        let (alpha, alpha_dot) = split(al);
         let z2 = y.q2 - alpha;
         let sig2 = Vec2::new(
             self.sig.eval(Dual::constant(z2[0])).re,
@@ -181,10 +174,7 @@ impl Controller for FiniteTime {
         let nn = self.theta_hat.output(&self.phi);
         let (g, h_inv) = self.model.g_vec_and_h_inv(y);
         let bracket = -g - z1 - nn + alpha_dot - z2 * 0.5 - sig2 * p.k2;
-        let u = match h_inv {
-            Some(hi) => hi * bracket,
-            None => Vec2::zeros(),
-        };
+        let u = cancel_input_gain(h_inv, bracket);
         // Θ̂̇ = Γ(Φ z2ᵀ − σ_Θ Θ̂), one explicit step of Ts, after u, which does not need it.
         let norm_sq =
             self.theta_hat
@@ -237,7 +227,7 @@ mod tests {
                 let r = reference.sample(t);
                 let (a, b) = (q1(t), q1d(t));
                 let z1 = [0, 1].map(|i| Dual::new(a[i] - r.qd[i], b[i] - r.qd_dot[i]));
-                let qd = [0, 1].map(|i| Dual::new(r.qd_dot[i], r.qd_ddot[i]));
+                let qd = seed(r.qd_dot, r.qd_ddot);
                 (c.virtual_control(z1, qd), [0, 1].map(|i| a[i] - r.qd[i]))
             };
             let h = 1e-6;

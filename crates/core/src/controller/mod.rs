@@ -20,7 +20,7 @@ use crate::constraint::Constraint;
 use crate::error::{ParamError, positive};
 use crate::plant::{PlantParams, State};
 use crate::reference::RefSample;
-use crate::{Real, Vec2};
+use crate::{Mat2, Real, Vec2};
 
 /// What every controller reports about its internal state after a step.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -236,6 +236,16 @@ pub fn finite_command(u: Vec2) -> Vec2 {
             v.signum() * Real::MAX
         }
     })
+}
+
+/// The command `u = H⁻¹·bracket` of a law that cancels the input gain H (Eq. 37 and the
+/// finite-time law); 0 V where H has no inverse.
+#[inline]
+pub(crate) fn cancel_input_gain(h_inv: Option<Mat2>, bracket: Vec2) -> Vec2 {
+    match h_inv {
+        Some(hi) => hi * bracket,
+        None => Vec2::zeros(),
+    }
 }
 
 /// The RBF input `Z = [q1, q2, q̇_d, q̈_d]` of Eq. 32.

@@ -2,9 +2,9 @@
 //! logarithmic barrier of Eq. 27.
 
 use super::weights::{Basis, Weights};
-use super::{Controller, ControllerContext, Diagnostics, gap, nn_input};
+use super::{Controller, ControllerContext, Diagnostics, cancel_input_gain, gap, nn_input};
 use crate::constraint::Constraint;
-use crate::dual::{Dual, DualVec2, dot_self};
+use crate::dual::{Dual, DualVec2, dot_self, seed, split};
 use crate::error::{ParamError, non_negative, positive};
 use crate::plant::{InverseModel, State};
 use crate::rbf::{CenterSpec, RbfNetwork};
@@ -240,16 +240,8 @@ impl Controller for Proposed {
         let z1_dot = y.q2 - r.qd_dot;
         let (c, c_dot) = self.constraint.c_and_c_dot(t);
         let c = Dual::new(c, c_dot);
-        let vc = self.virtual_control(
-            [Dual::new(z1[0], z1_dot[0]), Dual::new(z1[1], z1_dot[1])],
-            c,
-            [
-                Dual::new(r.qd_dot[0], r.qd_ddot[0]),
-                Dual::new(r.qd_dot[1], r.qd_ddot[1]),
-            ],
-        );
-        let alpha = Vec2::new(vc.alpha[0].re, vc.alpha[1].re);
-        let alpha_dot = Vec2::new(vc.alpha[0].du, vc.alpha[1].du);
+        let vc = self.virtual_control(seed(z1, z1_dot), c, seed(r.qd_dot, r.qd_ddot));
+        let (alpha, alpha_dot) = split(vc.alpha);
         let z2 = y.q2 - alpha;
 
         // NN output Θ̂ᵀΦ(Z) of Eq. 32 with the current weights.
@@ -270,10 +262,7 @@ impl Controller for Proposed {
             - z2 * 0.5
             - z2 * (p.k21 / n2 * libm::sqrt(0.5 * s2))
             - z2 * (p.k22 * 0.25 * s2);
-        let u = match h_inv {
-            Some(hi) => hi * bracket,
-            None => Vec2::zeros(),
-        };
+        let u = cancel_input_gain(h_inv, bracket);
 
         // Eq. 38 and 39, one explicit step of Ts each, after u, which does not need them.
         let norm_sq =
@@ -338,17 +327,10 @@ mod tests {
             Dual::new(a[1] - r.qd[1], b[1] - r.qd_dot[1]),
         ];
         let cc = Dual::new(c.constraint.c(t), c.constraint.c_dot(t));
-        let qd = [
-            Dual::new(r.qd_dot[0], r.qd_ddot[0]),
-            Dual::new(r.qd_dot[1], r.qd_ddot[1]),
-        ];
-        let v = c.virtual_control(z1, cc, qd);
+        let v = c.virtual_control(z1, cc, seed(r.qd_dot, r.qd_ddot));
         let s = (a[0] - r.qd[0]).powi(2) + (a[1] - r.qd[1]).powi(2);
-        (
-            Vec2::new(v.alpha[0].re, v.alpha[1].re),
-            Vec2::new(v.alpha[0].du, v.alpha[1].du),
-            s,
-        )
+        let (alpha, alpha_dot) = split(v.alpha);
+        (alpha, alpha_dot, s)
     }
 
     fn check_alpha_dot(constrained: bool, amp: Real, constraint: Constraint, want_above_v1: bool) {
@@ -383,28 +365,24 @@ mod tests {
         );
     }
 
+    /// [`check_alpha_dot`] for the constrained and the unconstrained law, in the funnel
+    /// [`Constraint`] `{ k, rho, h }` given as `[k, rho, h]`.
+    fn check_alpha_dot_of_both_laws(amp: Real, [k, rho, h]: [Real; 3], want_above_v1: bool) {
+        for constrained in [true, false] {
+            check_alpha_dot(constrained, amp, Constraint { k, rho, h }, want_above_v1);
+        }
+    }
+
     #[test]
     fn alpha_dot_matches_finite_difference_below_v1() {
         // ‖z1‖ < 0.05 so z1ᵀz1 < v1 = 0.05; funnel wide enough to stay feasible.
-        let funnel = Constraint {
-            k: 0.3,
-            rho: 0.8,
-            h: 0.4,
-        };
-        check_alpha_dot(true, 0.04, funnel, false);
-        check_alpha_dot(false, 0.04, funnel, false);
+        check_alpha_dot_of_both_laws(0.04, [0.3, 0.8, 0.4], false);
     }
 
     #[test]
     fn alpha_dot_matches_finite_difference_above_v1() {
         // reference amplitude ~0.26 plus path amplitude 0.5: z1ᵀz1 > 0.05 most of the time
-        let funnel = Constraint {
-            k: 0.5,
-            rho: 0.8,
-            h: 1.2,
-        };
-        check_alpha_dot(true, 0.5, funnel, true);
-        check_alpha_dot(false, 0.5, funnel, true);
+        check_alpha_dot_of_both_laws(0.5, [0.5, 0.8, 1.2], true);
     }
 
     #[test]
