@@ -125,17 +125,8 @@ fn noisy_sine() -> Vec<Real> {
 fn quantizers(c: &mut Criterion) {
     let input = noisy_sine();
     let mut g = c.benchmark_group("quantizer");
-    for kind in [
-        QuantizerKind::Hysteresis,
-        QuantizerKind::HysteresisLiteral,
-        QuantizerKind::Logarithmic,
-        QuantizerKind::Uniform,
-    ] {
-        let params = QuantizerParams {
-            kind,
-            ..Default::default()
-        };
-        let mut q = AnyQuantizer::new(&params, 0.0).unwrap();
+    for kind in QuantizerKind::QUANTIZING {
+        let mut q = AnyQuantizer::new(&QuantizerParams::of_kind(kind), 0.0).unwrap();
         let mut k = 0;
         g.bench_function(kind.name(), |b| {
             b.iter(|| {

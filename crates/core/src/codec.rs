@@ -165,13 +165,6 @@ mod tests {
     use crate::quantizer::{ActuatorChain, AnyQuantizer, Quantizer};
     use proptest::prelude::*;
 
-    fn params(kind: QuantizerKind) -> QuantizerParams {
-        QuantizerParams {
-            kind,
-            ..QuantizerParams::default()
-        }
-    }
-
     proptest! {
         /// What the rig applies from the index equals what the controller's chain applied.
         #[test]
@@ -231,20 +224,20 @@ mod tests {
             assert!(top(i) >= v_max, "{u_min} {eps} {v_max}: {i}");
             assert!(i == 1 || top(i - 1) < v_max, "{u_min} {eps} {v_max}: {i}");
         }
-        let codec = LevelCodec::new(&params(QuantizerKind::Hysteresis));
+        let codec = LevelCodec::new(&QuantizerParams::of_kind(QuantizerKind::Hysteresis));
         assert_eq!(codec.max_index(Real::NAN), Some(0));
         assert!(codec.max_index(Real::INFINITY).is_some());
     }
 
     #[test]
     fn non_levels_have_no_index() {
-        let codec = LevelCodec::new(&params(QuantizerKind::Hysteresis));
+        let codec = LevelCodec::new(&QuantizerParams::of_kind(QuantizerKind::Hysteresis));
         assert_eq!(codec.index_of(0.021), None);
         assert_eq!(codec.index_of(f64::NAN), None);
         assert_eq!(codec.index_of(0.02), Some(1));
         assert_eq!(codec.index_of(codec.value(-2).unwrap()), Some(-2));
         assert_eq!(codec.value(-2), Some(-0.02 * 1.1));
-        let none = LevelCodec::new(&params(QuantizerKind::None));
+        let none = LevelCodec::new(&QuantizerParams::of_kind(QuantizerKind::None));
         assert_eq!(none.index_of(1.0), None);
         assert_eq!(none.value(1), None);
         assert!(!none.has_levels());
@@ -252,7 +245,7 @@ mod tests {
 
     #[test]
     fn loop_indices_follow_the_quantizer() {
-        let p = params(QuantizerKind::Hysteresis);
+        let p = QuantizerParams::of_kind(QuantizerKind::Hysteresis);
         let codec = LevelCodec::new(&p);
         let mut q = AnyQuantizer::new(&p, 0.0).unwrap();
         let mut last = 0;

@@ -52,6 +52,8 @@ pub mod plant;
 pub mod quantizer;
 pub mod rbf;
 pub mod reference;
+#[cfg(test)]
+mod testing;
 
 /// The scalar type of every computation.
 pub type Real = f64;

@@ -236,33 +236,42 @@ fn lane_powers(s: Real, r: Real) -> ([Real; 4], Real) {
 /// quarter of the length).
 #[inline(always)]
 fn scaled_powers(dst: &mut [Real], s: Real, r: Real, w: &[Real]) {
-    let (mut p, r4) = lane_powers(s, r);
     let mut d = dst.chunks_exact_mut(4);
     let mut wc = w.chunks_exact(4);
-    for (d, wv) in (&mut d).zip(&mut wc) {
-        for l in 0..4 {
-            d[l] = p[l] * wv[l];
-            p[l] *= r4;
-        }
-    }
+    let p = quads_of_powers(&mut d, &mut wc, s, r, |l| l);
     for ((o, &wv), pl) in d.into_remainder().iter_mut().zip(wc.remainder()).zip(p) {
         *o = pl * wv;
     }
+}
+
+/// The four-lane loop of [`scaled_powers`] and [`scaled_powers_reversed`]: for each pair of
+/// chunks of four, `d[lane(l)] = p[l]·w[l]`, then `p[l] ← p[l]·r⁴`, from the
+/// [`lane_powers`] of `s` and `r`; returns the powers that follow the last chunk.
+#[inline(always)]
+fn quads_of_powers<'d, 'w>(
+    d: impl Iterator<Item = &'d mut [Real]>,
+    w: impl Iterator<Item = &'w [Real]>,
+    s: Real,
+    r: Real,
+    lane: impl Fn(usize) -> usize,
+) -> [Real; 4] {
+    let (mut p, r4) = lane_powers(s, r);
+    for (d, wv) in d.zip(w) {
+        for l in 0..4 {
+            d[lane(l)] = p[l] * wv[l];
+            p[l] *= r4;
+        }
+    }
+    p
 }
 
 /// [`scaled_powers`] written back to front: `dst[len − 1 − i] = (s·r^i)·w[i]`, the same
 /// operations in the same order (`dst` and `w` of one length).
 #[inline(always)]
 fn scaled_powers_reversed(dst: &mut [Real], s: Real, r: Real, w: &[Real]) {
-    let (mut p, r4) = lane_powers(s, r);
     let mut d = dst.rchunks_exact_mut(4);
     let mut wc = w.chunks_exact(4);
-    for (d, wv) in (&mut d).zip(&mut wc) {
-        for l in 0..4 {
-            d[3 - l] = p[l] * wv[l];
-            p[l] *= r4;
-        }
-    }
+    let p = quads_of_powers(&mut d, &mut wc, s, r, |l| 3 - l);
     let rest = d.into_remainder();
     let m = rest.len();
     for (l, (&wv, pl)) in wc.remainder().iter().zip(p).enumerate().take(m) {
@@ -328,6 +337,7 @@ pub(crate) fn sincos(x: Real) -> (Real, Real) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::testing::{Lcg, unit_of};
 
     /// Units in the last place between two finite doubles of the same sign.
     fn ulps(a: Real, b: Real) -> u64 {
@@ -336,13 +346,8 @@ mod tests {
 
     #[test]
     fn exp_is_libm_but_for_rare_one_ulp_differences() {
-        let mut s: u64 = 0x9e37_79b9_7f4a_7c15;
-        let mut unit = || {
-            s = s
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
-            (s >> 11) as Real / (1u64 << 53) as Real
-        };
+        let mut rng = Lcg(0x9e37_79b9_7f4a_7c15);
+        let mut unit = || rng.unit();
         let (mut checked, mut differ) = (0u32, 0u32);
         let mut check = |x: Real| {
             let (want, got) = (libm::exp(x), exp(x));
@@ -403,13 +408,11 @@ mod tests {
                 check(Real::from_bits((x.to_bits() as i64 + off) as u64));
             }
         }
-        let mut s: u64 = 0x1234_5678_9abc_def1;
+        let mut rng = Lcg(0x1234_5678_9abc_def1);
         for _ in 0..200_000 {
-            s = s
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
+            let s = rng.next_bits();
             check(Real::from_bits(s)); // every exponent, NaN and ±∞ among them
-            check((s >> 11) as Real / (1u64 << 53) as Real * 200.0 - 100.0);
+            check(unit_of(s) * 200.0 - 100.0);
         }
         for x in [
             0.0,

@@ -50,6 +50,12 @@ impl QuantizerKind {
         QuantizerKind::None,
     ];
 
+    /// Every kind that quantizes: [`ALL`](Self::ALL) without [`None`](QuantizerKind::None).
+    pub const QUANTIZING: [QuantizerKind; 4] = match Self::ALL {
+        [h, l, g, u, QuantizerKind::None] => [h, l, g, u],
+        _ => panic!("QuantizerKind::ALL ends with None"),
+    };
+
     /// The name used in scenario files.
     pub fn name(self) -> &'static str {
         match self {
@@ -75,6 +81,16 @@ pub struct QuantizerParams {
     pub epsilon: Real,
     /// Step Δ of the uniform quantizer (V).
     pub step: Real,
+}
+
+impl QuantizerParams {
+    /// The default parameters with quantizer `kind`.
+    pub fn of_kind(kind: QuantizerKind) -> Self {
+        QuantizerParams {
+            kind,
+            ..Default::default()
+        }
+    }
 }
 
 impl Default for QuantizerParams {
@@ -782,6 +798,17 @@ mod tests {
         Hysteresis::new(u_min, eps, 0.0).unwrap()
     }
 
+    /// Eq. 8 read literally, started at 0.
+    fn literal(u_min: Real, eps: Real) -> HysteresisLiteral {
+        HysteresisLiteral::new(u_min, eps, 0.0).unwrap()
+    }
+
+    /// `u_min` = 0.02 V and ε = 0.1 of the band-edge tests, and their levels.
+    fn paper_bands() -> (Real, Real, Levels) {
+        let (u_min, eps) = (0.02, 0.1);
+        (u_min, eps, Levels::new(u_min, eps))
+    }
+
     /// Eq. 8 on a monotone increase of |u|: 0 up to u_min, u_k on (u_k, u_k/(1−ε)],
     /// u_k(1+ε) on (u_k/(1−ε), u_k(1+ε)/(1−ε)].
     fn eq8_up(a: Real, u_min: Real, eps: Real) -> Real {
@@ -848,7 +875,7 @@ mod tests {
         let n = 20_000;
         let ramp = |k: usize| 20.0 * (k as Real + 0.123) / n as Real;
         // up from 0 to 20 V, avoiding the exact band edges where Eq. 8 is ambiguous
-        let mut lit = HysteresisLiteral::new(u_min, eps, 0.0).unwrap();
+        let mut lit = literal(u_min, eps);
         assert_ramp(
             "up",
             &mut hyst(u_min, eps),
@@ -888,17 +915,8 @@ mod tests {
 
     #[test]
     fn constant_input_causes_no_switch() {
-        for kind in [
-            QuantizerKind::Hysteresis,
-            QuantizerKind::HysteresisLiteral,
-            QuantizerKind::Logarithmic,
-            QuantizerKind::Uniform,
-        ] {
-            let p = QuantizerParams {
-                kind,
-                ..Default::default()
-            };
-            let mut q = AnyQuantizer::new(&p, 0.0).unwrap();
+        for kind in QuantizerKind::QUANTIZING {
+            let mut q = AnyQuantizer::new(&QuantizerParams::of_kind(kind), 0.0).unwrap();
             let first = q.quantize(3.3);
             let s = q.switches();
             for _ in 0..1000 {
@@ -934,15 +952,15 @@ mod tests {
 
     #[test]
     fn loop_switches_less_than_literal_and_logarithmic_on_noise() {
-        use rand_like::Lcg;
+        use crate::testing::Lcg;
         let (u_min, eps) = (0.02, 0.1);
         let mut h = hyst(u_min, eps);
-        let mut lit = HysteresisLiteral::new(u_min, eps, 0.0).unwrap();
+        let mut lit = literal(u_min, eps);
         let mut log = Logarithmic::new(u_min, eps, 0.0).unwrap();
         let mut rng = Lcg(7);
         for k in 0..50_000 {
             let t = k as Real * 1e-3;
-            let u = 5.0 * libm::sin(t) + 0.05 * rng.next_signed();
+            let u = 5.0 * libm::sin(t) + 0.05 * (rng.unit() * 2.0 - 1.0);
             h.quantize(u);
             lit.quantize(u);
             log.quantize(u);
@@ -1047,27 +1065,26 @@ mod tests {
     /// signs, the band ends exactly as the quantizer computes them.
     #[test]
     fn a_jump_onto_an_upper_band_end_stays_in_that_band() {
-        let (u_min, eps) = (0.02, 0.1);
-        let lv = Levels::new(u_min, eps);
+        let (u_min, eps, lv) = paper_bands();
         for n in 1..40u64 {
             let a = lv.upper(n);
             let up = Real::from_bits(a.to_bits() + 1);
             for sign in [1.0, -1.0] {
-                let mut q = Hysteresis::new(u_min, eps, 0.0).unwrap();
+                let mut q = hyst(u_min, eps);
                 assert_eq!(q.quantize(sign * a), sign * lv.value(n), "loop, level {n}");
-                let mut q = Hysteresis::new(u_min, eps, 0.0).unwrap();
+                let mut q = hyst(u_min, eps);
                 assert_eq!(
                     q.quantize(sign * up),
                     sign * lv.value(n + 1),
                     "loop, {n} + ulp"
                 );
-                let mut l = HysteresisLiteral::new(u_min, eps, 0.0).unwrap();
+                let mut l = literal(u_min, eps);
                 assert_eq!(
                     l.quantize(sign * a),
                     sign * lv.value(n),
                     "literal, level {n}"
                 );
-                let mut l = HysteresisLiteral::new(u_min, eps, 0.0).unwrap();
+                let mut l = literal(u_min, eps);
                 assert_eq!(
                     l.quantize(sign * up),
                     sign * lv.value(n + 1),
@@ -1082,9 +1099,8 @@ mod tests {
     /// from 0).
     #[test]
     fn a_rise_onto_the_current_bands_upper_end_stays_in_that_band() {
-        let (u_min, eps) = (0.02, 0.1);
-        let lv = Levels::new(u_min, eps);
-        let mut q = Hysteresis::new(u_min, eps, 0.0).unwrap();
+        let (u_min, eps, lv) = paper_bands();
+        let mut q = hyst(u_min, eps);
         for n in 1..40u64 {
             // inside band n first (between its lower and upper ends), then onto its end
             let inside = 0.5 * (lv.upper(n - 1) + lv.upper(n));
@@ -1099,7 +1115,7 @@ mod tests {
         assert_eq!(q.quantize(Real::from_bits(top.to_bits() + 1)), lv.value(40));
         // and a jump from a band onto the upper end of a band far above it: the same
         for m in 3..40u64 {
-            let mut q = Hysteresis::new(u_min, eps, 0.0).unwrap();
+            let mut q = hyst(u_min, eps);
             assert_eq!(q.quantize(0.5 * (lv.upper(0) + lv.upper(1))), lv.value(1));
             assert_eq!(
                 q.quantize(lv.upper(m)),
@@ -1107,7 +1123,7 @@ mod tests {
                 "jump onto the end of {m}"
             );
             let up = Real::from_bits(lv.upper(m).to_bits() + 1);
-            let mut q = Hysteresis::new(u_min, eps, 0.0).unwrap();
+            let mut q = hyst(u_min, eps);
             q.quantize(0.5 * (lv.upper(0) + lv.upper(1)));
             assert_eq!(
                 q.quantize(up),
@@ -1121,18 +1137,17 @@ mod tests {
     /// overlap of two bands, where a rise and a fall to the same |u| end on different levels.
     #[test]
     fn the_literal_reading_holds_on_an_unchanged_input_in_an_overlap() {
-        let (u_min, eps) = (0.02, 0.1);
-        let lv = Levels::new(u_min, eps);
+        let (u_min, eps, lv) = paper_bands();
         for n in 2..30u64 {
             // just above the lower end of band n + 1: also inside band n (the overlap)
             let a = lv.lower(n + 1) * (1.0 + 1e-6);
             assert!(a <= lv.upper(n), "the test point is in the overlap");
-            let mut q = HysteresisLiteral::new(u_min, eps, 0.0).unwrap();
+            let mut q = literal(u_min, eps);
             let rise = q.quantize(a);
             assert_eq!(rise, lv.value(n), "a rise ends on band {n}");
             assert_eq!(q.quantize(a), rise, "held after the rise");
             assert_eq!(q.switches(), 1);
-            let mut q = HysteresisLiteral::new(u_min, eps, 0.0).unwrap();
+            let mut q = literal(u_min, eps);
             q.quantize(2.0 * lv.upper(n + 1));
             let fall = q.quantize(a);
             assert_eq!(fall, lv.value(n + 1), "a fall ends on band {}", n + 1);
@@ -1148,14 +1163,13 @@ mod tests {
     /// reading holds its output there; one ulp above, the band's own value.
     #[test]
     fn the_literal_reading_holds_on_a_falling_band_edge() {
-        let (u_min, eps) = (0.02, 0.1);
-        let lv = Levels::new(u_min, eps);
+        let (u_min, eps, lv) = paper_bands();
         for n in 2..30u64 {
             let edge = lv.lower(n);
-            let mut q = HysteresisLiteral::new(u_min, eps, 0.0).unwrap();
+            let mut q = literal(u_min, eps);
             let high = q.quantize(2.0 * lv.upper(n + 2));
             assert_eq!(q.quantize(edge), high, "held on the lower end of band {n}");
-            let mut q = HysteresisLiteral::new(u_min, eps, 0.0).unwrap();
+            let mut q = literal(u_min, eps);
             q.quantize(2.0 * lv.upper(n + 2));
             assert_eq!(
                 q.quantize(Real::from_bits(edge.to_bits() + 1)),
@@ -1242,10 +1256,7 @@ mod tests {
     #[test]
     fn the_actuator_chain_resets_to_its_initial_state() {
         for kind in QuantizerKind::ALL {
-            let params = QuantizerParams {
-                kind,
-                ..Default::default()
-            };
+            let params = QuantizerParams::of_kind(kind);
             let fresh = ActuatorChain::new([24.0, 15.0], &params).unwrap();
             let mut a = fresh.clone();
             for u in [3.0, -7.5, 30.0, 0.4] {
@@ -1329,26 +1340,19 @@ mod tests {
         assert_eq!(codec.max_index(24.0), Some(UNIFORM_MAX_INDEX));
     }
 
-    /// A tiny deterministic generator so this no_std crate needs no RNG dependency.
-    mod rand_like {
-        pub struct Lcg(pub u64);
-        impl Lcg {
-            pub fn next_signed(&mut self) -> f64 {
-                self.0 = self
-                    .0
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                ((self.0 >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-            }
-        }
+    /// ε, u_min and a sequence of inputs of the properties every quantizer of Eq. 8 has.
+    fn bands_and_inputs() -> impl Strategy<Value = (Real, Real, Vec<Real>)> {
+        (
+            0.01f64..0.9,
+            0.001f64..1.0,
+            proptest::collection::vec(-30.0f64..30.0, 1..200),
+        )
     }
 
     proptest! {
         #[test]
         fn hysteresis_obeys_lemma1_and_stays_in_omega(
-            eps in 0.01f64..0.9,
-            u_min in 0.001f64..1.0,
-            seq in proptest::collection::vec(-30.0f64..30.0, 1..200),
+            (eps, u_min, seq) in bands_and_inputs(),
         ) {
             let mut q = hyst(u_min, eps);
             let lv = Levels::new(u_min, eps);
@@ -1369,11 +1373,9 @@ mod tests {
 
         #[test]
         fn literal_and_logarithmic_stay_in_omega_and_sector(
-            eps in 0.01f64..0.9,
-            u_min in 0.001f64..1.0,
-            seq in proptest::collection::vec(-30.0f64..30.0, 1..200),
+            (eps, u_min, seq) in bands_and_inputs(),
         ) {
-            let mut lit = HysteresisLiteral::new(u_min, eps, 0.0).unwrap();
+            let mut lit = literal(u_min, eps);
             let mut log = Logarithmic::new(u_min, eps, 0.0).unwrap();
             for &u in &seq {
                 let v = lit.quantize(u);

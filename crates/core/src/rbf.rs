@@ -458,13 +458,8 @@ mod tests {
     fn geometric_form_agrees_with_the_direct_form() {
         // Random inputs (a fixed LCG), node counts and widths; the geometric form must be the
         // one taken for the default layout, and agree with the direct form to 1e-12 relative.
-        let mut s: u64 = 0x2545_f491_4f6c_dd1d;
-        let mut unit = || {
-            s = s
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
-            (s >> 11) as Real / (1u64 << 53) as Real
-        };
+        let mut rng = crate::testing::Lcg(0x2545_f491_4f6c_dd1d);
+        let mut unit = || rng.unit();
         let mut geo = [0.0; MAX_NODES];
         let mut direct = [0.0; MAX_NODES];
         let mut compared = 0u64;
