@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, anyhow};
 
-use helictl_study::sweep::Sweep;
+use helictl_study::sweep::{RunStatus, Sweep};
 use helictl_tracefile::input::LineCapped;
 
 use super::{MergeArgs, ShardInfo};
@@ -263,12 +263,15 @@ fn copy_runs<W: std::io::Write>(
         sw.check_row(&cells, Some(shards[k].info.shard_index))
             .map_err(|e| Refused(format!("{path}, line {line}, {e}")))?;
         let tally = &mut per_shard[k];
-        match status_col.and_then(|c| rec.get(c)) {
-            Some("ok") => {
+        match status_col
+            .and_then(|c| rec.get(c))
+            .and_then(RunStatus::parse)
+        {
+            Some(RunStatus::Ok) => {
                 counts.0 += 1;
                 tally.0 += 1;
             }
-            Some("incomplete") => {
+            Some(RunStatus::Incomplete) => {
                 counts.1 += 1;
                 tally.1 += 1;
             }

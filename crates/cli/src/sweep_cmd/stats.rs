@@ -161,11 +161,7 @@ impl Stats {
         let Ok(id) = text("run_id").parse::<u64>() else {
             return;
         };
-        let status = match text("status") {
-            "ok" => RunStatus::Ok,
-            "incomplete" => RunStatus::Incomplete,
-            _ => RunStatus::Error,
-        };
+        let status = RunStatus::parse(text("status")).unwrap_or(RunStatus::Error);
         let cell = |name: &str| text(name).parse::<f64>().ok();
         let st = &mut self.per[c];
         match status {

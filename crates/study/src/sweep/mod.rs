@@ -112,7 +112,7 @@ pub use execute::{
 };
 use helictl_sim::run::Summary;
 pub use row::{
-    BadCell, METRIC_COLUMNS, RUN_METRICS, STATUSES, fmt_real, metric_cells, toml_inline, value_cell,
+    BadCell, METRIC_COLUMNS, RUN_METRICS, fmt_real, metric_cells, toml_inline, value_cell,
 };
 
 /// Everything that can be wrong with a sweep file, or with writing its rows.
@@ -243,6 +243,14 @@ impl RunStatus {
             RunStatus::Incomplete => "incomplete",
             RunStatus::Error => "error",
         }
+    }
+
+    /// The status a `status` cell writes ([`as_str`](RunStatus::as_str)'s inverse); `None`
+    /// for any other text.
+    pub fn parse(cell: &str) -> Option<RunStatus> {
+        [RunStatus::Ok, RunStatus::Incomplete, RunStatus::Error]
+            .into_iter()
+            .find(|s| s.as_str() == cell)
     }
 }
 

@@ -163,14 +163,11 @@ impl core::fmt::Display for BadCell {
     }
 }
 
-/// The statuses a run may have, as the `status` column writes them.
-pub const STATUSES: [&str; 3] = ["ok", "incomplete", "error"];
-
 impl Sweep {
     /// Checks that `cells` (one row, [`columns`](Sweep::columns) order) can be a row this
     /// sweep wrote: the run id one of its runs, the shard `shard` when given, the controller
     /// and every swept value those the sweep file gives that run id (recomputed, since they
-    /// are a pure function of the file and the id), the status one of [`STATUSES`], every
+    /// are a pure function of the file and the id), the status a [`RunStatus`](super::RunStatus), every
     /// metric empty (a run without a summary) or a number, finite in an `ok` run.
     pub fn check_row(&self, cells: &[&str], shard: Option<u64>) -> Result<(), BadCell> {
         let columns = self.columns();
@@ -202,12 +199,12 @@ impl Sweep {
             return Err(bad(1, format!("is not this shard's index {want}")));
         }
         let status = columns.len() - 2;
-        if !STATUSES.contains(&cells[status]) {
+        let Some(run_status) = super::RunStatus::parse(cells[status]) else {
             return Err(bad(
                 status,
                 "is not a status (ok, incomplete or error)".into(),
             ));
-        }
+        };
         // The run's own cells: what the sweep file gives this run id.
         let expected = self.cells(
             &RunRecord {
@@ -230,14 +227,12 @@ impl Sweep {
                 ));
             }
         }
-        for j in metrics_from..status {
-            if cells[j].is_empty() {
+        for (j, cell) in cells.iter().enumerate().take(status).skip(metrics_from) {
+            if cell.is_empty() {
                 continue;
             }
-            let v: Real = cells[j]
-                .parse()
-                .map_err(|_| bad(j, "is not a number".into()))?;
-            if cells[status] == "ok" && !v.is_finite() {
+            let v: Real = cell.parse().map_err(|_| bad(j, "is not a number".into()))?;
+            if run_status == super::RunStatus::Ok && !v.is_finite() {
                 return Err(bad(j, "is not finite in a run whose status is ok".into()));
             }
         }
@@ -254,6 +249,18 @@ mod metric_column_tests {
     use helictl_sim::metrics::{AxisMetrics, MetricsConfig, compute};
 
     const TS: Real = 0.01;
+
+    /// A status cell reads back as the status that wrote it, and nothing else is one.
+    #[test]
+    fn a_status_cell_is_its_status() {
+        use crate::sweep::RunStatus;
+        for s in [RunStatus::Ok, RunStatus::Incomplete, RunStatus::Error] {
+            assert_eq!(RunStatus::parse(s.as_str()), Some(s));
+        }
+        for other in ["", "OK", "ok ", "failed"] {
+            assert_eq!(RunStatus::parse(other), None, "{other:?}");
+        }
+    }
 
     fn trace_with(n: usize, make: impl FnMut(usize, &mut Sample)) -> Trace {
         helictl_testkit::trace::trace_with(n, TS, make)
