@@ -46,8 +46,6 @@ pub struct UdpRig {
     rtt: Histogram<u64>,
     last_rtt: u32,
     timeout_ns: u64,
-    /// The last command written (the arming command is sent again until the rig arms).
-    last_command: Option<Command>,
     buf: [u8; MAX_LEN],
     /// The shared key, if datagrams are signed.
     key: Option<Key>,
@@ -86,7 +84,6 @@ impl UdpRig {
             rtt: latency_histogram(),
             last_rtt: 0,
             timeout_ns: (timeout.max(1e-3) * 1e9) as u64,
-            last_command: None,
             buf: [0; MAX_LEN],
             key,
             session_key: None,
@@ -417,16 +414,16 @@ impl Rig for UdpRig {
         )))
     }
 
-    /// The rig arms on the first command of 0 V, which the runtime has sent through
-    /// `write`. That command may be lost, or reach the rig after a newer one and be
-    /// dropped as stale, so until a measurement reports the rig armed it is sent again,
-    /// answering each measurement, for at most one read timeout. The measurements read here come before the first row
-    /// (the runtime counts them as the arming's missed periods).
+    /// The rig arms on the first command of 0 V (level 0 on a level channel), which the
+    /// runtime has sent through `write`. That command may be lost, or reach the rig after a
+    /// newer one and be dropped as stale, so until a measurement reports the rig armed it
+    /// is sent again, answering each measurement, for at most one read timeout. The
+    /// measurements read here come before the first row (the runtime counts them as the
+    /// arming's missed periods).
     fn arm(&mut self) -> Result<(), RigError> {
-        let Some(zero) = self.last_command else {
-            return Err(RigError::Failed(
-                "arming before the 0 V command was written".into(),
-            ));
+        let zero = match self.terms.encoding {
+            Encoding::Float => Command::Float([0.0; 2]),
+            Encoding::Levels => Command::Levels([0; 2]),
         };
         let until = now_ns() + self.timeout_ns;
         let mut sent = 1;
@@ -459,7 +456,6 @@ impl Rig for UdpRig {
 
     fn write(&mut self, _answers: u64, out: &Actuation) -> Result<(), RigError> {
         let command = encode(self.terms.encoding, out).map_err(RigError::Failed)?;
-        self.last_command = Some(command);
         self.send(self.answer_seq, Body::Command(command))
     }
 
