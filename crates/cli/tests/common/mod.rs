@@ -8,9 +8,10 @@ use std::process::{Child, Command, Stdio};
 use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
-/// One served rig (and so one real-time flight against it) at a time in a test binary: the
-/// tests of a binary run on parallel threads, and several 1 kHz loops with their rigs on two
-/// cores make one another miss periods, a load the tests would then measure as their own
+/// One served rig (and so one real-time flight against it) at a time in a test binary
+/// (flights against `--rig sim` do not take it): the tests of a binary run on parallel
+/// threads, and several 1 kHz loops with their rigs on two cores make one another miss
+/// periods, a load the tests would then measure as their own
 /// (a flight flew 1941 of its 3000 periods beside five others).
 static ONE_RIG: Mutex<()> = Mutex::new(());
 
@@ -269,11 +270,15 @@ pub fn assert_applied_equals_controller(rig_log: &Path, out: &Path) {
         cmds.windows(2).all(|w| w[1][seq] > w[0][seq]),
         "applied in sequence order"
     );
-    // one applied command per row, after the arming ones
+    // one applied command per row, after the arming ones: the first 0 V and one more for
+    // each measurement read while the rig did not yet report armed (counted in the
+    // summary's arming_missed_periods, with the one that reported it)
     let arming = cmds.len().saturating_sub(rows.len());
+    let s = json(&out.join("summary.json"));
+    let waited = s["timing"]["arming_missed_periods"].as_u64().unwrap() as usize;
     assert!(
-        (1..=10).contains(&arming),
-        "{} commands applied for {} rows: {arming} while arming",
+        (1..=1 + waited).contains(&arming),
+        "{} commands applied for {} rows: {arming} while arming, {waited} periods waited",
         cmds.len(),
         rows.len()
     );
