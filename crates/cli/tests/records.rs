@@ -86,8 +86,9 @@ fn delay_and_jitter_without_loss_lose_nothing() {
     assert_eq!(n["lost"], 0, "{n}");
     assert_eq!(n["loss_rate"], 0.0, "{n}");
     assert!(n["reordered"].as_u64().unwrap() > 0, "{n}");
-    // the rig applied the flight's commands: it armed though the arming 0 V may be
-    // overtaken (it was, and the whole flight's commands were refused as unarmed)
+    // the rig applied the flight's commands: it armed though jitter may let the next
+    // command overtake the arming 0 V (a flight that sent its 0 V once then had every
+    // command refused as unarmed)
     let rig = json(&rig_log.join("rig-summary.json"));
     let (applied, sent) = (
         rig["commands_applied"].as_u64().unwrap(),

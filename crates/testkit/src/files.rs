@@ -1,6 +1,6 @@
 //! Files a test writes for a command to read (scenarios, sweep files, corrupted inputs), and
 //! the shared fixture files of `crates/testkit/fixtures/`: the sweep and scenario files that
-//! tests (and `scripts/ci-slurm.sh`) read, kept as data rather than as text in the tests.
+//! tests read, kept as data rather than as text in the tests.
 
 use std::path::{Path, PathBuf};
 

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 /// The fake card's C source.
-pub fn fake_hil_source() -> PathBuf {
+fn fake_hil_source() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../rig/tests/fake_hil/fake_hil.c")
 }
 

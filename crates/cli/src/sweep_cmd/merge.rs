@@ -263,19 +263,19 @@ fn copy_runs<W: std::io::Write>(
         sw.check_row(&cells, Some(shards[k].info.shard_index))
             .map_err(|e| Refused(format!("{path}, line {line}, {e}")))?;
         let tally = &mut per_shard[k];
-        match status_col
+        let status = status_col
             .and_then(|c| rec.get(c))
-            .and_then(RunStatus::parse)
-        {
-            Some(RunStatus::Ok) => {
+            .and_then(RunStatus::parse);
+        match status.unwrap_or(RunStatus::Error) {
+            RunStatus::Ok => {
                 counts.0 += 1;
                 tally.0 += 1;
             }
-            Some(RunStatus::Incomplete) => {
+            RunStatus::Incomplete => {
                 counts.1 += 1;
                 tally.1 += 1;
             }
-            _ => {
+            RunStatus::Error => {
                 counts.2 += 1;
                 tally.2 += 1;
             }
@@ -412,26 +412,27 @@ fn sweep_of(a: &MergeArgs, first: &ShardFile) -> CliResult<Sweep> {
     };
     let sw = Sweep::load(path).map_err(|e| refuse(e.to_string()))?;
     let p = path.display();
-    for (ours, theirs, what, hint) in [
-        (
-            &sw.file_sha256,
-            &info.sweep_sha256,
-            format!("{p} is not the sweep file the shards ran"),
-            " (pass --sweep with the file they ran)",
-        ),
-        (
-            &sw.scenario_sha256,
-            &info.scenario_sha256,
-            format!("the base scenario of {p} has changed since the shards ran"),
-            "",
-        ),
-    ] {
-        if ours != theirs {
-            return Err(refuse(format!(
-                "{what}: its SHA-256 is {ours}, the shards' {theirs}{hint}"
-            )));
+    let same = |ours: &str, theirs: &str, what: &dyn Fn() -> String, hint: &str| {
+        if ours == theirs {
+            return Ok(());
         }
-    }
+        Err(refuse(format!(
+            "{}: its SHA-256 is {ours}, the shards' {theirs}{hint}",
+            what()
+        )))
+    };
+    same(
+        &sw.file_sha256,
+        &info.sweep_sha256,
+        &|| format!("{p} is not the sweep file the shards ran"),
+        " (pass --sweep with the file they ran)",
+    )?;
+    same(
+        &sw.scenario_sha256,
+        &info.scenario_sha256,
+        &|| format!("the base scenario of {p} has changed since the shards ran"),
+        "",
+    )?;
     Ok(sw)
 }
 

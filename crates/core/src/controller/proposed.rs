@@ -270,7 +270,8 @@ impl Controller for Proposed {
                 .update::<true>(&self.phi, z2, self.ts * p.gamma_theta, p.sigma_theta);
         let dh = self.delta_hat;
         let next = dh + self.ts * p.phi_delta * (z2.dot(&th) - dh * dh * dh - p.sigma_delta * dh);
-        // likewise δ̂ holds its value through a step that would make it non-finite
+        // δ̂ holds its value through a step that would make it non-finite (Θ̂ restarts from 0
+        // in Weights::update)
         if next.is_finite() {
             self.delta_hat = next;
         }

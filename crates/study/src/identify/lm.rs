@@ -172,7 +172,7 @@ pub struct LmResult {
     pub jacobian: DMatrix<Real>,
     /// `½‖r‖²` at `p`.
     pub cost: Real,
-    /// Iterations done.
+    /// Iterations done (a two-pass fit: of both passes).
     pub iterations: usize,
     /// Whether a tolerance was met (rather than the iteration cap).
     pub converged: bool,

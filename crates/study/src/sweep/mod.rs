@@ -248,10 +248,11 @@ impl RunStatus {
     /// The status a `status` cell writes ([`as_str`](RunStatus::as_str)'s inverse); `None`
     /// for any other text.
     pub fn parse(cell: &str) -> Option<RunStatus> {
-        [RunStatus::Ok, RunStatus::Incomplete, RunStatus::Error]
-            .into_iter()
-            .find(|s| s.as_str() == cell)
+        RunStatus::ALL.into_iter().find(|s| s.as_str() == cell)
     }
+
+    /// Every status, in the order of the `(ok, incomplete, error)` counts.
+    pub const ALL: [RunStatus; 3] = [RunStatus::Ok, RunStatus::Incomplete, RunStatus::Error];
 }
 
 /// The result of one run: one row of `sweep.csv`.

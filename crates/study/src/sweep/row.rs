@@ -254,7 +254,7 @@ mod metric_column_tests {
     #[test]
     fn a_status_cell_is_its_status() {
         use crate::sweep::RunStatus;
-        for s in [RunStatus::Ok, RunStatus::Incomplete, RunStatus::Error] {
+        for s in RunStatus::ALL {
             assert_eq!(RunStatus::parse(s.as_str()), Some(s));
         }
         for other in ["", "OK", "ok ", "failed"] {
