@@ -220,10 +220,12 @@ pub fn finite_time_args<'a>(rig: &'a str, duration: &'a str) -> [&'a str; 7] {
 /// paper-sim's finite-time controller (robust to delay and loss) flown for `duration`
 /// seconds against `rig`, writing to `out`.
 pub fn fly_finite_time(rig: &str, duration: &str, out: &Path, extra: &[&str]) -> (i32, String) {
-    let mut args = finite_time_args(rig, duration).to_vec();
-    args.extend(["--out", out.to_str().unwrap()]);
-    args.extend_from_slice(extra);
-    fly(&args)
+    fly_paper_sim(
+        rig,
+        duration,
+        out,
+        &[&["--controller", "finite-time"], extra].concat(),
+    )
 }
 
 /// paper-sim's finite-time controller flown for `duration` seconds against `rig` into
