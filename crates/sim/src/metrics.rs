@@ -993,15 +993,9 @@ mod tests {
         // 3000 samples of a rough signal, 272 windows of m = 11: the running window sum is
         // summed afresh every m windows by both, so the one-pass value is the definition's to
         // the bit (a running sum carried over the whole run would drift from it by rounding).
-        let mut state: u64 = 0x2545_f491_4f6c_dd1d;
+        let mut next = helictl_testkit::seq::lcg(0x2545_f491_4f6c_dd1d);
         let tr = trace_with(3000, |_, s| {
-            state = state
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
-            s.u_cmd = [
-                ((state >> 11) as Real / (1u64 << 53) as Real - 0.5) * 60.0,
-                0.0,
-            ];
+            s.u_cmd = [(helictl_testkit::seq::unit_of(next()) - 0.5) * 60.0, 0.0];
         });
         let m = compute(&tr, &MetricsConfig::default());
         let want = u_ripple_rms(&tr, Axis::Theta);

@@ -458,7 +458,7 @@ mod tests {
     /// A long trace of awkward values: random bit patterns (every exponent, subnormals,
     /// NaN payloads, infinities), the specials, and the kind of values a run records.
     fn random_trace(n: usize) -> Trace {
-        let mut step = crate::lcg(0x853c_49e6_748f_ea9b);
+        let mut step = helictl_testkit::seq::lcg(0x853c_49e6_748f_ea9b);
         let mut next = move || {
             let state = step();
             state ^ (state >> 29)

@@ -365,7 +365,7 @@ mod tests {
     use parquet::record::Field;
 
     fn trace(n: usize) -> Trace {
-        let mut step = crate::lcg(0x9e37_79b9_7f4a_7c15);
+        let mut step = helictl_testkit::seq::lcg(0x9e37_79b9_7f4a_7c15);
         let mut next = move || {
             let state = step();
             f64::from_bits(state ^ (state >> 31))
