@@ -5,7 +5,7 @@
 live_url() {
   local url=""
   for _ in $(seq 100); do
-    url="$(grep -os 'ws://[0-9.:]*' "$1" || true)"
+    url="$(grep -os 'ws://[0-9.:]* (' "$1" | sed 's/ ($//' || true)"
     [ -n "$url" ] && break
     sleep 0.1
   done

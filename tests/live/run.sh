@@ -49,7 +49,7 @@ serve=$!
 port="" url=""
 for _ in $(seq 100); do
   port="$(grep -o 'listening on [0-9.:]*' "$work/rig.out" | sed 's/.*://' || true)"
-  url="$(grep -o 'ws://[0-9.:]*' "$work/rig.err" || true)"
+  url="$(grep -o 'ws://[0-9.:]* (' "$work/rig.err" | sed 's/ ($//' || true)"
   [ -n "$port" ] && [ -n "$url" ] && break
   sleep 0.1
 done

@@ -60,13 +60,16 @@ pub fn start<R: Copy + Send + 'static>(
             "warning: serving the live stream on {addr} without authentication (--live-insecure)"
         );
     }
-    // printed even when quiet: with port 0 it is the only way to know the port
-    eprintln!(
-        "live: ws://{} ({}, {} Hz)",
+    // printed even when quiet: with port 0 it is the only way to know the port. One write
+    // (stderr is unbuffered and eprintln! writes its pieces one by one): a script reading
+    // the file as it grows must not see the address without its port.
+    let line = format!(
+        "live: ws://{} ({}, {} Hz)\n",
         started.0.local_addr(),
         helictl_live::SUBPROTOCOL,
         1.0 / (sample_period * every as f64)
     );
+    let _ = std::io::Write::write_all(&mut std::io::stderr().lock(), line.as_bytes());
     Ok(Some(started))
 }
 
